@@ -1,0 +1,27 @@
+# One entry point for set-up, tests, demo and benchmarks on a fresh machine.
+PYTHON311 ?= python3.11
+VENV      := .venv
+PY        := $(VENV)/bin/python
+STAMP     := $(VENV)/.installed-stamp
+
+.PHONY: venv test demo bench clean
+
+venv: $(STAMP)
+
+$(STAMP): requirements.txt pyproject.toml
+	@test -x $(PY) || $(PYTHON311) -m venv $(VENV)
+	$(PY) -m pip install -q --disable-pip-version-check -r requirements.txt
+	$(PY) -m pip install -q --disable-pip-version-check --no-deps -e .
+	@touch $(STAMP)
+
+test: $(STAMP)
+	$(PY) -m pytest -n 2 --dist loadgroup $(PYTEST_ARGS)
+
+demo: $(STAMP)
+	$(VENV)/bin/softhand demo --out demo-out
+
+bench: $(STAMP)
+	$(PY) tools/bench.py --out BENCHMARKS.md
+
+clean:
+	rm -rf $(VENV) demo-out bench-out .pytest_cache

@@ -1,0 +1,3 @@
+import sys
+from softhand.cli import main
+sys.exit(main())
