@@ -1,0 +1,369 @@
+"""Internal-force model fitting (thesis 3.3.2 and 5.3): pure NumPy, no board, no I/O.
+
+The FSR of a soft finger reads a force when the finger merely bends in free space: the internal force
+F_i = h(theta) (eq. 3.10). This module learns h from a free-space sweep (angle in degrees, F_m in newtons):
+
+1. least squares for every polynomial degree 1..10 in the scaled domain
+   x = (angle_cdeg - center_cdeg) / half_cdeg in [-1, 1]; NumPy's Polynomial.fit (lstsq with column scaling),
+   never the explicit (X^T X)^-1 printed after eq. 3.9, which squares the condition number;
+2. the BIC of each degree (eq. 3.12): n ln(RSS/n) + k ln(n), k = degree + 1;
+3. a plausibility check of each fit over the whole domain the board will ever evaluate (the measured range
+   plus a margin; beyond it the board holds the edge value). The thesis (5.3) had to overrule BIC's degree 5
+   by hand because it "does not provide logical force after 120 degrees"; here that is automatic: the pick is
+   the lowest-BIC degree that passes, and every rejected degree carries its reason;
+4. a contact threshold from the residuals (thesis fig. 5.9 set one per finger from the error plot);
+5. quantisation to the board's Q6 millinewton coefficients with the shared fixed-point code
+   (softhand_shared.fixedpoint) and the worst quantisation error over the calibrated range, computed with the
+   board's own evaluator eval_poly_mN against float64 at every integer centidegree of the domain.
+
+Units: angles in degrees (float) at the API, centidegrees (int) for the board's domain; forces in newtons
+(float) at the API, millinewtons (int) on the board.
+"""
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from softhand_shared import fixedpoint
+
+DEGREES = tuple(range(1, 11))      # thesis fig. 5.7 compares degrees 1..10
+MIN_POINTS = 40                    # below this the BIC of a degree-10 fit (k = 11) means little
+MIN_SPAN_DEG = 10.0                # a sweep that barely bends the finger cannot calibrate it
+MAX_QUANT_ERROR_MN = 1             # issue 4: the board's fixed point may differ from float64 by <= 1 mN
+THRESHOLD_FLOOR_N = 0.3            # never below the FSR's turn-on region (~0.2 N, Interlink datasheet)
+THRESHOLD_SIGMAS = 4.0
+THRESHOLD_PERCENTILE = 99.5
+THRESHOLD_RULE = ("threshold = max(0.3 N, 4 * robust sigma of the residuals, 99.5th percentile of |residual|), "
+                  "rounded up to 10 mN: free-space samples then exceed it less than 0.5 % of the time")
+
+
+class FitError(ValueError):
+    """The data cannot give a calibration (too few points, no bend, no plausible degree, ...)."""
+
+
+@dataclass
+class Candidate:
+    """One least-squares fit of one degree. coefs_n: monomial coefficients in x (newtons), index 0 constant."""
+    degree: int
+    coefs_n: np.ndarray
+    rss: float
+    bic: float
+    r2: float
+    plausible: bool = True
+    reason: str = ""
+
+    def predict_n(self, x):
+        return np.polynomial.polynomial.polyval(x, self.coefs_n)
+
+
+@dataclass
+class FingerFit:
+    """Everything `calibrate fit` reports for one finger, plus the board's fixed-point internal section."""
+    n: int
+    angle_min_deg: float
+    angle_max_deg: float
+    center_cdeg: int
+    half_cdeg: int
+    candidates: list                       # Candidate per degree, in DEGREES order
+    degree: int                            # the pick: lowest BIC among the plausible degrees
+    bic_degree: int                        # lowest BIC regardless of plausibility (the thesis's first answer)
+    r2: float
+    residual_min_n: float
+    residual_max_n: float
+    residual_sigma_n: float                # robust (1.4826 * MAD)
+    threshold_n: float
+    coef_q6: list
+    max_quantization_error_n: float
+    noise_n: float                         # data noise estimate used by the plausibility tolerances
+    tolerance_n: float
+    threshold_rule: str = THRESHOLD_RULE
+    residuals_n: np.ndarray = field(default=None, repr=False)
+
+    @property
+    def picked(self):
+        return self.candidates[self.degree - DEGREES[0]]
+
+    @property
+    def rejected(self):
+        """{degree: reason} for every degree the plausibility check refused."""
+        return {c.degree: c.reason for c in self.candidates if not c.plausible}
+
+    def x_of_deg(self, angle_deg):
+        """Scaled domain coordinate of an angle in degrees (float), clamped like the board does."""
+        x = (np.asarray(angle_deg, dtype=float) * 100.0 - self.center_cdeg) / self.half_cdeg
+        return np.clip(x, -1.0, 1.0)
+
+    def predict_n(self, angle_deg, degree=None):
+        """Float64 internal force in N of the picked (or given) degree at angles in degrees."""
+        cand = self.candidates[(degree or self.degree) - DEGREES[0]]
+        return cand.predict_n(self.x_of_deg(angle_deg))
+
+    def internal_section(self):
+        """The calibration file's per-finger "internal" object (integers only)."""
+        return {"degree": self.degree, "center_cdeg": self.center_cdeg, "half_cdeg": self.half_cdeg,
+                "coef_q6": list(self.coef_q6)}
+
+    def threshold_mN(self):
+        return int(round(self.threshold_n * 1000))
+
+    def to_dict(self):
+        """JSON-ready summary (what `calibrate fit --json` prints per finger)."""
+        return {
+            "degree": self.degree,
+            "bic_degree": self.bic_degree,
+            "degrees": [c.degree for c in self.candidates],
+            "bic": [round(c.bic, 3) for c in self.candidates],
+            "rss": [round(c.rss, 6) for c in self.candidates],
+            "r2_by_degree": [round(c.r2, 6) for c in self.candidates],
+            "rejected": {str(d): r for d, r in self.rejected.items()},
+            "r2": round(self.r2, 6),
+            "residual_min_n": round(self.residual_min_n, 4),
+            "residual_max_n": round(self.residual_max_n, 4),
+            "residual_sigma_n": round(self.residual_sigma_n, 4),
+            "threshold_n": round(self.threshold_n, 3),
+            "threshold_rule": self.threshold_rule,
+            "max_quantization_error_n": self.max_quantization_error_n,
+            "n": self.n,
+            "angle_min_deg": round(self.angle_min_deg, 2),
+            "angle_max_deg": round(self.angle_max_deg, 2),
+            "internal": self.internal_section(),
+        }
+
+
+# ---------------------------------------------------------------------------------------------- helpers
+
+def choose_domain(angle_min_deg, angle_max_deg):
+    """(center_cdeg, half_cdeg) covering the measured range plus a margin on each side.
+
+    Above: max(5 deg, 5 % of the span), below: max(2 deg, 2 % of the span). The board holds F_i at the edge
+    value beyond the domain, so the margin is only the stretch where the polynomial extrapolates: angles a
+    little past the sweep's extremes (sensor noise, hysteresis, a finger pushed open below 0 deg). The
+    plausibility check covers the whole domain, so a short margin keeps it about "just beyond the data"
+    (thesis 5.3: degree 5 turned down past the measured angles) rather than about far extrapolation.
+    """
+    span = angle_max_deg - angle_min_deg
+    lo_cdeg = int(math.floor((angle_min_deg - max(2.0, 0.02 * span)) * 100.0))
+    hi_cdeg = int(math.ceil((angle_max_deg + max(5.0, 0.05 * span)) * 100.0))
+    center = (lo_cdeg + hi_cdeg) // 2
+    half = max(hi_cdeg - center, center - lo_cdeg)
+    return center, half
+
+
+def count_reversals(values, tol):
+    """Direction changes of a sequence that move more than ``tol`` against the running extreme.
+
+    A hysteresis counter: wiggles smaller than ``tol`` (noise) are ignored, so a noisy monotone curve
+    counts 0 and a rise-then-fall counts 1. Used for both the fit and the data's binned medians.
+    """
+    it = iter(values)
+    try:
+        first = float(next(it))
+    except StopIteration:
+        return 0
+    hi = lo = first
+    direction = 0                      # +1 rising, -1 falling, 0 not decided yet
+    reversals = 0
+    for v in it:
+        v = float(v)
+        if direction >= 0:
+            if v > hi:
+                hi = v
+            if hi - v > tol:           # fell by more than tol from the top
+                if direction > 0:
+                    reversals += 1
+                direction, lo = -1, v
+                continue
+        if direction <= 0:
+            if v < lo:
+                lo = v
+            if v - lo > tol:
+                if direction < 0:
+                    reversals += 1
+                direction, hi = 1, v
+    return reversals
+
+
+def binned_medians(angle_deg, force_n, n_bins=24, min_count=3):
+    """Bin centres (deg) and median force (N) of the data in equal-width angle bins with enough points."""
+    lo, hi = float(angle_deg.min()), float(angle_deg.max())
+    edges = np.linspace(lo, hi, n_bins + 1)
+    idx = np.clip(np.searchsorted(edges, angle_deg, side="right") - 1, 0, n_bins - 1)
+    centres, meds = [], []
+    for b in range(n_bins):
+        sel = force_n[idx == b]
+        if sel.size >= min_count:
+            centres.append(0.5 * (edges[b] + edges[b + 1]))
+            meds.append(float(np.median(sel)))
+    return np.array(centres), np.array(meds)
+
+
+def _edge_trend(angle_deg, force_n, upper, tol):
+    """+1 / -1 / 0: does the data rise, fall or stay flat over its last (or first) 20 % of the angle range?"""
+    lo, hi = float(angle_deg.min()), float(angle_deg.max())
+    w = 0.2 * (hi - lo)
+    sel = angle_deg >= hi - w if upper else angle_deg <= lo + w
+    a, f = angle_deg[sel], force_n[sel]
+    if a.size < 5 or np.ptp(a) <= 0:
+        return 0
+    slope = np.polyfit(a, f, 1)[0]
+    change = slope * w                 # rise over the edge window
+    if change > tol:
+        return 1
+    if change < -tol:
+        return -1
+    return 0
+
+
+def _robust_sigma(r):
+    return float(1.4826 * np.median(np.abs(r - np.median(r))))
+
+
+def _plausibility(cand, ctx):
+    """'' if the candidate's float fit behaves like the data over the board's whole domain, else why not."""
+    g_deg, gx = ctx["grid_deg"], ctx["grid_x"]
+    p = cand.predict_n(gx)
+    tol = ctx["tol"]
+    ymin, ymax = ctx["ymin"], ctx["ymax"]
+    amin, amax = ctx["amin"], ctx["amax"]
+    # 1. values far outside the data's span anywhere in the domain (runaway extrapolation or a spike)
+    room = 0.25 * (ymax - ymin) + tol
+    j = int(np.argmax(np.maximum(p - (ymax + room), (ymin - room) - p)))
+    if p[j] > ymax + room or p[j] < ymin - room:
+        return ("reaches %.2f N at %.1f deg, far outside the data's span %.2f..%.2f N"
+                % (p[j], g_deg[j], ymin, ymax))
+    # 2. direction changes inside the measured range that the data (binned medians) does not show
+    inside = (g_deg >= amin) & (g_deg <= amax)
+    n_fit = count_reversals(p[inside], tol)
+    if n_fit > ctx["data_reversals"]:
+        return ("slope changes sign %d time(s) inside %.0f..%.0f deg (by more than %.2f N); the data shows %d"
+                % (n_fit, amin, amax, tol, ctx["data_reversals"]))
+    # 3. beyond the data (the margin the board still evaluates): keep the data's edge trend
+    for upper, sel in ((True, g_deg >= amax), (False, g_deg <= amin)):
+        seg_deg, seg = g_deg[sel], p[sel]
+        if seg.size < 2:
+            continue
+        edge = seg[0] if upper else seg[-1]          # value at the data's edge
+        # moving away from the data: angles rise beyond amax, fall below amin
+        away = seg - edge
+        trend = ctx["trend_hi"] if upper else ctx["trend_lo"]
+        # data rising with angle -> beyond amax values should not fall, below amin they should not rise
+        expect = trend if upper else -trend
+        where = "above %.0f deg" % amax if upper else "below %.0f deg" % amin
+        if expect > 0 and away.min() < -tol:
+            k = int(np.argmin(away))
+            return ("turns down by %.2f N at %.1f deg (%s) where the data keeps rising"
+                    % (-away[k], seg_deg[k], where))
+        if expect < 0 and away.max() > tol:
+            k = int(np.argmax(away))
+            return ("turns up by %.2f N at %.1f deg (%s) where the data keeps falling"
+                    % (away[k], seg_deg[k], where))
+        if count_reversals(seg, tol) > 0:
+            return "changes direction %s, beyond the measured data" % where
+    return ""
+
+
+def quantize_candidate(coefs_n, degree, center_cdeg, half_cdeg, lo_cdeg=None, hi_cdeg=None, step_cdeg=1):
+    """(coef_q6, worst |eval_poly_mN - float64| in mN) over the domain, or (coef_q6, None) if out of range.
+
+    The float64 reference is the unquantised polynomial at the same integer centidegree with the same
+    clamping; eval_poly_mN is the board's own fixed-point evaluator (softhand_shared.fixedpoint).
+    """
+    coefs_mN = [float(c) * 1000.0 for c in coefs_n]
+    q6 = [int(v) for v in fixedpoint.quantize_coefs(coefs_mN)]
+    if not fixedpoint.poly_range_ok(q6, degree):
+        return q6, None
+    if lo_cdeg is None:
+        lo_cdeg, hi_cdeg = center_cdeg - half_cdeg, center_cdeg + half_cdeg
+    angles = np.arange(lo_cdeg, hi_cdeg + 1, step_cdeg, dtype=np.int64)
+    x = np.clip((angles - center_cdeg) / float(half_cdeg), -1.0, 1.0)
+    ref_mN = np.polynomial.polynomial.polyval(x, np.asarray(coefs_mN))
+    ev = fixedpoint.eval_poly_mN
+    board_mN = np.fromiter((ev(q6, degree, int(a), center_cdeg, half_cdeg) for a in angles),
+                           dtype=np.float64, count=angles.size)
+    return q6, float(np.max(np.abs(board_mN - ref_mN)))
+
+
+# ---------------------------------------------------------------------------------------------- main entry
+
+def fit_internal_force(angle_deg, force_n, degrees=DEGREES):
+    """Fit F_i(theta) for one finger from a free-space sweep; return a FingerFit (see module docstring).
+
+    angle_deg: bend angles in degrees (finite floats, span >= 10 deg); force_n: F_m in newtons, same length,
+    at least MIN_POINTS samples. Raises FitError with a one-line reason when no calibration can be made.
+    """
+    a = np.asarray(angle_deg, dtype=float).ravel()
+    y = np.asarray(force_n, dtype=float).ravel()
+    degrees = tuple(int(d) for d in degrees)
+    if not degrees or min(degrees) < 1 or max(degrees) > fixedpoint.MAX_DEGREE:
+        raise FitError("degrees must lie in 1..%d" % fixedpoint.MAX_DEGREE)
+    if a.size != y.size:
+        raise FitError("angle and force have different lengths (%d vs %d)" % (a.size, y.size))
+    if a.size < max(MIN_POINTS, 3 * (max(degrees) + 1)):
+        raise FitError("only %d samples; need at least %d" % (a.size, max(MIN_POINTS, 3 * (max(degrees) + 1))))
+    if not (np.all(np.isfinite(a)) and np.all(np.isfinite(y))):
+        raise FitError("non-finite angle or force values")
+    amin, amax = float(a.min()), float(a.max())
+    if amax - amin < MIN_SPAN_DEG:
+        raise FitError("the finger bent only %.1f deg (%.1f..%.1f); need at least %.0f deg"
+                       % (amax - amin, amin, amax, MIN_SPAN_DEG))
+    center, half = choose_domain(amin, amax)
+    x = (a * 100.0 - center) / half
+    n = a.size
+    tss = float(np.sum((y - y.mean()) ** 2))
+
+    cands = []
+    for d in degrees:
+        # Polynomial.fit solves by lstsq on a column-scaled Vandermonde; domain == window keeps x as is
+        poly = np.polynomial.Polynomial.fit(x, y, d, domain=[-1, 1], window=[-1, 1])
+        coefs = np.zeros(d + 1)
+        coefs[:poly.coef.size] = poly.coef
+        r = y - np.polynomial.polynomial.polyval(x, coefs)
+        rss = float(np.dot(r, r))
+        bic = n * math.log(max(rss, 1e-300) / n) + (d + 1) * math.log(n)   # eq. 3.12
+        r2 = 1.0 - rss / tss if tss > 0 else 0.0
+        cands.append(Candidate(d, coefs, rss, bic, r2))
+
+    # data noise: robust sigma of the most flexible fit's residuals (independent of the candidate judged)
+    flex = cands[-1]
+    noise = _robust_sigma(y - flex.predict_n(x))
+    ymin, ymax = float(np.percentile(y, 0.5)), float(np.percentile(y, 99.5))
+    tol = max(3.0 * noise, 0.05 * (ymax - ymin), 0.05)
+    centres, meds = binned_medians(a, y)
+    grid_cdeg = np.linspace(center - half, center + half, 801)
+    ctx = {
+        "grid_deg": grid_cdeg / 100.0, "grid_x": (grid_cdeg - center) / half,
+        "tol": tol, "ymin": ymin, "ymax": ymax, "amin": amin, "amax": amax,
+        "data_reversals": count_reversals(meds, tol),
+        "trend_hi": _edge_trend(a, y, True, tol), "trend_lo": _edge_trend(a, y, False, tol),
+    }
+    for c in cands:
+        why = _plausibility(c, ctx)
+        if not why:
+            # coarse quantisation screen (every 0.25 deg); the pick gets the full check below
+            q6, err = quantize_candidate(c.coefs_n, c.degree, center, half, step_cdeg=25)
+            if err is None:
+                why = "coefficients do not fit the board's fixed-point range"
+            elif err > MAX_QUANT_ERROR_MN:
+                why = "fixed-point error %.2f mN exceeds %d mN" % (err, MAX_QUANT_ERROR_MN)
+        if why:
+            c.plausible, c.reason = False, why
+
+    bic_degree = min(cands, key=lambda c: c.bic).degree
+    ok = [c for c in cands if c.plausible]
+    if not ok:
+        raise FitError("no plausible degree: " + "; ".join("%d: %s" % (c.degree, c.reason) for c in cands))
+    pick = min(ok, key=lambda c: c.bic)
+    q6, qerr = quantize_candidate(pick.coefs_n, pick.degree, center, half)
+    if qerr is None or qerr > MAX_QUANT_ERROR_MN:
+        raise FitError("degree %d: fixed-point error %s mN over the domain" % (pick.degree, qerr))
+
+    res = y - pick.predict_n(x)
+    sig = _robust_sigma(res)
+    thr = max(THRESHOLD_FLOOR_N, THRESHOLD_SIGMAS * sig, float(np.percentile(np.abs(res), THRESHOLD_PERCENTILE)))
+    thr = math.ceil(thr * 100.0 - 1e-9) / 100.0          # round up to 10 mN
+    return FingerFit(
+        n=n, angle_min_deg=amin, angle_max_deg=amax, center_cdeg=center, half_cdeg=half,
+        candidates=cands, degree=pick.degree, bic_degree=bic_degree, r2=pick.r2,
+        residual_min_n=float(res.min()), residual_max_n=float(res.max()), residual_sigma_n=sig,
+        threshold_n=thr, coef_q6=q6, max_quantization_error_n=round(qerr / 1000.0, 6),
+        noise_n=noise, tolerance_n=tol, residuals_n=res)
