@@ -1,0 +1,816 @@
+"""``softhand calibrate``: the thesis's system-calibration phase (4.3) on the host, against a board.
+
+Subcommands (exit codes as softhand.cli: 0 ok, 1 bad input / failed check, 2 usage, 3 board or link error):
+
+- ``bend``: two-point capture of R0 (finger flat) and R90 (finger at 90 deg) per finger for the angle map of
+  thesis eq. 3.3, or the values a multimeter gave (``--r0/--r90``, as the thesis measured them, fig. 3.2);
+- ``force``: zero-load and known-weight captures for the FSR's conductance-force line (thesis 5.1.3 used a
+  108.2 g battery): F_m = (G_uS - offset_uS) * gain;
+- ``record``: the board runs the free-space sweep (4.3: +2 % duty every 200 ms to 90 %, then down, repeated)
+  while every telemetry sample goes to a CSV;
+- ``fit``: per finger BIC over degrees 1-10 with the automatic plausibility check (softhand.fit, thesis 3.3.2
+  and 5.3), the contact threshold, quantisation with the board's own fixed-point code; writes calib.json;
+- ``predict``: F_i per finger at given angles by the board's evaluator (softhand_shared.fixedpoint);
+- ``flash``: validate on the host, upload (``calib begin/data/commit``), compare the board's checksum.
+
+Nothing is written for bad input: outputs are written to a temporary file and renamed only when complete.
+
+Sweep CSV format (``record`` writes it, ``fit`` reads it)::
+
+    # softhand calibration sweep
+    # board: <hello board>          # firmware: ...    # protocol: 1
+    # calibration: <checksum> | none (<reason>)
+    # calibration_json: <canonical JSON of the calibration in force>   (when the board shows it)
+    # date: <ISO 8601 UTC>          # fingers: 1,2,3   # cycles: K
+    seq,t_ms,finger,angle_deg,force_n,bend_raw,force_raw,duty_u16,press_raw
+    ...
+    # end rows=... records=... gaps=... crc_errors=...
+
+One row per finger per telemetry record (only while that finger is in state SWEEP). ``fit`` needs only the
+columns finger, angle_deg (degrees) and force_n (newtons, the FSR's F_m); with ``--sensors calib.json`` it
+recomputes both from bend_raw / force_raw with the shared integer code the board runs (softhand_shared.sensors).
+"""
+import datetime
+import json
+import math
+import os
+import sys
+import tempfile
+import time
+import zlib
+
+import numpy as np
+
+from softhand import fit as fitlib
+from softhand_shared import calib as calibmod
+from softhand_shared import fixedpoint, sensors
+
+REQUIRED_COLUMNS = ("finger", "angle_deg", "force_n")
+SWEEP_COLUMNS = ("seq", "t_ms", "finger", "angle_deg", "force_n", "bend_raw", "force_raw", "duty_u16", "press_raw")
+STATE_SWEEP = 5                      # DESIGN.md finger states
+# Thesis 4.3 ramp: 45 steps of 2 % up to 90 % and 45 back, 200 ms each: 18 s per cycle (for progress only).
+SWEEP_CYCLE_S = 2 * 45 * 0.2
+THESIS_WEIGHT_G = 108.2              # thesis 5.1.3: the battery used as a known load
+G_N_PER_KG = 9.80665
+HEX_CHUNK = 128                      # `calib data <hex>`: at most 128 hex characters (64 bytes) per line
+
+
+class CalibrateError(Exception):
+    """Bad input or a failed check: the CLI prints the message and exits 1, writing nothing."""
+
+
+# ------------------------------------------------------------------------------------------ file helpers
+
+def write_atomic(path, text):
+    """Write ``text`` to ``path`` through a temporary file in the same folder and a rename."""
+    d = os.path.dirname(os.path.abspath(path)) or "."
+    os.makedirs(d, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".", suffix=".tmp", dir=d)
+    try:
+        with os.fdopen(fd, "w", encoding="ascii", newline="\n") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+
+
+def load_calibration(path):
+    """Read and validate a calibration file; return the dict or raise CalibrateError with the reason."""
+    try:
+        with open(path, "rb") as f:
+            data = f.read(calibmod.MAX_FILE_BYTES + 1)
+    except OSError as e:
+        raise CalibrateError("cannot read %s: %s" % (path, e.strerror or e))
+    obj, reason = calibmod.loads(data)
+    if reason:
+        raise CalibrateError("%s: invalid calibration: %s" % (path, reason))
+    return obj
+
+
+def _now_iso():
+    return datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+
+
+def _text_field(s):
+    """A calibration text field: printable ASCII, at most calib.TEXT_MAX characters."""
+    s = "".join(ch if " " <= ch <= "~" else "?" for ch in str(s))
+    return s[:calibmod.TEXT_MAX]
+
+
+# ------------------------------------------------------------------------------------------ sweep CSV
+
+class SweepData:
+    """A parsed sweep CSV: ``meta`` (header "# key: value" lines), ``columns``, ``rows`` {finger: {col: array}}."""
+
+    def __init__(self, meta, columns, rows, path):
+        self.meta, self.columns, self.rows, self.path = meta, columns, rows, path
+
+    @property
+    def fingers(self):
+        return sorted(self.rows)
+
+    def calibration_in_force(self):
+        """The calibration dict recorded in the header if it is valid, else None."""
+        text = self.meta.get("calibration_json")
+        if not text:
+            return None
+        obj, reason = calibmod.loads(text)
+        return obj
+
+
+def read_sweep_csv(path):
+    """Parse a sweep CSV (module docstring); raise CalibrateError naming the file and line on bad input.
+
+    Accepts any column order and extra columns; needs finger, angle_deg and force_n with finite numbers
+    and finger in 1..3.
+    """
+    try:
+        f = open(path, "r", encoding="utf-8", errors="strict", newline="")
+    except OSError as e:
+        raise CalibrateError("cannot read %s: %s" % (path, e.strerror or e))
+    meta, header, data = {}, None, {}
+    try:
+        with f:
+            for lineno, line in enumerate(f, 1):
+                line = line.rstrip("\r\n")
+                if not line.strip():
+                    continue
+                if line.startswith("#"):
+                    body = line[1:].strip()
+                    if ":" in body and header is None:
+                        k, v = body.split(":", 1)
+                        meta.setdefault(k.strip(), v.strip())
+                    continue
+                cells = [c.strip() for c in line.split(",")]
+                if header is None:
+                    header = cells
+                    if len(set(header)) != len(header):
+                        raise CalibrateError("%s:%d: duplicate column names in %s" % (path, lineno, line))
+                    missing = [c for c in REQUIRED_COLUMNS if c not in header]
+                    if missing:
+                        raise CalibrateError("%s:%d: missing column(s) %s (need at least %s)"
+                                             % (path, lineno, ", ".join(missing), ", ".join(REQUIRED_COLUMNS)))
+                    cols = {c: [] for c in header}
+                    continue
+                if len(cells) != len(header):
+                    raise CalibrateError("%s:%d: %d values, the header has %d columns"
+                                         % (path, lineno, len(cells), len(header)))
+                try:
+                    vals = [float(c) for c in cells]
+                except ValueError:
+                    bad = next(c for c in cells if not _is_float(c))
+                    raise CalibrateError("%s:%d: %r is not a number" % (path, lineno, bad))
+                if not all(math.isfinite(v) for v in vals):
+                    raise CalibrateError("%s:%d: non-finite value" % (path, lineno))
+                row = dict(zip(header, vals))
+                fin = row["finger"]
+                if fin not in (1.0, 2.0, 3.0):
+                    raise CalibrateError("%s:%d: finger %s is not 1, 2 or 3" % (path, lineno, cells[header.index("finger")]))
+                data.setdefault(int(fin), []).append(vals)
+    except UnicodeDecodeError:
+        raise CalibrateError("%s: not a text (UTF-8) file" % path)
+    if header is None:
+        raise CalibrateError("%s: no header line (expected columns %s)" % (path, ",".join(SWEEP_COLUMNS)))
+    if not data:
+        raise CalibrateError("%s: no data rows" % path)
+    rows = {}
+    for fin, vals in data.items():
+        arr = np.asarray(vals, dtype=float)
+        rows[fin] = {c: arr[:, i] for i, c in enumerate(header)}
+    return SweepData(meta, header, rows, path)
+
+
+def _is_float(s):
+    try:
+        float(s)
+        return True
+    except ValueError:
+        return False
+
+
+def recompute_from_raw(sweep, calib_obj):
+    """(angle_deg, force_n) arrays per finger from the raw counts with ``calib_obj``'s bend/fsr sections.
+
+    Uses softhand_shared.sensors.finger_values: the same integer code the board runs.
+    """
+    for c in ("bend_raw", "force_raw"):
+        if c not in sweep.columns:
+            raise CalibrateError("%s: --sensors needs the raw columns bend_raw and force_raw" % sweep.path)
+    out = {}
+    div = calibmod_divider(calib_obj)
+    for fin, cols in sweep.rows.items():
+        fc = calib_obj["fingers"][fin - 1]
+        pairs = [sensors.finger_values(int(b), int(fr), fc, div) for b, fr in zip(cols["bend_raw"], cols["force_raw"])]
+        arr = np.asarray(pairs, dtype=float).reshape(-1, 2)
+        out[fin] = (arr[:, 0] / 100.0, arr[:, 1] / 1000.0)
+    return out
+
+
+def calibmod_divider(calib_obj):
+    return int(calib_obj["divider_ohm"])
+
+
+# ------------------------------------------------------------------------------------------ fit
+
+def build_calibration(base, fits, board_name=None, created=None):
+    """A sealed calibration: ``base`` (a valid calibration dict) with the internal model and threshold of
+    every finger in ``fits`` ({finger int: FingerFit}) replaced. Raises CalibrateError if it fails validation."""
+    obj = json.loads(json.dumps(base))
+    obj.pop("checksum", None)
+    obj["created"] = _text_field(created or _now_iso())
+    if board_name:
+        obj["board"] = _text_field(board_name)
+    for fin, ff in fits.items():
+        fo = obj["fingers"][fin - 1]
+        fo["internal"] = ff.internal_section()
+        fo["threshold_mN"] = min(max(ff.threshold_mN(), calibmod.THRESHOLD_MN_MIN), calibmod.THRESHOLD_MN_MAX)
+    sealed = calibmod.seal(obj)
+    reason = calibmod.validate(sealed)
+    if reason:
+        raise CalibrateError("the fitted calibration would be refused: %s" % reason)
+    return sealed
+
+
+def fit_file(csv_path, sensors_calib=None, out_json=None, plot_dir=None, degrees=fitlib.DEGREES):
+    """Fit every finger of a sweep CSV; write the calibration (and plots); return a summary dict.
+
+    csv_path: a sweep CSV. sensors_calib: None, a calibration dict or a path: its bend/fsr/divider go into the
+    output and angle/F_m are recomputed from the raw counts with them; without it the CSV's angle_deg/force_n
+    are used and the base is the calibration recorded in the CSV header (else the shared example's sensor
+    values, noted in the summary). out_json: where to write calib.json (atomically; nothing on failure).
+    plot_dir: write bic.png, fits.png, residuals.png there.
+
+    Summary: {"csv", "output", "checksum", "base", "fingers": {"1": FingerFit.to_dict(), ...}, "plots"}.
+    Raises CalibrateError (bad CSV, a finger that cannot be fitted, invalid result).
+    """
+    sweep = read_sweep_csv(csv_path)
+    if isinstance(sensors_calib, (str, os.PathLike)):
+        base, base_src = load_calibration(sensors_calib), "sensors file %s" % sensors_calib
+    elif isinstance(sensors_calib, dict):
+        reason = calibmod.validate(sensors_calib)
+        if reason:
+            raise CalibrateError("sensors calibration invalid: %s" % reason)
+        base, base_src = sensors_calib, "sensors calibration given"
+    else:
+        base = sweep.calibration_in_force()
+        base_src = "calibration recorded in the CSV header"
+        if base is None:
+            base, base_src = calibmod.example_calibration(), "example sensor values (the CSV names no valid calibration)"
+    if sensors_calib is not None:
+        data = recompute_from_raw(sweep, base)
+    else:
+        data = {fin: (cols["angle_deg"], cols["force_n"]) for fin, cols in sweep.rows.items()}
+
+    fits = {}
+    for fin in sorted(data):
+        a, y = data[fin]
+        try:
+            fits[fin] = fitlib.fit_internal_force(a, y, degrees=degrees)
+        except fitlib.FitError as e:
+            raise CalibrateError("%s: finger %d: %s" % (csv_path, fin, e))
+    sealed = build_calibration(base, fits, board_name=sweep.meta.get("board"))
+    plots = []
+    if plot_dir:
+        from softhand import plots as plotlib
+        plots = plotlib.write_fit_plots({str(k): v for k, v in fits.items()},
+                                        {str(k): v for k, v in data.items()}, plot_dir)
+    if out_json:
+        write_atomic(out_json, calibmod.dumps(sealed))
+    return {
+        "csv": str(csv_path), "output": str(out_json) if out_json else None, "checksum": sealed["checksum"],
+        "base": base_src, "plots": plots,
+        "fingers": {str(k): v.to_dict() for k, v in fits.items()},
+        "calibration": sealed,
+    }
+
+
+# ------------------------------------------------------------------------------------------ predict
+
+def parse_angles(text):
+    """'10,45.5,90' -> [10.0, 45.5, 90.0] (degrees); CalibrateError on anything else."""
+    out = []
+    for tok in str(text).split(","):
+        tok = tok.strip()
+        try:
+            v = float(tok)
+        except ValueError:
+            raise CalibrateError("--angles: %r is not a number (give degrees, e.g. 0,45,90)" % tok)
+        if not math.isfinite(v) or not -180.0 <= v <= 360.0:
+            raise CalibrateError("--angles: %s outside -180..360 degrees" % tok)
+        out.append(v)
+    if not out:
+        raise CalibrateError("--angles: no angles")
+    return out
+
+
+def predict(calib_obj, angles_deg):
+    """F_i in newtons per finger at ``angles_deg`` (degrees): {"1": [...], "2": [...], "3": [...]}.
+
+    Angles are rounded to integer centidegrees as on the board; the value is the board's own fixed-point
+    eval_poly_mN (so it matches the firmware to the millinewton), divided by 1000.
+    """
+    out = {}
+    for fo in calib_obj["fingers"]:
+        it = fo["internal"]
+        vals = []
+        for a in angles_deg:
+            mN = fixedpoint.eval_poly_mN(it["coef_q6"], it["degree"], int(round(a * 100.0)),
+                                         it["center_cdeg"], it["half_cdeg"])
+            vals.append(mN / 1000.0)
+        out[str(fo["finger"])] = vals
+    return out
+
+
+# ------------------------------------------------------------------------------------------ flash
+
+def flash_calibration(board, calib_obj, timeout=5.0):
+    """Upload a calibration to ``board`` (a softhand.link.Board); return the checksum the board answered.
+
+    Validates on the host first (CalibrateError with the board's own reason text), then
+    ``calib begin <nbytes> <crc32hex>``, ``calib data`` in 64-byte hex chunks, ``calib commit`` (the board
+    validates again and writes atomically). A checksum different from the file's raises CalibrateError;
+    a refusal on the way sends ``calib abort`` and re-raises the BoardError.
+    """
+    reason = calibmod.validate(calib_obj)
+    if reason:
+        raise CalibrateError("refusing to flash: %s" % reason)
+    data = calibmod.dumps(calib_obj).encode("ascii")
+    crc = "%08x" % (zlib.crc32(data) & 0xFFFFFFFF)
+    from softhand.link import LinkError
+    board.command("calib begin %d %s" % (len(data), crc), timeout=timeout)
+    try:
+        hexed = data.hex()
+        for i in range(0, len(hexed), HEX_CHUNK):
+            board.command("calib data " + hexed[i:i + HEX_CHUNK], timeout=timeout)
+        reply = board.command("calib commit", timeout=max(timeout, 10.0))
+    except LinkError:
+        try:
+            board.command("calib abort", timeout=timeout)
+        except LinkError:
+            pass
+        raise
+    got = reply.get("checksum")
+    if got != calib_obj["checksum"]:
+        raise CalibrateError("the board answered checksum %r, the file has %s" % (got, calib_obj["checksum"]))
+    return got
+
+
+# ------------------------------------------------------------------------------------------ record
+
+def _calib_in_force(board):
+    """(header text, calibration dict or None) from `calib show`; tolerant of the reply's exact shape."""
+    from softhand.link import BoardError
+    try:
+        rep = board.command("calib show")
+    except BoardError as e:
+        return "none (%s)" % e.message, None
+    obj = rep.get("calib") if isinstance(rep.get("calib"), dict) else rep if "schema" in rep else None
+    if obj is not None and calibmod.validate(obj) is None:
+        return obj["checksum"], obj
+    why = rep.get("reason") or rep.get("error") or "board shows no valid calibration"
+    return "none (%s)" % why, None
+
+
+def _fmt_num(v):
+    return ("%.2f" % v).rstrip("0").rstrip(".") if isinstance(v, float) else str(v)
+
+
+def record_sweep(board, fingers, cycles, path, progress=None, idle_timeout=5.0, rate_hz=100):
+    """Run the board's calibration sweep and write every sample to the sweep CSV at ``path``.
+
+    board: an open softhand.link.Board. fingers: list of 1..3 (or "all"). cycles: 1..100 ramps.
+    progress: optional callable(fraction 0..1, rows) called about 10 times a second.
+    The file is written as ``path + ".part"`` and renamed when the board reports ``EV {"sweep": "done"}``.
+    Returns {"path", "rows": {finger: n}, "records", "gaps", "crc_errors", "duration_s"}.
+    """
+    if fingers == "all":
+        fingers = [1, 2, 3]
+    fingers = sorted(set(int(f) for f in fingers))
+    if not fingers or any(f not in (1, 2, 3) for f in fingers):
+        raise CalibrateError("fingers must be 1, 2, 3 or all")
+    if not 1 <= int(cycles) <= 100:
+        raise CalibrateError("--cycles must be 1..100")
+    info = board.info or board.hello()
+    calib_text, calib_obj = _calib_in_force(board)
+    board.telemetry(rate_hz)
+    board.drain()
+    board.reset_stats()
+    which = "all" if fingers == [1, 2, 3] else str(fingers[0])
+    if len(fingers) > 1 and which != "all":
+        raise CalibrateError("the board sweeps one finger or all; give --finger N or all")
+    header = ["# softhand calibration sweep",
+              "# board: %s" % info.get("board", "?"),
+              "# firmware: %s" % info.get("fw", "?"),
+              "# protocol: %s" % info.get("proto", "?"),
+              "# calibration: %s" % calib_text]
+    if calib_obj is not None:
+        header.append("# calibration_json: %s" % calibmod.canonical(calib_obj))
+    header += ["# date: %s" % _now_iso(), "# fingers: %s" % ",".join(map(str, fingers)),
+               "# cycles: %d" % int(cycles), ",".join(SWEEP_COLUMNS)]
+    part = path + ".part"
+    rows = {f: 0 for f in fingers}
+    t0 = time.monotonic()
+    expected_s = SWEEP_CYCLE_S * int(cycles)
+    with open(part, "w", encoding="ascii", newline="\n") as out:
+        out.write("\n".join(header) + "\n")
+        rep = board.command("sweep %s %d" % (which, int(cycles)))
+        for k in ("duration_ms", "expected_ms"):
+            if isinstance(rep.get(k), int) and rep[k] > 0:
+                expected_s = rep[k] / 1000.0
+        last_p = 0.0
+        done = None
+        seen_sweep = False
+        for kind, item in board.records(timeout=idle_timeout, events=True):
+            if kind == "EV":
+                if item.get("sweep") == "done" or (item.get("ev") == "sweep" and item.get("state") == "done"):
+                    done = item
+                    break
+                if item.get("fault") or item.get("ev") == "fault":
+                    raise CalibrateError("the board faulted during the sweep: %s" % json.dumps(item))
+                continue
+            for f in fingers:
+                fd = item["fingers"][f - 1]
+                if fd["state"] != STATE_SWEEP:
+                    continue
+                seen_sweep = True
+                out.write("%d,%d,%d,%s,%s,%d,%d,%d,%d\n" % (
+                    item["seq"], item["t_ms"], f, _fmt_num(fd["angle_cdeg"] / 100.0),
+                    ("%.3f" % (fd["fm_mN"] / 1000.0)), fd["bend_raw"], fd["force_raw"], fd["duty_u16"],
+                    fd["press_raw"]))
+                rows[f] += 1
+            now = time.monotonic()
+            if progress and now - last_p >= 0.1:
+                last_p = now
+                progress(min(0.99, (now - t0) / expected_s), sum(rows.values()))
+        st = dict(board.stats)
+        out.write("# end rows=%d records=%d gaps=%d crc_errors=%d reason=%s\n"
+                  % (sum(rows.values()), st["records"], st["gaps"], st["crc_errors"], "sweep done"))
+    if not seen_sweep:
+        os.unlink(part)
+        raise CalibrateError("the board reported the sweep done but sent no sweep samples")
+    os.replace(part, path)
+    if progress:
+        progress(1.0, sum(rows.values()))
+    return {"path": path, "rows": {str(k): v for k, v in rows.items()}, "records": st["records"],
+            "gaps": st["gaps"], "crc_errors": st["crc_errors"], "duration_s": round(time.monotonic() - t0, 2),
+            "done_event": done}
+
+
+def progress_bar(stream=None, width=30):
+    """A progress callback drawing ``[#####.....]  42 %  1234 rows`` on stderr (one line, redrawn)."""
+    stream = stream or sys.stderr
+
+    def show(frac, rows):
+        n = int(frac * width)
+        stream.write("\r[%s%s] %3d %%  %d rows" % ("#" * n, "." * (width - n), int(frac * 100), rows))
+        if frac >= 1.0:
+            stream.write("\n")
+        stream.flush()
+    return show
+
+
+# ------------------------------------------------------------------------------------------ bend / force
+
+def raw_counts(board, finger):
+    """(bend_raw, force_raw) averaged counts of one finger from the board's ``raw`` command."""
+    rep = board.command("raw")
+    fl = rep.get("fingers")
+    if isinstance(fl, list) and len(fl) >= finger and isinstance(fl[finger - 1], dict):
+        fd = fl[finger - 1]
+        return int(fd.get("bend_raw", fd.get("bend"))), int(fd.get("force_raw", fd.get("force")))
+    for kb, kf in (("bend_raw", "force_raw"), ("bend", "force")):
+        if isinstance(rep.get(kb), list) and isinstance(rep.get(kf), list):
+            return int(rep[kb][finger - 1]), int(rep[kf][finger - 1])
+    raise CalibrateError("unexpected reply to `raw`: %s" % json.dumps(rep)[:200])
+
+
+def capture_bend(board, fingers, prepare, divider_ohm, samples=5):
+    """Two-point flex capture (thesis eq. 3.3 reference points, fig. 3.2): {finger: (r0_ohm, r90_ohm)}.
+
+    prepare(finger, deg) must put the finger at ``deg`` (0 then 90) and return when it is there (a prompt for
+    a person, a jig event in the simulator). Each point averages ``samples`` `raw` replies.
+    """
+    out = {}
+    for f in fingers:
+        pts = []
+        for deg in (0, 90):
+            prepare(f, deg)
+            counts = [raw_counts(board, f)[0] for _ in range(samples)]
+            pts.append(sensors.resistance_ohm(int(round(sum(counts) / len(counts))), divider_ohm))
+        prepare(f, None)
+        out[f] = tuple(pts)
+    return out
+
+
+def capture_force(board, fingers, prepare, divider_ohm, weights_g=(THESIS_WEIGHT_G,), samples=5):
+    """Zero-load and known-load FSR captures: {finger: (mN_per_uS_q8, offset_uS, points)}.
+
+    prepare(finger, force_n) loads the FSR with ``force_n`` (0 = unloaded; None = done). The line
+    F = (G - offset) * gain is fitted by least squares through the zero-load point (thesis 5.1.3 checked the
+    FSR with one and two 108.2 g batteries); points = [(force_n, G_uS), ...].
+    """
+    out = {}
+    for f in fingers:
+        pts = []
+        for w in (0.0,) + tuple(weights_g):
+            fn = w * 1e-3 * G_N_PER_KG
+            prepare(f, fn)
+            counts = [raw_counts(board, f)[1] for _ in range(samples)]
+            pts.append((fn, sensors.conductance_nS(int(round(sum(counts) / len(counts))), divider_ohm) / 1000.0))
+        prepare(f, None)
+        g0 = pts[0][1]
+        dg = np.array([p[1] - g0 for p in pts[1:]])
+        fm = np.array([p[0] * 1000.0 for p in pts[1:]])
+        if np.all(dg <= 0.5):
+            raise CalibrateError("finger %d: the FSR's conductance did not rise under load (%.1f -> %s uS)"
+                                 % (f, g0, ", ".join("%.1f" % p[1] for p in pts[1:])))
+        gain = float(np.dot(fm, dg) / np.dot(dg, dg))          # mN per uS, least squares through the origin
+        out[f] = (int(round(gain * 256)), int(round(g0)), pts)
+    return out
+
+
+def update_sensors(base, bend=None, fsr=None):
+    """Sealed copy of ``base`` with new bend {f: (r0, r90)} and/or fsr {f: (gain_q8, offset_uS, ...)} values."""
+    obj = json.loads(json.dumps(base))
+    obj.pop("checksum", None)
+    obj["created"] = _now_iso()
+    for f, (r0, r90) in (bend or {}).items():
+        obj["fingers"][f - 1]["bend"] = {"r0_ohm": int(r0), "r90_ohm": int(r90)}
+    for f, v in (fsr or {}).items():
+        obj["fingers"][f - 1]["fsr"] = {"mN_per_uS_q8": int(v[0]), "offset_uS": int(v[1])}
+    sealed = calibmod.seal(obj)
+    reason = calibmod.validate(sealed)
+    if reason:
+        raise CalibrateError("the new sensor values would be refused: %s" % reason)
+    return sealed
+
+
+# ------------------------------------------------------------------------------------------ CLI
+
+def _fingers_arg(text):
+    if text == "all":
+        return [1, 2, 3]
+    if text in ("1", "2", "3"):
+        return [int(text)]
+    raise CalibrateError("--finger must be 1, 2, 3 or all, not %r" % text)
+
+
+def _open_board(args):
+    from softhand.link import Board, default_port
+    port = default_port(getattr(args, "port", None))
+    b = Board.open(port)
+    try:
+        b.ensure_running()
+    except BaseException:
+        b.close()
+        raise
+    return b
+
+
+def _prepare_fn(args, kind):
+    """How the finger gets positioned/loaded: a simulator world event (--world) or a prompt on the terminal."""
+    world = getattr(args, "world", None)
+    if world:
+        from softhand.sim.world_client import send_event
+
+        def prep(f, v):
+            if v is None:
+                send_event(world, {"do": "jig", "finger": f, "release": True} if kind == "bend"
+                           else {"do": "load", "finger": f, "force_n": 0.0})
+            elif kind == "bend":
+                send_event(world, {"do": "jig", "finger": f, "deg": v})
+            else:
+                send_event(world, {"do": "load", "finger": f, "force_n": v})
+            time.sleep(args.settle)
+        return prep
+
+    def ask(f, v):
+        if v is None:
+            return
+        if kind == "bend":
+            msg = ("finger %d: hold it flat (0 deg)" if v == 0 else "finger %d: bend it to 90 deg") % f
+        else:
+            msg = ("finger %d: remove every load from its FSR" % f if v == 0
+                   else "finger %d: rest %.1f g (%.3f N) on its FSR" % (f, v / G_N_PER_KG * 1000, v))
+        sys.stderr.write(msg + ", then press Enter ")
+        sys.stderr.flush()
+        if not sys.stdin.readline():
+            raise CalibrateError("no answer on stdin (give the values as options, or use --world in the simulator)")
+    return ask
+
+
+def _base_for(args, board):
+    if args.base:
+        return load_calibration(args.base)
+    if board is not None:
+        _, obj = _calib_in_force(board)
+        if obj is not None:
+            return obj
+    return calibmod.example_calibration()
+
+
+def _emit(args, obj, text):
+    if getattr(args, "json", False):
+        print(json.dumps(obj, indent=None, sort_keys=True))
+    else:
+        print(text)
+
+
+def cmd_bend(args):
+    fingers = _fingers_arg(args.finger)
+    manual = args.r0 is not None or args.r90 is not None
+    if manual and (args.r0 is None or args.r90 is None):
+        raise CalibrateError("give both --r0 and --r90 (ohm), or neither to capture them")
+    board = None if (manual and not args.flash) else _open_board(args)
+    try:
+        base = _base_for(args, board)
+        if manual:
+            vals = {f: (args.r0, args.r90) for f in fingers}
+        else:
+            vals = capture_bend(board, fingers, _prepare_fn(args, "bend"), base["divider_ohm"], samples=args.samples)
+        new = update_sensors(base, bend=vals)
+        write_atomic(args.output, calibmod.dumps(new))
+        cs = flash_calibration(board, new) if args.flash else None
+    finally:
+        if board is not None:
+            board.close()
+    res = {"bend": {str(f): {"r0_ohm": int(v[0]), "r90_ohm": int(v[1])} for f, v in vals.items()},
+           "output": args.output, "checksum": new["checksum"], "flashed": cs}
+    _emit(args, res, "\n".join("finger %d: R0 %d ohm, R90 %d ohm" % (f, v[0], v[1]) for f, v in vals.items())
+          + "\nwrote %s (%s)%s; the angle map changed: record and fit the internal force again"
+          % (args.output, new["checksum"], ", flashed" if cs else ""))
+    return 0
+
+
+def cmd_force(args):
+    fingers = _fingers_arg(args.finger)
+    weights = args.weight_g or [THESIS_WEIGHT_G]
+    if any(not (0 < w < 5000) for w in weights):
+        raise CalibrateError("--weight-g must be 0..5000 g")
+    board = _open_board(args)
+    try:
+        base = _base_for(args, board)
+        got = capture_force(board, fingers, _prepare_fn(args, "force"), base["divider_ohm"], weights, args.samples)
+        new = update_sensors(base, fsr=got)
+        write_atomic(args.output, calibmod.dumps(new))
+        cs = flash_calibration(board, new) if args.flash else None
+    finally:
+        board.close()
+    res = {"fsr": {str(f): {"mN_per_uS_q8": v[0], "offset_uS": v[1],
+                            "points": [[round(p[0], 4), round(p[1], 3)] for p in v[2]]} for f, v in got.items()},
+           "output": args.output, "checksum": new["checksum"], "flashed": cs}
+    _emit(args, res, "\n".join("finger %d: %.2f mN/uS, offset %d uS" % (f, v[0] / 256.0, v[1]) for f, v in got.items())
+          + "\nwrote %s (%s)%s" % (args.output, new["checksum"], ", flashed" if cs else ""))
+    return 0
+
+
+def cmd_record(args):
+    fingers = _fingers_arg(args.finger)
+    board = _open_board(args)
+    try:
+        prog = None if (args.no_progress or args.json) else progress_bar()
+        res = record_sweep(board, fingers, args.cycles, args.output, progress=prog)
+    finally:
+        board.close()
+    res.pop("done_event", None)
+    _emit(args, res, "wrote %s: %s rows, %d records, %d gaps, %d CRC errors"
+          % (res["path"], sum(res["rows"].values()), res["records"], res["gaps"], res["crc_errors"]))
+    return 0
+
+
+def cmd_fit(args):
+    summary = fit_file(args.csv, sensors_calib=args.sensors, out_json=args.output, plot_dir=args.plot)
+    if args.json:
+        s = dict(summary)
+        s.pop("calibration")
+        print(json.dumps(s, sort_keys=True))
+        return 0
+    lines = []
+    for k, f in summary["fingers"].items():
+        lines.append("finger %s: degree %d (lowest BIC %d), R^2 %.4f, residuals %.2f..%.2f N, threshold %.2f N, "
+                     "fixed-point error %.4f N" % (k, f["degree"], f["bic_degree"], f["r2"], f["residual_min_n"],
+                                                    f["residual_max_n"], f["threshold_n"],
+                                                    f["max_quantization_error_n"]))
+        lines.append("  BIC: " + " ".join("%d:%.0f" % (d, b) for d, b in zip(f["degrees"], f["bic"])))
+        for d, why in f["rejected"].items():
+            lines.append("  degree %s rejected: %s" % (d, why))
+    lines.append("wrote %s (checksum %s); base: %s" % (summary["output"], summary["checksum"], summary["base"]))
+    for p in summary["plots"]:
+        lines.append("plot: %s" % p)
+    print("\n".join(lines))
+    return 0
+
+
+def cmd_predict(args):
+    obj = load_calibration(args.calib)
+    angles = parse_angles(args.angles)
+    res = predict(obj, angles)
+    if args.json:
+        print(json.dumps(res, sort_keys=True))
+        return 0
+    print("angle_deg " + " ".join("%8s" % ("F%s_N" % k) for k in sorted(res)))
+    for i, a in enumerate(angles):
+        print("%9g " % a + " ".join("%8.3f" % res[k][i] for k in sorted(res)))
+    return 0
+
+
+def cmd_flash(args):
+    obj = load_calibration(args.calib)      # host validation first: a bad file never reaches the board
+    board = _open_board(args)
+    try:
+        cs = flash_calibration(board, obj)
+    finally:
+        board.close()
+    _emit(args, {"checksum": cs, "file": args.calib}, "flashed %s: board checksum %s matches" % (args.calib, cs))
+    return 0
+
+
+def _run(fn):
+    def wrapped(args):
+        from softhand.link import LinkError
+        try:
+            return fn(args)
+        except CalibrateError as e:
+            print("softhand calibrate: error: %s" % e, file=sys.stderr)
+            return 1
+        except LinkError as e:
+            print("softhand calibrate: board error: %s" % e, file=sys.stderr)
+            return 3
+    return wrapped
+
+
+def add_parser(subparsers):
+    """Register ``calibrate`` and its subcommands on the top-level CLI's subparsers."""
+    p = subparsers.add_parser("calibrate", help="calibrate the sensors and the internal-force model (thesis 4.3)",
+                              description=__doc__.split("\n\n")[0])
+    sub = p.add_subparsers(dest="calibrate_command", metavar="STEP")
+    p.set_defaults(func=lambda a: (p.print_help(sys.stderr), 2)[1])
+
+    def board_opts(q):
+        q.add_argument("--port", help="serial port of the board (default $SOFTHAND_PORT)")
+        q.add_argument("--json", action="store_true", help="print the result as JSON on stdout")
+
+    q = sub.add_parser("bend", help="two-point flex sensor capture: R0 (flat) and R90 (90 deg) per finger")
+    board_opts(q)
+    q.add_argument("--finger", default="all", help="1, 2, 3 or all (default all)")
+    q.add_argument("--r0", type=int, help="measured flat resistance in ohm (multimeter); skips the capture")
+    q.add_argument("--r90", type=int, help="measured resistance at 90 deg in ohm (multimeter)")
+    q.add_argument("--base", help="calibration file to start from (default: the board's, else the example)")
+    q.add_argument("-o", "--output", required=True, help="calibration JSON to write")
+    q.add_argument("--flash", action="store_true", help="also write it to the board")
+    q.add_argument("--samples", type=int, default=5, help="`raw` readings averaged per point (default 5)")
+    q.add_argument("--world", help=argparse_suppress_help())
+    q.add_argument("--settle", type=float, default=0.5, help=argparse_suppress_help())
+    q.set_defaults(func=_run(cmd_bend))
+
+    q = sub.add_parser("force", help="FSR capture with known weights (thesis: a 108.2 g battery)")
+    board_opts(q)
+    q.add_argument("--finger", default="all", help="1, 2, 3 or all (default all)")
+    q.add_argument("--weight-g", type=float, action="append",
+                   help="known mass in grams; repeat for several (default 108.2)")
+    q.add_argument("--base", help="calibration file to start from (default: the board's, else the example)")
+    q.add_argument("-o", "--output", required=True, help="calibration JSON to write")
+    q.add_argument("--flash", action="store_true", help="also write it to the board")
+    q.add_argument("--samples", type=int, default=5, help="`raw` readings averaged per point (default 5)")
+    q.add_argument("--world", help=argparse_suppress_help())
+    q.add_argument("--settle", type=float, default=0.5, help=argparse_suppress_help())
+    q.set_defaults(func=_run(cmd_force))
+
+    q = sub.add_parser("record", help="record the free-space calibration sweep to CSV")
+    board_opts(q)
+    q.add_argument("--finger", default="all", help="1, 2, 3 or all (default all)")
+    q.add_argument("--cycles", type=int, default=2, help="sweep cycles, 18 s each (default 2)")
+    q.add_argument("-o", "--output", required=True, help="CSV file to write")
+    q.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    q.set_defaults(func=_run(cmd_record))
+
+    q = sub.add_parser("fit", help="fit the internal-force polynomial (BIC, plausibility) and write calib.json")
+    q.add_argument("csv", help="sweep CSV from `calibrate record`")
+    q.add_argument("-o", "--output", required=True, help="calibration JSON to write")
+    q.add_argument("--sensors", help="calibration whose bend/FSR values to use (recomputes from raw counts)")
+    q.add_argument("--plot", metavar="DIR", help="write bic.png, fits.png, residuals.png into DIR")
+    q.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
+    q.set_defaults(func=_run(cmd_fit))
+
+    q = sub.add_parser("predict", help="internal force per finger at given angles, by the board's fixed point")
+    q.add_argument("calib", help="calibration JSON")
+    q.add_argument("--angles", required=True, help="comma-separated angles in degrees, e.g. 0,45,90,120")
+    q.add_argument("--json", action="store_true", help='print {"1": [F, ...], "2": [...], "3": [...]} in N')
+    q.set_defaults(func=_run(cmd_predict))
+
+    q = sub.add_parser("flash", help="validate, upload and verify a calibration on the board")
+    board_opts(q)
+    q.add_argument("calib", help="calibration JSON")
+    q.set_defaults(func=_run(cmd_flash))
+    return p
+
+
+def argparse_suppress_help():
+    import argparse
+    return argparse.SUPPRESS
