@@ -1,0 +1,487 @@
+"""A virtual MicroPython board on a pseudo-terminal, driven by the real mpremote (issue 3, "The virtual board").
+
+Two pseudo-terminals:
+
+* pty A ("the USB port"): its slave path (``/dev/pts/N``) is what mpremote / pyserial open. The supervisor
+  holds the master and also keeps one slave fd open in raw mode, so the port's settings survive between
+  host connections and a host closing it never makes the master report a hang-up.
+* pty B ("the VM's console"): a fresh one for every VM process; it is the VM's controlling terminal. Its
+  base settings are raw (no echo, no canonical mode, no output post-processing, so the VM's ``\\r\\n`` stays
+  ``\\r\\n``) except ISIG: while code runs the unix port restores these settings, and 0x03 must then
+  become SIGINT so that running code (main.py included) gets KeyboardInterrupt, as Ctrl-C does on a
+  board. While its REPL waits for input the VM turns ISIG off itself and reads 0x03 as a character.
+
+A relay thread moves bytes between the two masters with ``select`` and fixes up what the unix port does
+differently from a board:
+
+* it writes a bare ``\\n``; a board's stdout writes ``\\r\\n``. Lone ``\\n`` becomes ``\\r\\n``.
+* soft reset (Ctrl-D at either REPL, ``machine.soft_reset()``, ``sys.exit()``) makes the unix VM exit.
+  The supervisor prints ``MPY: soft reboot\\r\\n`` and starts a new VM: boot.py always; main.py only if
+  the soft reset came from the friendly REPL. After a raw-REPL soft reset the new VM is put back into
+  raw REPL (its friendly banner is swallowed) and the host sees ``raw REPL; CTRL-B to exit\\r\\n>``,
+  exactly what mpremote waits for.
+* ``machine.reset()`` and a watchdog expiry restart with power-up semantics (main.py runs); a VM that
+  dies any other way is reported on stderr and restarted the same way (with a back-off if it keeps
+  dying, so a broken firmware cannot spin the CPU).
+
+Which REPL the VM is in is tracked from its output: ``raw REPL; CTRL-B to exit\\r\\n`` means raw,
+the friendly banner's ``Type "help()" for more information.\\r\\n`` means friendly.
+
+Every wait is bounded; the relay never blocks on a write (output the host does not read is kept up to
+``OUT_LIMIT_BYTES`` and then dropped oldest-first, like a board whose USB host stopped reading).
+Limitation: ``sys.stdout.buffer`` writes get the same ``\\n`` fix-up (the unix VM has no separate raw
+stdout on a tty), so byte-exact binary output through stdout is not supported.
+"""
+import errno
+import fcntl
+import os
+import re
+import select
+import signal
+import subprocess
+import sys
+import termios
+import threading
+import time
+import tty
+from pathlib import Path
+
+SOFT_REBOOT = b"MPY: soft reboot\r\n"
+RAW_BANNER = b"raw REPL; CTRL-B to exit\r\n"
+FRIENDLY_MARK = b'Type "help()" for more information.\r\n'
+# the unix VM's friendly banner, which a board back in raw REPL after a soft reset does not print
+_LONE_LF = re.compile(rb"(?<!\r)\n")
+_BANNER_RE = re.compile(rb"MicroPython [^\r\n]*\r\n" + re.escape(FRIENDLY_MARK) + rb">>> ")
+
+OUT_LIMIT_BYTES = 1 << 20      # VM output kept while the host does not read, then dropped oldest-first
+IN_LIMIT_BYTES = 1 << 16       # host input kept while the VM restarts
+RAW_RESTART_TIMEOUT_S = 15.0   # longest wait for a restarted VM to reach its raw REPL
+EXIT_WAIT_S = 3.0              # longest wait for a VM whose console closed to exit
+SELECT_PERIOD_S = 0.05         # relay loop tick (bounds every wait)
+
+# Restart kinds, from the VM's exit status. 0 is what the unix REPL returns on Ctrl-D (soft reset).
+# The VM side (softhand.sim.vmproc) defines the codes for machine.reset / watchdog; read at start.
+KIND_SOFT = "soft"
+KIND_HARD = "hard"
+KIND_WATCHDOG = "watchdog"
+KIND_CRASH = "crash"
+
+
+def _exit_kinds():
+    """Map VM exit status -> restart kind, using softhand.sim.vmproc's codes when it is importable."""
+    kinds = {0: KIND_SOFT}
+    try:
+        from softhand.sim import vmproc
+    except ImportError:
+        return kinds
+    for name, kind in (("EXIT_SOFT_RESET", KIND_SOFT), ("EXIT_RESET", KIND_HARD),
+                       ("EXIT_HARD_RESET", KIND_HARD), ("EXIT_MACHINE_RESET", KIND_HARD),
+                       ("EXIT_WATCHDOG", KIND_WATCHDOG), ("EXIT_WDT", KIND_WATCHDOG)):
+        code = getattr(vmproc, name, None)
+        if isinstance(code, int):
+            kinds[code] = kind
+    return kinds
+
+
+def _set_raw(fd, isig=False):
+    """Raw mode on a tty fd; with ``isig`` only 0x03 (VINTR) stays special, as on a board."""
+    tty.setraw(fd, termios.TCSANOW)
+    if isig:
+        a = termios.tcgetattr(fd)
+        a[3] |= termios.ISIG
+        cc = a[6]
+        for name in ("VQUIT", "VSUSP", "VDSUSP"):   # Ctrl-\ and Ctrl-Z are plain bytes on a board
+            idx = getattr(termios, name, None)
+            if idx is not None and idx < len(cc):
+                cc[idx] = b"\x00" if isinstance(cc[idx], bytes) else 0
+        termios.tcsetattr(fd, termios.TCSANOW, a)
+
+
+def _nonblock(fd):
+    fl = fcntl.fcntl(fd, fcntl.F_GETFL)
+    fcntl.fcntl(fd, fcntl.F_SETFL, fl | os.O_NONBLOCK)
+
+
+def default_flash_dir():
+    """The default persistent flash folder: ``$XDG_CACHE_HOME/softhand/sim-flash`` (``~/.cache/...``)."""
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "softhand" / "sim-flash"
+
+
+class VirtualBoard:
+    """A MicroPython board simulated on a pseudo-terminal.
+
+    ``flash_dir`` is the board's flash filesystem (mounted as ``/`` inside the VM; created if missing).
+    ``profile`` "pico" | "esp32s3", ``object`` the object kind in the world, ``plant_seed`` /
+    ``seed`` the two seeds (part-to-part spread / noise), ``speed`` the virtual-time rate (1.0 = real
+    time), ``control`` an optional control path handed to the VM side, ``link`` an optional symlink
+    to the device path. ``launcher(run_main, reason) -> (argv, env)`` overrides how a VM process is
+    started (default: softhand.sim.vmproc); ``reason`` is "power-up", "soft", "hard", "watchdog" or
+    "crash"; ``exit_kinds`` maps extra VM exit statuses (negative: killed by that signal) to "soft" |
+    "hard" | "watchdog". ``log`` gets the supervisor's messages (default stderr).
+
+    ``start()`` returns the device path; ``stop()`` ends the VM; usable as a context manager.
+    Counters ``boots`` (VM processes started) and ``crashes`` (unexpected VM exits) are public.
+    """
+
+    def __init__(self, flash_dir=None, profile="pico", object="none", plant_seed=0, seed=0, link=None,
+                 speed=1.0, control=None, heapsize=None, launcher=None, log=None, extra_config=None, exit_kinds=None):
+        self.flash_dir = Path(flash_dir) if flash_dir is not None else default_flash_dir()
+        self.profile = profile
+        self.object = object
+        self.plant_seed = int(plant_seed)
+        self.seed = int(seed)
+        self.link = Path(link) if link else None
+        self.speed = float(speed)
+        self.control = control
+        self.heapsize = heapsize
+        self.extra_config = dict(extra_config or {})
+        self._launcher = launcher or self._vmproc_launcher
+        self._exit_kinds_override = dict(exit_kinds or {})
+        self._log = log if log is not None else sys.stderr
+        self.device = None
+        self.boots = 0
+        self.crashes = 0
+        self._lock = threading.Lock()
+        self._thread = None
+        self._stop = threading.Event()
+        self._ready = threading.Event()   # set once the first VM is started
+        self._ma = self._sa = None        # pty A master / our own slave fd
+        self._mb = None                   # pty B master (current VM)
+        self._proc = None
+        self._wake_r, self._wake_w = None, None
+        self._out = bytearray()           # to the host (already fixed up)
+        self._in = bytearray()            # host bytes waiting for the VM
+        self._last_cr = False             # last byte sent to the host was \r (for the \n fix-up)
+        self._mode = "friendly"           # REPL the VM is in, tracked from its output
+        self._tail = b""                  # last VM output bytes, to find markers across reads
+        self._phase = "run"               # "run" | "to_raw" (new VM being put into raw REPL)
+        self._hold = bytearray()          # VM output held during "to_raw"
+        self._phase_deadline = 0.0
+        self._sent_ctrl_a = False         # "to_raw": Ctrl-A already typed into the new VM
+        self._crash_times = []
+        self._restart_at = None           # monotonic time of a delayed restart (crash back-off)
+        self._restart_args = None
+
+    # ----- public ---------------------------------------------------------------------------------
+    def start(self):
+        """Open the port, start the VM at power-up (main.py runs) and return the device path."""
+        if self._thread is not None:
+            return self.device
+        self.flash_dir.mkdir(parents=True, exist_ok=True)
+        self._ma, self._sa = os.openpty()
+        _set_raw(self._sa)
+        _nonblock(self._ma)
+        self.device = os.ttyname(self._sa)
+        if self.link:
+            try:
+                if self.link.is_symlink() or self.link.exists():
+                    self.link.unlink()
+            except OSError:
+                pass
+            self.link.symlink_to(self.device)
+        self._wake_r, self._wake_w = os.pipe()
+        _nonblock(self._wake_r)
+        _nonblock(self._wake_w)
+        self._spawn(run_main=True, reason="power-up")
+        self._thread = threading.Thread(target=self._relay, name="vboard-relay", daemon=True)
+        self._thread.start()
+        return self.device
+
+    def stop(self, timeout=5.0):
+        """Stop the relay and the VM (SIGTERM, then SIGKILL), close the ports; bounded by ``timeout`` s."""
+        self._stop.set()
+        self._wake()
+        if self._thread is not None:
+            self._thread.join(timeout)
+        self._kill_vm(timeout=min(timeout, EXIT_WAIT_S))
+        for fd in (self._ma, self._sa, self._wake_r, self._wake_w):
+            if fd is not None:
+                try:
+                    os.close(fd)
+                except OSError:
+                    pass
+        self._ma = self._sa = self._wake_r = self._wake_w = None
+        if self.link:
+            try:
+                if self.link.is_symlink() and os.readlink(self.link) == self.device:
+                    self.link.unlink()
+            except OSError:
+                pass
+        self._thread = None
+
+    def __enter__(self):
+        self.start()
+        return self
+
+    def __exit__(self, *exc):
+        self.stop()
+
+    @property
+    def mode(self):
+        """The REPL the VM was last seen in: "friendly" or "raw"."""
+        return self._mode
+
+    @property
+    def vm_pid(self):
+        p = self._proc
+        return p.pid if p is not None and p.poll() is None else None
+
+    # ----- VM processes ---------------------------------------------------------------------------
+    def config(self, run_main):
+        """The VM configuration (the keys softhand.sim.vmproc's builder takes)."""
+        cfg = dict(flash_dir=str(self.flash_dir), profile=self.profile, object=self.object,
+                   plant_seed=self.plant_seed, seed=self.seed, speed=self.speed, run_main=bool(run_main),
+                   realtime=True, control=self.control)
+        if self.heapsize:
+            cfg["heapsize"] = self.heapsize
+        cfg.update(self.extra_config)
+        return cfg
+
+    def _vmproc_launcher(self, run_main, reason):
+        from softhand.sim import vmproc
+        return vmproc.build_command(interactive=True, **self.config(run_main))
+
+    def _say(self, msg):
+        try:
+            print("virtual board: " + msg, file=self._log, flush=True)
+        except Exception:
+            pass
+
+    def _spawn(self, run_main, reason):
+        argv, env = self._launcher(run_main, reason)
+        mb, sb = os.openpty()
+        _set_raw(sb, isig=True)
+
+        def pre():
+            # own session with pty B as controlling terminal, so 0x03 -> SIGINT reaches the VM only.
+            os.setsid()
+            fcntl.ioctl(0, termios.TIOCSCTTY, 0)
+            # SIGINT ignored until MicroPython installs its own handler: a Ctrl-C during start-up is
+            # lost, as on a board still booting, instead of killing the CPython wrapper.
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+        try:
+            proc = subprocess.Popen(argv, env=env, stdin=sb, stdout=sb, stderr=sb, preexec_fn=pre,
+                                    close_fds=True, cwd=str(self.flash_dir))
+        finally:
+            os.close(sb)
+        _nonblock(mb)
+        self._proc, self._mb = proc, mb
+        self.boots += 1
+        self._tail = b""
+        if reason == KIND_SOFT and not run_main:
+            # soft reset from the raw REPL: swallow the friendly banner, enter raw REPL (see _vm_output)
+            self._phase = "to_raw"
+            self._hold = bytearray()
+            self._phase_deadline = time.monotonic() + RAW_RESTART_TIMEOUT_S
+        else:
+            self._phase = "run"
+            self._mode = "friendly"
+
+    def _kill_vm(self, timeout=EXIT_WAIT_S):
+        p = self._proc
+        if p is not None and p.poll() is None:
+            for sig in (signal.SIGTERM, signal.SIGKILL):
+                try:
+                    os.killpg(p.pid, sig)
+                except (ProcessLookupError, PermissionError):
+                    pass
+                try:
+                    p.wait(timeout)
+                    break
+                except subprocess.TimeoutExpired:
+                    continue
+        if self._mb is not None:
+            try:
+                os.close(self._mb)
+            except OSError:
+                pass
+            self._mb = None
+        self._proc = None
+
+    def _vm_exited(self):
+        """The VM's console closed: reap it, decide the restart kind and restart."""
+        p = self._proc
+        code = None
+        if p is not None:
+            try:
+                code = p.wait(EXIT_WAIT_S)
+            except subprocess.TimeoutExpired:
+                self._say("VM closed its console but did not exit; killing it")
+        was_raw = self._mode == "raw"
+        self._kill_vm()
+        if self._phase == "to_raw":      # died before reaching raw REPL: let its output through
+            self._emit(bytes(self._hold))
+            self._hold = bytearray()
+            self._phase = "run"
+        kinds = _exit_kinds()
+        kinds.update(self._exit_kinds_override)
+        kind = kinds.get(code, KIND_CRASH) if code is not None else KIND_CRASH
+        if self._stop.is_set():
+            return
+        if kind == KIND_SOFT:
+            self._emit(SOFT_REBOOT)
+            self._spawn(run_main=not was_raw, reason=KIND_SOFT)
+            return
+        if kind == KIND_WATCHDOG:
+            self._say("watchdog reset")
+        elif kind == KIND_CRASH:
+            self.crashes += 1
+            how = ("signal %d" % -code) if code is not None and code < 0 else "code %s" % code
+            self._say("VM exited unexpectedly (%s); restarting it with power-up semantics" % how)
+            now = time.monotonic()
+            self._crash_times = [t for t in self._crash_times if now - t < 10.0] + [now]
+            if len(self._crash_times) > 3:
+                # keeps dying: back off so a broken firmware does not spin the CPU
+                self._restart_at = now + min(5.0, 0.5 * len(self._crash_times))
+                self._restart_args = (True, kind)
+                return
+        self._spawn(run_main=True, reason=kind)
+
+    # ----- byte paths -----------------------------------------------------------------------------
+    def _wake(self):
+        if self._wake_w is not None:
+            try:
+                os.write(self._wake_w, b"x")
+            except OSError:
+                pass
+
+    def _emit(self, data):
+        """Queue VM output for the host with the board's line ending (lone \\n -> \\r\\n)."""
+        if not data:
+            return
+        if b"\n" in data:
+            head = b""
+            if self._last_cr and data[:1] == b"\n":   # "\r" ended the previous chunk
+                head, data = b"\n", data[1:]
+            data = head + _LONE_LF.sub(b"\r\n", data)
+        self._last_cr = data[-1:] == b"\r"
+        self._out += data
+        if len(self._out) > OUT_LIMIT_BYTES:
+            del self._out[:len(self._out) - OUT_LIMIT_BYTES]
+
+    def _track(self, data):
+        """Follow which REPL the VM is in from its output (markers may span reads)."""
+        buf = self._tail + data
+        r = buf.rfind(RAW_BANNER)
+        f = buf.rfind(FRIENDLY_MARK)
+        if r >= 0 or f >= 0:
+            self._mode = "raw" if r > f else "friendly"
+        self._tail = buf[-64:]
+
+    def _vm_output(self, data):
+        self._track(data)
+        if self._phase != "to_raw":
+            self._emit(data)
+            return
+        self._hold += data
+        m = _BANNER_RE.search(self._hold)
+        if m and not self._sent_ctrl_a:
+            # boot.py's output stays; the banner goes; then Ctrl-A as the host would type it.
+            self._emit(bytes(self._hold[:m.start()]))
+            del self._hold[:m.end()]
+            self._sent_ctrl_a = True
+            self._write_vm(b"\x01")
+        if self._sent_ctrl_a:
+            i = self._hold.find(RAW_BANNER + b">")
+            if i >= 0:
+                # the unix REPL prefixes "\r\n" (its new prompt line); a board after soft reset does not
+                self._emit(bytes(self._hold[i:]))
+                self._hold = bytearray()
+                self._sent_ctrl_a = False
+                self._phase = "run"
+                self._mode = "raw"
+
+    def _write_vm(self, data):
+        if self._mb is None:
+            return
+        try:
+            os.write(self._mb, data)
+        except OSError:
+            pass
+
+    def _relay(self):
+        try:
+            self._relay_loop()
+        except Exception as e:  # never die silently: the board would just look hung
+            self._say("relay failed: %r" % (e,))
+            raise
+
+    def _relay_loop(self):
+        while not self._stop.is_set():
+            now = time.monotonic()
+            if self._restart_at is not None and now >= self._restart_at:
+                run_main, kind = self._restart_args
+                self._restart_at = None
+                self._spawn(run_main=run_main, reason=kind)
+            if self._phase == "to_raw" and now > self._phase_deadline:
+                self._say("restarted VM did not reach its raw REPL in %.0f s" % RAW_RESTART_TIMEOUT_S)
+                self._emit(bytes(self._hold))
+                self._hold = bytearray()
+                self._sent_ctrl_a = False
+                self._phase = "run"
+            rl = [self._ma, self._wake_r]
+            wl = []
+            if self._mb is not None:
+                rl.append(self._mb)
+                if self._in and self._phase == "run":
+                    wl.append(self._mb)
+            if self._out:
+                wl.append(self._ma)
+            try:
+                r, w, _ = select.select(rl, wl, [], SELECT_PERIOD_S)
+            except (OSError, ValueError):
+                if self._stop.is_set():
+                    return
+                raise
+            if self._wake_r in r:
+                try:
+                    os.read(self._wake_r, 512)
+                except OSError:
+                    pass
+            if self._mb is not None and self._mb in r:
+                try:
+                    data = os.read(self._mb, 65536)
+                except BlockingIOError:
+                    data = None
+                except OSError as e:
+                    if e.errno != errno.EIO:
+                        raise
+                    data = b""
+                if data:
+                    self._vm_output(data)
+                elif data == b"":
+                    self._vm_exited()
+                    continue
+            elif self._mb is not None and self._proc is not None and self._proc.poll() is not None:
+                # exited but the console still reads as open (a leaked fd): treat as exited
+                self._vm_exited()
+                continue
+            if self._ma in r:
+                try:
+                    data = os.read(self._ma, 65536)
+                except (BlockingIOError, InterruptedError):
+                    data = b""
+                except OSError as e:
+                    if e.errno != errno.EIO:
+                        raise
+                    data = b""
+                if data:
+                    self._in += data
+                    if len(self._in) > IN_LIMIT_BYTES:
+                        del self._in[:len(self._in) - IN_LIMIT_BYTES]
+            if self._mb is not None and self._mb in w and self._in:
+                try:
+                    n = os.write(self._mb, self._in)
+                    del self._in[:n]
+                except (BlockingIOError, InterruptedError):
+                    pass
+                except OSError:
+                    pass  # VM going away; its exit is handled on the read side
+            if self._ma in w and self._out:
+                try:
+                    n = os.write(self._ma, self._out)
+                    del self._out[:n]
+                except (BlockingIOError, InterruptedError):
+                    pass
