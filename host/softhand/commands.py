@@ -1,0 +1,613 @@
+"""User-facing board commands: deploy, status, grasp, release, set, monitor, demo.
+
+Every command takes ``--port PORT`` (default: ``$SOFTHAND_PORT``) and ``--help``. Exit codes:
+
+- 0: done (for ``grasp --wait``: the hand is holding the object);
+- 1: the board refused the request (``ERR`` reply: wrong state, out of range, bad calibration...) or the
+  outcome was a failure (no object, fault, wait timed out, recording stopped by a full disk or a board reset);
+- 2: usage error (bad options or values; nothing was sent);
+- 3: board or protocol error (no port, port failed/unplugged, no answer, board at the REPL without the
+  firmware running, protocol version mismatch, deploy failed).
+
+Forces are newtons on the command line and millinewtons on the wire; duty is shown in percent.
+``--json`` output goes to stdout, messages and live views to stderr.
+"""
+import argparse
+import json
+import math
+import sys
+import time
+
+from softhand import link
+from softhand_shared import protocol
+
+EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_BOARD = 0, 1, 2, 3
+
+# DESIGN.md "Wire protocol" names; protocol.py's tables are used when it has them
+_STATE_NAMES = ("IDLE", "APPROACH", "FORCE", "RELEASE", "FAULT", "SWEEP", "MANUAL")
+_STATUS_NAMES = ("IDLE", "MOVING", "CONTACT", "HOLDING", "NO_OBJECT", "LOST", "FAULT")
+_FAULT_NAMES = ("none", "MAX_DUTY", "INFLATION_TIME", "FORCE_CEILING", "PRESSURE", "ADC_RAIL", "CALIB",
+                "WATCHDOG", "LEAK", "STUCK_VALVE", "SENSOR_STUCK", "NOISE", "OVERRUN")
+
+
+def _names(attr, fallback):
+    t = getattr(protocol, attr, None)
+    if isinstance(t, dict):
+        return {int(k): v for k, v in t.items()}
+    if isinstance(t, (list, tuple)):
+        return dict(enumerate(t))
+    return dict(enumerate(fallback))
+
+
+STATE_NAMES = _names("STATE_NAMES", _STATE_NAMES)
+STATUS_NAMES = _names("STATUS_NAMES", _STATUS_NAMES)
+FAULT_NAMES = _names("FAULT_NAMES", _FAULT_NAMES)
+
+
+def state_name(v):
+    return STATE_NAMES.get(v, str(v)) if isinstance(v, int) else str(v)
+
+
+def status_name(v):
+    return STATUS_NAMES.get(v, str(v)) if isinstance(v, int) else str(v)
+
+
+def fault_name(v):
+    return FAULT_NAMES.get(v, str(v)) if isinstance(v, int) else str(v)
+
+
+class UsageError(Exception):
+    """A bad value on the command line (exit 2)."""
+
+
+def say(msg):
+    print(msg, file=sys.stderr, flush=True)
+
+
+# -- argument helpers ---------------------------------------------------------------------------------
+
+def parse_forces_n(text):
+    """``"0.5,0.5,1.0"`` (newtons) -> ``[500, 500, 1000]`` (mN, rounded). Raises UsageError."""
+    parts = text.split(",")
+    if len(parts) != 3:
+        raise UsageError("--force needs three comma-separated forces in newtons, e.g. 0.5,0.5,1.0")
+    out = []
+    for p in parts:
+        try:
+            f = float(p)
+        except ValueError:
+            raise UsageError("--force: %r is not a number" % p)
+        if not math.isfinite(f) or f < 0:
+            raise UsageError("--force: %r must be a finite force >= 0 N" % p)
+        if f > 100:
+            raise UsageError("--force: %s N is beyond anything this hand can make" % p)
+        out.append(int(round(f * 1000)))
+    return out
+
+
+def presets():
+    p = getattr(protocol, "PRESETS", None)
+    if isinstance(p, dict):
+        return p
+    if isinstance(p, (list, tuple)):
+        d = {}
+        for item in p:
+            if isinstance(item, dict):
+                d[item.get("name")] = item
+            else:
+                d[item[0]] = item[1] if len(item) == 2 else tuple(item[1:])
+        return d
+    return {}
+
+
+def _open(args):
+    port = link.default_port(getattr(args, "port", None))
+    if not port:
+        raise UsageError("no serial port: give --port PORT or set SOFTHAND_PORT")
+    b = link.Board.open(port, timeout=getattr(args, "open_timeout", 3.0))
+    try:
+        if getattr(args, "soft_reset", False):
+            b.ensure_running(timeout=args.timeout + 5)
+        else:
+            b.hello(timeout=args.timeout)
+    except BaseException:
+        b.close()
+        raise
+    return b
+
+
+def _run(func):
+    """Wrap a handler: map exceptions to exit codes and clear messages."""
+    def handler(args):
+        try:
+            return func(args)
+        except UsageError as e:
+            say("softhand %s: %s" % (args.command, e))
+            return EXIT_USAGE
+        except link.BoardError as e:
+            say("softhand %s: the board refused it: %s (%s)" % (args.command, e.message, e.code))
+            return EXIT_FAILED
+        except link.ProtocolMismatch as e:
+            say("softhand %s: %s" % (args.command, e))
+            return EXIT_BOARD
+        except link.LinkError as e:
+            say("softhand %s: %s" % (args.command, e))
+            return EXIT_BOARD
+        except _deploy_error() as e:
+            say("softhand %s: deploy failed: %s" % (args.command, e))
+            return EXIT_BOARD
+    handler.__name__ = func.__name__
+    return handler
+
+
+def _deploy_error():
+    from softhand.deploy import DeployError
+    return DeployError
+
+
+def _common(p, timeout=5.0):
+    p.add_argument("--port", help="serial port of the board (default: $SOFTHAND_PORT)")
+    p.add_argument("--timeout", type=float, default=timeout, help="seconds to wait for each reply (default %(default)s)")
+    p.add_argument("--soft-reset", action="store_true",
+                   help="if the board sits at the MicroPython REPL, soft-reset it (Ctrl-D) so main.py runs")
+
+
+# -- status -------------------------------------------------------------------------------------------
+
+def _calib_info(hello, st):
+    """Normalise the calibration validity the board reports into {"valid", "reason", "checksum"}."""
+    c = st.get("calib", hello.get("calib"))
+    if isinstance(c, dict):
+        valid = c.get("valid", c.get("ok"))
+        return {"valid": bool(valid), "reason": c.get("reason") or c.get("why"),
+                "checksum": c.get("checksum") or c.get("crc")}
+    if isinstance(c, bool):
+        return {"valid": c, "reason": st.get("calib_reason", hello.get("calib_reason")),
+                "checksum": st.get("calib_checksum", hello.get("calib_checksum"))}
+    if isinstance(c, str):
+        ok = c in ("ok", "valid")
+        return {"valid": ok, "reason": None if ok else c,
+                "checksum": st.get("calib_checksum", hello.get("calib_checksum"))}
+    return {"valid": None, "reason": "the board did not say", "checksum": None}
+
+
+def _fault_info(st):
+    f = st.get("fault")
+    if f in (None, 0, "none", "", False):
+        return None
+    if isinstance(f, dict):
+        code = f.get("code")
+        return {"code": code, "name": f.get("name") or fault_name(code), "finger": f.get("finger"),
+                "message": f.get("message") or f.get("msg")}
+    if isinstance(f, int):
+        return {"code": f, "name": fault_name(f), "finger": st.get("fault_finger"), "message": None}
+    return {"code": None, "name": str(f), "finger": st.get("fault_finger"), "message": None}
+
+
+def gather_status(b, timeout=5.0):
+    """One normalised status dict from ``hello`` + ``status`` (the ``status --json`` object)."""
+    hello = b.info or b.hello(timeout=timeout)
+    st = b.command("status", timeout=timeout)
+    fingers = []
+    raw_f = st.get("fingers") or []
+    for i in range(3):
+        fd = raw_f[i] if i < len(raw_f) and isinstance(raw_f[i], dict) else {}
+        duty = fd.get("duty_u16")
+        fc = fd.get("fc_mN", fd.get("contact_mN"))
+        stat = fd.get("status")
+        fingers.append({
+            "finger": i + 1,
+            "state": state_name(fd.get("state")) if fd.get("state") is not None else None,
+            "status": status_name(stat) if stat is not None else None,
+            "duty_u16": duty,
+            "duty_pct": None if duty is None else round(duty * 100.0 / 65535, 1),
+            "contact_force_n": None if fc is None else fc / 1000.0,
+            "target_n": None if fd.get("target_mN") is None else fd["target_mN"] / 1000.0,
+            "angle_deg": None if fd.get("angle_cdeg") is None else fd["angle_cdeg"] / 100.0,
+        })
+    hs = st.get("state", st.get("hand_state"))
+    return {
+        "port": b.port,
+        "state": state_name(hs) if hs is not None else None,
+        "fault": _fault_info(st),
+        "calibration": _calib_info(hello, st),
+        "firmware": hello.get("fw"),
+        "protocol": hello.get("proto"),
+        "host_protocol": protocol.PROTOCOL_VERSION,
+        "board": hello.get("board"),
+        "preset": st.get("preset"),
+        "fingers": fingers,
+        "raw": st,
+    }
+
+
+def format_status(s):
+    c = s["calibration"]
+    if c["valid"]:
+        cal = "valid" + (" (checksum %s)" % c["checksum"] if c.get("checksum") else "")
+    elif c["valid"] is None:
+        cal = "unknown (%s)" % c["reason"]
+    else:
+        cal = "NOT valid: %s" % (c["reason"] or "no calibration")
+    f = s["fault"]
+    fault = "none" if f is None else "%s%s%s" % (
+        f["name"], " on finger %s" % f["finger"] if f.get("finger") else "",
+        ": " + f["message"] if f.get("message") else "")
+    lines = ["board %s on %s: firmware %s, protocol %s (host %s)" % (
+                 s["board"], s["port"], s["firmware"], s["protocol"], s["host_protocol"]),
+             "state: %s   fault: %s" % (s["state"], fault),
+             "calibration: %s" % cal,
+             "finger  state     object      duty %   contact N   target N"]
+    for fd in s["fingers"]:
+        lines.append("%-7d %-9s %-11s %-8s %-11s %s" % (
+            fd["finger"], fd["state"] or "-", fd["status"] or "-",
+            "-" if fd["duty_pct"] is None else "%.1f" % fd["duty_pct"],
+            "-" if fd["contact_force_n"] is None else "%.3f" % fd["contact_force_n"],
+            "-" if fd["target_n"] is None else "%.3f" % fd["target_n"]))
+    return "\n".join(lines)
+
+
+@_run
+def cmd_status(args):
+    with _open(args) as b:
+        s = gather_status(b, args.timeout)
+    if args.json:
+        print(json.dumps(s, indent=1))
+    else:
+        print(format_status(s))
+    return EXIT_OK
+
+
+# -- grasp / release ----------------------------------------------------------------------------------
+
+def _finger_statuses(st):
+    out = []
+    for fd in st.get("fingers") or []:
+        v = fd.get("status") if isinstance(fd, dict) else None
+        out.append(status_name(v) if v is not None else None)
+    return out
+
+
+def grasp_outcome(st):
+    """"holding" | "no_object" | "fault" | None (still going) from a ``status`` reply."""
+    hs = st.get("state", st.get("hand_state"))
+    if _fault_info(st) is not None or state_name(hs) == "FAULT":
+        return "fault"
+    stats = _finger_statuses(st)
+    if stats and any(x in ("FAULT",) for x in stats):
+        return "fault"
+    if stats and all(x == "HOLDING" for x in stats):
+        return "holding"
+    if stats and any(x in ("NO_OBJECT", "LOST") for x in stats) and state_name(hs) in ("IDLE", "RELEASE"):
+        return "no_object"
+    if stats and all(x in ("NO_OBJECT", "IDLE") for x in stats) and "NO_OBJECT" in stats:
+        return "no_object"
+    obj = st.get("object")
+    if isinstance(obj, str) and obj.lower() in ("holding", "no_object", "fault"):
+        return obj.lower()
+    return None
+
+
+def wait_outcome(b, timeout, poll_s=0.1):
+    """Poll ``status`` until grasp_outcome() decides; return (outcome or "timeout", last status, seconds)."""
+    t0 = time.monotonic()
+    st = {}
+    while time.monotonic() - t0 < timeout:
+        st = b.command("status", timeout=5.0)
+        out = grasp_outcome(st)
+        if out:
+            return out, st, time.monotonic() - t0
+        time.sleep(poll_s)
+    return "timeout", st, time.monotonic() - t0
+
+
+@_run
+def cmd_grasp(args):
+    if args.preset:
+        known = presets()
+        if known and args.preset not in known:
+            raise UsageError("unknown preset %r: choose from %s" % (args.preset, ", ".join(sorted(known))))
+        line = "grasp %s" % args.preset
+        what = "preset %s" % args.preset
+    else:
+        mN = parse_forces_n(args.force)
+        line = "grasp %d %d %d" % tuple(mN)
+        what = "targets %s N" % "/".join("%g" % (m / 1000.0) for m in mN)
+    with _open(args) as b:
+        reply = b.command(line, timeout=args.timeout)
+        if not args.wait:
+            if args.json:
+                print(json.dumps({"sent": line, "reply": reply}))
+            else:
+                say("grasping with %s" % what)
+            return EXIT_OK
+        say("grasping with %s; waiting up to %.0f s for the outcome" % (what, args.wait_timeout))
+        outcome, st, secs = wait_outcome(b, args.wait_timeout)
+    result = {"sent": line, "outcome": outcome, "seconds": round(secs, 2),
+              "fingers": _finger_statuses(st), "fault": _fault_info(st)}
+    if args.json:
+        print(json.dumps(result))
+    msg = {"holding": "holding the object after %.1f s" % secs,
+           "no_object": "no object: the fingers closed fully without contact (%.1f s)" % secs,
+           "fault": "fault: %s" % (result["fault"] or {}).get("name", "?"),
+           "timeout": "no outcome within %.0f s (finger status: %s)" % (args.wait_timeout, result["fingers"])}[outcome]
+    say(msg)
+    return EXIT_OK if outcome == "holding" else EXIT_FAILED
+
+
+@_run
+def cmd_release(args):
+    with _open(args) as b:
+        reply = b.command("release", timeout=args.timeout)
+        if args.wait:
+            t0 = time.monotonic()
+            while time.monotonic() - t0 < args.wait_timeout:
+                st = b.command("status", timeout=args.timeout)
+                if state_name(st.get("state", st.get("hand_state"))) == "IDLE":
+                    break
+                time.sleep(0.1)
+            else:
+                say("released, but the hand is not IDLE after %.0f s" % args.wait_timeout)
+                return EXIT_FAILED
+    if args.json:
+        print(json.dumps({"reply": reply}))
+    else:
+        say("released (valves venting)")
+    return EXIT_OK
+
+
+# -- set ----------------------------------------------------------------------------------------------
+
+@_run
+def cmd_set(args):
+    with _open(args) as b:
+        if args.list:
+            params = b.command("params", timeout=args.timeout)
+            if args.json:
+                print(json.dumps(params, indent=1))
+            else:
+                items = params.get("params", params)
+                for k in sorted(items):
+                    v = items[k]
+                    if isinstance(v, dict):
+                        extra = "  (%s..%s)" % (v.get("min"), v.get("max")) if "min" in v else ""
+                        print("%-24s %s%s" % (k, v.get("value"), extra))
+                    else:
+                        print("%-24s %s" % (k, v))
+            return EXIT_OK
+        if args.key is None or args.value is None:
+            raise UsageError("give KEY VALUE, or --list to see the keys")
+        try:
+            val = int(args.value, 0)
+        except ValueError:
+            raise UsageError("VALUE must be an integer in the key's unit (the unit is in its name), got %r" % args.value)
+        reply = b.command("set %s %d" % (args.key, val), timeout=args.timeout)
+    if args.json:
+        print(json.dumps(reply))
+    else:
+        say("%s = %s" % (args.key, reply.get("value", reply.get(args.key, val))))
+    return EXIT_OK
+
+
+# -- monitor ------------------------------------------------------------------------------------------
+
+def _finger_list(rec):
+    fs = rec.get("fingers")
+    if fs is not None:
+        return fs
+    return [{f: rec["f%d_%s" % (i, f)] for f in ("state", "status", "angle_cdeg", "fm_mN", "fi_mN", "fc_mN",
+                                               "target_mN", "duty_u16")} for i in (1, 2, 3)]
+
+
+def format_record(rec):
+    """One readable line for a telemetry record (angles in degrees, forces in N, duty in %)."""
+    parts = ["#%-7d %-8s" % (rec["seq"], state_name(rec["hand_state"]))]
+    if rec.get("fault_code"):
+        parts.append("FAULT %s f%s" % (fault_name(rec["fault_code"]), rec.get("fault_finger")))
+    for i, fd in enumerate(_finger_list(rec), 1):
+        parts.append("| f%d %6.1fdeg Fm%5.2f Fi%5.2f Fc%5.2f duty%5.1f%% %s/%s" % (
+            i, fd["angle_cdeg"] / 100.0, fd["fm_mN"] / 1000.0, fd["fi_mN"] / 1000.0, fd["fc_mN"] / 1000.0,
+            fd["duty_u16"] * 100.0 / 65535, state_name(fd["state"]), status_name(fd["status"])))
+    return " ".join(parts)
+
+
+def run_monitor(b, duration=None, rate_hz=100, recorder=None, show=None, show_every_s=0.25, idle_timeout=3.0):
+    """Stream telemetry from ``b`` until ``duration`` s (None: until Ctrl-C), recording every record.
+
+    ``show(text)`` gets a readable line at most every ``show_every_s``. Returns (reason, exit code):
+    reasons "duration", "ctrl-c", "port: ...", "disk: ...", "no telemetry: ...". A board reset (boot
+    event or seq restart) is noted in the recording and telemetry re-enabled; it makes the exit code 1.
+    """
+    from softhand.recorder import RecorderError
+    b.drain()
+    b.reset_stats()
+    b.telemetry(rate_hz)
+    last_show = 0.0
+    resets_seen = 0
+    retried = False
+    reason, code = "duration", EXIT_OK
+    t_end = None if duration is None else time.monotonic() + duration
+    try:
+        while True:
+            left = None if t_end is None else t_end - time.monotonic()
+            if left is not None and left <= 0:
+                break
+            try:
+                for kind, item in b.records(timeout=idle_timeout, duration=left, events=True):
+                    retried = False
+                    if kind == "EV":
+                        if recorder:
+                            recorder.event(item)
+                        if link._is_boot_event(item):
+                            if recorder:
+                                recorder.note("board reset (boot event) after %d records" % b.stats["records"])
+                            # a restarted board has telemetry off again
+                            b.telemetry(rate_hz)
+                        continue
+                    if b.stats["resets"] != resets_seen:
+                        resets_seen = b.stats["resets"]
+                        if recorder:
+                            recorder.note("board reset: seq restarted at %d" % item["seq"])
+                    if recorder:
+                        recorder.write(item)
+                    now = time.monotonic()
+                    if show and now - last_show >= show_every_s:
+                        last_show = now
+                        show(format_record(item))
+                break            # duration reached
+            except link.NotRunning:
+                raise
+            except link.BoardTimeout as e:
+                if retried:
+                    reason, code = "no telemetry: %s" % e, EXIT_BOARD
+                    break
+                # maybe the board restarted and its boot event was lost: ask again once
+                retried = True
+                try:
+                    b.telemetry(rate_hz, timeout=3.0)
+                except link.LinkError:
+                    pass
+    except KeyboardInterrupt:
+        reason, code = "ctrl-c", EXIT_OK
+    except link.PortError as e:
+        reason, code = "port: %s" % e, EXIT_BOARD
+    except RecorderError as e:
+        reason, code = "disk: %s" % e, EXIT_FAILED
+    if b.stats["resets"] and code == EXIT_OK:
+        code = EXIT_FAILED
+    if b.error is None:
+        try:
+            b.telemetry(0, timeout=2.0)
+        except (link.LinkError, ValueError):
+            pass
+    return reason, code
+
+
+def recording_meta(b, st=None):
+    hello = b.info or {}
+    cal = _calib_info(hello, st or {})
+    return {"board": hello.get("board", "unknown"), "firmware": hello.get("fw", "unknown"),
+            "protocol": hello.get("proto", "unknown"),
+            "calibration": cal["checksum"] if cal["valid"] else "none (%s)" % (cal["reason"] or "not valid"),
+            "port": b.port}
+
+
+@_run
+def cmd_monitor(args):
+    from softhand.recorder import TelemetryRecorder
+    if args.rate is not None and not 1 <= args.rate <= 1000:
+        raise UsageError("--rate must be 1..1000 Hz")
+    if args.duration is not None and args.duration <= 0:
+        raise UsageError("--duration must be > 0 s")
+    rec = None
+    with _open(args) as b:
+        try:
+            st = b.command("status", timeout=args.timeout)
+        except link.BoardError:
+            st = {}
+        if args.record:
+            try:
+                rec = TelemetryRecorder(args.record, meta=recording_meta(b, st))
+            except OSError as e:
+                raise UsageError("cannot create %s: %s" % (args.record, e.strerror or e))
+        show = None if args.quiet else (lambda line: print(line, file=sys.stderr if args.json else sys.stdout,
+                                                          flush=True))
+        say("monitoring %s at %d Hz%s; Ctrl-C to stop" % (
+            b.port, args.rate, " for %g s" % args.duration if args.duration else ""))
+        reason, code = "error", EXIT_BOARD
+        try:
+            reason, code = run_monitor(b, args.duration, args.rate, rec, show)
+        finally:
+            if rec is not None:
+                rec.close(reason=reason, stats=b.stats)
+        stats = dict(b.stats)
+    out = {"reason": reason, "records": stats["records"], "gaps": stats["gaps"], "crc_errors": stats["crc_errors"],
+           "bad_lines": stats["bad_lines"], "resets": stats["resets"]}
+    if rec is not None:
+        out.update(file=args.record, rows_in_file=rec.rows_on_disk,
+                   file_error=None if rec.failed is None else str(rec.failed))
+    if args.json:
+        print(json.dumps(out))
+    say("%s: %d records, %d gaps, %d crc errors, %d bad lines, %d board resets%s" % (
+        {"duration": "done", "ctrl-c": "stopped by Ctrl-C"}.get(reason, "stopped (%s)" % reason),
+        stats["records"], stats["gaps"], stats["crc_errors"], stats["bad_lines"], stats["resets"],
+        "; %s keeps %d records" % (args.record, rec.rows_on_disk) if rec is not None else ""))
+    return code
+
+
+# -- deploy / demo ------------------------------------------------------------------------------------
+
+@_run
+def cmd_deploy(args):
+    from softhand import deploy
+    port = link.default_port(args.port)
+    if not port:
+        raise UsageError("no serial port: give --port PORT or set SOFTHAND_PORT")
+    return deploy.run_cli(args, port)
+
+
+def cmd_demo(args):
+    from softhand import demo
+    return demo.run_cli(args)
+
+
+# -- registration -------------------------------------------------------------------------------------
+
+def add_parser(sub):
+    """Register deploy, status, grasp, release, set, monitor, demo on the ``softhand`` CLI."""
+    from softhand import deploy
+
+    p = sub.add_parser("deploy", help="put the firmware on the board (mpremote), verify, restart",
+                       description=deploy.__doc__.split("\n\n")[0])
+    p.add_argument("--port", help="serial port of the board (default: $SOFTHAND_PORT)")
+    deploy.add_arguments(p)
+    p.set_defaults(func=cmd_deploy)
+
+    p = sub.add_parser("status", help="state, fault, calibration, versions, per-finger duty and force")
+    _common(p)
+    p.add_argument("--json", action="store_true", help="print the status object on stdout")
+    p.set_defaults(func=cmd_status)
+
+    p = sub.add_parser("grasp", help="grasp with a preset or explicit target forces",
+                       epilog="exit 0: sent (with --wait: holding); 1: refused or not holding; 3: board error")
+    _common(p)
+    g = p.add_mutually_exclusive_group(required=True)
+    g.add_argument("--preset", help="preset name (%s)" % ", ".join(sorted(presets())) if presets() else "preset name")
+    g.add_argument("--force", metavar="F1,F2,F3", help="target contact forces in newtons, e.g. 0.5,0.5,1.0")
+    p.add_argument("--wait", action="store_true", help="block until holding, no object or fault")
+    p.add_argument("--wait-timeout", type=float, default=20.0, help="seconds --wait waits (default %(default)s)")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_grasp)
+
+    p = sub.add_parser("release", help="release: vent every finger")
+    _common(p)
+    p.add_argument("--wait", action="store_true", help="block until the hand is IDLE")
+    p.add_argument("--wait-timeout", type=float, default=10.0)
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_release)
+
+    p = sub.add_parser("set", help="set a parameter (gains, thresholds, limits); --list shows them",
+                       description="Set KEY to the integer VALUE, in the unit named in the key "
+                                   "(e.g. kp_u16_per_N 6554 = thesis Kp 10 %%/N).")
+    _common(p)
+    p.add_argument("key", nargs="?", metavar="KEY")
+    p.add_argument("value", nargs="?", metavar="VALUE")
+    p.add_argument("--list", action="store_true", help="list the keys with their values")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_set)
+
+    p = sub.add_parser("monitor", help="live telemetry per finger, optionally recorded to CSV without loss",
+                       epilog="exit 0: duration reached or Ctrl-C; 1: recording stopped by a write error "
+                              "(disk full) or the board reset during it; 3: port failed or telemetry stopped")
+    _common(p)
+    p.add_argument("--record", metavar="FILE", help="record every telemetry record to this CSV file")
+    p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds (default: until Ctrl-C)")
+    p.add_argument("--rate", type=int, default=100, metavar="HZ", help="telemetry rate 1..1000 Hz (default 100)")
+    p.add_argument("--quiet", action="store_true", help="no live view")
+    p.add_argument("--json", action="store_true", help="print the final stats as JSON on stdout (live view on stderr)")
+    p.set_defaults(func=cmd_monitor)
+
+    from softhand import demo
+    p = sub.add_parser("demo", help="the whole job on a virtual board: deploy, calibrate, grasp, lift, release")
+    demo.add_arguments(p)
+    p.set_defaults(func=cmd_demo)

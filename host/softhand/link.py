@@ -1,0 +1,504 @@
+"""The host's serial link to a softhand board (real or virtual), speaking DESIGN.md "Wire protocol".
+
+One background thread reads the port all the time, so the board's USB/pty buffer never fills (a board
+that blocks on a full output buffer would miss its 5 ms control deadline) and nothing the board says is
+lost while the caller is busy. It sorts every line:
+
+- ``OK <cmd> {json}`` / ``ERR <cmd> <code> <message>``: replies, consumed by :meth:`Board.command`;
+- ``T,...*CRC``: telemetry, decoded by ``softhand_shared.protocol.decode_telemetry`` into a record dict
+  and queued for :meth:`Board.records` (unbounded queue: a recording must not drop records);
+- ``EV {json}``: events, appended to :attr:`Board.events` (and queued in order with the records);
+- anything else (REPL banner, prompts, tracebacks): kept in :attr:`Board.other_lines`, and used to tell
+  that the board sits at a MicroPython REPL instead of running ``main.py``.
+
+Byte 0x03 (Ctrl-C) is never written except by :meth:`Board.interrupt`: it is the REPL's interrupt key
+and mpremote's way in, so the firmware leaves it alone and so do we.
+
+Usage::
+
+    with Board.open("/dev/ttyACM0") as b:
+        info = b.hello()                 # raises ProtocolMismatch on a version mismatch
+        st = b.command("status")
+        b.telemetry(100)
+        for rec in b.records(timeout=2.0, duration=5.0):
+            ...
+        print(b.stats)                   # records, gaps, crc_errors, bad_lines, resets
+"""
+import collections
+import json
+import os
+import queue
+import threading
+import time
+
+import serial
+
+from softhand_shared import protocol
+
+SEQ_MOD = 1 << 24          # telemetry seq counts modulo 2**24 (DESIGN.md)
+MAX_LINE = 160             # host -> board line limit in bytes, without the newline (DESIGN.md)
+DEFAULT_BAUD = 115200
+_READ_CHUNK = 4096
+_KEEP_OTHER = 200          # how many non-protocol lines to keep for diagnostics
+
+
+class LinkError(Exception):
+    """Base of every error this module raises; the CLI maps all of them to exit code 3."""
+
+
+class BoardError(LinkError):
+    """The board refused a command: ``ERR <cmd> <code> <message>``.
+
+    ``code`` is one of the protocol's codes (parse, unknown, arity, range, state, calib, busy, io).
+    """
+
+    def __init__(self, cmd, code, message):
+        self.cmd, self.code, self.message = cmd, code, message
+        super().__init__("board refused %r: %s: %s" % (cmd, code, message))
+
+
+class BoardTimeout(LinkError):
+    """Nothing (or no matching reply) arrived in time."""
+
+
+class NotRunning(BoardTimeout):
+    """The board answers as a MicroPython REPL: ``main.py`` (the firmware) is not running."""
+
+
+class ProtocolMismatch(LinkError):
+    """Host and board speak different protocol versions (or the board has no softhand firmware)."""
+
+
+class PortError(LinkError):
+    """The serial port failed (unplugged, closed, permission): wraps the serial/OS exception."""
+
+
+def crc16_ccitt_false(data, crc=0xFFFF):
+    """CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, no reflection, no xorout) of ``data`` bytes.
+
+    Kept here, bit for bit the wire protocol's CRC, only to tell a CRC failure from a malformed line
+    when ``protocol.decode_telemetry`` rejects one (both are a ValueError there).
+    """
+    for b in data:
+        crc ^= b << 8
+        for _ in range(8):
+            crc = ((crc << 1) ^ 0x1021) & 0xFFFF if crc & 0x8000 else (crc << 1) & 0xFFFF
+    return crc
+
+
+def classify_bad_telemetry(line):
+    """For a ``T,`` line the decoder rejected: ``"crc"`` if its CRC field is well formed but wrong
+    (the body arrived damaged), else ``"bad"`` (truncated or malformed)."""
+    star = line.rfind("*")
+    if star < 0 or len(line) - star - 1 != 4:
+        return "bad"
+    try:
+        want = int(line[star + 1:], 16)
+    except ValueError:
+        return "bad"
+    body = line[:star].encode("ascii", "replace")
+    return "crc" if crc16_ccitt_false(body) != want else "bad"
+
+
+def check_command_text(text):
+    """Raise ValueError unless ``text`` is a legal host -> board line (DESIGN.md): printable ASCII
+    0x20..0x7e only (so never 0x03), at most MAX_LINE bytes, no leading/trailing/double spaces."""
+    if not text or len(text) > MAX_LINE:
+        raise ValueError("command must be 1..%d characters, got %d" % (MAX_LINE, len(text)))
+    for ch in text:
+        if not " " <= ch <= "~":
+            raise ValueError("command contains a non-printable byte %r" % ch)
+    if text != " ".join(text.split(" ")) or "  " in text or text.strip() != text:
+        raise ValueError("command tokens must be separated by single spaces: %r" % text)
+
+
+class Board:
+    """A softhand board on a serial port. Create with :meth:`open`; use as a context manager.
+
+    Attributes:
+        events: list of event dicts (``EV`` lines) received so far, oldest first.
+        other_lines: deque of recent non-protocol lines (REPL output, tracebacks).
+        stats: dict ``records`` (decoded telemetry records), ``gaps`` (records missing by seq, modulo
+            2**24), ``crc_errors`` (telemetry lines with a wrong CRC), ``bad_lines`` (malformed
+            telemetry or unparseable replies/events), ``resets`` (board restarts seen: a boot event
+            or seq running backwards).
+        info: the last ``hello`` reply (dict) or None.
+    """
+
+    def __init__(self, ser, port=None):
+        self._ser = ser
+        self.port = port
+        self.events = []
+        self.other_lines = collections.deque(maxlen=_KEEP_OTHER)
+        self.stats = {"records": 0, "gaps": 0, "crc_errors": 0, "bad_lines": 0, "resets": 0}
+        self.info = None
+        self._replies = queue.Queue()
+        self._stream = queue.Queue()      # ("T", record) / ("EV", event) / ("X", exception) in arrival order
+        self._last_seq = None
+        self._partial = b""
+        self._repl_seen = 0.0             # monotonic time a REPL prompt/banner was last seen
+        self._raw_repl = False
+        self._error = None
+        self._closing = False
+        self._wlock = threading.Lock()
+        self._thread = threading.Thread(target=self._reader, name="softhand-link", daemon=True)
+        self._thread.start()
+
+    # -- opening and closing ---------------------------------------------------------------------
+    @classmethod
+    def open(cls, port, baud=DEFAULT_BAUD, timeout=2.0):
+        """Open ``port`` (a device path, or any pyserial URL) at ``baud``.
+
+        ``timeout`` (s) bounds the open itself; raises PortError when the port cannot be opened.
+        """
+        if not port:
+            raise PortError("no serial port given: use --port PORT or set SOFTHAND_PORT")
+        deadline = time.monotonic() + timeout
+        while True:
+            try:
+                # short read timeout: the reader thread polls so close() and errors are noticed fast
+                ser = serial.serial_for_url(port, baudrate=baud, timeout=0.05, write_timeout=timeout,
+                                            exclusive=True if os.name == "posix" else None)
+                break
+            except (serial.SerialException, OSError, ValueError) as e:
+                if time.monotonic() >= deadline:
+                    raise PortError("cannot open %s: %s" % (port, e)) from e
+                time.sleep(0.1)   # a board that just reset re-enumerates its USB port after a moment
+        return cls(ser, port)
+
+    def close(self):
+        """Stop the reader and close the port (idempotent)."""
+        self._closing = True
+        if self._thread.is_alive() and threading.current_thread() is not self._thread:
+            self._thread.join(timeout=1.0)
+        try:
+            self._ser.close()
+        except Exception:
+            pass
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    # -- the reader thread -----------------------------------------------------------------------
+    def _reader(self):
+        try:
+            while not self._closing:
+                n = self._ser.in_waiting if hasattr(self._ser, "in_waiting") else 0
+                data = self._ser.read(min(max(n, 1), _READ_CHUNK))
+                if data:
+                    self._feed(data)
+                elif self._partial:
+                    self._check_prompt(self._partial)
+        except Exception as e:            # serial.SerialException, OSError (unplugged), TypeError on close
+            if not self._closing:
+                self._error = PortError("serial port %s failed: %s" % (self.port, e))
+                self._error.__cause__ = e
+                self._stream.put(("X", self._error))
+                self._replies.put(("X", self._error))
+
+    def _feed(self, data):
+        buf = self._partial + data
+        lines = buf.split(b"\n")
+        self._partial = lines.pop()
+        if len(self._partial) > 4096:     # a stream with no newlines (garbage): do not grow forever
+            self._note_other(self._partial.decode("ascii", "replace"))
+            self._partial = b""
+        for raw in lines:
+            self._line(raw.rstrip(b"\r").decode("ascii", "replace"))
+        if self._partial:
+            self._check_prompt(self._partial)
+
+    def _check_prompt(self, partial):
+        # the prompts ">>> " (friendly REPL) and ">" after "raw REPL; CTRL-B to exit" end no line
+        if partial.endswith(b">>> ") or partial.endswith(b"... "):
+            self._repl_seen = time.monotonic()
+            self._raw_repl = False
+        elif partial == b">" and self._raw_repl:
+            self._repl_seen = time.monotonic()
+
+    def _note_other(self, line):
+        self.other_lines.append(line)
+        if line.startswith("MicroPython v") or line.startswith("Type \"help()\""):
+            self._repl_seen = time.monotonic()
+            self._raw_repl = False
+        elif line.startswith("raw REPL; CTRL-B to exit"):
+            self._repl_seen = time.monotonic()
+            self._raw_repl = True
+        elif line.startswith(">>> "):
+            self._repl_seen = time.monotonic()
+
+    def _line(self, line):
+        if line.startswith("T,"):
+            try:
+                rec = protocol.decode_telemetry(line)
+            except ValueError:
+                key = "crc_errors" if classify_bad_telemetry(line) == "crc" else "bad_lines"
+                self.stats[key] += 1
+                return
+            self._count_seq(rec["seq"])
+            self.stats["records"] += 1
+            self._stream.put(("T", rec))
+        elif line.startswith("OK ") or line.startswith("ERR "):
+            self._repl_seen = 0.0     # the firmware is answering
+            self._replies.put(("R", line))
+        elif line.startswith("EV "):
+            try:
+                ev = json.loads(line[3:])
+                if not isinstance(ev, dict):
+                    raise ValueError("not an object")
+            except ValueError:
+                self.stats["bad_lines"] += 1
+                return
+            ev.setdefault("_host_time", time.time())
+            if _is_boot_event(ev):
+                self._repl_seen = 0.0
+                if self._last_seq is not None:
+                    self.stats["resets"] += 1
+                self._last_seq = None     # seq restarts after a reset: not a gap
+            self.events.append(ev)
+            self._stream.put(("EV", ev))
+        elif line:
+            self._note_other(line)
+
+    def _count_seq(self, seq):
+        last = self._last_seq
+        self._last_seq = seq
+        if last is None:
+            return
+        missing = (seq - last - 1) % SEQ_MOD
+        if missing > SEQ_MOD // 2:
+            # seq ran backwards by more than a duplicate: the board restarted without a boot event
+            # reaching us (e.g. its first lines were lost); a restart is not a gap of 16 million.
+            self.stats["resets"] += 1
+        else:
+            self.stats["gaps"] += missing
+
+    # -- state -----------------------------------------------------------------------------------
+    @property
+    def error(self):
+        """The PortError that stopped the reader, or None."""
+        return self._error
+
+    def at_repl(self, within_s=30.0):
+        """True if a MicroPython REPL prompt or banner was seen in the last ``within_s`` seconds and
+        the firmware has not answered since: main.py is not running."""
+        return bool(self._repl_seen) and time.monotonic() - self._repl_seen < within_s
+
+    # -- writing ---------------------------------------------------------------------------------
+    def write_raw(self, data):
+        """Write bytes as they are (for REPL control keys). Raises PortError."""
+        if self._error:
+            raise self._error
+        with self._wlock:
+            try:
+                self._ser.write(data)
+                self._ser.flush()
+            except (serial.SerialException, OSError) as e:
+                raise PortError("serial port %s failed: %s" % (self.port, e)) from e
+
+    def send(self, text):
+        """Send one command line (no reply awaited). Raises ValueError for an illegal line."""
+        check_command_text(text)
+        self.write_raw(text.encode("ascii") + b"\n")
+
+    def interrupt(self):
+        """Deliberately send Ctrl-C (0x03): stops whatever program runs on the board."""
+        self.write_raw(b"\r\x03")
+
+    # -- commands --------------------------------------------------------------------------------
+    def command(self, text, timeout=5.0):
+        """Send ``text`` and return the JSON object of its ``OK <cmd> {...}`` reply as a dict.
+
+        Telemetry and events that arrive meanwhile are kept (records queue, :attr:`events`).
+        Raises BoardError for ``ERR``, NotRunning if the board shows a REPL prompt instead of
+        answering, BoardTimeout if nothing answers within ``timeout`` seconds, PortError.
+        """
+        name = text.split(" ", 1)[0]
+        self._drain_replies()        # a late reply to an earlier, timed-out command is not ours
+        self.send(text)
+        deadline = time.monotonic() + timeout
+        while True:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                if self.at_repl():
+                    raise NotRunning(_NOT_RUNNING_MSG % (self.port or "the board"))
+                raise BoardTimeout("no reply to %r within %.1f s from %s" % (text, timeout, self.port))
+            try:
+                kind, line = self._replies.get(timeout=min(left, 0.1))
+            except queue.Empty:
+                if self.at_repl() and time.monotonic() - self._repl_seen > 0.3:
+                    # the REPL prompt came back instead of a reply: main.py is not running
+                    raise NotRunning(_NOT_RUNNING_MSG % (self.port or "the board"))
+                continue
+            if kind == "X":
+                self._replies.put((kind, line))   # keep the port error visible to later calls
+                raise line
+            result = self._parse_reply(line, name)
+            if result is not None:
+                return result
+
+    def _drain_replies(self):
+        while True:
+            try:
+                kind, item = self._replies.get_nowait()
+            except queue.Empty:
+                return
+            if kind == "X":
+                self._replies.put((kind, item))
+                raise item
+
+    def _parse_reply(self, line, name):
+        """Return the reply dict if ``line`` answers command ``name``, raise BoardError for its ERR,
+        None for a reply to something else."""
+        if line.startswith("OK "):
+            parts = line.split(" ", 2)
+            if parts[1] != name:
+                return None
+            try:
+                obj = json.loads(parts[2]) if len(parts) > 2 else {}
+            except ValueError:
+                self.stats["bad_lines"] += 1
+                raise BoardError(name, "io", "unparseable reply: %r" % line[:100])
+            return obj if isinstance(obj, dict) else {"value": obj}
+        parts = line.split(" ", 3)
+        if len(parts) < 3:
+            self.stats["bad_lines"] += 1
+            return None
+        cmd = parts[1]
+        if cmd != name and cmd != "?":
+            return None
+        raise BoardError(name, parts[2], parts[3] if len(parts) > 3 else "")
+
+    def hello(self, timeout=5.0):
+        """Ask ``hello``; return its dict (``proto``, ``fw``, ``board``, calibration validity).
+
+        Raises ProtocolMismatch naming both versions when the board's protocol differs from
+        ``softhand_shared.protocol.PROTOCOL_VERSION``, or when the board does not know ``hello``.
+        """
+        try:
+            info = self.command("hello", timeout=timeout)
+        except BoardError as e:
+            raise ProtocolMismatch(
+                "the board on %s does not answer 'hello' like softhand firmware (%s: %s); host protocol is "
+                "version %d: run `softhand deploy`" % (self.port, e.code, e.message, protocol.PROTOCOL_VERSION))
+        theirs = info.get("proto")
+        if theirs != protocol.PROTOCOL_VERSION:
+            raise ProtocolMismatch(
+                "protocol mismatch: board on %s speaks protocol version %s (firmware %s), this host speaks "
+                "version %d: update the host package or run `softhand deploy`"
+                % (self.port, theirs, info.get("fw", "?"), protocol.PROTOCOL_VERSION))
+        self.info = info
+        return info
+
+    def ensure_running(self, timeout=8.0, soft_reset=True):
+        """Make sure main.py is running and answers ``hello``; return the hello dict.
+
+        If the board sits at the friendly REPL, send Ctrl-D (soft reset, which runs main.py); from the
+        raw REPL first leave it with Ctrl-B. Never sends Ctrl-C. Raises NotRunning if it stays at the
+        REPL (no main.py on the board: run ``softhand deploy``), BoardTimeout if nothing answers.
+        """
+        try:
+            return self.hello(timeout=min(2.0, timeout))
+        except NotRunning:
+            if not soft_reset:
+                raise
+        except BoardTimeout:
+            if not soft_reset:
+                raise
+            # maybe silent at a prompt printed before we opened the port: an empty line shows it
+            self.write_raw(b"\r\n")
+            time.sleep(0.3)
+            if not self.at_repl():
+                raise
+        if self._raw_repl:
+            self.write_raw(b"\x02")        # Ctrl-B: leave the raw REPL for the friendly one
+            time.sleep(0.2)
+        self._repl_seen = 0.0
+        self.write_raw(b"\x04")            # Ctrl-D at the friendly REPL: soft reset, runs main.py
+        deadline = time.monotonic() + timeout
+        last = None
+        while time.monotonic() < deadline:
+            try:
+                return self.hello(timeout=min(1.5, max(0.2, deadline - time.monotonic())))
+            except BoardTimeout as e:     # includes NotRunning while it reboots
+                last = e
+        if self.at_repl():
+            raise NotRunning("the board on %s went back to the REPL after a soft reset: there is no working "
+                             "main.py on it (run `softhand deploy`); last output: %s"
+                             % (self.port, " | ".join(list(self.other_lines)[-3:])))
+        raise BoardTimeout("the board on %s did not answer 'hello' after a soft reset: %s" % (self.port, last))
+
+    def status(self, timeout=5.0):
+        return self.command("status", timeout=timeout)
+
+    def telemetry(self, rate_hz, timeout=5.0):
+        """Set the telemetry rate (0 = off, 1..1000 Hz). Returns the reply dict."""
+        return self.command("tele %d" % int(rate_hz), timeout=timeout)
+
+    # -- telemetry stream ------------------------------------------------------------------------
+    def records(self, timeout=2.0, duration=None, events=False):
+        """Iterate over decoded telemetry records (dicts from ``protocol.decode_telemetry``) in
+        arrival order, including those queued while commands ran.
+
+        With ``events=True`` yields ``("T", record)`` and ``("EV", event)`` tuples instead.
+        Stops after ``duration`` seconds if given. Raises BoardTimeout if nothing arrives for
+        ``timeout`` seconds, PortError when the port fails (after yielding everything received).
+        """
+        end = None if duration is None else time.monotonic() + duration
+        idle_since = time.monotonic()
+        while True:
+            now = time.monotonic()
+            if end is not None and now >= end:
+                return
+            wait = timeout - (now - idle_since)
+            if end is not None:
+                wait = min(wait, end - now)
+            if wait <= 0:
+                raise BoardTimeout("no telemetry for %.1f s from %s" % (timeout, self.port))
+            try:
+                kind, item = self._stream.get(timeout=min(wait, 0.2))
+            except queue.Empty:
+                continue
+            if kind == "X":
+                self._stream.put((kind, item))
+                raise item
+            idle_since = time.monotonic()
+            if events:
+                yield kind, item
+            elif kind == "T":
+                yield item
+
+    def drain(self):
+        """Drop every queued record and event (their counts stay in :attr:`stats`)."""
+        while True:
+            try:
+                kind, item = self._stream.get_nowait()
+            except queue.Empty:
+                return
+            if kind == "X":
+                self._stream.put((kind, item))
+                return
+
+    def reset_stats(self):
+        """Zero :attr:`stats` and forget the last seq (start of a new recording)."""
+        for k in self.stats:
+            self.stats[k] = 0
+        self._last_seq = None
+
+
+_NOT_RUNNING_MSG = ("%s is at the MicroPython REPL prompt: the softhand firmware (main.py) is not running. "
+                    "Run `softhand deploy` to install it, or soft-reset the board (Ctrl-D at the REPL; "
+                    "the softhand commands do this with --soft-reset)")
+
+
+def _is_boot_event(ev):
+    kind = ev.get("ev", ev.get("event", ev.get("type")))
+    return kind == "boot"
+
+
+def default_port(args_port=None):
+    """The port to use: ``--port`` if given, else $SOFTHAND_PORT, else None."""
+    return args_port or os.environ.get("SOFTHAND_PORT") or None
