@@ -800,7 +800,7 @@ def add_parser(subparsers):
 
     q = sub.add_parser("predict", help="internal force per finger at given angles, by the board's fixed point")
     q.add_argument("calib", help="calibration JSON")
-    q.add_argument("--angles", required=True, help="comma-separated angles in degrees, e.g. 0,45,90,120")
+    q.add_argument("--angles", required=True, help="comma-separated angles in degrees, e.g. 0,45,90,120 (write --angles=-5,0,45 when the first is negative)")
     q.add_argument("--json", action="store_true", help='print {"1": [F, ...], "2": [...], "3": [...]} in N')
     q.set_defaults(func=_run(cmd_predict))
 
