@@ -216,18 +216,19 @@ def _remote_dirs(paths):
     return sorted(dirs, key=lambda d: (d.count("/"), d))
 
 
-def deploy(port, mpy=False, profile=None, reset="soft", progress=None, timeout=240.0):
+def deploy(port, mpy=False, profile=None, reset="soft", progress=None, timeout=240.0, sources=None):
     """Deploy the firmware to the board on ``port``; return a summary dict.
 
     ``profile``: None (leave /softhand_profile alone) or one of PROFILES. ``reset``: "soft" (Ctrl-D at
     the friendly REPL), "hard" (``mpremote reset``, machine.reset()) or "none". Raises DeployError, or
-    a softhand.link.LinkError from the final ``hello``.
+    a softhand.link.LinkError from the final ``hello``. ``sources``: (board_dir, shared_dir) to deploy
+    instead of this checkout's (tests deploy an "older" tree this way).
     """
     progress = progress or (lambda msg: None)
     t0 = time.monotonic()
     if profile is not None and profile not in PROFILES:
         raise DeployError("unknown profile %r (choose from %s)" % (profile, ", ".join(PROFILES)))
-    board_dir, shared_dir = firmware_sources()
+    board_dir, shared_dir = (Path(sources[0]), Path(sources[1])) if sources else firmware_sources()
     fw_version = local_fw_version(board_dir, shared_dir)
     mp = Mpremote(port, progress)
 
