@@ -48,7 +48,8 @@ from softhand_shared import fixedpoint, sensors
 REQUIRED_COLUMNS = ("finger", "angle_deg", "force_n")
 SWEEP_COLUMNS = ("seq", "t_ms", "finger", "angle_deg", "force_n", "bend_raw", "force_raw", "duty_u16", "press_raw")
 STATE_SWEEP = 5                      # DESIGN.md finger states
-# Thesis 4.3 ramp: 45 steps of 2 % up to 90 % and 45 back, 200 ms each: 18 s per cycle (for progress only).
+# Fallback sweep cycle length for the progress bar when the board's reply does not say (thesis 4.3 ramp:
+# +2 % every 200 ms up to 90 % and back down = 18 s); only the progress estimate depends on it.
 SWEEP_CYCLE_S = 2 * 45 * 0.2
 THESIS_WEIGHT_G = 108.2              # thesis 5.1.3: the battery used as a known load
 G_N_PER_KG = 9.80665
@@ -416,41 +417,21 @@ def record_sweep(board, fingers, cycles, path, progress=None, idle_timeout=5.0, 
     part = path + ".part"
     rows = {f: 0 for f in fingers}
     t0 = time.monotonic()
-    expected_s = SWEEP_CYCLE_S * int(cycles)
-    with open(part, "w", encoding="ascii", newline="\n") as out:
-        out.write("\n".join(header) + "\n")
-        rep = board.command("sweep %s %d" % (which, int(cycles)))
-        for k in ("duration_ms", "expected_ms"):
-            if isinstance(rep.get(k), int) and rep[k] > 0:
-                expected_s = rep[k] / 1000.0
-        last_p = 0.0
-        done = None
-        seen_sweep = False
-        for kind, item in board.records(timeout=idle_timeout, events=True):
-            if kind == "EV":
-                if item.get("sweep") == "done" or (item.get("ev") == "sweep" and item.get("state") == "done"):
-                    done = item
-                    break
-                if item.get("fault") or item.get("ev") == "fault":
-                    raise CalibrateError("the board faulted during the sweep: %s" % json.dumps(item))
-                continue
-            for f in fingers:
-                fd = item["fingers"][f - 1]
-                if fd["state"] != STATE_SWEEP:
-                    continue
-                seen_sweep = True
-                out.write("%d,%d,%d,%s,%s,%d,%d,%d,%d\n" % (
-                    item["seq"], item["t_ms"], f, _fmt_num(fd["angle_cdeg"] / 100.0),
-                    ("%.3f" % (fd["fm_mN"] / 1000.0)), fd["bend_raw"], fd["force_raw"], fd["duty_u16"],
-                    fd["press_raw"]))
-                rows[f] += 1
-            now = time.monotonic()
-            if progress and now - last_p >= 0.1:
-                last_p = now
-                progress(min(0.99, (now - t0) / expected_s), sum(rows.values()))
-        st = dict(board.stats)
-        out.write("# end rows=%d records=%d gaps=%d crc_errors=%d reason=%s\n"
-                  % (sum(rows.values()), st["records"], st["gaps"], st["crc_errors"], "sweep done"))
+    expected_s = _sweep_seconds(int(cycles))
+    try:
+        with open(part, "w", encoding="ascii", newline="\n") as out:
+            out.write("\n".join(header) + "\n")
+            st, done, seen_sweep = _record_rows(board, which, int(cycles), fingers, out, rows, progress,
+                                                idle_timeout, expected_s, t0)
+    except KeyboardInterrupt:
+        # stop the ramp on the board (its valves vent); keep what was recorded in the .part file
+        try:
+            board.command("vent", timeout=2.0)
+        except Exception:
+            pass
+        sys.stderr.write("\nrecording interrupted: %d rows kept in %s (not a complete sweep)\n"
+                         % (sum(rows.values()), part))
+        raise
     if not seen_sweep:
         os.unlink(part)
         raise CalibrateError("the board reported the sweep done but sent no sweep samples")
@@ -460,6 +441,55 @@ def record_sweep(board, fingers, cycles, path, progress=None, idle_timeout=5.0, 
     return {"path": path, "rows": {str(k): v for k, v in rows.items()}, "records": st["records"],
             "gaps": st["gaps"], "crc_errors": st["crc_errors"], "duration_s": round(time.monotonic() - t0, 2),
             "done_event": done}
+
+
+def _sweep_seconds(cycles):
+    """Expected sweep duration for the progress bar: from the firmware's constants when importable."""
+    try:
+        from softhand_fw import config as fwc
+        steps = -(-fwc.SWEEP_MAX_U16 // fwc.RAMP_STEP_U16)
+        return cycles * ((steps + 1) * fwc.RAMP_PERIOD_MS + fwc.SWEEP_REST_MS) / 1000.0
+    except (ImportError, AttributeError):
+        return cycles * SWEEP_CYCLE_S
+
+
+def _record_rows(board, which, cycles, fingers, out, rows, progress, idle_timeout, expected_s, t0):
+    """Start the sweep and write rows until the board's sweep-done event; (stats, event, any rows)."""
+    rep = board.command("sweep %s %d" % (which, cycles))
+    for k in ("duration_ms", "expected_ms"):
+        if isinstance(rep.get(k), int) and rep[k] > 0:
+            expected_s = rep[k] / 1000.0
+    deadline = t0 + 2.0 * expected_s + 30.0       # a board that never says "done" must not hang us
+    last_p = 0.0
+    done = None
+    seen_sweep = False
+    for kind, item in board.records(timeout=idle_timeout, events=True):
+        now = time.monotonic()
+        if now > deadline:
+            raise CalibrateError("no sweep-done event from the board after %.0f s" % (now - t0))
+        if kind == "EV":
+            if item.get("sweep") == "done":
+                done = item
+                break
+            if item.get("fault") or item.get("ev") == "fault":
+                raise CalibrateError("the board faulted during the sweep: %s" % json.dumps(item))
+            continue
+        for f in fingers:
+            fd = item["fingers"][f - 1]
+            if fd["state"] != STATE_SWEEP:
+                continue
+            seen_sweep = True
+            out.write("%d,%d,%d,%s,%.3f,%d,%d,%d,%d\n" % (
+                item["seq"], item["t_ms"], f, _fmt_num(fd["angle_cdeg"] / 100.0), fd["fm_mN"] / 1000.0,
+                fd["bend_raw"], fd["force_raw"], fd["duty_u16"], fd["press_raw"]))
+            rows[f] += 1
+        if progress and now - last_p >= 0.1:
+            last_p = now
+            progress(min(0.99, (now - t0) / expected_s), sum(rows.values()))
+    st = dict(board.stats)
+    out.write("# end rows=%d records=%d gaps=%d crc_errors=%d reason=sweep done\n"
+              % (sum(rows.values()), st["records"], st["gaps"], st["crc_errors"]))
+    return st, done, seen_sweep
 
 
 def progress_bar(stream=None, width=30):
@@ -800,7 +830,8 @@ def add_parser(subparsers):
 
     q = sub.add_parser("predict", help="internal force per finger at given angles, by the board's fixed point")
     q.add_argument("calib", help="calibration JSON")
-    q.add_argument("--angles", required=True, help="comma-separated angles in degrees, e.g. 0,45,90,120 (write --angles=-5,0,45 when the first is negative)")
+    q.add_argument("--angles", required=True,
+                   help="comma-separated angles in degrees, e.g. 0,45,90,120 (--angles=-5,0,45 if the first is negative)")
     q.add_argument("--json", action="store_true", help='print {"1": [F, ...], "2": [...], "3": [...]} in N')
     q.set_defaults(func=_run(cmd_predict))
 
