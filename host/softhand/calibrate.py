@@ -219,6 +219,21 @@ def calibmod_divider(calib_obj):
 
 # ------------------------------------------------------------------------------------------ fit
 
+def nominal_calibration(board_name="nominal"):
+    """A sealed calibration with the sensor values the firmware uses when it has no valid calibration
+    (softhand_shared.sensors.NOMINAL_*: 47 kOhm dividers, flex 30/70 kOhm, FSR 12.5 mN/uS), so a sweep
+    recorded on an uncalibrated board is fitted against the angle/F_m map that produced it. Its internal
+    models and thresholds are the shared example's placeholders until a fit replaces them."""
+    obj = json.loads(json.dumps(calibmod.example_calibration()))
+    obj.pop("checksum")
+    obj["board"] = _text_field(board_name)
+    obj["divider_ohm"] = sensors.NOMINAL_DIVIDER_OHM
+    for fo in obj["fingers"]:
+        fo["bend"] = {"r0_ohm": sensors.NOMINAL_R0_OHM, "r90_ohm": sensors.NOMINAL_R90_OHM}
+        fo["fsr"] = {"mN_per_uS_q8": sensors.NOMINAL_MN_PER_US_Q8, "offset_uS": sensors.NOMINAL_OFFSET_US}
+    return calibmod.seal(obj)
+
+
 def build_calibration(base, fits, board_name=None, created=None):
     """A sealed calibration: ``base`` (a valid calibration dict) with the internal model and threshold of
     every finger in ``fits`` ({finger int: FingerFit}) replaced. Raises CalibrateError if it fails validation."""
@@ -262,7 +277,7 @@ def fit_file(csv_path, sensors_calib=None, out_json=None, plot_dir=None, degrees
         base = sweep.calibration_in_force()
         base_src = "calibration recorded in the CSV header"
         if base is None:
-            base, base_src = calibmod.example_calibration(), "example sensor values (the CSV names no valid calibration)"
+            base, base_src = nominal_calibration(), "nominal sensor values (the CSV names no valid calibration)"
     if sensors_calib is not None:
         data = recompute_from_raw(sweep, base)
     else:
@@ -371,11 +386,11 @@ def _calib_in_force(board):
         rep = board.command("calib show")
     except BoardError as e:
         return "none (%s)" % e.message, None
-    obj = rep.get("calib") if isinstance(rep.get("calib"), dict) else rep if "schema" in rep else None
-    if obj is not None and calibmod.validate(obj) is None:
+    obj = rep.get("calibration")
+    if isinstance(obj, dict) and rep.get("valid", True) and calibmod.validate(obj) is None:
         return obj["checksum"], obj
-    why = rep.get("reason") or rep.get("error") or "board shows no valid calibration"
-    return "none (%s)" % why, None
+    why = rep.get("reason") or "board shows no valid calibration"
+    return "none (%s; nominal sensor values)" % why, None
 
 
 def _fmt_num(v):
@@ -387,7 +402,8 @@ def record_sweep(board, fingers, cycles, path, progress=None, idle_timeout=5.0, 
 
     board: an open softhand.link.Board. fingers: list of 1..3 (or "all"). cycles: 1..100 ramps.
     progress: optional callable(fraction 0..1, rows) called about 10 times a second.
-    The file is written as ``path + ".part"`` and renamed when the board reports ``EV {"sweep": "done"}``.
+    The file is written as ``path + ".part"`` and renamed when every swept finger has reported
+    ``EV {"ev": "sweep_done", "finger": n}``.
     Returns {"path", "rows": {finger: n}, "records", "gaps", "crc_errors", "duration_s"}.
     """
     if fingers == "all":
@@ -460,6 +476,7 @@ def _record_rows(board, which, cycles, fingers, out, rows, progress, idle_timeou
         if isinstance(rep.get(k), int) and rep[k] > 0:
             expected_s = rep[k] / 1000.0
     deadline = t0 + 2.0 * expected_s + 30.0       # a board that never says "done" must not hang us
+    pending = set(fingers)
     last_p = 0.0
     done = None
     seen_sweep = False
@@ -468,7 +485,11 @@ def _record_rows(board, which, cycles, fingers, out, rows, progress, idle_timeou
         if now > deadline:
             raise CalibrateError("no sweep-done event from the board after %.0f s" % (now - t0))
         if kind == "EV":
-            if item.get("sweep") == "done":
+            # the firmware reports {"ev": "sweep_done", "finger": n} per finger (DESIGN.md's first draft:
+            # {"sweep": "done"} for the whole sweep): done when every swept finger has finished
+            if item.get("ev") == "sweep_done" and item.get("finger") in pending:
+                pending.discard(item["finger"])
+            if item.get("sweep") == "done" or not pending:
                 done = item
                 break
             if item.get("fault") or item.get("ev") == "fault":
@@ -642,7 +663,7 @@ def _base_for(args, board):
         _, obj = _calib_in_force(board)
         if obj is not None:
             return obj
-    return calibmod.example_calibration()
+    return nominal_calibration()
 
 
 def _emit(args, obj, text):
@@ -791,7 +812,7 @@ def add_parser(subparsers):
     q.add_argument("--finger", default="all", help="1, 2, 3 or all (default all)")
     q.add_argument("--r0", type=int, help="measured flat resistance in ohm (multimeter); skips the capture")
     q.add_argument("--r90", type=int, help="measured resistance at 90 deg in ohm (multimeter)")
-    q.add_argument("--base", help="calibration file to start from (default: the board's, else the example)")
+    q.add_argument("--base", help="calibration file to start from (default: the board's, else nominal values)")
     q.add_argument("-o", "--output", required=True, help="calibration JSON to write")
     q.add_argument("--flash", action="store_true", help="also write it to the board")
     q.add_argument("--samples", type=int, default=5, help="`raw` readings averaged per point (default 5)")
@@ -804,7 +825,7 @@ def add_parser(subparsers):
     q.add_argument("--finger", default="all", help="1, 2, 3 or all (default all)")
     q.add_argument("--weight-g", type=float, action="append",
                    help="known mass in grams; repeat for several (default 108.2)")
-    q.add_argument("--base", help="calibration file to start from (default: the board's, else the example)")
+    q.add_argument("--base", help="calibration file to start from (default: the board's, else nominal values)")
     q.add_argument("-o", "--output", required=True, help="calibration JSON to write")
     q.add_argument("--flash", action="store_true", help="also write it to the board")
     q.add_argument("--samples", type=int, default=5, help="`raw` readings averaged per point (default 5)")
