@@ -3,7 +3,8 @@ serial probe with deadlines, and the VM launcher.
 
 The launcher is the product's (softhand.sim.vmproc + vm/simvm_boot.py) when the VM side is present.
 Until it lands, a stand-in boot script (written into a temp dir, never into the product path) plays
-the VM side: it mounts the flash folder as "/", runs boot.py and, when asked, main.py.
+the VM side: it mounts the flash folder as "/" through a small path-normalising VFS (VfsPosix alone lets
+"/.." reach the folder's parent), runs boot.py and, when asked, main.py.
 """
 import json
 import os
@@ -46,8 +47,59 @@ _STANDIN_BOOT = """
 import sys, os, json
 cfg = json.load(open(sys.argv[1]))
 import machine, time, hashlib, binascii
+class FlashVfs:
+    # VfsPosix joins its root and the path as given: "/.." would leave the flash folder.
+    def __init__(self, root):
+        self._v = os.VfsPosix(root)
+        self._cwd = "/"
+    def _p(self, path):
+        if not path.startswith("/"):
+            path = self._cwd + "/" + path
+        parts = []
+        for s in path.split("/"):
+            if s == "" or s == ".":
+                continue
+            if s == "..":
+                if parts:
+                    parts.pop()
+            else:
+                parts.append(s)
+        return "/" + "/".join(parts)
+    def mount(self, readonly, mkfs):
+        pass
+    def umount(self):
+        pass
+    def open(self, path, mode):
+        return self._v.open(self._p(path), mode)
+    def ilistdir(self, path):
+        p = self._p(path)
+        for e in self._v.ilistdir(p):
+            size = 0
+            if e[1] == 0x8000:
+                size = self._v.stat((p.rstrip("/") + "/" + e[0]))[6]
+            yield (e[0], e[1], e[2], size)
+    def stat(self, path):
+        return self._v.stat(self._p(path))
+    def statvfs(self, path):
+        return self._v.statvfs(self._p(path))
+    def mkdir(self, path):
+        self._v.mkdir(self._p(path))
+    def rmdir(self, path):
+        self._v.rmdir(self._p(path))
+    def remove(self, path):
+        self._v.remove(self._p(path))
+    def rename(self, a, b):
+        self._v.rename(self._p(a), self._p(b))
+    def chdir(self, path):
+        p = self._p(path)
+        if self._v.stat(p)[0] & 0x4000 == 0:
+            raise OSError(20)
+        self._cwd = p
+    def getcwd(self):
+        return self._cwd
+
 os.umount('/')
-os.mount(os.VfsPosix(cfg["flash_dir"]), '/')
+os.mount(FlashVfs(cfg["flash_dir"]), '/')
 os.chdir('/')
 sys.path[:] = ['', '/lib']
 def _run(name):
@@ -58,7 +110,7 @@ def _run(name):
     try:
         with open(name) as f:
             src = f.read()
-        exec(compile(src, name, "exec"), {"__name__": "__main__"})
+        exec(compile(src, name, "exec"), globals())
     except SystemExit:
         pass
     except BaseException as e:
@@ -88,7 +140,8 @@ def make_board(flash_dir, tmp_dir, **kw):
         argv = [MICROPYTHON, "-i", "-X", "heapsize=128k", str(sd / "standin_boot.py"), str(cfg)]
         return argv, dict(os.environ, MICROPYPATH=str(sd))
 
-    return VirtualBoard(flash_dir, launcher=launcher, exit_kinds={-10: "hard"}, **kw)
+    return VirtualBoard(flash_dir, launcher=launcher, exit_kinds={-10: "hard"},
+                        hide_frames_from=[sd], **kw)
 
 
 def mp(dev, *args, timeout=30, check=True, cwd=None):

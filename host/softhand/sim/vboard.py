@@ -50,6 +50,7 @@ SOFT_REBOOT = b"MPY: soft reboot\r\n"
 RAW_BANNER = b"raw REPL; CTRL-B to exit\r\n"
 FRIENDLY_MARK = b'Type "help()" for more information.\r\n'
 # the unix VM's friendly banner, which a board back in raw REPL after a soft reset does not print
+_FRAME_HEAD = b'  File "'      # a traceback frame line starts so
 _LONE_LF = re.compile(rb"(?<!\r)\n")
 _BANNER_RE = re.compile(rb"MicroPython [^\r\n]*\r\n" + re.escape(FRIENDLY_MARK) + rb">>> ")
 
@@ -57,6 +58,7 @@ OUT_LIMIT_BYTES = 1 << 20      # VM output kept while the host does not read, th
 IN_LIMIT_BYTES = 1 << 16       # host input kept while the VM restarts
 RAW_RESTART_TIMEOUT_S = 15.0   # longest wait for a restarted VM to reach its raw REPL
 EXIT_WAIT_S = 3.0              # longest wait for a VM whose console closed to exit
+CTRL_C_HOLD_S = 10.0           # longest a Ctrl-C waits for a starting VM to install its SIGINT handler
 SELECT_PERIOD_S = 0.05         # relay loop tick (bounds every wait)
 
 # Restart kinds, from the VM's exit status. 0 is what the unix REPL returns on Ctrl-D (soft reset).
@@ -102,6 +104,18 @@ def _nonblock(fd):
     fcntl.fcntl(fd, fcntl.F_SETFL, fl | os.O_NONBLOCK)
 
 
+def _sigint_caught(pid):
+    """True if process ``pid`` has a SIGINT handler installed (Linux /proc; True if unknown)."""
+    try:
+        with open("/proc/%d/status" % pid) as f:
+            for line in f:
+                if line.startswith("SigCgt:"):
+                    return bool(int(line.split()[1], 16) & (1 << (signal.SIGINT - 1)))
+    except (OSError, ValueError):
+        pass
+    return True
+
+
 def default_flash_dir():
     """The default persistent flash folder: ``$XDG_CACHE_HOME/softhand/sim-flash`` (``~/.cache/...``)."""
     base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
@@ -118,14 +132,17 @@ class VirtualBoard:
     to the device path. ``launcher(run_main, reason) -> (argv, env)`` overrides how a VM process is
     started (default: softhand.sim.vmproc); ``reason`` is "power-up", "soft", "hard", "watchdog" or
     "crash"; ``exit_kinds`` maps extra VM exit statuses (negative: killed by that signal) to "soft" |
-    "hard" | "watchdog". ``log`` gets the supervisor's messages (default stderr).
+    "hard" | "watchdog"; traceback lines for frames in files under ``hide_frames_from`` folders (and
+    always the VM side's own folder, softhand/sim/vm) are dropped, since on a board ``machine`` and the
+    boot sequence are C and never show in a traceback. ``log`` gets the supervisor's messages (default stderr).
 
     ``start()`` returns the device path; ``stop()`` ends the VM; usable as a context manager.
     Counters ``boots`` (VM processes started) and ``crashes`` (unexpected VM exits) are public.
     """
 
     def __init__(self, flash_dir=None, profile="pico", object="none", plant_seed=0, seed=0, link=None,
-                 speed=1.0, control=None, heapsize=None, launcher=None, log=None, extra_config=None, exit_kinds=None):
+                 speed=1.0, control=None, heapsize=None, launcher=None, log=None, extra_config=None,
+                 exit_kinds=None, hide_frames_from=None):
         self.flash_dir = Path(flash_dir) if flash_dir is not None else default_flash_dir()
         self.profile = profile
         self.object = object
@@ -138,6 +155,11 @@ class VirtualBoard:
         self.extra_config = dict(extra_config or {})
         self._launcher = launcher or self._vmproc_launcher
         self._exit_kinds_override = dict(exit_kinds or {})
+        dirs = [str(Path(__file__).resolve().parent / "vm")] + [str(d) for d in (hide_frames_from or ())]
+        self._hide_re = re.compile(rb'  File "(?:' + b"|".join(re.escape(os.fsencode(d)) for d in dirs)
+                                   + rb')/[^"\r\n]*", line \d+, in [^\r\n]*\r?$')
+        self._carry = b""                 # an incomplete output line that may be a traceback frame
+        self._carry_at = 0.0
         self._log = log if log is not None else sys.stderr
         self.device = None
         self.boots = 0
@@ -160,6 +182,7 @@ class VirtualBoard:
         self._phase_deadline = 0.0
         self._sent_ctrl_a = False         # "to_raw": Ctrl-A already typed into the new VM
         self._crash_times = []
+        self._spawned_at = 0.0
         self._restart_at = None           # monotonic time of a delayed restart (crash back-off)
         self._restart_args = None
 
@@ -269,6 +292,7 @@ class VirtualBoard:
         _nonblock(mb)
         self._proc, self._mb = proc, mb
         self.boots += 1
+        self._spawned_at = time.monotonic()
         self._tail = b""
         if reason == KIND_SOFT and not run_main:
             # soft reset from the raw REPL: swallow the friendly banner, enter raw REPL (see _vm_output)
@@ -311,6 +335,7 @@ class VirtualBoard:
                 self._say("VM closed its console but did not exit; killing it")
         was_raw = self._mode == "raw"
         self._kill_vm()
+        self._flush_carry()
         if self._phase == "to_raw":      # died before reaching raw REPL: let its output through
             self._emit(bytes(self._hold))
             self._hold = bytearray()
@@ -370,10 +395,34 @@ class VirtualBoard:
             self._mode = "raw" if r > f else "friendly"
         self._tail = buf[-64:]
 
+    def _filter_frames(self, data):
+        """Drop traceback lines of VM-side frames. A trailing partial line that could be such a frame is
+        kept back (``_carry``) until its end arrives or the output goes quiet (flushed by the relay)."""
+        buf = self._carry + data if self._carry else data
+        self._carry = b""
+        tail = buf[buf.rfind(b"\n") + 1:]
+        maybe = tail and (tail.startswith(_FRAME_HEAD) or _FRAME_HEAD.startswith(tail))
+        if not maybe and _FRAME_HEAD not in buf:
+            return buf
+        lines = buf.split(b"\n")
+        last = lines.pop()
+        if last and len(last) < 1024 and (last.startswith(_FRAME_HEAD) or _FRAME_HEAD.startswith(last)):
+            self._carry, self._carry_at = last, time.monotonic()
+            last = b""
+        out = [ln for ln in lines if not self._hide_re.match(ln)]
+        out.append(last)
+        return b"\n".join(out)
+
+    def _flush_carry(self):
+        if self._carry:
+            c, self._carry = self._carry, b""
+            if not self._hide_re.match(c):
+                self._emit(c)
+
     def _vm_output(self, data):
         self._track(data)
         if self._phase != "to_raw":
-            self._emit(data)
+            self._emit(self._filter_frames(data))
             return
         self._hold += data
         m = _BANNER_RE.search(self._hold)
@@ -392,6 +441,19 @@ class VirtualBoard:
                 self._sent_ctrl_a = False
                 self._phase = "run"
                 self._mode = "raw"
+
+    def _hold_ctrl_c(self, now):
+        """True while a 0x03 for the VM must wait: its console would turn it into SIGINT but the VM has
+        no SIGINT handler yet (still starting). Delivered then, it would be lost; held, it interrupts
+        boot.py/main.py as soon as MicroPython can raise KeyboardInterrupt. Bounded by CTRL_C_HOLD_S."""
+        if 3 not in self._in or self._proc is None or now - self._spawned_at > CTRL_C_HOLD_S:
+            return False
+        try:
+            if not termios.tcgetattr(self._mb)[3] & termios.ISIG:
+                return False    # the VM's REPL is reading: 0x03 is a plain character
+        except termios.error:
+            return False
+        return not _sigint_caught(self._proc.pid)
 
     def _write_vm(self, data):
         if self._mb is None:
@@ -421,11 +483,13 @@ class VirtualBoard:
                 self._hold = bytearray()
                 self._sent_ctrl_a = False
                 self._phase = "run"
+            if self._carry and now - self._carry_at > 2 * SELECT_PERIOD_S:
+                self._flush_carry()      # output went quiet in the middle of a line: let it out
             rl = [self._ma, self._wake_r]
             wl = []
             if self._mb is not None:
                 rl.append(self._mb)
-                if self._in and self._phase == "run":
+                if self._in and self._phase == "run" and not self._hold_ctrl_c(now):
                     wl.append(self._mb)
             if self._out:
                 wl.append(self._ma)

@@ -1,0 +1,58 @@
+"""Unit checks of the virtual board's output fix-ups, fed in awkward chunkings (no VM, no pty)."""
+import random
+
+from softhand.sim.vboard import RAW_BANNER, VirtualBoard
+
+
+def _board(tmp_path):
+    return VirtualBoard(tmp_path, hide_frames_from=["/x/vm"], log=open("/dev/null", "w"))
+
+
+def _feed(b, data, rng):
+    i = 0
+    while i < len(data):
+        n = rng.randint(1, 7)
+        b._vm_output(data[i:i + n])
+        i += n
+    b._flush_carry()
+    return bytes(b._out)
+
+
+def test_lone_lf_becomes_crlf_across_chunks(tmp_path):
+    rng = random.Random(1)
+    for _ in range(50):
+        b = _board(tmp_path)
+        out = _feed(b, b"a\nb\r\nc\r\n\nd\n\r\n", rng)
+        assert out == b"a\r\nb\r\nc\r\n\r\nd\r\n\r\n"
+
+
+def test_vm_frames_hidden_user_frames_kept_across_chunks(tmp_path):
+    tb = (b"Traceback (most recent call last):\n"
+          b'  File "/x/vm/simvm_boot.py", line 68, in _run\n'
+          b'  File "main.py", line 3, in <module>\n'
+          b'  File "/x/vm/machine.py", line 9, in value\n'
+          b"ValueError: bad\n")
+    rng = random.Random(2)
+    for _ in range(50):
+        b = _board(tmp_path)
+        out = _feed(b, tb, rng)
+        assert out == (b"Traceback (most recent call last):\r\n"
+                       b'  File "main.py", line 3, in <module>\r\n'
+                       b"ValueError: bad\r\n")
+
+
+def test_partial_line_is_not_held_forever(tmp_path):
+    b = _board(tmp_path)
+    b._vm_output(b"x\n  ")          # could be the start of a frame line
+    assert bytes(b._out) == b"x\r\n"
+    b._flush_carry()                # what the relay does once output goes quiet
+    assert bytes(b._out) == b"x\r\n  "
+
+
+def test_repl_mode_tracked_across_chunks(tmp_path):
+    rng = random.Random(3)
+    b = _board(tmp_path)
+    _feed(b, b"\r\n>>> \r\n" + RAW_BANNER + b">", rng)
+    assert b.mode == "raw"
+    _feed(b, b'OK\x04\x04>\r\nMicroPython x on y; linux\r\nType "help()" for more information.\r\n>>> ', rng)
+    assert b.mode == "friendly"
