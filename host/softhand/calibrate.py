@@ -51,7 +51,8 @@ STATE_SWEEP = 5                      # DESIGN.md finger states
 # Fallback sweep cycle length for the progress bar when the board's reply does not say (thesis 4.3 ramp:
 # +2 % every 200 ms up to 90 % and back down = 18 s); only the progress estimate depends on it.
 SWEEP_CYCLE_S = 2 * 45 * 0.2
-THESIS_WEIGHT_G = 108.2              # thesis 5.1.3: the battery used as a known load
+THESIS_WEIGHT_G = 108.2              # thesis 5.1.3: the battery used as a known load ...
+THESIS_WEIGHTS_G = (108.2, 216.4)    # ... once, then two of them
 G_N_PER_KG = 9.80665
 HEX_CHUNK = 128                      # `calib data <hex>`: at most 128 hex characters (64 bytes) per line
 
@@ -559,7 +560,7 @@ def capture_bend(board, fingers, prepare, divider_ohm, samples=5):
     return out
 
 
-def capture_force(board, fingers, prepare, divider_ohm, weights_g=(THESIS_WEIGHT_G,), samples=5):
+def capture_force(board, fingers, prepare, divider_ohm, weights_g=THESIS_WEIGHTS_G, samples=5):
     """Zero-load and known-load FSR captures: {finger: (mN_per_uS_q8, offset_uS, points)}.
 
     prepare(finger, force_n) loads the FSR with ``force_n`` (0 = unloaded; None = done). The line
@@ -624,22 +625,32 @@ def _open_board(args):
     return b
 
 
+def world_positioner(world, kind, settle_s=0.5):
+    """A ``prepare`` callback for capture_bend / capture_force that uses the simulator's world events.
+
+    world: the simulator's control path (softhand.sim.world_client.send_event). kind "bend": jig the finger
+    at the angle ({"do": "jig", ...}; None releases it); kind "force": rest a known force on its FSR
+    ({"do": "load", ...}; None removes it). Waits ``settle_s`` after each event so the sensors settle.
+    """
+    from softhand.sim.world_client import send_event
+
+    def prep(f, v):
+        if v is None:
+            send_event(world, {"do": "jig", "finger": f, "release": True} if kind == "bend"
+                       else {"do": "load", "finger": f, "force_n": 0.0})
+        elif kind == "bend":
+            send_event(world, {"do": "jig", "finger": f, "deg": v})
+        else:
+            send_event(world, {"do": "load", "finger": f, "force_n": v})
+        if v is not None:
+            time.sleep(settle_s)
+    return prep
+
+
 def _prepare_fn(args, kind):
     """How the finger gets positioned/loaded: a simulator world event (--world) or a prompt on the terminal."""
-    world = getattr(args, "world", None)
-    if world:
-        from softhand.sim.world_client import send_event
-
-        def prep(f, v):
-            if v is None:
-                send_event(world, {"do": "jig", "finger": f, "release": True} if kind == "bend"
-                           else {"do": "load", "finger": f, "force_n": 0.0})
-            elif kind == "bend":
-                send_event(world, {"do": "jig", "finger": f, "deg": v})
-            else:
-                send_event(world, {"do": "load", "finger": f, "force_n": v})
-            time.sleep(args.settle)
-        return prep
+    if getattr(args, "world", None):
+        return world_positioner(args.world, kind, args.settle)
 
     def ask(f, v):
         if v is None:
@@ -701,7 +712,7 @@ def cmd_bend(args):
 
 def cmd_force(args):
     fingers = _fingers_arg(args.finger)
-    weights = args.weight_g or [THESIS_WEIGHT_G]
+    weights = args.weight_g or list(THESIS_WEIGHTS_G)
     if any(not (0 < w < 5000) for w in weights):
         raise CalibrateError("--weight-g must be 0..5000 g")
     board = _open_board(args)
@@ -816,21 +827,23 @@ def add_parser(subparsers):
     q.add_argument("-o", "--output", required=True, help="calibration JSON to write")
     q.add_argument("--flash", action="store_true", help="also write it to the board")
     q.add_argument("--samples", type=int, default=5, help="`raw` readings averaged per point (default 5)")
-    q.add_argument("--world", help=argparse_suppress_help())
-    q.add_argument("--settle", type=float, default=0.5, help=argparse_suppress_help())
+    q.add_argument("--world", metavar="PATH", help="simulator only: its control path; the jig holds the finger "
+                   "instead of asking you")
+    q.add_argument("--settle", type=float, default=0.5, help="seconds to wait after positioning (default 0.5)")
     q.set_defaults(func=_run(cmd_bend))
 
     q = sub.add_parser("force", help="FSR capture with known weights (thesis: a 108.2 g battery)")
     board_opts(q)
     q.add_argument("--finger", default="all", help="1, 2, 3 or all (default all)")
     q.add_argument("--weight-g", type=float, action="append",
-                   help="known mass in grams; repeat for several (default 108.2)")
+                   help="known mass in grams; repeat for several (default 108.2 and 216.4, thesis 5.1.3)")
     q.add_argument("--base", help="calibration file to start from (default: the board's, else nominal values)")
     q.add_argument("-o", "--output", required=True, help="calibration JSON to write")
     q.add_argument("--flash", action="store_true", help="also write it to the board")
     q.add_argument("--samples", type=int, default=5, help="`raw` readings averaged per point (default 5)")
-    q.add_argument("--world", help=argparse_suppress_help())
-    q.add_argument("--settle", type=float, default=0.5, help=argparse_suppress_help())
+    q.add_argument("--world", metavar="PATH", help="simulator only: its control path; the world rests the loads "
+                   "on the FSR instead of asking you")
+    q.add_argument("--settle", type=float, default=0.5, help="seconds to wait after loading (default 0.5)")
     q.set_defaults(func=_run(cmd_force))
 
     q = sub.add_parser("record", help="record the free-space calibration sweep to CSV")
@@ -861,8 +874,3 @@ def add_parser(subparsers):
     q.add_argument("calib", help="calibration JSON")
     q.set_defaults(func=_run(cmd_flash))
     return p
-
-
-def argparse_suppress_help():
-    import argparse
-    return argparse.SUPPRESS
