@@ -173,21 +173,34 @@ def _calib_info(hello, st):
 
 def _fault_info(st):
     f = st.get("fault")
-    if f in (None, 0, "none", "", False):
+    if f in (None, 0, "", False) or (isinstance(f, str) and f.upper() == "NONE"):
         return None
     if isinstance(f, dict):
         code = f.get("code")
         return {"code": code, "name": f.get("name") or fault_name(code), "finger": f.get("finger"),
                 "message": f.get("message") or f.get("msg")}
     if isinstance(f, int):
-        return {"code": f, "name": fault_name(f), "finger": st.get("fault_finger"), "message": None}
-    return {"code": None, "name": str(f), "finger": st.get("fault_finger"), "message": None}
+        return {"code": f, "name": fault_name(f), "finger": st.get("fault_finger") or None,
+                "channel": st.get("fault_channel"), "message": None}
+    code = [k for k, v in FAULT_NAMES.items() if v == f]
+    return {"code": code[0] if code else None, "name": str(f), "finger": st.get("fault_finger") or None,
+            "channel": st.get("fault_channel"), "message": None}
 
 
 def gather_status(b, timeout=5.0):
     """One normalised status dict from ``hello`` + ``status`` (the ``status --json`` object)."""
     hello = b.info or b.hello(timeout=timeout)
     st = b.command("status", timeout=timeout)
+    cal = _calib_info(hello, st)
+    if cal["valid"] and not cal["checksum"]:
+        try:     # hello/status say valid or not; the checksum of the one in force comes from `calib show`
+            shown = b.command("calib show", timeout=timeout)
+            obj = shown.get("calibration")
+            if isinstance(obj, dict):
+                cal["checksum"] = obj.get("checksum")
+                cal["source"] = shown.get("source")
+        except link.BoardError:
+            pass
     fingers = []
     raw_f = st.get("fingers") or []
     for i in range(3):
@@ -204,13 +217,14 @@ def gather_status(b, timeout=5.0):
             "contact_force_n": None if fc is None else fc / 1000.0,
             "target_n": None if fd.get("target_mN") is None else fd["target_mN"] / 1000.0,
             "angle_deg": None if fd.get("angle_cdeg") is None else fd["angle_cdeg"] / 100.0,
+            "stiffness": fd.get("stiffness"),
         })
     hs = st.get("state", st.get("hand_state"))
     return {
         "port": b.port,
         "state": state_name(hs) if hs is not None else None,
         "fault": _fault_info(st),
-        "calibration": _calib_info(hello, st),
+        "calibration": cal,
         "firmware": hello.get("fw"),
         "protocol": hello.get("proto"),
         "host_protocol": protocol.PROTOCOL_VERSION,
@@ -269,22 +283,31 @@ def _finger_statuses(st):
 
 
 def grasp_outcome(st):
-    """"holding" | "no_object" | "fault" | None (still going) from a ``status`` reply."""
-    hs = st.get("state", st.get("hand_state"))
-    if _fault_info(st) is not None or state_name(hs) == "FAULT":
+    """"holding" | "no_object" | "lost" | "fault" | None (still going) from a ``status`` reply.
+
+    Fingers with a 0 target take no part (the firmware leaves them vented). Holding = every finger
+    used is HOLDING; one used finger that closed fully without contact (NO_OBJECT) or lost it fails the grasp.
+    """
+    hs = state_name(st.get("state", st.get("hand_state")))
+    if _fault_info(st) is not None or hs == "FAULT":
         return "fault"
-    stats = _finger_statuses(st)
-    if stats and any(x in ("FAULT",) for x in stats):
+    used = []
+    for fd in st.get("fingers") or []:
+        if not isinstance(fd, dict):
+            continue
+        if fd.get("target_mN", 1) == 0 and status_name(fd.get("status")) == "IDLE":
+            continue
+        used.append(status_name(fd.get("status")))
+    if not used:
+        return None
+    if "FAULT" in used:
         return "fault"
-    if stats and all(x == "HOLDING" for x in stats):
+    if "NO_OBJECT" in used:
+        return "no_object"
+    if "LOST" in used:
+        return "lost"
+    if all(x == "HOLDING" for x in used):
         return "holding"
-    if stats and any(x in ("NO_OBJECT", "LOST") for x in stats) and state_name(hs) in ("IDLE", "RELEASE"):
-        return "no_object"
-    if stats and all(x in ("NO_OBJECT", "IDLE") for x in stats) and "NO_OBJECT" in stats:
-        return "no_object"
-    obj = st.get("object")
-    if isinstance(obj, str) and obj.lower() in ("holding", "no_object", "fault"):
-        return obj.lower()
     return None
 
 
@@ -329,6 +352,7 @@ def cmd_grasp(args):
         print(json.dumps(result))
     msg = {"holding": "holding the object after %.1f s" % secs,
            "no_object": "no object: the fingers closed fully without contact (%.1f s)" % secs,
+           "lost": "contact lost (the object slipped or was taken away) after %.1f s" % secs,
            "fault": "fault: %s" % (result["fault"] or {}).get("name", "?"),
            "timeout": "no outcome within %.0f s (finger status: %s)" % (args.wait_timeout, result["fingers"])}[outcome]
     say(msg)
@@ -369,7 +393,9 @@ def cmd_set(args):
                 items = params.get("params", params)
                 for k in sorted(items):
                     v = items[k]
-                    if isinstance(v, dict):
+                    if isinstance(v, list) and len(v) == 3:      # [value, lo, hi]
+                        print("%-16s %-8s (%s..%s)" % (k, v[0], v[1], v[2]))
+                    elif isinstance(v, dict):
                         extra = "  (%s..%s)" % (v.get("min"), v.get("max")) if "min" in v else ""
                         print("%-24s %s%s" % (k, v.get("value"), extra))
                     else:

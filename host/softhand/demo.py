@@ -84,6 +84,96 @@ def _fmt(v, f):
     return "-" if v is None else f % v
 
 
+# -- analysis (pure functions on the recorded telemetry and the world's truth log) -------------------
+
+def load_truth(path):
+    """The sim's truth log (JSON lines: t in s, force_n / angle_deg lists per finger, object state)."""
+    out = []
+    with open(path) as f:
+        for line in f:
+            line = line.strip()
+            if not line:
+                continue
+            try:
+                out.append(json.loads(line))
+            except ValueError:
+                continue     # a line cut by the VM's exit
+    return out
+
+
+def clock_offset_ms(records, truth, finger=0):
+    """Board t_ms minus world t*1000, from the first record/sample where the finger's valve duty turns
+    on (both logs carry the duty the firmware wrote). None if either log never shows it."""
+    t_rec = next((r["t_ms"] for r in records if r["fingers"][finger]["duty_u16"] > 0), None)
+    t_tru = next((s["t"] * 1000.0 for s in truth if s.get("duty_u16", [0, 0, 0])[finger] > 0), None)
+    if t_rec is None or t_tru is None:
+        return None
+    return t_rec - t_tru
+
+
+def contact_delays_ms(records, truth, offset_ms, t0_ms=None, eps_n=0.02):
+    """Per finger: (board's CONTACT time) - (world's first true touch), in ms (thesis 5.5 measured ~400 ms
+    with a 2 N threshold). ``records`` board telemetry, ``truth`` world samples, ``offset_ms`` board - world
+    clock. A touch is true force > eps_n; detection is the finger's status leaving IDLE/MOVING for
+    CONTACT/HOLDING. None for a finger where either never happens."""
+    out = []
+    for i in range(3):
+        touch = next((s["t"] * 1000.0 for s in truth
+                      if s["force_n"][i] > eps_n and (t0_ms is None or s["t"] * 1000.0 + offset_ms >= t0_ms)), None)
+        det = next((r["t_ms"] - offset_ms for r in records
+                    if r["fingers"][i]["status"] in (2, 3) and (t0_ms is None or r["t_ms"] >= t0_ms)), None)
+        out.append(None if touch is None or det is None else det - touch)
+    return out
+
+
+def settling_ms(truth, targets_mN, t_start_s, t_end_s, band_frac=0.1, band_min_n=0.1):
+    """Per finger: time from ``t_start_s`` (force control on) until the TRUE force enters and then stays
+    inside target +- max(band_min_n, band_frac * target) up to ``t_end_s`` (the thesis read ~800 ms for a
+    2.5 N step, fig. 5.19). None if it is outside the band at t_end_s."""
+    out = []
+    for i in range(3):
+        tgt = targets_mN[i] / 1000.0
+        band = max(band_min_n, band_frac * tgt)
+        last_out = None
+        seen = False
+        for s in truth:
+            if s["t"] < t_start_s or s["t"] > t_end_s:
+                continue
+            seen = True
+            if abs(s["force_n"][i] - tgt) > band:
+                last_out = s["t"]
+        if not seen or (last_out is not None and last_out >= t_end_s - 1e-9):
+            out.append(None)
+        else:
+            out.append(0.0 if last_out is None else (last_out - t_start_s) * 1000.0)
+    return out
+
+
+def rmse_n(truth, targets_mN, t_start_s, t_end_s):
+    """Per finger RMSE (N) of the world's true contact force against the target over [t_start_s, t_end_s]."""
+    out = []
+    for i in range(3):
+        tgt = targets_mN[i] / 1000.0
+        e = [(s["force_n"][i] - tgt) ** 2 for s in truth if t_start_s <= s["t"] <= t_end_s]
+        out.append(math.sqrt(sum(e) / len(e)) if e else None)
+    return out
+
+
+def outcome_of(truth, t_from_s, t_to_s):
+    """"held" (never dropped, never deformed), "deformed" (held but the cup took a permanent set: the
+    thesis's failure), "dropped", or "not gripped", over the world's object states in [t_from_s, t_to_s]."""
+    states = [s.get("object") for s in truth if t_from_s <= s["t"] <= t_to_s]
+    if not states:
+        return "unknown"
+    if any(x in ("dropped", "released") for x in states):
+        return "dropped"
+    if any(x == "deformed" for x in states):
+        return "deformed"
+    if states[-1] == "held":
+        return "held"
+    return "not gripped"
+
+
 def run_demo(out_dir, quick=False, speed=1.0, seed=1, plant_seed=7, cycles=None, keep_flash=False, progress=None):
     raise DemoError("the demo needs the simulator (softhand.sim.vmproc, world_client) and the firmware; "
                     "not available in this checkout yet")
