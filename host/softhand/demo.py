@@ -126,10 +126,11 @@ def contact_delays_ms(records, truth, offset_ms, t0_ms=None, eps_n=0.02):
     return out
 
 
-def settling_ms(truth, targets_mN, t_start_s, t_end_s, band_frac=0.1, band_min_n=0.1):
+def settling_ms(truth, targets_mN, t_start_s, t_end_s, band_frac=0.1, band_min_n=0.1, min_hold_s=0.3):
     """Per finger: time from ``t_start_s`` (force control on) until the TRUE force enters and then stays
     inside target +- max(band_min_n, band_frac * target) up to ``t_end_s`` (the thesis read ~800 ms for a
-    2.5 N step, fig. 5.19). None if it is outside the band at t_end_s."""
+    2.5 N step, fig. 5.19). None if it is not inside the band for at least ``min_hold_s`` before t_end_s
+    (a force that merely passes through the band at the end has not settled)."""
     out = []
     for i in range(3):
         tgt = targets_mN[i] / 1000.0
@@ -142,7 +143,7 @@ def settling_ms(truth, targets_mN, t_start_s, t_end_s, band_frac=0.1, band_min_n
             seen = True
             if abs(s["force_n"][i] - tgt) > band:
                 last_out = s["t"]
-        if not seen or (last_out is not None and last_out >= t_end_s - 1e-9):
+        if not seen or (last_out is not None and last_out > t_end_s - min_hold_s):
             out.append(None)
         else:
             out.append(0.0 if last_out is None else (last_out - t_start_s) * 1000.0)

@@ -1,0 +1,62 @@
+"""The demo: its metrics on synthetic logs with known answers, and a reduced end-to-end run (``--quick``)
+on the virtual board (deploy with mpremote, calibrate, sweep, fit, flash, grasp, lift, rotate, release)."""
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from softhand import demo
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _rec(t_ms, statuses, duty=(0, 0, 0)):
+    return {"seq": t_ms // 10, "t_ms": t_ms, "hand_state": 1, "fault_code": 0, "fault_finger": 0, "preset": 0,
+            "fingers": [{"state": 1, "status": st, "angle_cdeg": 0, "fm_mN": 0, "fi_mN": 0, "fc_mN": 0,
+                         "target_mN": 500, "duty_u16": d, "bend_raw": 0, "force_raw": 0, "press_raw": -1}
+                        for st, d in zip(statuses, duty)]}
+
+
+def _truth(t, forces, duty=(0, 0, 0), obj="free"):
+    return {"t": t, "force_n": list(forces), "angle_deg": [0, 0, 0], "duty_u16": list(duty), "object": obj}
+
+
+def test_clock_offset_and_contact_delay_known_values():
+    # the world's clock runs 2500 ms behind the board's; valves open at world t = 1.0 s
+    truth = [_truth(1.0 + k * 0.005, [0, 0, 0], duty=(1000, 1000, 1000) if k else (0, 0, 0)) for k in range(400)]
+    for s in truth:                       # true first touch at 2.0 / 2.1 / 2.2 s world time
+        s["force_n"] = [0.05 if s["t"] >= 2.0 + 0.1 * i - 1e-9 else 0.0 for i in range(3)]
+    recs = [_rec(3500 + k * 10, [1, 1, 1], duty=(1000, 1000, 1000) if k else (0, 0, 0)) for k in range(200)]
+    for r in recs:                        # the board says CONTACT 250 / 300 / 350 ms after the touch
+        w = r["t_ms"] - 2500
+        r["fingers"] = [dict(fd, status=2 if w >= 2000 + 100 * i + 250 + 50 * i else 1)
+                        for i, fd in enumerate(r["fingers"])]
+    off = demo.clock_offset_ms(recs, truth)
+    assert abs(off - 2505) <= 10          # first records/samples with duty on: 3510 ms vs 1.005 s
+    d = demo.contact_delays_ms(recs, truth, 2500)
+    assert [round(x) for x in d] == [250, 300, 350]
+
+
+def test_settling_rmse_and_outcome_known_values():
+    tgt = (500, 500, 1000)
+    truth = []
+    for k in range(1001):                 # 0..5 s at 5 ms
+        t = k * 0.005
+        f1 = 0.5 * (1 - math.exp(-t / 0.2))           # enters 0.5 +- 0.1 at t = 0.2 ln 5 = 0.322 s
+        f2 = 0.5 + (0.3 if t < 1.0 else 0.05)          # leaves the band until 1.0 s
+        f3 = 1.0 + 0.2 * math.sin(2 * math.pi * t)     # never settles in +-0.1
+        truth.append(_truth(t, [f1, f2, f3], obj="held"))
+    st = demo.settling_ms(truth, tgt, 0.0, 5.0)
+    assert abs(st[0] - 322) < 6 and abs(st[1] - 995) < 6 and st[2] is None
+    r = demo.rmse_n(truth, tgt, 2.0, 5.0)
+    assert r[1] == pytest.approx(0.05, abs=1e-9)
+    assert r[2] == pytest.approx(0.2 / math.sqrt(2), rel=0.02)
+    assert demo.outcome_of(truth, 0, 5) == "held"
+    truth[500]["object"] = "deformed"
+    assert demo.outcome_of(truth, 0, 5) == "deformed"
+    truth[700]["object"] = "dropped"
+    assert demo.outcome_of(truth, 0, 5) == "dropped"
