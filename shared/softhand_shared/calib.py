@@ -119,7 +119,7 @@ def _canon_str(s, out):
     out.append('"')
     for ch in s:
         c = ord(ch)
-        if 0x20 <= c <= 0x7F and c != 0x22 and c != 0x5C:  # json.dumps leaves DEL (0x7f) as is
+        if 0x20 <= c < 0x7F and c != 0x22 and c != 0x5C:
             out.append(ch)
             continue
         e = _ESC.get(c)
@@ -211,6 +211,8 @@ def _typename(v):
     if v is True or v is False:
         return "a boolean"
     t = type(v)
+    if t is int:
+        return "an integer"
     if t is float:
         return "a float"
     if t is str:
