@@ -1,0 +1,106 @@
+"""Calibration storage on the board's flash: load + validate at boot, atomic replace with recovery.
+
+Files (``path`` is "/calib.json" on a board): ``path`` (the calibration in use), ``path + ".new"`` (a write
+in progress), ``path + ".bak"`` (the previous good calibration, kept).
+
+``store(path, text)`` writes a new calibration so that a power cut at ANY point leaves the old or the new
+one, never a broken one:
+
+1. refuse text that calib.loads() does not accept (the files are not touched);
+2. write ``.new`` completely, close it, read it back and check it byte for byte;
+3. remove the old ``.bak``, rename ``path`` -> ``.bak`` (the last good one survives);
+4. rename ``.new`` -> ``path``.
+
+No rename ever targets an existing file (FAT's rename is not atomic onto one; littlefs's is).
+
+``load(path)`` at boot applies the recovery rule, then returns (obj, None, source) or (None, reason, ""):
+
+- ``path`` valid: use it; a leftover ``.new`` is an unfinished write cut before step 3 -> removed (old kept).
+- ``path`` missing or invalid and ``.new`` valid: the cut came between steps 3 and 4 (or the file was
+  damaged later) -> finish the write (rename ``.new`` -> ``path``) and use it (new).
+- else ``.bak`` valid: use the previous calibration (source "bak"; the bad file is left for inspection).
+- else no calibration: the reason for ``path`` (missing, truncated, checksum, range...).
+
+``fs`` is the ``os`` module (injectable for tests). Allocates freely; never runs in the control step.
+"""
+import os
+
+from softhand_shared import calib
+
+
+def _read(fs, p):
+    try:
+        with open(p, "rb") as f:
+            return f.read(calib.MAX_FILE_BYTES + 1)
+    except OSError:
+        return None
+
+
+def _exists(fs, p):
+    try:
+        fs.stat(p)
+        return True
+    except OSError:
+        return False
+
+
+def _remove(fs, p):
+    try:
+        fs.remove(p)
+    except OSError:
+        pass
+
+
+def _check(fs, p):
+    data = _read(fs, p)
+    if data is None:
+        return None, "%s missing" % p
+    obj, reason = calib.loads(data)
+    if obj is None:
+        return None, "%s: %s" % (p, reason)
+    return obj, None
+
+
+def load(path, fs=os):
+    obj, reason = _check(fs, path)
+    if obj is not None:
+        if _exists(fs, path + ".new"):
+            _remove(fs, path + ".new")
+        return obj, None, "main"
+    nobj, _ = _check(fs, path + ".new")
+    if nobj is not None:
+        try:
+            if _exists(fs, path):
+                _remove(fs, path)
+            fs.rename(path + ".new", path)
+            return nobj, None, "new"
+        except OSError:
+            return nobj, None, "new-unrenamed"
+    bobj, _ = _check(fs, path + ".bak")
+    if bobj is not None:
+        return bobj, None, "bak"
+    return None, reason, ""
+
+
+def store(path, text, fs=os):
+    """Validate and atomically install calibration ``text`` (str or bytes). -> (obj, None) or (None, reason)."""
+    if isinstance(text, str):
+        text = text.encode()
+    obj, reason = calib.loads(text)
+    if obj is None:
+        return None, reason
+    tmp = path + ".new"
+    try:
+        with open(tmp, "wb") as f:
+            f.write(text)
+        back = _read(fs, tmp)
+        if back != bytes(text):
+            _remove(fs, tmp)
+            return None, "read-back of %s differs (flash full or failing?)" % tmp
+        if _exists(fs, path):
+            _remove(fs, path + ".bak")
+            fs.rename(path, path + ".bak")
+        fs.rename(tmp, path)
+    except OSError as e:
+        return None, "write failed: %s" % e
+    return obj, None

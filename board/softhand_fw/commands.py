@@ -1,0 +1,296 @@
+"""Host commands (DESIGN "Wire protocol"): one line in, one reply line out.
+
+``Commands(ctl)``.handle(line_bytes) -> reply bytes (``OK <cmd> {json}`` or ``ERR <cmd|?> <code> <msg>``).
+Every argument is parsed and range-checked before anything changes, so a refused command changes nothing.
+Runs in the main loop between control steps (it may allocate; the control step does not).
+
+| command | does | refused with |
+|---|---|---|
+| hello | protocol/firmware version, board profile, calibration validity | |
+| status | hand + per-finger state, status, forces, stiffness, fault, loop figures | |
+| grasp <preset> / grasp f1 f2 f3 | closed-loop grasp (targets mN, 0 = finger unused) | calib, state, range |
+| target f1 f2 f3 | new targets while grasping (step references) | calib, state, range |
+| release | vent every finger (RELEASE, then IDLE) | |
+| clear | clear a latched fault | |
+| tele <hz> | telemetry rate 0 (off, the boot default) .. 1000 Hz | range |
+| set <key> <int> / get <key> / params | tunables of params.py | unknown, range |
+| sweep <1|2|3|all> <cycles> | thesis calibration ramp, open loop, cycles 1..100 | state, range |
+| raw | 16-sample average of every raw ADC channel | |
+| duty <finger> <u16> | manual open-loop duty 0..max_closure (0 vents) | state, range |
+| vent | every valve to 0 now (a fault stays latched) | |
+| calib begin <nbytes> <crc32hex> / data <hex> / commit / abort / show | calibration upload | busy, range, parse, calib, io |
+"""
+import json
+
+from softhand_shared import calib, protocol
+
+from . import calstore, config
+from .finger import IDLE, MANUAL, STIFF_NAMES
+from .params import KEYS
+
+try:
+    from softhand_shared.version import FW_VERSION
+except ImportError:
+    FW_VERSION = "0.1.0"
+
+P = protocol
+
+
+class _Err(Exception):
+    def __init__(self, code, msg):
+        self.code = code
+        self.msg = msg
+
+
+def _hexbytes(s):
+    if len(s) % 2:
+        raise _Err(P.ERR_PARSE, "odd number of hex digits")
+    out = bytearray(len(s) // 2)
+    for i in range(len(out)):
+        hi = _hexval(s[2 * i])
+        lo = _hexval(s[2 * i + 1])
+        if hi < 0 or lo < 0:
+            raise _Err(P.ERR_PARSE, "not hex: %r" % s[2 * i:2 * i + 2])
+        out[i] = (hi << 4) | lo
+    return out
+
+
+def _hexval(ch):
+    c = ord(ch)
+    if 48 <= c <= 57:
+        return c - 48
+    if 97 <= c <= 102:
+        return c - 87
+    if 65 <= c <= 70:
+        return c - 55
+    return -1
+
+
+class Commands:
+    def __init__(self, ctl):
+        self.ctl = ctl
+        self.up = None        # calibration upload buffer (bytearray) while one is open
+        self.up_n = 0
+        self.up_crc = ""
+
+    def handle(self, line):
+        name = "?"
+        try:
+            name, args = P.parse_command(line)
+            obj = getattr(self, "c_" + name)(args)
+            return P.format_ok(name, json.dumps(obj))
+        except P.ProtocolError as e:
+            return P.format_err(e.cmd if name == "?" else name, e.code, e.message)
+        except _Err as e:
+            return P.format_err(name, e.code, e.msg)
+        except MemoryError:
+            self.up = None
+            return P.format_err(name, P.ERR_BUSY, "out of memory")
+
+    # ---- helpers ----------------------------------------------------------------------------------
+    def _ok_or_raise(self, err):
+        if err is not None:
+            raise _Err(err[0], err[1])
+
+    def _targets(self, args):
+        lim = self.ctl.params.ceiling_mN - 1
+        return [P.parse_int(args[i], 0, lim, "f%d_mN" % (i + 1)) for i in range(3)]
+
+    def _finger_json(self, f):
+        e = f.est
+        return {"state": P.STATE_NAMES[f.state], "status": P.STATUS_NAMES[f.status],
+                "angle_cdeg": e.angle_cdeg, "fm_mN": e.fm_mN, "fi_mN": e.fi_mN, "fc_mN": e.fc_mN,
+                "target_mN": f.target_mN, "duty_u16": f.valve.out_u16, "threshold_mN": f.threshold_mN(),
+                "stiffness": STIFF_NAMES[f.stiffness], "stiff_cdeg_per_N": f.stiff_slope,
+                "fault": P.FAULT_NAMES[f.fault_code]}
+
+    # ---- commands ---------------------------------------------------------------------------------
+    def c_hello(self, args):
+        c = self.ctl
+        h = c.hand
+        return {"proto": P.PROTOCOL_VERSION, "fw": FW_VERSION, "board": c.board.profile.get("name", "?"),
+                "calib": bool(h.calib_ok), "calib_reason": h.calib_reason, "tele_hz": c.tele_hz,
+                "period_us": config.CONTROL_PERIOD_US}
+
+    def c_status(self, args):
+        c = self.ctl
+        h = c.hand
+        from .limits import CH_NAMES
+        return {"state": P.STATE_NAMES[h.state], "fault": P.FAULT_NAMES[h.display_fault()],
+                "fault_finger": h.fault_finger, "fault_channel": CH_NAMES[h.fault_channel],
+                "preset": P.PRESET_NAMES[h.active_preset()], "preset_idx": h.preset_idx,
+                "targets": list(h.targets), "balanced": h.targets[0] + h.targets[1] == h.targets[2],
+                "calib": bool(h.calib_ok), "calib_reason": h.calib_reason, "calib_source": h.calib_source,
+                "fingers": [self._finger_json(f) for f in h.fingers],
+                "steps": c.steps, "overruns": c.overruns, "max_step_us": c.max_step_us,
+                "tele_hz": c.tele_hz, "tele_dropped": c.tele_dropped, "ev_lost": h.ev_lost,
+                "button_presses": c.button.presses if c.button else 0}
+
+    def c_grasp(self, args):
+        h = self.ctl.hand
+        if len(args) == 1:
+            if args[0] not in P.PRESETS:
+                raise _Err(P.ERR_RANGE, "unknown preset %s (one of %s)" % (args[0], " ".join(P.PRESET_NAMES)))
+            idx = P.PRESET_NAMES.index(args[0])
+            self._ok_or_raise(h.grasp_preset(idx))
+        else:
+            t = self._targets(args)
+            self._ok_or_raise(h.grasp_forces(t[0], t[1], t[2]))
+        tg = h.targets
+        return {"targets": list(tg), "preset": P.PRESET_NAMES[h.preset_idx] if h.preset_idx >= 0 else "custom",
+                "balanced": tg[0] + tg[1] == tg[2]}
+
+    def c_target(self, args):
+        h = self.ctl.hand
+        t = self._targets(args)
+        self._ok_or_raise(h.set_targets(t[0], t[1], t[2]))
+        return {"targets": t, "balanced": t[0] + t[1] == t[2]}
+
+    def c_release(self, args):
+        self.ctl.hand.release()
+        return {"state": "RELEASE"}
+
+    def c_clear(self, args):
+        h = self.ctl.hand
+        was = P.FAULT_NAMES[h.fault_code]
+        h.clear()
+        return {"cleared": was}
+
+    def c_tele(self, args):
+        hz = P.parse_int(args[0], 0, config.TELE_MAX_HZ, "hz")
+        self.ctl.set_tele(hz)
+        return {"hz": hz}
+
+    def _key(self, k):
+        for e in KEYS:
+            if e[0] == k:
+                return e
+        raise _Err(P.ERR_RANGE, "unknown key %s (see params)" % k)
+
+    def c_set(self, args):
+        e = self._key(args[0])
+        v = P.parse_int(args[1], e[2], e[3], args[0])
+        p = self.ctl.params
+        setattr(p, e[1], v)
+        for f in self.ctl.hand.fingers:  # gains and the output ceiling take effect at once, even while holding
+            f.pi.set_gains(p.kp_u16_per_N, p.ki_u16_per_Ns)
+            f.pi.u_max = p.max_closure_u16
+        return {args[0]: v}
+
+    def c_get(self, args):
+        e = self._key(args[0])
+        return {args[0]: getattr(self.ctl.params, e[1])}
+
+    def c_params(self, args):
+        p = self.ctl.params
+        return {e[0]: [getattr(p, e[1]), e[2], e[3]] for e in KEYS}
+
+    def c_sweep(self, args):
+        h = self.ctl.hand
+        if args[0] == "all":
+            which = (0, 1, 2)
+        else:
+            which = (P.parse_int(args[0], 1, 3, "finger") - 1,)
+        cycles = P.parse_int(args[1], 1, 100, "cycles")
+        if h.fault_code:
+            raise _Err(P.ERR_STATE, "fault %s latched; send clear" % P.FAULT_NAMES[h.fault_code])
+        if not h.idle():
+            raise _Err(P.ERR_STATE, "hand is %s; release first" % P.STATE_NAMES[h.state])
+        for i in which:
+            h.fingers[i].sweep(cycles)
+        p = self.ctl.params
+        per_cycle_ms = ((p.sweep_max_u16 - 1) // p.ramp_step_u16 + 2) * p.ramp_period_ms + config.SWEEP_REST_MS
+        return {"fingers": [i + 1 for i in which], "cycles": cycles, "duration_ms": cycles * per_cycle_ms,
+                "calib": bool(h.calib_ok)}
+
+    def c_raw(self, args):
+        b = self.ctl.board
+        n = 16
+        out = {}
+        for name, chans in (("bend", b.bend), ("force", b.force), ("press", b.press)):
+            if chans is None:
+                out[name] = [-1, -1, -1]
+                continue
+            vals = []
+            for ch in chans:
+                s = 0
+                for _ in range(n):
+                    s += ch.read_u16()
+                vals.append((s + n // 2) // n)
+            out[name] = vals
+        out["samples"] = n
+        return out
+
+    def c_duty(self, args):
+        h = self.ctl.hand
+        i = P.parse_int(args[0], 1, 3, "finger") - 1
+        d = P.parse_int(args[1], 0, self.ctl.params.max_closure_u16, "duty_u16")
+        if h.fault_code:
+            raise _Err(P.ERR_STATE, "fault %s latched; send clear" % P.FAULT_NAMES[h.fault_code])
+        f = h.fingers[i]
+        if f.state != IDLE and f.state != MANUAL or h.grasping():
+            raise _Err(P.ERR_STATE, "finger %d is %s; release first" % (i + 1, P.STATE_NAMES[f.state]))
+        f.manual(d)
+        return {"finger": i + 1, "duty_u16": d}
+
+    def c_vent(self, args):
+        self.ctl.vent_all()
+        return {"vented": True}
+
+    def c_calib(self, args):
+        sub = args[0]
+        return getattr(self, "cal_" + sub)(args[1:])
+
+    def cal_begin(self, a):
+        n = P.parse_int(a[0], 1, calib.MAX_FILE_BYTES, "nbytes")
+        crc = a[1].lower()
+        if len(crc) != 8 or any(_hexval(ch) < 0 for ch in crc):
+            raise _Err(P.ERR_PARSE, "crc32 must be 8 hex digits")
+        self.up = bytearray(n)
+        self.up_n = 0
+        self.up_crc = crc
+        return {"nbytes": n}
+
+    def cal_data(self, a):
+        if self.up is None:
+            raise _Err(P.ERR_STATE, "no upload open (calib begin first)")
+        s = a[0]
+        if len(s) > P.CALIB_DATA_MAX_HEX:
+            raise _Err(P.ERR_RANGE, "at most %d hex digits per line" % P.CALIB_DATA_MAX_HEX)
+        d = _hexbytes(s)
+        if self.up_n + len(d) > len(self.up):
+            raise _Err(P.ERR_RANGE, "more data than announced (%d bytes)" % len(self.up))
+        self.up[self.up_n:self.up_n + len(d)] = d
+        self.up_n += len(d)
+        return {"have": self.up_n, "of": len(self.up)}
+
+    def cal_commit(self, a):
+        c = self.ctl
+        if self.up is None:
+            raise _Err(P.ERR_STATE, "no upload open (calib begin first)")
+        if self.up_n != len(self.up):
+            raise _Err(P.ERR_RANGE, "have %d of %d bytes" % (self.up_n, len(self.up)))
+        if calib.crc32_hex(self.up) != self.up_crc:
+            raise _Err(P.ERR_CALIB, "crc32 mismatch: got %s, announced %s" % (calib.crc32_hex(self.up), self.up_crc))
+        if not c.hand.idle() and not c.hand.fault_code:
+            raise _Err(P.ERR_BUSY, "hand is %s; release first" % P.STATE_NAMES[c.hand.state])
+        obj, reason = calib.loads(bytes(self.up))
+        if obj is None:
+            self.up = None
+            raise _Err(P.ERR_CALIB, reason)
+        obj, reason = calstore.store(c.calib_path, bytes(self.up))
+        self.up = None
+        if obj is None:
+            raise _Err(P.ERR_IO, reason)
+        c.hand.apply_calibration(obj, None, "main")
+        return {"stored": c.calib_path, "checksum": obj["checksum"], "preset": obj["preset"]}
+
+    def cal_abort(self, a):
+        had = self.up is not None
+        self.up = None
+        return {"aborted": had}
+
+    def cal_show(self, a):
+        h = self.ctl.hand
+        return {"valid": bool(h.calib_ok), "reason": h.calib_reason, "source": h.calib_source,
+                "calibration": h.calib_obj}

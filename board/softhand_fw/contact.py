@@ -1,0 +1,49 @@
+"""Contact detection on the estimated contact force (thesis 3.3.3 and 5.5).
+
+The thesis declares contact when F_c exceeds the finger's threshold (2 N, 0.4 N, 0.6 N for fingers 1-3,
+chosen from the internal-force residuals, fig. 5.9). One noisy sample must not do it, so
+``ContactDetector.update(fc_mN, threshold_mN)`` counts consecutive steps above the threshold and reports
+contact after ``n_samples`` of them (default config.CONTACT_SAMPLES = 3, i.e. 15 ms at 200 Hz, on top of the
+~15 ms of the estimator's IIR). Against the thesis ramp (+2 % per 200 ms) that is a delay of well under
+one ramp step (the thesis saw ~400 ms with a 2 N threshold, most of it from the threshold itself).
+
+After contact, ``lost`` becomes 1 when F_c stays below half of min(threshold, target) for config.LOST_MS
+(the object slipped out or was taken); it clears as soon as contact is seen again. Allocation-free.
+"""
+from . import config
+
+
+class ContactDetector:
+    def __init__(self):
+        self.n_samples = config.CONTACT_SAMPLES
+        self.reset()
+
+    def reset(self):
+        self.above = 0
+        self.contact = 0
+        self.low_ms = 0
+        self.lost = 0
+
+    def update(self, fc_mN, threshold_mN, target_mN, dt_ms):
+        """Feed one step's F_c (mN); returns 1 once contact is established (stays 1 until reset())."""
+        if fc_mN > threshold_mN:
+            if self.above < self.n_samples:
+                self.above += 1
+        else:
+            self.above = 0
+        if not self.contact:
+            if self.above >= self.n_samples:
+                self.contact = 1
+                self.low_ms = 0
+            return self.contact
+        level = threshold_mN if threshold_mN < target_mN else target_mN
+        if fc_mN < (level >> 1):
+            if self.low_ms < config.LOST_MS:
+                self.low_ms += dt_ms
+            if self.low_ms >= config.LOST_MS:
+                self.lost = 1
+        else:
+            self.low_ms = 0
+            if self.above >= self.n_samples:
+                self.lost = 0
+        return self.contact

@@ -1,0 +1,330 @@
+"""The whole hand: three fingers, presets and targets, calibration, hand state, faults and events.
+
+``Hand(board, params)``; ``step(dt_us)`` runs every finger's control step (finger.py) and aggregates,
+allocation-free. Fingers 1 and 2 sit on one side, finger 3 opposite (thesis 4.1.1).
+
+Targets and the two-side rule (thesis 5.8): the presets (protocol.PRESETS) obey F1 + F2 = F3 so the two
+sides push equally; ``grasp_forces`` accepts any per-finger targets (a single-finger experiment needs
+0/0/x), and reports ``balanced`` = (F1 + F2 == F3) so the host can warn. A target of 0 leaves that finger
+vented (not used). Targets may change while holding (``set_targets``, thesis fig. 5.20 step references).
+
+Faults: a limit trip on any finger vents the WHOLE hand (a grasp with one finger gone pushes the object
+off the others) and latches until ``clear()``; ``fault_code``/``fault_finger``(1..3)/``fault_channel``
+name the first trip. Calibration: without a valid one (``calib_ok`` 0, ``calib_reason`` says why) the
+closed-loop commands are refused and the hand reports FAULT_CALIB in ``calib_fault`` (telemetry shows it as
+the fault code while idle); sweep/raw/duty/vent still work on nominal sensor parameters.
+
+Events for the host (EV lines) are queued in a preallocated ring (``ev``, 4 ints per event) by the step
+and formatted by app.py outside it: EV_STATE (finger, state, status), EV_FAULT (finger, code, channel),
+EV_SWEEP (finger), EV_STIFF (finger, stiffness, slope), EV_BUTTON (kind, action), EV_PRESET (index).
+"""
+from array import array
+
+from softhand_shared import protocol
+
+from . import config
+from .estimation import FingerModel
+from .finger import Finger, APPROACH, FORCE, RELEASE, FAULT, SWEEP, MANUAL, IDLE
+from .sensing import FingerSensing
+
+EV_STATE = 1
+EV_FAULT = 2
+EV_SWEEP = 3
+EV_STIFF = 4
+EV_BUTTON = 5
+EV_PRESET = 6
+EV_CAP = 32
+
+# Button actions reported in EV_BUTTON
+ACT_NONE = 0
+ACT_GRASP = 1
+ACT_RELEASE = 2
+ACT_PRESET = 3
+ACT_CLEAR = 4
+ACT_REFUSED = 5
+ACT_NAMES = ("none", "grasp", "release", "next_preset", "clear", "refused")
+
+
+class Hand:
+    def __init__(self, board, params):
+        self.board = board
+        self.params = params
+        self.models = tuple(FingerModel() for _ in range(3))
+        press = board.press
+        self.fingers = tuple(
+            Finger(i, FingerSensing(board.bend[i], board.force[i], press[i] if press else None, self.models[i]),
+                   board.valves[i], params)
+            for i in range(3))
+        self.state = IDLE
+        self.fault_code = 0
+        self.fault_finger = 0
+        self.fault_channel = 0
+        self.calib_ok = 0
+        self.calib_reason = "no calibration loaded"
+        self.calib_obj = None
+        self.calib_source = ""
+        self.preset_idx = 0
+        self.targets = array("i", [0, 0, 0])
+        self.ev = array("i", [0] * (EV_CAP * 4))
+        self.ev_head = 0
+        self.ev_tail = 0
+        self.ev_lost = 0
+
+    # ---- events (ring buffer, allocation-free) ------------------------------------------------------
+    def push_ev(self, kind, a, b, c):
+        nxt = (self.ev_head + 1) % EV_CAP
+        if nxt == self.ev_tail:
+            self.ev_lost += 1
+            return
+        j = self.ev_head * 4
+        self.ev[j] = kind
+        self.ev[j + 1] = a
+        self.ev[j + 2] = b
+        self.ev[j + 3] = c
+        self.ev_head = nxt
+
+    def pop_ev(self):
+        """-> index into self.ev of the oldest event, or -1. Call ev_done() after reading it."""
+        if self.ev_tail == self.ev_head:
+            return -1
+        return self.ev_tail * 4
+
+    def ev_done(self):
+        self.ev_tail = (self.ev_tail + 1) % EV_CAP
+
+    # ---- calibration ------------------------------------------------------------------------------
+    def apply_calibration(self, obj, reason=None, source=""):
+        """Install a validated calibration object (or None with a reason: nominal parameters, no model)."""
+        if obj is None:
+            for m in self.models:
+                m.set_nominal()
+            self.calib_ok = 0
+            self.calib_reason = reason or "no calibration"
+            self.calib_obj = None
+        else:
+            for i in range(3):
+                self.models[i].apply(obj["fingers"][i], obj["divider_ohm"])
+            self.calib_ok = 1
+            self.calib_reason = ""
+            self.calib_obj = obj
+            p = obj.get("preset")
+            if p in protocol.PRESET_NAMES:
+                self.preset_idx = protocol.PRESET_NAMES.index(p)
+        self.calib_source = source
+        for f in self.fingers:
+            f.est.reset()
+
+    # ---- queries ----------------------------------------------------------------------------------
+    def idle(self):
+        """True when no finger is actuated (all IDLE or RELEASE) and there is no fault."""
+        if self.fault_code:
+            return False
+        for f in self.fingers:
+            if f.state != IDLE and f.state != RELEASE:
+                return False
+        return True
+
+    def grasping(self):
+        for f in self.fingers:
+            if f.state == APPROACH or f.state == FORCE:
+                return True
+        return False
+
+    def holding(self):
+        """All used fingers HOLDING at target."""
+        n = 0
+        for f in self.fingers:
+            if f.state == FORCE:
+                if f.status != protocol.STATUS_HOLDING:
+                    return False
+                n += 1
+            elif f.state == APPROACH:
+                return False
+        return n > 0
+
+    def no_object(self):
+        for f in self.fingers:
+            if f.status == protocol.STATUS_NO_OBJECT:
+                return True
+        return False
+
+    def lost(self):
+        for f in self.fingers:
+            if f.status == protocol.STATUS_LOST:
+                return True
+        return False
+
+    def display_fault(self):
+        """Fault code to show: the latched one, else CALIB when there is no valid calibration."""
+        if self.fault_code:
+            return self.fault_code
+        return 0 if self.calib_ok else protocol.FAULT_CALIB
+
+    # ---- commands (return None or an (err_code, message) pair; they run outside the step) -------------
+    def check_targets(self, t1, t2, t3):
+        lim = self.params.ceiling_mN
+        for t in (t1, t2, t3):
+            if t < 0 or t >= lim:
+                return (protocol.ERR_RANGE, "targets must be 0..%d mN (below the force ceiling)" % (lim - 1))
+        if t1 == 0 and t2 == 0 and t3 == 0:
+            return (protocol.ERR_RANGE, "at least one target must be above 0")
+        return None
+
+    def grasp_forces(self, t1, t2, t3, preset_idx=protocol.PRESET_CUSTOM):
+        if not self.calib_ok:
+            return (protocol.ERR_CALIB, self.calib_reason)
+        if self.fault_code:
+            return (protocol.ERR_STATE, "fault %s latched; send clear" % protocol.FAULT_NAMES[self.fault_code])
+        if not self.idle():
+            return (protocol.ERR_STATE, "hand is %s; release first or use target" % protocol.STATE_NAMES[self.state])
+        err = self.check_targets(t1, t2, t3)
+        if err:
+            return err
+        if preset_idx >= 0:
+            self.preset_idx = preset_idx
+        else:
+            self.preset_idx = protocol.PRESET_CUSTOM
+        self.targets[0] = t1
+        self.targets[1] = t2
+        self.targets[2] = t3
+        for i in range(3):
+            f = self.fingers[i]
+            if self.targets[i] > 0:
+                f.approach(self.targets[i])
+            else:
+                f.target_mN = 0
+                f.status = protocol.STATUS_IDLE
+        return None
+
+    def grasp_preset(self, idx):
+        t = protocol.PRESETS[protocol.PRESET_NAMES[idx]]
+        return self.grasp_forces(t[0], t[1], t[2], idx)
+
+    def active_preset(self):
+        return self.preset_idx if self.preset_idx >= 0 else 0
+
+    def set_targets(self, t1, t2, t3):
+        if not self.calib_ok:
+            return (protocol.ERR_CALIB, self.calib_reason)
+        if not self.grasping():
+            return (protocol.ERR_STATE, "not grasping (hand is %s)" % protocol.STATE_NAMES[self.state])
+        err = self.check_targets(t1, t2, t3)
+        if err:
+            return err
+        t = (t1, t2, t3)
+        for i in range(3):
+            f = self.fingers[i]
+            if (f.state == APPROACH or f.state == FORCE) and t[i] == 0:
+                return (protocol.ERR_RANGE, "finger %d is grasping; its target must stay above 0" % (i + 1))
+        self.preset_idx = protocol.PRESET_CUSTOM
+        for i in range(3):
+            self.targets[i] = t[i]
+            f = self.fingers[i]
+            if f.state == APPROACH or f.state == FORCE:
+                f.set_target(t[i])
+        return None
+
+    def release(self):
+        for f in self.fingers:
+            if f.state != IDLE:
+                f.release()
+
+    def vent_all(self):
+        """Every valve to 0 now (any state; the fault latch is kept)."""
+        for f in self.fingers:
+            f.vent()
+            if f.state != FAULT and f.state != IDLE:
+                f.release()
+
+    def clear(self):
+        for f in self.fingers:
+            if f.state == FAULT:
+                f.clear()
+        self.fault_code = 0
+        self.fault_finger = 0
+        self.fault_channel = 0
+
+    def fault_all(self, code, finger, channel):
+        if not self.fault_code:
+            self.fault_code = code
+            self.fault_finger = finger
+            self.fault_channel = channel
+            self.push_ev(EV_FAULT, finger, code, channel)
+        for f in self.fingers:
+            if f.state != FAULT:
+                f.fault(code, 0)
+
+    # ---- button (button.py calls these from the step) -----------------------------------------------
+    def button_short(self):
+        """Short press: grasp with the active preset when idle, release when grasping. -> ACT_*"""
+        if self.fault_code or not self.calib_ok:
+            act = ACT_REFUSED
+        elif self.grasping():
+            self.release()
+            act = ACT_RELEASE
+        elif self.idle():
+            t = protocol.PRESETS[protocol.PRESET_NAMES[self.active_preset()]]
+            err = self.grasp_forces(t[0], t[1], t[2], self.active_preset())
+            act = ACT_GRASP if err is None else ACT_REFUSED
+        else:  # sweep or manual in progress: the button stops it
+            self.release()
+            act = ACT_RELEASE
+        self.push_ev(EV_BUTTON, 1, act, 0)
+        return act
+
+    def button_long(self):
+        """Long press: clear a latched fault, else next preset (only while idle). -> ACT_*"""
+        if self.fault_code:
+            self.clear()
+            act = ACT_CLEAR
+        elif self.idle():
+            self.preset_idx = (self.active_preset() + 1) % len(protocol.PRESET_NAMES)
+            self.push_ev(EV_PRESET, self.preset_idx, 0, 0)
+            act = ACT_PRESET
+        else:
+            act = ACT_REFUSED
+        self.push_ev(EV_BUTTON, 2, act, 0)
+        return act
+
+    # ---- the control step -------------------------------------------------------------------------
+    def step(self, dt_us):
+        fs = self.fingers
+        for i in range(3):
+            f = fs[i]
+            f.update(dt_us)
+            if f.new_fault:
+                code = f.new_fault
+                f.new_fault = 0
+                self.fault_all(code, i + 1, f.fault_channel)
+        for i in range(3):
+            f = fs[i]
+            if f.changed:
+                f.changed = 0
+                self.push_ev(EV_STATE, i + 1, f.state, f.status)
+                if f.stiffness and f.state == FORCE and not f.stiff_reported:
+                    f.stiff_reported = 1
+                    self.push_ev(EV_STIFF, i + 1, f.stiffness, f.stiff_slope)
+            if f.sweep_done:
+                f.sweep_done = 0
+                self.push_ev(EV_SWEEP, i + 1, 0, 0)
+        self.state = self._aggregate()
+
+    def _any(self, state):
+        fs = self.fingers
+        return fs[0].state == state or fs[1].state == state or fs[2].state == state
+
+    def _aggregate(self):
+        # priority: FAULT, SWEEP, MANUAL, APPROACH (until every used finger touched), FORCE, RELEASE, IDLE
+        if self.fault_code:
+            return FAULT
+        if self._any(SWEEP):
+            return SWEEP
+        if self._any(MANUAL):
+            return MANUAL
+        if self._any(APPROACH):
+            return APPROACH
+        if self._any(FORCE):
+            return FORCE
+        if self._any(RELEASE):
+            return RELEASE
+        return IDLE

@@ -1,0 +1,49 @@
+"""Status LED patterns (issue 5), one LED, allocation-free.
+
+A pattern is a 20-bit mask over a 2 s frame of 20 slots of 100 ms (bit k = slot k, 1 = on), repeated:
+
+| hand                                 | pattern                                   | mask     |
+|--------------------------------------|-------------------------------------------|----------|
+| idle, preset 1 / 2 / 3 active        | 1 / 2 / 3 short flashes, then dark        | 0x1 / 0x5 / 0x15 |
+| approaching, sweep or manual         | even fast blink, 5 Hz                      | 0x55555  |
+| holding (any finger in FORCE)        | solid on                                   | 0xFFFFF  |
+| no object / object lost              | slow blink, 0.5 s on / 0.5 s off           | 0x7C1F   |
+| fault latched, or no valid calibration | burst of 5 fast flashes, then 1 s dark  | 0x155    |
+
+Presets count 1 = plastic_cup, 2 = paper_cup, 3 = eggshell (protocol.PRESET_NAMES order).
+"""
+from softhand_shared import protocol
+
+from . import config
+
+PAT_PRESET = (0x1, 0x5, 0x15)
+PAT_MOVING = 0x55555
+PAT_HOLDING = 0xFFFFF
+PAT_NO_OBJECT = 0x7C1F
+PAT_FAULT = 0x155
+
+
+def pattern_for(hand):
+    """The mask for the hand's current situation (see the table above)."""
+    st = hand.state
+    if hand.fault_code or not hand.calib_ok and st == protocol.STATE_IDLE:
+        return PAT_FAULT
+    if st == protocol.STATE_FORCE:
+        return PAT_NO_OBJECT if hand.lost() else PAT_HOLDING
+    if st == protocol.STATE_APPROACH or st == protocol.STATE_SWEEP or st == protocol.STATE_MANUAL:
+        return PAT_MOVING
+    if hand.no_object():
+        return PAT_NO_OBJECT
+    return PAT_PRESET[hand.active_preset()]
+
+
+class LedDriver:
+    def __init__(self, hal_led):
+        self.hw = hal_led
+        self.mask = 0
+
+    def update(self, hand, t_ms):
+        m = pattern_for(hand)
+        self.mask = m
+        slot = (t_ms // config.LED_SLOT_MS) % 20
+        self.hw.set((m >> slot) & 1)

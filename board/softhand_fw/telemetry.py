@@ -1,0 +1,38 @@
+"""Telemetry record: fills the array('i') of protocol.TELE_NFIELDS ints every control step.
+
+Layout (DESIGN "Wire protocol"): seq, t_ms, hand_state, fault_code, fault_finger, preset_idx, then per
+finger 1..3: state, status, angle_cdeg, fm_mN, fi_mN, fc_mN, target_mN, duty_u16 (what the PWM got),
+bend_raw, force_raw, press_raw (-1 without a pressure sensor). fault_code shows the latched fault, or
+FAULT_CALIB (6) while there is no valid calibration. preset_idx is protocol.PRESET_CUSTOM (-1) for numeric
+targets. protocol.TelemetryEncoder turns it into the ``T,...*CRC`` line. Allocation-free.
+"""
+from softhand_shared import protocol
+
+_B = protocol.TELE_FINGER_BASE
+_S = protocol.TELE_FINGER_STRIDE
+
+
+def fill(v, hand, seq, t_ms):
+    v[protocol.TH_SEQ] = seq
+    v[protocol.TH_T_MS] = t_ms
+    v[protocol.TH_HAND_STATE] = hand.state
+    v[protocol.TH_FAULT_CODE] = hand.display_fault()
+    v[protocol.TH_FAULT_FINGER] = hand.fault_finger
+    v[protocol.TH_PRESET] = hand.preset_idx
+    fs = hand.fingers
+    for i in range(3):
+        f = fs[i]
+        j = _B + i * _S
+        e = f.est
+        s = f.sense
+        v[j + protocol.TF_STATE] = f.state
+        v[j + protocol.TF_STATUS] = f.status
+        v[j + protocol.TF_ANGLE_CDEG] = e.angle_cdeg
+        v[j + protocol.TF_FM_MN] = e.fm_mN
+        v[j + protocol.TF_FI_MN] = e.fi_mN
+        v[j + protocol.TF_FC_MN] = e.fc_mN
+        v[j + protocol.TF_TARGET_MN] = f.target_mN
+        v[j + protocol.TF_DUTY_U16] = f.valve.out_u16
+        v[j + protocol.TF_BEND_RAW] = s.bend_raw
+        v[j + protocol.TF_FORCE_RAW] = s.force_raw
+        v[j + protocol.TF_PRESS_RAW] = s.press_raw

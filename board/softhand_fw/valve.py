@@ -1,0 +1,47 @@
+"""Valve driver: requested duty -> the duty_u16 actually written to the 60 Hz PWM (thesis 4.1.2).
+
+The SMC VQ110U needs ~3.5 ms to open (config.VALVE_OPEN_US) and ~2 ms to close; a pulse shorter than the
+opening time gives no flow at all. At 60 Hz (16.67 ms period) that is any duty below
+config.VALVE_MIN_DUTY_U16 = 13763 (21 %). What this driver does with such requests:
+
+- request 0 -> 0 (valve closed, finger vented).
+- request >= VALVE_MIN_DUTY_U16 -> passed through unchanged (valve "on").
+- 0 < request < VALVE_MIN_DUTY_U16: while the valve is "off" it is rounded down to 0 (no pulse that would
+  only click the valve); while it is "on" it is rounded UP to VALVE_MIN_DUTY_U16 (the smallest pulse that
+  flows) until the request falls below VALVE_MIN_DUTY_U16 - VALVE_HYST_U16, then it goes to 0. The
+  hysteresis keeps a PI output hovering at the threshold from toggling between no flow and minimum flow
+  every step.
+
+The top end needs no rule: an off-time under VALVE_CLOSE_US (duty > 88 %) simply keeps the valve open, and
+the controllers never ask for more than MAX_CLOSURE_U16 (90 %). ``out_u16`` is the last written duty, the
+value telemetry reports. Allocation-free.
+"""
+from . import config
+
+
+class ValveDriver:
+    def __init__(self, hal_valve):
+        self.hw = hal_valve
+        self.on = 0
+        self.out_u16 = 0
+
+    def set(self, req_u16):
+        if req_u16 <= 0:
+            out = 0
+        elif req_u16 >= config.VALVE_MIN_DUTY_U16:
+            out = req_u16
+        elif self.on and req_u16 >= config.VALVE_MIN_DUTY_U16 - config.VALVE_HYST_U16:
+            out = config.VALVE_MIN_DUTY_U16
+        else:
+            out = 0
+        if out > 65535:
+            out = 65535
+        self.on = 1 if out > 0 else 0
+        self.out_u16 = out
+        self.hw.duty_u16(out)
+        return out
+
+    def vent(self):
+        self.on = 0
+        self.out_u16 = 0
+        self.hw.duty_u16(0)
