@@ -1,7 +1,7 @@
 """PNG figures of an internal-force calibration, in the manner of the thesis's figs. 5.7-5.9.
 
 - ``bic.png``: BIC by degree per finger (fig. 5.7), the pick in red, the lowest-BIC degree circled,
-  degrees refused by the plausibility check crossed out;
+  degrees refused by the plausibility check crossed out; below it the empirical error by degree (fig. 5.8 right);
 - ``fits.png``: the sweep data with candidate fits over the board's whole domain (fig. 5.8 left / 5.9 left);
 - ``residuals.png``: residual against angle with the recommended contact threshold (fig. 5.8 right / 5.9 right).
 
@@ -21,11 +21,13 @@ def _fingers_sorted(fits):
 
 
 def plot_bic(fits, path):
-    """BIC (eq. 3.12) against degree, one panel per finger. ``fits``: {finger: FingerFit}."""
+    """BIC (eq. 3.12) and empirical error (eq. 3.6, mean squared residual) against degree, one column per
+    finger (thesis figs. 5.7 and 5.8 right). ``fits``: {finger: FingerFit}."""
     keys = _fingers_sorted(fits)
-    fig, axes = plt.subplots(1, len(keys), figsize=(4.2 * len(keys), 3.4), squeeze=False)
-    for ax, k in zip(axes[0], keys):
+    fig, axes = plt.subplots(2, len(keys), figsize=(4.2 * len(keys), 6.2), squeeze=False, sharex=True)
+    for col, k in enumerate(keys):
         f = fits[k]
+        ax, ax2 = axes[0][col], axes[1][col]
         deg = [c.degree for c in f.candidates]
         bic = [c.bic for c in f.candidates]
         ax.plot(deg, bic, "o-", color="tab:blue", label="BIC")
@@ -36,10 +38,14 @@ def plot_bic(fits, path):
         ax.plot([b.degree], [b.bic], "o", mfc="none", mec="purple", ms=13, mew=1.5, label="lowest BIC")
         ax.plot([f.degree], [f.picked.bic], "o", color="red", ms=8, label="chosen (degree %d)" % f.degree)
         ax.set_title("finger %s" % k)
-        ax.set_xlabel("polynomial degree")
         ax.set_ylabel("BIC = n ln(RSS/n) + k ln(n)")
-        ax.set_xticks(deg)
         ax.legend(fontsize=7)
+        mse = [c.rss / f.n for c in f.candidates]
+        ax2.plot(deg, mse, "o-", color="tab:green")
+        ax2.plot([f.degree], [mse[f.degree - deg[0]]], "o", color="red", ms=8)
+        ax2.set_xlabel("polynomial degree")
+        ax2.set_ylabel("empirical error (N^2, eq. 3.6)")
+        ax2.set_xticks(deg)
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
