@@ -56,6 +56,7 @@ def board(tmp_path_factory):
     b = make_board(flash, tmp, log=log)
     b.start()
     b.test_log = log
+    assert wait_log(b, ["boot", "main"]) == ["boot", "main"]   # power-up finished before any test
     yield b
     b.stop()
 

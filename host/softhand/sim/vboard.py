@@ -3,15 +3,15 @@
 Two pseudo-terminals:
 
 * pty A ("the USB port"): its slave path (``/dev/pts/N``) is what mpremote / pyserial open. The supervisor
-  holds the master and also keeps one slave fd open in raw mode, so the port's settings survive between
-  host connections and a host closing it never makes the master report a hang-up.
+  holds the master; it sets the slave raw once (Linux keeps a pty's settings while its master is open)
+  and closes its own slave fd, so the master's hang-up flag tells whether a host has the port open.
 * pty B ("the VM's console"): a fresh one for every VM process; it is the VM's controlling terminal. Its
   base settings are raw (no echo, no canonical mode, no output post-processing, so the VM's ``\\r\\n`` stays
   ``\\r\\n``) except ISIG: while code runs the unix port restores these settings, and 0x03 must then
   become SIGINT so that running code (main.py included) gets KeyboardInterrupt, as Ctrl-C does on a
   board. While its REPL waits for input the VM turns ISIG off itself and reads 0x03 as a character.
 
-A relay thread moves bytes between the two masters with ``select`` and fixes up what the unix port does
+A relay thread moves bytes between the two masters with ``poll`` and fixes up what the unix port does
 differently from a board:
 
 * it writes a bare ``\\n``; a board's stdout writes ``\\r\\n``. Lone ``\\n`` becomes ``\\r\\n``.
@@ -27,8 +27,10 @@ differently from a board:
 Which REPL the VM is in is tracked from its output: ``raw REPL; CTRL-B to exit\\r\\n`` means raw,
 the friendly banner's ``Type "help()" for more information.\\r\\n`` means friendly.
 
-Every wait is bounded; the relay never blocks on a write (output the host does not read is kept up to
-``OUT_LIMIT_BYTES`` and then dropped oldest-first, like a board whose USB host stopped reading).
+Output follows a board's USB serial: with no host attached it is dropped (a host that connects sees
+fresh output, not a backlog); with a host attached and reading slowly the VM is made to wait
+(back-pressure above ``OUT_HIGH_BYTES``); a host that holds the port open but reads nothing for
+``OUT_STALL_S`` gets the oldest output dropped, so the firmware never stalls. Every wait is bounded.
 Limitation: ``sys.stdout.buffer`` writes get the same ``\\n`` fix-up (the unix VM has no separate raw
 stdout on a tty), so byte-exact binary output through stdout is not supported.
 """
@@ -54,7 +56,8 @@ _FRAME_HEAD = b'  File "'      # a traceback frame line starts so
 _LONE_LF = re.compile(rb"(?<!\r)\n")
 _BANNER_RE = re.compile(rb"MicroPython [^\r\n]*\r\n" + re.escape(FRIENDLY_MARK) + rb">>> ")
 
-OUT_LIMIT_BYTES = 1 << 20      # VM output kept while the host does not read, then dropped oldest-first
+OUT_HIGH_BYTES = 1 << 16       # VM output queued for a connected host before the VM is made to wait
+OUT_STALL_S = 1.0              # a connected host that reads nothing this long: drop instead of waiting
 IN_LIMIT_BYTES = 1 << 16       # host input kept while the VM restarts
 RAW_RESTART_TIMEOUT_S = 15.0   # longest wait for a restarted VM to reach its raw REPL
 EXIT_WAIT_S = 3.0              # longest wait for a VM whose console closed to exit
@@ -168,7 +171,9 @@ class VirtualBoard:
         self._thread = None
         self._stop = threading.Event()
         self._ready = threading.Event()   # set once the first VM is started
-        self._ma = self._sa = None        # pty A master / our own slave fd
+        self._ma = None                   # pty A master
+        self.host_connected = False       # some program has the port open
+        self._out_progress_at = 0.0
         self._mb = None                   # pty B master (current VM)
         self._proc = None
         self._wake_r, self._wake_w = None, None
@@ -192,10 +197,11 @@ class VirtualBoard:
         if self._thread is not None:
             return self.device
         self.flash_dir.mkdir(parents=True, exist_ok=True)
-        self._ma, self._sa = os.openpty()
-        _set_raw(self._sa)
+        self._ma, sa = os.openpty()
+        _set_raw(sa)          # the settings stay with the pty after this fd closes (Linux)
         _nonblock(self._ma)
-        self.device = os.ttyname(self._sa)
+        self.device = os.ttyname(sa)
+        os.close(sa)          # no slave open = no host: the master then reports a hang-up
         if self.link:
             try:
                 if self.link.is_symlink() or self.link.exists():
@@ -218,13 +224,13 @@ class VirtualBoard:
         if self._thread is not None:
             self._thread.join(timeout)
         self._kill_vm(timeout=min(timeout, EXIT_WAIT_S))
-        for fd in (self._ma, self._sa, self._wake_r, self._wake_w):
+        for fd in (self._ma, self._wake_r, self._wake_w):
             if fd is not None:
                 try:
                     os.close(fd)
                 except OSError:
                     pass
-        self._ma = self._sa = self._wake_r = self._wake_w = None
+        self._ma = self._wake_r = self._wake_w = None
         if self.link:
             try:
                 if self.link.is_symlink() and os.readlink(self.link) == self.device:
@@ -383,8 +389,6 @@ class VirtualBoard:
             data = head + _LONE_LF.sub(b"\r\n", data)
         self._last_cr = data[-1:] == b"\r"
         self._out += data
-        if len(self._out) > OUT_LIMIT_BYTES:
-            del self._out[:len(self._out) - OUT_LIMIT_BYTES]
 
     def _track(self, data):
         """Follow which REPL the VM is in from its output (markers may span reads)."""
@@ -464,11 +468,26 @@ class VirtualBoard:
             pass
 
     def _relay(self):
-        try:
-            self._relay_loop()
-        except Exception as e:  # never die silently: the board would just look hung
-            self._say("relay failed: %r" % (e,))
-            raise
+        errors = 0
+        while not self._stop.is_set():
+            try:
+                self._relay_loop()
+            except Exception as e:  # never die silently: the board would just look hung
+                errors += 1
+                self._say("relay error (%d): %r" % (errors, e))
+                if errors > 20:
+                    self._say("giving up: relay stopped")
+                    raise
+                time.sleep(0.1)
+
+    def _host_connected(self):
+        """True while some program has the port open (the master reports no hang-up)."""
+        p = select.poll()
+        p.register(self._ma, select.POLLIN)
+        for _, ev in p.poll(0):
+            if ev & select.POLLHUP:
+                return False
+        return True
 
     def _relay_loop(self):
         while not self._stop.is_set():
@@ -485,26 +504,41 @@ class VirtualBoard:
                 self._phase = "run"
             if self._carry and now - self._carry_at > 2 * SELECT_PERIOD_S:
                 self._flush_carry()      # output went quiet in the middle of a line: let it out
-            rl = [self._ma, self._wake_r]
-            wl = []
+            connected = self._host_connected()
+            if connected != self.host_connected:
+                self.host_connected = connected
+                self._out_progress_at = now
+            if not connected:
+                # no host: output goes nowhere, as a board's USB serial drops it with no host attached
+                self._out.clear()
+            elif len(self._out) > OUT_HIGH_BYTES and now - self._out_progress_at > OUT_STALL_S:
+                # a host that keeps the port open but does not read: drop the oldest, keep the VM going
+                del self._out[:len(self._out) - OUT_HIGH_BYTES]
+                self._out_progress_at = now
+            poll = select.poll()
+            poll.register(self._wake_r, select.POLLIN)
+            if connected:
+                poll.register(self._ma, select.POLLIN | (select.POLLOUT if self._out else 0))
             if self._mb is not None:
-                rl.append(self._mb)
+                ev = 0
+                if len(self._out) <= OUT_HIGH_BYTES:      # else back-pressure: the VM waits, as on USB
+                    ev |= select.POLLIN
                 if self._in and self._phase == "run" and not self._hold_ctrl_c(now):
-                    wl.append(self._mb)
-            if self._out:
-                wl.append(self._ma)
+                    ev |= select.POLLOUT
+                poll.register(self._mb, ev)
             try:
-                r, w, _ = select.select(rl, wl, [], SELECT_PERIOD_S)
+                ready = dict(poll.poll(int(SELECT_PERIOD_S * 1000)))
             except (OSError, ValueError):
                 if self._stop.is_set():
                     return
                 raise
-            if self._wake_r in r:
+            if self._wake_r in ready:
                 try:
                     os.read(self._wake_r, 512)
                 except OSError:
                     pass
-            if self._mb is not None and self._mb in r:
+            evb = ready.get(self._mb, 0) if self._mb is not None else 0
+            if evb & (select.POLLIN | select.POLLHUP | select.POLLERR):
                 try:
                     data = os.read(self._mb, 65536)
                 except BlockingIOError:
@@ -522,7 +556,8 @@ class VirtualBoard:
                 # exited but the console still reads as open (a leaked fd): treat as exited
                 self._vm_exited()
                 continue
-            if self._ma in r:
+            eva = ready.get(self._ma, 0)
+            if eva & select.POLLIN:
                 try:
                     data = os.read(self._ma, 65536)
                 except (BlockingIOError, InterruptedError):
@@ -535,7 +570,7 @@ class VirtualBoard:
                     self._in += data
                     if len(self._in) > IN_LIMIT_BYTES:
                         del self._in[:len(self._in) - IN_LIMIT_BYTES]
-            if self._mb is not None and self._mb in w and self._in:
+            if evb & select.POLLOUT and self._in:
                 try:
                     n = os.write(self._mb, self._in)
                     del self._in[:n]
@@ -543,9 +578,13 @@ class VirtualBoard:
                     pass
                 except OSError:
                     pass  # VM going away; its exit is handled on the read side
-            if self._ma in w and self._out:
+            if eva & select.POLLOUT and self._out:
                 try:
                     n = os.write(self._ma, self._out)
                     del self._out[:n]
+                    self._out_progress_at = now
                 except (BlockingIOError, InterruptedError):
                     pass
+                except OSError as e:
+                    if e.errno != errno.EIO:
+                        raise
