@@ -167,10 +167,8 @@ class VirtualBoard:
         self.device = None
         self.boots = 0
         self.crashes = 0
-        self._lock = threading.Lock()
         self._thread = None
         self._stop = threading.Event()
-        self._ready = threading.Event()   # set once the first VM is started
         self._ma = None                   # pty A master
         self.host_connected = False       # some program has the port open
         self._out_progress_at = 0.0
@@ -212,7 +210,11 @@ class VirtualBoard:
         self._wake_r, self._wake_w = os.pipe()
         _nonblock(self._wake_r)
         _nonblock(self._wake_w)
-        self._spawn(run_main=True, reason="power-up")
+        try:
+            self._spawn(run_main=True, reason="power-up")
+        except BaseException:
+            self.stop()
+            raise
         self._thread = threading.Thread(target=self._relay, name="vboard-relay", daemon=True)
         self._thread.start()
         return self.device
@@ -286,8 +288,8 @@ class VirtualBoard:
             # own session with pty B as controlling terminal, so 0x03 -> SIGINT reaches the VM only.
             os.setsid()
             fcntl.ioctl(0, termios.TIOCSCTTY, 0)
-            # SIGINT ignored until MicroPython installs its own handler: a Ctrl-C during start-up is
-            # lost, as on a board still booting, instead of killing the CPython wrapper.
+            # SIGINT ignored until MicroPython installs its own handler, so an early Ctrl-C cannot kill
+            # the CPython wrapper around the VM (the relay holds 0x03 back until then: _hold_ctrl_c).
             signal.signal(signal.SIGINT, signal.SIG_IGN)
 
         try:
@@ -353,7 +355,7 @@ class VirtualBoard:
             return
         if kind == KIND_SOFT:
             self._emit(SOFT_REBOOT)
-            self._spawn(run_main=not was_raw, reason=KIND_SOFT)
+            self._respawn(run_main=not was_raw, reason=KIND_SOFT)
             return
         if kind == KIND_WATCHDOG:
             self._say("watchdog reset")
@@ -368,7 +370,16 @@ class VirtualBoard:
                 self._restart_at = now + min(5.0, 0.5 * len(self._crash_times))
                 self._restart_args = (True, kind)
                 return
-        self._spawn(run_main=True, reason=kind)
+        self._respawn(run_main=True, reason=kind)
+
+    def _respawn(self, run_main, reason):
+        """Start the next VM from the relay; if that fails, say so and retry in a second."""
+        try:
+            self._spawn(run_main=run_main, reason=reason)
+        except Exception as e:
+            self._say("cannot start the VM (%r); retrying in 1 s" % (e,))
+            self._restart_at = time.monotonic() + 1.0
+            self._restart_args = (run_main, reason)
 
     # ----- byte paths -----------------------------------------------------------------------------
     def _wake(self):
@@ -495,7 +506,7 @@ class VirtualBoard:
             if self._restart_at is not None and now >= self._restart_at:
                 run_main, kind = self._restart_args
                 self._restart_at = None
-                self._spawn(run_main=run_main, reason=kind)
+                self._respawn(run_main=run_main, reason=kind)
             if self._phase == "to_raw" and now > self._phase_deadline:
                 self._say("restarted VM did not reach its raw REPL in %.0f s" % RAW_RESTART_TIMEOUT_S)
                 self._emit(bytes(self._hold))
