@@ -73,18 +73,23 @@ KIND_CRASH = "crash"
 
 
 def _exit_kinds():
-    """Map VM exit status -> restart kind, using softhand.sim.vmproc's codes when it is importable."""
+    """Map VM exit status -> restart kind, using the VM side's codes (softhand.sim.vmproc, which takes
+    them from vm/simvm_world.py) when importable: EXIT_* codes, and the signals a VM still running its
+    boot script under ``-i`` kills itself with (EXIT_SIGNALS: code -> "USR1" ...; status -signal)."""
     kinds = {0: KIND_SOFT}
     try:
         from softhand.sim import vmproc
     except ImportError:
         return kinds
-    for name, kind in (("EXIT_SOFT_RESET", KIND_SOFT), ("EXIT_RESET", KIND_HARD),
-                       ("EXIT_HARD_RESET", KIND_HARD), ("EXIT_MACHINE_RESET", KIND_HARD),
-                       ("EXIT_WATCHDOG", KIND_WATCHDOG), ("EXIT_WDT", KIND_WATCHDOG)):
+    for name, kind in (("EXIT_SOFT_RESET", KIND_SOFT), ("EXIT_HARD_RESET", KIND_HARD),
+                       ("EXIT_POWER_CUT", KIND_HARD), ("EXIT_WATCHDOG", KIND_WATCHDOG)):
         code = getattr(vmproc, name, None)
         if isinstance(code, int):
             kinds[code] = kind
+    for code, sig in dict(getattr(vmproc, "EXIT_SIGNALS", {}) or {}).items():
+        num = getattr(signal, "SIG" + str(sig), None) if isinstance(sig, str) else sig
+        if code in kinds and num is not None:
+            kinds[-int(num)] = kinds[code]
     return kinds
 
 
