@@ -31,13 +31,16 @@ def test_constants_match_design():
 @given(st.binary(max_size=300))
 def test_crc16_is_ccitt_false(data):
     # binascii.crc_hqx with init 0xFFFF is CRC-16/CCITT-FALSE: an independent reference
-    assert pr.crc16(data, len(data)) == binascii.crc_hqx(data, 0xFFFF)
+    want = binascii.crc_hqx(data, 0xFFFF)
     buf = bytearray(data + b"trailing")
-    assert pr.crc16(buf, len(data)) == binascii.crc_hqx(data, 0xFFFF)
+    for f in (pr.crc16_py, pr.crc16):  # the pure reference (the board's fallback) and the fast path
+        assert f(data, len(data)) == want and f(buf, len(data)) == want
+        assert f(memoryview(buf), len(data), 0x1D0F) == binascii.crc_hqx(data, 0x1D0F)
 
 
 def test_crc16_check_value():
-    assert pr.crc16(b"123456789", 9) == 0x29B1
+    assert pr.crc16(b"123456789", 9) == pr.crc16_py(b"123456789", 9) == 0x29B1
+    assert pr.CRC16_IMPL == "binascii"  # CPython uses the C implementation
 
 
 # ---------------------------------------------------------------------------------------- telemetry

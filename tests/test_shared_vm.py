@@ -67,7 +67,7 @@ def hot():
             vals[0] = i
             vals[9] = a
             n = enc.encode(vals)
-            c ^= pr.crc16(enc.buf, n)
+            c ^= pr.crc16(enc.buf, n) ^ pr.crc16_py(enc.buf, n)
             rd.push(65 + (i & 15))
             i += 1
     except MemoryError:
@@ -91,6 +91,25 @@ print(bytes(enc.buf[:n]).decode())
     vals[0], vals[9] = 9999, 9999 * 7 - 25000
     assert (out[1] + "\n").encode() == pr.TelemetryEncoder().encode_bytes(vals)
     assert int(n) == len(out[1]) + 1
+    assert int(c) == 0  # viper crc16 == pure crc16_py on every record
+
+
+def test_vm_crc16_viper_matches_reference():
+    rnd = random.Random(11)
+    blobs = [bytes(rnd.getrandbits(8) for _ in range(n)) for n in (0, 1, 2, 9, 64, 200, 475)]
+    code = """
+import binascii
+from softhand_shared import protocol as pr
+print(pr.CRC16_IMPL)
+for h in %r:
+    b = binascii.unhexlify(h)
+    print(pr.crc16(b, len(b)), pr.crc16_py(b, len(b)), pr.crc16(bytearray(b), len(b) // 2, 0x1D0F))
+""" % [b.hex() for b in blobs]
+    out = run_vm(code, timeout=60).rstrip("\n").split("\n")
+    assert out[0] == "viper"
+    want = ["%d %d %d" % (binascii.crc_hqx(b, 0xFFFF), binascii.crc_hqx(b, 0xFFFF),
+                          binascii.crc_hqx(b[:len(b) // 2], 0x1D0F)) for b in blobs]
+    assert out[1:] == want
 
 
 def _json_objects():

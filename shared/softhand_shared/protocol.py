@@ -152,45 +152,43 @@ def _make_crc16_table():
 _CRC16_T = _make_crc16_table()
 
 
-def crc16(buf, n, crc=0xFFFF):
-    """CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, no reflection, no final xor) of buf[0:n].
+def crc16_py(buf, n, crc=0xFFFF):
+    """CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, no reflection, no final xor) of buf[0:n], pure Python.
 
-    buf: bytes, bytearray or memoryview; n <= len(buf). "123456789" gives 0x29B1. Allocation-free
-    (256-entry table in an array('H'), every intermediate below 2**24).
+    The reference implementation (crc16 below may be a faster equivalent). buf: bytes, bytearray or
+    memoryview; n <= len(buf). "123456789" gives 0x29B1. Allocation-free (256-entry table in an
+    array('H'); every intermediate below 2**24).
     """
     t = _CRC16_T
-    i = 0
-    while i < n:
-        crc = ((crc << 8) & 0xFF00) ^ t[((crc >> 8) ^ buf[i]) & 0xFF]
-        i += 1
+    for i in range(n):
+        # (crc >> 8) ^ byte is already < 256: no mask needed
+        crc = ((crc << 8) & 0xFF00) ^ t[(crc >> 8) ^ buf[i]]
     return crc
 
 
+crc16 = crc16_py
+CRC16_IMPL = "python"
+try:
+    from binascii import crc_hqx as _crc_hqx  # CPython: the same CRC in C (MicroPython's binascii lacks it)
+
+    def crc16(buf, n, crc=0xFFFF):
+        """CRC-16/CCITT-FALSE of buf[0:n] (see crc16_py); here binascii.crc_hqx."""
+        return _crc_hqx(memoryview(buf)[:n], crc)
+    CRC16_IMPL = "binascii"
+except ImportError:
+    try:
+        from ._native import crc16_ccitt as _crc16_viper
+
+        def crc16(buf, n, crc=0xFFFF):
+            """CRC-16/CCITT-FALSE of buf[0:n] (see crc16_py); here viper machine code, allocation-free."""
+            return _crc16_viper(buf, n, crc, _CRC16_T)
+        CRC16_IMPL = "viper"
+    except (ImportError, SyntaxError, NotImplementedError, ValueError):
+        pass  # no native emitter on this port: keep crc16_py
+
+
 # --------------------------------------------------------------------------------------- telemetry
-def _write_int(buf, pos, v):
-    # Decimal digits of int v into buf at pos, returns the new position. No str(): str() allocates.
-    if v > _VLIM:
-        v = _VLIM
-    elif v < -_VLIM:
-        v = -_VLIM
-    if v < 0:
-        buf[pos] = _MINUS
-        pos += 1
-        v = -v
-    if v == 0:
-        buf[pos] = _ZERO
-        return pos + 1
-    t = v
-    nd = 0
-    while t:
-        t //= 10
-        nd += 1
-    j = pos + nd - 1
-    while v:
-        buf[j] = _ZERO + v % 10
-        v //= 10
-        j -= 1
-    return pos + nd
+_D2 = b"".join([b"%02d" % i for i in range(100)])  # "000102...99": two digits per division
 
 
 class TelemetryEncoder:
@@ -209,16 +207,53 @@ class TelemetryEncoder:
         +-(2**30 - 1). Values in mN, cdeg, u16 as named in TELE_HEAD / TELE_FINGER; press_raw -1 = no sensor.
         """
         buf = self.buf
+        d = _D2
         buf[0] = _T
         pos = 1
-        i = 0
-        while i < TELE_NFIELDS:
+        # Hand-rolled decimal writer (str() allocates), inlined: 39 calls per record would cost about a
+        # third of the encoder's time. Digit count by comparisons, digits two at a time from _D2.
+        for i in range(TELE_NFIELDS):
             buf[pos] = _COMMA
+            pos += 1
             v = vals[i]
             if i == 0:
                 v &= 0xFFFFFF
-            pos = _write_int(buf, pos + 1, v)
-            i += 1
+            elif v > _VLIM:
+                v = _VLIM
+            elif v < -_VLIM:
+                v = -_VLIM
+            if v < 0:
+                buf[pos] = _MINUS
+                pos += 1
+                v = -v
+            if v < 10:
+                buf[pos] = _ZERO + v
+                pos += 1
+                continue
+            if v < 100:
+                nd = 2
+            elif v < 10000:
+                nd = 3 if v < 1000 else 4
+            elif v < 1000000:
+                nd = 5 if v < 100000 else 6
+            elif v < 100000000:
+                nd = 7 if v < 10000000 else 8
+            else:
+                nd = 9 if v < 1000000000 else 10
+            j = pos + nd - 1
+            pos += nd
+            while v >= 100:
+                r = (v % 100) << 1
+                v //= 100
+                buf[j] = d[r + 1]
+                buf[j - 1] = d[r]
+                j -= 2
+            if v >= 10:
+                r = v << 1
+                buf[j] = d[r + 1]
+                buf[j - 1] = d[r]
+            else:
+                buf[j] = _ZERO + v
         c = crc16(buf, pos)
         h = _HEX
         buf[pos] = _STAR
