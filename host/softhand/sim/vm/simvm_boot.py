@@ -1,0 +1,89 @@
+"""Start a simulated board: ``micropython [-i] -X heapsize=... simvm_boot.py CFG.json`` (MICROPYPATH = vm/).
+
+Reads the JSON config (keys: DESIGN.md "Simulator"), sets up the world (simvm_world) while the host
+filesystem is still visible (state/truth/result/FIFO files are opened now), preloads every module the
+firmware and mpremote may import (after the mount MICROPYPATH's folder is out of reach), mounts the flash
+folder as "/" (os.VfsPosix: files are confined to it), sets sys.path = ["", "/lib", ".frozen"], runs
+/boot.py and, if "run_main", /main.py, printing errors the MicroPython way. With -i the VM then falls
+into its REPL; without -i (headless scenarios) virtual time runs on to the scenario's end.
+A SystemExit from main.py (sys.exit(), as on a board) is a soft reset.
+"""
+import sys
+
+
+def _main():
+    import gc
+    import io
+    import json
+    import os
+
+    cfg_path = sys.argv[1] if len(sys.argv) > 1 else "simvm.json"
+    with open(cfg_path) as f:
+        cfg = json.load(f)
+    cfg.setdefault("interactive", "-i" in sys.argv or bool(cfg.get("interactive")))
+    import simvm_world
+    W = simvm_world.setup(cfg)
+    # preload: the fakes, and builtins/stdlib the firmware, the REPL helpers and mpremote use
+    import machine   # noqa: F401  (the fake, via MICROPYPATH)
+    import time      # noqa: F401
+    for name in ("array", "binascii", "errno", "hashlib", "math", "micropython", "select", "struct",
+                 "collections", "deflate", "random", "re", "platform"):
+        try:
+            __import__(name)
+        except ImportError:
+            pass
+    gc.collect()
+    W.sim_heap_bytes = gc.mem_alloc()     # the simulator's own share of the heap (not the firmware's)
+    flash = cfg.get("flash_dir")
+    vm_dir = cfg.get("vm_dir", "")
+    if flash:
+        v = os.VfsPosix(flash)
+        os.umount("/")
+        os.mount(v, "/")
+        os.chdir("/")
+    sys.path[:] = ["", "/lib", ".frozen"]
+    sys.atexit(W.at_exit)
+
+    def report(e):
+        buf = io.StringIO()
+        sys.print_exception(e, buf)
+        out = []
+        for line in buf.getvalue().split("\n"):
+            # hide the simulator's own frames: on a board machine/time are C code
+            if line.startswith("  File ") and ("simvm_" in line or (vm_dir and vm_dir in line)):
+                continue
+            out.append(line)
+        sys.stdout.write("\n".join(out))
+
+    def run(name):
+        try:
+            with open(name) as f:
+                src = f.read()
+        except OSError:
+            return
+        g = globals()        # this script is __main__: the REPL afterwards sees main.py's names
+        try:
+            exec(compile(src, name, "exec"), g)
+        except SystemExit:
+            if not W.exiting:
+                W.exit_vm(simvm_world.EXIT_SOFT_RESET, "soft")
+            raise
+        except BaseException as e:          # KeyboardInterrupt too: printed, then the REPL
+            if W.exiting:
+                raise SystemExit(W.exiting)
+            report(e)
+
+    W.in_script = True
+    run("boot.py")
+    if cfg.get("run_main", True):
+        run("main.py")
+    W.in_script = False
+    if not cfg["interactive"]:
+        # headless: the board sits idle (valves keep their last duty) until the scenario ends
+        if W.end_us < simvm_world.NEVER:
+            while True:
+                W.sleep_us(10000)
+
+
+_main()
+del _main

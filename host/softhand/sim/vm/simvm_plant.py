@@ -1,0 +1,590 @@
+"""Physics of the simulated three-finger pneumatic hand: valves, pneumatic filter, bending, object, sensors.
+
+Pure Python that runs unchanged on MicroPython and CPython (no numpy, no f-strings, own PRNG: simvm_rng),
+so a (plant_seed, seed) pair gives the same hand and the same readings on both. All numbers come from
+simvm_params (with their sources). Units: time in integer us for the clock, seconds (float) inside the
+physics; pressure kPa; angle deg; force N.
+
+Per finger (thesis chapter 4/5 and plant-parameters.md "A lumped plant"):
+
+* Valve: 60 Hz PWM; the valve opens VALVE_OPEN_US after the command goes high (a shorter pulse gives no
+  flow) and closes VALVE_CLOSE_US after it goes low. Open = supply (65 kPa) to the valve node, closed =
+  the 3/2 valve vents that node.
+* Pneumatics: valve node (tube + optional syringe, thesis 4.1.2 pneumatic LPF) -> restriction (pipe cleaner)
+  -> chamber. Integrated with exact exponentials per node, operator-split per sub-step (~1 ms), so any step
+  is stable and the 60 Hz ripple is resolved.
+* Bending: first-order lag toward the free angle k x / (1 + x / sat) (x = pressure above a dead band);
+  beyond 120 deg at high duty. Contact: the object pushes back with F = k d (1 + k2 d) for d = angle past
+  the contact angle; the finger gives FINGER_N_PER_DEG per degree held short of its free angle; the
+  linearised balance is integrated exactly, so a rigid can (k = 4 N/deg) stops the angle while the force
+  rises and a woolly hat lets both rise (thesis 5.6).
+* Cups yield above their crush force: a permanent set (contact angle moves in) and "deformed" stays.
+* Object held between fingers 1+2 and 3 (thesis 4.1.1): lifted, it slides sideways until F1 + F2 = F3; it
+  slips when mu * (F1 + F2 + F3) is less than the load from gravity, the lift's acceleration and the
+  rotation's torque (thesis 5.8 protocol: lift 30 cm, rotate +-90 deg); slipping SLIP_DROP_M = dropped.
+* Sensors (sense()): flex R = R0 (1 + s theta) (thesis eq. 3.3 inverted); FSR load = contact force +
+  internal force g(theta) (thesis eq. 3.4, non-linear, per finger) + ripple shake, with hysteresis, creep
+  drift and 0.15 N noise (thesis 5.1.3), conductance response F ~ G/80 uS with a 0.2 N turn-on; ASDX
+  pressure output 10..90 % ratiometric; dividers as profiles.py documents; ADC codes (12 bit). The world
+  adds the ADC's own per-read noise and DNL (simvm_world).
+"""
+import math
+
+import simvm_params as P
+from simvm_rng import Rng
+
+CH_BEND = 0      # channel index = kind * 3 + finger - 1; 9 = not connected
+CH_FORCE = 3
+CH_PRESS = 6
+N_CH = 10
+
+FAULT_KINDS = ("leak", "stuck_open", "stuck_closed", "open", "short", "stuck_adc", "noise", "clear")
+
+
+def min_jerk(t, t0, dur):
+    """Minimum-jerk profile: (s, ds/dt, d2s/dt2) for a unit move from t0 lasting dur (seconds)."""
+    if dur <= 0.0 or t >= t0 + dur:
+        return 1.0, 0.0, 0.0
+    if t <= t0:
+        return 0.0, 0.0, 0.0
+    x = (t - t0) / dur
+    x2 = x * x
+    s = x2 * x * (10.0 - 15.0 * x + 6.0 * x2)
+    v = 30.0 * x2 * (1.0 - 2.0 * x + x2) / dur
+    a = (60.0 * x - 180.0 * x2 + 120.0 * x2 * x) / (dur * dur)
+    return s, v, a
+
+
+class Move:
+    """One axis of the hand's motion (lift height in m, or rotation in deg): min-jerk between targets."""
+
+    def __init__(self, value=0.0):
+        self.a = value
+        self.b = value
+        self.t0 = 0.0
+        self.dur = 0.0
+
+    def start(self, t, target, dur):
+        self.a = self.value(t)
+        self.b = float(target)
+        self.t0 = t
+        self.dur = dur
+
+    def value(self, t):
+        s, v, a = min_jerk(t, self.t0, self.dur)
+        return self.a + (self.b - self.a) * s
+
+    def vel_acc(self, t):
+        s, v, a = min_jerk(t, self.t0, self.dur)
+        d = self.b - self.a
+        return d * v, d * a
+
+    def moving(self, t):
+        return self.dur > 0.0 and self.t0 <= t < self.t0 + self.dur
+
+    def state(self):
+        return [self.a, self.b, self.t0, self.dur]
+
+    def restore(self, s):
+        self.a, self.b, self.t0, self.dur = s[0], s[1], s[2], s[3]
+
+
+class Finger:
+    def __init__(self, prm):
+        self.prm = prm
+        self.ps = 0.0         # valve node pressure, kPa
+        self.pc = 0.0         # chamber pressure, kPa
+        self.pslow = 0.0      # slow-filtered chamber pressure (ripple reference), kPa
+        self.theta = 0.0      # true bend angle, deg
+        self.fc = 0.0         # true contact force, N
+        self.noise = 0.0      # FSR noise process, N
+        self.env = 0.0        # hysteresis envelope, N
+        self.t_load = 0.0     # time under load (creep drift), s
+        self.jig = None       # finger held at this angle by a jig (calibrate bend)
+        self.load_n = 0.0     # known external load on the FSR (calibrate force)
+        self.valve = 0        # 0 ok, 1 stuck open, 2 stuck closed
+        self.leak = False
+        self.max_fc = 0.0
+
+    def internal_n(self, theta):
+        """Bend-induced FSR load g(theta) in N (thesis 3.3): non-linear, per finger, 0 when flat."""
+        if theta <= 0.0:
+            return 0.0
+        p = self.prm
+        g = p["internal_g_n"] * math.pow(theta / 120.0, p["internal_p"])
+        g += p["internal_bump_n"] * math.sin(math.pi * theta / p["internal_bump_w_deg"])
+        return g if g > 0.0 else 0.0
+
+    def state(self):
+        return [self.ps, self.pc, self.pslow, self.theta, self.fc, self.noise, self.env, self.t_load,
+                self.jig, self.load_n, self.valve, self.leak, self.max_fc]
+
+    def restore(self, s):
+        (self.ps, self.pc, self.pslow, self.theta, self.fc, self.noise, self.env, self.t_load,
+         self.jig, self.load_n, self.valve, self.leak, self.max_fc) = s
+
+
+class Plant:
+    """The hand and the object. ``duty`` (list of 3 duty_u16) is written by the world; ``step_to(t_us)``
+    integrates; ``sense(codes)`` writes 12-bit ADC codes (before ADC noise) per channel into ``codes``.
+
+    Options (dict): lpf_ml (0/None = no filter; default 30), pipe_cleaner_cm, supply_kpa, pressure_sensor
+    (bool, default True), adc ("rp2040" | "esp32s3"), substep_us (default 1000), divider_ohm,
+    object ({"kind": ..., overrides...} or None).
+    """
+
+    def __init__(self, plant_seed=1, seed=1, options=None):
+        o = options or {}
+        self.plant_seed = int(plant_seed)
+        self.seed = int(seed)
+        self.hand = P.hand(self.plant_seed)
+        self.fingers = [Finger(p) for p in self.hand]
+        self.rng = Rng(0x5E4, self.seed)
+        self.duty = [0, 0, 0]
+        self.t_us = 0
+        self.sense_us = 0
+        lpf = o.get("lpf_ml", P.LPF_DEFAULT_ML)
+        self.lpf_ml = float(lpf) if lpf else 0.0
+        self.pipe_cm = float(o.get("pipe_cleaner_cm", P.PIPE_CLEANER_CM))
+        self.supply = float(o.get("supply_kpa", P.SUPPLY_KPA))
+        self.pressure_sensor = bool(o.get("pressure_sensor", True))
+        self.adc = o.get("adc", "rp2040")
+        self.sub_us = int(o.get("substep_us", 1000))
+        self.re = float(o.get("divider_ohm", P.DIVIDER_OHM))
+        self.period_us = 1000000 // P.PWM_FREQ_HZ
+        self.ch_fault = [0] * N_CH        # 0 ok, 1 open, 2 short, 3 stuck
+        self.burst_until = [0] * N_CH     # noise burst end (us)
+        self.burst_lsb = [0.0] * N_CH
+        self.vref = 1.0
+        if self.adc == "esp32s3":
+            self.vref = 1.0 + Rng(0xAD0, self.plant_seed).gauss(0.0, P.ESP32_VREF_SPREAD * 0.5)
+        self.z = Move(0.0)       # lift height, m
+        self.rot = Move(0.0)     # rotation about x, deg
+        self.obj = None
+        self.events = []         # (t_s, text) of notable physical events (yield, slip, drop)
+        self._setup_pneumatics()
+        self.place(o.get("object"))
+
+    # ----- configuration ----------------------------------------------------------------------------
+    def _setup_pneumatics(self):
+        # node volumes and time constants per finger (thesis 4.1.2 Fig. 4.7; values simvm_params)
+        self.pn = []
+        for f in self.fingers:
+            fill = f.prm["fill_ms_per_ml"] * 1e-3
+            if self.lpf_ml > 0.0:
+                vs = P.TUBE_ML + self.lpf_ml
+                vc = P.CHAMBER_ML
+                tau_r = P.PIPE_CLEANER_MS * 1e-3 * math.pow(self.pipe_cm / P.PIPE_CLEANER_CM, 0.25)
+            else:
+                # no filter: the short tube makes valve outlet and chamber one node (tau_r = 0 = merged)
+                vs = P.TUBE_ML + P.CHAMBER_ML
+                vc = P.CHAMBER_ML
+                tau_r = 0.0
+            tau_fill = fill * vs
+            tau_vent = tau_fill * P.VENT_OVER_FILL
+            self.pn.append([vs, vc, tau_fill, tau_vent, tau_r])
+
+    def place(self, spec):
+        """Put an object in the hand's reach: spec {"kind": ..., overrides} or None/"none" to remove."""
+        if isinstance(spec, str):
+            spec = {"kind": spec}
+        kind = spec.get("kind", "none") if spec else "none"
+        prm = P.object_params(kind, self.seed, spec)
+        if prm is None:
+            self.obj = None
+            return
+        crush = prm["crush_n"]
+        self.obj = {
+            "prm": prm,
+            "theta_c": list(prm["contact_deg"]),
+            "crush": [crush, crush, crush],
+            "u": 0.0,               # sideways offset (deg of finger angle) towards finger 3
+            "slip": 0.0, "slip_v": 0.0,
+            "deformed": False, "dropped": False, "released": False,
+            "gripped": False, "was_gripped": False,
+        }
+
+    def remove(self):
+        self.obj = None
+
+    def fault(self, kind, finger=None, channel=None, until_us=0, lsb=300.0):
+        """Inject a fault. kind: leak | stuck_open | stuck_closed (finger 1..3) | open | short |
+        stuck_adc | noise (channel index 0..8) | clear (everything)."""
+        if kind == "clear":
+            for f in self.fingers:
+                f.valve = 0
+                f.leak = False
+            for i in range(N_CH):
+                self.ch_fault[i] = 0
+                self.burst_until[i] = 0
+            return
+        if kind in ("leak", "stuck_open", "stuck_closed"):
+            f = self.fingers[int(finger) - 1]
+            if kind == "leak":
+                f.leak = True
+            else:
+                f.valve = 1 if kind == "stuck_open" else 2
+            return
+        ch = int(channel)
+        if kind == "open":
+            self.ch_fault[ch] = 1
+        elif kind == "short":
+            self.ch_fault[ch] = 2
+        elif kind == "stuck_adc":
+            self.ch_fault[ch] = 3
+        elif kind == "noise":
+            self.burst_until[ch] = until_us
+            self.burst_lsb[ch] = float(lsb)
+        else:
+            raise ValueError("unknown fault kind %r" % (kind,))
+
+    def lift(self, height_m, dur_s=P.LIFT_DEFAULT_S):
+        self.z.start(self.t_us * 1e-6, height_m, dur_s)
+
+    def rotate(self, deg, dur_s=P.ROTATE_DEFAULT_S):
+        self.rot.start(self.t_us * 1e-6, deg, dur_s)
+
+    # ----- integration ------------------------------------------------------------------------------
+    def _open_us(self, t0, t1, duty, T):
+        """Time (us) the valve is open within [t0, t1) for a PWM duty_u16 (all PWM periods start at k*T)."""
+        h = duty * T // 65536
+        if h < P.VALVE_OPEN_US:
+            return 0
+        b = h + P.VALVE_CLOSE_US
+        if b >= T:
+            return t1 - t0         # off-time shorter than the closing delay: never closes
+        a = P.VALVE_OPEN_US
+        base = (t0 // T) * T
+        tot = 0
+        while base < t1:
+            lo = base + a
+            hi = base + b
+            if lo < t0:
+                lo = t0
+            if hi > t1:
+                hi = t1
+            if hi > lo:
+                tot += hi - lo
+            base += T
+        return tot
+
+    def quiet(self):
+        """True when nothing can change: valves shut, everything vented and flat, hand at rest."""
+        for i in range(3):
+            f = self.fingers[i]
+            if self.duty[i] or f.valve == 1 or f.pc > 1e-4 or f.ps > 1e-4 or f.theta > 1e-4 or f.fc > 0.0:
+                return False
+        t = self.t_us * 1e-6
+        return not (self.z.moving(t) or self.rot.moving(t))
+
+    def step_to(self, t_us):
+        """Integrate up to t_us (int), in sub-steps of at most substep_us."""
+        if t_us <= self.t_us:
+            return
+        if self.quiet():
+            self.t_us = t_us
+            return
+        sub = self.sub_us
+        while self.t_us < t_us:
+            h = t_us - self.t_us
+            if h > sub:
+                h = sub
+            self._substep(self.t_us, h)
+            self.t_us += h
+
+    def _substep(self, t0, h):
+        hs = h * 1e-6
+        exp = math.exp
+        T = self.period_us
+        Ps = self.supply
+        obj = self.obj
+        for i in range(3):
+            f = self.fingers[i]
+            vs, vc, tau_fill, tau_vent, tau_r = self.pn[i]
+            # --- valve and pneumatics (exact exponentials, operator split) ---
+            if f.valve == 1:
+                o = h
+            elif f.valve == 2:
+                o = 0
+            else:
+                o = self._open_us(t0, t0 + h, self.duty[i], T)
+            ps = f.ps
+            if o:
+                ps = Ps + (ps - Ps) * exp(-o * 1e-6 / tau_fill)
+            if o < h:
+                ps = ps * exp(-(h - o) * 1e-6 / tau_vent)
+            if tau_r > 0.0:
+                pc = f.pc
+                vt = vs + vc
+                m = (vs * ps + vc * pc) / vt
+                d = (ps - pc) * exp(-hs / tau_r)
+                ps = m + d * vc / vt
+                pc = m - d * vs / vt
+            else:
+                pc = ps
+            if f.leak:
+                pc = pc * exp(-hs / P.LEAK_TAU_S)
+                if tau_r <= 0.0:
+                    ps = pc
+            f.ps = ps
+            f.pc = pc
+            f.pslow += (pc - f.pslow) * (1.0 - exp(-hs / P.VIB_TAU_S))
+            # --- bending with contact (linearised torque balance, exact exponential) ---
+            prm = f.prm
+            if f.jig is not None:
+                f.theta = float(f.jig)
+                f.fc = 0.0
+                continue
+            x = pc - prm["bend_dead_kpa"]
+            free = prm["bend_deg_per_kpa"] * x / (1.0 + x / P.BEND_SAT_KPA) if x > 0.0 else 0.0
+            th = f.theta
+            a = prm["finger_n_per_deg"]
+            tau = prm["bend_tau_s"]
+            fc = 0.0
+            if obj is not None and not obj["dropped"]:
+                op = obj["prm"]
+                k = op["k_n_per_deg"]
+                k2 = op["k2"]
+                tc = obj["theta_c"][i] + (obj["u"] if i < 2 else -obj["u"])
+                dl = th - tc
+                if dl > 0.0:
+                    f0 = k * dl * (1.0 + k2 * dl)
+                    kl = k * (1.0 + 2.0 * k2 * dl)
+                    eq = (a * free - f0 + kl * th) / (a + kl)
+                    te = tau * a / (a + kl)
+                    th = eq + (th - eq) * exp(-hs / te)
+                else:
+                    th_free = free + (th - free) * exp(-hs / tau)
+                    if th_free > tc:
+                        eq = (a * free + k * tc) / (a + k)
+                        te = tau * a / (a + k)
+                        th = eq + (th - eq) * exp(-hs / te)
+                        if th < tc:
+                            th = tc
+                    else:
+                        th = th_free
+                dl = th - tc
+                if dl > 0.0:
+                    fc = k * dl * (1.0 + k2 * dl)
+                    cr = obj["crush"][i]
+                    if cr is not None and fc > cr:
+                        # the thin wall yields: permanent set so the force falls to post_yield * crush;
+                        # pushed on, the folded wall yields again at 80 % of the first crush force (a
+                        # saw-tooth plateau), and the cup stays deformed (thesis 5.8)
+                        c0 = op["crush_n"]
+                        post = op["post_yield"] * c0
+                        d_new = post / k
+                        obj["theta_c"][i] += dl - d_new
+                        obj["crush"][i] = c0 * 0.8
+                        fc = post
+                        if not obj["deformed"]:
+                            obj["deformed"] = True
+                            self.events.append((t0 * 1e-6, "deformed finger %d at %.2f N" % (i + 1, cr)))
+            else:
+                th = free + (th - free) * exp(-hs / tau)
+            f.theta = th
+            f.fc = fc
+            if fc > f.max_fc:
+                f.max_fc = fc
+        if obj is not None and not obj["dropped"]:
+            self._object(t0 * 1e-6 + hs, hs)
+
+    def _object(self, t, hs):
+        obj = self.obj
+        op = obj["prm"]
+        f1 = self.fingers[0].fc
+        f2 = self.fingers[1].fc
+        f3 = self.fingers[2].fc
+        f12 = f1 + f2
+        gripped = f12 > 0.02 and f3 > 0.02
+        obj["gripped"] = gripped
+        if gripped:
+            obj["was_gripped"] = True
+        z = self.z.value(t)
+        if z < 0.005:
+            obj["slip"] = 0.0
+            obj["slip_v"] = 0.0
+            return
+        # lifted: the object is carried only by friction
+        if not gripped and not obj["was_gripped"]:
+            self._drop(t, "not gripped when lifted")
+            return
+        du = hs * P.OBJECT_MOBILITY * (f12 - f3)
+        u = obj["u"] + du
+        if u > 15.0:
+            u = 15.0
+        elif u < -15.0:
+            u = -15.0
+        obj["u"] = u
+        vz, az = self.z.vel_acc(t)
+        phi = self.rot.value(t) * (math.pi / 180.0)
+        w, al = self.rot.vel_acc(t)
+        w *= math.pi / 180.0
+        al *= math.pi / 180.0
+        lever = op["lever"]
+        ge = P.G + az
+        demand = op["mass_kg"] * (ge * (abs(math.cos(phi)) + lever * abs(math.sin(phi)))
+                                  + lever * P.GRIP_RADIUS_M * abs(al) + P.GRIP_RADIUS_M * w * w)
+        cap = op["mu"] * (f12 + f3) if gripped else 0.0
+        if demand > cap:
+            obj["slip_v"] += (demand - cap) / op["mass_kg"] * hs
+            obj["slip"] += obj["slip_v"] * hs
+            if obj["slip"] > P.SLIP_DROP_M:
+                self._drop(t, "slipped: grip %.3f N < load %.3f N" % (cap, demand))
+        else:
+            obj["slip_v"] = 0.0
+
+    def _drop(self, t, why):
+        obj = self.obj
+        tot = self.fingers[0].fc + self.fingers[1].fc + self.fingers[2].fc
+        obj["dropped"] = True
+        obj["released"] = tot < 0.05 and obj["was_gripped"]
+        obj["gripped"] = False
+        self.events.append((t, "dropped: " + why))
+        for f in self.fingers:
+            f.fc = 0.0
+
+    # ----- sensors ----------------------------------------------------------------------------------
+    def _adc_code(self, v):
+        """12-bit code (float, before the ADC's own noise) for a node voltage v (V)."""
+        if self.adc == "esp32s3":
+            v = v * self.vref
+            if v > P.ESP32_KNEE_V:
+                v = P.ESP32_KNEE_V + (v - P.ESP32_KNEE_V) * 0.55
+            c = v / P.ESP32_FULL_SCALE_V * 4095.0
+        else:
+            c = v / P.VCC * 4095.0
+        if c < 0.0:
+            return 0.0
+        if c > 4095.0:
+            return 4095.0
+        return c
+
+    def sense(self, codes):
+        """Write each channel's 12-bit code (int, before per-read ADC noise) into ``codes`` (len >= 10)."""
+        dt = (self.t_us - self.sense_us) * 1e-6
+        self.sense_us = self.t_us
+        if dt < 0.0:
+            dt = 0.0
+        exp = math.exp
+        re = self.re
+        vcc = P.VCC
+        en = exp(-dt / P.FSR_NOISE_TAU_S)
+        sn = P.FSR_NOISE_N * math.sqrt(1.0 - en * en)
+        eh = exp(-dt / P.FSR_HYST_TAU_S)
+        rng = self.rng
+        vals = [0.0] * 9
+        for i in range(3):
+            f = self.fingers[i]
+            prm = f.prm
+            ripple = f.pc - f.pslow
+            th = f.theta + P.VIB_DEG_PER_KPA * ripple
+            if th < -5.0:
+                th = -5.0
+            rflex = prm["r0_ohm"] * (1.0 + prm["flex_s_per_deg"] * th)
+            vals[CH_BEND + i] = vcc * re / (rflex + re)
+            load = f.fc + f.internal_n(f.theta) + prm["vib_n_per_kpa"] * ripple + f.load_n
+            if load < 0.0:
+                load = 0.0
+            env = f.env * eh
+            if load > env:
+                env = load
+            f.env = env
+            fh = load + prm["hyst"] * (env - load)
+            if load > P.FSR_TURN_ON_N:
+                f.t_load += dt
+            else:
+                f.t_load = 0.0
+            fd = fh * (1.0 + prm["drift_per_decade"] * math.log10(1.0 + f.t_load))
+            f.noise = f.noise * en + sn * rng.gauss4()
+            # the thesis measured its 0.15 N under load (5.1.3); an unloaded strip reads a quiet open circuit
+            nl = load * 2.0
+            if nl > 1.0:
+                nl = 1.0
+            fe = prm["fsr_gain"] * fd + f.noise * nl
+            if fe >= P.FSR_TURN_ON_N:
+                g = P.FSR_US_PER_N * fe
+            elif fe > 0.0:
+                r = fe / P.FSR_TURN_ON_N
+                g = P.FSR_US_PER_N * P.FSR_TURN_ON_N * r * r * r
+            else:
+                g = 0.0
+            g += P.FSR_LEAK_US
+            rfsr = 1e6 / g
+            vals[CH_FORCE + i] = vcc * re / (rfsr + re)
+            if self.pressure_sensor:
+                vals[CH_PRESS + i] = vcc * (0.1 + 0.8 * f.pc / P.PRESSURE_PMAX_KPA)
+        for ch in range(9):
+            flt = self.ch_fault[ch]
+            if flt == 3:
+                continue                     # stuck ADC channel: keeps its last code
+            if flt == 1:
+                v = 0.0                      # open sensor: R_E pulls the node to GND
+            elif flt == 2:
+                v = vcc                      # shorted sensor: node at 3V3
+            else:
+                v = vals[ch]
+            c = self._adc_code(v)
+            if self.burst_until[ch] > self.t_us:
+                c += self.burst_lsb[ch] * rng.gauss4()
+            c = int(c + 0.5)
+            if c < 0:
+                c = 0
+            elif c > 4095:
+                c = 4095
+            codes[ch] = c
+        if not self.pressure_sensor:
+            for ch in range(CH_PRESS, CH_PRESS + 3):
+                if not self.ch_fault[ch]:
+                    codes[ch] = 0
+        codes[9] = 0
+
+    # ----- truth and state --------------------------------------------------------------------------
+    def truth(self):
+        """Per-finger true force/angle/pressure and the object's state (for results and benchmarks)."""
+        t = self.t_us * 1e-6
+        d = {"t": self.t_us * 1e-6,
+             "force_n": [f.fc for f in self.fingers],
+             "angle_deg": [f.theta for f in self.fingers],
+             "pressure_kpa": [f.pc for f in self.fingers],
+             "duty_u16": list(self.duty),
+             "lift_m": self.z.value(t), "rotation_deg": self.rot.value(t)}
+        d["object"] = self.object_state()
+        return d
+
+    def object_state(self):
+        o = self.obj
+        if o is None:
+            return "none"
+        if o["dropped"]:
+            return "released" if o["released"] else "dropped"
+        if o["deformed"]:
+            return "deformed"
+        if o["gripped"]:
+            return "held"
+        return "released" if o["was_gripped"] else "free"
+
+    def state(self):
+        o = None
+        if self.obj is not None:
+            o = dict(self.obj)
+        return {"t_us": self.t_us, "sense_us": self.sense_us, "duty": list(self.duty),
+                "fingers": [f.state() for f in self.fingers], "rng": self.rng.s, "obj": o,
+                "z": self.z.state(), "rot": self.rot.state(), "ch_fault": list(self.ch_fault),
+                "burst_until": list(self.burst_until), "burst_lsb": list(self.burst_lsb),
+                "events": [list(e) for e in self.events[-50:]]}
+
+    def restore(self, s):
+        self.t_us = int(s["t_us"])
+        self.sense_us = int(s["sense_us"])
+        self.duty = [0, 0, 0]        # every reset vents: PWM outputs start low
+        for f, fs in zip(self.fingers, s["fingers"]):
+            f.restore(fs)
+        self.rng.s = int(s["rng"])
+        self.obj = s["obj"]
+        self.z.restore(s["z"])
+        self.rot.restore(s["rot"])
+        self.ch_fault = list(s["ch_fault"])
+        self.burst_until = list(s["burst_until"])
+        self.burst_lsb = list(s["burst_lsb"])
+        self.events = [tuple(e) for e in s.get("events", [])]
