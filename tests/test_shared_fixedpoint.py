@@ -136,7 +136,7 @@ def test_quantize_coefs():
     assert fp.quantize_coefs([1.0, -2.5, 1000.0078125]) == [64, -160, 64000 + 0]
     assert fp.quantize_coefs(np.array([0.0078125 * 3])) == [2]  # 1.5 q6 -> round half to even
     for bad in (float("nan"), float("inf")):
-        with pytest.raises((ValueError, OverflowError)):
+        with pytest.raises(ValueError, match="not finite"):
             fp.quantize_coefs([1.0, bad])
 
 

@@ -307,3 +307,33 @@ for h in d['recs']:
             want.append("V %s" % e)
     assert out == want
     assert sum(l.startswith("R ") for l in out) == 50 and sum(l.startswith("V ") for l in out) == 20
+
+
+def test_vm_eval_poly_identical_to_cpython(tmp_path):
+    """300 random accepted polynomials (degrees 1..10, coefficients up to the poly_range_ok edge) at 40
+    angles each, in and beyond the domain: the VM returns exactly the CPython integers."""
+    rnd = random.Random(5)
+    cases = []
+    while len(cases) < 300:
+        deg = rnd.randint(1, fp.MAX_DEGREE)
+        mag = rnd.choice([1 << 10, 1 << 18, 1 << 24, fp.SMALL_INT_LIMIT // 12])
+        q = [rnd.randint(-mag, mag) for _ in range(deg + 1)]
+        if not fp.poly_range_ok(q, deg):
+            continue
+        half = rnd.randint(calib.HALF_CDEG_MIN, calib.HALF_CDEG_MAX)
+        center = rnd.randint(calib.CENTER_CDEG_MIN, calib.CENTER_CDEG_MAX)
+        angles = [rnd.randint(center - 2 * half, center + 2 * half) for _ in range(40)]
+        cases.append([q, deg, center, half, angles])
+    src = tmp_path / "polys.json"
+    src.write_text(json.dumps(cases))
+    code = """
+import json
+from array import array
+from softhand_shared import fixedpoint as fp
+for q, deg, c, h, angles in json.loads(open(%r).read()):
+    qa = array('i', q)
+    print(' '.join([str(fp.eval_poly_mN(qa, deg, a, c, h)) for a in angles]))
+""" % str(src)
+    out = run_vm(code, heapsize="8m", timeout=60).rstrip("\n").split("\n")
+    want = [" ".join(str(fp.eval_poly_mN(q, deg, a, c, h)) for a in angles) for q, deg, c, h, angles in cases]
+    assert out == want

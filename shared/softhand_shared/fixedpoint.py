@@ -127,12 +127,15 @@ def eval_poly_mN(coefs_q6, degree, angle_cdeg, center_cdeg, half_cdeg):
 def quantize_coefs(coefs_mN):
     """Host side: float coefficients in mN (index 0 = constant, scaled domain) -> list of coef_q6 ints.
 
-    round(c * 2**COEF_FRAC), Python's round (ties to even). NaN or infinite coefficients raise ValueError
-    (int() of them does); range checking is poly_range_ok's / calib.validate's job.
+    round(c * 2**COEF_FRAC), Python's round (ties to even). A NaN or infinite coefficient raises
+    ValueError; range checking is poly_range_ok's / calib.validate's job.
     """
     out = []
     for c in coefs_mN:
-        out.append(int(round(float(c) * (1 << COEF_FRAC))))
+        v = float(c) * (1 << COEF_FRAC)
+        if v != v or v in (float("inf"), float("-inf")):
+            raise ValueError("coefficient %r mN is not finite" % (c,))
+        out.append(int(round(v)))
     return out
 
 
