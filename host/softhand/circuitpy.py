@@ -1,0 +1,315 @@
+"""Install the firmware on a board: CircuitPython drive copies and the MicroPython ``mip`` package.
+
+Two ways onto a board besides ``softhand deploy`` over the REPL (issue 8):
+
+- **CircuitPython** has no raw-REPL file transfer worth using (no ``os.ilistdir``): the board shows up as a
+  USB drive named CIRCUITPY and files are copied onto it. :func:`deploy_circuitpy` lays out
+  ``code.py`` (from ``board/code.py``), ``boot.py`` (from ``board/boot_circuitpy.py``),
+  ``lib/softhand_fw/``, ``lib/softhand_shared/`` and optionally ``softhand_profile`` and ``calib.json``;
+  :func:`flash_calibration_circuitpy` writes ``calib.json`` alone (``softhand calibrate flash --circuitpy``).
+  The board-side half (``softhand_fw.hal_circuitpy.CalStore``) decides between that file and the copy it
+  keeps in ``microcontroller.nvm``: a file the host wrote later than the board last stored one wins.
+- **MicroPython** users run ``mpremote mip install --target / <package.json>``: :func:`package_manifest`
+  builds the ``package.json`` that lists every firmware file (``softhand package-json --check`` style use:
+  ``python -m softhand.circuitpy package-json [--check]``). Its ``version`` is
+  ``softhand_shared.version.FW_VERSION``, the version the board reports in ``hello`` (``fw``), which
+  :func:`check_fw_version` compares.
+
+Everything here is plain file work on CPython; nothing needs a board attached.
+"""
+import argparse
+import json
+import os
+import re
+import sys
+from pathlib import Path
+
+# The repository checkout this module sits in (host/softhand/circuitpy.py -> repo root).
+REPO_ROOT = Path(__file__).resolve().parents[2]
+
+FW_PACKAGE = "softhand_fw"
+SHARED_PACKAGE = "softhand_shared"
+# Files of board/softhand_fw that only CircuitPython imports: left out of the MicroPython mip package
+# (they import analogio & co. and would only waste a MicroPython board's flash).
+CIRCUITPY_ONLY = ("hal_circuitpy.py",)
+
+CALIB_NAME = "calib.json"
+PROFILE_NAME = "softhand_profile"
+
+
+class DeployError(Exception):
+    """The target is not usable (not a CIRCUITPY drive, missing source, bad calibration)."""
+
+
+# ----------------------------------------------------------------------------------------------------
+# sources
+
+
+def _package_files(root, folder, package, skip=()):
+    """Sorted ``*.py`` files of ``root/folder/package`` (no tests, no caches), skipping names in ``skip``."""
+    d = Path(root) / folder / package
+    if not d.is_dir():
+        raise DeployError("missing source folder %s" % d)
+    return sorted(p for p in d.glob("*.py") if p.name not in skip)
+
+
+def fw_version(root=REPO_ROOT):
+    """Return ``FW_VERSION`` from ``shared/softhand_shared/version.py`` of ``root`` as a str.
+
+    Read from the file's text (not imported) so a checkout other than the installed one reports its own
+    version; the line must be ``FW_VERSION = "x.y.z"``.
+    """
+    path = Path(root) / "shared" / SHARED_PACKAGE / "version.py"
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise DeployError("missing %s (FW_VERSION)" % path)
+    m = re.search(r"^FW_VERSION\s*=\s*['\"]([^'\"]+)['\"]", text, re.M)
+    if not m:
+        raise DeployError("%s defines no FW_VERSION string" % path)
+    return m.group(1)
+
+
+# ----------------------------------------------------------------------------------------------------
+# MicroPython: package.json for mpremote mip
+
+
+def package_manifest(root=REPO_ROOT):
+    """The ``package.json`` object for ``mpremote mip install``, built from the files in ``root``.
+
+    Destinations are relative to the board's root (install with ``--target /``) because the firmware
+    needs ``/main.py`` and ``/boot.py`` besides ``/lib``: mip joins target and destination, so
+    ``--target /`` gives ``//lib/softhand_fw/app.py``, which every MicroPython filesystem (FAT, littlefs,
+    VfsPosix) reads as ``/lib/softhand_fw/app.py``. Sources are relative to package.json (mip resolves a
+    relative url against package.json's folder or URL, for a local path and for ``github:`` alike).
+    """
+    root = Path(root)
+    urls = [["boot.py", "board/boot.py"], ["main.py", "board/main.py"]]
+    for folder, pkg, skip in (("board", FW_PACKAGE, CIRCUITPY_ONLY), ("shared", SHARED_PACKAGE, ())):
+        for p in _package_files(root, folder, pkg, skip):
+            urls.append(["lib/%s/%s" % (pkg, p.name), "%s/%s/%s" % (folder, pkg, p.name)])
+    for dest, src in urls:
+        if not (root / src).is_file():
+            raise DeployError("package source %s does not exist" % src)
+    return {"urls": urls, "deps": [], "version": fw_version(root)}
+
+
+def package_json_text(root=REPO_ROOT):
+    """``package_manifest`` as the exact text stored in ``package.json`` (2-space indent, final newline)."""
+    return json.dumps(package_manifest(root), indent=2) + "\n"
+
+
+def check_package_json(root=REPO_ROOT):
+    """Return None if ``root/package.json`` equals :func:`package_json_text`, else a one-line reason."""
+    path = Path(root) / "package.json"
+    try:
+        have = json.loads(path.read_text())
+    except FileNotFoundError:
+        return "package.json is missing"
+    except ValueError as e:
+        return "package.json is not JSON: %s" % e
+    want = package_manifest(root)
+    if have.get("version") != want["version"]:
+        return "package.json version %r != FW_VERSION %r" % (have.get("version"), want["version"])
+    missing = [d for d, _ in want["urls"] if d not in dict(map(tuple, have.get("urls", ())))]
+    if missing:
+        return "package.json lacks %s" % ", ".join(missing)
+    if have != want:
+        return "package.json differs from the firmware files (run: python -m softhand.circuitpy package-json)"
+    return None
+
+
+def check_fw_version(hello, root=REPO_ROOT):
+    """Compare the ``fw`` a board reported in ``OK hello {...}`` with this checkout's FW_VERSION.
+
+    ``hello`` is the reply's JSON object (dict). Returns None when they match, else a one-line reason
+    (``deploy`` prints it: the board runs other firmware than the host was built with).
+    """
+    want = fw_version(root)
+    got = hello.get("fw") if isinstance(hello, dict) else None
+    if got != want:
+        return "board reports firmware %r, this host expects %r (package.json)" % (got, want)
+    return None
+
+
+# ----------------------------------------------------------------------------------------------------
+# CircuitPython: copying onto the CIRCUITPY drive
+
+
+def circuitpy_files(root=REPO_ROOT):
+    """List of ``(dest, src_path)`` for a CircuitPython drive, ``dest`` relative to the drive root.
+
+    Library files first, ``boot.py`` and ``code.py`` last: CircuitPython reloads ``code.py`` shortly after
+    the drive is written, and it should then find a complete library.
+    """
+    root = Path(root)
+    out = []
+    for folder, pkg in (("shared", SHARED_PACKAGE), ("board", FW_PACKAGE)):
+        for p in _package_files(root, folder, pkg):
+            out.append(("lib/%s/%s" % (pkg, p.name), p))
+    out.append(("boot.py", root / "board" / "boot_circuitpy.py"))
+    out.append(("code.py", root / "board" / "code.py"))
+    for _, src in out:
+        if not src.is_file():
+            raise DeployError("missing source %s" % src)
+    return out
+
+
+def is_circuitpy_drive(drive):
+    """True if ``drive`` looks like a mounted CIRCUITPY drive (CircuitPython writes ``boot_out.txt``)."""
+    return (Path(drive) / "boot_out.txt").is_file()
+
+
+def _write_file(path, data):
+    """Write bytes ``data`` to ``path`` via a temporary name, fsync, then rename over the old file.
+
+    A drive unplugged mid-copy then leaves the old file or the new one, never half of one; the fsync makes
+    the host OS hand the bytes to the board before we go on (FAT on USB is cached write-behind).
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as f:
+        f.write(data)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def _sync():
+    if hasattr(os, "sync"):
+        os.sync()
+
+
+def deploy_circuitpy(drive, root=REPO_ROOT, profile=None, calib=None, force=False, log=None):
+    """Copy the firmware onto the CircuitPython drive mounted at ``drive``; return the written dests.
+
+    ``profile``: a profile name written to ``softhand_profile`` (None keeps the drive's). ``calib``: a
+    calibration (dict, JSON text or bytes) flashed as in :func:`flash_calibration_circuitpy`. Files the
+    drive has in ``lib/softhand_fw`` and ``lib/softhand_shared`` that the firmware no longer has (stale
+    ``.py``, any ``.mpy``, which CircuitPython would import too) are removed. Unchanged files are not
+    rewritten, so a repeated deploy does not wear the flash or restart the board. ``force`` skips the
+    CIRCUITPY check (``boot_out.txt``). ``log(msg)`` gets one line per action.
+    """
+    drive = Path(drive)
+    log = log or (lambda msg: None)
+    if not drive.is_dir():
+        raise DeployError("%s is not a folder (is the CIRCUITPY drive mounted?)" % drive)
+    if not force and not is_circuitpy_drive(drive):
+        raise DeployError("%s has no boot_out.txt: not a CIRCUITPY drive (use --force to copy anyway)" % drive)
+    if profile is not None:
+        from softhand_fw import profiles
+        if profile not in profiles.PROFILES:
+            raise DeployError("unknown board profile %r (known: %s)" % (profile, ", ".join(sorted(profiles.PROFILES))))
+    files = circuitpy_files(root)
+    wanted = {d for d, _ in files}
+    for pkg in (SHARED_PACKAGE, FW_PACKAGE):
+        d = drive / "lib" / pkg
+        if d.is_dir():
+            for p in sorted(d.iterdir()):
+                if p.is_file() and "lib/%s/%s" % (pkg, p.name) not in wanted:
+                    p.unlink()
+                    log("removed %s" % p.relative_to(drive))
+    written = []
+    for dest, src in files:
+        data = src.read_bytes()
+        target = drive / dest
+        if target.is_file() and target.read_bytes() == data:
+            continue
+        _write_file(target, data)
+        written.append(dest)
+        log("copied %s" % dest)
+    if profile is not None:
+        data = (profile + "\n").encode()
+        target = drive / PROFILE_NAME
+        if not (target.is_file() and target.read_bytes() == data):
+            _write_file(target, data)
+            written.append(PROFILE_NAME)
+            log("profile %s" % profile)
+    if calib is not None:
+        written += flash_calibration_circuitpy(drive, calib, force=True, log=log)
+    _sync()
+    return written
+
+
+def calib_bytes(calib):
+    """Validated calibration as the bytes stored on a board (canonical text plus newline).
+
+    ``calib``: a dict, JSON text or bytes. Raises DeployError with validate()'s reason when it is invalid.
+    """
+    from softhand_shared import calib as calmod
+    if isinstance(calib, (bytes, bytearray)):
+        calib = calib.decode()
+    if isinstance(calib, str):
+        try:
+            calib = json.loads(calib)
+        except ValueError as e:
+            raise DeployError("calibration is not JSON: %s" % e)
+    reason = calmod.validate(calib)
+    if reason:
+        raise DeployError("invalid calibration: %s" % reason)
+    return calmod.dumps(calib).encode()
+
+
+def flash_calibration_circuitpy(drive, calib, force=False, log=None):
+    """Write a validated calibration to ``calib.json`` on a CIRCUITPY drive and read it back.
+
+    On its next start the board takes this file over into its own store (``microcontroller.nvm``), because
+    its checksum differs from the one the board took over last (see ``hal_circuitpy.CalStore``).
+    Returns ``["calib.json"]``. Raises DeployError if the drive is not CIRCUITPY (unless ``force``), the
+    calibration is invalid, or the read-back differs.
+    """
+    drive = Path(drive)
+    log = log or (lambda msg: None)
+    if not force and not is_circuitpy_drive(drive):
+        raise DeployError("%s has no boot_out.txt: not a CIRCUITPY drive" % drive)
+    data = calib_bytes(calib)
+    target = drive / CALIB_NAME
+    _write_file(target, data)
+    _sync()
+    if target.read_bytes() != data:
+        raise DeployError("read-back of %s differs from what was written" % target)
+    log("calibration written to %s (%d bytes)" % (target, len(data)))
+    return [CALIB_NAME]
+
+
+# ----------------------------------------------------------------------------------------------------
+# python -m softhand.circuitpy ...
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(prog="python -m softhand.circuitpy", description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest="cmd", required=True)
+    pj = sub.add_parser("package-json", help="write (or --check) package.json from the firmware files")
+    pj.add_argument("--check", action="store_true", help="only compare; exit 1 when package.json is stale")
+    pj.add_argument("--root", default=str(REPO_ROOT))
+    dp = sub.add_parser("deploy", help="copy the firmware onto a mounted CIRCUITPY drive")
+    dp.add_argument("drive")
+    dp.add_argument("--profile")
+    dp.add_argument("--calib", help="calibration JSON file to flash as well")
+    dp.add_argument("--force", action="store_true", help="copy even without boot_out.txt")
+    args = p.parse_args(argv)
+    try:
+        if args.cmd == "package-json":
+            if args.check:
+                reason = check_package_json(args.root)
+                if reason:
+                    print(reason, file=sys.stderr)
+                    return 1
+                print("package.json up to date (version %s)" % fw_version(args.root), file=sys.stderr)
+                return 0
+            Path(args.root, "package.json").write_text(package_json_text(args.root))
+            print("wrote package.json (version %s)" % fw_version(args.root), file=sys.stderr)
+            return 0
+        calib = Path(args.calib).read_text() if args.calib else None
+        done = deploy_circuitpy(args.drive, profile=args.profile, calib=calib, force=args.force,
+                                log=lambda m: print(m, file=sys.stderr))
+        print("%d file(s) written to %s" % (len(done), args.drive), file=sys.stderr)
+        return 0
+    except DeployError as e:
+        print("error: %s" % e, file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
