@@ -351,3 +351,23 @@ def test_calibration(thresholds=(300, 300, 300), preset="plastic_cup"):
         body["fingers"][i]["threshold_mN"] = thresholds[i]
     body["preset"] = preset
     return calib.seal(body)
+
+
+def compile_mpy(dest):
+    """CPython only: mpy-cross (for the x64 unix VM) the firmware, the shared package and this plant into ``dest`` (a folder laid
+    out like a board's /lib) and return it. A board runs .mpy files: compiling the sources on the device
+    needs more heap than the 128 KB the firmware must fit in (the compiler's transient peak)."""
+    import subprocess
+    import sys
+    from pathlib import Path
+    root = Path(__file__).resolve().parents[1]
+    dest = Path(dest)
+    cross = str(Path(sys.executable).with_name("mpy-cross"))
+    jobs = [(root / "tests" / "fwplant.py", dest / "fwplant.mpy")]
+    for pkg, base in (("softhand_fw", root / "board"), ("softhand_shared", root / "shared")):
+        (dest / pkg).mkdir(parents=True, exist_ok=True)
+        for src in sorted((base / pkg).glob("*.py")):
+            jobs.append((src, dest / pkg / (src.stem + ".mpy")))
+    for src, out in jobs:
+        subprocess.run([cross, "-march=x64", "-o", str(out), str(src)], check=True, timeout=60, capture_output=True)
+    return dest

@@ -59,6 +59,8 @@ class Controller:
         self.fs = fs
         obj, reason, source = calstore.load(calib_path, fs)
         self.hand.apply_calibration(obj, reason, source)
+        obj = None
+        calstore.unload()  # the models hold the numbers now; free the schema code (128 KB heap)
         self.last_us = 0
         self.started = 0
         self.t_ms = 0

@@ -22,16 +22,43 @@ No rename ever targets an existing file (FAT's rename is not atomic onto one; li
 - else no calibration: the reason for ``path`` (missing, truncated, checksum, range...).
 
 ``fs`` is the ``os`` module (injectable for tests). Allocates freely; never runs in the control step.
+
+RAM: softhand_shared.calib (schema, JSON, CRC-32; ~12 KB of code and objects on the VM) is needed only at
+boot and at ``calib commit``, so it is imported on demand (``calib_module()``) and dropped again
+(``unload()``) once the calibration's numbers are copied into the estimation models: the controller must
+fit in a 128 KB heap.
 """
 import os
+import sys
 
-from softhand_shared import calib
+from . import config
+
+
+def calib_module():
+    """softhand_shared.calib, imported on demand."""
+    from softhand_shared import calib
+    return calib
+
+
+def unload():
+    """Forget softhand_shared.calib so the garbage collector can free its code (re-imported when needed).
+
+    MicroPython only: on CPython (host tests sharing one process) modules stay as they are."""
+    if sys.implementation.name != "micropython":
+        return
+    sys.modules.pop("softhand_shared.calib", None)
+    try:
+        import softhand_shared
+        if hasattr(softhand_shared, "calib"):
+            delattr(softhand_shared, "calib")
+    except (ImportError, AttributeError, TypeError):
+        pass
 
 
 def _read(fs, p):
     try:
         with open(p, "rb") as f:
-            return f.read(calib.MAX_FILE_BYTES + 1)
+            return f.read(config.CALIB_MAX_BYTES + 1)
     except OSError:
         return None
 
@@ -55,7 +82,7 @@ def _check(fs, p):
     data = _read(fs, p)
     if data is None:
         return None, "%s missing" % p
-    obj, reason = calib.loads(data)
+    obj, reason = calib_module().loads(data)
     if obj is None:
         return None, "%s: %s" % (p, reason)
     return obj, None
@@ -86,7 +113,7 @@ def store(path, text, fs=os):
     """Validate and atomically install calibration ``text`` (str or bytes). -> (obj, None) or (None, reason)."""
     if isinstance(text, str):
         text = text.encode()
-    obj, reason = calib.loads(text)
+    obj, reason = calib_module().loads(text)
     if obj is None:
         return None, reason
     tmp = path + ".new"
@@ -104,3 +131,11 @@ def store(path, text, fs=os):
     except OSError as e:
         return None, "write failed: %s" % e
     return obj, None
+
+
+# CircuitPython: the drive may be read-only to code; its backend layers an nvm copy over these file rules.
+from .hal import CIRCUITPYTHON as _CP  # noqa: E402
+
+if _CP:
+    from .hal_circuitpy import calstore_backend
+    load, store = calstore_backend(load, store)

@@ -22,10 +22,11 @@ Runs in the main loop between control steps (it may allocate; the control step d
 """
 import json
 
-from softhand_shared import calib, protocol
+from softhand_shared import protocol
 
 from . import calstore, config
 from .finger import IDLE, MANUAL, STIFF_NAMES
+from .hand import R_OK, R_CALIB, R_FAULT, R_BUSY, R_RANGE, R_ZERO, R_NOT_GRASPING, R_FINGER_ZERO
 from .params import KEYS
 
 try:
@@ -88,9 +89,25 @@ class Commands:
             return P.format_err(name, P.ERR_BUSY, "out of memory")
 
     # ---- helpers ----------------------------------------------------------------------------------
-    def _ok_or_raise(self, err):
-        if err is not None:
-            raise _Err(err[0], err[1])
+    def _ok_or_raise(self, r):
+        if r == R_OK:
+            return
+        h = self.ctl.hand
+        if r == R_CALIB:
+            raise _Err(P.ERR_CALIB, h.calib_reason)
+        if r == R_FAULT:
+            raise _Err(P.ERR_STATE, "fault %s latched; send clear" % P.FAULT_NAMES[h.fault_code])
+        if r == R_BUSY:
+            raise _Err(P.ERR_STATE, "hand is %s; release first or use target" % P.STATE_NAMES[h.state])
+        if r == R_RANGE:
+            raise _Err(P.ERR_RANGE, "targets must be 0..%d mN (below the force ceiling)" % (self.ctl.params.ceiling_mN - 1))
+        if r == R_ZERO:
+            raise _Err(P.ERR_RANGE, "at least one target must be above 0")
+        if r == R_NOT_GRASPING:
+            raise _Err(P.ERR_STATE, "not grasping (hand is %s)" % P.STATE_NAMES[h.state])
+        if r == R_FINGER_ZERO:
+            raise _Err(P.ERR_RANGE, "a grasping finger's target must stay above 0")
+        raise _Err(P.ERR_STATE, "refused (%d)" % r)
 
     def _targets(self, args):
         lim = self.ctl.params.ceiling_mN - 1
@@ -242,7 +259,7 @@ class Commands:
         return getattr(self, "cal_" + sub)(args[1:])
 
     def cal_begin(self, a):
-        n = P.parse_int(a[0], 1, calib.MAX_FILE_BYTES, "nbytes")
+        n = P.parse_int(a[0], 1, config.CALIB_MAX_BYTES, "nbytes")
         crc = a[1].lower()
         if len(crc) != 8 or any(_hexval(ch) < 0 for ch in crc):
             raise _Err(P.ERR_PARSE, "crc32 must be 8 hex digits")
@@ -270,20 +287,26 @@ class Commands:
             raise _Err(P.ERR_STATE, "no upload open (calib begin first)")
         if self.up_n != len(self.up):
             raise _Err(P.ERR_RANGE, "have %d of %d bytes" % (self.up_n, len(self.up)))
-        if calib.crc32_hex(self.up) != self.up_crc:
-            raise _Err(P.ERR_CALIB, "crc32 mismatch: got %s, announced %s" % (calib.crc32_hex(self.up), self.up_crc))
         if not c.hand.idle() and not c.hand.fault_code:
             raise _Err(P.ERR_BUSY, "hand is %s; release first" % P.STATE_NAMES[c.hand.state])
-        obj, reason = calib.loads(bytes(self.up))
-        if obj is None:
+        calib = calstore.calib_module()
+        try:
+            got = calib.crc32_hex(self.up)
+            if got != self.up_crc:
+                raise _Err(P.ERR_CALIB, "crc32 mismatch: got %s, announced %s" % (got, self.up_crc))
+            data = bytes(self.up)
             self.up = None
-            raise _Err(P.ERR_CALIB, reason)
-        obj, reason = calstore.store(c.calib_path, bytes(self.up))
-        self.up = None
-        if obj is None:
-            raise _Err(P.ERR_IO, reason)
-        c.hand.apply_calibration(obj, None, "main")
-        return {"stored": c.calib_path, "checksum": obj["checksum"], "preset": obj["preset"]}
+            obj, reason = calib.loads(data)
+            if obj is None:
+                raise _Err(P.ERR_CALIB, reason)
+            obj, reason = calstore.store(c.calib_path, data, c.fs)
+            if obj is None:
+                raise _Err(P.ERR_IO, reason)
+            c.hand.apply_calibration(obj, None, "main")
+            return {"stored": c.calib_path, "checksum": obj["checksum"], "preset": obj["preset"]}
+        finally:
+            self.up = None
+            calstore.unload()
 
     def cal_abort(self, a):
         had = self.up is not None
@@ -292,5 +315,9 @@ class Commands:
 
     def cal_show(self, a):
         h = self.ctl.hand
+        obj = None
+        if h.calib_ok:  # re-read the file rather than keep the parsed object in RAM
+            obj, _, _ = calstore.load(self.ctl.calib_path, self.ctl.fs)
+            calstore.unload()
         return {"valid": bool(h.calib_ok), "reason": h.calib_reason, "source": h.calib_source,
-                "calibration": h.calib_obj}
+                "checksum": h.calib_checksum, "calibration": obj}

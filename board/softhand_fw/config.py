@@ -79,4 +79,4 @@ HEARTBEAT_MAX_MS = const(1000)    # a main loop silent this long is stalled: sto
 TELE_DEFAULT_HZ = const(100)      # what `tele` is usually asked for; the board starts with telemetry OFF
 TELE_MAX_HZ = const(1000)         # accepted; records are produced at most once per control step
 SERIAL_MAX_BYTES_PER_LOOP = const(256)
-CALIB_MAX_BYTES = const(8192)
+CALIB_MAX_BYTES = const(4096)      # = softhand_shared.calib.MAX_FILE_BYTES (a degree-10 file is ~1 KB)

@@ -215,3 +215,21 @@ class Board:
     def vent_all(self):
         for v in self.valves:
             v.duty_u16(0)
+
+
+# CircuitPython has no ``machine``: its backend (hal_circuitpy.py) provides the same classes. The
+# MicroPython VM tests of that backend (tests/cpfake: a machine.py that refuses to import, as on
+# CircuitPython) take the same path; CPython (host unit tests) never does: it injects fake machines.
+def _circuitpython():
+    if sys.implementation.name in ("circuitpython", "cpython"):
+        return sys.implementation.name == "circuitpython"
+    try:
+        import machine  # noqa: F401
+    except ImportError:
+        return True
+    return False
+
+
+CIRCUITPYTHON = _circuitpython()
+if CIRCUITPYTHON:
+    from .hal_circuitpy import Clock, AnalogIn, Valve, Button, Led, Watchdog, Serial, Board  # noqa: F401,F811

@@ -34,6 +34,7 @@ EV_STIFF = 4
 EV_BUTTON = 5
 EV_PRESET = 6
 EV_CAP = 32
+NPRESETS = len(protocol.PRESET_NAMES)
 
 # Button actions reported in EV_BUTTON
 ACT_NONE = 0
@@ -43,6 +44,16 @@ ACT_PRESET = 3
 ACT_CLEAR = 4
 ACT_REFUSED = 5
 ACT_NAMES = ("none", "grasp", "release", "next_preset", "clear", "refused")
+
+# Refusal codes of the command methods (commands.py words them)
+R_OK = 0
+R_CALIB = 1          # no valid calibration
+R_FAULT = 2          # a fault is latched
+R_BUSY = 3           # hand not idle
+R_RANGE = 4          # a target outside 0..ceiling-1
+R_ZERO = 5           # every target 0
+R_NOT_GRASPING = 6   # target change while not grasping
+R_FINGER_ZERO = 7    # target 0 for a finger that is grasping
 
 
 class Hand:
@@ -61,9 +72,10 @@ class Hand:
         self.fault_channel = 0
         self.calib_ok = 0
         self.calib_reason = "no calibration loaded"
-        self.calib_obj = None
+        self.calib_checksum = ""
         self.calib_source = ""
         self.preset_idx = 0
+        self.last_preset = 0       # preset the button uses after numeric targets
         self.targets = array("i", [0, 0, 0])
         self.ev = array("i", [0] * (EV_CAP * 4))
         self.ev_head = 0
@@ -100,13 +112,13 @@ class Hand:
                 m.set_nominal()
             self.calib_ok = 0
             self.calib_reason = reason or "no calibration"
-            self.calib_obj = None
+            self.calib_checksum = ""
         else:
             for i in range(3):
                 self.models[i].apply(obj["fingers"][i], obj["divider_ohm"])
             self.calib_ok = 1
             self.calib_reason = ""
-            self.calib_obj = obj
+            self.calib_checksum = obj.get("checksum", "")
             p = obj.get("preset")
             if p in protocol.PRESET_NAMES:
                 self.preset_idx = protocol.PRESET_NAMES.index(p)
@@ -160,69 +172,70 @@ class Hand:
             return self.fault_code
         return 0 if self.calib_ok else protocol.FAULT_CALIB
 
-    # ---- commands (return None or an (err_code, message) pair; they run outside the step) -------------
+    # ---- commands: return R_OK or an R_* refusal code; allocation-free (the button calls them in the step);
+    # commands.py turns a refusal into an ERR line. A refusal changes nothing.
     def check_targets(self, t1, t2, t3):
         lim = self.params.ceiling_mN
-        for t in (t1, t2, t3):
-            if t < 0 or t >= lim:
-                return (protocol.ERR_RANGE, "targets must be 0..%d mN (below the force ceiling)" % (lim - 1))
+        if t1 < 0 or t2 < 0 or t3 < 0 or t1 >= lim or t2 >= lim or t3 >= lim:
+            return R_RANGE
         if t1 == 0 and t2 == 0 and t3 == 0:
-            return (protocol.ERR_RANGE, "at least one target must be above 0")
-        return None
+            return R_ZERO
+        return R_OK
 
     def grasp_forces(self, t1, t2, t3, preset_idx=protocol.PRESET_CUSTOM):
         if not self.calib_ok:
-            return (protocol.ERR_CALIB, self.calib_reason)
+            return R_CALIB
         if self.fault_code:
-            return (protocol.ERR_STATE, "fault %s latched; send clear" % protocol.FAULT_NAMES[self.fault_code])
+            return R_FAULT
         if not self.idle():
-            return (protocol.ERR_STATE, "hand is %s; release first or use target" % protocol.STATE_NAMES[self.state])
+            return R_BUSY
         err = self.check_targets(t1, t2, t3)
         if err:
             return err
-        if preset_idx >= 0:
-            self.preset_idx = preset_idx
-        else:
-            self.preset_idx = protocol.PRESET_CUSTOM
-        self.targets[0] = t1
-        self.targets[1] = t2
-        self.targets[2] = t3
+        self.preset_idx = preset_idx if preset_idx >= 0 else protocol.PRESET_CUSTOM
+        tg = self.targets
+        tg[0] = t1
+        tg[1] = t2
+        tg[2] = t3
         for i in range(3):
             f = self.fingers[i]
-            if self.targets[i] > 0:
-                f.approach(self.targets[i])
+            if tg[i] > 0:
+                f.approach(tg[i])
             else:
                 f.target_mN = 0
                 f.status = protocol.STATUS_IDLE
-        return None
+        return R_OK
 
     def grasp_preset(self, idx):
         t = protocol.PRESETS[protocol.PRESET_NAMES[idx]]
         return self.grasp_forces(t[0], t[1], t[2], idx)
 
     def active_preset(self):
-        return self.preset_idx if self.preset_idx >= 0 else 0
+        return self.preset_idx if self.preset_idx >= 0 else self.last_preset
 
     def set_targets(self, t1, t2, t3):
         if not self.calib_ok:
-            return (protocol.ERR_CALIB, self.calib_reason)
+            return R_CALIB
         if not self.grasping():
-            return (protocol.ERR_STATE, "not grasping (hand is %s)" % protocol.STATE_NAMES[self.state])
+            return R_NOT_GRASPING
         err = self.check_targets(t1, t2, t3)
         if err:
             return err
-        t = (t1, t2, t3)
+        fs = self.fingers
         for i in range(3):
-            f = self.fingers[i]
-            if (f.state == APPROACH or f.state == FORCE) and t[i] == 0:
-                return (protocol.ERR_RANGE, "finger %d is grasping; its target must stay above 0" % (i + 1))
+            t = t1 if i == 0 else (t2 if i == 1 else t3)
+            if (fs[i].state == APPROACH or fs[i].state == FORCE) and t == 0:
+                return R_FINGER_ZERO
+        if self.preset_idx >= 0:
+            self.last_preset = self.preset_idx
         self.preset_idx = protocol.PRESET_CUSTOM
         for i in range(3):
-            self.targets[i] = t[i]
-            f = self.fingers[i]
+            t = t1 if i == 0 else (t2 if i == 1 else t3)
+            self.targets[i] = t
+            f = fs[i]
             if f.state == APPROACH or f.state == FORCE:
-                f.set_target(t[i])
-        return None
+                f.set_target(t)
+        return R_OK
 
     def release(self):
         for f in self.fingers:
@@ -263,9 +276,8 @@ class Hand:
             self.release()
             act = ACT_RELEASE
         elif self.idle():
-            t = protocol.PRESETS[protocol.PRESET_NAMES[self.active_preset()]]
-            err = self.grasp_forces(t[0], t[1], t[2], self.active_preset())
-            act = ACT_GRASP if err is None else ACT_REFUSED
+            err = self.grasp_preset(self.active_preset())
+            act = ACT_GRASP if err == R_OK else ACT_REFUSED
         else:  # sweep or manual in progress: the button stops it
             self.release()
             act = ACT_RELEASE
@@ -278,7 +290,7 @@ class Hand:
             self.clear()
             act = ACT_CLEAR
         elif self.idle():
-            self.preset_idx = (self.active_preset() + 1) % len(protocol.PRESET_NAMES)
+            self.preset_idx = (self.active_preset() + 1) % NPRESETS
             self.push_ev(EV_PRESET, self.preset_idx, 0, 0)
             act = ACT_PRESET
         else:

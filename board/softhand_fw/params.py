@@ -1,28 +1,36 @@
 """Run-time tunable parameters (``set <key> <int>`` / ``get <key>`` / ``params``), with ranges.
 
 One ``Params`` object is shared by every finger; its attributes are plain ints read by the control step.
-``KEYS`` lists (key, attribute, lo, hi, meaning): the `set` command refuses keys not listed and values
+``KEYS`` lists (key, attribute, lo, hi): the `set` command refuses keys not listed and values
 outside [lo, hi] (ERR range) and changes nothing then. Defaults come from config.py.
 """
 from . import config
 
+# (key, attribute, lo, hi). Meanings (units in the attribute names):
+#   kp, ki: PI gains, duty_u16 per N / per N s (thesis 10 %/N = 6554, 1.5 %/(N s) = 983)
+#   ramp_step, ramp_ms, ramp_start: approach/sweep ramp (thesis +2 % = 1311 every 200 ms, from 0)
+#   max_closure: approach and PI output ceiling (90 % = 58982); sweep_max: sweep top (thesis 80 % = 52428)
+#   max_duty: MAX_DUTY fault above this output (95 %); max_inflate_ms: INFLATION_TIME fault (open loop)
+#   ceiling: FORCE_CEILING fault on F_c, mN; max_pressure: PRESSURE fault, Pa
+#   pi_bumpless: 1 = PI starts without the proportional kick (I = u0 - P(e0)), 0 = thesis (I = u0)
+#   contact_n: consecutive steps above threshold for contact; th1..th3: contact thresholds, mN (0 = calib's)
 KEYS = (
-    ("kp", "kp_u16_per_N", 0, config.GAIN_MAX, "PI proportional gain, duty_u16 per N (thesis 10 %/N = 6554)"),
-    ("ki", "ki_u16_per_Ns", 0, config.KI_MAX, "PI integral gain, duty_u16 per N s (thesis 1.5 %/(N s) = 983)"),
-    ("ramp_step", "ramp_step_u16", 1, 13107, "approach/sweep ramp increment, duty_u16 (thesis 2 % = 1311)"),
-    ("ramp_ms", "ramp_period_ms", 5, 2000, "approach/sweep ramp period, ms (thesis 200)"),
-    ("ramp_start", "ramp_start_u16", 0, 32768, "approach starts at this duty_u16 (thesis 0)"),
-    ("max_closure", "max_closure_u16", 0, 65535, "approach and PI output ceiling, duty_u16 (90 % = 58982)"),
-    ("sweep_max", "sweep_max_u16", 0, 65535, "sweep ramp top, duty_u16 (thesis 80 % = 52428)"),
-    ("max_duty", "max_duty_u16", 0, 65535, "fault MAX_DUTY above this output, duty_u16 (95 % = 62258)"),
-    ("max_inflate_ms", "max_inflate_ms", 100, 600000, "fault INFLATION_TIME: open-loop inflation longer than this, ms"),
-    ("ceiling", "ceiling_mN", 100, 50000, "fault FORCE_CEILING: contact force above this, mN"),
-    ("max_pressure", "max_pressure_Pa", 1000, 500000, "fault PRESSURE: chamber pressure above this, Pa"),
-    ("pi_bumpless", "pi_bumpless", 0, 1, "1: PI starts without the proportional kick (I = u0 - P(e0)); 0: thesis"),
-    ("contact_n", "contact_samples", 1, 50, "consecutive steps above threshold for contact"),
-    ("th1", "th1_mN", 0, 20000, "contact threshold finger 1, mN (0 = calibration's)"),
-    ("th2", "th2_mN", 0, 20000, "contact threshold finger 2, mN (0 = calibration's)"),
-    ("th3", "th3_mN", 0, 20000, "contact threshold finger 3, mN (0 = calibration's)"),
+    ("kp", "kp_u16_per_N", 0, config.GAIN_MAX),
+    ("ki", "ki_u16_per_Ns", 0, config.KI_MAX),
+    ("ramp_step", "ramp_step_u16", 1, 13107),
+    ("ramp_ms", "ramp_period_ms", 5, 2000),
+    ("ramp_start", "ramp_start_u16", 0, 32768),
+    ("max_closure", "max_closure_u16", 0, 65535),
+    ("sweep_max", "sweep_max_u16", 0, 65535),
+    ("max_duty", "max_duty_u16", 0, 65535),
+    ("max_inflate_ms", "max_inflate_ms", 100, 600000),
+    ("ceiling", "ceiling_mN", 100, 50000),
+    ("max_pressure", "max_pressure_Pa", 1000, 500000),
+    ("pi_bumpless", "pi_bumpless", 0, 1),
+    ("contact_n", "contact_samples", 1, 50),
+    ("th1", "th1_mN", 0, 20000),
+    ("th2", "th2_mN", 0, 20000),
+    ("th3", "th3_mN", 0, 20000),
 )
 
 
@@ -45,11 +53,3 @@ class Params:
         self.th2_mN = 0
         self.th3_mN = 0
 
-    def find(self, key):
-        for k in KEYS:
-            if k[0] == key:
-                return k
-        return None
-
-    def as_dict(self):
-        return {k[0]: getattr(self, k[1]) for k in KEYS}
