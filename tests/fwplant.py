@@ -371,3 +371,69 @@ def compile_mpy(dest):
     for src, out in jobs:
         subprocess.run([cross, "-march=x64", "-o", str(out), str(src)], check=True, timeout=60, capture_output=True)
     return dest
+
+
+class Rig:
+    """Plant + fake machine + virtual clock + the real firmware controller, stepped at 200 Hz (VM or CPython).
+
+    ``Rig(calib_path, profile="pico")``: the calibration file must exist already (or not, to test that).
+    ``cmd(text)`` -> reply str; ``run_ms(ms)`` steps the controller; ``watch`` (optional callable) is called
+    after every step with the rig; ``events()`` drains EV lines as dicts.
+    """
+
+    def __init__(self, calib_path, profile="pico", calib_obj=None, with_wdt=False):
+        import json
+        from softhand_fw import app, profiles
+        if calib_obj is None:
+            try:
+                with open(calib_path) as f:
+                    calib_obj = json.load(f)
+            except (OSError, ValueError):
+                calib_obj = None
+        if calib_obj is None or "fingers" not in calib_obj:
+            calib_obj = PLANT_DEFAULT
+        self.prof = profiles.PROFILES[profile]
+        self.plant = Plant(calib_obj)
+        self.m = FakeMachine(self.plant, self.prof, with_wdt)
+        self.clk = FakeClock(self.plant, self.m)
+        self.ctl = app.build(self.prof, self.clk, calib_path, self.m)
+        self.watch = None
+
+    def cmd(self, text):
+        return self.ctl.handle_line(text.encode()).decode()
+
+    def step(self):
+        self.clk.sleep_us(5000)
+        self.ctl.step(self.clk.ticks_us())
+        if self.watch is not None:
+            self.watch(self)
+
+    def run_ms(self, ms):
+        n = ms // 5
+        for _ in range(n):
+            self.step()
+
+    def events(self):
+        import json
+        return [json.loads(e[3:]) for e in self.ctl.drain_events()]
+
+    def duties(self):
+        return self.m.duties()
+
+    def states(self):
+        return [f.state for f in self.ctl.hand.fingers]
+
+    def statuses(self):
+        return [f.status for f in self.ctl.hand.fingers]
+
+    def fc(self):
+        return [f.est.fc_mN for f in self.ctl.hand.fingers]
+
+    def true_fc(self):
+        return [f.fc_mN for f in self.plant.fingers]
+
+
+# Plant sensor parameters when the board has no (valid) calibration: the thesis-like example values.
+PLANT_DEFAULT = {"divider_ohm": 47000, "fingers": [
+    {"bend": {"r0_ohm": 30000, "r90_ohm": 70000}, "fsr": {"mN_per_uS_q8": 3200, "offset_uS": 0},
+     "internal": {"degree": 1, "center_cdeg": 6000, "half_cdeg": 7000, "coef_q6": [64000, 64000]}}] * 3}

@@ -6,9 +6,12 @@ it holds the nominal sensor defaults (sensors.NOMINAL_*: R0 30 kOhm, R90 70 kOhm
 internal-force model (``valid`` = 0, F_i = 0): enough for the open-loop sweep the calibration is fitted
 from, and closed-loop actuation is refused elsewhere.
 
-``Estimator(model)``.update(angle_cdeg, fm_mN): light first-order IIR on angle and F_m (alpha = 1/4 per
-200 Hz step, time constant ~17 ms: it takes the edge off ADC noise and the 60 Hz valve ripple, adding ~15 ms
-of delay, well under the thesis's ~400 ms detection delay), then F_i by the shared fixed-point polynomial
+``Estimator(model)``.update(angle_cdeg, fm_mN): a median of the last 3 samples of F_m and of the angle (one wild sample,
+e.g. a connector glitch, is removed outright instead of being smeared over many steps by the IIR, where it
+could hold F_c above the contact threshold for several samples), then a light first-order IIR on angle and
+F_m (alpha = 1/4 per 200 Hz step, time constant ~17 ms: it takes the edge off ADC noise and the 60 Hz valve
+ripple; median + IIR add ~20 ms of delay, well under the thesis's ~400 ms detection delay), then F_i by the
+shared fixed-point polynomial
 (softhand_shared.fixedpoint.eval_poly_mN, eq. 3.10) at the filtered angle, then F_c. Outputs (ints):
 angle_cdeg, fm_mN (filtered), fi_mN, fc_mN, all in +-100000 mN / -18000..36000 cdeg. The filters keep
 4 fractional bits (q4) so a 1/4 step does not truncate small changes away. Allocation-free.
@@ -20,6 +23,17 @@ from softhand_shared import fixedpoint, sensors
 from . import config
 
 F_LIMIT_MN = 100000  # F_i is clamped to +-100 N: a model asking for more is wrong, and F_c stays small-int
+
+
+def med3(a, b, c):
+    """Median of three ints without sorting (allocation-free)."""
+    if a > b:
+        if b >= c:
+            return b
+        return c if a > c else a
+    if a >= c:
+        return a
+    return c if b > c else b
 
 
 class FingerModel:
@@ -67,6 +81,10 @@ class Estimator:
         self.model = model
         self.angle_q4 = 0
         self.fm_q4 = 0
+        self.fm_1 = 0      # the two previous F_m samples, for the median of 3
+        self.fm_2 = 0
+        self.an_1 = 0      # the same for the angle
+        self.an_2 = 0
         self.primed = 0
         self.angle_cdeg = 0
         self.fm_mN = 0
@@ -77,11 +95,23 @@ class Estimator:
         self.primed = 0
 
     def update(self, angle_cdeg, fm_mN):
-        if not self.primed:  # start the filter at the first sample, not at zero
+        f1 = self.fm_1
+        f2 = self.fm_2
+        self.fm_2 = f1
+        self.fm_1 = fm_mN
+        g1 = self.an_1
+        g2 = self.an_2
+        self.an_2 = g1
+        self.an_1 = angle_cdeg
+        if not self.primed:  # start the filters at the first sample, not at zero
             self.angle_q4 = angle_cdeg << 4
             self.fm_q4 = fm_mN << 4
+            self.fm_2 = fm_mN
+            self.an_2 = angle_cdeg
             self.primed = 1
         else:
+            fm_mN = med3(fm_mN, f1, f2)
+            angle_cdeg = med3(angle_cdeg, g1, g2)
             self.angle_q4 += ((angle_cdeg << 4) - self.angle_q4) >> config.IIR_SHIFT
             self.fm_q4 += ((fm_mN << 4) - self.fm_q4) >> config.IIR_SHIFT
         a = self.angle_q4 >> 4
