@@ -99,6 +99,17 @@ class FakeBoard:
                 except OSError:
                     return
                 self.received += data
+                if self.mode == "crash":
+                    # main.py dies at every soft reset, as a firmware that runs out of memory would
+                    if b"\x04" in data:
+                        self.out("MPY: soft reboot\r\nTraceback (most recent call last):\r\n"
+                                 "  File \"main.py\", line 3, in <module>\r\n"
+                                 "MemoryError: memory allocation failed, allocating 2048 bytes\r\n"
+                                 "MicroPython v1.29.0 on 2026-01-01; fake\r\n>>> ")
+                    elif b"\n" in data:
+                        self.out("\r\nTraceback (most recent call last):\r\n  File \"<stdin>\", line 1\r\n"
+                                 "NameError: name 'hello' isn't defined\r\n>>> ")
+                    continue
                 if self.mode == "repl":
                     if b"\x04" in data:
                         self.out("MPY: soft reboot\r\n")
@@ -208,6 +219,16 @@ def test_repl_detected_and_soft_reset_without_ctrl_c(fake):
         assert any(ev.get("ev") == "boot" for ev in b.events)
     assert b"\x03" not in fb.received
     assert b"\x04" in fb.received
+
+
+def test_crashing_main_py_is_reported_with_its_exception(fake):
+    fb = fake(mode="crash")
+    with link.Board.open(fb.path) as b:
+        with pytest.raises(link.NotRunning) as ei:
+            b.ensure_running(timeout=3)
+    msg = str(ei.value)
+    assert "MemoryError: memory allocation failed" in msg and "NameError" not in msg
+    assert b"\x03" not in fb.received
 
 
 def test_illegal_command_text_is_refused_before_sending(fake):

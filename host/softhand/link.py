@@ -28,6 +28,7 @@ import collections
 import json
 import os
 import queue
+import re
 import threading
 import time
 
@@ -132,6 +133,7 @@ class Board:
         self.other_lines = collections.deque(maxlen=_KEEP_OTHER)
         self.stats = {"records": 0, "gaps": 0, "crc_errors": 0, "bad_lines": 0, "resets": 0}
         self.info = None
+        self.boot_error = None            # last exception line the board printed (e.g. main.py's crash)
         self._replies = queue.Queue()
         self._stream = queue.Queue()      # ("T", record) / ("EV", event) / ("X", exception) in arrival order
         self._last_seq = None
@@ -221,6 +223,11 @@ class Board:
 
     def _note_other(self, line):
         self.other_lines.append(line)
+        if line.startswith("MPY: soft reboot"):
+            self.boot_error = None
+        elif _EXC_RE.match(line) and not _OWN_NAME_ERROR_RE.match(line):
+            # the exception that ended main.py (not the NameError our own command typed at a REPL makes)
+            self.boot_error = line
         if line.startswith("MicroPython v") or line.startswith("Type \"help()\""):
             self._repl_seen = time.monotonic()
             self._raw_repl = False
@@ -324,14 +331,14 @@ class Board:
             left = deadline - time.monotonic()
             if left <= 0:
                 if self.at_repl():
-                    raise NotRunning(_NOT_RUNNING_MSG % (self.port or "the board"))
+                    raise NotRunning(self._not_running_msg())
                 raise BoardTimeout("no reply to %r within %.1f s from %s" % (text, timeout, self.port))
             try:
                 kind, line = self._replies.get(timeout=min(left, 0.1))
             except queue.Empty:
                 if self.at_repl() and time.monotonic() - self._repl_seen > 0.3:
                     # the REPL prompt came back instead of a reply: main.py is not running
-                    raise NotRunning(_NOT_RUNNING_MSG % (self.port or "the board"))
+                    raise NotRunning(self._not_running_msg())
                 continue
             if kind == "X":
                 self._replies.put((kind, line))   # keep the port error visible to later calls
@@ -339,6 +346,12 @@ class Board:
             result = self._parse_reply(line, name)
             if result is not None:
                 return result
+
+    def _not_running_msg(self):
+        msg = _NOT_RUNNING_MSG % (self.port or "the board")
+        if self.boot_error:
+            msg += "; the board last printed: %s" % self.boot_error
+        return msg
 
     def _drain_replies(self):
         while True:
@@ -426,9 +439,10 @@ class Board:
             except BoardTimeout as e:     # includes NotRunning while it reboots
                 last = e
         if self.at_repl():
+            why = ("main.py stopped with: %s" % self.boot_error) if self.boot_error else \
+                "last output: %s" % " | ".join(list(self.other_lines)[-3:])
             raise NotRunning("the board on %s went back to the REPL after a soft reset: there is no working "
-                             "main.py on it (run `softhand deploy`); last output: %s"
-                             % (self.port, " | ".join(list(self.other_lines)[-3:])))
+                             "main.py on it (run `softhand deploy`); %s" % (self.port, why))
         raise BoardTimeout("the board on %s did not answer 'hello' after a soft reset: %s" % (self.port, last))
 
     def status(self, timeout=5.0):
@@ -492,6 +506,10 @@ class Board:
 _NOT_RUNNING_MSG = ("%s is at the MicroPython REPL prompt: the softhand firmware (main.py) is not running. "
                     "Run `softhand deploy` to install it, or soft-reset the board (Ctrl-D at the REPL; "
                     "the softhand commands do this with --soft-reset)")
+
+
+_EXC_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_.]*(Error|Exception|Interrupt|Exit)\b")
+_OWN_NAME_ERROR_RE = re.compile(r"^NameError: name '(%s)' isn't defined" % "|".join(sorted(protocol.COMMANDS)))
 
 
 def _is_boot_event(ev):
