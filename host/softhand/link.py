@@ -192,8 +192,6 @@ class Board:
                 data = self._ser.read(min(max(n, 1), _READ_CHUNK))
                 if data:
                     self._feed(data)
-                elif self._partial:
-                    self._check_prompt(self._partial)
         except Exception as e:            # serial.SerialException, OSError (unplugged), TypeError on close
             if not self._closing:
                 self._error = PortError("serial port %s failed: %s" % (self.port, e))
@@ -430,13 +428,24 @@ class Board:
             self.write_raw(b"\x02")        # Ctrl-B: leave the raw REPL for the friendly one
             time.sleep(0.2)
         self._repl_seen = 0.0
+        n_ev = len(self.events)
         self.write_raw(b"\x04")            # Ctrl-D at the friendly REPL: soft reset, runs main.py
         deadline = time.monotonic() + timeout
+        # bytes sent while the board reboots are lost: wait for main.py's boot event (or a prompt
+        # again, i.e. it crashed) before asking hello; a firmware without boot event gets 3 s
+        boot_wait = min(deadline, time.monotonic() + 3.0)
+        while time.monotonic() < boot_wait and not self.at_repl() and self._error is None:
+            if any(_is_boot_event(e) for e in self.events[n_ev:]):
+                break
+            time.sleep(0.02)
         last = None
         while time.monotonic() < deadline:
             try:
                 return self.hello(timeout=min(1.5, max(0.2, deadline - time.monotonic())))
-            except BoardTimeout as e:     # includes NotRunning while it reboots
+            except NotRunning as e:       # main.py ended (crashed) after the reboot: the REPL is back
+                last = e
+                break
+            except BoardTimeout as e:
                 last = e
         if self.at_repl():
             why = ("main.py stopped with: %s" % self.boot_error) if self.boot_error else \
