@@ -21,6 +21,8 @@ Integer ranges: |e| <= 50000 and kp <= 20000 give |kp * e| <= 1e9 < 2**30; the p
 precomputed as ki_step_q18 = ki * T * 2**18 / 10**9 (983 -> 1288, 0.04 % quantisation), so with ki <= 10000,
 |e * ki_step_q18| <= 50000 * 13107 < 2**30, and I in Q10 is at most 65535 * 1024 < 2**26. Allocation-free.
 """
+from softhand_shared import sensors
+
 from . import config
 
 _Q = 10
@@ -39,8 +41,9 @@ class PI:
         """kp 0..config.GAIN_MAX, ki 0..config.KI_MAX (range-checked by the `set` command)."""
         self.kp = kp_u16_per_N
         self.ki = ki_u16_per_Ns
-        # ki [u16/(N s)] * T [us] / 1e6 [s/us] / 1000 [mN/N] * 2**18: computed once, outside the step.
-        self.ki_step_q18 = (ki_u16_per_Ns * config.CONTROL_PERIOD_US * (1 << 18) + 500000000) // 1000000000
+        # ki [u16/(N s)] * T [us] / 1e6 [s/us] / 1000 [mN/N] * 2**18 = ki * T * 4096 / 15625000, formed by
+        # sensors.mul_div so even this one-off product stays a small int (ki * T <= 5e7).
+        self.ki_step_q18 = sensors.mul_div(ki_u16_per_Ns * config.CONTROL_PERIOD_US, 4096, 15625000)
 
     def reset(self, u0):
         if u0 < 0:

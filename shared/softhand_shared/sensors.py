@@ -41,6 +41,7 @@ G_MAX_NS = const(1000000000)
 ANGLE_MIN_CDEG = const(-18000)
 ANGLE_MAX_CDEG = const(36000)
 FORCE_MAX_MN = const(100000)
+_SAT = const(0x3FFFFFFF)  # 2**30 - 1: the largest small int of a 32-bit port (1 << 30 itself is a big int)
 
 # Nominal sensor parameters used when no valid calibration exists (the thesis's sweep runs before any
 # model does): flex sensor 30 kOhm flat / 70 kOhm at 90 degrees (thesis fig. 3.2), FSR F[N] ~ G[uS] / 80
@@ -71,7 +72,7 @@ def mul_div_frac(r, k, d):
 
 
 def mul_div(a, k, d):
-    """floor(a * k / d) for 0 <= a < 2**30, 0 <= k < 2**16, 1 <= d < 2**24, saturating at 2**30 - 1.
+    """floor(a * k / d) for 0 <= a < 2**30, 0 <= k < 2**16, 1 <= d < 2**24, saturating at _SAT = 2**30 - 1.
 
     Splits a = q d + r so that a * k / d = q k + r k / d; the q k product is range-checked first.
     """
@@ -79,8 +80,8 @@ def mul_div(a, k, d):
         return 0
     q = a // d
     r = a - q * d
-    if q > 0 and q > ((1 << 30) - 1 - k) // k:
-        return (1 << 30) - 1
+    if q > 0 and q > (_SAT - k) // k:
+        return _SAT
     return q * k + mul_div_frac(r, k, d)
 
 
