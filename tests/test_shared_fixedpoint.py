@@ -270,3 +270,25 @@ def test_poly_range_ok_rejects_malformed():
     assert not fp.poly_range_ok(None, 2)
     assert not fp.poly_range_ok(ok, True)
     assert fp.poly_range_ok([fp.COEF_LIMIT, 0], 1) and fp.poly_range_ok([-fp.COEF_LIMIT, 0], 1)
+
+
+@settings(max_examples=150, deadline=None, database=None)
+@given(st.integers(1, fp.MAX_DEGREE).flatmap(lambda deg: st.lists(
+    st.integers(-(1 << 20), 1 << 20), min_size=deg + 1, max_size=deg + 1)),
+    st.integers(calib.HALF_CDEG_MIN, calib.HALF_CDEG_MAX), st.floats(0.5, 1.0))
+def test_small_int_range_random_accepted_sets(shape, half, fill):
+    """Random coefficient shapes scaled to a fraction `fill` of what poly_range_ok still accepts: every
+    intermediate over every integer angle of the domain stays inside +-2**30."""
+    deg = len(shape) - 1
+    if not any(shape):
+        shape = shape[:-1] + [1]
+    # scale so the sum bound sits at `fill` of the limit, then trim until accepted
+    s = sum(abs(c) for c in shape)
+    k = int((fp.SMALL_INT_LIMIT - fp.HALF_LIMIT - 64 - deg) * fill) // s
+    q = [max(-fp.COEF_LIMIT, min(fp.COEF_LIMIT, c * k)) for c in shape]
+    while not fp.poly_range_ok(q, deg):
+        q = [c * 15 // 16 for c in q]
+    angles, out, peak = _peak_numpy(q, half)
+    assert peak < LIMIT
+    sample = list(range(0, len(angles), max(1, len(angles) // 64)))
+    assert [fp.eval_poly_mN(q, deg, int(angles[i]), 0, half) for i in sample] == [int(out[i]) for i in sample]
