@@ -9,10 +9,9 @@ import time
 
 import pytest
 
-from test_vboard_common import mp, product_vm_available
+from test_vboard_common import mp
 
 pytestmark = pytest.mark.timeout(120)
-needs_vm = pytest.mark.skipif(not product_vm_available(), reason="VM side (vmproc/simvm_boot) not present")
 
 
 def _start_sim(*args):
@@ -35,7 +34,6 @@ def _stop_sim(p):
             p.wait(5)
 
 
-@needs_vm
 def test_sim_prints_device_serves_mpremote_and_stops_on_sigterm(tmp_path):
     flash = tmp_path / "flash"
     link = tmp_path / "ttySIM"

@@ -90,6 +90,7 @@ def test_fs_both_directions_binary_and_large(board, tmp_path):
     assert mp(board.device, "fs", "cat", ":data/t.txt").stdout == "hello board\n"
     ls = mp(board.device, "fs", "ls", ":data").stdout
     assert "blob.bin" in ls and "t.txt" in ls
+    assert "%d blob.bin" % len(data) in ls and "12 t.txt" in ls       # sizes, as littlefs/FAT list them
     tree = mp(board.device, "fs", "tree").stdout
     assert "data" in tree and "blob.bin" in tree and "boot.py" in tree
     mp(board.device, "fs", "rm", ":data/t.txt")

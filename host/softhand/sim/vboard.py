@@ -69,27 +69,22 @@ SELECT_PERIOD_S = 0.05         # relay loop tick (bounds every wait)
 KIND_SOFT = "soft"
 KIND_HARD = "hard"
 KIND_WATCHDOG = "watchdog"
+KIND_POWER = "power"       # a scripted power cut: power-up semantics
 KIND_CRASH = "crash"
 
 
 def _exit_kinds():
-    """Map VM exit status -> restart kind, using the VM side's codes (softhand.sim.vmproc, which takes
-    them from vm/simvm_world.py) when importable: EXIT_* codes, and the signals a VM still running its
-    boot script under ``-i`` kills itself with (EXIT_SIGNALS: code -> "USR1" ...; status -signal)."""
+    """Map VM exit status -> restart kind. The VM side's table (softhand.sim.vmproc.EXIT_KINDS: codes
+    90.. and the -signal statuses of a VM that killed itself from its boot script under ``-i``) when
+    importable; "done"/"error"/unknown statuses count as a crash here (an interactive board never ends)."""
     kinds = {0: KIND_SOFT}
     try:
         from softhand.sim import vmproc
     except ImportError:
         return kinds
-    for name, kind in (("EXIT_SOFT_RESET", KIND_SOFT), ("EXIT_HARD_RESET", KIND_HARD),
-                       ("EXIT_POWER_CUT", KIND_HARD), ("EXIT_WATCHDOG", KIND_WATCHDOG)):
-        code = getattr(vmproc, name, None)
-        if isinstance(code, int):
-            kinds[code] = kind
-    for code, sig in dict(getattr(vmproc, "EXIT_SIGNALS", {}) or {}).items():
-        num = getattr(signal, "SIG" + str(sig), None) if isinstance(sig, str) else sig
-        if code in kinds and num is not None:
-            kinds[-int(num)] = kinds[code]
+    for code, kind in dict(getattr(vmproc, "EXIT_KINDS", {}) or {}).items():
+        if kind in (KIND_SOFT, KIND_HARD, KIND_WATCHDOG, KIND_POWER):
+            kinds[int(code)] = kind
     return kinds
 
 
@@ -276,7 +271,9 @@ class VirtualBoard:
 
     def _vmproc_launcher(self, run_main, reason):
         from softhand.sim import vmproc
-        return vmproc.build_command(interactive=True, **self.config(run_main))
+        # reason sets the firmware's reset_cause; "power-up"/"crash" start a fresh world, the others
+        # resume the plant and virtual clock from the state file the last VM left
+        return vmproc.build_command(interactive=True, reason=reason, **self.config(run_main))
 
     def _say(self, msg):
         try:
@@ -364,6 +361,8 @@ class VirtualBoard:
             return
         if kind == KIND_WATCHDOG:
             self._say("watchdog reset")
+        elif kind == KIND_POWER:
+            self._say("power cut: booting again")
         elif kind == KIND_CRASH:
             self.crashes += 1
             how = ("signal %d" % -code) if code is not None and code < 0 else "code %s" % code

@@ -3,7 +3,7 @@
 Reads the JSON config (keys: DESIGN.md "Simulator"), sets up the world (simvm_world) while the host
 filesystem is still visible (state/truth/result/FIFO files are opened now), preloads every module the
 firmware and mpremote may import (after the mount MICROPYPATH's folder is out of reach), mounts the flash
-folder as "/" (os.VfsPosix: files are confined to it), sets sys.path = ["", "/lib", ".frozen"], runs
+folder as "/" (simvm_flashfs.FlashVfs over os.VfsPosix: files are confined to it), sets sys.path = ["", "/lib", ".frozen"], runs
 /boot.py and, if "run_main", /main.py, printing errors the MicroPython way. With -i the VM then falls
 into its REPL; without -i (headless scenarios) virtual time runs on to the scenario's end.
 A SystemExit from main.py (sys.exit(), as on a board) is a soft reset.
@@ -26,6 +26,7 @@ def _main():
     # preload: the fakes, and builtins/stdlib the firmware, the REPL helpers and mpremote use
     import machine   # noqa: F401  (the fake, via MICROPYPATH)
     import time      # noqa: F401
+    import simvm_flashfs   # the flash mount keeping ".." inside the folder (vboard's change)
     for name in ("array", "binascii", "errno", "hashlib", "math", "micropython", "select", "struct",
                  "collections", "deflate", "random", "re", "platform"):
         try:
@@ -37,10 +38,17 @@ def _main():
     flash = cfg.get("flash_dir")
     vm_dir = cfg.get("vm_dir", "")
     if flash:
-        v = os.VfsPosix(flash)
+        v = simvm_flashfs.FlashVfs(flash)
         os.umount("/")
         os.mount(v, "/")
         os.chdir("/")
+        # the simulator's cold modules (simvm_cold, simvm_params) stay importable, read-only, under a
+        # mount point that does not show in the flash's listing; simvm_world puts it on sys.path only
+        # while it imports them (they are dropped again afterwards to keep the heap for the firmware)
+        d = cfg.get("simvm_path") or vm_dir
+        if d:
+            os.mount(os.VfsPosix(d), simvm_world.COLD_MOUNT, readonly=True)
+            simvm_world.COLD_PATH = simvm_world.COLD_MOUNT
     sys.path[:] = ["", "/lib", ".frozen"]
     sys.atexit(W.at_exit)
 
