@@ -184,7 +184,7 @@ def test_decode_never_raises_other_than_valueerror_for_odd_types():
     (b"calib data " + b"ab" * 64, "calib", ["data", "ab" * 64]),
     (b"calib commit", "calib", ["commit"]),
     ("duty 2 30000", "duty", ["2", "30000"]),
-    (b"x" * 0 + b"set kp_u16_per_N 6554", "set", ["kp_u16_per_N", "6554"]),
+    (b"set kp_u16_per_N 6554", "set", ["kp_u16_per_N", "6554"]),
 ])
 def test_parse_command_ok(line, name, args):
     assert pr.parse_command(line) == (name, args)
@@ -222,13 +222,11 @@ def test_parse_command_errors(line, code, cmd, msg):
 
 
 def test_line_of_exactly_max_line_is_accepted():
-    line = b"status" + b" " * 0
     pad = b"sweep all " + b"1" * (pr.MAX_LINE - len(b"sweep all "))
     assert len(pad) == pr.MAX_LINE
-    assert pr.parse_command(pad + b"\r\n")[0] == "sweep"
-    with pytest.raises(pr.ProtocolError):
+    assert pr.parse_command(pad + b"\r\n")[0] == "sweep"  # "\r" and "\n" do not count
+    with pytest.raises(pr.ProtocolError, match="line too long"):
         pr.parse_command(pad + b"1")
-    assert pr.parse_command(line)[0] == "status"
 
 
 @pytest.mark.parametrize("tok,lo,hi,want", [
