@@ -29,9 +29,50 @@ Per finger (thesis chapter 4/5 and plant-parameters.md "A lumped plant"):
   adds the ADC's own per-read noise and DNL (simvm_world).
 """
 import math
+import sys
 
-import simvm_params as P
 from simvm_rng import Rng
+import simvm_params as _P
+
+
+class P:
+    # the constants the physics needs, copied so simvm_params (the documented table) can be dropped
+    # from the heap after set-up (simvm_world._release)
+    BEND_SAT_KPA = _P.BEND_SAT_KPA
+    CHAMBER_ML = _P.CHAMBER_ML
+    DIVIDER_OHM = _P.DIVIDER_OHM
+    ESP32_FULL_SCALE_V = _P.ESP32_FULL_SCALE_V
+    ESP32_KNEE_V = _P.ESP32_KNEE_V
+    ESP32_VREF_SPREAD = _P.ESP32_VREF_SPREAD
+    FSR_HYST_TAU_S = _P.FSR_HYST_TAU_S
+    FSR_LEAK_US = _P.FSR_LEAK_US
+    FSR_NOISE_N = _P.FSR_NOISE_N
+    FSR_NOISE_TAU_S = _P.FSR_NOISE_TAU_S
+    FSR_TURN_ON_N = _P.FSR_TURN_ON_N
+    FSR_US_PER_N = _P.FSR_US_PER_N
+    G = _P.G
+    GRIP_RADIUS_M = _P.GRIP_RADIUS_M
+    LEAK_TAU_S = _P.LEAK_TAU_S
+    LIFT_DEFAULT_S = _P.LIFT_DEFAULT_S
+    LPF_DEFAULT_ML = _P.LPF_DEFAULT_ML
+    OBJECT_MOBILITY = _P.OBJECT_MOBILITY
+    PIPE_CLEANER_CM = _P.PIPE_CLEANER_CM
+    PIPE_CLEANER_MS = _P.PIPE_CLEANER_MS
+    PRESSURE_PMAX_KPA = _P.PRESSURE_PMAX_KPA
+    PWM_FREQ_HZ = _P.PWM_FREQ_HZ
+    ROTATE_DEFAULT_S = _P.ROTATE_DEFAULT_S
+    SLIP_DROP_M = _P.SLIP_DROP_M
+    SUPPLY_KPA = _P.SUPPLY_KPA
+    TUBE_ML = _P.TUBE_ML
+    VALVE_CLOSE_US = _P.VALVE_CLOSE_US
+    VALVE_OPEN_US = _P.VALVE_OPEN_US
+    VCC = _P.VCC
+    VENT_OVER_FILL = _P.VENT_OVER_FILL
+    VIB_DEG_PER_KPA = _P.VIB_DEG_PER_KPA
+    VIB_TAU_S = _P.VIB_TAU_S
+
+
+del _P
 
 CH_BEND = 0      # channel index = kind * 3 + finger - 1; 9 = not connected
 CH_FORCE = 3
@@ -39,6 +80,19 @@ CH_PRESS = 6
 N_CH = 10
 
 FAULT_KINDS = ("leak", "stuck_open", "stuck_closed", "open", "short", "stuck_adc", "noise", "clear")
+
+
+def _params():
+    import simvm_world
+    if simvm_world.COLD_PATH is None:
+        import simvm_params
+        return simvm_params
+    sys.path.insert(0, simvm_world.COLD_PATH)
+    try:
+        import simvm_params
+    finally:
+        sys.path.pop(0)
+    return simvm_params
 
 
 def min_jerk(t, t0, dur):
@@ -137,7 +191,7 @@ class Plant:
         o = options or {}
         self.plant_seed = int(plant_seed)
         self.seed = int(seed)
-        self.hand = P.hand(self.plant_seed)
+        self.hand = _params().hand(self.plant_seed)
         self.fingers = [Finger(p) for p in self.hand]
         self.rng = Rng(0x5E4, self.seed)
         self.duty = [0, 0, 0]
@@ -189,7 +243,7 @@ class Plant:
         if isinstance(spec, str):
             spec = {"kind": spec}
         kind = spec.get("kind", "none") if spec else "none"
-        prm = P.object_params(kind, self.seed, spec)
+        prm = _params().object_params(kind, self.seed, spec)
         if prm is None:
             self.obj = None
             return
@@ -273,6 +327,8 @@ class Plant:
         for i in range(3):
             f = self.fingers[i]
             if self.duty[i] or f.valve == 1 or f.pc > 1e-4 or f.ps > 1e-4 or f.theta > 1e-4 or f.fc > 0.0:
+                return False
+            if f.jig is not None and f.jig != f.theta:   # a jig moved the finger (calibrate bend)
                 return False
         t = self.t_us * 1e-6
         return not (self.z.moving(t) or self.rot.moving(t))
