@@ -132,12 +132,14 @@ def test_paths_outside_flash_unreachable(board, tmp_path):
             "        open(p).read(); print('READ', p)\n"
             "    except OSError as e:\n"
             "        print('ERR', e.errno)\n"
-            "print(sorted(os.listdir('/')) == sorted(os.listdir('/..')) == sorted(os.listdir('..')))\n"
+            "print(sorted(os.listdir('/..')), sorted(os.listdir('..')))\n"
             ) % str(secret)
     out = mp(board.device, "exec", code).stdout
     assert "READ" not in out
     assert out.count("ERR 2") == 5
-    assert out.strip().endswith("True")
+    # ".." at the root is the root: the flash folder's own files, not its parent's
+    files = sorted(os.listdir(board.flash_dir))
+    assert out.strip().splitlines()[-1] == "%r %r" % (files, files)
     p = mp(board.device, "fs", "cp", ":/etc/passwd", str(tmp_path / "pw"), check=False)
     assert p.returncode != 0 and not (tmp_path / "pw").exists()
     p = mp(board.device, "fs", "cp", ":../beside.txt", str(tmp_path / "b"), check=False)
@@ -147,6 +149,12 @@ def test_paths_outside_flash_unreachable(board, tmp_path):
     assert (board.flash_dir / "escape.txt").exists()
     assert not (board.flash_dir.parent / "escape.txt").exists()
     (board.flash_dir / "escape.txt").unlink()
+
+
+def test_root_lists_only_the_flash_files(board):
+    # a board's "/" holds its files only: nothing of the simulator may show up in ls/tree
+    out = mp(board.device, "exec", "import os; print(sorted(os.listdir('/')))").stdout
+    assert out.strip() == repr(sorted(os.listdir(board.flash_dir)))
 
 
 def test_resume_keeps_state_soft_reset_clears_it(board):
