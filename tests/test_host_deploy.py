@@ -1,7 +1,6 @@
 """``softhand deploy`` with the real mpremote against a VirtualBoard (fresh flash, an older firmware, --mpy).
 
-The board is the product's virtual board (softhand.sim) when its VM side is present, else the stand-in of
-test_vboard_common; tests that need the firmware to answer ``hello`` run once board/main.py exists.
+The board is the product's virtual board (softhand.sim.vboard.VirtualBoard on the MicroPython VM).
 """
 import json
 import os
@@ -14,13 +13,11 @@ import pytest
 
 from softhand import deploy, link
 from softhand_shared import protocol, version
-from test_vboard_common import make_board, product_vm_available
+from softhand.sim.vboard import VirtualBoard
 
 pytestmark = pytest.mark.timeout(240)
 ROOT = Path(__file__).resolve().parents[1]
 HAS_FW = (ROOT / "board" / "main.py").exists()
-needs_fw = pytest.mark.skipif(not (HAS_FW and product_vm_available()),
-                              reason="needs the firmware's main.py and the product VM side")
 
 
 def _old_tree(tmp):
@@ -41,8 +38,7 @@ def _old_tree(tmp):
 def vboard(tmp_path):
     flash = tmp_path / "flash"
     flash.mkdir()
-    kw = {"object": "none"} if product_vm_available() else {}
-    b = make_board(flash, tmp_path, **kw)
+    b = VirtualBoard(flash, object="none")
     b.start()
     yield b
     b.stop()
@@ -99,7 +95,6 @@ def test_mpy_options_decode_sys_implementation_mpy():
         deploy.mpy_options(0)
 
 
-@needs_fw
 def test_fresh_board_then_older_board_end_up_running_this_firmware(vboard, tmp_path):
     # an older firmware first (what a lab board might still run) ...
     s_old = deploy.deploy(vboard.device, sources=_old_tree(tmp_path))
@@ -116,7 +111,6 @@ def test_fresh_board_then_older_board_end_up_running_this_firmware(vboard, tmp_p
         assert b.hello()["fw"] == version.FW_VERSION
 
 
-@needs_fw
 def test_fresh_board_with_mpy_runs(vboard):
     s = deploy.deploy(vboard.device, mpy=True, profile="pico")
     assert s["hello"]["fw"] == version.FW_VERSION

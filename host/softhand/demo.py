@@ -175,6 +175,268 @@ def outcome_of(truth, t_from_s, t_to_s):
     return "not gripped"
 
 
-def run_demo(out_dir, quick=False, speed=1.0, seed=1, plant_seed=7, cycles=None, keep_flash=False, progress=None):
-    raise DemoError("the demo needs the simulator (softhand.sim.vmproc, world_client) and the firmware; "
-                    "not available in this checkout yet")
+class _Phase:
+    """Consumes telemetry (every record to the recorder and to memory) while the demo waits."""
+
+    def __init__(self, board, recorder):
+        self.b = board
+        self.rec = recorder
+        self.records = []
+        self.events = []
+
+    @property
+    def t_ms(self):
+        """Board time (ms) of the newest record: when the host acts, to the control step."""
+        return self.records[-1]["t_ms"] if self.records else None
+
+    def pump(self, seconds, until=None, idle_timeout=3.0):
+        """Read for ``seconds`` or until ``until(record)`` is true; returns the record that ended it."""
+        for kind, item in self.b.records(timeout=idle_timeout, duration=seconds, events=True):
+            if kind == "EV":
+                self.events.append(item)
+                self.rec.event(item)
+                continue
+            self.records.append(item)
+            self.rec.write(item)
+            if until is not None and until(item):
+                return item
+        return None
+
+
+def _used_statuses(rec, targets):
+    return [fd["status"] for fd, t in zip(rec["fingers"], targets) if t > 0]
+
+
+def run_demo(out_dir, quick=False, speed=1.0, seed=1, plant_seed=7, cycles=None, keep_flash=False,
+             progress=None):
+    """Run the demo (see the module doc); return the summary dict. Raises DemoError / LinkError."""
+    from softhand import calibrate, deploy
+    from softhand.recorder import TelemetryRecorder
+    from softhand.sim.vboard import VirtualBoard
+    from softhand.sim.world_client import send_event
+
+    progress = progress or (lambda msg: None)
+    t0 = time.monotonic()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    figs_dir = out / "figures"
+    cycles = cycles or (1 if quick else 2)
+    work = Path(tempfile.mkdtemp(prefix="softhand-demo-"))
+    flash = work / "flash"
+    control = work / "world.fifo"
+    truth_path = out / "truth.jsonl"
+    if truth_path.exists():
+        truth_path.unlink()      # the world appends
+    # the plastic cup is placed only after calibration: the sweep must bend the fingers in free space
+    vb = VirtualBoard(flash, profile="pico", object="none", plant_seed=plant_seed, seed=seed, speed=speed,
+                      control=str(control), extra_config={"truth": str(truth_path)}, log=_LogToProgress(progress))
+    summary = {"object": "plastic_cup", "speed": speed, "quick": bool(quick), "out": str(out)}
+    try:
+        dev = vb.start()
+        progress("virtual board (plant seed %d, noise seed %d, speed %g) on %s" % (plant_seed, seed, speed, dev))
+        # .mpy: the board then need not compile ~150 KB of source in its 128 KB heap (as on a real Pico)
+        dep = deploy.deploy(dev, mpy=True, profile="pico", progress=lambda m: progress("deploy: " + m))
+        summary["deploy"] = {k: dep[k] for k in ("seconds", "bytes", "mpy_version", "arch", "firmware")}
+        summary["deploy"]["files"] = len(dep["copied"])
+        with link.Board.open(dev) as b:
+            info = b.ensure_running()
+            progress("firmware %s, protocol %s, calibration %s" % (
+                info.get("fw"), info.get("proto"), "valid" if info.get("calib") else "none"))
+            world = str(control)
+
+            # -- sensor calibration: flex two-point (jig at 0 / 90 deg), FSR zero + 108.2 g (thesis 5.1)
+            base = calibrate.nominal_calibration("virtual pico")
+            div = base["divider_ohm"]
+            progress("calibrating bend sensors (jig at 0 and 90 deg)")
+            bend = calibrate.capture_bend(b, [1, 2, 3], calibrate.world_positioner(world, "bend", 0.3), div)
+            progress("calibrating FSRs (no load, 108.2 g)")
+            fsr = calibrate.capture_force(b, [1, 2, 3], calibrate.world_positioner(world, "force", 0.3), div)
+            sensors_cal = calibrate.update_sensors(base, bend=bend, fsr=fsr)
+            calibrate.flash_calibration(b, sensors_cal)
+            summary["sensors"] = {str(f): {"r0_ohm": int(bend[f][0]), "r90_ohm": int(bend[f][1]),
+                                           "fsr_mN_per_uS_q8": fsr[f][0], "fsr_offset_uS": fsr[f][1]}
+                                  for f in (1, 2, 3)}
+
+            # -- free-space sweep on every finger, BIC fit, flash (thesis 4.3, 3.3.2, 5.3)
+            progress("calibration sweep, %d cycle(s) on every finger" % cycles)
+            sweep_csv = out / "sweep.csv"
+            sw = calibrate.record_sweep(b, "all", cycles, str(sweep_csv),
+                                        progress=calibrate.progress_bar(sys.stderr))
+            progress("fitting (BIC over degrees 1-10, plausibility check)")
+            fit = calibrate.fit_file(str(sweep_csv), sensors_calib=sensors_cal, out_json=str(out / "calib.json"),
+                                     plot_dir=str(figs_dir))
+            cal = fit["calibration"]
+            got = calibrate.flash_calibration(b, cal)
+            progress("calibration %s flashed" % got)
+            fingers_fit = [fit["fingers"][str(f)] for f in (1, 2, 3)]
+            summary.update(
+                degrees=[ff["degree"] for ff in fingers_fit],
+                bic_degrees=[ff["bic_degree"] for ff in fingers_fit],
+                r2=[ff["r2"] for ff in fingers_fit],
+                thresholds_n=[ff["threshold_n"] for ff in fingers_fit],
+                max_quantization_error_n=[ff["max_quantization_error_n"] for ff in fingers_fit],
+                calibration_checksum=got,
+                sweep={"records": sw["records"], "gaps": sw["gaps"], "crc_errors": sw["crc_errors"],
+                       "rows": sw["rows"]})
+
+            # -- the thesis's grasp trial (5.8): plastic cup, 0.5/0.5/1 N, lift 30 cm, rotate +-90 deg
+            send_event(world, {"do": "place", "object": {"kind": "plastic_cup"}})
+            targets = list(PLASTIC_CUP_MN)
+            rec = TelemetryRecorder(out / "grasp.csv", meta={
+                "board": info.get("board"), "firmware": info.get("fw"), "protocol": info.get("proto"),
+                "calibration": got, "object": "plastic_cup", "targets_mN": "/".join(map(str, targets))})
+            ph = _Phase(b, rec)
+            marks = {}
+            outcome_detail = None
+            try:
+                b.drain()
+                b.reset_stats()
+                b.telemetry(100)
+                ph.pump(0.3)
+                marks["grasp"] = ph.t_ms
+                progress("grasp plastic_cup (%s N)" % "/".join("%.1f" % (t / 1000.0) for t in targets))
+                b.command("grasp plastic_cup")
+                end = ph.pump(25.0, until=lambda r: all(
+                    s in (3, 4, 5, 6) for s in _used_statuses(r, targets)) or r["hand_state"] == 4)
+                if end is None or not all(s == 3 for s in _used_statuses(end, targets)):
+                    st = None if end is None else [STATUS_NAMES[s] for s in _used_statuses(end, targets)]
+                    outcome_detail = "grasp did not reach HOLDING (finger status %s)" % st
+                else:
+                    marks["holding"] = ph.t_ms
+                    progress("holding")
+                    hold_s = 1.0 if quick else 2.0
+                    ph.pump(hold_s)
+                    marks["lift"] = ph.t_ms
+                    progress("lift %.0f cm" % (LIFT_M * 100))
+                    send_event(world, {"do": "lift", "height_m": LIFT_M, "duration_s": 1.0})
+                    ph.pump(1.5)
+                    for deg, dur in ((ROTATE_DEG, 1.0), (-ROTATE_DEG, 2.0), (0, 1.0)):
+                        progress("rotate to %+d deg" % deg)
+                        send_event(world, {"do": "rotate", "deg": deg, "duration_s": dur})
+                        ph.pump(dur + 0.5)
+                    progress("put down")
+                    send_event(world, {"do": "lift", "height_m": 0.0, "duration_s": 1.0})
+                    ph.pump(1.3)
+                marks["release"] = ph.t_ms
+                progress("release")
+                b.command("release")
+                ph.pump(4.0, until=lambda r: r["hand_state"] == 0)
+                marks["end"] = ph.t_ms
+                b.telemetry(0)
+            finally:
+                rec.close(reason="demo", stats=b.stats)
+            link_stats = dict(b.stats)
+    finally:
+        vb.stop()
+        if keep_flash:
+            progress("flash kept in %s" % flash)
+        else:
+            shutil.rmtree(work, ignore_errors=True)
+
+    truth = load_truth(truth_path)
+    recs = ph.records
+    off = clock_offset_ms(recs, truth)
+    # both logs run on the world's virtual clock (ticks_ms = now // 1000), so the offset is 0 by design;
+    # the duty-onset estimate only checks that (truth is sampled every 10 ms)
+    summary["clock_check_ms"] = None if off is None else round(off, 1)
+    g = marks.get("grasp", 0) or 0
+    rel = marks.get("release")
+    delays = contact_delays_ms(recs, truth, 0.0, t0_ms=g)
+    detect = []
+    for i in range(3):
+        detect.append(next((r["t_ms"] / 1000.0 for r in recs if r["t_ms"] >= g and r["fingers"][i]["status"] in (2, 3)),
+                           None))
+    if "holding" in marks:
+        lift_s = marks["lift"] / 1000.0
+        settle = [None if d is None else settling_ms(truth, targets, d, lift_s)[i] for i, d in enumerate(detect)]
+        rmse = rmse_n(truth, targets, marks["holding"] / 1000.0, rel / 1000.0)
+    else:
+        settle, rmse = [None] * 3, [None] * 3
+    outcome = outcome_of(truth, g / 1000.0, (rel or g) / 1000.0) if "holding" in marks else "not held"
+    summary.update(
+        targets_mN=targets,
+        contact_delay_ms=[None if d is None else round(d, 1) for d in delays],
+        settling_ms=[None if x is None else round(x, 1) for x in settle],
+        rmse_true_n=[None if x is None else round(x, 4) for x in rmse],
+        outcome=outcome, outcome_detail=outcome_detail,
+        marks_ms=marks, link=link_stats, grasp_records=len(recs),
+        plant_events=[e for e in _plant_events(truth)],
+    )
+    figs = list(fit.get("plots") or [])
+    try:
+        figs.append(plot_grasp(recs, truth, targets, marks, figs_dir / "grasp.png"))
+    except Exception as e:     # a figure must not hide the result
+        progress("grasp figure failed: %s" % e)
+    summary["figures"] = [str(f) for f in figs]
+    summary["seconds"] = round(time.monotonic() - t0, 1)
+    (out / "summary.json").write_text(json.dumps(summary, indent=1))
+    return summary
+
+
+STATUS_NAMES = ("IDLE", "MOVING", "CONTACT", "HOLDING", "NO_OBJECT", "LOST", "FAULT")
+
+
+def _plant_events(truth):
+    last = None
+    for s in truth:
+        o = s.get("object")
+        if o != last:
+            yield {"t": round(s["t"], 3), "object": o}
+            last = o
+
+
+class _LogToProgress:
+    """The virtual board's supervisor messages, as file-like for VirtualBoard(log=...)."""
+
+    def __init__(self, progress):
+        self.progress = progress
+
+    def write(self, text):
+        text = text.strip()
+        if text:
+            self.progress(text)
+
+    def flush(self):
+        pass
+
+
+def plot_grasp(records, truth, targets_mN, marks, path):
+    """Figure like the thesis's 5.19/5.20: per finger true contact force (world), the board's estimate F_c
+    and the target over time, with the grasp phases marked; duty below. Returns the PNG path."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    t0 = (marks.get("grasp") or (records[0]["t_ms"] if records else 0)) / 1000.0
+    fig, axes = plt.subplots(4, 1, figsize=(10, 10), sharex=True)
+    tt = [s["t"] - t0 for s in truth if s["t"] >= t0 - 0.5]
+    ts = [s for s in truth if s["t"] >= t0 - 0.5]
+    tr = [r["t_ms"] / 1000.0 - t0 for r in records]
+    for i in range(3):
+        ax = axes[i]
+        ax.plot(tt, [s["force_n"][i] for s in ts], label="true contact force (world)", lw=1.5)
+        ax.plot(tr, [r["fingers"][i]["fc_mN"] / 1000.0 for r in records], label="board estimate F_c", lw=0.8, alpha=0.8)
+        ax.plot(tr, [r["fingers"][i]["target_mN"] / 1000.0 for r in records], "--", label="target", lw=1)
+        ax.set_ylabel("finger %d force [N]" % (i + 1))
+        ax.grid(alpha=0.3)
+        if i == 0:
+            ax.legend(loc="upper right", fontsize=8)
+    for i in range(3):
+        axes[3].plot(tr, [r["fingers"][i]["duty_u16"] * 100.0 / 65535 for r in records], label="finger %d" % (i + 1))
+    axes[3].set_ylabel("valve duty [%]")
+    axes[3].set_xlabel("time since grasp command [s]")
+    axes[3].legend(loc="upper right", fontsize=8)
+    axes[3].grid(alpha=0.3)
+    for name, t in marks.items():
+        if t is None:
+            continue
+        for ax in axes:
+            ax.axvline(t / 1000.0 - t0, color="grey", lw=0.6, ls=":")
+        axes[0].text(t / 1000.0 - t0, axes[0].get_ylim()[1], name, fontsize=7, rotation=90, va="top")
+    fig.suptitle("plastic cup, targets %s N: grasp, lift 30 cm, rotate +-90 deg, release"
+                 % "/".join("%.1f" % (t / 1000.0) for t in targets_mN))
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
