@@ -784,6 +784,9 @@ def cmd_predict(args):
 
 def cmd_flash(args):
     obj = load_calibration(args.calib)      # host validation first: a bad file never reaches the board
+    if getattr(args, "circuitpy", None):   # CircuitPython: write calib.json on the CIRCUITPY drive (issue 8)
+        from softhand import circuitpy
+        return circuitpy.cli_flash(args, obj)
     board = _open_board(args)
     try:
         cs = flash_calibration(board, obj)
@@ -872,5 +875,7 @@ def add_parser(subparsers):
     q = sub.add_parser("flash", help="validate, upload and verify a calibration on the board")
     board_opts(q)
     q.add_argument("calib", help="calibration JSON")
+    from softhand.circuitpy import CIRCUITPY_HELP
+    q.add_argument("--circuitpy", metavar="PATH", help=CIRCUITPY_HELP)
     q.set_defaults(func=_run(cmd_flash))
     return p

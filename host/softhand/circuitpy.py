@@ -95,8 +95,11 @@ def package_manifest(root=REPO_ROOT):
 
 
 def package_json_text(root=REPO_ROOT):
-    """``package_manifest`` as the exact text stored in ``package.json`` (2-space indent, final newline)."""
-    return json.dumps(package_manifest(root), indent=2) + "\n"
+    """``package_manifest`` as the text stored in ``package.json``: one ``[dest, src]`` pair per line."""
+    m = package_manifest(root)
+    urls = ",\n".join("    " + json.dumps(u) for u in m["urls"])
+    return '{\n  "urls": [\n%s\n  ],\n  "deps": %s,\n  "version": %s\n}\n' % (
+        urls, json.dumps(m["deps"]), json.dumps(m["version"]))
 
 
 def check_package_json(root=REPO_ROOT):
@@ -117,6 +120,50 @@ def check_package_json(root=REPO_ROOT):
     if have != want:
         return "package.json differs from the firmware files (run: python -m softhand.circuitpy package-json)"
     return None
+
+
+def build_mip_package(out_dir, root=REPO_ROOT, march=None, bytecode=None):
+    """Write a compiled mip package into ``out_dir``: ``package.json`` plus ``.mpy`` modules; -> manifest.
+
+    A board runs .mpy: compiling the .py sources on the device needs more heap than the firmware's
+    128 KB budget (the compiler's transient peak). Modules compile to portable bytecode (no ``-march``)
+    unless ``march`` is given; a module mpy-cross refuses without an architecture (``_native.py``, viper)
+    ships as source: it is small, and the firmware falls back to pure Python where viper is missing.
+    ``bytecode``: mpy-cross ``-b`` for boards older than MicroPython 1.23 (.mpy 6.3 is the default).
+    main.py and boot.py stay source (the board runs them by name). Install with
+    ``mpremote mip install --target / OUT/package.json``.
+    """
+    import shutil
+    import subprocess
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    src_pkg = package_manifest(root)
+    cross = [sys.executable, "-m", "mpy_cross"]
+    if bytecode:
+        cross += ["-b", bytecode]
+    if march:
+        cross.append("-march=" + march)
+    urls = []
+    for dest, src in src_pkg["urls"]:
+        s = Path(root) / src
+        if dest.startswith("lib/"):
+            mdest = dest[:-3] + ".mpy"
+            target = out / mdest
+            target.parent.mkdir(parents=True, exist_ok=True)
+            p = subprocess.run(cross + ["-s", dest[4:], "-o", str(target), str(s)],
+                               capture_output=True, text=True, timeout=60)
+            if p.returncode == 0:
+                urls.append([mdest, mdest])
+                continue
+            if "invalid arch" not in (p.stderr + p.stdout):
+                raise DeployError("mpy-cross failed on %s: %s" % (src, (p.stderr or p.stdout).strip()))
+        target = out / dest
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(s, target)
+        urls.append([dest, dest])
+    manifest = {"urls": urls, "deps": [], "version": src_pkg["version"]}
+    (out / "package.json").write_text(json.dumps(manifest, indent=1) + "\n")
+    return manifest
 
 
 def check_fw_version(hello, root=REPO_ROOT):
@@ -202,6 +249,7 @@ def deploy_circuitpy(drive, root=REPO_ROOT, profile=None, calib=None, force=Fals
         if profile not in profiles.PROFILES:
             raise DeployError("unknown board profile %r (known: %s)" % (profile, ", ".join(sorted(profiles.PROFILES))))
     files = circuitpy_files(root)
+    cal_data = calib_bytes(calib) if calib is not None else None   # refuse before touching the drive
     wanted = {d for d, _ in files}
     for pkg in (SHARED_PACKAGE, FW_PACKAGE):
         d = drive / "lib" / pkg
@@ -211,23 +259,24 @@ def deploy_circuitpy(drive, root=REPO_ROOT, profile=None, calib=None, force=Fals
                     p.unlink()
                     log("removed %s" % p.relative_to(drive))
     written = []
-    for dest, src in files:
-        data = src.read_bytes()
+
+    def put(dest, data, what):
         target = drive / dest
         if target.is_file() and target.read_bytes() == data:
-            continue
+            return
         _write_file(target, data)
         written.append(dest)
-        log("copied %s" % dest)
+        log(what)
+
+    lib, entry = files[:-2], files[-2:]
+    for dest, src in lib:
+        put(dest, src.read_bytes(), "copied %s" % dest)
     if profile is not None:
-        data = (profile + "\n").encode()
-        target = drive / PROFILE_NAME
-        if not (target.is_file() and target.read_bytes() == data):
-            _write_file(target, data)
-            written.append(PROFILE_NAME)
-            log("profile %s" % profile)
-    if calib is not None:
-        written += flash_calibration_circuitpy(drive, calib, force=True, log=log)
+        put(PROFILE_NAME, (profile + "\n").encode(), "profile %s" % profile)
+    if cal_data is not None:
+        put(CALIB_NAME, cal_data, "calibration %s" % CALIB_NAME)
+    for dest, src in entry:    # boot.py, then code.py: last, see circuitpy_files()
+        put(dest, src.read_bytes(), "copied %s" % dest)
     _sync()
     return written
 
@@ -274,6 +323,53 @@ def flash_calibration_circuitpy(drive, calib, force=False, log=None):
 
 
 # ----------------------------------------------------------------------------------------------------
+# the softhand CLI: ``softhand deploy --circuitpy PATH``, ``softhand calibrate flash --circuitpy PATH``
+
+
+CIRCUITPY_HELP = ("mounted CIRCUITPY drive (a folder) of a CircuitPython board: copy the files there "
+                  "instead of using mpremote on --port")
+
+
+def cli_deploy(args):
+    """``softhand deploy --circuitpy PATH [--profile NAME] [--json]``: exit code 0, or 1 on DeployError."""
+    try:
+        done = deploy_circuitpy(args.circuitpy, profile=getattr(args, "profile", None),
+                                force=getattr(args, "force", False),
+                                log=lambda m: print("deploy: " + m, file=sys.stderr, flush=True))
+    except DeployError as e:
+        print("softhand deploy: %s" % e, file=sys.stderr)
+        return 1
+    summary = {"drive": str(args.circuitpy), "written": done, "firmware": fw_version(),
+               "profile": getattr(args, "profile", None)}
+    if getattr(args, "json", False):
+        print(json.dumps(summary, indent=1))
+    else:
+        print("deployed firmware %s to %s: %d file(s) written; CircuitPython reloads code.py by itself"
+              % (summary["firmware"], args.circuitpy, len(done)), file=sys.stderr)
+    return 0
+
+
+def cli_flash(args, calib_obj):
+    """``softhand calibrate flash --circuitpy PATH CALIB``: write ``calib.json`` on the drive.
+
+    The board takes the file over at its next start (CircuitPython reloads code.py after the write).
+    Exit code 0, or 1 on DeployError.
+    """
+    try:
+        flash_calibration_circuitpy(args.circuitpy, calib_obj,
+                                    log=lambda m: print("calibrate: " + m, file=sys.stderr))
+    except DeployError as e:
+        print("softhand calibrate: error: %s" % e, file=sys.stderr)
+        return 1
+    if getattr(args, "json", False):
+        print(json.dumps({"checksum": calib_obj.get("checksum"), "drive": str(args.circuitpy)}))
+    else:
+        print("flashed calibration %s to %s/calib.json" % (calib_obj.get("checksum"), args.circuitpy),
+              file=sys.stderr)
+    return 0
+
+
+# ----------------------------------------------------------------------------------------------------
 # python -m softhand.circuitpy ...
 
 
@@ -283,6 +379,10 @@ def main(argv=None):
     pj = sub.add_parser("package-json", help="write (or --check) package.json from the firmware files")
     pj.add_argument("--check", action="store_true", help="only compare; exit 1 when package.json is stale")
     pj.add_argument("--root", default=str(REPO_ROOT))
+    mb = sub.add_parser("mip-build", help="write a compiled (.mpy) mip package into a folder")
+    mb.add_argument("out")
+    mb.add_argument("--march", help="mpy-cross -march (default: portable bytecode)")
+    mb.add_argument("--bytecode", help="mpy-cross -b, for boards older than MicroPython 1.23")
     dp = sub.add_parser("deploy", help="copy the firmware onto a mounted CIRCUITPY drive")
     dp.add_argument("drive")
     dp.add_argument("--profile")
@@ -300,6 +400,11 @@ def main(argv=None):
                 return 0
             Path(args.root, "package.json").write_text(package_json_text(args.root))
             print("wrote package.json (version %s)" % fw_version(args.root), file=sys.stderr)
+            return 0
+        if args.cmd == "mip-build":
+            m = build_mip_package(args.out, march=args.march, bytecode=args.bytecode)
+            print("wrote %s/package.json: %d files, version %s; install with: mpremote mip install "
+                  "--target / %s/package.json" % (args.out, len(m["urls"]), m["version"], args.out), file=sys.stderr)
             return 0
         calib = Path(args.calib).read_text() if args.calib else None
         done = deploy_circuitpy(args.drive, profile=args.profile, calib=calib, force=args.force,

@@ -566,6 +566,9 @@ def cmd_monitor(args):
 @_run
 def cmd_deploy(args):
     from softhand import deploy
+    if getattr(args, "circuitpy", None):   # CircuitPython: copy onto the CIRCUITPY drive (issue 8)
+        from softhand import circuitpy
+        return circuitpy.cli_deploy(args)
     port = link.default_port(args.port)
     if not port:
         raise UsageError("no serial port: give --port PORT or set SOFTHAND_PORT")
@@ -587,6 +590,8 @@ def add_parser(sub):
                        description=deploy.__doc__.split("\n\n")[0])
     p.add_argument("--port", help="serial port of the board (default: $SOFTHAND_PORT)")
     deploy.add_arguments(p)
+    from softhand.circuitpy import CIRCUITPY_HELP
+    p.add_argument("--circuitpy", metavar="PATH", help=CIRCUITPY_HELP)
     p.set_defaults(func=cmd_deploy)
 
     p = sub.add_parser("status", help="state, fault, calibration, versions, per-finger duty and force")
