@@ -60,3 +60,27 @@ def test_settling_rmse_and_outcome_known_values():
     assert demo.outcome_of(truth, 0, 5) == "deformed"
     truth[700]["object"] = "dropped"
     assert demo.outcome_of(truth, 0, 5) == "dropped"
+
+
+@pytest.mark.timeout(300)
+@pytest.mark.xdist_group("demo")
+def test_quick_demo_end_to_end(tmp_path):
+    """`softhand demo --quick --json`: the real pipeline on a virtual board, with a summary that holds up."""
+    out = tmp_path / "demo"
+    p = subprocess.run([sys.executable, "-m", "softhand", "demo", "--quick", "--json", "--out", str(out)],
+                       capture_output=True, text=True, timeout=280)
+    assert p.returncode == 0, p.stderr[-3000:]
+    s = json.loads(p.stdout)
+    assert s["outcome"] == "held", s
+    assert all(1 <= d <= 10 for d in s["degrees"]) and all(0 < t < 5 for t in s["thresholds_n"])
+    assert all(q <= 0.001 for q in s["max_quantization_error_n"])
+    # the world's true forces: contact seen after it happened and within a second (thesis: ~400 ms at 2 N)
+    assert all(d is not None and 0 <= d < 1000 for d in s["contact_delay_ms"]), s["contact_delay_ms"]
+    assert all(r is not None and r < 0.5 for r in s["rmse_true_n"]), s["rmse_true_n"]
+    assert s["link"]["crc_errors"] == 0 and s["link"]["gaps"] == 0
+    assert s["sweep"]["gaps"] == 0 and min(s["sweep"]["rows"].values()) > 200
+    for f in s["figures"]:
+        assert Path(f).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert any(f.endswith("grasp.png") for f in s["figures"]) and len(s["figures"]) >= 4
+    assert json.loads((out / "summary.json").read_text())["outcome"] == "held"
+    assert "softhand demo summary" not in p.stdout      # --json: only the JSON on stdout

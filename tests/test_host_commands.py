@@ -1,0 +1,209 @@
+"""Every user command through the real serial path: the ``softhand`` CLI in a subprocess, pyserial on the
+VirtualBoard's pty, the unmodified firmware on the MicroPython VM.
+
+One board for the module (xdist group): the firmware is placed on its flash directly (deploy itself is
+tested in test_host_deploy), the tests run in file order: uncalibrated checks, a quick calibration (world
+jig/load + a one-cycle sweep + fit + flash), grasp/monitor/set/release, the REPL case, a board reset
+(watchdog) mid-recording, and last an unplug mid-recording.
+"""
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from softhand import calibrate, deploy, link
+from softhand.recorder import read_csv
+from softhand.sim.vboard import VirtualBoard
+from softhand.sim.world_client import send_event
+from softhand_shared import protocol, version
+
+pytestmark = [pytest.mark.timeout(120), pytest.mark.xdist_group("host_commands")]
+
+
+@pytest.fixture(scope="module")
+def hb(tmp_path_factory):
+    """(VirtualBoard, device, control fifo, tmp dir) with the firmware (.mpy) on its flash, no calibration."""
+    tmp = tmp_path_factory.mktemp("hostcmd")
+    flash = tmp / "flash"
+    flash.mkdir()
+    work = tmp / "mpy"
+    work.mkdir()
+    board_dir, shared_dir = deploy.firmware_sources()
+    opts = deploy.mpy_options(2822)          # the VM's sys.implementation._mpy (test_host_deploy checks it)
+    for remote, local in deploy.plan_files(board_dir, shared_dir, opts, work).items():
+        dest = flash / remote.lstrip("/")
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(local, dest)
+    control = tmp / "world.fifo"
+    vb = VirtualBoard(flash, object="none", plant_seed=3, seed=5, control=str(control),
+                      heapsize=os.environ.get("SOFTHAND_TEST_HEAP"))   # None: the simulator's board-sized heap
+    dev = vb.start()
+    with link.Board.open(dev) as b:          # wait until main.py answers
+        b.ensure_running(timeout=30)
+    yield vb, dev, str(control), tmp
+    vb.stop()
+
+
+def cli(dev, *args, timeout=60, env=None):
+    e = dict(os.environ, SOFTHAND_PORT=dev)
+    e.update(env or {})
+    return subprocess.run([sys.executable, "-m", "softhand", *args], capture_output=True, text=True,
+                          timeout=timeout, env=e)
+
+
+def test_status_uncalibrated(hb):
+    vb, dev, _, _ = hb
+    p = cli(dev, "status", "--json")
+    assert p.returncode == 0, p.stderr
+    s = json.loads(p.stdout)
+    assert s["firmware"] == version.FW_VERSION and s["protocol"] == s["host_protocol"] == protocol.PROTOCOL_VERSION
+    assert s["calibration"]["valid"] is False and s["calibration"]["reason"]
+    # without a valid calibration the firmware shows fault CALIB while idle (and refuses closed-loop grasps)
+    assert s["state"] == "IDLE" and s["fault"]["name"] == "CALIB"
+    assert [f["duty_u16"] for f in s["fingers"]] == [0, 0, 0]
+    p = cli(dev, "status")
+    assert p.returncode == 0 and "calibration: NOT valid" in p.stdout and "finger" in p.stdout
+
+
+def test_grasp_refused_without_calibration_and_usage_errors(hb):
+    vb, dev, _, _ = hb
+    p = cli(dev, "grasp", "--preset", "plastic_cup")
+    assert p.returncode == 1 and "refused" in p.stderr and "calib" in p.stderr
+    for bad in ("0.5,0.5", "0.5,x,1", "0.5,-1,1", "nan,1,1"):
+        p = cli(dev, "grasp", "--force", bad)
+        assert p.returncode == 2, (bad, p.stderr)
+    p = cli(dev, "grasp", "--preset", "mug")
+    assert p.returncode == 2 and "unknown preset" in p.stderr
+    p = cli(dev, "grasp")                               # argparse: one of --preset/--force required
+    assert p.returncode == 2
+    p = cli(dev, "status", env={"SOFTHAND_PORT": ""})
+    assert p.returncode == 2 and "SOFTHAND_PORT" in p.stderr
+    p = cli("/dev/does-not-exist-softhand", "status")
+    assert p.returncode == 3 and "cannot open" in p.stderr
+
+
+def test_set_list_set_and_refusals(hb):
+    vb, dev, _, _ = hb
+    p = cli(dev, "set", "--list")
+    assert p.returncode == 0 and "kp" in p.stdout and "ki" in p.stdout
+    p = cli(dev, "set", "kp", "6554", "--json")
+    assert p.returncode == 0 and json.loads(p.stdout) == {"kp": 6554}
+    assert cli(dev, "set", "kp", "99999999").returncode == 1       # board: range
+    assert cli(dev, "set", "no_such_key", "1").returncode == 1
+    assert cli(dev, "set", "kp", "abc").returncode == 2            # host: not an integer, nothing sent
+    p = cli(dev, "set", "--list", "--json")
+    assert json.loads(p.stdout)["kp"][0] == 6554
+
+
+def test_calibrate_quickly(hb):
+    """Bend/force captures through world events, a one-cycle sweep, fit, flash: the board is then calibrated."""
+    vb, dev, world, tmp = hb
+    with link.Board.open(dev) as b:
+        b.hello()
+        base = calibrate.nominal_calibration("test")
+        bend = calibrate.capture_bend(b, [1, 2, 3], calibrate.world_positioner(world, "bend", 0.2), base["divider_ohm"])
+        fsr = calibrate.capture_force(b, [1, 2, 3], calibrate.world_positioner(world, "force", 0.2), base["divider_ohm"])
+        sens = calibrate.update_sensors(base, bend=bend, fsr=fsr)
+        calibrate.flash_calibration(b, sens)
+        csv = tmp / "sweep.csv"
+        calibrate.record_sweep(b, "all", 1, str(csv))
+        fit = calibrate.fit_file(str(csv), sensors_calib=sens, out_json=str(tmp / "calib.json"))
+        assert calibrate.flash_calibration(b, fit["calibration"]) == fit["checksum"]
+    p = cli(dev, "status", "--json")
+    s = json.loads(p.stdout)
+    assert s["calibration"]["valid"] is True and s["calibration"]["checksum"] == fit["checksum"]
+
+
+def test_grasp_wait_holds_cup_then_monitor_and_release(hb):
+    vb, dev, world, tmp = hb
+    send_event(world, {"do": "place", "object": {"kind": "plastic_cup"}})
+    p = cli(dev, "grasp", "--preset", "plastic_cup", "--wait", "--json", timeout=60)
+    r = json.loads(p.stdout)
+    assert p.returncode == 0 and r["outcome"] == "holding", p.stderr
+    p = cli(dev, "status", "--json")
+    s = json.loads(p.stdout)
+    assert s["state"] == "FORCE" and [f["status"] for f in s["fingers"]] == ["HOLDING"] * 3
+    for f, tgt in zip(s["fingers"], (0.5, 0.5, 1.0)):
+        assert f["target_n"] == tgt and abs(f["contact_force_n"] - tgt) < 0.4
+        assert 0 < f["duty_pct"] < 95
+    # monitor: live view on stdout, recording every record, stats at the end
+    rec = tmp / "mon.csv"
+    p = cli(dev, "monitor", "--duration", "1.5", "--record", str(rec), "--rate", "100")
+    assert p.returncode == 0, p.stderr
+    assert "| f1" in p.stdout and "HOLDING" in p.stdout
+    assert "records" in p.stderr and "0 gaps" in p.stderr and "0 crc errors" in p.stderr
+    meta, rows, notes = read_csv(rec)
+    assert meta["firmware"] == version.FW_VERSION and meta["calibration"] == s["calibration"]["checksum"]
+    assert 120 <= len(rows) <= 170                             # 1.5 s at 100 Hz
+    seqs = [x["seq"] for x in rows]
+    assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))
+    assert all(x["f1_status"] == protocol.STATUS_HOLDING for x in rows)
+    p = cli(dev, "release", "--wait")
+    assert p.returncode == 0, p.stderr
+    s = json.loads(cli(dev, "status", "--json").stdout)
+    assert s["state"] == "IDLE" and all(f["duty_u16"] == 0 for f in s["fingers"])
+    send_event(world, {"do": "remove"})
+
+
+def test_grasp_wait_reports_no_object(hb):
+    vb, dev, world, tmp = hb
+    p = cli(dev, "grasp", "--force", "0.5,0.5,1.0", "--wait", "--json", "--wait-timeout", "40", timeout=60)
+    assert p.returncode == 1 and json.loads(p.stdout)["outcome"] == "no_object", p.stderr
+    assert "no object" in p.stderr
+    cli(dev, "release", "--wait")
+
+
+def test_board_at_repl_is_reported_and_soft_reset_brings_it_back(hb):
+    vb, dev, _, _ = hb
+    with link.Board.open(dev) as b:
+        b.interrupt()                                # deliberately: Ctrl-C stops main.py
+        time.sleep(1.0)
+    p = cli(dev, "status")
+    assert p.returncode == 3 and "REPL" in p.stderr and "softhand deploy" in p.stderr
+    p = cli(dev, "status", "--soft-reset", "--json")
+    assert p.returncode == 0, p.stderr
+    assert json.loads(p.stdout)["calibration"]["valid"] is True     # it survived on the flash
+
+
+def test_monitor_survives_a_board_reset(hb):
+    """A watchdog reset mid-recording (the world stalls the main loop for 3 s > WDT 2 s): the recording
+    keeps every record, notes the reset, telemetry is re-enabled and the command exits 1 saying so."""
+    vb, dev, world, tmp = hb
+    rec = tmp / "reset.csv"
+    proc = subprocess.Popen([sys.executable, "-m", "softhand", "monitor", "--duration", "9", "--record", str(rec),
+                             "--quiet", "--json"], env=dict(os.environ, SOFTHAND_PORT=dev),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(2.0)
+    send_event(world, {"do": "stall", "s": 3.0})
+    out, err = proc.communicate(timeout=40)
+    summary = json.loads(out.strip().splitlines()[-1])
+    assert proc.returncode == 1, err
+    assert summary["resets"] == 1 and "board resets" in err
+    meta, rows, notes = read_csv(rec)
+    assert len(rows) == summary["records"] and any("board reset" in n for n in notes)
+    # records before and after the reset (seq restarts)
+    seqs = [x["seq"] for x in rows]
+    assert any(b < a for a, b in zip(seqs, seqs[1:])) and len(rows) > 300
+
+
+def test_monitor_unplugged_keeps_every_record(hb):
+    """Last: the board goes away (its pty closes) mid-recording: exit 3, every record received kept."""
+    vb, dev, world, tmp = hb
+    rec = tmp / "unplug.csv"
+    proc = subprocess.Popen([sys.executable, "-m", "softhand", "monitor", "--record", str(rec), "--quiet",
+                             "--json"], env=dict(os.environ, SOFTHAND_PORT=dev),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(2.0)
+    vb.stop()
+    out, err = proc.communicate(timeout=30)
+    summary = json.loads(out.strip().splitlines()[-1])
+    assert proc.returncode == 3 and summary["reason"].startswith(("port", "no telemetry")), err
+    meta, rows, notes = read_csv(rec)
+    assert len(rows) == summary["records"] == summary["rows_in_file"] > 100
