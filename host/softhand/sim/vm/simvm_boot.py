@@ -38,17 +38,19 @@ def _main():
     flash = cfg.get("flash_dir")
     vm_dir = cfg.get("vm_dir", "")
     if flash:
+        host_vfs = os.VfsPosix("/")
         v = simvm_flashfs.FlashVfs(flash)
         os.umount("/")
         os.mount(v, "/")
         os.chdir("/")
-        # the simulator's cold modules (simvm_cold, simvm_params) stay importable, read-only, under a
-        # mount point that does not show in the flash's listing; simvm_world puts it on sys.path only
-        # while it imports them (they are dropped again afterwards to keep the heap for the firmware)
+        # the simulator's cold modules (simvm_cold, simvm_params) are imported on demand and dropped
+        # again (heap for the firmware): simvm_world briefly swaps the host filesystem in for that, since
+        # any extra mount point would show in the flash's root listing
         d = cfg.get("simvm_path") or vm_dir
         if d:
-            os.mount(os.VfsPosix(d), simvm_world.COLD_MOUNT, readonly=True)
-            simvm_world.COLD_PATH = simvm_world.COLD_MOUNT
+            W.flash_vfs = v
+            W.host_vfs = host_vfs
+            simvm_world.COLD_PATH = d
     sys.path[:] = ["", "/lib", ".frozen"]
     sys.atexit(W.at_exit)
 

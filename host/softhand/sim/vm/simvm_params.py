@@ -27,7 +27,7 @@ VENT_OVER_FILL = 1.6
 LPF_DEFAULT_ML = 30          # thesis 5.2 chose 30 ml (20 ml faster but rippling more, 40 ml slow)
 PIPE_CLEANER_MS = 25.0       # restriction time constant into the chamber (unverified; thesis: length hardly matters)
 PIPE_CLEANER_CM = 10.0       # nominal length; the restriction scales with length ** 0.25 (weak, thesis 5.2)
-LEAK_TAU_S = 0.25            # injected "leak" fault: chamber vents with this time constant (unverified)
+LEAK_TAU_S = 0.05            # injected "leak" fault: chamber vents with this time constant (unverified)
 
 # --- bending (thesis 5.1.2, 5.6; angle/pressure slope unverified) ----------------------------------------
 BEND_DEG_PER_KPA = 3.0       # quasi-static free bending slope above the dead band
@@ -36,7 +36,7 @@ BEND_SAT_KPA = 220.0         # mild stiffening: angle = k x / (1 + x / sat); 65 
 BEND_TAU_S = 0.08            # first-order lag of the silicone finger (unverified; the thesis's 100 ms ramps lag visibly)
 FINGER_N_PER_DEG = 0.12      # force the finger exerts per degree it is held short of its free angle
                              # (unverified; gives ~2.5 N at ~50 % duty on a can touched at 40 %, thesis 5.7)
-VIB_N_PER_KPA = 0.06         # FSR shake per kPa of pressure ripple (unfiltered chamber, thesis 5.2 Fig. 5.6)
+VIB_N_PER_KPA = 0.10         # FSR shake per kPa of pressure ripple (unfiltered chamber, thesis 5.2 Fig. 5.6)
 VIB_DEG_PER_KPA = 0.15       # bend-sensor shake per kPa of ripple
 VIB_TAU_S = 0.03             # the "slow" pressure the ripple is measured against
 
@@ -58,7 +58,7 @@ FSR_DRIFT_PER_DECADE = 0.03  # < 5 % per decade of time under load (datasheet)
 # internal (bend-induced) force F_i(theta), thesis 3.3 / 5.3: non-linear, different on each finger,
 # still rising beyond 120 deg. g(theta) = G (theta/120)^p + B sin(pi theta / W) for theta > 0.
 INTERNAL_G_N = (2.2, 4.5)    # value at 120 deg, uniform range (thesis Fig. 5.9 reaches a few N; unverified)
-INTERNAL_P = (1.3, 2.3)      # exponent range (non-linear; thesis Fig. 3.5)
+INTERNAL_P = (1.5, 2.6)      # exponent range (non-linear; thesis Fig. 3.5)
 INTERNAL_BUMP_N = (-0.35, 0.35)
 INTERNAL_BUMP_W_DEG = (110.0, 170.0)
 PRESSURE_PMAX_KPA = 689.476  # ASDX AVX100PGAA5, 0..100 psi gauge (thesis 4.1.2 footnote)

@@ -83,15 +83,10 @@ FAULT_KINDS = ("leak", "stuck_open", "stuck_closed", "open", "short", "stuck_adc
 
 
 def _params():
-    import simvm_world
-    if simvm_world.COLD_PATH is None:
-        import simvm_params
-        return simvm_params
-    sys.path.insert(0, simvm_world.COLD_PATH)
-    try:
-        import simvm_params
-    finally:
-        sys.path.pop(0)
+    w = sys.modules.get("simvm_world")
+    if w is not None:
+        return w.cold_import("simvm_params")
+    import simvm_params
     return simvm_params
 
 

@@ -59,20 +59,30 @@ HOST_MARK = "#SIMHOST"
 _WORLD = None
 
 
-COLD_MOUNT = "/.simvm"
-COLD_PATH = None        # set by simvm_boot once the flash is mounted over "/"
+COLD_PATH = None        # the folder of simvm_cold / simvm_params on the host, set by simvm_boot
+
+
+def cold_import(name):
+    """Import a cold module from the host while the flash is mounted over "/": the host filesystem is
+    swapped in for the import only (the firmware is not running: we are inside a world call)."""
+    if COLD_PATH is None or name in sys.modules:
+        return __import__(name)
+    W = _WORLD
+    cwd = os.getcwd()
+    os.umount("/")
+    os.mount(W.host_vfs, "/")
+    sys.path.insert(0, COLD_PATH)
+    try:
+        return __import__(name)
+    finally:
+        sys.path.pop(0)
+        os.umount("/")
+        os.mount(W.flash_vfs, "/")
+        os.chdir(cwd)
 
 
 def _cold():
-    if COLD_PATH is None:
-        import simvm_cold
-        return simvm_cold
-    sys.path.insert(0, COLD_PATH)
-    try:
-        import simvm_cold
-    finally:
-        sys.path.pop(0)
-    return simvm_cold
+    return cold_import("simvm_cold")
 
 
 def _release():
