@@ -2,7 +2,9 @@
 
 Layout on the board (DESIGN.md): ``/main.py``, ``/boot.py``, ``/lib/softhand_fw/*``,
 ``/lib/softhand_shared/*``, optional ``/softhand_profile``. Steps, each one ``python -m mpremote connect PORT
-...`` subprocess with its own timeout (mpremote has none of its own on a pty that stops answering):
+...`` subprocess with its own timeout (mpremote has none of its own on a pty that stops answering), run with
+``resume`` so that mpremote does not soft-reset the board on entry (a soft reset would stop the Timer that
+feeds the firmware's unstoppable watchdog, and the board would hard-reset mid-copy):
 
 1. probe: one ``exec`` prints the board's ``sys.implementation._mpy`` and the SHA-256 of every file of ours
    already on it;
@@ -186,8 +188,11 @@ class Mpremote:
         self.port = port
         self.progress = progress or (lambda msg: None)
 
-    def run(self, args, timeout=60.0, what="mpremote"):
-        cmd = [sys.executable, "-m", "mpremote", "connect", self.port] + list(args)
+    def run(self, args, timeout=60.0, what="mpremote", resume=True):
+        # "resume": no automatic soft reset on entering the raw REPL. The firmware's watchdog cannot be
+        # stopped on rp2/esp32 and a soft reset ends the Timer that feeds it after a clean Ctrl-C exit,
+        # so the board would hard-reset in the middle of the copy (softhand_fw/watchdog.py "Known limit").
+        cmd = [sys.executable, "-m", "mpremote", "connect", self.port] + (["resume"] if resume else []) + list(args)
         try:
             p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout,
                                stdin=subprocess.DEVNULL)
@@ -299,7 +304,7 @@ def restart(port, how, mp=None, progress=None, timeout=20.0):
     progress = progress or (lambda msg: None)
     if how == "hard":
         progress("hard reset (machine.reset())")
-        (mp or Mpremote(port)).run(["reset"], timeout=30, what="resetting the board")
+        (mp or Mpremote(port)).run(["reset"], timeout=30, what="resetting the board", resume=False)
         time.sleep(0.5)
     else:
         progress("soft reset (Ctrl-D at the REPL)")
