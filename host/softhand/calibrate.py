@@ -299,11 +299,14 @@ def fit_file(csv_path, sensors_calib=None, out_json=None, plot_dir=None, degrees
                                         {str(k): v for k, v in data.items()}, plot_dir)
     if out_json:
         write_atomic(out_json, calibmod.dumps(sealed))
+    per = {}
+    for k, v in fits.items():
+        per[str(k)] = v.to_dict()
+        # as written: the schema bounds the threshold to 50..5000 mN (a clamp shows as a difference here)
+        per[str(k)]["threshold_mN"] = sealed["fingers"][k - 1]["threshold_mN"]
     return {
         "csv": str(csv_path), "output": str(out_json) if out_json else None, "checksum": sealed["checksum"],
-        "base": base_src, "plots": plots,
-        "fingers": {str(k): v.to_dict() for k, v in fits.items()},
-        "calibration": sealed,
+        "base": base_src, "plots": plots, "fingers": per, "calibration": sealed,
     }
 
 
