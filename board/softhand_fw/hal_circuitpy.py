@@ -515,16 +515,18 @@ class CalStore:
             reason = "%s: %s" % (path, file_reason)
         return obj, reason, source
 
-    def store(self, path, text, fs=None):
-        from softhand_shared import calib
+    def store(self, path, text, fs=None, obj=None):
+        """Same contract as calstore.store: -> (obj, None) or (None, reason). ``obj``: already parsed."""
         if isinstance(text, str):
             text = text.encode()
-        obj, reason = calib.loads(text)
         if obj is None:
-            return None, reason
+            from softhand_shared import calib
+            obj, reason = calib.loads(text)
+            if obj is None:
+                return None, reason
         if fs is None:
             import os as fs
-        fobj, _ = self.file_store(path, text, fs)   # fails (read-only drive) unless boot.py remounted
+        fobj, _ = self.file_store(path, text, fs, obj)   # fails (read-only drive) unless boot.py remounted
         cur = _read_file(path)
         src = _crc(cur) if cur is not None else 0
         err = nvm_write(self.nvm, text, src)

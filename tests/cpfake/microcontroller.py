@@ -31,6 +31,12 @@ for _n in range(49):   # RP2040 has GPIO0..29, ESP32-S3 GPIO0..48
 del _n
 
 
+def release_all():
+    """What CircuitPython does between two runs of code.py (a reload): every pin is free again."""
+    for k in range(49):
+        getattr(pin, "GPIO%d" % k).release()
+
+
 def delay_us(n):
     """Busy-wait ``n`` microseconds: on the backend, virtual time advances by n."""
     W.sleep_us(n)
