@@ -362,15 +362,25 @@ def compile_mpy(dest):
     from pathlib import Path
     root = Path(__file__).resolve().parents[1]
     dest = Path(dest)
-    cross = str(Path(sys.executable).with_name("mpy-cross"))
     jobs = [(root / "tests" / "fwplant.py", dest / "fwplant.mpy")]
     for pkg, base in (("softhand_fw", root / "board"), ("softhand_shared", root / "shared")):
         (dest / pkg).mkdir(parents=True, exist_ok=True)
         for src in sorted((base / pkg).glob("*.py")):
             jobs.append((src, dest / pkg / (src.stem + ".mpy")))
     for src, out in jobs:
-        subprocess.run([cross, "-march=x64", "-o", str(out), str(src)], check=True, timeout=60, capture_output=True)
+        mpy_cross(src, out)
     return dest
+
+
+def mpy_cross(src, out):
+    """CPython only: compile one .py to .mpy for the x64 unix VM (source name kept short, as a deploy would)."""
+    import subprocess
+    import sys
+    from pathlib import Path
+    cross = str(Path(sys.executable).with_name("mpy-cross"))
+    name = Path(src).parent.name + "/" + Path(src).name
+    subprocess.run([cross, "-march=x64", "-s", name, "-o", str(out), str(src)], check=True, timeout=60,
+                   capture_output=True)
 
 
 class Rig:

@@ -7,7 +7,7 @@ Public API (the simulator, benchmarks and the host's tests use it):
 - ``build(profile=None, clock=None, calib_path="/calib.json", machine=None, fs=None)`` -> Controller.
   ``profile``: a profile name or dict (profiles.select()); ``clock``: a hal.Clock (virtual time in tests);
   ``machine``: the machine module (default: import machine) or a test fake; ``fs``: the os module.
-- ``Controller``: ``.step(now_us)`` one allocation-free control step of the whole hand (read every sensor,
+- ``Controller`` (softhand_fw.controller): ``.step(now_us)`` one allocation-free control step of the whole hand (read every sensor,
   estimate, detect, control, write every PWM, button + LED, fill ``.tele``); ``.hand`` (hand.Hand);
   ``.tele`` (array('i') of protocol.TELE_NFIELDS, the current record); ``.handle_line(bytes)`` -> reply
   bytes; ``.vent_all()``; ``.run()`` the main loop; ``.set_tele(hz)``; figures ``.steps``, ``.overruns``,
@@ -23,230 +23,59 @@ keeps holding; output that the serial link cannot take is dropped (hal.Serial), 
 On ANY exit from the loop (KeyboardInterrupt included, which is never caught) the ``finally`` vents every
 valve, tells the watchdog the exit was clean, and the exception propagates to the REPL.
 """
-import json
-from array import array
-
-from softhand_shared import protocol
-
-from . import calstore, config, hal, profiles, telemetry
-from .button import ButtonInput, EV_LONG, EV_SHORT
-from .commands import Commands, FW_VERSION
-from .hand import Hand, EV_STATE, EV_FAULT, EV_SWEEP, EV_STIFF, EV_BUTTON, EV_PRESET, ACT_NAMES
-from .led import LedDriver
-from .limits import CH_NAMES
-from .params import Params
-from .finger import STIFF_NAMES
-
-P = protocol
+import sys
 
 
-class Controller:
-    def __init__(self, profile, clock, calib_path, machine, fs=None):
-        self.params = Params()
-        self.board = hal.Board(profile, machine, clock)
-        self.clock = self.board.clock
-        self.hand = Hand(self.board, self.params)
-        self.board.vent_all()
-        self.tele = array("i", [0] * P.TELE_NFIELDS)
-        self.enc = P.TelemetryEncoder()
-        self.button = ButtonInput(self.board.button) if self.board.button else None
-        self.led = LedDriver(self.board.led) if self.board.led else None
-        self.cmds = Commands(self)
-        self.reader = P.LineReader()
-        self.calib_path = calib_path
-        if fs is None:
-            import os as fs
-        self.fs = fs
-        obj, reason, source = calstore.load(calib_path, fs)
-        self.hand.apply_calibration(obj, reason, source)
-        obj = None
-        calstore.unload()  # the models hold the numbers now; free the schema code (128 KB heap)
-        self.last_us = 0
-        self.started = 0
-        self.t_ms = 0
-        self.t_rem_us = 0
-        self.seq = 0
-        self.tele_hz = 0
-        self.tele_acc = 0
-        self.tele_due = 0
-        self.tele_dropped = 0
-        self.steps = 0
-        self.overruns = 0
-        self.max_step_us = 0
-        self.serial = None
-        self.wd = None
-        self.inbuf = bytearray(64)
+def fw_version():
+    try:
+        from softhand_shared.version import FW_VERSION
+        return FW_VERSION
+    except ImportError:
+        return "0.1.0"
 
-    # ---- the control step (allocation-free) ---------------------------------------------------------
-    def step(self, now_us):
-        if self.started:
-            dt = self.clock.ticks_diff(now_us, self.last_us)
-            if dt < 0:
-                dt = 0
-            elif dt > config.MAX_DT_US:
-                dt = config.MAX_DT_US
-        else:
-            dt = config.CONTROL_PERIOD_US
-            self.started = 1
-        self.last_us = now_us
-        r = self.t_rem_us + dt
-        self.t_ms = (self.t_ms + r // 1000) & 0x3FFFFFFF
-        self.t_rem_us = r % 1000
-        dt_ms = dt // 1000
-        h = self.hand
-        if self.button is not None:
-            ev = self.button.update(dt_ms)
-            if ev == EV_SHORT:
-                h.button_short()
-            elif ev == EV_LONG:
-                h.button_long()
-        h.step(dt)
-        if self.led is not None:
-            self.led.update(h, self.t_ms)
-        telemetry.fill(self.tele, h, self.seq, self.t_ms)
-        if self.tele_hz:
-            # decimate the 200 Hz step to tele_hz records per second (at most one per step)
-            self.tele_acc += self.tele_hz * dt
-            if self.tele_acc >= 1000000:
-                self.tele_acc -= 1000000
-                if self.tele_acc >= 1000000:
-                    self.tele_acc = 0
-                self.tele_due = 1
-        self.steps += 1
 
-    # ---- outside the step ---------------------------------------------------------------------------
-    def set_tele(self, hz):
-        self.tele_hz = hz
-        self.tele_acc = 1000000 if hz else 0  # first record at the next step
-
-    def handle_line(self, line):
-        return self.cmds.handle(line)
-
-    def vent_all(self):
-        self.hand.vent_all()
-        self.board.vent_all()
-
-    def event_json(self, j):
-        ev = self.hand.ev
-        k = ev[j]
-        a = ev[j + 1]
-        b = ev[j + 2]
-        c = ev[j + 3]
-        if k == EV_STATE:
-            return {"ev": "state", "finger": a, "state": P.STATE_NAMES[b], "status": P.STATUS_NAMES[c]}
-        if k == EV_FAULT:
-            return {"ev": "fault", "finger": a, "code": P.FAULT_NAMES[b], "channel": CH_NAMES[c]}
-        if k == EV_SWEEP:
-            return {"ev": "sweep_done", "finger": a}
-        if k == EV_STIFF:
-            return {"ev": "stiffness", "finger": a, "cue": STIFF_NAMES[b], "slope_cdeg_per_N": c}
-        if k == EV_BUTTON:
-            return {"ev": "button", "press": "short" if a == 1 else "long", "action": ACT_NAMES[b]}
-        if k == EV_PRESET:
-            return {"ev": "preset", "preset": P.PRESET_NAMES[a], "index": a}
-        return {"ev": "unknown", "kind": k}
-
-    def drain_events(self, out=None):
-        """Format queued events; write them to ``out`` (hal.Serial) or return them as a list of bytes."""
-        h = self.hand
-        got = [] if out is None else None
-        while True:
-            j = h.pop_ev()
-            if j < 0:
-                return got
-            line = P.format_event(json.dumps(self.event_json(j)))
-            h.ev_done()
-            if out is None:
-                got.append(line)
-            else:
-                out.write(line, len(line))
-
-    def boot_event(self):
-        h = self.hand
-        cause = -1
+def _forget(name):
+    """MicroPython: drop a module that is no longer needed so its code can be collected (128 KB heap).
+    It is imported again if ever needed. CPython keeps its modules (tests share one process)."""
+    if sys.implementation.name != "micropython":
+        return
+    sys.modules.pop(name, None)
+    pkg, _, attr = name.rpartition(".")
+    p = sys.modules.get(pkg)
+    if p is not None and attr in p.__dict__:
         try:
-            cause = self.board.machine.reset_cause()
-        except Exception:
+            delattr(p, attr)
+        except (AttributeError, TypeError):
             pass
-        return P.format_event(json.dumps({
-            "ev": "boot", "fw": FW_VERSION, "proto": P.PROTOCOL_VERSION,
-            "board": self.board.profile.get("name", "?"), "calib": bool(h.calib_ok),
-            "calib_reason": h.calib_reason, "calib_source": h.calib_source, "reset_cause": cause,
-            "tele_hz": self.tele_hz}))
-
-    def poll_serial(self, ser):
-        n = ser.read_into(self.inbuf)
-        for i in range(n):
-            try:
-                line = self.reader.push(self.inbuf[i])
-            except P.ProtocolError as e:
-                r = P.format_err("?", e.code, e.message)
-                ser.write(r, len(r))
-                continue
-            if line is not None:
-                if not line:
-                    continue  # a bare newline: ignore (terminals send them)
-                r = self.handle_line(line)
-                ser.write(r, len(r))
-        return n
-
-    def run(self, serial=None, watchdog=True):
-        """The main loop (see module docstring). Returns only by an exception."""
-        from .watchdog import Watchdog
-        ser = serial if serial is not None else hal.Serial()
-        self.serial = ser
-        clk = self.clock
-        try:
-            if watchdog:
-                self.wd = Watchdog.start(self.board.machine, clk, self.board.profile.get("timer_id", -1))
-            b = self.boot_event()
-            ser.write(b, len(b))
-            period = config.CONTROL_PERIOD_US
-            nxt = clk.ticks_us()
-            enc = self.enc
-            while True:
-                now = clk.ticks_us()
-                late = clk.ticks_diff(now, nxt)
-                if late < 0:
-                    clk.sleep_us(-late)
-                    continue
-                self.step(now)
-                took = clk.ticks_diff(clk.ticks_us(), now)
-                if took > self.max_step_us:
-                    self.max_step_us = took
-                if late >= period:
-                    self.overruns += 1
-                    nxt = clk.ticks_add(now, period)
-                else:
-                    nxt = clk.ticks_add(nxt, period)
-                if self.tele_due:
-                    self.tele_due = 0
-                    self.tele[P.TH_SEQ] = self.seq
-                    n = enc.encode(self.tele)
-                    if ser.write(enc.buf, n):
-                        self.seq = (self.seq + 1) & 0xFFFFFF
-                    else:
-                        self.tele_dropped += 1
-                if self.hand.ev_head != self.hand.ev_tail:
-                    self.drain_events(ser)
-                self.poll_serial(ser)
-                if self.wd is not None:
-                    self.wd.beat()
-        finally:
-            self.vent_all()
-            if self.wd is not None:
-                self.wd.exited()
 
 
 def _profile(profile):
     if profile is None or isinstance(profile, str):
-        return profiles.select(profile)
+        from . import profiles
+        prof = profiles.select(profile)
+        _forget("softhand_fw.profiles")
+        return prof
     return profile
 
 
 def build(profile=None, clock=None, calib_path="/calib.json", machine=None, fs=None):
-    """A Controller for ``profile`` (name, dict or None = profiles.select()), not yet running."""
-    return Controller(_profile(profile), clock, calib_path, machine, fs)
+    """A Controller for ``profile`` (name, dict or None = profiles.select()), not yet running.
+
+    Order matters for RAM: the calibration is loaded and validated first, with only the schema code in the
+    heap; that code is dropped again before the controller's modules are imported.
+    """
+    import gc
+    prof = _profile(profile)
+    if fs is None:
+        import os as fs
+    from . import calstore
+    loaded = calstore.load(calib_path, fs)
+    calstore.unload()
+    _forget("softhand_fw.calstore")
+    calstore = None
+    gc.collect()
+    from .controller import Controller
+    return Controller(prof, clock, calib_path, machine, fs, loaded)
 
 
 def main(profile=None):

@@ -56,9 +56,12 @@ def unload():
 
 
 def _read(fs, p):
+    # Read exactly the file's size (not a 4 KB buffer: one contiguous block that size can be hard to find in
+    # a fragmented 128 KB heap); a file above the limit gets limit + 1 bytes, which calib.loads refuses.
     try:
+        n = fs.stat(p)[6]
         with open(p, "rb") as f:
-            return f.read(config.CALIB_MAX_BYTES + 1)
+            return f.read(n if n <= config.CALIB_MAX_BYTES else config.CALIB_MAX_BYTES + 1)
     except OSError:
         return None
 
@@ -109,19 +112,24 @@ def load(path, fs=os):
     return None, reason, ""
 
 
-def store(path, text, fs=os):
-    """Validate and atomically install calibration ``text`` (str or bytes). -> (obj, None) or (None, reason)."""
+def store(path, text, fs=os, obj=None):
+    """Validate and atomically install calibration ``text`` (str or bytes). -> (obj, None) or (None, reason).
+
+    ``obj``: the already validated object parsed from exactly this text (skips a second parse)."""
     if isinstance(text, str):
         text = text.encode()
-    obj, reason = calib_module().loads(text)
     if obj is None:
-        return None, reason
+        obj, reason = calib_module().loads(text)
+        if obj is None:
+            return None, reason
     tmp = path + ".new"
     try:
         with open(tmp, "wb") as f:
             f.write(text)
         back = _read(fs, tmp)
-        if back != bytes(text):
+        same = back == text
+        back = None
+        if not same:
             _remove(fs, tmp)
             return None, "read-back of %s differs (flash full or failing?)" % tmp
         if _exists(fs, path):

@@ -20,19 +20,16 @@ Runs in the main loop between control steps (it may allocate; the control step d
 | vent | every valve to 0 now (a fault stays latched) | |
 | calib begin <nbytes> <crc32hex> / data <hex> / commit / abort / show | calibration upload | busy, range, parse, calib, io |
 """
+import gc
 import json
 
 from softhand_shared import protocol
 
-from . import calstore, config
+from . import config
 from .finger import IDLE, MANUAL, STIFF_NAMES
 from .hand import R_OK, R_CALIB, R_FAULT, R_BUSY, R_RANGE, R_ZERO, R_NOT_GRASPING, R_FINGER_ZERO
 from .params import KEYS
 
-try:
-    from softhand_shared.version import FW_VERSION
-except ImportError:
-    FW_VERSION = "0.1.0"
 
 P = protocol
 
@@ -125,7 +122,7 @@ class Commands:
     def c_hello(self, args):
         c = self.ctl
         h = c.hand
-        return {"proto": P.PROTOCOL_VERSION, "fw": FW_VERSION, "board": c.board.profile.get("name", "?"),
+        return {"proto": P.PROTOCOL_VERSION, "fw": c.fw_version(), "board": c.board.profile.get("name", "?"),
                 "calib": bool(h.calib_ok), "calib_reason": h.calib_reason, "tele_hz": c.tele_hz,
                 "period_us": config.CONTROL_PERIOD_US}
 
@@ -289,24 +286,32 @@ class Commands:
             raise _Err(P.ERR_RANGE, "have %d of %d bytes" % (self.up_n, len(self.up)))
         if not c.hand.idle() and not c.hand.fault_code:
             raise _Err(P.ERR_BUSY, "hand is %s; release first" % P.STATE_NAMES[c.hand.state])
+        # RAM: the schema module, the text, its parse and the file read-back must fit together in what a
+        # 128 KB heap leaves; free each piece as soon as it is done with.
+        up = self.up
+        self.up = None
+        gc.collect()
+        from . import calstore
         calib = calstore.calib_module()
         try:
-            got = calib.crc32_hex(self.up)
+            got = calib.crc32_hex(up)
             if got != self.up_crc:
                 raise _Err(P.ERR_CALIB, "crc32 mismatch: got %s, announced %s" % (got, self.up_crc))
-            data = bytes(self.up)
-            self.up = None
+            data = bytes(up)
+            up = None
             obj, reason = calib.loads(data)
+            gc.collect()
             if obj is None:
                 raise _Err(P.ERR_CALIB, reason)
-            obj, reason = calstore.store(c.calib_path, data, c.fs)
+            obj, reason = calstore.store(c.calib_path, data, c.fs, obj)
+            data = None
             if obj is None:
                 raise _Err(P.ERR_IO, reason)
             c.hand.apply_calibration(obj, None, "main")
             return {"stored": c.calib_path, "checksum": obj["checksum"], "preset": obj["preset"]}
         finally:
-            self.up = None
             calstore.unload()
+            gc.collect()
 
     def cal_abort(self, a):
         had = self.up is not None
@@ -317,6 +322,7 @@ class Commands:
         h = self.ctl.hand
         obj = None
         if h.calib_ok:  # re-read the file rather than keep the parsed object in RAM
+            from . import calstore
             obj, _, _ = calstore.load(self.ctl.calib_path, self.ctl.fs)
             calstore.unload()
         return {"valid": bool(h.calib_ok), "reason": h.calib_reason, "source": h.calib_source,

@@ -32,30 +32,22 @@ def _machine():
 
 
 class Clock:
-    """Monotonic time through ``time`` (or an injected object with the same functions)."""
+    """Monotonic time through ``time`` (or an injected object with the same functions).
+
+    The functions are bound as attributes, not wrapped in methods: no extra call layer in the step, and
+    less RAM than six Python methods.
+    """
 
     def __init__(self, time_mod=None):
         if time_mod is None:
             import time as time_mod
         self.t = time_mod
-
-    def ticks_us(self):
-        return self.t.ticks_us()
-
-    def ticks_ms(self):
-        return self.t.ticks_ms()
-
-    def ticks_diff(self, a, b):
-        return self.t.ticks_diff(a, b)
-
-    def ticks_add(self, a, d):
-        return self.t.ticks_add(a, d)
-
-    def sleep_us(self, n):
-        self.t.sleep_us(n)
-
-    def sleep_ms(self, n):
-        self.t.sleep_ms(n)
+        self.ticks_us = time_mod.ticks_us
+        self.ticks_ms = time_mod.ticks_ms
+        self.ticks_diff = time_mod.ticks_diff
+        self.ticks_add = time_mod.ticks_add
+        self.sleep_us = time_mod.sleep_us
+        self.sleep_ms = time_mod.sleep_ms
 
 
 class AnalogIn:

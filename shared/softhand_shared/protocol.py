@@ -379,6 +379,12 @@ def _printable(s, limit=120):
         s = "".join([chr(c) if 0x20 <= c <= 0x7E else "?" for c in bytes(s)])
     elif not isinstance(s, str):
         s = str(s)
+    if len(s) <= limit:  # common case, already clean: no per-character list (a 128 KB board heap)
+        for ch in s:
+            if not (" " <= ch <= "~"):
+                break
+        else:
+            return s
     r = []
     for ch in s:
         if len(r) >= limit:
