@@ -187,13 +187,12 @@ def _fault_info(st):
             "channel": st.get("fault_channel"), "message": None}
 
 
-def gather_status(b, timeout=5.0):
-    """One normalised status dict from ``hello`` + ``status`` (the ``status --json`` object)."""
-    hello = b.info or b.hello(timeout=timeout)
-    st = b.command("status", timeout=timeout)
+def calibration_info(b, hello, st, timeout=5.0):
+    """{"valid", "reason", "checksum"[, "source"]} of the calibration in force: hello/status say whether
+    it is valid, ``calib show`` gives the checksum."""
     cal = _calib_info(hello, st)
     if cal["valid"] and not cal["checksum"]:
-        try:     # hello/status say valid or not; the checksum of the one in force comes from `calib show`
+        try:
             shown = b.command("calib show", timeout=timeout)
             obj = shown.get("calibration")
             if isinstance(obj, dict):
@@ -201,6 +200,14 @@ def gather_status(b, timeout=5.0):
                 cal["source"] = shown.get("source")
         except link.BoardError:
             pass
+    return cal
+
+
+def gather_status(b, timeout=5.0):
+    """One normalised status dict from ``hello`` + ``status`` (the ``status --json`` object)."""
+    hello = b.info or b.hello(timeout=timeout)
+    st = b.command("status", timeout=timeout)
+    cal = calibration_info(b, hello, st, timeout)
     fingers = []
     raw_f = st.get("fingers") or []
     for i in range(3):
@@ -511,7 +518,7 @@ def run_monitor(b, duration=None, rate_hz=100, recorder=None, show=None, show_ev
 
 def recording_meta(b, st=None):
     hello = b.info or {}
-    cal = _calib_info(hello, st or {})
+    cal = calibration_info(b, hello, st or {})
     return {"board": hello.get("board", "unknown"), "firmware": hello.get("fw", "unknown"),
             "protocol": hello.get("proto", "unknown"),
             "calibration": cal["checksum"] if cal["valid"] else "none (%s)" % (cal["reason"] or "not valid"),

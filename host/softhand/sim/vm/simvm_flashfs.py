@@ -42,7 +42,9 @@ class FlashVfs:
         return lambda path, *a: f(self._p(path), *a)
 
     def rename(self, old, new):
-        self._v.rename(self._p(old), self._p(new))
+        # VfsPosix.rename joins both paths in one shared buffer: with both absolute the old one is lost
+        # (ENOENT); the new path relative to the root lands in the same place
+        self._v.rename(self._p(old), self._p(new)[1:])
 
     def ilistdir(self, path):
         p = self._p(path).rstrip("/") + "/"
