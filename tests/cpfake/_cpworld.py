@@ -41,16 +41,23 @@ def install(machine_obj, clock_obj, flash=None, ro=True):
         readonly = ro
 
 
+vfs = None          # the VFS object mounted as "/" (the simulator swaps it out and back in)
+on_mount = None     # callable(vfs) told about every (re)mount (the simulator's World keeps it)
+
+
 def mount(folder, ro):
     """(Re)mount ``folder`` as "/" with ``readonly`` = ro (a fresh VfsPosix: its readonly flag sticks)."""
-    global readonly
+    global readonly, vfs
     import os
     try:
         os.umount("/")
     except OSError:
         pass
-    os.mount(os.VfsPosix(folder), "/", readonly=ro)
+    vfs = os.VfsPosix(folder)
+    os.mount(vfs, "/", readonly=ro)
     readonly = ro
+    if on_mount is not None:
+        on_mount(vfs)
 
 
 def use_sim(vm_dir):

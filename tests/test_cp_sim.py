@@ -1,0 +1,109 @@
+"""The closed-loop grasp on the simulated hand (the World of host/softhand/sim) on the CircuitPython backend.
+
+Same runner (softhand.sim.scenario.run_scenario), same World, same scenario as
+tests/test_sim_scenario.py's plastic-cup test on the ``machine`` backend: a button press grasps the cup
+(preset plastic_cup, thesis 5.8), it is lifted 30 cm and rotated +-90 deg, and must be held, not crushed.
+Only the board differs: tests/cpfake/cpsim_boot.py starts the VM as CircuitPython does (read-only
+CIRCUITPY drive laid out by ``softhand deploy --circuitpy``, boot.py then code.py, fake analogio/pwmio/
+digitalio/keypad/supervisor/microcontroller modules backed by the World's pins, ADC, PWM and clock).
+The calibration is made once the product way (S.auto_calibration) and used by both backends.
+"""
+import json
+import os
+from pathlib import Path
+
+import pytest
+
+from softhand import circuitpy
+from softhand.sim import scenario as S
+from softhand.sim import vmproc
+
+ROOT = Path(__file__).resolve().parents[1]
+CPFAKE = ROOT / "tests" / "cpfake"
+PLANT_SEED = 3
+# Heaps: this test compares backends, it does not measure memory (tests/test_fw_heap.py does). The
+# CircuitPython run compiles .py sources at import (CircuitPython's .mpy is another format), hence 1 MB.
+MACHINE_HEAP = "512k"
+CP_HEAP = "1m"
+pytestmark = [pytest.mark.vm, pytest.mark.timeout(300), pytest.mark.xdist_group("cp_sim")]
+
+GRASP = {"object": {"kind": "plastic_cup"}, "duration_s": 20.0, "events": [
+    {"t": 1.0, "do": "press_button", "hold_s": 0.15},
+    {"t": 8.0, "do": "lift", "height_m": 0.3},
+    {"t": 10.0, "do": "rotate", "deg": 90},
+    {"t": 12.0, "do": "rotate", "deg": -90, "duration_s": 2.0},
+    {"t": 15.0, "do": "rotate", "deg": 0},
+    {"t": 16.0, "do": "host", "line": "hello"}]}
+
+
+def _cp_launcher(mp):
+    """Point the runner's VM launch at cpsim_boot.py with cpfake first on MICROPYPATH."""
+    real_env = vmproc.vm_env
+
+    def vm_env(base=None, mpy=True):
+        env = real_env(base, mpy)
+        sim = env["MICROPYPATH"]
+        env["MICROPYPATH"] = str(CPFAKE) + ":" + sim
+        env["CPSIM_VM_DIR"] = str(vmproc.VM_DIR)
+        env["CPFAKE_DIR"] = str(CPFAKE)
+        return env
+
+    def vm_argv(config_path, interactive=False, heapsize=None):
+        # .py sources compile on the VM at import (CircuitPython's .mpy format is not MicroPython's)
+        return [vmproc.micropython_path(), "-X", "heapsize=" + CP_HEAP,
+                str(CPFAKE / "cpsim_boot.py"), str(config_path)]
+
+    mp.setattr(vmproc, "vm_env", vm_env)
+    mp.setattr(vmproc, "vm_argv", vm_argv)
+
+
+@pytest.fixture(scope="module")
+def calib_path(tmp_path_factory):
+    d = tmp_path_factory.mktemp("cpsim_cal")
+    obj, _ = S.auto_calibration({"plant_seed": PLANT_SEED, "seed": 1}, d, timeout_s=240, heapsize=MACHINE_HEAP)
+    from softhand_shared import calib as calibmod
+    p = d / "calib.json"
+    p.write_text(calibmod.dumps(obj))
+    return p
+
+
+@pytest.fixture(scope="module")
+def runs(calib_path, tmp_path_factory):
+    base = {"plant_seed": PLANT_SEED, "seed": 1, "calibration": str(calib_path)}
+    base.update(GRASP)
+    m = S.run_scenario(dict(base), timeout_s=240, heapsize=MACHINE_HEAP)
+    drive = tmp_path_factory.mktemp("cpsim") / "CIRCUITPY"
+    drive.mkdir()
+    (drive / "boot_out.txt").write_text("Adafruit CircuitPython (simulated) on a Raspberry Pi Pico\n")
+    circuitpy.deploy_circuitpy(drive, profile="pico")
+    with pytest.MonkeyPatch.context() as mp:
+        _cp_launcher(mp)
+        c = S.run_scenario(dict(base), flash_dir=drive, timeout_s=240)
+    for r in (m, c):
+        print(json.dumps({k: r.get(k) for k in ("outcome", "max_true_force_n", "final_true_force_n", "error",
+                                                 "timing", "exits")}, default=str))
+    return m, c
+
+
+def _ok(r):
+    assert r["error"] is None, json.dumps({k: r.get(k) for k in ("error", "console", "exits")}, indent=1, default=str)
+
+
+def test_cup_held_on_the_circuitpython_backend(runs):
+    m, c = runs
+    _ok(c)
+    assert c["outcome"] == "held", (c["outcome"], c["max_true_force_n"], c.get("plant_events"), c.get("console"))
+    assert max(c["max_true_force_n"]) < 1.6                # not crushed
+    hello = [h for h in c["host"] if h["line"] == "hello"][0]["reply"]["data"]
+    assert hello["fw"] == circuitpy.fw_version()
+    assert any(e.get("ev") == "button" for e in c["events"]), c["events"]
+    assert any(e.get("ev") == "boot" and e.get("calib") for e in c["events"]), c["events"]
+
+
+def test_same_outcome_as_the_machine_backend(runs):
+    m, c = runs
+    _ok(m)
+    _ok(c)
+    assert m["outcome"] == c["outcome"] == "held"
+    for fm, fc in zip(m["final_true_force_n"], c["final_true_force_n"]):
+        assert abs(fm - fc) < 0.25, (m["final_true_force_n"], c["final_true_force_n"])
