@@ -194,3 +194,47 @@ def test_degrees_argument_limits_candidates():
     assert [c.degree for c in r.candidates] == [1, 2, 3, 4]
     with pytest.raises(fit.FitError):
         fit.fit_internal_force(a, y, degrees=[11])
+
+
+def vented_sweep(curve, seed=0, cycles=3, amax=120.0):
+    """Like the firmware's sweep: a slow ramp up (8 s), then venting collapses the finger in ~0.3 s, then a
+    rest. During the collapse the FSR's reading leads the angle (here: the force of 60 ms later)."""
+    rng = np.random.default_rng(seed)
+    t, a = [], []
+    t0 = 0.0
+    for _ in range(cycles):
+        tu = np.arange(0.0, 8.0, 0.01)
+        t += list(t0 + tu)
+        a += list(amax * (tu / 8.0) ** 1.3)
+        td = np.arange(0.0, 2.0, 0.01)
+        t += list(t0 + 8.0 + td)
+        a += list(amax * np.exp(-td / 0.08))
+        t0 += 10.0
+    t, a = np.array(t), np.array(a)
+    falling = np.r_[np.diff(a) < 0, False]
+    seen = np.where(falling, np.interp(t + 0.06, t, a), a)      # what the FSR "sees"
+    y = curve(seen) + rng.normal(0, NOISE_N, a.size)
+    return t * 1000.0, a, y
+
+
+def test_quasi_static_mask_drops_the_vent_collapse_only():
+    t_ms, a, y = vented_sweep(CURVES["exponential"][0])
+    keep, limit = fit.quasi_static_mask(t_ms, a)
+    assert limit >= 40.0
+    v = np.abs(np.gradient(a, t_ms / 1000.0))
+    assert np.mean(keep[v < 0.5 * limit]) > 0.99         # the slow samples are kept (but the edge of a collapse) ...
+    assert not np.any(keep[v > 2 * limit])               # ... every fast one dropped
+    assert 0.01 < np.mean(~keep) < 0.1                   # the collapse is a small part of a sweep
+    assert fit.quasi_static_mask([0, 10], [0, 1])[0].all()  # too short to judge: keep all
+
+
+def test_vent_collapse_would_bias_the_fit_and_the_mask_prevents_it():
+    curve = CURVES["exponential"][0]
+    t_ms, a, y = vented_sweep(curve)
+    g = np.linspace(0, 120, 241)
+    raw = fit.fit_internal_force(a, y)
+    keep, _ = fit.quasi_static_mask(t_ms, a)
+    clean = fit.fit_internal_force(a[keep], y[keep])
+    assert np.abs(clean.predict_n(g) - curve(g)).max() < NOISE_N
+    assert clean.residual_min_n > -5 * NOISE_N                       # no collapse outliers left
+    assert raw.residual_min_n < clean.residual_min_n - 0.3           # the premise: they were there

@@ -29,6 +29,8 @@ Sweep CSV format (``record`` writes it, ``fit`` reads it)::
 One row per finger per telemetry record (only while that finger is in state SWEEP). ``fit`` needs only the
 columns finger, angle_deg (degrees) and force_n (newtons, the FSR's F_m); with ``--sensors calib.json`` it
 recomputes both from bend_raw / force_raw with the shared integer code the board runs (softhand_shared.sensors).
+With a t_ms column, samples taken while the finger bends faster than the quasi-static limit (the collapse when
+the sweep vents) are left out of the fit (softhand.fit.quasi_static_mask; the summary counts them).
 """
 import datetime
 import json
@@ -284,9 +286,15 @@ def fit_file(csv_path, sensors_calib=None, out_json=None, plot_dir=None, degrees
     else:
         data = {fin: (cols["angle_deg"], cols["force_n"]) for fin, cols in sweep.rows.items()}
 
-    fits = {}
+    fits, excluded = {}, {}
     for fin in sorted(data):
         a, y = data[fin]
+        if "t_ms" in sweep.columns:
+            # F_i(theta) is quasi-static: drop the samples of a finger collapsing at the vent (fit.quasi_static_mask)
+            keep, limit = fitlib.quasi_static_mask(sweep.rows[fin]["t_ms"], a)
+            excluded[fin] = {"samples": int((~keep).sum()), "limit_deg_s": round(limit, 1)}
+            a, y = a[keep], y[keep]
+            data[fin] = (a, y)
         try:
             fits[fin] = fitlib.fit_internal_force(a, y, degrees=degrees)
         except fitlib.FitError as e:
@@ -304,6 +312,8 @@ def fit_file(csv_path, sensors_calib=None, out_json=None, plot_dir=None, degrees
         per[str(k)] = v.to_dict()
         # as written: the schema bounds the threshold to 50..5000 mN (a clamp shows as a difference here)
         per[str(k)]["threshold_mN"] = sealed["fingers"][k - 1]["threshold_mN"]
+        if k in excluded:
+            per[str(k)]["fast_samples_excluded"] = excluded[k]
     return {
         "csv": str(csv_path), "output": str(out_json) if out_json else None, "checksum": sealed["checksum"],
         "base": base_src, "plots": plots, "fingers": per, "calibration": sealed,

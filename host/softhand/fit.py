@@ -197,21 +197,15 @@ def binned_medians(angle_deg, force_n, n_bins=24, min_count=3):
     return np.array(centres), np.array(meds)
 
 
-def _edge_trend(angle_deg, force_n, upper, tol):
-    """+1 / -1 / 0: does the data rise, fall or stay flat over its last (or first) 20 % of the angle range?"""
+def _edge_slope(angle_deg, force_n, upper):
+    """The data's slope in N/deg over its last (upper) or first 20 % of the angle range (least squares)."""
     lo, hi = float(angle_deg.min()), float(angle_deg.max())
     w = 0.2 * (hi - lo)
     sel = angle_deg >= hi - w if upper else angle_deg <= lo + w
     a, f = angle_deg[sel], force_n[sel]
     if a.size < 5 or np.ptp(a) <= 0:
-        return 0
-    slope = np.polyfit(a, f, 1)[0]
-    change = slope * w                 # rise over the edge window
-    if change > tol:
-        return 1
-    if change < -tol:
-        return -1
-    return 0
+        return 0.0
+    return float(np.polyfit(a, f, 1)[0])
 
 
 def _robust_sigma(r):
@@ -237,26 +231,34 @@ def _plausibility(cand, ctx):
     if n_fit > ctx["data_reversals"]:
         return ("slope changes sign %d time(s) inside %.0f..%.0f deg (by more than %.2f N); the data shows %d"
                 % (n_fit, amin, amax, tol, ctx["data_reversals"]))
-    # 3. beyond the data (the margin the board still evaluates): keep the data's edge trend
+    # 3. beyond the data (the margin the board still evaluates): continue the data's edge trend. Moving
+    #    away from the data by d deg, the change must lie within [0.5, 1.5] x the linear continuation
+    #    (edge slope x d), widened by tol: a fit may flatten or steepen a little, not turn around (thesis
+    #    5.3: degree 5 "does not provide logical force after 120 degrees") or run away.
     for upper, sel in ((True, g_deg >= amax), (False, g_deg <= amin)):
         seg_deg, seg = g_deg[sel], p[sel]
         if seg.size < 2:
             continue
-        edge = seg[0] if upper else seg[-1]          # value at the data's edge
-        # moving away from the data: angles rise beyond amax, fall below amin
+        edge_deg, edge = (seg_deg[0], seg[0]) if upper else (seg_deg[-1], seg[-1])
         away = seg - edge
-        trend = ctx["trend_hi"] if upper else ctx["trend_lo"]
-        # data rising with angle -> beyond amax values should not fall, below amin they should not rise
-        expect = trend if upper else -trend
+        slope = ctx["slope_hi"] if upper else ctx["slope_lo"]
+        expect = slope * (seg_deg - edge_deg)             # linear continuation (negative d below amin)
+        # the fitted curve is smooth, so its allowance here is tighter than the data-noise tolerance
+        mtol = ctx["margin_tol"]
+        lo_b = np.minimum(0.5 * expect, 1.5 * expect) - mtol
+        hi_b = np.maximum(0.5 * expect, 1.5 * expect) + mtol
         where = "above %.0f deg" % amax if upper else "below %.0f deg" % amin
-        if expect > 0 and away.min() < -tol:
-            k = int(np.argmin(away))
-            return ("turns down by %.2f N at %.1f deg (%s) where the data keeps rising"
-                    % (-away[k], seg_deg[k], where))
-        if expect < 0 and away.max() > tol:
-            k = int(np.argmax(away))
-            return ("turns up by %.2f N at %.1f deg (%s) where the data keeps falling"
-                    % (away[k], seg_deg[k], where))
+        k = int(np.argmax(np.maximum(lo_b - away, away - hi_b)))
+        if away[k] < lo_b[k] or away[k] > hi_b[k]:
+            rising_away = slope > 0 if upper else slope < 0      # the data's values grow moving away
+            if away[k] < lo_b[k] and rising_away and upper:
+                if away[k] < 0:
+                    return ("turns down by %.2f N at %.1f deg (%s) where the data keeps rising"
+                            % (-away[k], seg_deg[k], where))
+                return ("flattens: rises only %+.2f N by %.1f deg (%s) where the data keeps rising at %.3f N/deg"
+                        % (away[k], seg_deg[k], where, slope))
+            return ("moves %+.2f N from the data's edge to %.1f deg (%s); the data's edge slope %.3f N/deg "
+                    "allows %+.2f..%+.2f N" % (away[k], seg_deg[k], where, slope, lo_b[k], hi_b[k]))
         if count_reversals(seg, tol) > 0:
             return "changes direction %s, beyond the measured data" % where
     return ""
@@ -281,6 +283,32 @@ def quantize_candidate(coefs_n, degree, center_cdeg, half_cdeg, lo_cdeg=None, hi
     board_mN = np.fromiter((ev(q6, degree, int(a), center_cdeg, half_cdeg) for a in angles),
                            dtype=np.float64, count=angles.size)
     return q6, float(np.max(np.abs(board_mN - ref_mN)))
+
+
+def quasi_static_mask(t_ms, angle_deg, min_limit_deg_s=40.0, factor=3.0, half_window=2):
+    """Boolean mask of the samples taken while the finger bent slowly enough for F_i = h(theta) to hold.
+
+    F_i(theta) is a quasi-static relation (thesis 3.3.1): the thesis swept slowly (+2 % duty every 200 ms) so
+    the FSR and the flex sensor see the same shape. A finger that is vented at the top of a sweep collapses in
+    a few hundred ms, and there the FSR's reading leads the bend angle (residuals of -0.2 N on average, up to
+    -0.9 N, on the simulated hand). Samples whose bending speed |d theta / dt| (a central difference over
+    +-``half_window`` samples, time order as given) exceeds max(``min_limit_deg_s``, ``factor`` x the median
+    speed of the moving samples) are masked out. t_ms: sample times in ms (non-decreasing per finger);
+    angle_deg: angles in degrees. Returns (mask, limit_deg_s).
+    """
+    t = np.asarray(t_ms, dtype=float) / 1000.0
+    a = np.asarray(angle_deg, dtype=float)
+    n = a.size
+    if n < 2 * half_window + 2:
+        return np.ones(n, dtype=bool), float("inf")
+    lo = np.clip(np.arange(n) - half_window, 0, n - 1)
+    hi = np.clip(np.arange(n) + half_window, 0, n - 1)
+    dt = t[hi] - t[lo]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        v = np.abs(np.where(dt > 0, (a[hi] - a[lo]) / dt, 0.0))
+    moving = v[v > 1.0]
+    limit = max(min_limit_deg_s, factor * float(np.median(moving))) if moving.size else min_limit_deg_s
+    return v <= limit, limit
 
 
 # ---------------------------------------------------------------------------------------------- main entry
@@ -332,9 +360,9 @@ def fit_internal_force(angle_deg, force_n, degrees=DEGREES):
     grid_cdeg = np.linspace(center - half, center + half, 801)
     ctx = {
         "grid_deg": grid_cdeg / 100.0, "grid_x": (grid_cdeg - center) / half,
-        "tol": tol, "ymin": ymin, "ymax": ymax, "amin": amin, "amax": amax,
+        "tol": tol, "margin_tol": max(noise, 0.03 * (ymax - ymin), 0.02), "ymin": ymin, "ymax": ymax, "amin": amin, "amax": amax,
         "data_reversals": count_reversals(meds, tol),
-        "trend_hi": _edge_trend(a, y, True, tol), "trend_lo": _edge_trend(a, y, False, tol),
+        "slope_hi": _edge_slope(a, y, True), "slope_lo": _edge_slope(a, y, False),
     }
     for c in cands:
         why = _plausibility(c, ctx)
