@@ -55,12 +55,18 @@ def unload():
         pass
 
 
+def _open(fs, p, mode):
+    # tests inject a file system whose writes can be cut short (power-cut simulation): fs.open_file
+    f = getattr(fs, "open_file", None)
+    return f(p, mode) if f is not None else open(p, mode)
+
+
 def _read(fs, p):
     # Read exactly the file's size (not a 4 KB buffer: one contiguous block that size can be hard to find in
     # a fragmented 128 KB heap); a file above the limit gets limit + 1 bytes, which calib.loads refuses.
     try:
         n = fs.stat(p)[6]
-        with open(p, "rb") as f:
+        with _open(fs, p, "rb") as f:
             return f.read(n if n <= config.CALIB_MAX_BYTES else config.CALIB_MAX_BYTES + 1)
     except OSError:
         return None
@@ -124,7 +130,7 @@ def store(path, text, fs=os, obj=None):
             return None, reason
     tmp = path + ".new"
     try:
-        with open(tmp, "wb") as f:
+        with _open(fs, tmp, "wb") as f:
             f.write(text)
         back = _read(fs, tmp)
         same = back == text
