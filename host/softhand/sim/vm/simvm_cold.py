@@ -58,23 +58,6 @@ def load_profile(name, flash_dir=None, repo_board=None):
     raise ValueError("unknown board profile %r" % (name,))
 
 
-def parse_channel(ev):
-    """Channel index 0..8 from an event: "channel": "force2" | 4 | "force" with "finger": 2."""
-    ch = ev.get("channel")
-    if isinstance(ch, int):
-        return ch
-    if ch is None:
-        raise ValueError("fault needs a channel")
-    ch = str(ch)
-    kinds = (("bend", 0), ("force", 3), ("fsr", 3), ("pressure", 6), ("press", 6))
-    for name, base in kinds:
-        if ch.startswith(name):
-            rest = ch[len(name):]
-            fi = int(rest) if rest else int(ev.get("finger", 1))
-            return base + fi - 1
-    raise ValueError("unknown channel %r" % (ch,))
-
-
 def init(self, cfg):
     self.cfg = cfg
     self.exiting = 0
@@ -160,6 +143,11 @@ def init(self, cfg):
     for ev in cfg.get("events", []):
         e = dict(ev)
         e["t_us"] = int(float(e.get("t", 0.0)) * 1000000)
+        if e.get("do") == "place":
+            spec = e.get("object", {"kind": e.get("kind", "rigid")})
+            if isinstance(spec, str):
+                spec = {"kind": spec}
+            e["prm"] = P.object_params(spec.get("kind", "none"), self.seed, spec)
         evs.append(e)
     for i in range(1, len(evs)):
         if evs[i]["t_us"] < evs[i - 1]["t_us"]:
@@ -249,161 +237,3 @@ def restore(self):
         self.now += off
     self.plant.t_us = self.now if self.plant.t_us < self.now else self.plant.t_us
     self.save_state(False)
-
-
-def save_state(self, resume=True, cause=None, off_us=0):
-    """Snapshot the world into the state file (rewritten in place, padded: no truncate on the VM)."""
-    if self.state_f is None:
-        return
-    edges = [self.btn_edges[i] for i in range(self.btn_i, self.btn_n)]
-    st = {"resume": bool(resume), "now": self.now, "plant_seed": self.plant_seed,
-          "plant": self.plant.state(), "ev_i": self.ev_i, "host_i": self.host_i, "boots": self.boots,
-          "stats": self.stats, "btn_edges": edges, "off_us": off_us}
-    if cause:
-        st["cause"] = cause
-    txt = json.dumps(st)
-    f = self.state_f
-    f.seek(0)
-    f.write(txt)
-    if len(txt) < self._state_len:
-        f.write(" " * (self._state_len - len(txt)))
-    else:
-        self._state_len = len(txt)
-    f.flush()
-
-
-def handle_event(self, ev):
-    """Apply one event dict {"do": ..., ...} now (scenario list, control FIFO, or tests)."""
-    do = ev.get("do")
-    pl = self.plant
-    if do == "press_button":
-        press_button(self, float(ev.get("hold_s", 0.15)), ev.get("bounce", False))
-    elif do == "lift":
-        pl.lift(float(ev.get("height_m", 0.3)), float(ev.get("duration_s", P.LIFT_DEFAULT_S)))
-    elif do == "rotate":
-        pl.rotate(float(ev.get("deg", 90.0)), float(ev.get("duration_s", P.ROTATE_DEFAULT_S)))
-    elif do == "fault":
-        kind = ev.get("kind")
-        if kind in ("leak", "stuck_open", "stuck_closed"):
-            pl.fault(kind, finger=int(ev.get("finger", 1)))
-        elif kind == "clear":
-            pl.fault("clear")
-        else:
-            until = self.now + int(float(ev.get("duration_s", 0.5)) * 1000000)
-            pl.fault(kind, channel=parse_channel(ev), until_us=until, lsb=float(ev.get("lsb", 300)))
-    elif do == "stall":
-        self.stall_us = int(float(ev.get("s", 1.0)) * 1000000)
-    elif do == "place":
-        pl.place(ev.get("object", {"kind": ev.get("kind", "rigid")}))
-    elif do == "remove":
-        pl.remove()
-    elif do == "jig":
-        f = pl.fingers[int(ev.get("finger", 1)) - 1]
-        a = ev.get("angle_deg", ev.get("deg"))
-        if ev.get("release"):
-            a = None
-        f.jig = None if a is None else float(a)
-        if a is None:
-            f.fc = 0.0
-    elif do == "load":
-        f = pl.fingers[int(ev.get("finger", 1)) - 1]
-        if "mass_g" in ev:
-            f.load_n = float(ev["mass_g"]) * 1e-3 * P.G
-        else:
-            f.load_n = float(ev.get("force_n", 0.0) or 0.0)
-    elif do == "host":
-        host_event(self, ev)
-    elif do == "power_cut":
-        self.duty[0] = self.duty[1] = self.duty[2] = 0
-        self.save_state(True, "power", int(float(ev.get("off_s", 0.5)) * 1000000))
-        self._flush()
-        self.exiting = EXIT_POWER_CUT
-        raise SystemExit(EXIT_POWER_CUT)
-    elif do == "log":
-        print("#SIMLOG " + str(ev.get("text", "")))
-    else:
-        raise ValueError("unknown event %r" % (do,))
-
-
-def press_button(self, hold_s, bounce=False):
-    """Press the button now for hold_s; bounce (True or ms) adds contact chatter at both edges."""
-    t0 = self.now + 1
-    t1 = t0 + int(hold_s * 1000000)
-    edges = []
-    b_ms = (3 if bounce is True else float(bounce)) if bounce else 0
-    r = Rng(0xB0B, self.seed, t0)
-    for t in (t0, t1):
-        edges.append(t)
-        if b_ms:
-            n = 2 * (2 + (r.next_u32() % 3))         # an even number of extra toggles
-            tt = t
-            for _ in range(n):
-                tt += 50 + r.next_u32() % int(b_ms * 1000 / n * 2)
-                edges.append(tt)
-    # drop consumed edges, then append (allocation here is fine: events are not in the control step)
-    keep = [self.btn_edges[i] for i in range(self.btn_i, self.btn_n)]
-    allv = keep + edges
-    if len(allv) > len(self.btn_edges):
-        allv = allv[-len(self.btn_edges):]
-    for i in range(len(allv)):
-        self.btn_edges[i] = allv[i]
-    self.btn_n = len(allv)
-    self.btn_i = 0
-
-
-def host_event(self, ev):
-    """Hand one protocol line to the host side at exactly this virtual time (headless runner)."""
-    idx = ev.get("id", self.host_i)
-    self.host_i += 1
-    self.stats["host_events"] = self.host_i
-    if self.ack_f is None:
-        return                  # interactive: the host is a real program on the pty
-    self._flush()
-    print("%s %d" % (HOST_MARK, idx))
-    self._flush()
-    self.ack_f.readline()       # the runner wrote the line to our stdin and acked
-
-
-def led_history(self):
-    """[(t_ms, level), ...] of the LED pin's last 128 changes, oldest first."""
-    n = self.led_n
-    out = []
-    for k in range(max(0, n - 128), n):
-        j = (k % 128) * 2
-        out.append((self.led_ring[j], self.led_ring[j + 1]))
-    return out
-
-
-def result(self):
-    pl = self.plant
-    o = pl.obj
-    res = {
-        "virtual_s": self.now * 1e-6,
-        "object_state": pl.object_state(),
-        "max_true_force_n": [f.max_fc for f in pl.fingers],
-        "final_true_force_n": [f.fc for f in pl.fingers],
-        "final_angle_deg": [f.theta for f in pl.fingers],
-        "final_pressure_kpa": [f.pc for f in pl.fingers],
-        "final_duty_u16": list(self.duty),
-        "lift_m": pl.z.value(pl.t_us * 1e-6), "rotation_deg": pl.rot.value(pl.t_us * 1e-6),
-        "dropped": bool(o and o["dropped"] and not o["released"]),
-        "deformed": bool(o and o["deformed"]),
-        "released": bool(o and o["released"]),
-        "was_gripped": bool(o and o["was_gripped"]),
-        "object": o["prm"] if o else None,
-        "plant_events": [list(e) for e in pl.events],
-        "boots": self.boots,
-        "led": led_history(self)[-64:],
-        "hand": pl.hand,
-    }
-    return res
-
-
-def finish(self):
-    """Scenario time is up: write the result and end the VM (EXIT_DONE)."""
-    if self.truth_f is not None:
-        self.write_truth()
-    if self.result_f is not None:
-        self.result_f.write(json.dumps(result(self)))
-        self.result_f.flush()
-    self.exit_vm(EXIT_DONE, None)

@@ -79,6 +79,12 @@ CH_FORCE = 3
 CH_PRESS = 6
 N_CH = 10
 
+# Integration sub-step. Every node is integrated with exact exponentials and the valve's open time inside
+# a sub-step is placed exactly (closed, open, closed), so steps much longer than the valve's time
+# constants stay exact for the pneumatics; 2.5 ms (2 per 5 ms control period, 6.7 per 60 Hz PWM period)
+# keeps the whole hand cheap enough for >= 20x real time with the firmware running (issue 3).
+SUBSTEP_US = 2500
+
 FAULT_KINDS = ("leak", "stuck_open", "stuck_closed", "open", "short", "stuck_adc", "noise", "clear")
 
 
@@ -178,7 +184,7 @@ class Plant:
     integrates; ``sense(codes)`` writes 12-bit ADC codes (before ADC noise) per channel into ``codes``.
 
     Options (dict): lpf_ml (0/None = no filter; default 30), pipe_cleaner_cm, supply_kpa, pressure_sensor
-    (bool, default True), adc ("rp2040" | "esp32s3"), substep_us (default 1000), divider_ohm,
+    (bool, default True), adc ("rp2040" | "esp32s3"), substep_us (default SUBSTEP_US), divider_ohm,
     object ({"kind": ..., overrides...} or None).
     """
 
@@ -198,7 +204,7 @@ class Plant:
         self.supply = float(o.get("supply_kpa", P.SUPPLY_KPA))
         self.pressure_sensor = bool(o.get("pressure_sensor", True))
         self.adc = o.get("adc", "rp2040")
-        self.sub_us = int(o.get("substep_us", 1000))
+        self.sub_us = int(o.get("substep_us", SUBSTEP_US))
         self.re = float(o.get("divider_ohm", P.DIVIDER_OHM))
         self.period_us = 1000000 // P.PWM_FREQ_HZ
         self.ch_fault = [0] * N_CH        # 0 ok, 1 open, 2 short, 3 stuck
@@ -217,6 +223,8 @@ class Plant:
     # ----- configuration ----------------------------------------------------------------------------
     def _setup_pneumatics(self):
         # node volumes and time constants per finger (thesis 4.1.2 Fig. 4.7; values simvm_params)
+        self._fac = None
+        self._sense_k = None
         self.pn = []
         for f in self.fingers:
             fill = f.prm["fill_ms_per_ml"] * 1e-3
@@ -238,7 +246,10 @@ class Plant:
         if isinstance(spec, str):
             spec = {"kind": spec}
         kind = spec.get("kind", "none") if spec else "none"
-        prm = _params().object_params(kind, self.seed, spec)
+        self.place_prm(_params().object_params(kind, self.seed, spec))
+
+    def place_prm(self, prm):
+        """Put an object with resolved parameters (simvm_params.object_params) in reach; None removes."""
         if prm is None:
             self.obj = None
             return
@@ -295,7 +306,9 @@ class Plant:
 
     # ----- integration ------------------------------------------------------------------------------
     def _open_us(self, t0, t1, duty, T):
-        """Time (us) the valve is open within [t0, t1) for a PWM duty_u16 (all PWM periods start at k*T)."""
+        """Time (us) the valve is open within [t0, t1) (t1 - t0 <= T) for a PWM duty_u16; every PWM period
+        starts at k*T; the valve opens VALVE_OPEN_US after the rising edge, closes VALVE_CLOSE_US after
+        the falling one (so a pulse shorter than the opening delay gives no flow at all)."""
         h = duty * T // 65536
         if h < P.VALVE_OPEN_US:
             return 0
@@ -303,19 +316,19 @@ class Plant:
         if b >= T:
             return t1 - t0         # off-time shorter than the closing delay: never closes
         a = P.VALVE_OPEN_US
-        base = (t0 // T) * T
-        tot = 0
-        while base < t1:
-            lo = base + a
-            hi = base + b
-            if lo < t0:
-                lo = t0
-            if hi > t1:
-                hi = t1
+        p0 = t0 % T
+        p1 = p0 + (t1 - t0)
+        # overlap of [p0, p1) with the open windows [a, b) and [a + T, b + T)
+        lo = a if a > p0 else p0
+        hi = b if b < p1 else p1
+        o = hi - lo if hi > lo else 0
+        self._pre = lo - p0 if o else 0      # closed time before the open part (exact ordering)
+        if p1 > T + a:
+            lo = a + T if a + T > p0 else p0
+            hi = b + T if b + T < p1 else p1
             if hi > lo:
-                tot += hi - lo
-            base += T
-        return tot
+                o += hi - lo
+        return o
 
     def quiet(self):
         """True when nothing can change: valves shut, everything vented and flat, hand at rest."""
@@ -343,56 +356,91 @@ class Plant:
             self._substep(self.t_us, h)
             self.t_us += h
 
+    def _factors(self, h):
+        """exp(-h/tau) of every fixed time constant, per finger, for a sub-step of h us (cached for the
+        standard sub-step: the exponentials are most of the cost of a step)."""
+        hs = h * 1e-6
+        exp = math.exp
+        out = []
+        for i in range(3):
+            f = self.fingers[i]
+            vs, vc, tau_fill, tau_vent, tau_r = self.pn[i]
+            out.append((exp(-hs / tau_fill), exp(-hs / tau_vent), exp(-hs / tau_r) if tau_r > 0.0 else 0.0,
+                        exp(-hs / P.LEAK_TAU_S), 1.0 - exp(-hs / P.VIB_TAU_S), exp(-hs / f.prm["bend_tau_s"])))
+        return out
+
     def _substep(self, t0, h):
         hs = h * 1e-6
         exp = math.exp
         T = self.period_us
         Ps = self.supply
         obj = self.obj
+        if obj is not None and obj["dropped"]:
+            obj = None
+        if h == self.sub_us:
+            fac = self._fac
+            if fac is None:
+                fac = self._fac = self._factors(h)
+        else:
+            fac = self._factors(h)
+        fingers = self.fingers
+        duty = self.duty
         for i in range(3):
-            f = self.fingers[i]
-            vs, vc, tau_fill, tau_vent, tau_r = self.pn[i]
+            f = fingers[i]
+            e_fill, e_vent, e_r, e_leak, e_slow, e_tau = fac[i]
+            pn = self.pn[i]
             # --- valve and pneumatics (exact exponentials, operator split) ---
-            if f.valve == 1:
+            v = f.valve
+            if v == 1:
                 o = h
-            elif f.valve == 2:
+            elif v == 2:
                 o = 0
             else:
-                o = self._open_us(t0, t0 + h, self.duty[i], T)
+                o = self._open_us(t0, t0 + h, duty[i], T)
             ps = f.ps
-            if o:
-                ps = Ps + (ps - Ps) * exp(-o * 1e-6 / tau_fill)
-            if o < h:
-                ps = ps * exp(-(h - o) * 1e-6 / tau_vent)
-            if tau_r > 0.0:
-                pc = f.pc
+            if o == h:
+                ps = Ps + (ps - Ps) * e_fill
+            elif o == 0:
+                ps = ps * e_vent
+            else:                      # valve edges inside this sub-step: closed, open, closed, in order
+                pre = self._pre if v == 0 else 0
+                if pre > 0:
+                    ps = ps * exp(-pre * 1e-6 / pn[3])
+                ps = Ps + (ps - Ps) * exp(-o * 1e-6 / pn[2])
+                post = h - o - pre
+                if post > 0:
+                    ps = ps * exp(-post * 1e-6 / pn[3])
+            if e_r > 0.0:
+                vs = pn[0]
+                vc = pn[1]
                 vt = vs + vc
+                pc = f.pc
                 m = (vs * ps + vc * pc) / vt
-                d = (ps - pc) * exp(-hs / tau_r)
+                d = (ps - pc) * e_r
                 ps = m + d * vc / vt
                 pc = m - d * vs / vt
             else:
                 pc = ps
             if f.leak:
-                pc = pc * exp(-hs / P.LEAK_TAU_S)
-                if tau_r <= 0.0:
+                pc = pc * e_leak
+                if e_r <= 0.0:
                     ps = pc
             f.ps = ps
             f.pc = pc
-            f.pslow += (pc - f.pslow) * (1.0 - exp(-hs / P.VIB_TAU_S))
+            f.pslow += (pc - f.pslow) * e_slow
             # --- bending with contact (linearised torque balance, exact exponential) ---
-            prm = f.prm
             if f.jig is not None:
                 f.theta = float(f.jig)
                 f.fc = 0.0
                 continue
+            prm = f.prm
             x = pc - prm["bend_dead_kpa"]
             free = prm["bend_deg_per_kpa"] * x / (1.0 + x / P.BEND_SAT_KPA) if x > 0.0 else 0.0
             th = f.theta
-            a = prm["finger_n_per_deg"]
-            tau = prm["bend_tau_s"]
             fc = 0.0
-            if obj is not None and not obj["dropped"]:
+            if obj is not None:
+                a = prm["finger_n_per_deg"]
+                tau = prm["bend_tau_s"]
                 op = obj["prm"]
                 k = op["k_n_per_deg"]
                 k2 = op["k2"]
@@ -402,14 +450,14 @@ class Plant:
                     f0 = k * dl * (1.0 + k2 * dl)
                     kl = k * (1.0 + 2.0 * k2 * dl)
                     eq = (a * free - f0 + kl * th) / (a + kl)
-                    te = tau * a / (a + kl)
-                    th = eq + (th - eq) * exp(-hs / te)
+                    r = hs * (a + kl) / (tau * a)
+                    th = eq + (th - eq) * exp(-r) if r < 30.0 else eq
                 else:
-                    th_free = free + (th - free) * exp(-hs / tau)
+                    th_free = free + (th - free) * e_tau
                     if th_free > tc:
                         eq = (a * free + k * tc) / (a + k)
-                        te = tau * a / (a + k)
-                        th = eq + (th - eq) * exp(-hs / te)
+                        r = hs * (a + k) / (tau * a)
+                        th = eq + (th - eq) * exp(-r) if r < 30.0 else eq
                         if th < tc:
                             th = tc
                     else:
@@ -432,12 +480,12 @@ class Plant:
                             obj["deformed"] = True
                             self.events.append((t0 * 1e-6, "deformed finger %d at %.2f N" % (i + 1, cr)))
             else:
-                th = free + (th - free) * exp(-hs / tau)
+                th = free + (th - free) * e_tau
             f.theta = th
             f.fc = fc
             if fc > f.max_fc:
                 f.max_fc = fc
-        if obj is not None and not obj["dropped"]:
+        if obj is not None:
             self._object(t0 * 1e-6 + hs, hs)
 
     def _object(self, t, hs):
@@ -451,7 +499,11 @@ class Plant:
         obj["gripped"] = gripped
         if gripped:
             obj["was_gripped"] = True
-        z = self.z.value(t)
+        zm = self.z
+        if zm.b < 0.005 and t >= zm.t0 + zm.dur:
+            z = zm.b                   # at rest on the table (the common case: no min-jerk maths)
+        else:
+            z = zm.value(t)
         if z < 0.005:
             obj["slip"] = 0.0
             obj["slip_v"] = 0.0
@@ -513,16 +565,22 @@ class Plant:
 
     def sense(self, codes):
         """Write each channel's 12-bit code (int, before per-read ADC noise) into ``codes`` (len >= 10)."""
-        dt = (self.t_us - self.sense_us) * 1e-6
+        dt_us = self.t_us - self.sense_us
         self.sense_us = self.t_us
-        if dt < 0.0:
-            dt = 0.0
+        if dt_us < 0:
+            dt_us = 0
+        dt = dt_us * 1e-6
         exp = math.exp
         re = self.re
         vcc = P.VCC
-        en = exp(-dt / P.FSR_NOISE_TAU_S)
-        sn = P.FSR_NOISE_N * math.sqrt(1.0 - en * en)
-        eh = exp(-dt / P.FSR_HYST_TAU_S)
+        sc = self._sense_k
+        if sc is None or sc[0] != dt_us:     # the refresh interval is usually constant (5 ms): cache
+            en = exp(-dt / P.FSR_NOISE_TAU_S)
+            sc = self._sense_k = (dt_us, en, P.FSR_NOISE_N * math.sqrt(1.0 - en * en),
+                                  exp(-dt / P.FSR_HYST_TAU_S))
+        en = sc[1]
+        sn = sc[2]
+        eh = sc[3]
         rng = self.rng
         vals = [0.0] * 9
         for i in range(3):
@@ -546,7 +604,7 @@ class Plant:
                 f.t_load += dt
             else:
                 f.t_load = 0.0
-            fd = fh * (1.0 + prm["drift_per_decade"] * math.log10(1.0 + f.t_load))
+            fd = fh * (1.0 + prm["drift_per_decade"] * math.log10(1.0 + f.t_load)) if f.t_load > 0.0 else fh
             f.noise = f.noise * en + sn * rng.gauss4()
             # the thesis measured its 0.15 N under load (5.1.3); an unloaded strip reads a quiet open circuit
             nl = load * 2.0
@@ -565,6 +623,8 @@ class Plant:
             vals[CH_FORCE + i] = vcc * re / (rfsr + re)
             if self.pressure_sensor:
                 vals[CH_PRESS + i] = vcc * (0.1 + 0.8 * f.pc / P.PRESSURE_PMAX_KPA)
+        rp = self.adc != "esp32s3"
+        k12 = 4095.0 / P.VCC
         for ch in range(9):
             flt = self.ch_fault[ch]
             if flt == 3:
@@ -575,7 +635,12 @@ class Plant:
                 v = vcc                      # shorted sensor: node at 3V3
             else:
                 v = vals[ch]
-            c = self._adc_code(v)
+            if rp:
+                c = v * k12
+                if c < 0.0:
+                    c = 0.0
+            else:
+                c = self._adc_code(v)
             if self.burst_until[ch] > self.t_us:
                 c += self.burst_lsb[ch] * rng.gauss4()
             c = int(c + 0.5)
