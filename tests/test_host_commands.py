@@ -153,11 +153,18 @@ def test_grasp_wait_holds_cup_then_monitor_and_release(hb):
 
 
 def test_grasp_wait_reports_no_object(hb):
+    """Nothing in the hand: the fingers close to max closure without contact -> NO_OBJECT, exit 1.
+    max_closure is set to the sweep's top (80 %) first: beyond the calibrated angle range F_i is held at
+    its edge value, and a one-cycle calibration then reads the free bend at 90 % duty as contact."""
     vb, dev, world, tmp = hb
-    p = cli(dev, "grasp", "--force", "0.5,0.5,1.0", "--wait", "--json", "--wait-timeout", "40", timeout=60)
-    assert p.returncode == 1 and json.loads(p.stdout)["outcome"] == "no_object", p.stderr
-    assert "no object" in p.stderr
-    cli(dev, "release", "--wait")
+    assert cli(dev, "set", "max_closure", "52428").returncode == 0
+    try:
+        p = cli(dev, "grasp", "--force", "0.5,0.5,1.0", "--wait", "--json", "--wait-timeout", "40", timeout=60)
+        assert p.returncode == 1 and json.loads(p.stdout)["outcome"] == "no_object", p.stderr
+        assert "no object" in p.stderr
+    finally:
+        cli(dev, "release", "--wait")
+        cli(dev, "set", "max_closure", "58982")
 
 
 def test_board_at_repl_is_reported_and_soft_reset_brings_it_back(hb):

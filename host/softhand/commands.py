@@ -506,13 +506,23 @@ def run_monitor(b, duration=None, rate_hz=100, recorder=None, show=None, show_ev
         reason, code = "port: %s" % e, EXIT_BOARD
     except RecorderError as e:
         reason, code = "disk: %s" % e, EXIT_FAILED
-    if b.stats["resets"] and code == EXIT_OK:
-        code = EXIT_FAILED
     if b.error is None:
         try:
             b.telemetry(0, timeout=2.0)
         except (link.LinkError, ValueError):
             pass
+    # records already received (queued in the link) belong in the recording too: drain them
+    try:
+        for kind, item in b.records(timeout=0.2, events=True):
+            if recorder and recorder.failed is None:
+                if kind == "EV":
+                    recorder.event(item)
+                else:
+                    recorder.write(item)
+    except (link.LinkError, RecorderError):
+        pass
+    if b.stats["resets"] and code == EXIT_OK:
+        code = EXIT_FAILED
     return reason, code
 
 
