@@ -85,6 +85,28 @@ R["cp_ticks"] = [t0, supervisor.ticks_ms()]
 R["steps"] = r.ctl.steps
 R["step_dt_us"] = [r.dt_min, r.dt_max]
 
+# the control step allocates nothing on this backend either: approach, contact and holding under
+# heap_lock (the sleeps between steps stay unlocked: the fake time.sleep is Python, CircuitPython's is C)
+import micropython
+R["locked_grasp"] = r.cmd("grasp plastic_cup")
+locked = {"steps": 0, "memerr": 0}
+for _ in range(2400):
+    r.clk.sleep_us(5000)
+    now = r.clk.ticks_us()
+    micropython.heap_lock()
+    try:
+        r.ctl.step(now)
+        locked["steps"] += 1
+    except MemoryError:
+        locked["memerr"] += 1
+    finally:
+        micropython.heap_unlock()
+locked["states"] = [f.state for f in r.ctl.hand.fingers]
+locked["fc_mN"] = [f.fc_mN for f in plant.fingers]
+R["locked"] = locked
+r.cmd("release")
+r.run_ms(1500)
+
 # the drive is read-only to code, as on CircuitPython without a boot.py remount
 try:
     open("/probe.txt", "w")
@@ -265,6 +287,13 @@ def test_clock_ticks_across_circuitpython_wraps():
     out = _last_json(run_vm(CLOCK_CHECK, path=[CPFAKE], heapsize="256k", timeout=60))
     assert out["checked"] == 60
     assert out["bad"] == []
+
+
+def test_control_step_allocates_nothing(runs):
+    _, c = runs
+    assert c["locked_grasp"].startswith("OK grasp")
+    assert c["locked"]["memerr"] == 0 and c["locked"]["steps"] == 2400, c["locked"]
+    assert c["locked"]["states"] == [2, 2, 2], c["locked"]          # it got as far as holding
 
 
 def test_calibration_store_on_a_read_only_drive(runs):

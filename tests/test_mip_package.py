@@ -136,14 +136,20 @@ def test_mip_install_source_package_onto_virtual_board(tmp_path):
 def test_mip_installed_compiled_package_runs(tmp_path):
     """``python -m softhand.circuitpy mip-build`` output installed by mip: the firmware starts and its
     ``hello`` reports the package's version (the check ``softhand deploy`` makes too)."""
+    from softhand import deploy
     out = tmp_path / "pkg"
-    manifest = circuitpy.build_mip_package(out)
-    assert manifest["version"] == _pkg()["version"]
-    assert sum(1 for d, _ in manifest["urls"] if d.endswith(".mpy")) >= 20
     flash = tmp_path / "flash"
     board = _board(flash)
     dev = board.start()
     try:
+        # compiled for the board it goes to, as `softhand deploy --mpy` does: its .mpy version and arch
+        p = subprocess.run([MPREMOTE, "connect", dev, "eval", "__import__('sys').implementation._mpy"],
+                           capture_output=True, text=True, timeout=60)
+        assert p.returncode == 0, p.stderr
+        opts = deploy.mpy_options(int(p.stdout.strip()))
+        manifest = circuitpy.build_mip_package(out, march=opts["march"], bytecode=opts.get("bytecode"))
+        assert manifest["version"] == _pkg()["version"]
+        assert sum(1 for d, _ in manifest["urls"] if d.endswith(".mpy")) == len(manifest["urls"]) - 2
         took = _mip(dev, out / "package.json")
         for dest, _ in manifest["urls"]:
             assert _sha(flash / dest) == _sha(out / dest), dest

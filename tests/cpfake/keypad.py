@@ -79,8 +79,8 @@ class Keys:
             return
         self.last_ms = now
         self.scans += 1
-        for i, p in enumerate(self.pins):
-            down = 1 if p.value() == self.vwp else 0
+        for i in range(len(self.pins)):      # no enumerate(): it allocates, the real scanner is C
+            down = 1 if self.pins[i].value() == self.vwp else 0
             if down != self.state[i]:
                 self.state[i] = down
                 self.events._put(i, bool(down), W.cp_ticks_ms())
