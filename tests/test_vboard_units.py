@@ -56,3 +56,15 @@ def test_repl_mode_tracked_across_chunks(tmp_path):
     assert b.mode == "raw"
     _feed(b, b'OK\x04\x04>\r\nMicroPython x on y; linux\r\nType "help()" for more information.\r\n>>> ', rng)
     assert b.mode == "friendly"
+
+
+def test_raw_paste_ack_passes_end_marks_wait_for_the_prompt(tmp_path):
+    b = _board(tmp_path)
+    b._vm_output(b"\x04")                    # raw-paste end-of-data ack: mpremote waits on it, never held
+    assert bytes(b._out) == b"\x04"
+    b._vm_output(b"42\n\x04\x04")            # the exec's end marks: held until the prompt follows...
+    assert bytes(b._out) == b"\x0442\r\n"
+    b._vm_output(b">")
+    assert bytes(b._out) == b"\x0442\r\n\x04\x04>"
+    b._vm_output(b"\x04\x04\x04")            # ack + end marks in one read: the ack goes out at once
+    assert bytes(b._out).endswith(b">\x04")

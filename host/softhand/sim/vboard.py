@@ -62,6 +62,7 @@ IN_LIMIT_BYTES = 1 << 16       # host input kept while the VM restarts
 RAW_RESTART_TIMEOUT_S = 15.0   # longest wait for a restarted VM to reach its raw REPL
 EXIT_WAIT_S = 3.0              # longest wait for a VM whose console closed to exit
 CTRL_C_HOLD_S = 10.0           # longest a Ctrl-C waits for a starting VM to install its SIGINT handler
+EOT_HOLD_S = 1.0               # longest trailing 0x04s wait to see whether the VM exits (hard reset)
 SELECT_PERIOD_S = 0.05         # relay loop tick (bounds every wait)
 
 # Restart kinds, from the VM's exit status. 0 is what the unix REPL returns on Ctrl-D (soft reset).
@@ -162,6 +163,8 @@ class VirtualBoard:
         self._hide_re = re.compile(rb'  File "(?:' + b"|".join(re.escape(os.fsencode(d)) for d in dirs)
                                    + rb')/[^"\r\n]*", line \d+, in [^\r\n]*\r?$')
         self._carry = b""                 # an incomplete output line that may be a traceback frame
+        self._eot = b""                   # trailing 0x04s of the VM's output, held (see _vm_output)
+        self._eot_at = 0.0
         self._carry_at = 0.0
         self._log = log if log is not None else sys.stderr
         self.device = None
@@ -353,6 +356,9 @@ class VirtualBoard:
         kinds = _exit_kinds()
         kinds.update(self._exit_kinds_override)
         kind = kinds.get(code, KIND_CRASH) if code is not None else KIND_CRASH
+        if kind == KIND_SOFT:
+            self._emit(self._eot)   # a board prints the exec's end marks before a soft reboot
+        self._eot = b""
         if self._stop.is_set():
             return
         if kind == KIND_SOFT:
@@ -441,7 +447,16 @@ class VirtualBoard:
     def _vm_output(self, data):
         self._track(data)
         if self._phase != "to_raw":
-            self._emit(self._filter_frames(data))
+            data = self._filter_frames(data)
+            if self._eot:
+                data, self._eot = self._eot + data, b""
+            if data.endswith(b"\x04\x04"):
+                # the raw REPL's two end-of-output marks: held until more output, quiet, or the VM's
+                # exit (a hard reset drops them: a board resets at once and prints nothing of the exec's
+                # end). Only these two: a single 0x04 is raw-paste's end-of-data ack, mpremote waits on it
+                self._eot, self._eot_at = b"\x04\x04", time.monotonic()
+                data = data[:-2]
+            self._emit(data)
             return
         self._hold += data
         m = _BANNER_RE.search(self._hold)
@@ -519,6 +534,9 @@ class VirtualBoard:
                 self._phase = "run"
             if self._carry and now - self._carry_at > 2 * SELECT_PERIOD_S:
                 self._flush_carry()      # output went quiet in the middle of a line: let it out
+            if self._eot and now - self._eot_at > EOT_HOLD_S:
+                self._emit(self._eot)
+                self._eot = b""
             connected = self._host_connected()
             if connected != self.host_connected:
                 self.host_connected = connected
