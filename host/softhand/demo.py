@@ -260,8 +260,7 @@ def run_demo(out_dir, quick=False, speed=1.0, seed=1, plant_seed=7, cycles=None,
             # -- free-space sweep on every finger, BIC fit, flash (thesis 4.3, 3.3.2, 5.3)
             progress("calibration sweep, %d cycle(s) on every finger" % cycles)
             sweep_csv = out / "sweep.csv"
-            sw = calibrate.record_sweep(b, "all", cycles, str(sweep_csv),
-                                        progress=calibrate.progress_bar(sys.stderr))
+            sw = calibrate.record_sweep(b, "all", cycles, str(sweep_csv), progress=_coarse_progress(progress))
             progress("fitting (BIC over degrees 1-10, plausibility check)")
             fit = calibrate.fit_file(str(sweep_csv), sensors_calib=sensors_cal, out_json=str(out / "calib.json"),
                                      plot_dir=str(figs_dir))
@@ -300,7 +299,11 @@ def run_demo(out_dir, quick=False, speed=1.0, seed=1, plant_seed=7, cycles=None,
                     s in (3, 4, 5, 6) for s in _used_statuses(r, targets)) or r["hand_state"] == 4)
                 if end is None or not all(s == 3 for s in _used_statuses(end, targets)):
                     st = None if end is None else [STATUS_NAMES[s] for s in _used_statuses(end, targets)]
-                    outcome_detail = "grasp did not reach HOLDING (finger status %s)" % st
+                    faults = ["%s on finger %s (%s)" % (e.get("code"), e.get("finger"), e.get("channel"))
+                              for e in ph.events if e.get("ev") == "fault"]
+                    outcome_detail = "grasp did not reach HOLDING (finger status %s)%s" % (
+                        st, "; fault " + ", ".join(faults) if faults else "")
+                    progress(outcome_detail)
                 else:
                     marks["holding"] = ph.t_ms
                     progress("holding")
@@ -335,7 +338,8 @@ def run_demo(out_dir, quick=False, speed=1.0, seed=1, plant_seed=7, cycles=None,
 
     truth = load_truth(truth_path)
     recs = ph.records
-    off = clock_offset_ms(recs, truth)
+    t_first = recs[0]["t_ms"] / 1000.0 - 0.5 if recs else 0.0
+    off = clock_offset_ms(recs, [x for x in truth if x["t"] >= t_first])
     # both logs run on the world's virtual clock (ticks_ms = now // 1000), so the offset is 0 by design;
     # the duty-onset estimate only checks that (truth is sampled every 10 ms)
     summary["clock_check_ms"] = None if off is None else round(off, 1)
@@ -374,6 +378,18 @@ def run_demo(out_dir, quick=False, speed=1.0, seed=1, plant_seed=7, cycles=None,
 
 
 STATUS_NAMES = ("IDLE", "MOVING", "CONTACT", "HOLDING", "NO_OBJECT", "LOST", "FAULT")
+
+
+def _coarse_progress(progress):
+    """A record_sweep progress callback that reports every 20 % (readable in a log, no redrawn bar)."""
+    last = [-1]
+
+    def show(frac, rows):
+        step = int(frac * 5)
+        if step > last[0]:
+            last[0] = step
+            progress("sweep %3d %%, %d rows" % (int(frac * 100), rows))
+    return show
 
 
 def _plant_events(truth):

@@ -321,8 +321,7 @@ def restart(port, how, mp=None, progress=None, timeout=20.0):
                         raise
         # mpremote left the board at the friendly REPL; the prompt it printed was flushed when we
         # opened the port, so do not wait for one: Ctrl-D now (the firmware ignores 0x04 if running)
-        b.write_raw(b"\x04")
-        return b.ensure_running(timeout=timeout)
+        return b.ensure_running(timeout=timeout, force_reset=True)
 
 
 # -- CLI ------------------------------------------------------------------------------------------

@@ -404,26 +404,29 @@ class Board:
         self.info = info
         return info
 
-    def ensure_running(self, timeout=8.0, soft_reset=True):
+    def ensure_running(self, timeout=15.0, soft_reset=True, force_reset=False):
         """Make sure main.py is running and answers ``hello``; return the hello dict.
 
         If the board sits at the friendly REPL, send Ctrl-D (soft reset, which runs main.py); from the
-        raw REPL first leave it with Ctrl-B. Never sends Ctrl-C. Raises NotRunning if it stays at the
-        REPL (no main.py on the board: run ``softhand deploy``), BoardTimeout if nothing answers.
+        raw REPL first leave it with Ctrl-B. ``force_reset``: soft-reset without asking first (after a
+        deploy, when the board is known to be at the REPL). Never sends Ctrl-C. Raises NotRunning if it
+        stays at the REPL (no working main.py: run ``softhand deploy``), BoardTimeout if nothing answers
+        within ``timeout`` seconds.
         """
-        try:
-            return self.hello(timeout=min(2.0, timeout))
-        except NotRunning:
-            if not soft_reset:
-                raise
-        except BoardTimeout:
-            if not soft_reset:
-                raise
-            # maybe silent at a prompt printed before we opened the port: an empty line shows it
-            self.write_raw(b"\r\n")
-            time.sleep(0.3)
-            if not self.at_repl():
-                raise
+        if not force_reset:
+            try:
+                return self.hello(timeout=min(2.0, timeout))
+            except NotRunning:
+                if not soft_reset:
+                    raise
+            except BoardTimeout:
+                if not soft_reset:
+                    raise
+                # maybe silent at a prompt printed before we opened the port: an empty line shows it
+                self.write_raw(b"\r\n")
+                time.sleep(0.3)
+                if not self.at_repl():
+                    raise
         if self._raw_repl:
             self.write_raw(b"\x02")        # Ctrl-B: leave the raw REPL for the friendly one
             time.sleep(0.2)
@@ -431,12 +434,21 @@ class Board:
         n_ev = len(self.events)
         self.write_raw(b"\x04")            # Ctrl-D at the friendly REPL: soft reset, runs main.py
         deadline = time.monotonic() + timeout
-        # bytes sent while the board reboots are lost: wait for main.py's boot event (or a prompt
-        # again, i.e. it crashed) before asking hello; a firmware without boot event gets 3 s
-        boot_wait = min(deadline, time.monotonic() + 3.0)
-        while time.monotonic() < boot_wait and not self.at_repl() and self._error is None:
+        # bytes sent while the board reboots are lost: wait for main.py's boot event (or a prompt again,
+        # i.e. it crashed) before asking hello; a firmware without boot event is asked every 2 s
+        next_hello = time.monotonic() + 3.0
+        while time.monotonic() < deadline and not self.at_repl():
+            if self._error is not None:
+                raise self._error
             if any(_is_boot_event(e) for e in self.events[n_ev:]):
                 break
+            if time.monotonic() >= next_hello:
+                try:
+                    return self.hello(timeout=1.0)
+                except NotRunning:
+                    break
+                except BoardTimeout:
+                    next_hello = time.monotonic() + 2.0
             time.sleep(0.02)
         last = None
         while time.monotonic() < deadline:
