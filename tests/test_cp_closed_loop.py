@@ -172,6 +172,21 @@ f0 = w.feeds
 for _ in range(800):        # the loop stops beating (stuck, still reading the clock): feeding stops
     r6.clk.sleep_us(5000)
 R["wdt_stalled"] = [w.feeds - f0 <= 6, w.expired()]
+
+# the esp32s3 profile: nine native ADC pins (analogio on each), no mux
+wd.timer.deinit()
+P2 = _p.PROFILES["esp32s3"]
+plant2 = fwplant.Plant(CAL)
+fm2 = fwplant.FakeMachine(plant2, P2)
+fc2 = fwplant.FakeClock(plant2, fm2)
+W.install(fm2, fc2)
+r7 = cprig.CPRig("esp32s3")
+r7.plant = plant2
+E = {}
+scenario(r7, E)
+E["adc_pins"] = sorted(ch.adc.pin.id for ch in r7.ctl.board.bend + r7.ctl.board.force + r7.ctl.board.press)
+E["mux"] = r7.ctl.board.mux is not None
+R["esp32s3"] = E
 print(json.dumps(R))
 """
 
@@ -218,6 +233,15 @@ def test_closed_loop_grasp_holds_the_preset(runs, backend):
         assert r["rmse_mN"][i] < 150, r["rmse_mN"]
     assert r["release"].startswith("OK release")
     assert r["duty_after_release"] == [0, 0, 0]
+
+
+def test_esp32s3_profile_on_circuitpython(runs):
+    e = runs[1]["esp32s3"]
+    assert e["adc_pins"] == [1, 2, 3, 4, 5, 6, 7, 8, 9] and not e["mux"]
+    assert e["fault"] == 0 and e["states"] == [2, 2, 2] and e["statuses"] == [3, 3, 3]
+    for i, target in enumerate((500, 500, 1000)):
+        assert abs(e["fc_mN"][i] - target) < 150 and e["rmse_mN"][i] < 150, e
+    assert e["duty_after_release"] == [0, 0, 0]
 
 
 def test_same_result_on_both_backends(runs):
