@@ -17,20 +17,27 @@ from softhand.sim.vboard import VirtualBoard
 
 pytestmark = pytest.mark.timeout(240)
 ROOT = Path(__file__).resolve().parents[1]
-HAS_FW = (ROOT / "board" / "main.py").exists()
+# Firmware shipped as .py source is compiled by the board at import time, which needs more heap than the
+# board's budget (a real Pico has ~190 KB free, the simulator's VM 192 KB shared with its own world);
+# tests deploying source give the VM room (as test_vboard_firmware does), the .mpy test runs at the budget.
+SOURCE_HEAP = "512k"
 
 
-def _old_tree(tmp):
-    """A copy of board/ and shared/ that reports an older version and ships one extra module."""
+def _old_tree(tmp, proto=None):
+    """A copy of board/ and shared/ that reports an older firmware version (and, with ``proto``, an older
+    protocol version) and ships one extra module."""
     src = tmp / "old"
     shutil.copytree(ROOT / "board", src / "board", ignore=shutil.ignore_patterns("__pycache__"))
     shutil.copytree(ROOT / "shared", src / "shared", ignore=shutil.ignore_patterns("__pycache__"))
     v = src / "shared" / "softhand_shared" / "version.py"
     v.write_text(v.read_text().replace('FW_VERSION = "%s"' % version.FW_VERSION, 'FW_VERSION = "0.0.1-old"'))
     assert "0.0.1-old" in v.read_text()
+    if proto is not None:
+        pf = src / "shared" / "softhand_shared" / "protocol.py"
+        old = "PROTOCOL_VERSION = %d" % protocol.PROTOCOL_VERSION
+        assert old in pf.read_text()
+        pf.write_text(pf.read_text().replace(old, "PROTOCOL_VERSION = %d" % proto))
     (src / "board" / "softhand_fw" / "obsolete.py").write_text("X = 1\n")
-    if not (src / "board" / "main.py").exists():
-        (src / "board" / "main.py").write_text("print('no firmware yet')\n")
     return src / "board", src / "shared"
 
 
@@ -38,7 +45,17 @@ def _old_tree(tmp):
 def vboard(tmp_path):
     flash = tmp_path / "flash"
     flash.mkdir()
-    b = VirtualBoard(flash, object="none")
+    b = VirtualBoard(flash, object="none", heapsize=SOURCE_HEAP)
+    b.start()
+    yield b
+    b.stop()
+
+
+@pytest.fixture
+def vboard_budget(tmp_path):
+    flash = tmp_path / "flash"
+    flash.mkdir()
+    b = VirtualBoard(flash, object="none")        # the simulator's board-sized heap
     b.start()
     yield b
     b.stop()
@@ -56,16 +73,15 @@ def test_copy_skip_unchanged_remove_stale_and_twins(vboard, tmp_path):
     assert s1["verified"] and s1["skipped"] == 0 and "/lib/softhand_fw/obsolete.py" in s1["copied"]
     assert (flash / "lib/softhand_fw/obsolete.py").exists()
 
-    if HAS_FW:
-        s2 = deploy.deploy(vboard.device, reset="none")
-        # only what differs is copied: the version file (and main.py of the stand-in tree)
-        assert "/lib/softhand_shared/version.py" in s2["copied"]
-        assert s2["skipped"] > 10 and s2["removed"] == ["/lib/softhand_fw/obsolete.py"]
-        assert not (flash / "lib/softhand_fw/obsolete.py").exists()
-        assert (flash / "lib/softhand_shared/version.py").read_bytes() == \
-            (ROOT / "shared/softhand_shared/version.py").read_bytes()
-        s3 = deploy.deploy(vboard.device, reset="none")
-        assert s3["copied"] == [] and s3["removed"] == []
+    s2 = deploy.deploy(vboard.device, reset="none")
+    # only what differs is copied: the version file; the module no longer shipped is removed
+    assert s2["copied"] == ["/lib/softhand_shared/version.py"]
+    assert s2["skipped"] > 10 and s2["removed"] == ["/lib/softhand_fw/obsolete.py"]
+    assert not (flash / "lib/softhand_fw/obsolete.py").exists()
+    assert (flash / "lib/softhand_shared/version.py").read_bytes() == \
+        (ROOT / "shared/softhand_shared/version.py").read_bytes()
+    s3 = deploy.deploy(vboard.device, reset="none")
+    assert s3["copied"] == [] and s3["removed"] == []
 
     s4 = deploy.deploy(vboard.device, reset="none", mpy=True, profile="esp32s3", sources=old)
     files = _flash_files(flash)
@@ -96,22 +112,31 @@ def test_mpy_options_decode_sys_implementation_mpy():
 
 
 def test_fresh_board_then_older_board_end_up_running_this_firmware(vboard, tmp_path):
-    # an older firmware first (what a lab board might still run) ...
-    s_old = deploy.deploy(vboard.device, sources=_old_tree(tmp_path))
-    assert s_old["hello"]["fw"] == "0.0.1-old"
-    # ... then the CLI deploys this checkout's: stale module removed, new version answers hello
+    # an older firmware with an older protocol first (what a lab board might still run): deploy puts it
+    # there and then refuses to call it running, naming both protocol versions
+    old_proto = protocol.PROTOCOL_VERSION - 1
+    with pytest.raises(link.ProtocolMismatch) as ei:
+        deploy.deploy(vboard.device, sources=_old_tree(tmp_path, proto=old_proto))
+    assert "version %d" % old_proto in str(ei.value) and "version %d" % protocol.PROTOCOL_VERSION in str(ei.value)
+    p = subprocess.run([sys.executable, "-m", "softhand", "status", "--port", vboard.device],
+                       capture_output=True, text=True, timeout=60)
+    assert p.returncode == 3 and "protocol mismatch" in p.stderr
+    # ... then the CLI deploys this checkout's: stale module removed, the new version answers hello
     p = subprocess.run([sys.executable, "-m", "softhand", "deploy", "--port", vboard.device, "--json"],
                        capture_output=True, text=True, timeout=180)
     assert p.returncode == 0, p.stderr
     s = json.loads(p.stdout)
     assert s["hello"]["fw"] == version.FW_VERSION and s["hello"]["proto"] == protocol.PROTOCOL_VERSION
     assert "/lib/softhand_fw/obsolete.py" in s["removed"] and s["skipped"] > 0
-    assert "deploy: verifying" in p.stderr
+    assert "/lib/softhand_shared/protocol.py" in s["copied"] and "deploy: verifying" in p.stderr
     with link.Board.open(vboard.device) as b:
         assert b.hello()["fw"] == version.FW_VERSION
 
 
-def test_fresh_board_with_mpy_runs(vboard):
-    s = deploy.deploy(vboard.device, mpy=True, profile="pico")
-    assert s["hello"]["fw"] == version.FW_VERSION
-    assert not (vboard.flash_dir / "lib/softhand_fw/hand.py").exists()
+def test_fresh_board_with_mpy_runs_within_the_heap_budget(vboard_budget):
+    s = deploy.deploy(vboard_budget.device, mpy=True, profile="pico")
+    assert s["hello"]["fw"] == version.FW_VERSION and s["hello"]["board"] == "pico"
+    assert not (vboard_budget.flash_dir / "lib/softhand_fw/hand.py").exists()
+    # a second deploy finds everything in place: nothing copied, still running
+    s2 = deploy.deploy(vboard_budget.device, mpy=True, profile="pico")
+    assert s2["copied"] == [] and s2["hello"]["fw"] == version.FW_VERSION
