@@ -35,12 +35,7 @@ def hb(tmp_path_factory):
     flash.mkdir()
     work = tmp / "mpy"
     work.mkdir()
-    board_dir, shared_dir = deploy.firmware_sources()
-    opts = deploy.mpy_options(2822)          # the VM's sys.implementation._mpy (test_host_deploy checks it)
-    for remote, local in deploy.plan_files(board_dir, shared_dir, opts, work).items():
-        dest = flash / remote.lstrip("/")
-        dest.parent.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(local, dest)
+    _flash_with_firmware(flash, work)
     control = tmp / "world.fifo"
     vb = VirtualBoard(flash, object="none", plant_seed=3, seed=5, control=str(control),
                       heapsize=os.environ.get("SOFTHAND_TEST_HEAP"))   # None: the simulator's board-sized heap
@@ -49,6 +44,16 @@ def hb(tmp_path_factory):
         b.ensure_running(timeout=30)
     yield vb, dev, str(control), tmp
     vb.stop()
+
+
+def _flash_with_firmware(flash, work):
+    """The firmware as .mpy on a flash folder, laid out as deploy puts it (DESIGN "On a board's flash")."""
+    board_dir, shared_dir = deploy.firmware_sources()
+    opts = deploy.mpy_options(2822)          # the VM's sys.implementation._mpy (test_host_deploy checks it)
+    for remote, local in deploy.plan_files(board_dir, shared_dir, opts, work).items():
+        dest = flash / remote.lstrip("/")
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(local, dest)
 
 
 def cli(dev, *args, timeout=60, env=None):
@@ -198,6 +203,27 @@ def test_monitor_survives_a_board_reset(hb):
     # records before and after the reset (seq restarts)
     seqs = [x["seq"] for x in rows]
     assert any(b < a for a, b in zip(seqs, seqs[1:])) and len(rows) > 300
+
+
+def test_commands_against_softhand_sim_process(tmp_path):
+    """`softhand sim` as a user starts it (its own process, device path on stdout), then commands on it."""
+    flash = tmp_path / "flash"
+    (tmp_path / "mpy").mkdir()
+    _flash_with_firmware(flash, tmp_path / "mpy")
+    sim = subprocess.Popen([sys.executable, "-m", "softhand", "sim", "--flash", str(flash), "--object", "rigid"],
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        dev = sim.stdout.readline().strip()
+        assert dev.startswith("/dev/"), sim.stderr.read() if sim.poll() is not None else dev
+        p = cli(dev, "status", "--json", "--timeout", "15")
+        assert p.returncode == 0, p.stderr
+        assert json.loads(p.stdout)["firmware"] == version.FW_VERSION
+        p = cli(dev, "monitor", "--duration", "1", "--quiet", "--json")
+        r = json.loads(p.stdout)
+        assert p.returncode == 0 and r["records"] > 50 and r["gaps"] == 0 and r["crc_errors"] == 0
+    finally:
+        sim.terminate()
+        sim.communicate(timeout=20)
 
 
 def test_monitor_unplugged_keeps_every_record(hb):

@@ -109,7 +109,7 @@ def check_command_text(text):
     for ch in text:
         if not " " <= ch <= "~":
             raise ValueError("command contains a non-printable byte %r" % ch)
-    if text != " ".join(text.split(" ")) or "  " in text or text.strip() != text:
+    if "  " in text or text.strip(" ") != text:
         raise ValueError("command tokens must be separated by single spaces: %r" % text)
 
 
