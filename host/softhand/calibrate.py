@@ -573,12 +573,14 @@ def capture_bend(board, fingers, prepare, divider_ohm, samples=5):
     return out
 
 
-def capture_force(board, fingers, prepare, divider_ohm, weights_g=THESIS_WEIGHTS_G, samples=5):
+def capture_force(board, fingers, prepare, divider_ohm, weights_g=THESIS_WEIGHTS_G, samples=20):
     """Zero-load and known-load FSR captures: {finger: (mN_per_uS_q8, offset_uS, points)}.
 
     prepare(finger, force_n) loads the FSR with ``force_n`` (0 = unloaded; None = done). The line
     F = (G - offset) * gain is fitted by least squares through the zero-load point (thesis 5.1.3 checked the
-    FSR with one and two 108.2 g batteries); points = [(force_n, G_uS), ...].
+    FSR with one and two 108.2 g batteries); points = [(force_n, G_uS), ...]. An FSR is noisy (the thesis
+    read 108.2 g as 107.65 g mean, 15.97 g std: 15 %), hence the default of 20 `raw` readings per point;
+    it also remembers recent loads (hysteresis), so let it settle after bending or loading it.
     """
     out = {}
     for f in fingers:
@@ -856,10 +858,11 @@ def add_parser(subparsers):
     q.add_argument("--base", help="calibration file to start from (default: the board's, else nominal values)")
     q.add_argument("-o", "--output", required=True, help="calibration JSON to write")
     q.add_argument("--flash", action="store_true", help="also write it to the board")
-    q.add_argument("--samples", type=int, default=5, help="`raw` readings averaged per point (default 5)")
+    q.add_argument("--samples", type=int, default=20, help="`raw` readings averaged per point (default 20)")
     q.add_argument("--world", metavar="PATH", help="simulator only: its control path; the world rests the loads "
                    "on the FSR instead of asking you")
-    q.add_argument("--settle", type=float, default=0.5, help="seconds to wait after loading (default 0.5)")
+    q.add_argument("--settle", type=float, default=1.0,
+                   help="seconds to wait after loading: the FSR's hysteresis fades (default 1.0)")
     q.set_defaults(func=_run(cmd_force))
 
     q = sub.add_parser("record", help="record the free-space calibration sweep to CSV")
