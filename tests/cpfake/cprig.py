@@ -31,6 +31,7 @@ def boot(flash_dir, machine_obj, clock_obj, cp_dir, readonly=True):
         __import__(name)
     W.install(machine_obj, clock_obj, flash=flash_dir, ro=readonly)
     os.mount(os.VfsPosix(cp_dir), CP_DIR)
+    os.chdir("/")
     for k in list(sys.modules):
         if k.startswith("softhand"):
             del sys.modules[k]
