@@ -260,3 +260,33 @@ def test_record_on_a_port_that_does_not_exist(tmp_path, capsys):
     code, out, err = run_cli(capsys, "calibrate", "record", "--port", str(tmp_path / "ttyNONE"), "-o",
                              str(tmp_path / "x.csv"))
     assert code == 3 and "cannot open" in err and not (tmp_path / "x.csv").exists()
+
+
+def test_record_interrupted_vents_and_keeps_the_partial_file(board, tmp_path, capsys, monkeypatch):
+    from softhand import calibrate as cal
+    seen = []
+
+    def impatient(stream=None, width=30):
+        def show(frac, rows):
+            seen.append(rows)
+            if rows > 500:
+                raise KeyboardInterrupt        # what Ctrl-C does in the middle of a recording
+        return show
+    monkeypatch.setattr(cal, "progress_bar", impatient)
+    out = tmp_path / "s.csv"
+    code, _, err = run_cli(capsys, "calibrate", "record", "--port", board.path, "--cycles", "3", "-o", str(out))
+    assert code == 130 and "interrupted" in err
+    assert not out.exists()                                  # not a complete sweep: never under the real name
+    part = (tmp_path / "s.csv.part").read_text().splitlines()
+    rows = [l for l in part if l and not l.startswith("#")][1:]
+    assert len(rows) >= 500 and "vent" in board.lines         # the board was told to stop the ramp
+
+
+@pytest.mark.parametrize("argv,msg", [
+    (["--cycles", "0"], "--cycles must be 1..100"),
+    (["--finger", "4"], "--finger must be 1, 2, 3 or all"),
+])
+def test_record_bad_arguments_refused_before_the_board(tmp_path, capsys, argv, msg):
+    out = tmp_path / "s.csv"
+    code, _, err = run_cli(capsys, "calibrate", "record", "--port", str(tmp_path / "nope"), "-o", str(out), *argv)
+    assert code == 1 and msg in err and not out.exists()

@@ -749,6 +749,10 @@ def cmd_force(args):
 
 def cmd_record(args):
     fingers = _fingers_arg(args.finger)
+    if not 1 <= args.cycles <= 100:
+        raise CalibrateError("--cycles must be 1..100")
+    if os.path.isdir(args.output):
+        raise CalibrateError("-o %s is a folder; give a CSV file name" % args.output)
     board = _open_board(args)
     try:
         prog = None if (args.no_progress or args.json) else progress_bar()
