@@ -31,8 +31,13 @@ duty_u16, pressed, set, ticks_*) allocates nothing.
 """
 import sys
 
-from . import config
+try:
+    from micropython import const
+except ImportError:  # CPython (tools that import the module to read it)
+    def const(v):
+        return v
 
+PWM_FREQ_HZ = const(60)       # thesis 4.1.2: valves at 60 Hz (same value as hal.py's)
 _MOD30 = 1 << 30              # MicroPython's ticks period: ticks_diff/ticks_add work modulo 2**30
 _MASK30 = _MOD30 - 1
 _HALF30 = 1 << 29
@@ -150,7 +155,7 @@ class AnalogIn:
 class Valve:
     """One valve's PWM output at ``freq_hz`` (high = valve energised = supply to the finger)."""
 
-    def __init__(self, machine, pin_id, freq_hz=config.PWM_FREQ_HZ):
+    def __init__(self, machine, pin_id, freq_hz=PWM_FREQ_HZ):
         import pwmio
         self.pwm = pwmio.PWMOut(gpio(pin_id), frequency=freq_hz, duty_cycle=0)
         self.last_u16 = 0
@@ -388,7 +393,7 @@ class Board:
         self.force = tuple(chan(c) for c in profile["force"])
         p = profile.get("pressure")
         self.press = tuple(chan(c) for c in p) if p else None
-        self.valves = tuple(Valve(m, v, profile.get("pwm_freq_hz", config.PWM_FREQ_HZ)) for v in profile["valves"])
+        self.valves = tuple(Valve(m, v, profile.get("pwm_freq_hz", PWM_FREQ_HZ)) for v in profile["valves"])
         self.button = Button(m, profile["button"]) if profile.get("button") is not None else None
         self.led = Led(m, profile["led"]) if profile.get("led") is not None else None
 
