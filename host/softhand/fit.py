@@ -10,7 +10,14 @@ F_i = h(theta) (eq. 3.10). This module learns h from a free-space sweep (angle i
 3. a plausibility check of each fit over the whole domain the board will ever evaluate (the measured range
    plus a margin; beyond it the board holds the edge value). The thesis (5.3) had to overrule BIC's degree 5
    by hand because it "does not provide logical force after 120 degrees"; here that is automatic: the pick is
-   the lowest-BIC degree that passes, and every rejected degree carries its reason;
+   the lowest-BIC degree that passes, and every rejected degree carries its reason. With tol = max(3 sigma
+   of the data's noise, 5 % of its span) a fit is refused when it
+   a. reaches beyond the data's span by more than 25 % of the span + tol anywhere in the domain;
+   b. changes direction (by more than tol, hysteresis counting) more often inside the measured range than
+      the data's binned medians do;
+   c. in the margins, strays from the continuation of the data's edge slope (0.5x..1.5x of it, +- a tighter
+      allowance for a smooth curve): turning down where the data rises, running away, wiggling;
+   d. cannot be represented in the board's fixed point (range, or error above 1 mN);
 4. a contact threshold from the residuals (thesis fig. 5.9 set one per finger from the error plot);
 5. quantisation to the board's Q6 millinewton coefficients with the shared fixed-point code
    (softhand_shared.fixedpoint) and the worst quantisation error over the calibrated range, computed with the
@@ -233,8 +240,8 @@ def _plausibility(cand, ctx):
                 % (n_fit, amin, amax, tol, ctx["data_reversals"]))
     # 3. beyond the data (the margin the board still evaluates): continue the data's edge trend. Moving
     #    away from the data by d deg, the change must lie within [0.5, 1.5] x the linear continuation
-    #    (edge slope x d), widened by tol: a fit may flatten or steepen a little, not turn around (thesis
-    #    5.3: degree 5 "does not provide logical force after 120 degrees") or run away.
+    #    (edge slope x d), widened by margin_tol: a fit may flatten or steepen a little, not turn around
+    #    (thesis 5.3: degree 5 "does not provide logical force after 120 degrees") or run away.
     for upper, sel in ((True, g_deg >= amax), (False, g_deg <= amin)):
         seg_deg, seg = g_deg[sel], p[sel]
         if seg.size < 2:
