@@ -107,6 +107,8 @@ def test_cli_deploy_and_calibrate_flash_circuitpy(tmp_path):
     p = _softhand("calibrate", "flash", "--circuitpy", str(d), str(cal))
     assert p.returncode == 0, p.stderr
     assert calib.loads((d / "calib.json").read_bytes())[1] is None
+    p = _softhand("deploy", "--circuitpy", str(d), "--mpy")
+    assert p.returncode == 2 and "--mpy" in p.stderr
     # not a CIRCUITPY drive: a clear error, exit 1, nothing written
     other = tmp_path / "empty"
     other.mkdir()

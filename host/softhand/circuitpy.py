@@ -331,7 +331,16 @@ CIRCUITPY_HELP = ("mounted CIRCUITPY drive (a folder) of a CircuitPython board: 
 
 
 def cli_deploy(args):
-    """``softhand deploy --circuitpy PATH [--profile NAME] [--json]``: exit code 0, or 1 on DeployError."""
+    """``softhand deploy --circuitpy PATH [--profile NAME] [--json]``: exit code 0, 1 on DeployError,
+    2 for options that only mean something over mpremote (--mpy, --reset hard)."""
+    if getattr(args, "mpy", False):
+        print("softhand deploy: --mpy does not apply to CircuitPython (its .mpy format is not "
+              "MicroPython's); the .py sources are copied", file=sys.stderr)
+        return 2
+    if getattr(args, "reset", "soft") == "hard":
+        print("softhand deploy: --reset hard does not apply to --circuitpy: CircuitPython reloads "
+              "code.py by itself after the copy", file=sys.stderr)
+        return 2
     try:
         done = deploy_circuitpy(args.circuitpy, profile=getattr(args, "profile", None),
                                 force=getattr(args, "force", False),
