@@ -65,3 +65,18 @@ def test_sim_run_bad_file_is_exit_1(tmp_path):
         p = subprocess.run([sys.executable, "-m", "softhand", "sim", "run", str(path)], capture_output=True,
                            text=True, timeout=60)
         assert p.returncode == 1 and "cannot read" in p.stderr
+
+
+def test_sim_run_json_and_summary(tmp_path):
+    sc = tmp_path / "empty.json"
+    sc.write_text(json.dumps({"plant_seed": 1, "seed": 1, "object": {"kind": "none"}, "duration_s": 1.0,
+                              "events": []}))
+    p = subprocess.run([sys.executable, "-m", "softhand", "sim", "run", str(sc), "--json"], capture_output=True,
+                       text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    res = json.loads(p.stdout)
+    assert res["outcome"] == "no_object" and len(res["max_true_force_n"]) == 3
+    p = subprocess.run([sys.executable, "-m", "softhand", "sim", "run", str(sc)], capture_output=True, text=True,
+                       timeout=120)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.startswith("outcome: no_object\n") and "true force per finger (N)" in p.stdout

@@ -17,7 +17,10 @@ import sys
 import threading
 from pathlib import Path
 
-OBJECT_KINDS = ("none", "rigid", "soft", "plastic_cup", "paper_cup", "egg")
+try:
+    from softhand.sim.scenario import OBJECT_KINDS
+except ImportError:   # keep the CLI usable for the board alone
+    OBJECT_KINDS = ("none", "rigid", "soft", "plastic_cup", "paper_cup", "egg")
 
 
 def add_parser(subparsers):
@@ -86,22 +89,24 @@ def cmd_sim(args):
     return 0
 
 
+def _forces(v):
+    return "/".join("%.3f" % x for x in v) if isinstance(v, list) else str(v)
+
+
 def _summary(result):
-    lines = ["outcome: %s" % result.get("outcome")]
-    fingers = result.get("fingers")
-    if isinstance(fingers, list):
-        for i, f in enumerate(fingers, 1):
-            if isinstance(f, dict):
-                lines.append("finger %s: max %.3f N, final %.3f N" % (
-                    f.get("finger", i), f.get("max_true_force_n", float("nan")),
-                    f.get("final_true_force_n", float("nan"))))
-    else:
-        for key in ("max_true_force_n", "final_true_force_n"):
-            if key in result:
-                lines.append("%s: %s" % (key, result[key]))
-    for key in ("board_state", "final_state", "faults", "duration_s", "speedup"):
-        if key in result:
-            lines.append("%s: %s" % (key, result[key]))
+    """A few human lines from run_scenario's result (DESIGN.md "Simulator")."""
+    t = result.get("timing") or {}
+    board = result.get("board") or {}
+    st = board.get("final_status") or {}
+    lines = ["outcome: %s" % result.get("outcome"),
+             "true force per finger (N): max %s, final %s" % (_forces(result.get("max_true_force_n")),
+                                                             _forces(result.get("final_true_force_n")))]
+    if st:
+        lines.append("board final status: %s" % json.dumps(st, sort_keys=True))
+    lines.append("faults: %s" % (json.dumps(result.get("faults")) if result.get("faults") else "none"))
+    if t:
+        lines.append("virtual %.2f s in %.2f s wall (x%s), boots %s" % (
+            t.get("virtual_s") or 0.0, t.get("vm_wall_s") or 0.0, t.get("speedup"), result.get("boots")))
     return "\n".join(lines)
 
 
@@ -123,11 +128,15 @@ def cmd_run(args):
         kw["flash_dir"] = flash
     try:
         result = run_scenario(scenario, **kw)
-    except Exception as e:  # a run that could not complete: report, exit 1
+    except Exception as e:  # a bad scenario (ScenarioError) or a run that could not start
         print("softhand sim run: %s: %s" % (type(e).__name__, e), file=sys.stderr)
         return 1
     if args.json:
         print(json.dumps(result, indent=1, sort_keys=True))
     else:
         print(_summary(result))
+    if result.get("error"):
+        # the run did not complete (VM error, wall-clock timeout): the result says how far it got
+        print("softhand sim run: %s" % result["error"], file=sys.stderr)
+        return 1
     return 0
