@@ -37,7 +37,7 @@ def fw_version():
 def _forget(name):
     """MicroPython: drop a module that is no longer needed so its code can be collected (128 KB heap).
     It is imported again if ever needed. CPython keeps its modules (tests share one process)."""
-    if sys.implementation.name != "micropython":
+    if sys.implementation.name == "cpython":   # (CircuitPython needs the RAM as much: issue 8)
         return
     sys.modules.pop(name, None)
     pkg, _, attr = name.rpartition(".")

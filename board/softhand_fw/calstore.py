@@ -44,7 +44,7 @@ def unload():
     """Forget softhand_shared.calib so the garbage collector can free its code (re-imported when needed).
 
     MicroPython only: on CPython (host tests sharing one process) modules stay as they are."""
-    if sys.implementation.name != "micropython":
+    if sys.implementation.name == "cpython":   # (CircuitPython needs the RAM as much: issue 8)
         return
     sys.modules.pop("softhand_shared.calib", None)
     try:
