@@ -1,6 +1,6 @@
 """Debounced push button polled from the control step (issue 5): short press and long press events.
 
-``ButtonInput(hal_button)``.update(dt_ms) -> EV_NONE, EV_SHORT or EV_LONG, allocation-free.
+``ButtonInput(hal_button)``.update(dt_ms) -> _EV_NONE, EV_SHORT or EV_LONG, allocation-free.
 
 - Debounce: the raw level must differ from the debounced state continuously for BUTTON_DEBOUNCE_MS
   (20 ms, 4 steps at 200 Hz) before the state flips; contact bounce (a few ms of chatter) never does.
@@ -12,7 +12,17 @@
 """
 from . import config
 
-EV_NONE = 0
+try:
+    from micropython import const
+except ImportError:  # CPython
+    def const(v):
+        return v
+
+# Constants of this stage only (named, with units; config.py holds the shared ones).
+_BUTTON_DEBOUNCE_MS = const(20)  # the raw level must agree for 20 ms to change the debounced state
+_LONG_PRESS_MS = const(1000)  # held >= 1 s = long press (next preset), fired once while held
+
+_EV_NONE = const(0)
 EV_SHORT = 1
 EV_LONG = 2
 
@@ -28,10 +38,10 @@ class ButtonInput:
 
     def update(self, dt_ms):
         raw = self.hw.pressed()
-        ev = EV_NONE
+        ev = _EV_NONE
         if raw != self.stable:
             self.diff_ms += dt_ms
-            if self.diff_ms >= config.BUTTON_DEBOUNCE_MS:
+            if self.diff_ms >= _BUTTON_DEBOUNCE_MS:
                 self.stable = raw
                 self.diff_ms = 0
                 if raw:
@@ -44,7 +54,7 @@ class ButtonInput:
             self.diff_ms = 0
         if self.stable and not self.long_fired:
             self.held_ms += dt_ms
-            if self.held_ms >= config.LONG_PRESS_MS:
+            if self.held_ms >= _LONG_PRESS_MS:
                 self.long_fired = 1
                 ev = EV_LONG
         return ev

@@ -30,6 +30,15 @@ from .finger import IDLE, MANUAL, STIFF_NAMES
 from .hand import R_OK, R_CALIB, R_FAULT, R_BUSY, R_RANGE, R_ZERO, R_NOT_GRASPING, R_FINGER_ZERO
 from .params import KEYS
 
+try:
+    from micropython import const
+except ImportError:  # CPython
+    def const(v):
+        return v
+
+# Constants of this stage only (named, with units; config.py holds the shared ones).
+_TELE_MAX_HZ = const(1000)  # accepted; records are produced at most once per control step
+
 
 P = protocol
 
@@ -75,8 +84,7 @@ class Commands:
         name = "?"
         try:
             name, args = P.parse_command(line)
-            obj = getattr(self, "c_" + name)(args)
-            return P.format_ok(name, json.dumps(obj))
+            return P.format_ok(name, json.dumps(self.dispatch(name, args)))
         except P.ProtocolError as e:
             return P.format_err(e.cmd if name == "?" else name, e.code, e.message)
         except _Err as e:
@@ -119,14 +127,49 @@ class Commands:
                 "fault": P.FAULT_NAMES[f.fault_code]}
 
     # ---- commands ---------------------------------------------------------------------------------
-    def c_hello(self, args):
+    def dispatch(self, name, args):
+        """Run one parsed command; -> the reply's JSON object. (An if-chain, not getattr on method names:
+        RAM on a 128 KB board.)"""
+        if name == "hello":
+            return self.cmd_hello(args)
+        if name == "status":
+            return self.cmd_status(args)
+        if name == "grasp":
+            return self.cmd_grasp(args)
+        if name == "target":
+            return self.cmd_target(args)
+        if name == "release":
+            return self.cmd_release(args)
+        if name == "clear":
+            return self.cmd_clear(args)
+        if name == "tele":
+            return self.cmd_tele(args)
+        if name == "set":
+            return self.cmd_set(args)
+        if name == "get":
+            return self.cmd_get(args)
+        if name == "params":
+            return self.cmd_params(args)
+        if name == "sweep":
+            return self.cmd_sweep(args)
+        if name == "raw":
+            return self.cmd_raw(args)
+        if name == "duty":
+            return self.cmd_duty(args)
+        if name == "vent":
+            return self.cmd_vent(args)
+        if name == "calib":
+            return self.cmd_calib(args)
+        raise _Err(P.ERR_UNKNOWN, name)
+
+    def cmd_hello(self, args):
         c = self.ctl
         h = c.hand
         return {"proto": P.PROTOCOL_VERSION, "fw": c.fw_version(), "board": c.board.profile.get("name", "?"),
                 "calib": bool(h.calib_ok), "calib_reason": h.calib_reason, "tele_hz": c.tele_hz,
                 "period_us": config.CONTROL_PERIOD_US}
 
-    def c_status(self, args):
+    def cmd_status(self, args):
         c = self.ctl
         h = c.hand
         from .limits import CH_NAMES
@@ -140,7 +183,7 @@ class Commands:
                 "tele_hz": c.tele_hz, "tele_dropped": c.tele_dropped, "ev_lost": h.ev_lost,
                 "button_presses": c.button.presses if c.button else 0}
 
-    def c_grasp(self, args):
+    def cmd_grasp(self, args):
         h = self.ctl.hand
         if len(args) == 1:
             if args[0] not in P.PRESETS:
@@ -154,24 +197,24 @@ class Commands:
         return {"targets": list(tg), "preset": P.PRESET_NAMES[h.preset_idx] if h.preset_idx >= 0 else "custom",
                 "balanced": tg[0] + tg[1] == tg[2]}
 
-    def c_target(self, args):
+    def cmd_target(self, args):
         h = self.ctl.hand
         t = self._targets(args)
         self._ok_or_raise(h.set_targets(t[0], t[1], t[2]))
         return {"targets": t, "balanced": t[0] + t[1] == t[2]}
 
-    def c_release(self, args):
+    def cmd_release(self, args):
         self.ctl.hand.release()
         return {"state": "RELEASE"}
 
-    def c_clear(self, args):
+    def cmd_clear(self, args):
         h = self.ctl.hand
         was = P.FAULT_NAMES[h.fault_code]
         h.clear()
         return {"cleared": was}
 
-    def c_tele(self, args):
-        hz = P.parse_int(args[0], 0, config.TELE_MAX_HZ, "hz")
+    def cmd_tele(self, args):
+        hz = P.parse_int(args[0], 0, _TELE_MAX_HZ, "hz")
         self.ctl.set_tele(hz)
         return {"hz": hz}
 
@@ -181,7 +224,7 @@ class Commands:
                 return e
         raise _Err(P.ERR_RANGE, "unknown key %s (see params)" % k)
 
-    def c_set(self, args):
+    def cmd_set(self, args):
         e = self._key(args[0])
         v = P.parse_int(args[1], e[2], e[3], args[0])
         p = self.ctl.params
@@ -191,15 +234,15 @@ class Commands:
             f.pi.u_max = p.max_closure_u16
         return {args[0]: v}
 
-    def c_get(self, args):
+    def cmd_get(self, args):
         e = self._key(args[0])
         return {args[0]: getattr(self.ctl.params, e[1])}
 
-    def c_params(self, args):
+    def cmd_params(self, args):
         p = self.ctl.params
         return {e[0]: [getattr(p, e[1]), e[2], e[3]] for e in KEYS}
 
-    def c_sweep(self, args):
+    def cmd_sweep(self, args):
         h = self.ctl.hand
         if args[0] == "all":
             which = (0, 1, 2)
@@ -217,7 +260,7 @@ class Commands:
         return {"fingers": [i + 1 for i in which], "cycles": cycles, "duration_ms": cycles * per_cycle_ms,
                 "calib": bool(h.calib_ok)}
 
-    def c_raw(self, args):
+    def cmd_raw(self, args):
         b = self.ctl.board
         n = 16
         out = {}
@@ -235,7 +278,7 @@ class Commands:
         out["samples"] = n
         return out
 
-    def c_duty(self, args):
+    def cmd_duty(self, args):
         h = self.ctl.hand
         i = P.parse_int(args[0], 1, 3, "finger") - 1
         d = P.parse_int(args[1], 0, self.ctl.params.max_closure_u16, "duty_u16")
@@ -247,13 +290,22 @@ class Commands:
         f.manual(d)
         return {"finger": i + 1, "duty_u16": d}
 
-    def c_vent(self, args):
+    def cmd_vent(self, args):
         self.ctl.vent_all()
         return {"vented": True}
 
-    def c_calib(self, args):
+    def cmd_calib(self, args):
         sub = args[0]
-        return getattr(self, "cal_" + sub)(args[1:])
+        a = args[1:]
+        if sub == "begin":
+            return self.cal_begin(a)
+        if sub == "data":
+            return self.cal_data(a)
+        if sub == "commit":
+            return self.cal_commit(a)
+        if sub == "abort":
+            return self.cal_abort(a)
+        return self.cal_show(a)
 
     def cal_begin(self, a):
         n = P.parse_int(a[0], 1, config.CALIB_MAX_BYTES, "nbytes")

@@ -7,10 +7,19 @@ contact after ``n_samples`` of them (default config.CONTACT_SAMPLES = 3, i.e. 15
 ~15 ms of the estimator's IIR). Against the thesis ramp (+2 % per 200 ms) that is a delay of well under
 one ramp step (the thesis saw ~400 ms with a 2 N threshold, most of it from the threshold itself).
 
-After contact, ``lost`` becomes 1 when F_c stays below half of min(threshold, target) for config.LOST_MS
+After contact, ``lost`` becomes 1 when F_c stays below half of min(threshold, target) for _LOST_MS
 (the object slipped out or was taken); it clears as soon as contact is seen again. Allocation-free.
 """
 from . import config
+
+try:
+    from micropython import const
+except ImportError:  # CPython
+    def const(v):
+        return v
+
+# Constants of this stage only (named, with units; config.py holds the shared ones).
+_LOST_MS = const(200)  # F_c below half the contact level this long while holding = LOST
 
 
 class ContactDetector:
@@ -38,9 +47,9 @@ class ContactDetector:
             return self.contact
         level = threshold_mN if threshold_mN < target_mN else target_mN
         if fc_mN < (level >> 1):
-            if self.low_ms < config.LOST_MS:
+            if self.low_ms < _LOST_MS:
                 self.low_ms += dt_ms
-            if self.low_ms >= config.LOST_MS:
+            if self.low_ms >= _LOST_MS:
                 self.lost = 1
         else:
             self.low_ms = 0

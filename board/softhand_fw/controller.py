@@ -18,6 +18,15 @@ from .limits import CH_NAMES
 from .params import Params
 from .finger import STIFF_NAMES
 
+try:
+    from micropython import const
+except ImportError:  # CPython
+    def const(v):
+        return v
+
+# Constants of this stage only (named, with units; config.py holds the shared ones).
+_MAX_DT_US = const(20000)  # a step after a stall counts at most this much time (timers stay sane)
+
 P = protocol
 
 
@@ -59,8 +68,8 @@ class Controller:
             dt = self.clock.ticks_diff(now_us, self.last_us)
             if dt < 0:
                 dt = 0
-            elif dt > config.MAX_DT_US:
-                dt = config.MAX_DT_US
+            elif dt > _MAX_DT_US:
+                dt = _MAX_DT_US
         else:
             dt = config.CONTROL_PERIOD_US
             self.started = 1

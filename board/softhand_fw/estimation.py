@@ -22,6 +22,16 @@ from softhand_shared import fixedpoint, sensors
 
 from . import config
 
+try:
+    from micropython import const
+except ImportError:  # CPython
+    def const(v):
+        return v
+
+# Constants of this stage only (named, with units; config.py holds the shared ones).
+_IIR_SHIFT = const(2)  # first-order low-pass, alpha = 1/4 per step: time constant ~17 ms
+_DEFAULT_THRESHOLD_MN = const(400)  # used only if a calibration gives none (thesis finger 2: 0.4 N)
+
 F_LIMIT_MN = 100000  # F_i is clamped to +-100 N: a model asking for more is wrong, and F_c stays small-int
 
 
@@ -53,7 +63,7 @@ class FingerModel:
         self.half_cdeg = 9000
         for i in range(len(self.coefs_q6)):
             self.coefs_q6[i] = 0
-        self.threshold_mN = config.DEFAULT_THRESHOLD_MN
+        self.threshold_mN = _DEFAULT_THRESHOLD_MN
 
     def apply(self, fc, divider_ohm):
         """Copy one validated calibration finger dict (DESIGN "Calibration file") into the model."""
@@ -72,7 +82,7 @@ class FingerModel:
             self.coefs_q6[i] = 0
         for i, c in enumerate(p["coef_q6"]):
             self.coefs_q6[i] = c
-        self.threshold_mN = fc.get("threshold_mN", config.DEFAULT_THRESHOLD_MN)
+        self.threshold_mN = fc.get("threshold_mN", _DEFAULT_THRESHOLD_MN)
         self.valid = 1
 
 
@@ -112,8 +122,8 @@ class Estimator:
         else:
             fm_mN = med3(fm_mN, f1, f2)
             angle_cdeg = med3(angle_cdeg, g1, g2)
-            self.angle_q4 += ((angle_cdeg << 4) - self.angle_q4) >> config.IIR_SHIFT
-            self.fm_q4 += ((fm_mN << 4) - self.fm_q4) >> config.IIR_SHIFT
+            self.angle_q4 += ((angle_cdeg << 4) - self.angle_q4) >> _IIR_SHIFT
+            self.fm_q4 += ((fm_mN << 4) - self.fm_q4) >> _IIR_SHIFT
         a = self.angle_q4 >> 4
         fm = self.fm_q4 >> 4
         self.angle_cdeg = a

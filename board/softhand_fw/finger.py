@@ -37,6 +37,19 @@ from .limits import Limits
 from .pi import PI
 from .valve import ValveDriver
 
+try:
+    from micropython import const
+except ImportError:  # CPython
+    def const(v):
+        return v
+
+# Constants of this stage only (named, with units; config.py holds the shared ones).
+_NO_OBJECT_MS = const(1000)  # at max closure this long without contact -> NO_OBJECT, vent
+_RELEASE_MS = const(1000)  # venting time before a released finger reports IDLE
+_HOLD_MS = const(100)  # ... for this long
+_STIFF_DF_MN = const(300)  # stiffness cue once F_c rose this much after contact (thesis 5.6)
+_STIFF_RIGID_CDEG_PER_N = const(300)  # slope below 3 deg per N of contact force = rigid, else soft
+
 IDLE = protocol.STATE_IDLE
 APPROACH = protocol.STATE_APPROACH
 FORCE = protocol.STATE_FORCE
@@ -45,9 +58,9 @@ FAULT = protocol.STATE_FAULT
 SWEEP = protocol.STATE_SWEEP
 MANUAL = protocol.STATE_MANUAL
 
-STIFF_UNKNOWN = 0
-STIFF_RIGID = 1
-STIFF_SOFT = 2
+_STIFF_UNKNOWN = const(0)
+_STIFF_RIGID = const(1)
+_STIFF_SOFT = const(2)
 STIFF_NAMES = ("unknown", "rigid", "soft")
 
 
@@ -77,7 +90,7 @@ class Finger:
         self.fault_code = 0
         self.fault_channel = 0
         self.new_fault = 0            # set by the step when this finger trips; hand.py takes it
-        self.stiffness = STIFF_UNKNOWN
+        self.stiffness = _STIFF_UNKNOWN
         self.stiff_slope = 0
         self.stiff_reported = 0
         self.c_angle = 0              # angle and F_c at the moment of contact
@@ -102,7 +115,7 @@ class Finger:
         self.ramp_ms = 0
         self.at_max_ms = 0
         self.hold_ms = 0
-        self.stiffness = STIFF_UNKNOWN
+        self.stiffness = _STIFF_UNKNOWN
         self.stiff_slope = 0
         self.stiff_reported = 0
         self._enter(APPROACH, protocol.STATUS_MOVING)
@@ -186,7 +199,7 @@ class Finger:
             self._force(dt_ms)
         elif st == RELEASE:
             self.req_u16 = 0
-            if self.t_ms >= config.RELEASE_MS:
+            if self.t_ms >= _RELEASE_MS:
                 self.state = IDLE
                 self.changed = 1
         elif st == SWEEP:
@@ -232,7 +245,7 @@ class Finger:
         self._ramp(dt_ms, p.max_closure_u16)
         if self.req_u16 >= p.max_closure_u16:
             self.at_max_ms += dt_ms
-            if self.at_max_ms >= config.NO_OBJECT_MS:
+            if self.at_max_ms >= _NO_OBJECT_MS:
                 self.req_u16 = 0
                 self.state = RELEASE
                 self.status = protocol.STATUS_NO_OBJECT
@@ -258,9 +271,9 @@ class Finger:
             if tol < config.HOLD_TOL_MN:
                 tol = config.HOLD_TOL_MN
             if err <= tol:
-                if self.hold_ms < config.HOLD_MS:
+                if self.hold_ms < _HOLD_MS:
                     self.hold_ms += dt_ms
-                if self.hold_ms >= config.HOLD_MS and st != protocol.STATUS_HOLDING:
+                if self.hold_ms >= _HOLD_MS and st != protocol.STATUS_HOLDING:
                     self.status = protocol.STATUS_HOLDING
                     self.changed = 1
             else:
@@ -268,16 +281,16 @@ class Finger:
                 if st == protocol.STATUS_LOST:
                     self.status = protocol.STATUS_CONTACT
                     self.changed = 1
-        if self.stiffness == STIFF_UNKNOWN:
+        if self.stiffness == _STIFF_UNKNOWN:
             df = fc - self.c_fc
-            if df >= config.STIFF_DF_MN:
+            if df >= _STIFF_DF_MN:
                 da = e.angle_cdeg - self.c_angle
                 if da < 0:
                     da = -da
                 # cdeg per N = da * 1000 / df; da <= 54000 so da * 1000 < 2**30
                 slope = (da * 1000) // df
                 self.stiff_slope = slope
-                self.stiffness = STIFF_RIGID if slope < config.STIFF_RIGID_CDEG_PER_N else STIFF_SOFT
+                self.stiffness = _STIFF_RIGID if slope < _STIFF_RIGID_CDEG_PER_N else _STIFF_SOFT
                 self.changed = 1
 
     def _sweep(self, dt_ms):

@@ -18,6 +18,12 @@ Events for the host (EV lines) are queued in a preallocated ring (``ev``, 4 ints
 and formatted by app.py outside it: EV_STATE (finger, state, status), EV_FAULT (finger, code, channel),
 EV_SWEEP (finger), EV_STIFF (finger, stiffness, slope), EV_BUTTON (kind, action), EV_PRESET (index).
 """
+try:
+    from micropython import const
+except ImportError:  # CPython
+    def const(v):
+        return v
+
 from array import array
 
 from softhand_shared import protocol
@@ -33,11 +39,11 @@ EV_SWEEP = 3
 EV_STIFF = 4
 EV_BUTTON = 5
 EV_PRESET = 6
-EV_CAP = 32
+_EV_CAP = const(32)
 NPRESETS = len(protocol.PRESET_NAMES)
 
 # Button actions reported in EV_BUTTON
-ACT_NONE = 0
+_ACT_NONE = const(0)
 ACT_GRASP = 1
 ACT_RELEASE = 2
 ACT_PRESET = 3
@@ -77,14 +83,14 @@ class Hand:
         self.preset_idx = 0
         self.last_preset = 0       # preset the button uses after numeric targets
         self.targets = array("i", [0, 0, 0])
-        self.ev = array("i", [0] * (EV_CAP * 4))
+        self.ev = array("i", [0] * (_EV_CAP * 4))
         self.ev_head = 0
         self.ev_tail = 0
         self.ev_lost = 0
 
     # ---- events (ring buffer, allocation-free) ------------------------------------------------------
     def push_ev(self, kind, a, b, c):
-        nxt = (self.ev_head + 1) % EV_CAP
+        nxt = (self.ev_head + 1) % _EV_CAP
         if nxt == self.ev_tail:
             self.ev_lost += 1
             return
@@ -102,7 +108,7 @@ class Hand:
         return self.ev_tail * 4
 
     def ev_done(self):
-        self.ev_tail = (self.ev_tail + 1) % EV_CAP
+        self.ev_tail = (self.ev_tail + 1) % _EV_CAP
 
     # ---- calibration ------------------------------------------------------------------------------
     def apply_calibration(self, obj, reason=None, source=""):

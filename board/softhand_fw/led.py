@@ -16,24 +16,33 @@ from softhand_shared import protocol
 
 from . import config
 
+try:
+    from micropython import const
+except ImportError:  # CPython
+    def const(v):
+        return v
+
+# Constants of this stage only (named, with units; config.py holds the shared ones).
+_LED_SLOT_MS = const(100)  # LED patterns are 20 slots of 100 ms (a 2 s frame); see led.py
+
 PAT_PRESET = (0x1, 0x5, 0x15)
-PAT_MOVING = 0x55555
-PAT_HOLDING = 0xFFFFF
-PAT_NO_OBJECT = 0x7C1F
-PAT_FAULT = 0x155
+_PAT_MOVING = const(0x55555)
+_PAT_HOLDING = const(0xFFFFF)
+_PAT_NO_OBJECT = const(0x7C1F)
+_PAT_FAULT = const(0x155)
 
 
 def pattern_for(hand):
     """The mask for the hand's current situation (see the table above)."""
     st = hand.state
     if hand.fault_code or not hand.calib_ok and st == protocol.STATE_IDLE:
-        return PAT_FAULT
+        return _PAT_FAULT
     if st == protocol.STATE_FORCE:
-        return PAT_NO_OBJECT if hand.lost() else PAT_HOLDING
+        return _PAT_NO_OBJECT if hand.lost() else _PAT_HOLDING
     if st == protocol.STATE_APPROACH or st == protocol.STATE_SWEEP or st == protocol.STATE_MANUAL:
-        return PAT_MOVING
+        return _PAT_MOVING
     if hand.no_object():
-        return PAT_NO_OBJECT
+        return _PAT_NO_OBJECT
     return PAT_PRESET[hand.active_preset()]
 
 
@@ -45,5 +54,5 @@ class LedDriver:
     def update(self, hand, t_ms):
         m = pattern_for(hand)
         self.mask = m
-        slot = (t_ms // config.LED_SLOT_MS) % 20
+        slot = (t_ms // _LED_SLOT_MS) % 20
         self.hw.set((m >> slot) & 1)

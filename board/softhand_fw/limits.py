@@ -2,12 +2,12 @@
 
 Checked every step by ``Limits.check_inputs(finger, dt_ms)`` (before control) and
 ``Limits.check_output(finger, duty_u16)`` (before the PWM write); each returns 0 or a fault code
-(protocol FAULT_*) and sets ``channel`` (CH_BEND, CH_FORCE, CH_PRESSURE, CH_VALVE):
+(protocol FAULT_*) and sets ``channel`` (1 bend, 2 force, 3 pressure, 4 valve: CH_NAMES):
 
 - ADC_RAIL (5): the bend input within RAIL_MARGIN counts of 0 or 65535 (open or shorted divider: a flex
   sensor is 10-200 kOhm, never that), or the FSR input at the top rail (FSR shorted; the bottom rail is a
   normal unloaded FSR, > 10 MOhm), or a fitted pressure sensor outside 5..95 % of supply (its output spans
-  10..90 %), for config.RAIL_MS in a row.
+  10..90 %), for _RAIL_MS in a row.
 - PRESSURE (4): chamber pressure above max_pressure_Pa on LIMIT_SAMPLES steps in a row (sensor fitted).
 - FORCE_CEILING (3): F_c above ceiling_mN on LIMIT_SAMPLES steps in a row while under closed-loop control
   (APPROACH, FORCE); in SWEEP/MANUAL there may be no internal-force model yet, so F_c is not meaningful.
@@ -22,14 +22,27 @@ from softhand_shared import protocol
 
 from . import config
 
-CH_NONE = 0
-CH_BEND = 1
-CH_FORCE = 2
-CH_PRESSURE = 3
-CH_VALVE = 4
+try:
+    from micropython import const
+except ImportError:  # CPython
+    def const(v):
+        return v
+
+# Constants of this stage only (named, with units; config.py holds the shared ones).
+_RAIL_MARGIN = const(64)  # counts within 64 of 0 or 65535 = at a rail
+_RAIL_MS = const(50)  # ... for this long = open or shorted divider
+_PRESS_RAIL_LO = const(3277)  # ratiometric sensor output below 5 % or above 95 % of supply = broken
+_PRESS_RAIL_HI = const(62258)
+_LIMIT_SAMPLES = const(3)  # pressure / ceiling above limit on 3 consecutive steps trips
+
+_CH_NONE = const(0)
+_CH_BEND = const(1)
+_CH_FORCE = const(2)
+_CH_PRESSURE = const(3)
+_CH_VALVE = const(4)
 CH_NAMES = ("none", "bend", "force", "pressure", "valve")
 
-_HI = 65535 - config.RAIL_MARGIN
+_HI = 65535 - _RAIL_MARGIN
 
 
 class Limits:
@@ -40,31 +53,31 @@ class Limits:
         self.press_n = 0
         self.ceil_n = 0
         self.inflate_ms = 0
-        self.channel = CH_NONE
+        self.channel = _CH_NONE
 
     def reset(self):
         self.rail_ms = 0
         self.press_n = 0
         self.ceil_n = 0
         self.inflate_ms = 0
-        self.channel = CH_NONE
+        self.channel = _CH_NONE
 
     def check_inputs(self, f, dt_ms):
         s = f.sense
         ch = 0
         b = s.bend_raw
-        if b <= config.RAIL_MARGIN or b >= _HI:
-            ch = CH_BEND
+        if b <= _RAIL_MARGIN or b >= _HI:
+            ch = _CH_BEND
         elif s.force_raw >= _HI:
-            ch = CH_FORCE
-        elif s.press_raw >= 0 and (s.press_raw < config.PRESS_RAIL_LO or s.press_raw > config.PRESS_RAIL_HI):
-            ch = CH_PRESSURE
+            ch = _CH_FORCE
+        elif s.press_raw >= 0 and (s.press_raw < _PRESS_RAIL_LO or s.press_raw > _PRESS_RAIL_HI):
+            ch = _CH_PRESSURE
         if ch:
             if ch != self.rail_ch:
                 self.rail_ms = 0
                 self.rail_ch = ch
             self.rail_ms += dt_ms
-            if self.rail_ms >= config.RAIL_MS:
+            if self.rail_ms >= _RAIL_MS:
                 self.channel = ch
                 return protocol.FAULT_ADC_RAIL
         else:
@@ -73,16 +86,16 @@ class Limits:
         p = self.params
         if s.press_raw >= 0 and s.press_Pa > p.max_pressure_Pa:
             self.press_n += 1
-            if self.press_n >= config.LIMIT_SAMPLES:
-                self.channel = CH_PRESSURE
+            if self.press_n >= _LIMIT_SAMPLES:
+                self.channel = _CH_PRESSURE
                 return protocol.FAULT_PRESSURE
         else:
             self.press_n = 0
         st = f.state
         if (st == protocol.STATE_APPROACH or st == protocol.STATE_FORCE) and f.est.fc_mN > p.ceiling_mN:
             self.ceil_n += 1
-            if self.ceil_n >= config.LIMIT_SAMPLES:
-                self.channel = CH_FORCE
+            if self.ceil_n >= _LIMIT_SAMPLES:
+                self.channel = _CH_FORCE
                 return protocol.FAULT_FORCE_CEILING
         else:
             self.ceil_n = 0
@@ -90,7 +103,7 @@ class Limits:
                 and f.valve.out_u16 > 0:
             self.inflate_ms += dt_ms
             if self.inflate_ms > p.max_inflate_ms:
-                self.channel = CH_VALVE
+                self.channel = _CH_VALVE
                 return protocol.FAULT_INFLATION_TIME
         else:
             self.inflate_ms = 0
@@ -98,6 +111,6 @@ class Limits:
 
     def check_output(self, f, duty_u16):
         if duty_u16 > self.params.max_duty_u16:
-            self.channel = CH_VALVE
+            self.channel = _CH_VALVE
             return protocol.FAULT_MAX_DUTY
         return 0

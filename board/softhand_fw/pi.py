@@ -25,6 +25,15 @@ from softhand_shared import sensors
 
 from . import config
 
+try:
+    from micropython import const
+except ImportError:  # CPython
+    def const(v):
+        return v
+
+# Constants of this stage only (named, with units; config.py holds the shared ones).
+_ERR_MAX_MN = const(50000)  # the force error fed to the PI is clamped to +-50 N
+
 _Q = 10
 
 
@@ -58,10 +67,10 @@ class PI:
         """Start so that the first output equals u0 exactly: I = u0 - P(e0) (no kick at the switch)."""
         self.reset(u0)
         e = target_mN - fc_mN
-        if e > config.ERR_MAX_MN:
-            e = config.ERR_MAX_MN
-        elif e < -config.ERR_MAX_MN:
-            e = -config.ERR_MAX_MN
+        if e > _ERR_MAX_MN:
+            e = _ERR_MAX_MN
+        elif e < -_ERR_MAX_MN:
+            e = -_ERR_MAX_MN
         i = (u0 - (self.kp * e) // 1000) << _Q
         top = self.u_max << _Q
         self.i_q10 = 0 if i < 0 else (top if i > top else i)
@@ -69,10 +78,10 @@ class PI:
     def update(self, target_mN, fc_mN):
         """One step: returns the duty_u16 command 0..u_max."""
         e = target_mN - fc_mN
-        if e > config.ERR_MAX_MN:
-            e = config.ERR_MAX_MN
-        elif e < -config.ERR_MAX_MN:
-            e = -config.ERR_MAX_MN
+        if e > _ERR_MAX_MN:
+            e = _ERR_MAX_MN
+        elif e < -_ERR_MAX_MN:
+            e = -_ERR_MAX_MN
         self.e = e
         p = (self.kp * e) // 1000
         i_top = self.u_max << _Q

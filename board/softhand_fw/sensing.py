@@ -15,6 +15,15 @@ from softhand_shared import sensors
 
 from . import config
 
+try:
+    from micropython import const
+except ImportError:  # CPython
+    def const(v):
+        return v
+
+# Constants of this stage only (named, with units; config.py holds the shared ones).
+_PRESSURE_PMAX_PA = const(689476)  # ASDX 0..100 psi gauge full scale
+
 
 class FingerSensing:
     def __init__(self, bend_in, force_in, press_in, model):
@@ -40,4 +49,4 @@ class FingerSensing:
         if self.press_in is not None:
             p = self.press_in.read_u16()
             self.press_raw = p
-            self.press_Pa = sensors.pressure_Pa(p, config.PRESSURE_PMAX_PA)
+            self.press_Pa = sensors.pressure_Pa(p, _PRESSURE_PMAX_PA)

@@ -1,6 +1,6 @@
 """Valve driver: requested duty -> the duty_u16 actually written to the 60 Hz PWM (thesis 4.1.2).
 
-The SMC VQ110U needs ~3.5 ms to open (config.VALVE_OPEN_US) and ~2 ms to close; a pulse shorter than the
+The SMC VQ110U needs ~3.5 ms to open (_VALVE_OPEN_US) and ~2 ms to close; a pulse shorter than the
 opening time gives no flow at all. At 60 Hz (16.67 ms period) that is any duty below
 config.VALVE_MIN_DUTY_U16 = 13763 (21 %). What this driver does with such requests:
 
@@ -18,6 +18,16 @@ value telemetry reports. Allocation-free.
 """
 from . import config
 
+try:
+    from micropython import const
+except ImportError:  # CPython
+    def const(v):
+        return v
+
+# Constants of this stage only (named, with units; config.py holds the shared ones).
+_VALVE_OPEN_US = const(3500)  # pulses shorter than this give no flow on the real valve
+_VALVE_HYST_U16 = const(1376)
+
 
 class ValveDriver:
     def __init__(self, hal_valve):
@@ -30,7 +40,7 @@ class ValveDriver:
             out = 0
         elif req_u16 >= config.VALVE_MIN_DUTY_U16:
             out = req_u16
-        elif self.on and req_u16 >= config.VALVE_MIN_DUTY_U16 - config.VALVE_HYST_U16:
+        elif self.on and req_u16 >= config.VALVE_MIN_DUTY_U16 - _VALVE_HYST_U16:
             out = config.VALVE_MIN_DUTY_U16
         else:
             out = 0

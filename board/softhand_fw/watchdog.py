@@ -17,9 +17,20 @@ use safe boot (button held at power-up) for long mpremote sessions.
 from . import config
 from . import hal
 
+try:
+    from micropython import const
+except ImportError:  # CPython
+    def const(v):
+        return v
+
+# Constants of this stage only (named, with units; config.py holds the shared ones).
+_WDT_TIMEOUT_MS = const(2000)  # rp2 allows up to 8388 ms; esp32 any
+_WDT_FEED_MS = const(200)  # machine.Timer period that feeds while the loop is alive
+_HEARTBEAT_MAX_MS = const(1000)  # a main loop silent this long is stalled: stop feeding -> reset
+
 
 class Watchdog:
-    def __init__(self, machine, clock, timeout_ms=config.WDT_TIMEOUT_MS, feed_ms=config.WDT_FEED_MS, timer_id=-1):
+    def __init__(self, machine, clock, timeout_ms=_WDT_TIMEOUT_MS, feed_ms=_WDT_FEED_MS, timer_id=-1):
         self.clock = clock
         self.clean = 0
         self.feeds = 0
@@ -34,7 +45,7 @@ class Watchdog:
         return Watchdog(machine, clock, timer_id=timer_id)
 
     def _cb(self, _t):
-        if self.clean or self.clock.ticks_diff(self.clock.ticks_ms(), self.beat_ms) < config.HEARTBEAT_MAX_MS:
+        if self.clean or self.clock.ticks_diff(self.clock.ticks_ms(), self.beat_ms) < _HEARTBEAT_MAX_MS:
             self.wdt.feed()
             self.feeds += 1
 
