@@ -313,3 +313,37 @@ def test_flash_calibration_uploads_in_chunks_and_compares_checksum(fitted):
 def test_calibrate_without_step_is_usage_error(capsys):
     code, _, err = run_cli(capsys, "calibrate")
     assert code == 2 and "record" in err
+
+
+def test_fit_reads_a_monitor_recording_of_a_sweep(tmp_path):
+    """`softhand monitor --record` writes one wide row per record (softhand.recorder): fit takes each finger's
+    SWEEP samples from it."""
+    from softhand import recorder
+    from softhand_shared import protocol
+    a = sweep_angles(120.0, 2400, 2)
+    rng = np.random.default_rng(9)
+    curves = {1: CURVES["cubic"][0], 3: CURVES["saturating"][0]}
+    lines = ["# softhand telemetry", "# board: monitor-test", ",".join(recorder.COLUMNS)]
+    for i, ai in enumerate(a):
+        fingers = []
+        for k in (1, 2, 3):
+            sweeping = k in curves and i >= 100              # the first second: not yet sweeping
+            fm = int(round(1000 * (curves[k](ai) + rng.normal(0, NOISE_N)))) if k in curves else 0
+            fd = dict.fromkeys(protocol.TELE_FINGER, 0)
+            fd.update({"state": 5 if sweeping else 0, "angle_cdeg": int(round(ai * 100)),
+                       "fm_mN": max(fm, 0) if sweeping else 9999, "press_raw": -1})
+            fingers.append(fd)
+        rec = dict.fromkeys(protocol.TELE_HEAD, 0)
+        rec.update({"seq": i, "t_ms": 10 * i, "hand_state": 5, "fingers": fingers})
+        lines.append(",".join(recorder.record_row(rec, 1.0e9 + i / 100.0)))
+    lines.append("# end records=%d" % a.size)
+    p = tmp_path / "mon.csv"
+    p.write_text("\n".join(lines) + "\n")
+    s = calibrate.fit_file(str(p), out_json=str(tmp_path / "c.json"))
+    assert sorted(s["fingers"]) == ["1", "3"]
+    assert all(s["fingers"][k]["n"] <= a.size - 100 for k in ("1", "3"))   # only the SWEEP rows
+    obj = calibrate.load_calibration(str(tmp_path / "c.json"))
+    g = list(np.linspace(0, 120, 25))
+    pred = calibrate.predict(obj, g)
+    for k, curve in curves.items():
+        assert np.abs(np.array(pred[str(k)]) - curve(np.array(g))).max() < NOISE_N

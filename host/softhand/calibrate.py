@@ -132,13 +132,14 @@ def read_sweep_csv(path):
     """Parse a sweep CSV (module docstring); raise CalibrateError naming the file and line on bad input.
 
     Accepts any column order and extra columns; needs finger, angle_deg and force_n with finite numbers
-    and finger in 1..3.
+    and finger in 1..3. Also reads a `softhand monitor --record` file recorded during a sweep (one wide row
+    per record, f1_angle_cdeg, f1_fm_mN, ...): each finger's samples in state SWEEP become its rows.
     """
     try:
         f = open(path, "r", encoding="utf-8", errors="strict", newline="")
     except OSError as e:
         raise CalibrateError("cannot read %s: %s" % (path, e.strerror or e))
-    meta, header, data = {}, None, {}
+    meta, header, table, wide = {}, None, [], None
     try:
         with f:
             for lineno, line in enumerate(f, 1):
@@ -156,11 +157,13 @@ def read_sweep_csv(path):
                     header = cells
                     if len(set(header)) != len(header):
                         raise CalibrateError("%s:%d: duplicate column names in %s" % (path, lineno, line))
+                    wide = [k for k in (1, 2, 3) if "f%d_angle_cdeg" % k in header and "f%d_fm_mN" % k in header]
                     missing = [c for c in REQUIRED_COLUMNS if c not in header]
-                    if missing:
+                    if missing and not wide:
                         raise CalibrateError("%s:%d: missing column(s) %s (need at least %s)"
                                              % (path, lineno, ", ".join(missing), ", ".join(REQUIRED_COLUMNS)))
-                    cols = {c: [] for c in header}
+                    if not missing:
+                        wide = None
                     continue
                 if len(cells) != len(header):
                     raise CalibrateError("%s:%d: %d values, the header has %d columns"
@@ -172,22 +175,46 @@ def read_sweep_csv(path):
                     raise CalibrateError("%s:%d: %r is not a number" % (path, lineno, bad))
                 if not all(math.isfinite(v) for v in vals):
                     raise CalibrateError("%s:%d: non-finite value" % (path, lineno))
-                row = dict(zip(header, vals))
-                fin = row["finger"]
-                if fin not in (1.0, 2.0, 3.0):
-                    raise CalibrateError("%s:%d: finger %s is not 1, 2 or 3" % (path, lineno, cells[header.index("finger")]))
-                data.setdefault(int(fin), []).append(vals)
+                if wide is None:
+                    fin = vals[header.index("finger")]
+                    if fin not in (1.0, 2.0, 3.0):
+                        raise CalibrateError("%s:%d: finger %s is not 1, 2 or 3"
+                                             % (path, lineno, cells[header.index("finger")]))
+                table.append(vals)
     except UnicodeDecodeError:
         raise CalibrateError("%s: not a text (UTF-8) file" % path)
     if header is None:
         raise CalibrateError("%s: no header line (expected columns %s)" % (path, ",".join(SWEEP_COLUMNS)))
-    if not data:
-        raise CalibrateError("%s: no data rows" % path)
+    if wide:
+        header, table = _long_from_wide(header, table, wide)
+    if not table:
+        raise CalibrateError("%s: no data rows%s" % (path, " in state SWEEP" if wide else ""))
+    arr = np.asarray(table, dtype=float)
+    fcol = arr[:, header.index("finger")]
     rows = {}
-    for fin, vals in data.items():
-        arr = np.asarray(vals, dtype=float)
-        rows[fin] = {c: arr[:, i] for i, c in enumerate(header)}
+    for fin in (1, 2, 3):
+        sel = arr[fcol == fin]
+        if sel.size:
+            rows[fin] = {c: sel[:, i] for i, c in enumerate(header)}
     return SweepData(meta, header, rows, path)
+
+
+def _long_from_wide(header, table, fingers):
+    """Monitor recordings (one row per record, per-finger columns f<k>_*) -> sweep rows per finger."""
+    ix = {c: i for i, c in enumerate(header)}
+    cols = ["finger", "angle_deg", "force_n"] + [c for c in ("seq", "t_ms") if c in ix]
+    per = [c for c in ("bend_raw", "force_raw", "duty_u16", "press_raw") if all("f%d_%s" % (k, c) in ix for k in fingers)]
+    out = []
+    for vals in table:
+        for k in fingers:
+            st = ix.get("f%d_state" % k)
+            if st is not None and vals[st] != STATE_SWEEP:
+                continue
+            row = [float(k), vals[ix["f%d_angle_cdeg" % k]] / 100.0, vals[ix["f%d_fm_mN" % k]] / 1000.0]
+            row += [vals[ix[c]] for c in cols[3:]]
+            row += [vals[ix["f%d_%s" % (k, c)]] for c in per]
+            out.append(row)
+    return cols + per, out
 
 
 def _is_float(s):
