@@ -347,3 +347,14 @@ def test_fit_reads_a_monitor_recording_of_a_sweep(tmp_path):
     pred = calibrate.predict(obj, g)
     for k, curve in curves.items():
         assert np.abs(np.array(pred[str(k)]) - curve(np.array(g))).max() < NOISE_N
+
+
+def test_fit_max_degree_limits_the_comparison(tmp_path, capsys):
+    csv = write_sweep(tmp_path / "s.csv", curves={2: CURVES["saturating"][0]})
+    code, out, err = run_cli(capsys, "calibrate", "fit", str(csv), "-o", str(tmp_path / "c.json"), "--json",
+                             "--max-degree", "4")
+    assert code == 0, err
+    f = json.loads(out)["fingers"]["2"]
+    assert f["degrees"] == [1, 2, 3, 4] and len(f["bic"]) == 4 and f["degree"] <= 4
+    code, _, err = run_cli(capsys, "calibrate", "fit", str(csv), "-o", str(tmp_path / "d.json"), "--max-degree", "11")
+    assert code == 1 and "--max-degree" in err and not (tmp_path / "d.json").exists()

@@ -793,7 +793,10 @@ def cmd_record(args):
 
 
 def cmd_fit(args):
-    summary = fit_file(args.csv, sensors_calib=args.sensors, out_json=args.output, plot_dir=args.plot)
+    if not 1 <= args.max_degree <= fixedpoint.MAX_DEGREE:
+        raise CalibrateError("--max-degree must be 1..%d" % fixedpoint.MAX_DEGREE)
+    summary = fit_file(args.csv, sensors_calib=args.sensors, out_json=args.output, plot_dir=args.plot,
+                       degrees=range(1, args.max_degree + 1))
     if args.json:
         s = dict(summary)
         s.pop("calibration")
@@ -909,6 +912,8 @@ def add_parser(subparsers):
     q.add_argument("-o", "--output", required=True, help="calibration JSON to write")
     q.add_argument("--sensors", help="calibration whose bend/FSR values to use (recomputes from raw counts)")
     q.add_argument("--plot", metavar="DIR", help="write bic.png, fits.png, residuals.png into DIR")
+    q.add_argument("--max-degree", type=int, default=fixedpoint.MAX_DEGREE, metavar="N",
+                   help="compare degrees 1..N only (default %d, thesis fig. 5.7)" % fixedpoint.MAX_DEGREE)
     q.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
     q.set_defaults(func=_run(cmd_fit))
 
