@@ -38,13 +38,15 @@ except ImportError:  # CPython (tools that import the module to read it)
         return v
 
 PWM_FREQ_HZ = const(60)       # thesis 4.1.2: valves at 60 Hz (same value as hal.py's)
-_MOD30 = 1 << 30              # MicroPython's ticks period: ticks_diff/ticks_add work modulo 2**30
-_MASK30 = _MOD30 - 1
-_HALF30 = 1 << 29
-_CP_WRAP_MS = 1 << 29         # supervisor.ticks_ms() period
-_LO_BITS = 19                 # ticks_us split: lo < 2**19, lo * 1000 < 2**29 (see Clock.ticks_us)
-_LO_MASK = (1 << _LO_BITS) - 1
-_HI_MASK = (1 << (30 - _LO_BITS)) - 1
+# MicroPython's ticks period is 2**30. 2**30 itself is NOT a small int on a 32-bit port (they end at
+# 2**30 - 1), and any arithmetic with it would allocate a big int: the tick code below only ever uses
+# the mask 2**30 - 1 and the half period 2**29, and keeps every intermediate within +-2**30.
+_MASK30 = const(0x3FFFFFFF)
+_HALF30 = const(0x20000000)
+_CP_WRAP_MS = const(0x20000000)   # supervisor.ticks_ms() period, 2**29
+_LO_BITS = const(19)          # ticks_us split: lo < 2**19, lo * 1000 < 2**29 (see Clock.ticks_us)
+_LO_MASK = const(0x7FFFF)     # 2**19 - 1
+_HI_MASK = const(0x7FF)       # 2**11 - 1
 # time.sleep() takes seconds as a float; floats are heap objects, so the sleeps the main loop asks for
 # (whole milliseconds up to one control period and then some) use these preallocated constants.
 _SLEEP_S = tuple(i / 1000 for i in range(21))
@@ -94,22 +96,28 @@ class Clock:
 
     def ticks_us(self):
         # (ms * 1000) mod 2**30 without forming ms * 1000 (up to 2**40): ms = hi * 2**19 + lo gives
-        # a = ((hi * 1000) mod 2**11) * 2**19 < 2**30 and b = lo * 1000 < 2**29; add modulo 2**30.
+        # a = ((hi * 1000) mod 2**11) * 2**19 < 2**30 and b = lo * 1000 < 2**29; (a + b) mod 2**30 is
+        # taken as s = (a - 2**29) + b in [-2**29, 2**30 - 1), then +-2**29 (a + b itself could overflow).
         ms = self.ticks_ms()
         a = (((ms >> _LO_BITS) * 1000) & _HI_MASK) << _LO_BITS
-        b = (ms & _LO_MASK) * 1000
-        if a >= _MOD30 - b:
-            return a - (_MOD30 - b)
-        return a + b
+        s = (a - _HALF30) + (ms & _LO_MASK) * 1000
+        if s >= _HALF30:
+            return s - _HALF30
+        return s + _HALF30
 
     def ticks_diff(self, a, b):
+        """a - b in (-2**29, 2**29] modulo 2**30, like time.ticks_diff (a, b ticks in [0, 2**30))."""
         d = (a - b) & _MASK30
         if d >= _HALF30:
-            return d - _MOD30
+            return (d - _HALF30) - _HALF30
         return d
 
     def ticks_add(self, a, d):
-        return (a + d) & _MASK30
+        """a + d modulo 2**30 (|d| < 2**29), via (a - 2**29 + d) so no sum leaves +-2**30."""
+        r = ((a - _HALF30) + d) & _MASK30
+        if r >= _HALF30:
+            return r - _HALF30
+        return r + _HALF30
 
     def sleep_us(self, n):
         if n <= 0:
@@ -135,9 +143,9 @@ class Clock:
     def _poll(self, now_ms):
         for tm in self.timers:
             if self.ticks_diff(now_ms, tm.due_ms) >= 0:
-                tm.due_ms = (tm.due_ms + tm.period_ms) & _MASK30
+                tm.due_ms = self.ticks_add(tm.due_ms, tm.period_ms)
                 if self.ticks_diff(now_ms, tm.due_ms) >= 0:  # fell behind: no burst of catch-up calls
-                    tm.due_ms = (now_ms + tm.period_ms) & _MASK30
+                    tm.due_ms = self.ticks_add(now_ms, tm.period_ms)
                 tm.callback(tm)
 
 
