@@ -6,8 +6,8 @@ Subcommands (exit codes as softhand.cli: 0 ok, 1 bad input / failed check, 2 usa
   thesis eq. 3.3, or the values a multimeter gave (``--r0/--r90``, as the thesis measured them, fig. 3.2);
 - ``force``: zero-load and known-weight captures for the FSR's conductance-force line (thesis 5.1.3 used a
   108.2 g battery): F_m = (G_uS - offset_uS) * gain;
-- ``record``: the board runs the free-space sweep (4.3: +2 % duty every 200 ms to 90 %, then down, repeated)
-  while every telemetry sample goes to a CSV;
+- ``record``: the board runs its free-space calibration sweep (thesis 4.3: +2 % duty every 200 ms; this
+  firmware ramps to 80 %, vents and rests, per cycle) while every telemetry sample goes to a CSV;
 - ``fit``: per finger BIC over degrees 1-10 with the automatic plausibility check (softhand.fit, thesis 3.3.2
   and 5.3), the contact threshold, quantisation with the board's own fixed-point code; writes calib.json;
 - ``predict``: F_i per finger at given angles by the board's evaluator (softhand_shared.fixedpoint);
@@ -50,8 +50,8 @@ from softhand_shared import fixedpoint, sensors
 REQUIRED_COLUMNS = ("finger", "angle_deg", "force_n")
 SWEEP_COLUMNS = ("seq", "t_ms", "finger", "angle_deg", "force_n", "bend_raw", "force_raw", "duty_u16", "press_raw")
 STATE_SWEEP = 5                      # DESIGN.md finger states
-# Fallback sweep cycle length for the progress bar when the board's reply does not say (thesis 4.3 ramp:
-# +2 % every 200 ms up to 90 % and back down = 18 s); only the progress estimate depends on it.
+# Fallback sweep cycle length for the progress bar when neither the board's reply nor the firmware's constants
+# say (thesis 4.3 ramp: +2 % every 200 ms up to 90 % and back down = 18 s); only the progress bar uses it.
 SWEEP_CYCLE_S = 2 * 45 * 0.2
 THESIS_WEIGHT_G = 108.2              # thesis 5.1.3: the battery used as a known load ...
 THESIS_WEIGHTS_G = (108.2, 216.4)    # ... once, then two of them
@@ -234,17 +234,13 @@ def recompute_from_raw(sweep, calib_obj):
         if c not in sweep.columns:
             raise CalibrateError("%s: --sensors needs the raw columns bend_raw and force_raw" % sweep.path)
     out = {}
-    div = calibmod_divider(calib_obj)
+    div = int(calib_obj["divider_ohm"])
     for fin, cols in sweep.rows.items():
         fc = calib_obj["fingers"][fin - 1]
         pairs = [sensors.finger_values(int(b), int(fr), fc, div) for b, fr in zip(cols["bend_raw"], cols["force_raw"])]
         arr = np.asarray(pairs, dtype=float).reshape(-1, 2)
         out[fin] = (arr[:, 0] / 100.0, arr[:, 1] / 1000.0)
     return out
-
-
-def calibmod_divider(calib_obj):
-    return int(calib_obj["divider_ohm"])
 
 
 # ------------------------------------------------------------------------------------------ fit
@@ -288,8 +284,8 @@ def fit_file(csv_path, sensors_calib=None, out_json=None, plot_dir=None, degrees
 
     csv_path: a sweep CSV. sensors_calib: None, a calibration dict or a path: its bend/fsr/divider go into the
     output and angle/F_m are recomputed from the raw counts with them; without it the CSV's angle_deg/force_n
-    are used and the base is the calibration recorded in the CSV header (else the shared example's sensor
-    values, noted in the summary). out_json: where to write calib.json (atomically; nothing on failure).
+    are used and the base is the calibration recorded in the CSV header (else the firmware's nominal sensor
+    values, nominal_calibration(); the summary's "base" says which). out_json: where to write calib.json (atomically; nothing on failure).
     plot_dir: write bic.png, fits.png, residuals.png there.
 
     Summary: {"csv", "output", "checksum", "base", "fingers": {"1": FingerFit.to_dict(), ...}, "plots"}.
