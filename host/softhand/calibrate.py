@@ -858,7 +858,10 @@ def _run(fn):
 def add_parser(subparsers):
     """Register ``calibrate`` and its subcommands on the top-level CLI's subparsers."""
     p = subparsers.add_parser("calibrate", help="calibrate the sensors and the internal-force model (thesis 4.3)",
-                              description=__doc__.split("\n\n")[0])
+                              description="The thesis's system-calibration phase (4.3): capture the flex "
+                              "sensors (bend) and FSRs (force), record the free-space sweep, fit the "
+                              "internal-force model (BIC with an automatic plausibility check), check it "
+                              "(predict) and write it to the board (flash).")
     sub = p.add_subparsers(dest="calibrate_command", metavar="STEP")
     p.set_defaults(func=lambda a: (p.print_help(sys.stderr), 2)[1])
 
