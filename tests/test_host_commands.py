@@ -19,12 +19,16 @@ from pathlib import Path
 import pytest
 
 from softhand import calibrate, deploy, link
+from softhand.demo import check_flash_confined
 from softhand.recorder import read_csv
 from softhand.sim.vboard import VirtualBoard
 from softhand.sim.world_client import send_event
 from softhand_shared import protocol, version
 
 pytestmark = [pytest.mark.timeout(120), pytest.mark.xdist_group("host_commands")]
+# The subject here is the commands over the serial link, not the firmware's heap budget (the firmware's
+# tests and test_host_deploy's .mpy deploy check that): the VM gets room, as in test_calibrate_sim.
+HEAP = os.environ.get("SOFTHAND_TEST_HEAP", "512k")
 
 
 @pytest.fixture(scope="module")
@@ -38,8 +42,9 @@ def hb(tmp_path_factory):
     _flash_with_firmware(flash, work)
     control = tmp / "world.fifo"
     vb = VirtualBoard(flash, object="none", plant_seed=3, seed=5, control=str(control),
-                      heapsize=os.environ.get("SOFTHAND_TEST_HEAP"))   # None: the simulator's board-sized heap
+                      heapsize=HEAP)
     dev = vb.start()
+    check_flash_confined(dev, flash)         # calibration writes /calib.json through the board
     with link.Board.open(dev) as b:          # wait until main.py answers
         b.ensure_running(timeout=30)
     yield vb, dev, str(control), tmp
@@ -210,6 +215,7 @@ def test_commands_against_softhand_sim_process(tmp_path):
     flash = tmp_path / "flash"
     (tmp_path / "mpy").mkdir()
     _flash_with_firmware(flash, tmp_path / "mpy")
+    # (`softhand sim` runs the VM at the simulator's board-sized heap: this also checks the .mpy firmware fits)
     sim = subprocess.Popen([sys.executable, "-m", "softhand", "sim", "--flash", str(flash), "--object", "rigid"],
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:

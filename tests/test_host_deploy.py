@@ -13,6 +13,7 @@ import pytest
 
 from softhand import deploy, link
 from softhand_shared import protocol, version
+from softhand.demo import check_flash_confined
 from softhand.sim.vboard import VirtualBoard
 
 pytestmark = pytest.mark.timeout(240)
@@ -47,6 +48,7 @@ def vboard(tmp_path):
     flash.mkdir()
     b = VirtualBoard(flash, object="none", heapsize=SOURCE_HEAP)
     b.start()
+    check_flash_confined(b.device, flash)      # never deploy into the host's own root
     yield b
     b.stop()
 
@@ -57,6 +59,7 @@ def vboard_budget(tmp_path):
     flash.mkdir()
     b = VirtualBoard(flash, object="none")        # the simulator's board-sized heap
     b.start()
+    check_flash_confined(b.device, flash)
     yield b
     b.stop()
 

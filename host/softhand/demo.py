@@ -28,6 +28,9 @@ import time
 from pathlib import Path
 
 from softhand import link
+from softhand.calibrate import CalibrateError
+from softhand.deploy import DeployError
+from softhand.recorder import RecorderError
 
 PLASTIC_CUP_MN = (500, 500, 1000)   # thesis table 5.1: the best plastic-cup forces, F1 + F2 = F3
 LIFT_M = 0.30                       # thesis 5.8: lifted 30 cm ...
@@ -47,6 +50,8 @@ def add_arguments(p):
     p.add_argument("--plant-seed", type=int, default=7, help="part-to-part seed of the simulated hand (default %(default)s)")
     p.add_argument("--cycles", type=int, default=None, help="calibration sweep cycles (default 2, --quick 1)")
     p.add_argument("--keep-flash", action="store_true", help="keep the virtual board's flash folder (printed)")
+    p.add_argument("--heap", default=None, metavar="SIZE",
+                   help="MicroPython VM heap of the virtual board, e.g. 512k (default: the simulator's board-sized heap)")
 
 
 def run_cli(args):
@@ -55,9 +60,9 @@ def run_cli(args):
     try:
         summary = run_demo(args.out, quick=args.quick, speed=args.speed, seed=args.seed,
                            plant_seed=args.plant_seed, cycles=args.cycles, keep_flash=args.keep_flash,
-                           progress=progress)
-    except (DemoError, link.LinkError) as e:
-        progress("FAILED: %s" % e)
+                           heapsize=args.heap, progress=progress)
+    except (DemoError, link.LinkError, CalibrateError, DeployError, RecorderError) as e:
+        progress("FAILED (%s): %s" % (type(e).__name__, e))
         return 1
     if args.json:
         print(json.dumps(summary, indent=1))
@@ -101,11 +106,19 @@ def load_truth(path):
     return out
 
 
-def clock_offset_ms(records, truth, finger=0):
-    """Board t_ms minus world t*1000, from the first record/sample where the finger's valve duty turns
-    on (both logs carry the duty the firmware wrote). None if either log never shows it."""
-    t_rec = next((r["t_ms"] for r in records if r["fingers"][finger]["duty_u16"] > 0), None)
-    t_tru = next((s["t"] * 1000.0 for s in truth if s.get("duty_u16", [0, 0, 0])[finger] > 0), None)
+def clock_offset_ms(records, truth):
+    """Board t_ms minus world t*1000, from the moment the valves open for the grasp: the first record
+    (of ``records``, the grasp phase) with any duty > 0, and the world's LAST switch from every valve
+    closed to one open (the sweep's activity comes earlier; after the release no valve opens again).
+    None if either log never shows it. Accurate to one truth period."""
+    t_rec = next((r["t_ms"] for r in records if any(fd["duty_u16"] > 0 for fd in r["fingers"])), None)
+    t_tru = None
+    prev_on = True
+    for s in truth:
+        on = any(d > 0 for d in s.get("duty_u16", (0, 0, 0)))
+        if on and not prev_on:
+            t_tru = s["t"] * 1000.0
+        prev_on = on
     if t_rec is None or t_tru is None:
         return None
     return t_rec - t_tru
@@ -175,6 +188,28 @@ def outcome_of(truth, t_from_s, t_to_s):
     return "not gripped"
 
 
+def check_flash_confined(dev, flash_dir, timeout=30.0):
+    """Raise DemoError unless the virtual board on ``dev`` sees ``flash_dir`` as its "/".
+
+    Deploy and calibration write /main.py, /lib/..., /calib.json through the board: on a simulator whose
+    flash mount failed they would land in the host's own root. A marker file written here must show up in
+    the board's ``os.listdir('/')``.
+    """
+    import secrets
+    from softhand import deploy
+    marker = ".softhand-flash-%s" % secrets.token_hex(4)
+    path = Path(flash_dir) / marker
+    path.write_text("")
+    try:
+        out = deploy.Mpremote(dev).run(["exec", "import os; print('CONFINED', %r in os.listdir('/'))" % marker],
+                                       timeout=timeout, what="checking the flash mount")
+    finally:
+        path.unlink()
+    if "CONFINED True" not in out:
+        raise DemoError("the virtual board's / is not its flash folder %s (the simulator's flash mount "
+                        "failed?): refusing to write to it" % flash_dir)
+
+
 class _Phase:
     """Consumes telemetry (every record to the recorder and to memory) while the demo waits."""
 
@@ -208,7 +243,7 @@ def _used_statuses(rec, targets):
 
 
 def run_demo(out_dir, quick=False, speed=1.0, seed=1, plant_seed=7, cycles=None, keep_flash=False,
-             progress=None):
+             heapsize=None, progress=None):
     """Run the demo (see the module doc); return the summary dict. Raises DemoError / LinkError."""
     from softhand import calibrate, deploy
     from softhand.recorder import TelemetryRecorder
@@ -229,11 +264,13 @@ def run_demo(out_dir, quick=False, speed=1.0, seed=1, plant_seed=7, cycles=None,
         truth_path.unlink()      # the world appends
     # the plastic cup is placed only after calibration: the sweep must bend the fingers in free space
     vb = VirtualBoard(flash, profile="pico", object="none", plant_seed=plant_seed, seed=seed, speed=speed,
-                      control=str(control), extra_config={"truth": str(truth_path)}, log=_LogToProgress(progress))
+                      control=str(control), extra_config={"truth": str(truth_path), "truth_period_ms": 5}, heapsize=heapsize,
+                      log=_LogToProgress(progress))
     summary = {"object": "plastic_cup", "speed": speed, "quick": bool(quick), "out": str(out)}
     try:
         dev = vb.start()
         progress("virtual board (plant seed %d, noise seed %d, speed %g) on %s" % (plant_seed, seed, speed, dev))
+        check_flash_confined(dev, flash)
         # .mpy: the board then need not compile ~150 KB of source in its 128 KB heap (as on a real Pico)
         dep = deploy.deploy(dev, mpy=True, profile="pico", progress=lambda m: progress("deploy: " + m))
         summary["deploy"] = {k: dep[k] for k in ("seconds", "bytes", "mpy_version", "arch", "firmware")}
@@ -338,25 +375,30 @@ def run_demo(out_dir, quick=False, speed=1.0, seed=1, plant_seed=7, cycles=None,
 
     truth = load_truth(truth_path)
     recs = ph.records
-    t_first = recs[0]["t_ms"] / 1000.0 - 0.5 if recs else 0.0
-    off = clock_offset_ms(recs, [x for x in truth if x["t"] >= t_first])
-    # both logs run on the world's virtual clock (ticks_ms = now // 1000), so the offset is 0 by design;
-    # the duty-onset estimate only checks that (truth is sampled every 10 ms)
-    summary["clock_check_ms"] = None if off is None else round(off, 1)
+    # board ticks_ms and the world's clock share a rate but not an origin: align them where the grasp
+    # first opens a valve (both logs carry the duty; truth every 5 ms = one control step)
     g = marks.get("grasp", 0) or 0
     rel = marks.get("release")
-    delays = contact_delays_ms(recs, truth, 0.0, t0_ms=g)
+    t_first = g / 1000.0
+    off = clock_offset_ms([r for r in recs if r["t_ms"] >= g], truth)
+    off = 0.0 if off is None else off
+    summary["clock_offset_ms"] = round(off, 1)
+
+    def w(t_ms):            # board ms -> world s
+        return (t_ms - off) / 1000.0
+
+    delays = contact_delays_ms(recs, truth, off, t0_ms=g)
     detect = []
     for i in range(3):
-        detect.append(next((r["t_ms"] / 1000.0 for r in recs if r["t_ms"] >= g and r["fingers"][i]["status"] in (2, 3)),
-                           None))
+        detect.append(next((r["t_ms"] for r in recs if r["t_ms"] >= g and r["fingers"][i]["status"] in (2, 3)), None))
     if "holding" in marks:
-        lift_s = marks["lift"] / 1000.0
-        settle = [None if d is None else settling_ms(truth, targets, d, lift_s)[i] for i, d in enumerate(detect)]
-        rmse = rmse_n(truth, targets, marks["holding"] / 1000.0, rel / 1000.0)
+        settle = [None if d is None else settling_ms(truth, targets, w(d), w(marks["lift"]))[i]
+                  for i, d in enumerate(detect)]
+        rmse = rmse_n(truth, targets, w(marks["holding"]), w(rel))
+        outcome = outcome_of(truth, w(g), w(rel))
     else:
         settle, rmse = [None] * 3, [None] * 3
-    outcome = outcome_of(truth, g / 1000.0, (rel or g) / 1000.0) if "holding" in marks else "not held"
+        outcome = "not held"
     summary.update(
         targets_mN=targets,
         contact_delay_ms=[None if d is None else round(d, 1) for d in delays],
