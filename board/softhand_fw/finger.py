@@ -32,6 +32,7 @@ from softhand_shared import protocol
 
 from . import config
 from .contact import ContactDetector
+from . import diagnostics
 from .estimation import Estimator
 from .limits import Limits
 from .pi import PI
@@ -75,6 +76,7 @@ class Finger:
         self.pi = PI(params.kp_u16_per_N, params.ki_u16_per_Ns, params.max_closure_u16)
         self.valve = ValveDriver(hal_valve)
         self.limits = Limits(params)
+        self.diag = diagnostics.new()    # plausibility checks' state (noise, stuck input, leak, stuck valve)
         self.state = IDLE
         self.status = protocol.STATUS_IDLE
         self.target_mN = 0
@@ -188,6 +190,9 @@ class Finger:
         st = self.state
         if st != FAULT:
             code = self.limits.check_inputs(self, dt_ms)
+            if not code:
+                code = diagnostics.check(self, self.diag, dt_ms)
+                self.limits.channel = diagnostics.channel(self.diag)
             if code:
                 self.new_fault = code
                 self.fault(code, self.limits.channel)
