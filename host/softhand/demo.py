@@ -410,7 +410,7 @@ def run_demo(out_dir, quick=False, speed=1.0, seed=1, plant_seed=7, cycles=None,
     )
     figs = list(fit.get("plots") or [])
     try:
-        figs.append(plot_grasp(recs, truth, targets, marks, figs_dir / "grasp.png"))
+        figs.append(plot_grasp(recs, truth, targets, marks, figs_dir / "grasp.png", off))
     except Exception as e:     # a figure must not hide the result
         progress("grasp figure failed: %s" % e)
     summary["figures"] = [str(f) for f in figs]
@@ -458,9 +458,10 @@ class _LogToProgress:
         pass
 
 
-def plot_grasp(records, truth, targets_mN, marks, path):
+def plot_grasp(records, truth, targets_mN, marks, path, offset_ms=0.0):
     """Figure like the thesis's 5.19/5.20: per finger true contact force (world), the board's estimate F_c
-    and the target over time, with the grasp phases marked; duty below. Returns the PNG path."""
+    and the target over time, with the grasp phases marked; duty below. ``offset_ms``: board t_ms minus
+    world t*1000 (clock_offset_ms). Returns the PNG path."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -468,8 +469,9 @@ def plot_grasp(records, truth, targets_mN, marks, path):
     path.parent.mkdir(parents=True, exist_ok=True)
     t0 = (marks.get("grasp") or (records[0]["t_ms"] if records else 0)) / 1000.0
     fig, axes = plt.subplots(4, 1, figsize=(10, 10), sharex=True)
-    tt = [s["t"] - t0 for s in truth if s["t"] >= t0 - 0.5]
-    ts = [s for s in truth if s["t"] >= t0 - 0.5]
+    t_end = (marks.get("end") or (records[-1]["t_ms"] if records else 0)) / 1000.0
+    ts = [s for s in truth if t0 - 0.5 <= s["t"] + offset_ms / 1000.0 <= t_end + 0.5]
+    tt = [s["t"] + offset_ms / 1000.0 - t0 for s in ts]
     tr = [r["t_ms"] / 1000.0 - t0 for r in records]
     for i in range(3):
         ax = axes[i]
