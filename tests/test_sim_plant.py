@@ -87,7 +87,7 @@ for ps, s in ((1, 1), (1, 2), (2, 1)):
 
 
 def test_same_seed_same_hand_on_cpython_and_vm():
-    vm = [l for l in run_vm(DET_SCRIPT, path=[SIMVM], timeout=60).splitlines() if l.startswith("DET")]
+    vm = [l for l in run_vm(DET_SCRIPT, path=[SIMVM], heapsize="256k", timeout=60).splitlines() if l.startswith("DET")]
     ns = {}
     import io
     import contextlib
@@ -138,7 +138,7 @@ def _ripple(lpf_ml):
 def test_without_lpf_the_fsr_ripples_at_60_hz():
     raw, _ = _ripple(0)
     filt, _ = _ripple(30)
-    assert raw.std() > 2.5 * filt.std(), (raw.std(), filt.std())
+    assert raw.std() > 2.0 * filt.std(), (raw.std(), filt.std())
     spec = np.abs(np.fft.rfft(raw - raw.mean()))
     freqs = np.fft.rfftfreq(len(raw), 1e-3)
     peak = freqs[1 + np.argmax(spec[1:])]

@@ -5,6 +5,7 @@ softhand.sim.vmproc, exactly as the scenario runner and the pty supervisor do. B
 """
 import json
 import os
+import resource
 import signal
 import subprocess
 import time
@@ -127,15 +128,21 @@ for k in range(2000):                     # 10 s of a 200 Hz loop, 9 channels pe
     d = time.ticks_diff(nxt, time.ticks_us())
     if d > 0:
         time.sleep_us(d)
-print("SPEEDUP", (W.now - v0) / utime.ticks_diff(utime.ticks_us(), w0))
+print("SPEEDUP", (W.now - v0) / utime.ticks_diff(utime.ticks_us(), w0), (W.now - v0) * 1e-6)
 """
 
 
 def test_world_runs_far_faster_than_real_time(tmp_path):
+    ru0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     p, _ = boot(tmp_path, SPEED_MAIN, duration_s=20.0, object="plastic_cup")
-    s = float(lines(p, "SPEEDUP")[0])
-    print("plant + world with a 200 Hz I/O loop: %.0fx real time" % s)
-    assert s >= 20.0                      # issue 3: >= 20x (the firmware's own cost is measured in test_sim_scenario)
+    ru1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    wall_x, virt_s = map(float, lines(p, "SPEEDUP")[0].split())
+    cpu_s = (ru1.ru_utime - ru0.ru_utime) + (ru1.ru_stime - ru0.ru_stime)   # the whole VM process, boot included
+    print("plant + world with a 200 Hz I/O loop: %.0fx real time by CPU time, %.0fx by wall time"
+          % (virt_s / cpu_s, wall_x))
+    # issue 3: >= 20x. CPU time, as the wall clock also counts whatever else shares the 2 cores; the
+    # firmware's own cost is in test_sim_scenario's closed-loop figure
+    assert virt_s / cpu_s >= 20.0
 
 
 # ------------------------------------------------------------------------------------------ time, timers

@@ -14,6 +14,7 @@ board printed (replies, EV lines, telemetry decoded with softhand_shared.protoco
 """
 import json
 import os
+import resource
 import shutil
 import subprocess
 import tempfile
@@ -279,7 +280,7 @@ def _execute(sc, flash, tmp, heapsize, timeout_s):
         flash, profile=sc.get("profile", "pico"), plant_seed=sc["plant_seed"], seed=sc["seed"],
         object=sc["object"], run_main=sc.get("run_main", True), state=state, result=result_path,
         ack_fifo=ack, truth=truth, events=events, duration_s=total_s, plant=plant,
-        truth_period_ms=int(sc.get("truth_period_ms", 10)))
+        truth_period_ms=int(sc.get("truth_period_ms", 10)), sim_frames=bool(sc.get("sim_frames", False)))
     env = vmproc.vm_env()
     cfg["simvm_path"] = vmproc.simvm_path(env)
     run = _Run(lines, bool(sc.get("record_telemetry")))
@@ -288,6 +289,7 @@ def _execute(sc, flash, tmp, heapsize, timeout_s):
     exits = []
     error = None
     t_vm = 0.0
+    cpu_vm = 0.0
     try:
         while True:
             if result_path.exists():
@@ -295,6 +297,7 @@ def _execute(sc, flash, tmp, heapsize, timeout_s):
             cfg_path = vmproc.write_config(cfg, tmp / "vm-config.json")
             argv = vmproc.vm_argv(cfg_path, interactive=False, heapsize=heapsize or sc.get("heapsize"))
             t0 = time.monotonic()
+            ru0 = resource.getrusage(resource.RUSAGE_CHILDREN)
             proc = subprocess.Popen(argv, env=env, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                     stderr=subprocess.PIPE, cwd=str(tmp))
             th = threading.Thread(target=run.reader, args=(proc, ack_fd), daemon=True)
@@ -312,6 +315,8 @@ def _execute(sc, flash, tmp, heapsize, timeout_s):
             th.join(10)
             te.join(5)
             t_vm += time.monotonic() - t0
+            ru1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+            cpu_vm += (ru1.ru_utime - ru0.ru_utime) + (ru1.ru_stime - ru0.ru_stime)
             try:
                 proc.stdin.close()
             except OSError:
@@ -338,10 +343,10 @@ def _execute(sc, flash, tmp, heapsize, timeout_s):
             world = json.loads(result_path.read_text())
         except ValueError:
             error = error or "the world's result file is not JSON"
-    return _assemble(sc, run, world, exits, error, truth, t_vm)
+    return _assemble(sc, run, world, exits, error, truth, t_vm, cpu_vm)
 
 
-def _assemble(sc, run, world, exits, error, truth_path, t_vm):
+def _assemble(sc, run, world, exits, error, truth_path, t_vm, cpu_vm=0.0):
     kind = sc["object"].get("kind", "none")
     ostate = world.get("object_state", "none")
     if kind == "none":
@@ -384,8 +389,12 @@ def _assemble(sc, run, world, exits, error, truth_path, t_vm):
         "boots": len(exits),
         "exits": [{"code": e["code"], "kind": e["kind"]} for e in exits],
         "console": run.console[-100:],
-        "timing": {"virtual_s": round(virtual_s, 4), "vm_wall_s": round(t_vm, 3),
-                   "speedup": round(virtual_s / t_vm, 2) if t_vm > 0 else None},
+        # speed-up over real time: by the VM processes' wall time, and by their CPU time (what an idle
+        # machine gives; the wall figure drops when other work shares the 2 cores)
+        "timing": {"virtual_s": round(virtual_s, 4), "vm_wall_s": round(t_vm, 3), "vm_cpu_s": round(cpu_vm, 3),
+                   "speedup": round(virtual_s / t_vm, 2) if t_vm > 0 else None,
+                   "speedup_cpu": round(virtual_s / cpu_vm, 2) if cpu_vm > 0 else None,
+                   "plant_s": round(world.get("sim_s", 0.0), 3)},
         "seeds": {"plant_seed": sc["plant_seed"], "seed": sc["seed"]},
     }
     if error and exits and exits[-1]["stderr"]:

@@ -56,8 +56,10 @@ EXIT_KINDS = {
 RESET_CAUSE = {"hard": "hard", "soft": "soft", "watchdog": "wdt", "power": "power"}
 
 # The simulator's own modules and tables take ~45 KB of the VM heap (measured: simvm_boot records it as
-# World.sim_heap_bytes); 128 KB is the board's budget (DESIGN), so the VM gets 128 KB + that, within 192 KB.
-DEFAULT_HEAPSIZE = "192k"
+# World.sim_heap_bytes); 128 KB is the board's budget (DESIGN), so the VM gets 128 KB + that, within 192 KB,
+# plus 8 KB for the flash mount that keeps ".." inside the flash folder (vm/simvm_flashfs.py: ~1.6 KB
+# resident; at 192k a 1 s empty scenario then ran out of heap in the firmware and in World.finish).
+DEFAULT_HEAPSIZE = "200k"
 
 
 def micropython_path():
@@ -125,32 +127,33 @@ def write_config(cfg, path):
 
 
 def mpy_cache():
-    """A folder of .mpy files compiled from vm/*.py (None if mpy-cross fails), refreshed when a source is newer.
+    """A folder of .mpy files compiled from vm/*.py (None if mpy-cross fails).
 
     Loading .mpy needs no compiler memory: the simulator's modules then cost the VM heap only their
     bytecode, and the cold ones (simvm_cold, simvm_params, imported on demand) load without a parse peak
-    next to a running firmware.
+    next to a running firmware. The folder is named by a hash of the sources, so checkouts with
+    different versions (parallel worktrees) never share or overwrite each other's files.
     """
+    import hashlib
     base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    d = Path(base) / "softhand" / "simvm-mpy"
+    srcs = [p for p in sorted(VM_DIR.glob("*.py")) if p.name != "simvm_boot.py"]   # the script stays source
+    h = hashlib.sha1()
+    for p in srcs:
+        h.update(p.name.encode() + b"\0" + p.read_bytes() + b"\0")
+    d = Path(base) / "softhand" / ("simvm-mpy-" + h.hexdigest()[:16])
     try:
+        if (d / "complete").exists():
+            return d
         d.mkdir(parents=True, exist_ok=True)
-        for src in sorted(VM_DIR.glob("*.py")):
-            if src.name == "simvm_boot.py":
-                continue            # run as the script: stays source
+        for src in srcs:
             out = d / (src.stem + ".mpy")
-            if out.exists() and out.stat().st_mtime >= src.stat().st_mtime:
-                continue
             tmp = d / (src.stem + ".mpy.tmp%d" % os.getpid())
             p = subprocess.run([sys.executable, "-m", "mpy_cross", "-s", src.name, "-o", str(tmp), str(src)],
                                capture_output=True, text=True, timeout=60)
             if p.returncode != 0:
                 return None
             os.replace(tmp, out)
-        # a .mpy whose source is gone must not shadow anything
-        for m in d.glob("*.mpy"):
-            if not (VM_DIR / (m.stem + ".py")).exists():
-                m.unlink()
+        (d / "complete").write_text("")
     except (OSError, subprocess.SubprocessError):
         return None
     return d

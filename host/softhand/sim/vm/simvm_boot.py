@@ -11,18 +11,53 @@ A SystemExit from main.py (sys.exit(), as on a board) is a soft reset.
 import sys
 
 
+SIM_BUDGET = 120 * 1024      # heap the simulator's set-up may use (its resident share is ~70 KB)
+
+
 def _main():
     import gc
     import io
     import json
     import os
 
+    # the VM puts this script's folder first on sys.path: drop it so the simulator's modules come from
+    # MICROPYPATH (the .mpy cache first: no compiler memory, see softhand.sim.vmproc.mpy_cache)
+    here = sys.argv[0].rsplit("/", 1)[0] if "/" in sys.argv[0] else ""
+    if sys.path and sys.path[0] == here:
+        sys.path.pop(0)
+
+    # Keep the firmware's heap in one piece: a placeholder takes the low end of the heap while the
+    # simulator sets itself up (its modules, tables and set-up garbage then all live at the top), and is
+    # freed before boot.py, so the firmware allocates from one large contiguous region as on a board
+    # (without it the set-up's scattered survivors leave no free block above a few KB).
     cfg_path = sys.argv[1] if len(sys.argv) > 1 else "simvm.json"
+    try:
+        cfg_bytes = os.stat(cfg_path)[6]
+    except OSError:
+        cfg_bytes = 0
+    gc.collect()
+    total = gc.mem_free() + gc.mem_alloc()
+    budget = SIM_BUDGET + 4 * cfg_bytes          # the parsed config (scenario events) lives up there too
+    hold = None
+    if total > budget + 32 * 1024:
+        try:
+            hold = bytearray(total - gc.mem_alloc() - budget)
+        except MemoryError:
+            hold = None
+
     with open(cfg_path) as f:
         cfg = json.load(f)
     cfg.setdefault("interactive", "-i" in sys.argv or bool(cfg.get("interactive")))
     import simvm_world
-    W = simvm_world.setup(cfg)
+    try:
+        W = simvm_world.setup(cfg)
+    except MemoryError:
+        # the set-up did not fit its budget (a big scenario): give it the whole heap and start over
+        # (nothing irreversible happens before the last step of the set-up: the state file is read
+        # first and rewritten only at the end)
+        hold = None
+        gc.collect()
+        W = simvm_world.setup(cfg)
     # preload: the fakes, and builtins/stdlib the firmware, the REPL helpers and mpremote use
     import machine   # noqa: F401  (the fake, via MICROPYPATH)
     import time      # noqa: F401
@@ -53,6 +88,8 @@ def _main():
             simvm_world.COLD_PATH = d
     sys.path[:] = ["", "/lib", ".frozen"]
     sys.atexit(W.at_exit)
+    hold = None
+    gc.collect()        # the set-up's garbage and the placeholder go before the firmware allocates
 
     def report(e):
         buf = io.StringIO()
@@ -60,7 +97,8 @@ def _main():
         out = []
         for line in buf.getvalue().split("\n"):
             # hide the simulator's own frames: on a board machine/time are C code
-            if line.startswith("  File ") and ("simvm_" in line or (vm_dir and vm_dir in line)):
+            if line.startswith("  File ") and ("simvm_" in line or (vm_dir and vm_dir in line)) \
+                    and not cfg.get("sim_frames"):
                 continue
             out.append(line)
         sys.stdout.write("\n".join(out))

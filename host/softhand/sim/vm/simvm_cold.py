@@ -59,7 +59,19 @@ def load_profile(name, flash_dir=None, repo_board=None):
 
 
 def init(self, cfg):
+    import gc
+    gc.collect()
+    # the long-lived buffers first, before the set-up's garbage: allocated low and together, they do not
+    # split the heap the firmware allocates from afterwards
+    self.codes = array.array("h", bytes(2 * simvm_plant.N_CH))
+    self.noise = array.array("b", bytes(1024))
+    self.btn_edges = array.array("q", bytes(8 * 128))
+    self.led_ring = array.array("q", bytes(8 * 256))
+    self.pins = bytearray(64)
+    self.mux_map = bytearray(b"\x09" * 16)
+    self.reserve = bytearray(6144)   # freed only to write the last snapshot/result (World._room)
     self.cfg = cfg
+    self.sim_us = 0
     self.exiting = 0
     self.in_script = False
     self.interactive = bool(cfg.get("interactive", False))
@@ -85,10 +97,8 @@ def init(self, cfg):
     self.duty = self.plant.duty              # PWM.duty_u16 writes land here (list of 3 ints)
     self.now = 0
     # --- ADC: base codes per channel (refreshed when time advances), per-read noise, DNL map ---
-    self.codes = array.array("h", bytes(2 * simvm_plant.N_CH))
     r = Rng(0xADC, self.seed)
     noise_lsb = float(opts.get("adc_noise_lsb", P.ADC_NOISE_LSB))
-    self.noise = array.array("b", bytes(1024))
     for i in range(1024):
         v = r.gauss(0.0, noise_lsb)
         self.noise[i] = int(v + 0.5) if v >= 0 else -int(-v + 0.5)
@@ -97,7 +107,6 @@ def init(self, cfg):
     self.dnl = 1 if opts.get("adc_dnl", opts["adc"] == "rp2040") else 0
     self.dnl_w = P.ADC_DNL_HALF_WIDTH
     # --- pins ---
-    self.pins = bytearray(64)
     self.led_pin = prof.get("led", -1)
     if self.led_pin is None:
         self.led_pin = -1
@@ -108,7 +117,6 @@ def init(self, cfg):
     self.adc_pin_ch = {}
     self.mux_sig = -1
     self.mux_sel = (-1, -1, -1, -1)
-    self.mux_map = bytearray(b"\x09" * 16)
     mux = prof.get("adc_mux")
     if mux:
         self.mux_sig = mux["sig"]
@@ -125,13 +133,11 @@ def init(self, cfg):
     self.mux_last = 9
     self.mux_prev = 9
     # button: toggle times (us) of the raw contact, pulled up (released = 1)
-    self.btn_edges = array.array("q", bytes(8 * 128))
     self.btn_n = 0
     self.btn_i = 0
     if self.btn_pin >= 0:
         self.pins[self.btn_pin] = 1
     # LED history ring: (t_ms, level) pairs
-    self.led_ring = array.array("q", bytes(8 * 256))
     self.led_n = 0
     # --- timers, watchdog, stall ---
     self.timers = []
@@ -167,6 +173,7 @@ def init(self, cfg):
     self._wall0 = 0
     self._virt0 = 0
     self.stats = {"host_events": 0}
+
     open_files(self)
     restore(self)
     self.plant.sense(self.codes)
@@ -205,35 +212,33 @@ def open_files(self):
                 self._restored = json.loads(txt)
         except (OSError, ValueError):
             self._restored = None
-        self.state_f = open(self.state_path, "w")
-        self._state_len = 0
+        self._state_len = 0     # the file is rewritten only at the end of restore()
 
 
 def restore(self):
+    """Resume the world from the state file's snapshot if it asks for it; then the file is rewritten
+    (resume cleared) - the last step of the set-up, so a set-up that fails earlier loses nothing."""
     s = self._restored
     self._restored = None
-    if s is None or not s.get("resume"):
-        self.save_state(False)
-        return
-    if s.get("plant_seed") != self.plant_seed:
-        self.save_state(False)
-        return
-    self.now = int(s["now"])
-    self.plant.restore(s["plant"])
-    self.duty = self.plant.duty
-    self.ev_i = int(s.get("ev_i", 0))
-    self.host_i = int(s.get("host_i", 0))
-    self.boots = int(s.get("boots", 1)) + 1
-    self.stats = s.get("stats", self.stats)
-    if "cause" in s and "reset_cause" not in self.cfg:
-        self.reset_cause = CAUSES.get(s["cause"], PWRON_RESET)
-    edges = s.get("btn_edges", [])
-    for i in range(len(edges)):
-        self.btn_edges[i] = edges[i]
-    self.btn_n = len(edges)
-    off = int(s.get("off_us", 0))
-    if off > 0:                       # power was off: the plant goes on with vented valves
-        self.plant.step_to(self.now + off)
-        self.now += off
-    self.plant.t_us = self.now if self.plant.t_us < self.now else self.plant.t_us
+    if s is not None and s.get("resume") and s.get("plant_seed") == self.plant_seed:
+        self.now = int(s["now"])
+        self.plant.restore(s["plant"])
+        self.duty = self.plant.duty
+        self.ev_i = int(s.get("ev_i", 0))
+        self.host_i = int(s.get("host_i", 0))
+        self.boots = int(s.get("boots", 1)) + 1
+        self.stats = s.get("stats", self.stats)
+        if "cause" in s and "reset_cause" not in self.cfg:
+            self.reset_cause = CAUSES.get(s["cause"], PWRON_RESET)
+        edges = s.get("btn_edges", [])
+        for i in range(len(edges)):
+            self.btn_edges[i] = edges[i]
+        self.btn_n = len(edges)
+        off = int(s.get("off_us", 0))
+        if off > 0:                       # power was off: the plant goes on with vented valves
+            self.plant.step_to(self.now + off)
+            self.now += off
+        self.plant.t_us = self.now if self.plant.t_us < self.now else self.plant.t_us
+    if self.state_path:
+        self.state_f = open(self.state_path, "w")
     self.save_state(False)

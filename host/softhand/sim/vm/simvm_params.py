@@ -36,7 +36,7 @@ BEND_SAT_KPA = 220.0         # mild stiffening: angle = k x / (1 + x / sat); 65 
 BEND_TAU_S = 0.08            # first-order lag of the silicone finger (unverified; the thesis's 100 ms ramps lag visibly)
 FINGER_N_PER_DEG = 0.12      # force the finger exerts per degree it is held short of its free angle
                              # (unverified; gives ~2.5 N at ~50 % duty on a can touched at 40 %, thesis 5.7)
-VIB_N_PER_KPA = 0.10         # FSR shake per kPa of pressure ripple (unfiltered chamber, thesis 5.2 Fig. 5.6)
+VIB_N_PER_KPA = 0.05         # FSR shake per kPa of pressure ripple (unfiltered chamber, thesis 5.2 Fig. 5.6)
 VIB_DEG_PER_KPA = 0.15       # bend-sensor shake per kPa of ripple
 VIB_TAU_S = 0.03             # the "slow" pressure the ripple is measured against
 
@@ -51,7 +51,7 @@ FSR_TURN_ON_N = 0.2          # turn-on ~0.2 N (datasheet); below it the conducta
 FSR_LEAK_US = 0.05           # unloaded > 10 MOhm (datasheet): 20 MOhm
 FSR_GAIN_SPREAD = 0.06       # part-to-part +-6 % (datasheet)
 FSR_NOISE_N = 0.15           # thesis 5.1.3: 15.97 g std on a 108.2 g load
-FSR_NOISE_TAU_S = 0.004      # noise correlation time (vibration-like, unverified)
+FSR_NOISE_TAU_S = 0.02       # noise correlation time: slow wander as in the thesis's 100 Hz traces (unverified)
 FSR_HYST = 0.10              # ~+10 % on unloading (datasheet)
 FSR_HYST_TAU_S = 3.0         # how long the loading history is remembered (unverified)
 FSR_DRIFT_PER_DECADE = 0.03  # < 5 % per decade of time under load (datasheet)

@@ -28,6 +28,7 @@ Per finger (thesis chapter 4/5 and plant-parameters.md "A lumped plant"):
   pressure output 10..90 % ratiometric; dividers as profiles.py documents; ADC codes (12 bit). The world
   adds the ADC's own per-read noise and DNL (simvm_world).
 """
+import array
 import math
 import sys
 
@@ -73,6 +74,8 @@ class P:
 
 
 del _P
+
+PS, PC, PSLOW, TH, FC, NOISE, ENV, TLOAD, MAXFC = 0, 1, 2, 3, 4, 5, 6, 7, 8   # Finger.s indices
 
 CH_BEND = 0      # channel index = kind * 3 + finger - 1; 9 = not connected
 CH_FORCE = 3
@@ -145,21 +148,92 @@ class Move:
 
 
 class Finger:
+    """One finger's parameters (``prm``, from simvm_params.hand) and state. The continuously changing
+    state lives unboxed in ``s`` (array of doubles): storing a float there leaves no long-lived float
+    object behind, so the simulator does not fragment the heap the firmware allocates from."""
+
     def __init__(self, prm):
         self.prm = prm
-        self.ps = 0.0         # valve node pressure, kPa
-        self.pc = 0.0         # chamber pressure, kPa
-        self.pslow = 0.0      # slow-filtered chamber pressure (ripple reference), kPa
-        self.theta = 0.0      # true bend angle, deg
-        self.fc = 0.0         # true contact force, N
-        self.noise = 0.0      # FSR noise process, N
-        self.env = 0.0        # hysteresis envelope, N
-        self.t_load = 0.0     # time under load (creep drift), s
+        # s[PS] valve node pressure kPa, s[PC] chamber kPa, s[PSLOW] slow-filtered chamber (ripple
+        # reference) kPa, s[TH] true angle deg, s[FC] true contact force N, s[NOISE] FSR noise N,
+        # s[ENV] hysteresis envelope N, s[TLOAD] time under load s, s[MAXFC] largest contact force N
+        self.s = array.array("d", bytes(8 * 9))
         self.jig = None       # finger held at this angle by a jig (calibrate bend)
         self.load_n = 0.0     # known external load on the FSR (calibrate force)
         self.valve = 0        # 0 ok, 1 stuck open, 2 stuck closed
         self.leak = False
-        self.max_fc = 0.0
+
+    @property
+    def ps(self):
+        return self.s[0]
+
+    @ps.setter
+    def ps(self, v):
+        self.s[0] = v
+
+    @property
+    def pc(self):
+        return self.s[1]
+
+    @pc.setter
+    def pc(self, v):
+        self.s[1] = v
+
+    @property
+    def pslow(self):
+        return self.s[2]
+
+    @pslow.setter
+    def pslow(self, v):
+        self.s[2] = v
+
+    @property
+    def theta(self):
+        return self.s[3]
+
+    @theta.setter
+    def theta(self, v):
+        self.s[3] = v
+
+    @property
+    def fc(self):
+        return self.s[4]
+
+    @fc.setter
+    def fc(self, v):
+        self.s[4] = v
+
+    @property
+    def noise(self):
+        return self.s[5]
+
+    @noise.setter
+    def noise(self, v):
+        self.s[5] = v
+
+    @property
+    def env(self):
+        return self.s[6]
+
+    @env.setter
+    def env(self, v):
+        self.s[6] = v
+
+    @property
+    def t_load(self):
+        return self.s[7]
+
+    @t_load.setter
+    def t_load(self, v):
+        self.s[7] = v
+
+    @property
+    def max_fc(self):
+        return self.s[8]
+
+    @max_fc.setter
+    def max_fc(self, v):
+        self.s[8] = v
 
     def internal_n(self, theta):
         """Bend-induced FSR load g(theta) in N (thesis 3.3): non-linear, per finger, 0 when flat."""
@@ -171,12 +245,12 @@ class Finger:
         return g if g > 0.0 else 0.0
 
     def state(self):
-        return [self.ps, self.pc, self.pslow, self.theta, self.fc, self.noise, self.env, self.t_load,
-                self.jig, self.load_n, self.valve, self.leak, self.max_fc]
+        return [list(self.s), self.jig, self.load_n, self.valve, self.leak]
 
-    def restore(self, s):
-        (self.ps, self.pc, self.pslow, self.theta, self.fc, self.noise, self.env, self.t_load,
-         self.jig, self.load_n, self.valve, self.leak, self.max_fc) = s
+    def restore(self, st):
+        for i in range(len(st[0])):
+            self.s[i] = st[0][i]
+        self.jig, self.load_n, self.valve, self.leak = st[1], st[2], st[3], st[4]
 
 
 class Plant:
@@ -208,6 +282,13 @@ class Plant:
         self.re = float(o.get("divider_ohm", P.DIVIDER_OHM))
         self.period_us = 1000000 // P.PWM_FREQ_HZ
         self.ch_fault = [0] * N_CH        # 0 ok, 1 open, 2 short, 3 stuck
+        self._fault_until = 0             # latest noise-burst end (us): the slow sensing path until then
+        g = Rng(0x6A55, self.seed)       # unit normals for the FSR noise process (one PRNG draw each)
+        # filled in place: a list of 256 fresh floats would be scattered across the heap between the
+        # garbage of their own computation and fragment it for the firmware
+        self._gauss = array.array("d", bytes(8 * 256))
+        for i in range(256):
+            self._gauss[i] = g.gauss()
         self.burst_until = [0] * N_CH     # noise burst end (us)
         self.burst_lsb = [0.0] * N_CH
         self.vref = 1.0
@@ -225,6 +306,7 @@ class Plant:
         # node volumes and time constants per finger (thesis 4.1.2 Fig. 4.7; values simvm_params)
         self._fac = None
         self._sense_k = None
+        self._vals = array.array("d", bytes(8 * 9))
         self.pn = []
         for f in self.fingers:
             fill = f.prm["fill_ms_per_ml"] * 1e-3
@@ -256,10 +338,10 @@ class Plant:
         crush = prm["crush_n"]
         self.obj = {
             "prm": prm,
-            "theta_c": list(prm["contact_deg"]),
+            "theta_c": array.array("d", prm["contact_deg"]),
             "crush": [crush, crush, crush],
-            "u": 0.0,               # sideways offset (deg of finger angle) towards finger 3
-            "slip": 0.0, "slip_v": 0.0,
+            # m[0] sideways offset (deg of finger angle) towards finger 3, m[1] slip m, m[2] slip speed m/s
+            "m": array.array("d", bytes(24)),
             "deformed": False, "dropped": False, "released": False,
             "gripped": False, "was_gripped": False,
         }
@@ -277,6 +359,7 @@ class Plant:
             for i in range(N_CH):
                 self.ch_fault[i] = 0
                 self.burst_until[i] = 0
+            self._fault_until = 0
             return
         if kind in ("leak", "stuck_open", "stuck_closed"):
             f = self.fingers[int(finger) - 1]
@@ -295,6 +378,8 @@ class Plant:
         elif kind == "noise":
             self.burst_until[ch] = until_us
             self.burst_lsb[ch] = float(lsb)
+            if until_us > self._fault_until:
+                self._fault_until = until_us
         else:
             raise ValueError("unknown fault kind %r" % (kind,))
 
@@ -334,9 +419,10 @@ class Plant:
         """True when nothing can change: valves shut, everything vented and flat, hand at rest."""
         for i in range(3):
             f = self.fingers[i]
-            if self.duty[i] or f.valve == 1 or f.pc > 1e-4 or f.ps > 1e-4 or f.theta > 1e-4 or f.fc > 0.0:
+            s = f.s
+            if self.duty[i] or f.valve == 1 or s[1] > 1e-4 or s[0] > 1e-4 or s[3] > 1e-4 or s[4] > 0.0:
                 return False
-            if f.jig is not None and f.jig != f.theta:   # a jig moved the finger (calibrate bend)
+            if f.jig is not None and f.jig != s[3]:   # a jig moved the finger (calibrate bend)
                 return False
         t = self.t_us * 1e-6
         return not (self.z.moving(t) or self.rot.moving(t))
@@ -385,8 +471,12 @@ class Plant:
             fac = self._factors(h)
         fingers = self.fingers
         duty = self.duty
+        if obj is not None:
+            tcs = obj["theta_c"]
+            om = obj["m"]
         for i in range(3):
             f = fingers[i]
+            s = f.s
             e_fill, e_vent, e_r, e_leak, e_slow, e_tau = fac[i]
             pn = self.pn[i]
             # --- valve and pneumatics (exact exponentials, operator split) ---
@@ -397,7 +487,7 @@ class Plant:
                 o = 0
             else:
                 o = self._open_us(t0, t0 + h, duty[i], T)
-            ps = f.ps
+            ps = s[0]
             if o == h:
                 ps = Ps + (ps - Ps) * e_fill
             elif o == 0:
@@ -414,7 +504,7 @@ class Plant:
                 vs = pn[0]
                 vc = pn[1]
                 vt = vs + vc
-                pc = f.pc
+                pc = s[1]
                 m = (vs * ps + vc * pc) / vt
                 d = (ps - pc) * e_r
                 ps = m + d * vc / vt
@@ -425,18 +515,18 @@ class Plant:
                 pc = pc * e_leak
                 if e_r <= 0.0:
                     ps = pc
-            f.ps = ps
-            f.pc = pc
-            f.pslow += (pc - f.pslow) * e_slow
+            s[0] = ps
+            s[1] = pc
+            s[2] += (pc - s[2]) * e_slow
             # --- bending with contact (linearised torque balance, exact exponential) ---
             if f.jig is not None:
-                f.theta = float(f.jig)
-                f.fc = 0.0
+                s[3] = f.jig
+                s[4] = 0.0
                 continue
             prm = f.prm
             x = pc - prm["bend_dead_kpa"]
             free = prm["bend_deg_per_kpa"] * x / (1.0 + x / P.BEND_SAT_KPA) if x > 0.0 else 0.0
-            th = f.theta
+            th = s[3]
             fc = 0.0
             if obj is not None:
                 a = prm["finger_n_per_deg"]
@@ -444,7 +534,8 @@ class Plant:
                 op = obj["prm"]
                 k = op["k_n_per_deg"]
                 k2 = op["k2"]
-                tc = obj["theta_c"][i] + (obj["u"] if i < 2 else -obj["u"])
+                u = om[0]
+                tc = tcs[i] + (u if i < 2 else -u)
                 dl = th - tc
                 if dl > 0.0:
                     f0 = k * dl * (1.0 + k2 * dl)
@@ -473,7 +564,7 @@ class Plant:
                         c0 = op["crush_n"]
                         post = op["post_yield"] * c0
                         d_new = post / k
-                        obj["theta_c"][i] += dl - d_new
+                        tcs[i] += dl - d_new
                         obj["crush"][i] = c0 * 0.8
                         fc = post
                         if not obj["deformed"]:
@@ -481,19 +572,20 @@ class Plant:
                             self.events.append((t0 * 1e-6, "deformed finger %d at %.2f N" % (i + 1, cr)))
             else:
                 th = free + (th - free) * e_tau
-            f.theta = th
-            f.fc = fc
-            if fc > f.max_fc:
-                f.max_fc = fc
+            s[3] = th
+            s[4] = fc
+            if fc > s[8]:
+                s[8] = fc
         if obj is not None:
             self._object(t0 * 1e-6 + hs, hs)
 
     def _object(self, t, hs):
         obj = self.obj
         op = obj["prm"]
-        f1 = self.fingers[0].fc
-        f2 = self.fingers[1].fc
-        f3 = self.fingers[2].fc
+        om = obj["m"]                  # [u, slip, slip_v]
+        f1 = self.fingers[0].s[4]
+        f2 = self.fingers[1].s[4]
+        f3 = self.fingers[2].s[4]
         f12 = f1 + f2
         gripped = f12 > 0.02 and f3 > 0.02
         obj["gripped"] = gripped
@@ -505,20 +597,20 @@ class Plant:
         else:
             z = zm.value(t)
         if z < 0.005:
-            obj["slip"] = 0.0
-            obj["slip_v"] = 0.0
+            om[1] = 0.0
+            om[2] = 0.0
             return
         # lifted: the object is carried only by friction
         if not gripped and not obj["was_gripped"]:
             self._drop(t, "not gripped when lifted")
             return
         du = hs * P.OBJECT_MOBILITY * (f12 - f3)
-        u = obj["u"] + du
+        u = om[0] + du
         if u > 15.0:
             u = 15.0
         elif u < -15.0:
             u = -15.0
-        obj["u"] = u
+        om[0] = u
         vz, az = self.z.vel_acc(t)
         phi = self.rot.value(t) * (math.pi / 180.0)
         w, al = self.rot.vel_acc(t)
@@ -530,12 +622,12 @@ class Plant:
                                   + lever * P.GRIP_RADIUS_M * abs(al) + P.GRIP_RADIUS_M * w * w)
         cap = op["mu"] * (f12 + f3) if gripped else 0.0
         if demand > cap:
-            obj["slip_v"] += (demand - cap) / op["mass_kg"] * hs
-            obj["slip"] += obj["slip_v"] * hs
-            if obj["slip"] > P.SLIP_DROP_M:
+            om[2] += (demand - cap) / op["mass_kg"] * hs
+            om[1] += om[2] * hs
+            if om[1] > P.SLIP_DROP_M:
                 self._drop(t, "slipped: grip %.3f N < load %.3f N" % (cap, demand))
         else:
-            obj["slip_v"] = 0.0
+            om[2] = 0.0
 
     def _drop(self, t, why):
         obj = self.obj
@@ -563,6 +655,16 @@ class Plant:
             return 4095.0
         return c
 
+    def _sense_consts(self):
+        """Per-finger sensor constants as tuples (dict lookups out of the per-refresh path)."""
+        out = []
+        for f in self.fingers:
+            q = f.prm
+            out.append((q["r0_ohm"], q["flex_s_per_deg"], q["vib_n_per_kpa"], q["hyst"], q["drift_per_decade"],
+                        q["fsr_gain"], q["internal_g_n"], q["internal_p"], q["internal_bump_n"],
+                        math.pi / q["internal_bump_w_deg"]))
+        return out
+
     def sense(self, codes):
         """Write each channel's 12-bit code (int, before per-read ADC noise) into ``codes`` (len >= 10)."""
         dt_us = self.t_us - self.sense_us
@@ -570,61 +672,96 @@ class Plant:
         if dt_us < 0:
             dt_us = 0
         dt = dt_us * 1e-6
-        exp = math.exp
-        re = self.re
-        vcc = P.VCC
         sc = self._sense_k
         if sc is None or sc[0] != dt_us:     # the refresh interval is usually constant (5 ms): cache
-            en = exp(-dt / P.FSR_NOISE_TAU_S)
+            en = math.exp(-dt / P.FSR_NOISE_TAU_S)
             sc = self._sense_k = (dt_us, en, P.FSR_NOISE_N * math.sqrt(1.0 - en * en),
-                                  exp(-dt / P.FSR_HYST_TAU_S))
+                                  math.exp(-dt / P.FSR_HYST_TAU_S), self._sense_consts())
         en = sc[1]
         sn = sc[2]
         eh = sc[3]
+        kk = sc[4]
+        re = self.re
+        k12 = 4095.0 / P.VCC
+        kdiv = 4095.0 * re                   # node code = 4095 R_E / (R_sensor + R_E) (profiles.py wiring)
+        g_on = P.FSR_US_PER_N * P.FSR_TURN_ON_N
+        f_on = P.FSR_TURN_ON_N
         rng = self.rng
-        vals = [0.0] * 9
+        gt = self._gauss
+        faults = self._any_fault()
+        rp = self.adc != "esp32s3"
+        pmax = P.PRESSURE_PMAX_KPA
+        vals = self._vals
         for i in range(3):
             f = self.fingers[i]
-            prm = f.prm
-            ripple = f.pc - f.pslow
-            th = f.theta + P.VIB_DEG_PER_KPA * ripple
-            if th < -5.0:
-                th = -5.0
-            rflex = prm["r0_ohm"] * (1.0 + prm["flex_s_per_deg"] * th)
-            vals[CH_BEND + i] = vcc * re / (rflex + re)
-            load = f.fc + f.internal_n(f.theta) + prm["vib_n_per_kpa"] * ripple + f.load_n
+            s = f.s
+            r0, sdeg, vib, hyst, drift, gain, gi, gp, gb, gw = kk[i]
+            ripple = s[1] - s[2]
+            th = s[3]
+            tm = th + P.VIB_DEG_PER_KPA * ripple
+            if tm < -5.0:
+                tm = -5.0
+            vb = kdiv / (r0 * (1.0 + sdeg * tm) + re)
+            # FSR load: contact + bend-induced internal force g(theta) (thesis eq. 3.4) + ripple shake
+            if th > 0.0:
+                g = gi * math.pow(th * (1.0 / 120.0), gp) + gb * math.sin(gw * th)
+                load = s[4] + (g if g > 0.0 else 0.0) + vib * ripple + f.load_n
+            else:
+                load = s[4] + vib * ripple + f.load_n
             if load < 0.0:
                 load = 0.0
-            env = f.env * eh
+            env = s[6] * eh
             if load > env:
                 env = load
-            f.env = env
-            fh = load + prm["hyst"] * (env - load)
-            if load > P.FSR_TURN_ON_N:
-                f.t_load += dt
+            s[6] = env
+            fh = load + hyst * (env - load)
+            if load > f_on:
+                s[7] += dt
+                fh = fh * (1.0 + drift * math.log10(1.0 + s[7]))
             else:
-                f.t_load = 0.0
-            fd = fh * (1.0 + prm["drift_per_decade"] * math.log10(1.0 + f.t_load)) if f.t_load > 0.0 else fh
-            f.noise = f.noise * en + sn * rng.gauss4()
-            # the thesis measured its 0.15 N under load (5.1.3); an unloaded strip reads a quiet open circuit
-            nl = load * 2.0
-            if nl > 1.0:
-                nl = 1.0
-            fe = prm["fsr_gain"] * fd + f.noise * nl
-            if fe >= P.FSR_TURN_ON_N:
-                g = P.FSR_US_PER_N * fe
+                s[7] = 0.0
+            rn = rng.next_u32()
+            s[5] = s[5] * en + sn * gt[rn & 255]
+            # the thesis measured its 0.15 N std under ~1-2 N loads (5.1.3); a lightly loaded strip near
+            # its turn-on is quieter (noise grows with the load up to 1 N), an unloaded one reads open
+            fe = gain * fh + s[5] * (load if load < 1.0 else 1.0)
+            if fe >= f_on:
+                gu = P.FSR_US_PER_N * fe
             elif fe > 0.0:
-                r = fe / P.FSR_TURN_ON_N
-                g = P.FSR_US_PER_N * P.FSR_TURN_ON_N * r * r * r
+                r = fe / f_on
+                gu = g_on * r * r * r
             else:
-                g = 0.0
-            g += P.FSR_LEAK_US
-            rfsr = 1e6 / g
-            vals[CH_FORCE + i] = vcc * re / (rfsr + re)
+                gu = 0.0
+            gu += P.FSR_LEAK_US
+            vf = kdiv * gu / (1e6 + re * gu)
             if self.pressure_sensor:
-                vals[CH_PRESS + i] = vcc * (0.1 + 0.8 * f.pc / P.PRESSURE_PMAX_KPA)
-        rp = self.adc != "esp32s3"
-        k12 = 4095.0 / P.VCC
+                vp = k12 * P.VCC * (0.1 + 0.8 * s[1] / pmax)
+            else:
+                vp = 0.0
+            if faults or not rp:
+                vals[i] = vb / k12
+                vals[3 + i] = vf / k12
+                vals[6 + i] = vp / k12
+            else:
+                codes[i] = int(vb + 0.5)
+                codes[3 + i] = int(vf + 0.5)
+                codes[6 + i] = int(vp + 0.5)
+        if faults or not rp:
+            self._sense_slow(codes, vals, rp, k12)
+        codes[9] = 0
+
+    def _any_fault(self):
+        if self._fault_until > self.t_us:
+            return True
+        for v in self.ch_fault:
+            if v:
+                return True
+        return False
+
+    def _sense_slow(self, codes, vals, rp, k12):
+        """Channel faults, noise bursts and the ESP32 ADC curve (volts in ``vals``)."""
+        rng = self.rng
+        vcc = P.VCC
         for ch in range(9):
             flt = self.ch_fault[ch]
             if flt == 3:
@@ -635,12 +772,7 @@ class Plant:
                 v = vcc                      # shorted sensor: node at 3V3
             else:
                 v = vals[ch]
-            if rp:
-                c = v * k12
-                if c < 0.0:
-                    c = 0.0
-            else:
-                c = self._adc_code(v)
+            c = v * k12 if rp else self._adc_code(v)
             if self.burst_until[ch] > self.t_us:
                 c += self.burst_lsb[ch] * rng.gauss4()
             c = int(c + 0.5)
@@ -649,11 +781,6 @@ class Plant:
             elif c > 4095:
                 c = 4095
             codes[ch] = c
-        if not self.pressure_sensor:
-            for ch in range(CH_PRESS, CH_PRESS + 3):
-                if not self.ch_fault[ch]:
-                    codes[ch] = 0
-        codes[9] = 0
 
     # ----- truth and state --------------------------------------------------------------------------
     def truth(self):
@@ -684,6 +811,8 @@ class Plant:
         o = None
         if self.obj is not None:
             o = dict(self.obj)
+            o["theta_c"] = list(o["theta_c"])
+            o["m"] = list(o["m"])
         return {"t_us": self.t_us, "sense_us": self.sense_us, "duty": list(self.duty),
                 "fingers": [f.state() for f in self.fingers], "rng": self.rng.s, "obj": o,
                 "z": self.z.state(), "rot": self.rot.state(), "ch_fault": list(self.ch_fault),
@@ -697,10 +826,15 @@ class Plant:
         for f, fs in zip(self.fingers, s["fingers"]):
             f.restore(fs)
         self.rng.s = int(s["rng"])
-        self.obj = s["obj"]
+        o = s["obj"]
+        if o is not None:
+            o["theta_c"] = array.array("d", o["theta_c"])
+            o["m"] = array.array("d", o["m"])
+        self.obj = o
         self.z.restore(s["z"])
         self.rot.restore(s["rot"])
         self.ch_fault = list(s["ch_fault"])
         self.burst_until = list(s["burst_until"])
+        self._fault_until = max(self.burst_until) if self.burst_until else 0
         self.burst_lsb = list(s["burst_lsb"])
         self.events = [tuple(e) for e in s.get("events", [])]

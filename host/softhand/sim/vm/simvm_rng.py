@@ -47,14 +47,16 @@ class Rng:
         return a + (b - a) * self.random()
 
     def gauss(self, mu=0.0, sigma=1.0):
-        # Irwin-Hall: the sum of 12 uniforms minus 6 has mean 0, variance 1 and tails to +-6 sigma;
-        # arithmetic only, so it is bit-identical on both interpreters.
-        t = 0.0
+        # Irwin-Hall: the sum of 12 uniforms minus 6 has mean 0, variance 1 and tails to +-6 sigma. Summed
+        # as integers (< 2**36, a small int) and turned into one float at the end: bit-identical on both
+        # interpreters, and a couple of float objects per draw instead of dozens (MicroPython boxes every
+        # float; a flood of them at set-up would fragment the heap the firmware gets).
+        t = 0
         for _ in range(12):
-            t += self.random()
-        return mu + sigma * (t - 6.0)
+            t += self.next_u32()
+        return mu + sigma * ((t - 25769803776) * INV32)
 
     def gauss4(self):
-        """Cheaper unit normal (sum of 4 uniforms, scaled to variance 1) for per-step sensor noise."""
-        t = self.random() + self.random() + self.random() + self.random()
-        return (t - 2.0) * 1.7320508075688772
+        """Cheaper unit normal (sum of 4 uniforms, scaled to variance 1)."""
+        t = self.next_u32() + self.next_u32() + self.next_u32() + self.next_u32()
+        return (t - 8589934592) * (INV32 * 1.7320508075688772)

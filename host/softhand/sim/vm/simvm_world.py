@@ -137,6 +137,8 @@ class World:
         """Snapshot the world into the state file (rewritten in place, padded: no truncate on the VM)."""
         if self.state_f is None:
             return
+        self.stats["sim_us"] = self.stats.get("sim_us", 0) + self.sim_us
+        self.sim_us = 0
         edges = [self.btn_edges[i] for i in range(self.btn_i, self.btn_n)]
         st = {"resume": bool(resume), "now": self.now, "plant_seed": self.plant_seed,
               "plant": self.plant.state(), "ev_i": self.ev_i, "host_i": self.host_i, "boots": self.boots,
@@ -222,6 +224,7 @@ class World:
 
     def _run_to(self, t):
         self._in_run = True
+        w0 = _rt.ticks_us()
         try:
             while True:
                 nd = self.next_due
@@ -246,6 +249,8 @@ class World:
             self.plant.sense(self.codes)
         finally:
             self._in_run = False
+            # the simulator's own cost (plant, events, files): "sim_cpu_us" in the result
+            self.sim_us += _rt.ticks_diff(_rt.ticks_us(), w0)
 
     def _handle_due(self, now):
         if now >= self.end_us:
@@ -337,6 +342,7 @@ class World:
             self.host_event(ev)
         elif do == "power_cut":
             self.duty[0] = self.duty[1] = self.duty[2] = 0
+            self._room()
             self.save_state(True, "power", int(float(ev.get("off_s", 0.5)) * 1000000))
             self._flush()
             self.exiting = EXIT_POWER_CUT
@@ -492,9 +498,10 @@ class World:
             self.truth_f.flush()
 
     def result(self):
+        """The world's view at the end: true forces, the object's fate, the plant's notable events."""
         pl = self.plant
         o = pl.obj
-        res = {
+        return {
             "virtual_s": self.now * 1e-6,
             "object_state": pl.object_state(),
             "max_true_force_n": [f.max_fc for f in pl.fingers],
@@ -507,21 +514,54 @@ class World:
             "deformed": bool(o and o["deformed"]),
             "released": bool(o and o["released"]),
             "was_gripped": bool(o and o["was_gripped"]),
-            "object": o["prm"] if o else None,
-            "plant_events": [list(e) for e in pl.events],
             "boots": self.boots,
-            "led": self.led_history()[-64:],
-            "hand": pl.hand,
+            # wall time the simulator itself took inside the VM processes (plant, events, files)
+            "sim_s": (self.stats.get("sim_us", 0) + self.sim_us) * 1e-6,
         }
-        return res
+
+    def _room(self):
+        """Free the emergency reserve and collect: the firmware may have left the heap full and in
+        pieces, and a result or a snapshot must still be written (the process ends right after)."""
+        self.reserve = None
+        import gc
+        gc.collect()
 
     def finish(self):
-        """Scenario time is up: write the result and end the VM (EXIT_DONE)."""
+        """Scenario time is up: write the result and end the VM (EXIT_DONE). Written piece by piece,
+        so no big string is needed in a heap the firmware has filled."""
+        self._room()
         if self.truth_f is not None:
             self.write_truth()
-        if self.result_f is not None:
-            self.result_f.write(json.dumps(self.result()))
-            self.result_f.flush()
+        f = self.result_f
+        if f is not None:
+            pl = self.plant
+            o = pl.obj
+            f.write("{")
+            for k, v in self.result().items():
+                f.write(json.dumps(k))
+                f.write(": ")
+                f.write(json.dumps(v))
+                f.write(", ")
+            f.write('"object": ')
+            f.write(json.dumps(o["prm"] if o else None))
+            f.write(', "plant_events": [')
+            for i in range(len(pl.events)):
+                if i:
+                    f.write(", ")
+                f.write(json.dumps(list(pl.events[i])))
+            f.write('], "led": [')
+            n = self.led_n
+            first = True
+            for k in range(max(0, n - 64), n):
+                j = (k % 128) * 2
+                if not first:
+                    f.write(", ")
+                first = False
+                f.write("[%d, %d]" % (self.led_ring[j], self.led_ring[j + 1]))
+            f.write('], "hand": ')
+            f.write(json.dumps(pl.hand))
+            f.write("}")
+            f.flush()
         self.exit_vm(EXIT_DONE, None)
 
     def _flush(self):
@@ -536,6 +576,7 @@ class World:
             raise SystemExit(self.exiting)
         self.duty[0] = self.duty[1] = self.duty[2] = 0
         if code != EXIT_DONE:
+            self._room()
             self.save_state(True, cause)
         self.exiting = code
         self._flush()
@@ -549,4 +590,5 @@ class World:
         """sys.atexit hook: any other normal exit (Ctrl-D soft reset at the REPL, sys.exit) resumes too."""
         if not self.exiting:
             self.duty[0] = self.duty[1] = self.duty[2] = 0
+            self._room()
             self.save_state(True, "soft")
