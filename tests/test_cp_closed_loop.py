@@ -164,10 +164,20 @@ R["keys_scans"] = r6.ctl.board.button.keys.scans
 from softhand_fw.watchdog import Watchdog
 wd = Watchdog.start(r6.ctl.board.machine, r6.clk)
 w = microcontroller.watchdog
-for _ in range(400):        # 2 s of loop iterations
-    r6.step()
-    wd.beat()
+wd_memerr = 0
+for _ in range(400):        # 2 s of loop iterations; the polled Timer fires inside the locked step
+    r6.clk.sleep_us(5000)
+    now = r6.clk.ticks_us()
+    micropython.heap_lock()
+    try:
+        r6.ctl.step(now)
+        wd.beat()
+    except MemoryError:
+        wd_memerr += 1
+    finally:
+        micropython.heap_unlock()
 R["wdt_alive"] = [w.mode, w.timeout, w.feeds > 0, w.expired()]
+R["wdt_memerr"] = wd_memerr
 f0 = w.feeds
 for _ in range(800):        # the loop stops beating (stuck, still reading the clock): feeding stops
     r6.clk.sleep_us(5000)
@@ -341,4 +351,5 @@ def test_watchdog_fed_while_alive_and_not_when_stalled(runs):
     _, c = runs
     mode, timeout_s, fed, expired = c["wdt_alive"]
     assert mode == "RESET" and timeout_s == 2.0 and fed and not expired
+    assert c["wdt_memerr"] == 0          # timer poll + feed inside the step allocate nothing
     assert c["wdt_stalled"] == [True, True]
