@@ -23,12 +23,36 @@ from softhand_shared import protocol as P
 
 from softhand_fw import config
 
+
+
+def _cfg(name, default):
+    # the firmware's value when config.py still exports it (some became module-private consts to save RAM)
+    return getattr(config, name, default)
+
+
+# The firmware's constants (config.py; limits.py keeps the rail/limit ones private), same values here.
+CONTROL_PERIOD_US = _cfg("CONTROL_PERIOD_US", 5000)
+MAX_DT_US = _cfg("MAX_DT_US", 20000)
+PRESSURE_PMAX_PA = _cfg("PRESSURE_PMAX_PA", 689476)
+VALVE_MIN_DUTY_U16 = _cfg("VALVE_MIN_DUTY_U16", 13763)
+VALVE_HYST_U16 = _cfg("VALVE_HYST_U16", 1376)
+CONTACT_SAMPLES = _cfg("CONTACT_SAMPLES", 3)
+LOST_MS = _cfg("LOST_MS", 200)
+HOLD_TOL_MN = _cfg("HOLD_TOL_MN", 100)
+HOLD_MS = _cfg("HOLD_MS", 100)
+NO_OBJECT_MS = _cfg("NO_OBJECT_MS", 1000)
+RELEASE_MS = _cfg("RELEASE_MS", 1000)
+DEFAULT_THRESHOLD_MN = _cfg("DEFAULT_THRESHOLD_MN", 400)
+RAIL_MARGIN = _cfg("RAIL_MARGIN", 64)
+RAIL_MS = _cfg("RAIL_MS", 50)
+LIMIT_SAMPLES = _cfg("LIMIT_SAMPLES", 3)
+
 IDLE = P.STATE_IDLE
 APPROACH = P.STATE_APPROACH
 FORCE = P.STATE_FORCE
 RELEASE = P.STATE_RELEASE
 FAULT = P.STATE_FAULT
-_HI = 65535 - config.RAIL_MARGIN
+_HI = 65535 - RAIL_MARGIN
 
 
 def med3(a, b, c):
@@ -85,7 +109,7 @@ class FSensing:
         if self.press_in is not None:
             p = self.press_in.read_u16()
             self.press_raw = p
-            self.press_Pa = (p - 6554) * (config.PRESSURE_PMAX_PA / 52428.0)
+            self.press_Pa = (p - 6554) * (PRESSURE_PMAX_PA / 52428.0)
 
 
 class FEstimator:
@@ -155,7 +179,7 @@ class FPI:
 
     def __init__(self, kp_u16_per_N, ki_u16_per_Ns, u_max):
         self.kp = float(kp_u16_per_N)
-        self.ki_dt = ki_u16_per_Ns * (config.CONTROL_PERIOD_US * 1e-6)
+        self.ki_dt = ki_u16_per_Ns * (CONTROL_PERIOD_US * 1e-6)
         self.u_max = float(u_max)
         self.i = 0.0
         self.u = 0.0
@@ -192,10 +216,10 @@ class FValve:
     def set(self, req):
         if req <= 0.0:
             out = 0
-        elif req >= config.VALVE_MIN_DUTY_U16:
+        elif req >= VALVE_MIN_DUTY_U16:
             out = int(req)
-        elif self.on and req >= config.VALVE_MIN_DUTY_U16 - config.VALVE_HYST_U16:
-            out = config.VALVE_MIN_DUTY_U16
+        elif self.on and req >= VALVE_MIN_DUTY_U16 - VALVE_HYST_U16:
+            out = VALVE_MIN_DUTY_U16
         else:
             out = 0
         self.on = 1 if out > 0 else 0
@@ -250,19 +274,19 @@ class FFinger:
     def _contact(self, fc, dt_s):
         th = self.threshold_N
         if fc > th:
-            if self.above < config.CONTACT_SAMPLES:
+            if self.above < CONTACT_SAMPLES:
                 self.above += 1
         else:
             self.above = 0
         if not self.contact:
-            if self.above >= config.CONTACT_SAMPLES:
+            if self.above >= CONTACT_SAMPLES:
                 self.contact = 1
                 self.low_s = 0.0
             return self.contact
         level = th if th < self.target_N else self.target_N
         if fc < level * 0.5:
             self.low_s += dt_s
-            if self.low_s >= config.LOST_MS * 1e-3:
+            if self.low_s >= LOST_MS * 1e-3:
                 self.lost = 1
         else:
             self.low_s = 0.0
@@ -272,22 +296,22 @@ class FFinger:
     def _limits(self, dt_s):
         s = self.sense
         b = s.bend_raw
-        if b <= config.RAIL_MARGIN or b >= _HI or s.force_raw >= _HI:
+        if b <= RAIL_MARGIN or b >= _HI or s.force_raw >= _HI:
             self.rail_s += dt_s
-            if self.rail_s >= config.RAIL_MS * 1e-3:
+            if self.rail_s >= RAIL_MS * 1e-3:
                 return P.FAULT_ADC_RAIL
         else:
             self.rail_s = 0.0
         if s.press_raw >= 0 and s.press_Pa > self.params.max_pressure_Pa:
             self.press_n += 1
-            if self.press_n >= config.LIMIT_SAMPLES:
+            if self.press_n >= LIMIT_SAMPLES:
                 return P.FAULT_PRESSURE
         else:
             self.press_n = 0
         st = self.state
         if (st == APPROACH or st == FORCE) and self.est.fc_N > self.params.ceiling_mN * 1e-3:
             self.ceil_n += 1
-            if self.ceil_n >= config.LIMIT_SAMPLES:
+            if self.ceil_n >= LIMIT_SAMPLES:
                 return P.FAULT_FORCE_CEILING
         else:
             self.ceil_n = 0
@@ -330,7 +354,7 @@ class FFinger:
                     self.req = min(self.req + p.ramp_step_u16, float(p.max_closure_u16))
                 if self.req >= p.max_closure_u16:
                     self.at_max_s += dt_s
-                    if self.at_max_s >= config.NO_OBJECT_MS * 1e-3:
+                    if self.at_max_s >= NO_OBJECT_MS * 1e-3:
                         self.req = 0.0
                         self.state = RELEASE
                         self.status = P.STATUS_NO_OBJECT
@@ -339,7 +363,7 @@ class FFinger:
             self._force(dt_s)
         elif st == RELEASE:
             self.req = 0.0
-            if self.t_s >= config.RELEASE_MS * 1e-3:
+            if self.t_s >= RELEASE_MS * 1e-3:
                 self.state = IDLE
         else:
             self.req = 0.0
@@ -360,11 +384,11 @@ class FFinger:
         else:
             err = abs(self.pi.e)
             tol = self.target_N * 0.1
-            if tol < config.HOLD_TOL_MN * 1e-3:
-                tol = config.HOLD_TOL_MN * 1e-3
+            if tol < HOLD_TOL_MN * 1e-3:
+                tol = HOLD_TOL_MN * 1e-3
             if err <= tol:
                 self.hold_s += dt_s
-                if self.hold_s >= config.HOLD_MS * 1e-3:
+                if self.hold_s >= HOLD_MS * 1e-3:
                     self.status = P.STATUS_HOLDING
             else:
                 self.hold_s = 0.0
@@ -379,7 +403,7 @@ class FHand:
             FFinger(i, FSensing(board.bend[i], board.force[i], press[i] if press else None,
                                 calib["fingers"][i], calib["divider_ohm"]),
                     FEstimator(calib["fingers"][i]), FValve(board.valves[i]), params,
-                    calib["fingers"][i].get("threshold_mN", config.DEFAULT_THRESHOLD_MN) * 1e-3)
+                    calib["fingers"][i].get("threshold_mN", DEFAULT_THRESHOLD_MN) * 1e-3)
             for i in range(3))
         self.state = IDLE
         self.fault_code = 0
@@ -475,10 +499,10 @@ class FController:
             dt = self.clock.ticks_diff(now_us, self.last_us)
             if dt < 0:
                 dt = 0
-            elif dt > config.MAX_DT_US:
-                dt = config.MAX_DT_US
+            elif dt > MAX_DT_US:
+                dt = MAX_DT_US
         else:
-            dt = config.CONTROL_PERIOD_US
+            dt = CONTROL_PERIOD_US
             self.started = 1
         self.last_us = now_us
         self.t_s += dt * 1e-6

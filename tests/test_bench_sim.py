@@ -1,0 +1,79 @@
+"""The simulator-side benchmark code RUNS (tools/bench_sim.py, bench_acc.py, bench_tele.py, bench.py):
+one calibration, one small run of every thesis protocol, 2 s of telemetry, and the report writer on
+the accuracy section. Sizes are the smallest that exercise each code path; figures are not judged here
+(BENCHMARKS.md does that), only that each measurement produced the quantity it reports.
+"""
+import math
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tools"))
+
+import bench_sim as B  # noqa: E402
+
+# one worker runs them all (make test uses --dist loadgroup): the calibration fixture is made once
+pytestmark = [pytest.mark.vm, pytest.mark.timeout(300), pytest.mark.xdist_group("bench_sim")]
+
+
+@pytest.fixture(scope="module")
+def sb(tmp_path_factory):
+    s = B.SimBench(tmp_path_factory.mktemp("simbench"), timeout_s=240)
+    s.calibrate(1)
+    return s
+
+
+def _num(v):
+    return isinstance(v, (int, float)) and not (isinstance(v, float) and math.isnan(v))
+
+
+def test_calibration_and_accuracy(sb):
+    import bench_acc
+    assert sb.cal_info[1]["rows"] > 100
+    rows = bench_acc.calibration_accuracy(sb.cals[1], sb.sweep_csv(1))
+    assert [r["finger"] for r in rows] == [1, 2, 3]
+    for r in rows:
+        assert r["n_cdeg"] > 100 and r["bend_counts"] > 100 and r["fsr_counts"] > 100
+        assert all(_num(r[k]) for k in ("fi_worst_mN", "fi_arith_worst_mN", "fm_worst_mN", "fc_worst_mN"))
+
+
+def test_contact_and_free_space(sb):
+    cd = B.contact_detection(sb, [(1, 2)])
+    assert [r["finger"] for r in cd] == [1, 2, 3]
+    assert any(r["detect_s"] is not None for r in cd)        # the can is in reach: contact is seen
+    fs = B.free_space(sb, [(1, 101)], 1)
+    assert fs[0]["attempts"] == 1 and len(fs[0]["false"]) == 3
+    assert fs[0]["virtual_s"] >= 12.0
+
+
+def test_estimation_and_one_finger(sb):
+    ee = B.estimation_error(sb, 1, (55.0,), (2000,), hold_s=1.0)
+    assert len(ee) == 3 and all(_num(r["mean_true_n"]) for r in ee)
+    of = B.one_finger(sb, 1, targets_mN=(2500,), gains={"Kp 10 Ki 1.5": B.GAINS["Kp 10 Ki 1.5"]}, dur=9.0)
+    assert of[0]["detect_s"] is not None and _num(of[0]["rmse_true_from_contact_n"])
+
+
+def test_three_finger_step_and_grasp(sb):
+    st = B.three_finger_step(sb, 1, t_change=7.0, dur=9.0)
+    assert len(st["closed"]) == 3 and len(st["open"]) == 3
+    assert all(len(o["duty_u16"]) == 2 for o in st["open"])
+    gt = B.grasp_trials(sb, ("paper_cup",), (B.BEST_LEVEL["paper_cup"],), 1, [1])
+    assert gt[0]["outcome"] in ("held", "dropped", "deformed", "released", "untouched")
+
+
+def test_telemetry_rate(sb, tmp_path):
+    import bench_tele
+    res = bench_tele.telemetry_rates(sb.flash_tpl, tmp_path / "tele", rates=(100,), seconds=2.0, heapsize=sb.heap)
+    r = res["rows"][0]
+    assert r["requested_hz"] == 100 and r["records"] > 0 and r["wall_s"] >= 2.0
+
+
+def test_report_writer(tmp_path):
+    import bench
+    out = tmp_path / "B.md"
+    assert bench.main(["--quick", "--only", "accuracy", "--out", str(out), "--workdir", str(tmp_path / "w")]) == 0
+    text = out.read_text()
+    assert "## 3. Fixed-point accuracy" in text and "## Targets" in text and "Quick mode" in text
+    assert "not measured" in text          # sections not run are marked so in the targets table
