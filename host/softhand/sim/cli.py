@@ -1,7 +1,7 @@
 """``softhand sim``: a virtual board on a pseudo-terminal; ``softhand sim run``: a headless scenario.
 
 ``softhand sim [--flash DIR] [--object KIND] [--plant-seed N] [--seed N] [--link PATH]
-[--profile pico|esp32s3] [--speed X] [--control PATH]`` starts a VirtualBoard (real time), prints its
+[--profile pico|esp32s3] [--speed X] [--control PATH] [--heapsize SIZE]`` starts a VirtualBoard (real time), prints its
 device path on stdout (one line, so scripts can read it) and runs until Ctrl-C or SIGTERM, then stops
 the VM. ``--flash DIR`` is the board's flash and persists between runs; the default is
 ``$XDG_CACHE_HOME/softhand/sim-flash`` (``~/.cache/softhand/sim-flash``). A fresh flash holds no
@@ -40,7 +40,11 @@ def add_parser(subparsers):
     p.add_argument("--speed", type=float, default=1.0, metavar="X",
                    help="virtual time per real second (1.0 = real time)")
     p.add_argument("--control", metavar="PATH",
-                   help="control path for scripting the world while it runs (passed to the VM side)")
+                   help="control FIFO (created if missing) for scripting the world while it runs: one JSON "
+                        "event per line, e.g. {\"do\": \"press_button\"} (softhand.sim.world_client)")
+    p.add_argument("--heapsize", metavar="SIZE",
+                   help="VM heap, e.g. 256k (default: softhand.sim.vmproc's, the board budget plus the "
+                        "simulator's share)")
     p.set_defaults(func=cmd_sim)
     sub = p.add_subparsers(dest="sim_command", metavar="SUBCOMMAND")
     r = sub.add_parser("run", help="run a scenario JSON headless in virtual time",
@@ -58,7 +62,8 @@ def cmd_sim(args):
 
     flash = Path(args.flash).expanduser() if args.flash else default_flash_dir()
     board = VirtualBoard(flash, profile=args.profile, object=args.object, plant_seed=args.plant_seed,
-                         seed=args.seed, link=args.link, speed=args.speed, control=args.control)
+                         seed=args.seed, link=args.link, speed=args.speed, control=args.control,
+                         heapsize=args.heapsize)
     done = threading.Event()
 
     def on_signal(signum, frame):

@@ -57,7 +57,7 @@ _LONE_LF = re.compile(rb"(?<!\r)\n")
 _BANNER_RE = re.compile(rb"MicroPython [^\r\n]*\r\n" + re.escape(FRIENDLY_MARK) + rb">>> ")
 
 OUT_HIGH_BYTES = 1 << 16       # VM output queued for a connected host before the VM is made to wait
-OUT_STALL_S = 1.0              # a connected host that reads nothing this long: drop instead of waiting
+OUT_STALL_S = 2.0              # a connected host that reads nothing this long: drop instead of waiting
 IN_LIMIT_BYTES = 1 << 16       # host input kept while the VM restarts
 RAW_RESTART_TIMEOUT_S = 15.0   # longest wait for a restarted VM to reach its raw REPL
 EXIT_WAIT_S = 3.0              # longest wait for a VM whose console closed to exit
