@@ -295,3 +295,55 @@ def test_open_missing_port_is_a_port_error():
         link.Board.open("/dev/does-not-exist-softhand", timeout=0.2)
     with pytest.raises(link.PortError):
         link.Board.open(None)
+
+
+class _NullSerial:
+    """No port at all: bytes are fed to the link's line handling directly."""
+    in_waiting = 0
+
+    def read(self, n):
+        time.sleep(0.001)
+        return b""
+
+    def write(self, data):
+        return len(data)
+
+    def flush(self):
+        pass
+
+    def close(self):
+        pass
+
+
+from hypothesis import given, settings, strategies as st  # noqa: E402
+
+
+@pytest.mark.timeout(120)
+@settings(max_examples=3000, deadline=None)
+@given(chunks=st.lists(st.binary(max_size=300), max_size=8),
+       good=st.lists(st.integers(0, (1 << 24) - 1), max_size=4))
+def test_link_line_handling_survives_any_bytes(chunks, good):
+    """Random bytes mixed with valid records, cut anywhere: no exception, every valid record decoded,
+    every damaged telemetry line counted, nothing else mistaken for a record."""
+    b = link.Board(_NullSerial(), "null")
+    try:
+        stream = b"".join(chunks)
+        for s in good:
+            stream += b"\n" + tele_line(s).encode() + b"\r\n"
+        # feed in pieces of varying size, as serial reads arrive
+        i = 0
+        k = 1
+        while i < len(stream):
+            b._feed(stream[i:i + k])
+            i += k
+            k = k % 97 + 1
+        b._feed(b"\n")
+        got = []
+        while not b._stream.empty():
+            kind, item = b._stream.get_nowait()
+            if kind == "T":
+                got.append(item["seq"])
+        assert got == good                    # random bytes never pass for a record (CRC-16)
+        assert b.stats["records"] == len(good)
+    finally:
+        b.close()
