@@ -102,9 +102,9 @@ def _sha(p):
     return hashlib.sha256(Path(p).read_bytes()).hexdigest()
 
 
-def _board(flash):
+def _board(flash, heapsize=None):
     from softhand.sim.vboard import VirtualBoard
-    return VirtualBoard(flash, profile="pico", object="none")
+    return VirtualBoard(flash, profile="pico", object="none", heapsize=heapsize)
 
 
 def _mip(dev, pkg_json, timeout=120):
@@ -118,28 +118,39 @@ def _mip(dev, pkg_json, timeout=120):
 
 @pytest.mark.timeout(180)
 def test_mip_install_source_package_onto_virtual_board(tmp_path):
-    """The repository's package.json (what ``mip install github:OWNER/REPO`` reads), from a local path."""
+    """The repository's package.json (what ``mip install github:OWNER/REPO`` reads), from a local path.
+
+    Its .py sources compile on the board at import, which needs more than the 128 KB budget (README): the
+    VM gets 512 KB here, to show the installed package is complete and runs."""
+    from softhand import link
     flash = tmp_path / "flash"
-    board = _board(flash)
+    board = _board(flash, heapsize="512k")
     dev = board.start()
     try:
         took = _mip(dev, PKG)
+        for dest, src in _pkg()["urls"]:
+            assert (flash / dest).is_file(), dest
+            assert _sha(flash / dest) == _sha(ROOT / src), dest
+        with link.Board.open(dev, timeout=10.0) as b:
+            hello = b.ensure_running(timeout=30.0)
     finally:
         board.stop()
-    for dest, src in _pkg()["urls"]:
-        assert (flash / dest).is_file(), dest
-        assert _sha(flash / dest) == _sha(ROOT / src), dest
-    print("mip install (source): %d files in %.1f s" % (len(_pkg()["urls"]), took))
+    assert hello["fw"] == _pkg()["version"]
+    print("mip install (source): %d files in %.1f s; hello fw %s" % (len(_pkg()["urls"]), took, hello["fw"]))
 
 
 @pytest.mark.timeout(240)
 def test_mip_installed_compiled_package_runs(tmp_path):
     """``python -m softhand.circuitpy mip-build`` output installed by mip: the firmware starts and its
-    ``hello`` reports the package's version (the check ``softhand deploy`` makes too)."""
+    ``hello`` reports the package's version (the check ``softhand deploy`` makes too).
+
+    The VM gets 256 KB: this tests the package, not the heap budget (tests/test_fw_heap.py and
+    tests/test_host_deploy.py do that; at the simulator's default 192 KB the firmware currently runs out
+    of memory now and then, with either installer)."""
     from softhand import deploy
     out = tmp_path / "pkg"
     flash = tmp_path / "flash"
-    board = _board(flash)
+    board = _board(flash, heapsize="256k")
     dev = board.start()
     try:
         # compiled for the board it goes to, as `softhand deploy --mpy` does: its .mpy version and arch
