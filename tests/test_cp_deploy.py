@@ -78,6 +78,19 @@ def test_deploy_refuses_a_folder_that_is_not_circuitpy(tmp_path):
         circuitpy.deploy_circuitpy(_drive(tmp_path), profile="arduino")
 
 
+def test_boot_out_checks_version_and_chip(tmp_path):
+    d = _drive(tmp_path)
+    info = circuitpy.read_boot_out(d)
+    assert info == {"version": (9, 2, 1), "board": "Raspberry Pi Pico with rp2040", "chip": "rp2040"}
+    with pytest.raises(circuitpy.DeployError, match="not wired for this board"):
+        circuitpy.deploy_circuitpy(d, profile="esp32s3")
+    assert not (d / "code.py").exists()
+    (d / "boot_out.txt").write_text("Adafruit CircuitPython 6.3.0 on 2021-06-01; Raspberry Pi Pico with rp2040\n")
+    with pytest.raises(circuitpy.DeployError, match="7.0 or newer"):
+        circuitpy.deploy_circuitpy(d)
+    assert circuitpy.deploy_circuitpy(d, force=True)          # --force copies anyway
+
+
 def test_flash_calibration_valid_and_invalid(tmp_path):
     d = _drive(tmp_path)
     good = calib.example_calibration()
@@ -97,6 +110,7 @@ def test_flash_calibration_valid_and_invalid(tmp_path):
 
 def test_cli_deploy_and_calibrate_flash_circuitpy(tmp_path):
     d = _drive(tmp_path)
+    (d / "boot_out.txt").write_text("Adafruit CircuitPython 9.2.1 on 2024-11-20; ESP32-S3-DevKitC-1-N8 with ESP32S3\n")
     p = _softhand("deploy", "--circuitpy", str(d), "--profile", "esp32s3", "--json")
     assert p.returncode == 0, p.stderr
     summary = json.loads(p.stdout)

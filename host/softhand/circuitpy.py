@@ -202,6 +202,28 @@ def circuitpy_files(root=REPO_ROOT):
     return out
 
 
+# CircuitPython 7 brought keypad and supervisor.ticks_ms(), which the backend needs.
+MIN_CIRCUITPYTHON = (7, 0)
+# chip named in boot_out.txt -> the profiles wired for it (docs/wiring.md)
+CHIP_PROFILES = {"rp2040": ("pico",), "esp32s3": ("esp32s3",)}
+
+
+def read_boot_out(drive):
+    """What CircuitPython wrote in ``boot_out.txt``: {"version": (9, 2, 1) or None, "board": str, "chip": str}.
+
+    Its first line reads like "Adafruit CircuitPython 9.2.1 on 2024-11-20; Raspberry Pi Pico with rp2040".
+    """
+    try:
+        first = (Path(drive) / "boot_out.txt").read_text(errors="replace").splitlines()[0]
+    except (OSError, IndexError):
+        return {"version": None, "board": "", "chip": ""}
+    m = re.search(r"CircuitPython (\d+)\.(\d+)\.(\d+)", first)
+    version = tuple(int(x) for x in m.groups()) if m else None
+    board = first.split(";", 1)[1].strip() if ";" in first else ""
+    chip = board.rsplit(" with ", 1)[1].strip().lower() if " with " in board else ""
+    return {"version": version, "board": board, "chip": chip}
+
+
 def is_circuitpy_drive(drive):
     """True if ``drive`` looks like a mounted CIRCUITPY drive (CircuitPython writes ``boot_out.txt``)."""
     return (Path(drive) / "boot_out.txt").is_file()
@@ -248,6 +270,13 @@ def deploy_circuitpy(drive, root=REPO_ROOT, profile=None, calib=None, force=Fals
         from softhand_fw import profiles
         if profile not in profiles.PROFILES:
             raise DeployError("unknown board profile %r (known: %s)" % (profile, ", ".join(sorted(profiles.PROFILES))))
+    info = read_boot_out(drive)
+    if not force and info["version"] is not None and info["version"][:2] < MIN_CIRCUITPYTHON:
+        raise DeployError("%s runs CircuitPython %s; the firmware needs %d.%d or newer (keypad, "
+                          "supervisor.ticks_ms)" % (drive, ".".join(map(str, info["version"])), *MIN_CIRCUITPYTHON))
+    if not force and profile is not None and info["chip"] in CHIP_PROFILES and profile not in CHIP_PROFILES[info["chip"]]:
+        raise DeployError("profile %r is not wired for this board (%s): use --profile %s"
+                          % (profile, info["board"], " or ".join(CHIP_PROFILES[info["chip"]])))
     files = circuitpy_files(root)
     cal_data = calib_bytes(calib) if calib is not None else None   # refuse before touching the drive
     wanted = {d for d, _ in files}
