@@ -300,6 +300,9 @@ class VirtualBoard:
         try:
             proc = subprocess.Popen(argv, env=env, stdin=sb, stdout=sb, stderr=sb, preexec_fn=pre,
                                     close_fds=True, cwd=str(self.flash_dir))
+        except BaseException:
+            os.close(mb)
+            raise
         finally:
             os.close(sb)
         _nonblock(mb)
