@@ -55,11 +55,12 @@ EXIT_KINDS = {
 # the world's reset_cause name for each restart kind
 RESET_CAUSE = {"hard": "hard", "soft": "soft", "watchdog": "wdt", "power": "power"}
 
-# The simulator's own modules and tables take ~45 KB of the VM heap (measured: simvm_boot records it as
-# World.sim_heap_bytes); 128 KB is the board's budget (DESIGN), so the VM gets 128 KB + that, within 192 KB,
-# plus 8 KB for the flash mount that keeps ".." inside the flash folder (vm/simvm_flashfs.py: ~1.6 KB
-# resident; at 192k a 1 s empty scenario then ran out of heap in the firmware and in World.finish).
-DEFAULT_HEAPSIZE = "200k"
+# The simulator's own modules and tables take ~60 KB of the VM heap (simvm_boot records it as
+# World.sim_heap_bytes; the flash mount, vm/simvm_flashfs.py, ~1.6 KB of it); 128 KB is the firmware's
+# budget (DESIGN), and the project caps the VM at 192 KB. simvm_boot keeps the firmware's share in one
+# contiguous piece (it sets itself up above a placeholder). SOFTHAND_SIM_HEAPSIZE (e.g. "256k") overrides
+# the size for a firmware that is over its budget.
+DEFAULT_HEAPSIZE = os.environ.get("SOFTHAND_SIM_HEAPSIZE") or "192k"
 
 
 def micropython_path():

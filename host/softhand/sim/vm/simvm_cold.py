@@ -64,12 +64,12 @@ def init(self, cfg):
     # the long-lived buffers first, before the set-up's garbage: allocated low and together, they do not
     # split the heap the firmware allocates from afterwards
     self.codes = array.array("h", bytes(2 * simvm_plant.N_CH))
-    self.noise = array.array("b", bytes(1024))
+    self.noise = array.array("b", bytes(256))
     self.btn_edges = array.array("q", bytes(8 * 128))
-    self.led_ring = array.array("q", bytes(8 * 256))
+    self.led_ring = array.array("i", bytes(4 * 256))
     self.pins = bytearray(64)
     self.mux_map = bytearray(b"\x09" * 16)
-    self.reserve = bytearray(6144)   # freed only to write the last snapshot/result (World._room)
+    self.reserve = bytearray(2048)   # freed only to write the last snapshot/result (World._room)
     self.cfg = cfg
     self.sim_us = 0
     self.exiting = 0
@@ -99,7 +99,7 @@ def init(self, cfg):
     # --- ADC: base codes per channel (refreshed when time advances), per-read noise, DNL map ---
     r = Rng(0xADC, self.seed)
     noise_lsb = float(opts.get("adc_noise_lsb", P.ADC_NOISE_LSB))
-    for i in range(1024):
+    for i in range(256):
         v = r.gauss(0.0, noise_lsb)
         self.noise[i] = int(v + 0.5) if v >= 0 else -int(-v + 0.5)
     self.ns = mix_seed(0x5EED, self.seed)

@@ -444,7 +444,7 @@ class World:
         s ^= s >> 17
         s ^= (s << 5) & 0xFFFFFFFF
         self.ns = s
-        c = self.codes[ch] + self.noise[s & 1023]
+        c = self.codes[ch] + self.noise[s & 255]
         if c < 0:
             c = 0
         elif c > 4095:
