@@ -37,11 +37,16 @@ def _stop_sim(p):
 def test_sim_prints_device_serves_mpremote_and_stops_on_sigterm(tmp_path):
     flash = tmp_path / "flash"
     link = tmp_path / "ttySIM"
-    p, dev = _start_sim("--flash", str(flash), "--link", str(link), "--plant-seed", "3", "--seed", "4")
+    p, dev = _start_sim("--flash", str(flash), "--link", str(link), "--plant-seed", "3", "--seed", "4",
+                        "--speed", "2", "--object", "rigid")
     try:
         assert dev.startswith("/dev/pts/") and os.path.exists(dev)
         assert os.path.realpath(link) == dev
         assert mp(dev, "eval", "21 * 2").stdout.strip() == "42"
+        # the options reached the simulated world (the VM side's world object, reachable from the REPL)
+        out = mp(dev, "exec", "import simvm_world as s; w = s.world(); "
+                              "print(w.plant_seed, w.seed, w.realtime, w.speed_k, w.plant.obj is not None)").stdout
+        assert out.split() == ["3", "4", "True", "2000", "True"]          # an object (rigid) in reach
         (tmp_path / "keep.txt").write_text("persist me")
         mp(str(link), "fs", "cp", str(tmp_path / "keep.txt"), ":keep.txt")
     finally:
