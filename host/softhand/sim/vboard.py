@@ -20,9 +20,14 @@ differently from a board:
   the soft reset came from the friendly REPL. After a raw-REPL soft reset the new VM is put back into
   raw REPL (its friendly banner is swallowed) and the host sees ``raw REPL; CTRL-B to exit\\r\\n>``,
   exactly what mpremote waits for.
-* ``machine.reset()`` and a watchdog expiry restart with power-up semantics (main.py runs); a VM that
-  dies any other way is reported on stderr and restarted the same way (with a back-off if it keeps
-  dying, so a broken firmware cannot spin the CPU).
+* ``machine.reset()``, a watchdog expiry and a scripted power cut restart with power-up semantics
+  (main.py runs); a VM that dies any other way is reported on stderr and restarted the same way (with a
+  back-off if it keeps dying, so a broken firmware cannot spin the CPU). The raw REPL's two end marks
+  (0x04 0x04) that a VM prints on its way out of a hard reset are dropped: a board resets at once.
+* traceback lines of frames in the VM side's own files (softhand/sim/vm) are dropped: on a board
+  ``machine`` and the boot sequence are C and never show.
+* a Ctrl-C that reaches a VM still starting (no SIGINT handler yet) would be lost: it is held until
+  MicroPython can raise KeyboardInterrupt, so mpremote gets in even while a board is restarting.
 
 Which REPL the VM is in is tracked from its output: ``raw REPL; CTRL-B to exit\\r\\n`` means raw,
 the friendly banner's ``Type "help()" for more information.\\r\\n`` means friendly.
@@ -51,9 +56,9 @@ from pathlib import Path
 SOFT_REBOOT = b"MPY: soft reboot\r\n"
 RAW_BANNER = b"raw REPL; CTRL-B to exit\r\n"
 FRIENDLY_MARK = b'Type "help()" for more information.\r\n'
-# the unix VM's friendly banner, which a board back in raw REPL after a soft reset does not print
 _FRAME_HEAD = b'  File "'      # a traceback frame line starts so
 _LONE_LF = re.compile(rb"(?<!\r)\n")
+# the unix VM's friendly banner, which a board back in raw REPL after a soft reset does not print
 _BANNER_RE = re.compile(rb"MicroPython [^\r\n]*\r\n" + re.escape(FRIENDLY_MARK) + rb">>> ")
 
 OUT_HIGH_BYTES = 1 << 16       # VM output queued for a connected host before the VM is made to wait
