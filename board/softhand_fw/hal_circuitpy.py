@@ -210,7 +210,11 @@ class Led:
 
 
 class Watchdog:
-    """``microcontroller.watchdog`` in RESET mode (CircuitPython stops it itself when code.py ends)."""
+    """``microcontroller.watchdog`` in RESET mode.
+
+    CircuitPython stops it itself when code.py ends normally, by Ctrl-C or by a reload (a file written
+    to the drive), so the REPL stays usable; code.py ending with any other exception leaves it running,
+    and the board resets WDT_TIMEOUT_MS later (shared-module/watchdog/__init__.c, watchdog_reset)."""
 
     def __init__(self, machine, timeout_ms):
         import microcontroller
