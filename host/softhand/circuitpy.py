@@ -10,12 +10,16 @@ Two ways onto a board besides ``softhand deploy`` over the REPL (issue 8):
   The board-side half (``softhand_fw.hal_circuitpy.CalStore``) decides between that file and the copy it
   keeps in ``microcontroller.nvm``: a file the host wrote later than the board last stored one wins.
 - **MicroPython** users run ``mpremote mip install --target / <package.json>``: :func:`package_manifest`
-  builds the ``package.json`` that lists every firmware file (``softhand package-json --check`` style use:
-  ``python -m softhand.circuitpy package-json [--check]``). Its ``version`` is
-  ``softhand_shared.version.FW_VERSION``, the version the board reports in ``hello`` (``fw``), which
-  :func:`check_fw_version` compares.
+  builds the repository's ``package.json`` listing every firmware file as source
+  (``python -m softhand.circuitpy package-json [--check]`` writes or checks it), and
+  :func:`build_mip_package` a compiled one (``python -m softhand.circuitpy mip-build OUT [--march ARCH]``).
+  Its ``version`` is ``softhand_shared.version.FW_VERSION``, the version the board reports in ``hello``
+  (``fw``), which :func:`check_fw_version` compares.
 
-Everything here is plain file work on CPython; nothing needs a board attached.
+Public API: deploy_circuitpy, flash_calibration_circuitpy, read_boot_out, cli_deploy, cli_flash (the
+``--circuitpy`` options of ``softhand deploy`` / ``softhand calibrate flash``), package_manifest,
+package_json_text, check_package_json, build_mip_package, fw_version, check_fw_version, DeployError.
+Everything here is plain file work on CPython (mpy-cross for the compiled package); no board needed.
 """
 import argparse
 import json
