@@ -205,9 +205,13 @@ def test_monitor_survives_a_board_reset(hb):
     assert summary["resets"] == 1 and "board resets" in err
     meta, rows, notes = read_csv(rec)
     assert len(rows) == summary["records"] and any("board reset" in n for n in notes)
-    # records before and after the reset (seq restarts)
+    # records before and after the reset: seq restarts once; both parts continuous
     seqs = [x["seq"] for x in rows]
-    assert any(b < a for a, b in zip(seqs, seqs[1:])) and len(rows) > 300
+    drops = [i + 1 for i, (a, b) in enumerate(zip(seqs, seqs[1:])) if b < a]
+    assert len(drops) == 1
+    before, after = seqs[:drops[0]], seqs[drops[0]:]
+    assert len(before) >= 100 and len(after) >= 30, (len(before), len(after))
+    assert before == list(range(before[0], before[0] + len(before))) and after == list(range(after[0], after[0] + len(after)))
 
 
 def test_commands_against_softhand_sim_process(tmp_path):
