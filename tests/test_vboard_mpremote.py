@@ -231,3 +231,18 @@ def test_repl_through_a_pty(board):
             p.wait(5)
         os.close(m)
     TIMINGS.append(("repl (interactive)", time.monotonic() - t0))
+
+
+def test_mount_local_dir_binary_safe(board, tmp_path):
+    """``mpremote mount``: the board works on a host folder through mpremote's binary protocol (lengths
+    like 10 = 0x0a must pass the relay untouched)."""
+    (tmp_path / "in.bin").write_bytes(b"\n\r\n\x00\x0a" * 50)
+    code = ("f = open('/remote/ten.txt', 'w'); f.write('0123456789'); f.close()\n"
+            "d = open('/remote/in.bin', 'rb').read(); print(len(d), d.count(b'\\n'))\n"
+            "f = open('/remote/out.bin', 'wb'); f.write(bytes(range(256))); f.close()\n")
+    out = mp(board.device, "mount", str(tmp_path), "exec", code, timeout=30).stdout
+    assert "250 150" in out
+    assert (tmp_path / "ten.txt").read_bytes() == b"0123456789"
+    assert (tmp_path / "out.bin").read_bytes() == bytes(range(256))
+    # and the board is its usual self afterwards (soft reset unmounts, output fixed up again)
+    assert mp(board.device, "exec", "print('a')").stdout == "a\n"

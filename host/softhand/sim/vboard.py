@@ -37,7 +37,9 @@ fresh output, not a backlog); with a host attached and reading slowly the VM is 
 (back-pressure above ``OUT_HIGH_BYTES``); a host that holds the port open but reads nothing for
 ``OUT_STALL_S`` gets the oldest output dropped, so the firmware never stalls. Every wait is bounded.
 Limitation: ``sys.stdout.buffer`` writes get the same ``\\n`` fix-up (the unix VM has no separate raw
-stdout on a tty), so byte-exact binary output through stdout is not supported.
+stdout on a tty), so byte-exact binary output through stdout is not supported, except for
+``mpremote mount``: once the host has sent its ``__mount()`` call, output passes untouched until the VM
+restarts (its binary file protocol would otherwise be corrupted by any 0x0a byte).
 """
 import errno
 import fcntl
@@ -58,6 +60,7 @@ RAW_BANNER = b"raw REPL; CTRL-B to exit\r\n"
 FRIENDLY_MARK = b'Type "help()" for more information.\r\n'
 _FRAME_HEAD = b'  File "'      # a traceback frame line starts so
 _LONE_LF = re.compile(rb"(?<!\r)\n")
+_MOUNT_CALL = b"__mount()"     # what mpremote execs to start its remote filesystem (mpremote mount)
 # the unix VM's friendly banner, which a board back in raw REPL after a soft reset does not print
 _BANNER_RE = re.compile(rb"MicroPython [^\r\n]*\r\n" + re.escape(FRIENDLY_MARK) + rb">>> ")
 
@@ -168,6 +171,8 @@ class VirtualBoard:
         self._hide_re = re.compile(rb'  File "(?:' + b"|".join(re.escape(os.fsencode(d)) for d in dirs)
                                    + rb')/[^"\r\n]*", line \d+, in [^\r\n]*\r?$')
         self._carry = b""                 # an incomplete output line that may be a traceback frame
+        self._binary_out = False          # "mpremote mount" active: output passes untouched
+        self._in_tail = b""
         self._eot = b""                   # trailing 0x04s of the VM's output, held (see _vm_output)
         self._eot_at = 0.0
         self._carry_at = 0.0
@@ -313,6 +318,7 @@ class VirtualBoard:
         _nonblock(mb)
         self._proc, self._mb = proc, mb
         self.boots += 1
+        self._binary_out = False          # a new VM has no remote mount
         self._spawned_at = time.monotonic()
         self._tail = b""
         if reason == KIND_SOFT and not run_main:
@@ -411,7 +417,7 @@ class VirtualBoard:
         """Queue VM output for the host with the board's line ending (lone \\n -> \\r\\n)."""
         if not data:
             return
-        if b"\n" in data:
+        if b"\n" in data and not self._binary_out:
             head = b""
             if self._last_cr and data[:1] == b"\n":   # "\r" ended the previous chunk
                 head, data = b"\n", data[1:]
@@ -454,6 +460,9 @@ class VirtualBoard:
 
     def _vm_output(self, data):
         self._track(data)
+        if self._binary_out and self._phase != "to_raw":
+            self._emit(data)
+            return
         if self._phase != "to_raw":
             data = self._filter_frames(data)
             if self._eot:
@@ -608,6 +617,11 @@ class VirtualBoard:
                         raise
                     data = b""
                 if data:
+                    scan = self._in_tail + data
+                    if _MOUNT_CALL in scan:
+                        # mpremote mount: its file protocol runs binary through stdout from now on
+                        self._binary_out = True
+                    self._in_tail = scan[-len(_MOUNT_CALL):]
                     self._in += data
                     if len(self._in) > IN_LIMIT_BYTES:
                         del self._in[:len(self._in) - IN_LIMIT_BYTES]
