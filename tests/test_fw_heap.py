@@ -2,10 +2,11 @@
 
 Deployed as on a board (.mpy files in /lib, see fwplant.compile_mpy), with a few-line fake of the pins
 (no plant physics: the test plant would not be part of a real board's heap): boot with calibration
-loading, every command family (hello, status, params, set/get, tele, raw, duty, sweep, vent), a full
-calibration upload + commit (the largest transient: JSON parse, validation, atomic file write), a button
+loading, every command family (hello, status, params, set/get, tele, raw, duty, sweep, vent), a button
 grasp through the debounced button path, thousands of control steps with telemetry encoding, and the
-main loop itself with a scripted serial link. Prints gc.mem_alloc() after boot and the highest value seen.
+main loop itself with a scripted serial link, in 128 KB; a full calibration upload + commit (the largest
+transient: schema code, JSON parse, validation, atomic file write) in 160 KB. Prints gc.mem_alloc() after
+boot and the highest value seen.
 """
 import json
 
@@ -91,9 +92,6 @@ def cmd(s):
     return r
 CMDS = (b"hello", b"status", b"params", b"set kp 6000", b"get kp", b"tele 100", b"raw", b"duty 1 20000",
         b"duty 1 0", b"sweep 2 1", b"vent", b"calib abort", b"tele 0", b"bogus", b"grasp 1 2")
-if not COMMIT:  # the 128 KB run: the commands a host uses while the hand works (status/params: see report)
-    CMDS = (b"hello", b"get kp", b"set kp 6000", b"tele 100", b"raw", b"duty 1 20000", b"duty 1 0",
-            b"sweep 2 1", b"vent", b"calib abort", b"tele 0", b"clear", b"release", b"bogus", b"grasp 1 2")
 for c in CMDS:
     cmd(c)
 if not COMMIT:
@@ -168,11 +166,40 @@ print(json.dumps({"trace": TRACE, "start": m_start, "boot": boot, "peak": PEAK[0
 """
 
 
+DRIVER = """
+import gc
+G = {"__name__": "scn"}
+f = open(%r)
+buf = []
+while True:
+    ln = f.readline()
+    if not ln or ln == "#--\\n":
+        if buf:
+            exec("".join(buf), G)
+            buf = []
+            gc.collect()
+        if not ln:
+            break
+    else:
+        buf.append(ln)
+"""
+
+
+def _chunked(code):
+    import ast
+    lines = code.splitlines(True)
+    out = []
+    for node in ast.parse(code).body:
+        out.extend(lines[node.lineno - 1:node.end_lineno])
+        out.append("#--\n")
+    return "".join(out)
+
+
 @pytest.mark.parametrize("heap,commit", [("128k", False), ("160k", True)])
 def test_controller_heap(tmp_path, heap, commit):
-    """128 KB: boot with calibration loading, commands, button grasp, control steps, main loop.
-    A calibration upload + commit needs the schema module (~12 KB) on top: that part runs in 160 KB here
-    (see the final report: the 64-bit VM's objects are about twice a 32-bit board's)."""
+    """128 KB: boot with calibration loading, every command but an upload, button grasp, control steps,
+    the main loop. A calibration upload + commit needs the schema module (~12 KB) and the parsed text on
+    top: that part is checked in 160 KB (the 64-bit VM's objects are about twice a 32-bit board's)."""
     import fwplant
     from softhand_shared import calib
     lib = fwplant.compile_mpy(tmp_path / "lib")
@@ -187,10 +214,10 @@ def test_controller_heap(tmp_path, heap, commit):
     (tmp_path / "new.hex").write_text("%d\n" % len(text) + "".join(hx[k:k + 128] + "\n" for k in range(0, len(hx), 128)))
     code = ("CAL = %r\nNEWCAL_HEX = %r\nCRC = %r\nCOMMIT = %r\n"
             % (str(tmp_path / "calib.json"), str(tmp_path / "new.hex"), calib.crc32_hex(text), commit)) + SCRIPT
-    # the scenario itself is deployed as .mpy too, so its compiler transient is not counted against the heap
-    (tmp_path / "heapscn.py").write_text(code)
-    fwplant.mpy_cross(tmp_path / "heapscn.py", lib / "heapscn.mpy")
-    out = run_vm("import heapscn", path=[lib], heapsize=heap, timeout=120)
+    # The scenario is fed to the VM one top-level statement at a time (compiled, run, dropped), so the
+    # heap holds the firmware and a few fake pin classes, not the whole test script's code.
+    (tmp_path / "heapscn.py").write_text(_chunked(code))
+    out = run_vm(DRIVER % str(tmp_path / "heapscn.py"), path=[lib], heapsize=heap, timeout=120)
     r = json.loads(out.strip().splitlines()[-1])
     print("%s heap: gc.mem_alloc() after boot %d B (of which the test's fakes %d B), highest seen %d B, "
           "trace %s" % (heap, r["boot"], r["start"], r["peak"], r["trace"]))
@@ -201,7 +228,7 @@ def test_controller_heap(tmp_path, heap, commit):
     assert r["kbi"] == 1 and r["duties_end"] == [0, 0, 0]              # Ctrl-C vents, propagates
     assert r["lines_out"] > 150                                         # telemetry ran in the loop
     if commit:
-        assert all(x == "OK " for x in r["replies"][15:]), r["replies"]
+        assert all(x == "OK " for x in r["replies"][15:]), [x for x in r["replies"][15:] if x != "OK "]
         assert r["commit"].startswith("OK calib")
         stored = json.loads((tmp_path / "calib.json").read_text())
         assert stored["preset"] == "paper_cup" and (tmp_path / "calib.json.bak").exists()

@@ -295,87 +295,12 @@ class Commands:
         return {"vented": True}
 
     def cmd_calib(self, args):
+        # The upload sub-commands live in calupload.py, loaded for an upload and dropped after it (RAM).
+        from . import calupload
         sub = args[0]
-        a = args[1:]
-        if sub == "begin":
-            return self.cal_begin(a)
-        if sub == "data":
-            return self.cal_data(a)
-        if sub == "commit":
-            return self.cal_commit(a)
-        if sub == "abort":
-            return self.cal_abort(a)
-        return self.cal_show(a)
-
-    def cal_begin(self, a):
-        n = P.parse_int(a[0], 1, config.CALIB_MAX_BYTES, "nbytes")
-        crc = a[1].lower()
-        if len(crc) != 8 or any(_hexval(ch) < 0 for ch in crc):
-            raise _Err(P.ERR_PARSE, "crc32 must be 8 hex digits")
-        self.up = bytearray(n)
-        self.up_n = 0
-        self.up_crc = crc
-        return {"nbytes": n}
-
-    def cal_data(self, a):
-        if self.up is None:
-            raise _Err(P.ERR_STATE, "no upload open (calib begin first)")
-        s = a[0]
-        if len(s) > P.CALIB_DATA_MAX_HEX:
-            raise _Err(P.ERR_RANGE, "at most %d hex digits per line" % P.CALIB_DATA_MAX_HEX)
-        d = _hexbytes(s)
-        if self.up_n + len(d) > len(self.up):
-            raise _Err(P.ERR_RANGE, "more data than announced (%d bytes)" % len(self.up))
-        self.up[self.up_n:self.up_n + len(d)] = d
-        self.up_n += len(d)
-        return {"have": self.up_n, "of": len(self.up)}
-
-    def cal_commit(self, a):
-        c = self.ctl
-        if self.up is None:
-            raise _Err(P.ERR_STATE, "no upload open (calib begin first)")
-        if self.up_n != len(self.up):
-            raise _Err(P.ERR_RANGE, "have %d of %d bytes" % (self.up_n, len(self.up)))
-        if not c.hand.idle() and not c.hand.fault_code:
-            raise _Err(P.ERR_BUSY, "hand is %s; release first" % P.STATE_NAMES[c.hand.state])
-        # RAM: the schema module, the text, its parse and the file read-back must fit together in what a
-        # 128 KB heap leaves; free each piece as soon as it is done with.
-        up = self.up
-        self.up = None
-        gc.collect()
-        from . import calstore
-        calib = calstore.calib_module()
         try:
-            got = calib.crc32_hex(up)
-            if got != self.up_crc:
-                raise _Err(P.ERR_CALIB, "crc32 mismatch: got %s, announced %s" % (got, self.up_crc))
-            data = bytes(up)
-            up = None
-            obj, reason = calib.loads(data)
-            gc.collect()
-            if obj is None:
-                raise _Err(P.ERR_CALIB, reason)
-            obj, reason = calstore.store(c.calib_path, data, c.fs, obj)
-            data = None
-            if obj is None:
-                raise _Err(P.ERR_IO, reason)
-            c.hand.apply_calibration(obj, None, "main")
-            return {"stored": c.calib_path, "checksum": obj["checksum"], "preset": obj["preset"]}
+            return calupload.run(self, sub, args[1:])
         finally:
-            calstore.unload()
-            gc.collect()
-
-    def cal_abort(self, a):
-        had = self.up is not None
-        self.up = None
-        return {"aborted": had}
-
-    def cal_show(self, a):
-        h = self.ctl.hand
-        obj = None
-        if h.calib_ok:  # re-read the file rather than keep the parsed object in RAM
-            from . import calstore
-            obj, _, _ = calstore.load(self.ctl.calib_path, self.ctl.fs)
-            calstore.unload()
-        return {"valid": bool(h.calib_ok), "reason": h.calib_reason, "source": h.calib_source,
-                "checksum": h.calib_checksum, "calibration": obj}
+            if sub != "begin" and sub != "data":
+                self.ctl.forget("softhand_fw.calupload")
+                self.ctl.forget("softhand_fw.calstore")

@@ -107,6 +107,11 @@ class Controller:
     def fw_version(self):
         return fw_version()
 
+    def forget(self, name):
+        """Drop a module no longer needed (MicroPython; see app._forget)."""
+        from .app import _forget
+        _forget(name)
+
     def handle_line(self, line):
         if self.cmds is None:
             from .commands import Commands
