@@ -67,10 +67,18 @@ def calib_path(tmp_path_factory):
     return p
 
 
-@pytest.fixture(scope="module")
-def runs(calib_path, tmp_path_factory):
+# the main loop hangs for 3 s while holding: the watchdog (fed by watchdog.py's Timer only while the loop
+# beats) must reset the board, which comes back vented and running
+STALL = {"object": {"kind": "rigid"}, "duration_s": 10.0, "events": [
+    {"t": 0.5, "do": "host", "line": "grasp plastic_cup"},
+    {"t": 5.0, "do": "stall", "s": 3.0},
+    {"t": 9.5, "do": "host", "line": "hello"}]}
+
+
+def _pair(calib_path, tmp_path_factory, scenario):
+    """(machine result, CircuitPython result) of one scenario."""
     base = {"plant_seed": PLANT_SEED, "seed": 1, "calibration": str(calib_path)}
-    base.update(GRASP)
+    base.update(scenario)
     m = S.run_scenario(dict(base), timeout_s=240, heapsize=MACHINE_HEAP)
     drive = tmp_path_factory.mktemp("cpsim") / "CIRCUITPY"
     drive.mkdir()
@@ -83,6 +91,16 @@ def runs(calib_path, tmp_path_factory):
         print(json.dumps({k: r.get(k) for k in ("outcome", "max_true_force_n", "final_true_force_n", "error",
                                                  "timing", "exits")}, default=str))
     return m, c
+
+
+@pytest.fixture(scope="module")
+def runs(calib_path, tmp_path_factory):
+    return _pair(calib_path, tmp_path_factory, GRASP)
+
+
+@pytest.fixture(scope="module")
+def stall_runs(calib_path, tmp_path_factory):
+    return _pair(calib_path, tmp_path_factory, STALL)
 
 
 def _ok(r):
@@ -107,3 +125,18 @@ def test_same_outcome_as_the_machine_backend(runs):
     assert m["outcome"] == c["outcome"] == "held"
     for fm, fc in zip(m["final_true_force_n"], c["final_true_force_n"]):
         assert abs(fm - fc) < 0.25, (m["final_true_force_n"], c["final_true_force_n"])
+
+
+def test_stalled_loop_is_reset_by_the_watchdog(stall_runs):
+    m, c = stall_runs
+    for r in (m, c):
+        _ok(r)
+        kinds = [e["kind"] for e in r["exits"]]
+        assert kinds == ["watchdog", "done"], r["exits"]
+        boots = [e for e in r["events"] if e.get("ev") == "boot"]
+        assert len(boots) == 2, boots
+        assert max(r["final_true_force_n"]) < 0.05             # vented after the reset
+        hello = [h for h in r["host"] if h["line"] == "hello"][0]["reply"]
+        assert hello is not None and hello["data"]["fw"] == circuitpy.fw_version()   # running again
+    cp_boots = [e for e in c["events"] if e.get("ev") == "boot"]
+    assert [b["reset_cause"] for b in cp_boots] == ["POWER_ON", "WATCHDOG"]

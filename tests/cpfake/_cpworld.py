@@ -25,7 +25,9 @@ flash_dir = None    # host folder mounted as "/" (CIRCUITPY), or None: leave the
 readonly = True     # CIRCUITPY read-only to code, CircuitPython's default
 NVM_SIZE = 4096     # RP2040 CircuitPython's nvm size
 console = None      # the usb_cdc.console object (created lazily)
-reset_reason = "POWER_ON"
+reset_reason = "POWER_ON"   # microcontroller.cpu.reset_reason's name
+wdt_start = None    # callable(timeout_ms) -> object with feed(): the backend's hardware watchdog, if any
+wdt_stop = None     # callable(): stop it (CircuitPython can; MicroPython's machine.WDT cannot)
 log = []            # (t_ms, what, detail) of noteworthy fake-hardware events (watchdog feeds etc.)
 
 

@@ -38,6 +38,18 @@ def _main():
         W.flash_vfs = v          # the World swaps the host filesystem in for its cold imports
 
     _cpworld.on_mount = keep
+    # microcontroller.watchdog on the World's watchdog (its expiry resets the board: EXIT_WATCHDOG),
+    # and the World's reset cause under CircuitPython's names
+    _cpworld.wdt_start = lambda ms: sim_machine.WDT(timeout=ms)
+
+    def wdt_stop():
+        W.wdt_timeout = 0
+        W._due()
+
+    _cpworld.wdt_stop = wdt_stop
+    _cpworld.reset_reason = {simvm_world.PWRON_RESET: "POWER_ON", simvm_world.HARD_RESET: "RESET_PIN",
+                             simvm_world.WDT_RESET: "WATCHDOG", simvm_world.SOFT_RESET: "SOFTWARE"
+                             }.get(W.reset_cause, "UNKNOWN")
     cprig.boot(cfg["flash_dir"], sim_machine, sim_time, os.getenv("CPFAKE_DIR"))
     d = cfg.get("simvm_path") or cfg.get("vm_dir")
     if d:

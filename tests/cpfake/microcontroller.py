@@ -78,13 +78,15 @@ nvm = _Nvm()
 
 class _Watchdog:
     """microcontroller.watchdog: timeout (s), mode (None or WatchDogMode.*; setting one starts it),
-    feed(), deinit(). It never resets the VM: tests ask expired()."""
+    feed(), deinit(). With a backend that has a hardware watchdog (the simulator's machine.WDT) the
+    expiry is real: the World resets the board. Otherwise tests ask expired()."""
 
     def __init__(self):
         self.timeout = 0
         self._mode = None
         self.feeds = 0
         self.last_ms = 0
+        self.hw = None
 
     @property
     def mode(self):
@@ -97,6 +99,8 @@ class _Watchdog:
                 raise ValueError("watchdog timeout must be set first")
             self.last_ms = W.now_ms()
             W.note("watchdog", v)
+            if W.wdt_start is not None:
+                self.hw = W.wdt_start(int(self.timeout * 1000))
         self._mode = v
 
     def feed(self):
@@ -104,9 +108,14 @@ class _Watchdog:
             raise ValueError("WatchDogTimer is not initialized")
         self.feeds += 1
         self.last_ms = W.now_ms()
+        if self.hw is not None:
+            self.hw.feed()
 
     def deinit(self):
         self._mode = None
+        if self.hw is not None and W.wdt_stop is not None:
+            W.wdt_stop()
+        self.hw = None
 
     def expired(self):
         """True if running and not fed for longer than its timeout."""
