@@ -392,8 +392,11 @@ def run_demo(out_dir, quick=False, speed=1.0, seed=1, plant_seed=7, cycles=None,
     for i in range(3):
         detect.append(next((r["t_ms"] for r in recs if r["t_ms"] >= g and r["fingers"][i]["status"] in (2, 3)), None))
     if "holding" in marks:
-        settle = [None if d is None else settling_ms(truth, targets, w(d), w(marks["lift"]))[i]
+        # band: the FSR's own noise is ~0.15 N (thesis 5.1.3), so +-2 % is out of reach; +-20 % (at least
+        # 0.1 N) of the target, from the finger's contact detection (force control on) to the lift
+        settle = [None if d is None else settling_ms(truth, targets, w(d), w(marks["lift"]), band_frac=0.2)[i]
                   for i, d in enumerate(detect)]
+        summary["settling_band"] = "true force within max(0.1 N, 20 % of target) for the rest of the hold"
         rmse = rmse_n(truth, targets, w(marks["holding"]), w(rel))
         outcome = outcome_of(truth, w(g), w(rel))
     else:
