@@ -52,6 +52,10 @@ def test_settling_rmse_and_outcome_known_values():
         truth.append(_truth(t, [f1, f2, f3], obj="held"))
     st = demo.settling_ms(truth, tgt, 0.0, 5.0)
     assert abs(st[0] - 322) < 6 and abs(st[1] - 995) < 6 and st[2] is None
+    # averaged over 0.2 s: the exponential enters later (0.2 ln 5 + ~0.1 s), the 1 Hz sinusoid keeps
+    # 94 % of its amplitude (sinc) and stays outside the band
+    sm = demo.settling_ms(truth, tgt, 0.0, 5.0, smooth_s=0.2)
+    assert 380 < sm[0] < 450 and abs(sm[1] - 1000) < 210 and sm[2] is None
     r = demo.rmse_n(truth, tgt, 2.0, 5.0)
     assert r[1] == pytest.approx(0.05, abs=1e-9)
     assert r[2] == pytest.approx(0.2 / math.sqrt(2), rel=0.02)

@@ -76,8 +76,10 @@ def format_summary(s):
              "  calibration: degrees %s (BIC with plausibility check), thresholds %s N" % (
                  "/".join(str(d) for d in s["degrees"]), "/".join("%.2f" % t for t in s["thresholds_n"])),
              "  targets: %s N" % "/".join("%.1f" % (t / 1000.0) for t in s["targets_mN"]),
-             "  contact detection delay: %s ms" % "/".join(_fmt(d, "%.0f") for d in s["contact_delay_ms"]),
-             "  settling time: %s ms" % "/".join(_fmt(d, "%.0f") for d in s["settling_ms"]),
+             "  contact detection delay (true touch -> board CONTACT): %s ms" % "/".join(
+                 _fmt(d, "%.0f") for d in s["contact_delay_ms"]),
+             "  settling time (true force, 0.2 s mean, within +-20 %% of target): %s ms" % "/".join(
+                 _fmt(d, "%.0f") for d in s["settling_ms"]),
              "  true-force RMSE while holding: %s N" % "/".join(_fmt(d, "%.3f") for d in s["rmse_true_n"]),
              "  outcome: %s" % s["outcome"] + (" (%s)" % s["outcome_detail"] if s.get("outcome_detail") else ""),
              "  figures:"]
@@ -139,22 +141,32 @@ def contact_delays_ms(records, truth, offset_ms, t0_ms=None, eps_n=0.02):
     return out
 
 
-def settling_ms(truth, targets_mN, t_start_s, t_end_s, band_frac=0.1, band_min_n=0.1, min_hold_s=0.3):
+def settling_ms(truth, targets_mN, t_start_s, t_end_s, band_frac=0.1, band_min_n=0.1, min_hold_s=0.3,
+                smooth_s=0.0):
     """Per finger: time from ``t_start_s`` (force control on) until the TRUE force enters and then stays
     inside target +- max(band_min_n, band_frac * target) up to ``t_end_s`` (the thesis read ~800 ms for a
-    2.5 N step, fig. 5.19). None if it is not inside the band for at least ``min_hold_s`` before t_end_s
-    (a force that merely passes through the band at the end has not settled)."""
+    2.5 N step, fig. 5.19). With ``smooth_s`` > 0 the force is first averaged over the preceding
+    ``smooth_s`` seconds (the PI's noise-driven ripple is not a failure to settle). None if it is not
+    inside the band for at least ``min_hold_s`` before t_end_s (passing through the band at the end is
+    not settling)."""
     out = []
+    win = [s for s in truth if t_start_s - smooth_s <= s["t"] <= t_end_s]
     for i in range(3):
         tgt = targets_mN[i] / 1000.0
         band = max(band_min_n, band_frac * tgt)
         last_out = None
         seen = False
-        for s in truth:
-            if s["t"] < t_start_s or s["t"] > t_end_s:
+        acc = 0.0
+        q = []
+        for s in win:
+            q.append(s)
+            acc += s["force_n"][i]
+            while q and q[0]["t"] < s["t"] - smooth_s:
+                acc -= q.pop(0)["force_n"][i]
+            if s["t"] < t_start_s:
                 continue
             seen = True
-            if abs(s["force_n"][i] - tgt) > band:
+            if abs(acc / len(q) - tgt) > band:
                 last_out = s["t"]
         if not seen or (last_out is not None and last_out > t_end_s - min_hold_s):
             out.append(None)
@@ -392,11 +404,14 @@ def run_demo(out_dir, quick=False, speed=1.0, seed=1, plant_seed=7, cycles=None,
     for i in range(3):
         detect.append(next((r["t_ms"] for r in recs if r["t_ms"] >= g and r["fingers"][i]["status"] in (2, 3)), None))
     if "holding" in marks:
-        # band: the FSR's own noise is ~0.15 N (thesis 5.1.3), so +-2 % is out of reach; +-20 % (at least
-        # 0.1 N) of the target, from the finger's contact detection (force control on) to the lift
-        settle = [None if d is None else settling_ms(truth, targets, w(d), w(marks["lift"]), band_frac=0.2)[i]
+        # band: the FSR's own noise is ~0.15 N (thesis 5.1.3) and the PI follows it, so +-2 % is out of
+        # reach; the true force averaged over 0.2 s within +-20 % (at least 0.1 N) of the target, from the
+        # finger's contact detection (force control on) to the lift
+        settle = [None if d is None else settling_ms(truth, targets, w(d), w(marks["lift"]), band_frac=0.2,
+                                                     smooth_s=0.2)[i]
                   for i, d in enumerate(detect)]
-        summary["settling_band"] = "true force within max(0.1 N, 20 % of target) for the rest of the hold"
+        summary["settling_band"] = ("true force (0.2 s average) within max(0.1 N, 20 % of target) for the "
+                                    "rest of the hold before the lift")
         rmse = rmse_n(truth, targets, w(marks["holding"]), w(rel))
         outcome = outcome_of(truth, w(g), w(rel))
     else:
