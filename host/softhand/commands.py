@@ -413,7 +413,7 @@ def cmd_set(args):
         try:
             val = int(args.value, 0)
         except ValueError:
-            raise UsageError("VALUE must be an integer in the key's unit (the unit is in its name), got %r" % args.value)
+            raise UsageError("VALUE must be an integer in the key's unit (see `softhand set --list`), got %r" % args.value)
         reply = b.command("set %s %d" % (args.key, val), timeout=args.timeout)
     if args.json:
         print(json.dumps(reply))
@@ -635,8 +635,9 @@ def add_parser(sub):
     p.set_defaults(func=cmd_release)
 
     p = sub.add_parser("set", help="set a parameter (gains, thresholds, limits); --list shows them",
-                       description="Set KEY to the integer VALUE, in the unit named in the key "
-                                   "(e.g. kp_u16_per_N 6554 = thesis Kp 10 %%/N).")
+                       description="Set KEY to the integer VALUE in the firmware's units (e.g. kp 6554: "
+                                   "duty_u16 per N = thesis Kp 10 %%/N; th1 400: contact threshold in mN). "
+                                   "--list shows every key with its value and range.")
     _common(p)
     p.add_argument("key", nargs="?", metavar="KEY")
     p.add_argument("value", nargs="?", metavar="VALUE")
