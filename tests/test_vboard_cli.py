@@ -63,6 +63,13 @@ def test_sim_prints_device_serves_mpremote_and_stops_on_sigterm(tmp_path):
         assert _stop_sim(p) == 0
 
 
+def test_sim_refuses_bad_options():
+    for args in (["--object", "cake"], ["--speed", "0"]):
+        p = subprocess.run([sys.executable, "-m", "softhand", "sim", *args], capture_output=True, text=True,
+                           timeout=60)
+        assert p.returncode == 2 and "softhand sim:" in p.stderr and not p.stdout
+
+
 def test_sim_run_bad_file_is_exit_1(tmp_path):
     bad = tmp_path / "bad.json"
     bad.write_text("{not json")

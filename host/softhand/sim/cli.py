@@ -1,8 +1,8 @@
 """``softhand sim``: a virtual board on a pseudo-terminal; ``softhand sim run``: a headless scenario.
 
 ``softhand sim [--flash DIR] [--object KIND] [--plant-seed N] [--seed N] [--link PATH]
-[--profile pico|esp32s3] [--speed X] [--control PATH] [--heapsize SIZE]`` starts a VirtualBoard (real time), prints its
-device path on stdout (one line, so scripts can read it) and runs until Ctrl-C or SIGTERM, then stops
+[--profile pico|esp32s3] [--speed X] [--control PATH] [--heapsize SIZE]`` starts a VirtualBoard (real
+time), prints its device path on stdout (one line, so scripts can read it) and runs until Ctrl-C or SIGTERM, then stops
 the VM. ``--flash DIR`` is the board's flash and persists between runs; the default is
 ``$XDG_CACHE_HOME/softhand/sim-flash`` (``~/.cache/softhand/sim-flash``). A fresh flash holds no
 firmware: ``softhand deploy --port DEVICE`` (or ``mpremote connect DEVICE fs cp ...``) puts it there.
@@ -60,6 +60,13 @@ def add_parser(subparsers):
 def cmd_sim(args):
     from softhand.sim.vboard import VirtualBoard, default_flash_dir
 
+    if args.object not in OBJECT_KINDS:
+        print("softhand sim: unknown object %r (one of: %s)" % (args.object, ", ".join(OBJECT_KINDS)),
+              file=sys.stderr)
+        return 2
+    if not args.speed > 0:
+        print("softhand sim: --speed must be > 0", file=sys.stderr)
+        return 2
     flash = Path(args.flash).expanduser() if args.flash else default_flash_dir()
     board = VirtualBoard(flash, profile=args.profile, object=args.object, plant_seed=args.plant_seed,
                          seed=args.seed, link=args.link, speed=args.speed, control=args.control,
