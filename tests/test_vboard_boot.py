@@ -183,3 +183,24 @@ def test_killed_vm_is_restarted_and_reported(board, probe):
     probe.read_until(b"tick", 10)
     # and mpremote still gets in (Ctrl-C through the running main.py, raw REPL, soft reset)
     assert mp(board.device, "eval", "40 + 2").stdout.strip() == "42"
+
+
+def test_machine_soft_reset_keeps_the_repl_mode(board, probe):
+    # from a raw-REPL exec (mpremote): boot.py only, back in raw REPL
+    probe.friendly()
+    clear_log(board)
+    p = mp(board.device, "exec", "import machine; machine.soft_reset()", check=False)
+    assert p.returncode == 0, p.stdout + p.stderr
+    time.sleep(0.5)
+    # mpremote soft-resets on connect too: boots only, main.py never ran
+    assert set(log_lines(board)) == {"boot"}
+    # from the friendly REPL: main.py runs again, as on a board
+    probe.friendly()
+    probe.write(b"\x04")
+    probe.read_until(b"tick", 10)
+    clear_log(board)
+    probe.write(b"\x03")
+    probe.read_until(b">>> ", 10)
+    probe.write(b"import machine; machine.soft_reset()\r")
+    probe.read_until(b"MPY: soft reboot\r\n", 10)
+    assert wait_log(board, ["boot", "main"]) == ["boot", "main"]
