@@ -5,6 +5,7 @@ The firmware tests use a calibration made the product way ("calibration": "auto"
 this hand in the sim, fitted by softhand.calibrate.fit_file), once per module. Budget: ~45 s.
 """
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +16,10 @@ from softhand.sim import scenario as S
 pytestmark = [pytest.mark.vm, pytest.mark.timeout(300), pytest.mark.xdist_group("sim_scenario")]
 
 PLANT_SEED = 3
+# The firmware is over its 128 KB budget today (tests/test_fw_heap.py; its own closed-loop tests run at
+# 512k): these tests are about the simulated hand and the control loop, not the heap, so they give the VM
+# room unless SOFTHAND_SIM_HEAPSIZE says otherwise. The product default stays vmproc.DEFAULT_HEAPSIZE.
+FW_HEAP = os.environ.get("SOFTHAND_SIM_HEAPSIZE") or "512k"
 
 
 def _flash(tmp_path, main_src):
@@ -95,7 +100,7 @@ def test_scenario_validation():
 @pytest.fixture(scope="module")
 def calib(tmp_path_factory):
     d = tmp_path_factory.mktemp("autocal")
-    obj, info = S.auto_calibration({"plant_seed": PLANT_SEED, "seed": 1}, d, timeout_s=240)
+    obj, info = S.auto_calibration({"plant_seed": PLANT_SEED, "seed": 1}, d, timeout_s=240, heapsize=FW_HEAP)
     p = d / "calib.json"
     from softhand_shared import calib as calibmod
     p.write_text(calibmod.dumps(obj))
@@ -105,7 +110,7 @@ def calib(tmp_path_factory):
 def _run(calib, **sc):
     base = {"plant_seed": PLANT_SEED, "seed": 1, "calibration": str(calib[0])}
     base.update(sc)
-    r = S.run_scenario(base, timeout_s=240)
+    r = S.run_scenario(base, timeout_s=240, heapsize=FW_HEAP)
     assert r["error"] is None, json.dumps({k: r[k] for k in ("error", "console", "exits")}, indent=1)
     return r
 
@@ -167,18 +172,27 @@ def test_firmware_sweep_internal_force_differs_per_finger_and_is_not_linear(cali
     assert (curves.max(axis=0) - curves.min(axis=0)).max() > 0.3, curves
 
 
-def _manual_hold_fm(calib, lpf_ml):
-    r = _run(calib, object={"kind": "none"}, duration_s=4.0, record_telemetry=True, final_status=False,
+def _manual_hold(calib, lpf_ml):
+    """Thesis 5.2: one finger held at 50 % duty (manual, open loop); its FSR as the firmware reads it."""
+    r = _run(calib, object={"kind": "none"}, duration_s=3.0, record_telemetry=True, final_status=False,
              lpf_ml=lpf_ml, events=[{"t": 0.1, "do": "host", "line": "tele 100"},
                                     {"t": 0.2, "do": "host", "line": "duty 1 32768"}])
-    fm = np.array([x["fingers"][0]["fm_mN"] for x in r["telemetry"]["list"] if x["t_ms"] > 2500])
-    return fm
+    raw = np.array([x["fingers"][0]["force_raw"] for x in r["telemetry"]["list"]
+                    if x["fingers"][0]["state"] == 6 and x["t_ms"] > 250])     # MANUAL, valve driven
+    faults = [e for e in r["faults"] if e.get("code") == "NOISE"]
+    return raw, faults
 
 
 def test_without_lpf_the_firmware_sees_the_fsr_shake(calib):
-    raw = _manual_hold_fm(calib, 0)
-    filt = _manual_hold_fm(calib, 30)
-    assert len(raw) > 100 and raw.std() > 2.0 * filt.std(), (raw.std(), filt.std())
+    raw, noise_faults = _manual_hold(calib, 0)
+    filt, quiet = _manual_hold(calib, 30)
+    # no filter: the chamber ripples at 60 Hz, the FSR shakes, the firmware's noise check trips and
+    # vents (issue 7); with the 30 ml syringe the same hold is calm
+    assert noise_faults and noise_faults[0]["channel"] == "force", noise_faults
+    assert not quiet and len(filt) > 200
+    jump_raw = np.median(np.abs(np.diff(raw))) if len(raw) > 3 else np.inf
+    jump_filt = np.median(np.abs(np.diff(filt[50:])))
+    assert jump_raw > 3.0 * jump_filt, (jump_raw, jump_filt)
 
 
 def _ramp_events(finger=2, top_pct=70):

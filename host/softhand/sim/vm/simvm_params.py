@@ -38,7 +38,7 @@ FINGER_N_PER_DEG = 0.12      # force the finger exerts per degree it is held sho
                              # (unverified; gives ~2.5 N at ~50 % duty on a can touched at 40 %, thesis 5.7)
 VIB_N_PER_KPA = 0.05         # FSR shake per kPa of pressure ripple (unfiltered chamber, thesis 5.2 Fig. 5.6)
 VIB_DEG_PER_KPA = 0.15       # bend-sensor shake per kPa of ripple
-VIB_TAU_S = 0.03             # the "slow" pressure the ripple is measured against
+VIB_TAU_S = 0.008            # high-pass (~20 Hz corner) isolating the 60 Hz ripple from slow inflation (unverified)
 
 # --- sensors ----------------------------------------------------------------------------------------------
 VCC = 3.3
@@ -50,7 +50,8 @@ FSR_US_PER_N = 80.0          # Interlink 400 series, Adafruit fit F[N] ~ G[uS] /
 FSR_TURN_ON_N = 0.2          # turn-on ~0.2 N (datasheet); below it the conductance falls steeply
 FSR_LEAK_US = 0.05           # unloaded > 10 MOhm (datasheet): 20 MOhm
 FSR_GAIN_SPREAD = 0.06       # part-to-part +-6 % (datasheet)
-FSR_NOISE_N = 0.15           # thesis 5.1.3: 15.97 g std on a 108.2 g load
+FSR_NOISE_N = 0.15           # thesis 5.1.3: 15.97 g std on a 108.2 g load: the cap, in N ...
+FSR_NOISE_REL = 0.148        # ... of a noise multiplicative in the conductance (15.97 / 107.65)
 FSR_NOISE_TAU_S = 0.02       # noise correlation time: slow wander as in the thesis's 100 Hz traces (unverified)
 FSR_HYST = 0.10              # ~+10 % on unloading (datasheet)
 FSR_HYST_TAU_S = 3.0         # how long the loading history is remembered (unverified)

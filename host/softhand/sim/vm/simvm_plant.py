@@ -48,6 +48,7 @@ class P:
     FSR_HYST_TAU_S = _P.FSR_HYST_TAU_S
     FSR_LEAK_US = _P.FSR_LEAK_US
     FSR_NOISE_N = _P.FSR_NOISE_N
+    FSR_NOISE_REL = _P.FSR_NOISE_REL
     FSR_NOISE_TAU_S = _P.FSR_NOISE_TAU_S
     FSR_TURN_ON_N = _P.FSR_TURN_ON_N
     FSR_US_PER_N = _P.FSR_US_PER_N
@@ -83,10 +84,12 @@ CH_PRESS = 6
 N_CH = 10
 
 # Integration sub-step. Every node is integrated with exact exponentials and the valve's open time inside
-# a sub-step is placed exactly (closed, open, closed), so steps much longer than the valve's time
-# constants stay exact for the pneumatics; 2.5 ms (2 per 5 ms control period, 6.7 per 60 Hz PWM period)
-# keeps the whole hand cheap enough for >= 20x real time with the firmware running (issue 3).
-SUBSTEP_US = 2500
+# a sub-step is placed exactly (closed, open, closed), so the pneumatics stay exact for steps much longer
+# than their time constants, and the bending/contact balance is integrated exactly for the sub-step's
+# pressure. 5 ms = one sub-step per 200 Hz control period (the firmware samples at exactly those
+# instants); 3.3 per 60 Hz PWM period. It keeps the whole hand cheap enough for >= 20x real time with the
+# firmware running (issue 3); tests and benchmarks that sample faster get shorter steps automatically.
+SUBSTEP_US = 5000
 
 FAULT_KINDS = ("leak", "stuck_open", "stuck_closed", "open", "short", "stuck_adc", "noise", "clear")
 
@@ -675,7 +678,7 @@ class Plant:
         sc = self._sense_k
         if sc is None or sc[0] != dt_us:     # the refresh interval is usually constant (5 ms): cache
             en = math.exp(-dt / P.FSR_NOISE_TAU_S)
-            sc = self._sense_k = (dt_us, en, P.FSR_NOISE_N * math.sqrt(1.0 - en * en),
+            sc = self._sense_k = (dt_us, en, math.sqrt(1.0 - en * en),
                                   math.exp(-dt / P.FSR_HYST_TAU_S), self._sense_consts())
         en = sc[1]
         sn = sc[2]
@@ -685,6 +688,7 @@ class Plant:
         k12 = 4095.0 / P.VCC
         kdiv = 4095.0 * re                   # node code = 4095 R_E / (R_sensor + R_E) (profiles.py wiring)
         g_on = P.FSR_US_PER_N * P.FSR_TURN_ON_N
+        gcap = P.FSR_US_PER_N * P.FSR_NOISE_N
         f_on = P.FSR_TURN_ON_N
         rng = self.rng
         gt = self._gauss
@@ -721,16 +725,23 @@ class Plant:
             else:
                 s[7] = 0.0
             rn = rng.next_u32()
-            s[5] = s[5] * en + sn * gt[rn & 255]
-            # the thesis measured its 0.15 N std under ~1-2 N loads (5.1.3); a lightly loaded strip near
-            # its turn-on is quieter (noise grows with the load up to 1 N), an unloaded one reads open
-            fe = gain * fh + s[5] * (load if load < 1.0 else 1.0)
+            s[5] = s[5] * en + sn * gt[rn & 255]        # unit-variance noise process
+            fe = gain * fh
             if fe >= f_on:
                 gu = P.FSR_US_PER_N * fe
             elif fe > 0.0:
                 r = fe / f_on
                 gu = g_on * r * r * r
             else:
+                gu = 0.0
+            # contact-resistance noise is multiplicative in the conductance: 14.8 % (thesis 5.1.3: 15.97 g
+            # std on 107.65 g), capped at 0.15 N worth (the 216 g reading was no noisier); an unloaded
+            # strip is a quiet open circuit
+            gn = P.FSR_NOISE_REL * gu
+            if gn > gcap:
+                gn = gcap
+            gu += s[5] * gn
+            if gu < 0.0:
                 gu = 0.0
             gu += P.FSR_LEAK_US
             vf = kdiv * gu / (1e6 + re * gu)
