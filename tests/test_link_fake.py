@@ -99,6 +99,12 @@ class FakeBoard:
                 except OSError:
                     return
                 self.received += data
+                if self.mode == "raw":
+                    # a raw REPL left behind by an interrupted mpremote: silent until Ctrl-B
+                    if b"\x02" in data:
+                        self.mode = "repl"
+                        self.out("\r\nMicroPython v1.29.0 on 2026-01-01; fake\r\nType \"help()\" for more information.\r\n>>> ")
+                    continue
                 if self.mode == "crash":
                     # main.py dies at every soft reset, as a firmware that runs out of memory would
                     if b"\x04" in data:
@@ -219,6 +225,14 @@ def test_repl_detected_and_soft_reset_without_ctrl_c(fake):
         assert any(ev.get("ev") == "boot" for ev in b.events)
     assert b"\x03" not in fb.received
     assert b"\x04" in fb.received
+
+
+def test_silent_raw_repl_is_left_and_soft_reset(fake):
+    fb = fake(mode="raw")
+    with link.Board.open(fb.path) as b:
+        info = b.ensure_running(timeout=5)
+        assert info["fw"] == "9.9.9"
+    assert b"\x02" in fb.received and b"\x04" in fb.received and b"\x03" not in fb.received
 
 
 def test_crashing_main_py_is_reported_with_its_exception(fake):

@@ -422,9 +422,10 @@ class Board:
             except BoardTimeout:
                 if not soft_reset:
                     raise
-                # maybe silent at a prompt printed before we opened the port: an empty line shows it
-                self.write_raw(b"\r\n")
-                time.sleep(0.3)
+                # maybe silent at a prompt printed before we opened the port, or in the raw REPL (which
+                # echoes nothing): Ctrl-B leaves the raw REPL and makes a friendly REPL print its banner
+                self.write_raw(b"\r\x02")
+                time.sleep(0.5)
                 if not self.at_repl():
                     raise
         if self._raw_repl:
