@@ -124,6 +124,9 @@ def _run(func):
         except UsageError as e:
             say("softhand %s: %s" % (args.command, e))
             return EXIT_USAGE
+        except link.CommandTextError as e:      # e.g. a non-ASCII key for `set`: nothing was sent
+            say("softhand %s: %s" % (args.command, e))
+            return EXIT_USAGE
         except link.BoardError as e:
             say("softhand %s: the board refused it: %s (%s)" % (args.command, e.message, e.code))
             return EXIT_FAILED

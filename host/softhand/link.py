@@ -101,16 +101,20 @@ def classify_bad_telemetry(line):
     return "crc" if crc16_ccitt_false(body) != want else "bad"
 
 
+class CommandTextError(ValueError):
+    """A line the protocol does not allow (non-printable byte, too long, double spaces): never sent."""
+
+
 def check_command_text(text):
-    """Raise ValueError unless ``text`` is a legal host -> board line (DESIGN.md): printable ASCII
+    """Raise CommandTextError (a ValueError) unless ``text`` is a legal host -> board line (DESIGN.md): printable ASCII
     0x20..0x7e only (so never 0x03), at most MAX_LINE bytes, no leading/trailing/double spaces."""
     if not text or len(text) > MAX_LINE:
-        raise ValueError("command must be 1..%d characters, got %d" % (MAX_LINE, len(text)))
+        raise CommandTextError("command must be 1..%d characters, got %d" % (MAX_LINE, len(text)))
     for ch in text:
         if not " " <= ch <= "~":
-            raise ValueError("command contains a non-printable byte %r" % ch)
+            raise CommandTextError("command contains a byte outside printable ASCII: %r" % ch)
     if "  " in text or text.strip(" ") != text:
-        raise ValueError("command tokens must be separated by single spaces: %r" % text)
+        raise CommandTextError("command tokens must be separated by single spaces: %r" % text)
 
 
 class Board:
