@@ -108,6 +108,7 @@ def test_set_list_set_and_refusals(hb):
     assert cli(dev, "set", "kp", "99999999").returncode == 1       # board: range
     assert cli(dev, "set", "no_such_key", "1").returncode == 1
     assert cli(dev, "set", "kp", "abc").returncode == 2            # host: not an integer, nothing sent
+    assert cli(dev, "set", "caf\u00e9", "1").returncode == 2      # host: not printable ASCII, nothing sent
     p = cli(dev, "set", "--list", "--json")
     assert json.loads(p.stdout)["kp"][0] == 6554
 
