@@ -343,3 +343,28 @@ def test_flash_listing_hides_the_simulator(tmp_path):
     main = "import os\nprint('LS', sorted(os.listdir('/')))\nimport simvm_world\nprint('COLD', simvm_world.COLD_PATH)\n"
     p, _ = boot(tmp_path, main, duration_s=0.1)
     assert lines(p, "LS") == ["['main.py']"]
+
+
+def test_stall_starves_the_watchdog_and_jig_holds_a_finger(tmp_path):
+    main = r"""
+import machine, time
+import simvm_world
+W = simvm_world.world()
+if machine.reset_cause() == machine.PWRON_RESET:
+    wd = machine.WDT(timeout=500)
+    t0 = time.ticks_ms()
+    while True:                       # a healthy loop: feeds every 10 ms ...
+        wd.feed()
+        time.sleep_ms(10)             # ... until the stall event blocks one of these sleeps for 2 s
+        if time.ticks_diff(time.ticks_ms(), t0) > 5000:
+            print("NO RESET")
+            break
+"""
+    evs = [{"t": 0.3, "do": "stall", "s": 2.0}, {"t": 0.1, "do": "jig", "finger": 2, "angle_deg": 90}]
+    truth = tmp_path / "truth.jsonl"
+    p, _ = boot(tmp_path, main, duration_s=4.0, events=evs, truth=str(truth), truth_period_ms=50)
+    assert p.returncode == vmproc.EXIT_WATCHDOG and "NO RESET" not in p.stdout, p.stdout + p.stderr
+    st = json.loads((tmp_path / "state.json").read_text())
+    assert 800000 <= st["now"] <= 820000             # stalled from 0.3 s, reset 500 ms after the last feed
+    recs = [json.loads(l) for l in truth.read_text().splitlines()]
+    assert recs[-1]["angle_deg"][1] == 90.0 and recs[-1]["angle_deg"][0] == 0.0   # the jig (calibrate bend)
