@@ -81,4 +81,16 @@ def build(profile=None, clock=None, calib_path="/calib.json", machine=None, fs=N
 def main(profile=None):
     """What main.py calls: build and run forever (exceptions, Ctrl-C included, propagate after venting)."""
     ctl = build(profile)
-    ctl.run()
+    try:
+        ctl.run()
+    finally:
+        # Back to the REPL (Ctrl-C, or an error): the valves are vented (run's finally). Let go of the
+        # controller and its modules so mpremote has the heap (the watchdog's timer keeps what it needs).
+        ctl = None
+        if sys.implementation.name == "micropython":
+            for name in list(sys.modules):
+                if name.startswith("softhand_fw.") and name != "softhand_fw.watchdog" \
+                        and name != "softhand_fw.hal" and name != "softhand_fw.config":
+                    _forget(name)
+            import gc
+            gc.collect()

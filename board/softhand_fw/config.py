@@ -47,3 +47,13 @@ CONTACT_SAMPLES = const(3)        # F_c above threshold on 3 consecutive steps (
 TELE_DEFAULT_HZ = const(100)      # what `tele` is usually asked for; the board starts with telemetry OFF
 SERIAL_MAX_BYTES_PER_LOOP = const(256)
 CALIB_MAX_BYTES = const(4096)      # = softhand_shared.calib.MAX_FILE_BYTES (a degree-10 file is ~1 KB)
+
+
+def int_array(n):
+    """array('i') of n zeros, without first building a list of n ints (on a fragmented 128 KB heap a
+    temporary 8n-byte block can be the allocation that fails)."""
+    from array import array
+    try:
+        return array("i", bytes(4 * n))   # MicroPython: the bytes are copied raw (int32 items)
+    except TypeError:
+        return array("i", [0] * n)        # CPython refuses bytes for typecode "i"

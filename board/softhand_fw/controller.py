@@ -37,7 +37,7 @@ class Controller:
         self.clock = self.board.clock
         self.hand = Hand(self.board, self.params)
         self.board.vent_all()
-        self.tele = array("i", [0] * P.TELE_NFIELDS)
+        self.tele = config.int_array(P.TELE_NFIELDS)
         self.enc = P.TelemetryEncoder()
         self.button = ButtonInput(self.board.button) if self.board.button else None
         self.led = LedDriver(self.board.led) if self.board.led else None

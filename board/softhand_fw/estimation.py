@@ -16,7 +16,6 @@ shared fixed-point polynomial
 angle_cdeg, fm_mN (filtered), fi_mN, fc_mN, all in +-100000 mN / -18000..36000 cdeg. The filters keep
 4 fractional bits (q4) so a 1/4 step does not truncate small changes away. Allocation-free.
 """
-from array import array
 
 from softhand_shared import fixedpoint, sensors
 
@@ -48,7 +47,7 @@ def med3(a, b, c):
 
 class FingerModel:
     def __init__(self):
-        self.coefs_q6 = array("i", [0] * (fixedpoint.MAX_DEGREE + 1))
+        self.coefs_q6 = config.int_array(fixedpoint.MAX_DEGREE + 1)
         self.set_nominal()
 
     def set_nominal(self):

@@ -83,7 +83,7 @@ class Hand:
         self.preset_idx = 0
         self.last_preset = 0       # preset the button uses after numeric targets
         self.targets = array("i", [0, 0, 0])
-        self.ev = array("i", [0] * (_EV_CAP * 4))
+        self.ev = config.int_array(_EV_CAP * 4)
         self.ev_head = 0
         self.ev_tail = 0
         self.ev_lost = 0
