@@ -32,6 +32,11 @@ from softhand.calibrate import CalibrateError
 from softhand.deploy import DeployError
 from softhand.recorder import RecorderError
 
+# MicroPython VM heap of the virtual board. The firmware (as .mpy) plus the simulator's world should fit
+# the simulator's board-sized default (DESIGN: 128 KB firmware budget); while the firmware is over that
+# budget (tests/test_host_deploy.py::test_fresh_board_with_mpy_runs_within_the_heap_budget shows it) the
+# demo gives the VM room, as the other serial-link tests do. The summary records the heap used.
+DEMO_HEAP = "512k"
 PLASTIC_CUP_MN = (500, 500, 1000)   # thesis table 5.1: the best plastic-cup forces, F1 + F2 = F3
 LIFT_M = 0.30                       # thesis 5.8: lifted 30 cm ...
 ROTATE_DEG = 90                     # ... and rotated +-90 degrees about x
@@ -50,8 +55,9 @@ def add_arguments(p):
     p.add_argument("--plant-seed", type=int, default=7, help="part-to-part seed of the simulated hand (default %(default)s)")
     p.add_argument("--cycles", type=int, default=None, help="calibration sweep cycles (default 2, --quick 1)")
     p.add_argument("--keep-flash", action="store_true", help="keep the virtual board's flash folder (printed)")
-    p.add_argument("--heap", default=None, metavar="SIZE",
-                   help="MicroPython VM heap of the virtual board, e.g. 512k (default: the simulator's board-sized heap)")
+    p.add_argument("--heap", default=DEMO_HEAP, metavar="SIZE",
+                   help="MicroPython VM heap of the virtual board (default %(default)s; 'board' = the simulator's "
+                        "board-sized heap)")
 
 
 def run_cli(args):
@@ -72,7 +78,8 @@ def run_cli(args):
 
 
 def format_summary(s):
-    lines = ["softhand demo summary (%s, %.0f s)" % (s["object"], s["seconds"]),
+    lines = ["softhand demo summary (%s, %.0f s; virtual board at speed %g, VM heap %s)" % (
+                 s["object"], s["seconds"], s.get("speed", 1.0), s.get("vm_heap", "?")),
              "  calibration: degrees %s (BIC with plausibility check), thresholds %s N" % (
                  "/".join(str(d) for d in s["degrees"]), "/".join("%.2f" % t for t in s["thresholds_n"])),
              "  targets: %s N" % "/".join("%.1f" % (t / 1000.0) for t in s["targets_mN"]),
@@ -263,6 +270,8 @@ def run_demo(out_dir, quick=False, speed=1.0, seed=1, plant_seed=7, cycles=None,
     from softhand.sim.world_client import send_event
 
     progress = progress or (lambda msg: None)
+    if heapsize == "board":
+        heapsize = None
     t0 = time.monotonic()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -278,7 +287,8 @@ def run_demo(out_dir, quick=False, speed=1.0, seed=1, plant_seed=7, cycles=None,
     vb = VirtualBoard(flash, profile="pico", object="none", plant_seed=plant_seed, seed=seed, speed=speed,
                       control=str(control), extra_config={"truth": str(truth_path), "truth_period_ms": 5}, heapsize=heapsize,
                       log=_LogToProgress(progress))
-    summary = {"object": "plastic_cup", "speed": speed, "quick": bool(quick), "out": str(out)}
+    summary = {"object": "plastic_cup", "speed": speed, "quick": bool(quick), "out": str(out),
+               "vm_heap": heapsize or "simulator default"}
     try:
         dev = vb.start()
         progress("virtual board (plant seed %d, noise seed %d, speed %g) on %s" % (plant_seed, seed, speed, dev))
