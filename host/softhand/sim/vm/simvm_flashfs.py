@@ -5,8 +5,8 @@ A bare ``os.VfsPosix(folder)`` joins the folder and the path as given, so ``open
 itself (".." at the root stays at the root, as on littlefs/FAT) and hands VfsPosix only normalised
 absolute paths. ``ilistdir`` yields 4-tuples (name, type, inode, size) as a board's littlefs/FAT does
 (VfsPosix gives 3-tuples, so ``mpremote fs ls`` would show every size as 0). Files opened are VfsPosix's
-own file objects: reads and writes cost the same as without the wrapper. Kept small (about 2 KB of heap
-as .py): the VM heap is shared with the firmware.
+own file objects: reads and writes cost the same as without the wrapper. Kept small (about 2 KB of heap)
+and allocation-free on the common paths: the VM heap is shared with the firmware.
 Limit: a symlink inside the folder that points outside is followed (the flash folder is the user's own).
 """
 import os
@@ -18,7 +18,14 @@ class FlashVfs:
         self._cwd = "/"
 
     def _p(self, path):
-        """Normalised absolute path inside the flash ("/a/b"), from an absolute or cwd-relative one."""
+        """Normalised absolute path inside the flash ("/a/b"), from an absolute or cwd-relative one.
+        Paths without ".." (every import probe, every firmware file) allocate nothing or one string:
+        the VFS calls this for each of them and the VM heap is the firmware's."""
+        if ".." not in path:
+            if path[:1] == "/":
+                return path
+            if self._cwd == "/":
+                return "/" + path
         if path[:1] != "/":
             path = self._cwd + "/" + path
         parts = []
@@ -36,8 +43,15 @@ class FlashVfs:
     def umount(self):
         pass
 
+    # the frequent calls as methods (no per-call closure)
+    def stat(self, path):
+        return self._v.stat(self._p(path))
+
+    def open(self, path, mode):
+        return self._v.open(self._p(path), mode)
+
     def __getattr__(self, name):
-        # open, stat, statvfs, mkdir, rmdir, remove: VfsPosix's, with the path normalised
+        # statvfs, mkdir, rmdir, remove: VfsPosix's, with the path normalised
         f = getattr(self._v, name)
         return lambda path, *a: f(self._p(path), *a)
 
