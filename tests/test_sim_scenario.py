@@ -127,7 +127,7 @@ def _thesis_trial(calib, kind, targets, seed):
 
 
 def test_button_grasp_lift_rotate_holds_the_plastic_cup(calib):
-    r = _run(calib, object={"kind": "plastic_cup"}, duration_s=20.0, events=[
+    r = _run(calib, object={"kind": "plastic_cup"}, duration_s=30.0, events=[
         {"t": 1.0, "do": "press_button", "hold_s": 0.15},
         {"t": 8.0, "do": "lift", "height_m": 0.3},
         {"t": 10.0, "do": "rotate", "deg": 90},

@@ -116,7 +116,7 @@ pw = [PWM(Pin(p), freq=60, duty_u16=0) for p in (10, 11, 12)]
 w0 = utime.ticks_us()
 v0 = W.now
 nxt = time.ticks_us()
-for k in range(2000):                     # 10 s of a 200 Hz loop, 9 channels per step
+for k in range(8000):                     # 40 s of a 200 Hz loop, 9 channels per step
     for ch in range(9):
         for i in range(4):
             sel[i].value((ch >> i) & 1)
@@ -134,7 +134,7 @@ print("SPEEDUP", (W.now - v0) / utime.ticks_diff(utime.ticks_us(), w0), (W.now -
 
 def test_world_runs_far_faster_than_real_time(tmp_path):
     ru0 = resource.getrusage(resource.RUSAGE_CHILDREN)
-    p, _ = boot(tmp_path, SPEED_MAIN, duration_s=20.0, object="plastic_cup")
+    p, _ = boot(tmp_path, SPEED_MAIN, duration_s=50.0, object="plastic_cup")
     ru1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     wall_x, virt_s = map(float, lines(p, "SPEEDUP")[0].split())
     cpu_s = (ru1.ru_utime - ru0.ru_utime) + (ru1.ru_stime - ru0.ru_stime)   # the whole VM process, boot included

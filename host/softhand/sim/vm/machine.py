@@ -75,10 +75,21 @@ class ADC:
             self.den = ADC._FS_MV[a]
 
     def read_u16(self):
+        w = _W
         if self.mux:
-            v = _W.mux_read()
+            # the CD74HC4067 channel the select pins address (a read right after switching still sees
+            # the previous channel), inlined: this runs 9 times per control step
+            p = w.pins
+            sel = w.mux_sel
+            ch = w.mux_map[p[sel[0]] | (p[sel[1]] << 1) | (p[sel[2]] << 2) | (p[sel[3]] << 3)]
+            if ch != w.mux_last:
+                w.mux_prev = w.mux_last
+                w.mux_last = ch
+            if w.now - w.mux_sw_us < 5:
+                ch = w.mux_prev
         else:
-            v = _W.adc_read(self.ch)
+            ch = self.ch
+        v = w.adc_read(ch)
         if self.num != self.den:
             v = v * self.num // self.den
             if v > 65535:
