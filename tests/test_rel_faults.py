@@ -26,7 +26,8 @@ pytestmark = [pytest.mark.vm, pytest.mark.timeout(240)]
 
 # code, bound (ms from the fault's onset). Why each bound holds is in board/softhand_fw/diagnostics.py
 # and limits.py: rails RAIL_MS 50; pressure/ceiling 3 steps; noise: 4 reversing jumps; stuck: 1.5 s of
-# open valve in a ramp; leak: 3 s saturated or 20 s out of reach, or 1.5 s of 33 % duty without pressure.
+# open valve in a ramp (FSR: 45 deg of bend without FSR response, ~6 s into a grasp: an FSR that
+# fails before a grasp lets the finger squeeze until then, 4.7 N on the test plant); leak: 3 s saturated or 20 s out of reach, or 1.5 s of 33 % duty without pressure.
 EXPECT = {
     ("idle", "open", "bend"): ("ADC_RAIL", 60), ("idle", "short", "bend"): ("ADC_RAIL", 60),
     ("idle", "noise", "bend"): ("NOISE", 300), ("idle", "short", "force"): ("ADC_RAIL", 60),
@@ -34,8 +35,8 @@ EXPECT = {
     ("idle", "short", "press"): ("PRESSURE|ADC_RAIL", 60), ("idle", "noise", "press"): ("NOISE", 300),
     ("idle", "stuck_open", ""): ("STUCK_VALVE", 600),
     ("grasp", "open", "bend"): ("ADC_RAIL", 60), ("grasp", "short", "bend"): ("ADC_RAIL", 60),
-    ("grasp", "noise", "bend"): ("NOISE", 300), ("grasp", "open", "force"): ("SENSOR_STUCK", 3500),
-    ("grasp", "short", "force"): ("ADC_RAIL|FORCE_CEILING", 60), ("grasp", "stuck", "force"): ("SENSOR_STUCK", 3500),
+    ("grasp", "noise", "bend"): ("NOISE", 300), ("grasp", "open", "force"): ("SENSOR_STUCK", 6500),
+    ("grasp", "short", "force"): ("ADC_RAIL|FORCE_CEILING", 60), ("grasp", "stuck", "force"): ("SENSOR_STUCK", 6500),
     ("grasp", "noise", "force"): ("NOISE|FORCE_CEILING", 400), ("grasp", "open", "press"): ("ADC_RAIL", 60),
     ("grasp", "short", "press"): ("PRESSURE|ADC_RAIL", 60), ("grasp", "noise", "press"): ("NOISE", 300),
     ("grasp", "leak", ""): ("LEAK", 6000), ("grasp", "stuck_open", ""): ("FORCE_CEILING|STUCK_VALVE", 600),

@@ -7,9 +7,10 @@ and what the sensors say (thesis 3.2-3.3: the bend angle follows the chamber pre
 internal force F_i(theta) as the finger bends), so none needs a new sensor. Bounds (worst case, from the
 fault's onset; 200 Hz step) are the constants below:
 
-- NOISE (11): raw counts that jump by more than NOISE_JUMP (FSR: NOISE_JUMP_F) in one 5 ms step and
-  reverse direction: no finger moves like that (a full 90 deg bend is ~14000 bend counts and takes
-  > 0.3 s). A leaky counter (+NOISE_HIT per reversing jump, -1 per step) trips at NOISE_TRIP: ~4 such
+- NOISE (11): raw counts that jump by more than NOISE_JUMP in one 5 ms step and reverse direction (for
+  the FSR: F_m jumping by more than NOISE_JUMP_F mN): no finger moves like that (a full 90 deg bend is
+  ~14000 bend counts and takes > 0.3 s). Noise on an unloaded FSR (idle) stays below ~0.1 N of F_m and
+  is not reported (harmless); under load it is. A leaky counter (+NOISE_HIT per reversing jump, -1 per step) trips at NOISE_TRIP: ~4 such
   jumps within ~0.1 s. Channels: bend, FSR, pressure.
 - SENSOR_STUCK (10): during an open-loop ramp (APPROACH, SWEEP) the bend input must move once the valve
   has been open (duty >= VALVE_MIN_DUTY_U16) for STUCK_MS in total; a span of bend counts below
@@ -43,12 +44,12 @@ from softhand_shared import protocol
 from . import config
 
 _NOISE_JUMP = const(4096)       # counts in one step: bend / pressure (6 % of full scale)
-_NOISE_JUMP_F = const(16384)    # the FSR divider is steep near its 0.2 N turn-on: a wider band
+_NOISE_JUMP_F = const(400)      # FSR: mN of F_m (its counts jump by thousands at the 0.2 N turn-on)
 _NOISE_HIT = const(8)           # leaky counter: + per reversing jump, -1 per step ...
 _NOISE_TRIP = const(28)         # ... trips here: 4 reversing jumps within ~0.1 s (worst case 20 ms of noise)
 _STUCK_MS = const(1500)         # valve-open time in a ramp after which the bend must have moved
 _STUCK_SPAN = const(400)        # counts (~3 deg)
-_BIG_BEND = const(2500)         # counts (~16 deg) of bending ...
+_BIG_BEND = const(8000)         # counts (~45 deg) of bending (the internal force is still below the FSR turn-on at 35 deg) ...
 _FSR_SPAN = const(300)          # ... must move the FSR at least this many counts
 _SAT_MS = const(3000)           # PI saturated (ceiling or 0) this long without reaching the target
 _FAR_MS = const(20000)          # F_c below target - tolerance this long in FORCE, saturated or not
@@ -95,10 +96,12 @@ def new():
 
 
 def reset(v):
-    k = _OPEN
+    """Restart every check (a state change: e.g. after `clear`, stale counts must not look like a jump)."""
+    k = 0
     while k < _LAST:      # no range object: reset() runs inside the step
         v[k] = 0
         k += 1
+    v[_HAVE] = 0
     v[_BMIN] = 65535
     v[_FMIN] = 65535
 
@@ -107,8 +110,11 @@ def check(f, v, dt_ms):
     """One step's checks for finger ``f`` with its state ``v``; -> 0 or a fault code (channel in v[_CH])."""
     s = f.sense
     st = f.state
-    if st != v[_LAST]:
+    if st != v[_LAST] or v[_CH]:
+        # a new state, or the first step after a trip (the finger sat in FAULT, unchecked, until `clear`):
+        # start over, so counts from before the fault cannot look like a jump or a stuck input
         v[_LAST] = st
+        v[_CH] = 0
         reset(v)
     b = s.bend_raw
     fr = s.force_raw
@@ -117,7 +123,7 @@ def check(f, v, dt_ms):
     if v[_HAVE]:
         i = 0
         while i < 3:
-            x = b if i == 0 else (fr if i == 1 else pr)
+            x = b if i == 0 else (s.fm_mN if i == 1 else pr)   # FSR in mN: its counts are steep at turn-on
             if x >= 0:
                 d = x - v[_PB + i]
                 v[_PB + i] = x

@@ -81,8 +81,12 @@ class Limits:
                 self.channel = ch
                 return protocol.FAULT_ADC_RAIL
         else:
-            self.rail_ms = 0
-            self.rail_ch = 0
+            # decay, not reset: an open divider read through ADC noise leaves the rail band now and then,
+            # and a reset would make detection wait for RAIL_MS of unbroken rail samples (unbounded)
+            self.rail_ms -= dt_ms
+            if self.rail_ms <= 0:
+                self.rail_ms = 0
+                self.rail_ch = 0
         p = self.params
         if s.press_raw >= 0 and s.press_Pa > p.max_pressure_Pa:
             self.press_n += 1
