@@ -26,7 +26,7 @@ import json
 from softhand_shared import protocol
 
 from . import config
-from .finger import IDLE, MANUAL, STIFF_NAMES
+from .finger import STIFF_NAMES
 from .hand import R_OK, R_CALIB, R_FAULT, R_BUSY, R_RANGE, R_ZERO, R_NOT_GRASPING, R_FINGER_ZERO
 from .params import KEYS
 
@@ -148,14 +148,13 @@ class Commands:
             return self.cmd_set(args)
         if name == "get":
             return self.cmd_get(args)
-        if name == "params":
-            return self.cmd_params(args)
-        if name == "sweep":
-            return self.cmd_sweep(args)
-        if name == "raw":
-            return self.cmd_raw(args)
-        if name == "duty":
-            return self.cmd_duty(args)
+        if name == "params" or name == "sweep" or name == "raw" or name == "duty":
+            # calibration/bench tools: caltools.py, loaded for the command and dropped after it (RAM)
+            from . import caltools
+            try:
+                return caltools.run(self, name, args)
+            finally:
+                self.ctl.forget("softhand_fw.caltools")
         if name == "vent":
             return self.cmd_vent(args)
         if name == "calib":
@@ -237,58 +236,6 @@ class Commands:
     def cmd_get(self, args):
         e = self._key(args[0])
         return {args[0]: getattr(self.ctl.params, e[1])}
-
-    def cmd_params(self, args):
-        p = self.ctl.params
-        return {e[0]: [getattr(p, e[1]), e[2], e[3]] for e in KEYS}
-
-    def cmd_sweep(self, args):
-        h = self.ctl.hand
-        if args[0] == "all":
-            which = (0, 1, 2)
-        else:
-            which = (P.parse_int(args[0], 1, 3, "finger") - 1,)
-        cycles = P.parse_int(args[1], 1, 100, "cycles")
-        if h.fault_code:
-            raise _Err(P.ERR_STATE, "fault %s latched; send clear" % P.FAULT_NAMES[h.fault_code])
-        if not h.idle():
-            raise _Err(P.ERR_STATE, "hand is %s; release first" % P.STATE_NAMES[h.state])
-        for i in which:
-            h.fingers[i].sweep(cycles)
-        p = self.ctl.params
-        per_cycle_ms = ((p.sweep_max_u16 - 1) // p.ramp_step_u16 + 2) * p.ramp_period_ms + config.SWEEP_REST_MS
-        return {"fingers": [i + 1 for i in which], "cycles": cycles, "duration_ms": cycles * per_cycle_ms,
-                "calib": bool(h.calib_ok)}
-
-    def cmd_raw(self, args):
-        b = self.ctl.board
-        n = 16
-        out = {}
-        for name, chans in (("bend", b.bend), ("force", b.force), ("press", b.press)):
-            if chans is None:
-                out[name] = [-1, -1, -1]
-                continue
-            vals = []
-            for ch in chans:
-                s = 0
-                for _ in range(n):
-                    s += ch.read_u16()
-                vals.append((s + n // 2) // n)
-            out[name] = vals
-        out["samples"] = n
-        return out
-
-    def cmd_duty(self, args):
-        h = self.ctl.hand
-        i = P.parse_int(args[0], 1, 3, "finger") - 1
-        d = P.parse_int(args[1], 0, self.ctl.params.max_closure_u16, "duty_u16")
-        if h.fault_code:
-            raise _Err(P.ERR_STATE, "fault %s latched; send clear" % P.FAULT_NAMES[h.fault_code])
-        f = h.fingers[i]
-        if f.state != IDLE and f.state != MANUAL or h.grasping():
-            raise _Err(P.ERR_STATE, "finger %d is %s; release first" % (i + 1, P.STATE_NAMES[f.state]))
-        f.manual(d)
-        return {"finger": i + 1, "duty_u16": d}
 
     def cmd_vent(self, args):
         self.ctl.vent_all()
