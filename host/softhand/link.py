@@ -417,21 +417,29 @@ class Board:
         stays at the REPL (no working main.py: run ``softhand deploy``), BoardTimeout if nothing answers
         within ``timeout`` seconds.
         """
-        if not force_reset:
+        first_deadline = time.monotonic() + timeout
+        probed = False
+        while not force_reset:
             try:
-                return self.hello(timeout=min(2.0, timeout))
+                return self.hello(timeout=max(0.2, min(2.0, first_deadline - time.monotonic())))
             except NotRunning:
                 if not soft_reset:
                     raise
+                break
             except BoardTimeout:
                 if not soft_reset:
                     raise
-                # maybe silent at a prompt printed before we opened the port, or in the raw REPL (which
-                # echoes nothing): Ctrl-B leaves the raw REPL and makes a friendly REPL print its banner
-                self.write_raw(b"\r\x02")
-                time.sleep(0.5)
-                if not self.at_repl():
+                if not probed:
+                    # maybe silent at a prompt printed before we opened the port, or in the raw REPL (which
+                    # echoes nothing): Ctrl-B leaves the raw REPL and makes a friendly REPL print its banner
+                    probed = True
+                    self.write_raw(b"\r\x02")
+                    time.sleep(0.5)
+                    if self.at_repl():
+                        break
+                if time.monotonic() >= first_deadline:
                     raise
+                # no REPL either: the firmware may be restarting (e.g. a watchdog reset); ask again
         if self._raw_repl:
             self.write_raw(b"\x02")        # Ctrl-B: leave the raw REPL for the friendly one
             time.sleep(0.2)
