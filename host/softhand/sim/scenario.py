@@ -349,12 +349,14 @@ def _execute(sc, flash, tmp, heapsize, timeout_s):
 def _assemble(sc, run, world, exits, error, truth_path, t_vm, cpu_vm=0.0):
     kind = sc["object"].get("kind", "none")
     ostate = world.get("object_state", "none")
+    # a crushed cup that is then lost counts as deformed (the damage came first; thesis tables 5.1/5.2
+    # count both, and the result's "object" keeps both flags)
     if kind == "none":
         outcome = "no_object"
-    elif world.get("dropped"):
-        outcome = "dropped"
     elif world.get("deformed"):
         outcome = "deformed"
+    elif world.get("dropped"):
+        outcome = "dropped"
     elif ostate == "held":
         outcome = "held"
     elif world.get("was_gripped") or world.get("released"):
