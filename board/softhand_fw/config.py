@@ -2,7 +2,9 @@
 
 Thesis numbers converted to the board's integer units: duty in duty_u16 (0..65535 = 0..100 %), force in mN,
 time in us or ms. Values a lab user may tune at run time are only the *defaults* of softhand_fw.params.Params
-(``set <key> <int>``); the rest are fixed here.
+(``set <key> <int>``); the rest are fixed here. A constant that only one stage uses is a private
+``const`` at the top of that stage's file (valve.py, limits.py, finger.py, ...): no module global and no
+interned name in a 128 KB heap. The DESIGN's timing constants and those the host reads stay here.
 """
 try:
     from micropython import const
@@ -15,7 +17,9 @@ CONTROL_PERIOD_US = const(5000)   # 200 Hz control step for the whole hand (thes
 CONTROL_PERIOD_MS = const(5)
 
 # --- valves (thesis 4.1.2: one solenoid valve per finger, 60 Hz PWM; SMC VQ110U timing) ----------------
+PWM_FREQ_HZ = const(60)
 PWM_PERIOD_US = const(16667)      # 1 / 60 Hz
+VALVE_OPEN_US = const(3500)       # pulses shorter than this give no flow on the real valve
 VALVE_CLOSE_US = const(2000)      # the valve closes ~2 ms after the command goes low
 # Smallest duty whose on-time reaches VALVE_OPEN_US: ceil(3500 / 16667 * 65536) = 13763 (21.0 %).
 VALVE_MIN_DUTY_U16 = const(13763)
@@ -24,7 +28,10 @@ VALVE_MIN_DUTY_U16 = const(13763)
 # threshold does not chatter between "no flow" and "minimum flow".
 
 # --- thesis approach / calibration ramp (thesis 5.5, 5.7: +2 % duty every 200 ms) ----------------------
+RAMP_STEP_U16 = const(1311)       # 2 % of 65535
+RAMP_PERIOD_MS = const(200)
 MAX_CLOSURE_U16 = const(58982)    # 90 %: the approach never asks for more
+SWEEP_MAX_U16 = const(52428)      # 80 %: the thesis's free-space sweep top (5.1.2, 5.1.3)
 SWEEP_REST_MS = const(2000)       # vented pause between sweep cycles (finger returns to flat)
 
 # --- PI force controller (thesis eq. 3.15; gains of 5.7: Kp 10 %/N, Ki 1.5 %/(N s)) ---------------------

@@ -32,7 +32,6 @@ except ImportError:  # CPython
         return v
 
 # Constants of this stage only (named, with units; config.py holds the shared ones).
-_PWM_FREQ_HZ = const(60)
 
 
 def _machine():
@@ -76,7 +75,7 @@ class AnalogIn:
 class Valve:
     """One valve's PWM output (high = valve energised = supply to the finger)."""
 
-    def __init__(self, machine, pin_id, freq_hz=_PWM_FREQ_HZ):
+    def __init__(self, machine, pin_id, freq_hz=config.PWM_FREQ_HZ):
         self.pwm = machine.PWM(machine.Pin(pin_id), freq=freq_hz, duty_u16=0)
         self.last_u16 = 0
         self.pwm.duty_u16(0)
@@ -209,7 +208,7 @@ class Board:
         self.force = tuple(chan(c) for c in profile["force"])
         p = profile.get("pressure")
         self.press = tuple(chan(c) for c in p) if p else None
-        self.valves = tuple(Valve(m, v, profile.get("pwm_freq_hz", _PWM_FREQ_HZ)) for v in profile["valves"])
+        self.valves = tuple(Valve(m, v, profile.get("pwm_freq_hz", config.PWM_FREQ_HZ)) for v in profile["valves"])
         self.button = Button(m, profile["button"]) if profile.get("button") is not None else None
         self.led = Led(m, profile["led"]) if profile.get("led") is not None else None
 

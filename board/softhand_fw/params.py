@@ -13,9 +13,6 @@ except ImportError:  # CPython
         return v
 
 # Constants of this stage only (named, with units; config.py holds the shared ones).
-_RAMP_STEP_U16 = const(1311)  # 2 % of 65535
-_RAMP_PERIOD_MS = const(200)
-_SWEEP_MAX_U16 = const(52428)  # 80 %: the thesis's free-space sweep top (5.1.2, 5.1.3)
 _MAX_DUTY_U16 = const(62258)  # 95 %: the output check, independent of the controllers' own clamps
 _MAX_INFLATE_MS = const(20000)  # open-loop inflation (approach, sweep, manual) longer than this = fault
 _FORCE_CEILING_MN = const(5000)  # crush guard on the contact force (thesis 5.8: 2/2/4 N crushes cups)
@@ -53,11 +50,11 @@ class Params:
     def __init__(self):
         self.kp_u16_per_N = config.KP_U16_PER_N
         self.ki_u16_per_Ns = config.KI_U16_PER_NS
-        self.ramp_step_u16 = _RAMP_STEP_U16
-        self.ramp_period_ms = _RAMP_PERIOD_MS
+        self.ramp_step_u16 = config.RAMP_STEP_U16
+        self.ramp_period_ms = config.RAMP_PERIOD_MS
         self.ramp_start_u16 = 0
         self.max_closure_u16 = config.MAX_CLOSURE_U16
-        self.sweep_max_u16 = _SWEEP_MAX_U16
+        self.sweep_max_u16 = config.SWEEP_MAX_U16
         self.max_duty_u16 = _MAX_DUTY_U16
         self.max_inflate_ms = _MAX_INFLATE_MS
         self.ceiling_mN = _FORCE_CEILING_MN

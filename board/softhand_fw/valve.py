@@ -1,6 +1,6 @@
 """Valve driver: requested duty -> the duty_u16 actually written to the 60 Hz PWM (thesis 4.1.2).
 
-The SMC VQ110U needs ~3.5 ms to open (_VALVE_OPEN_US) and ~2 ms to close; a pulse shorter than the
+The SMC VQ110U needs ~3.5 ms to open (config.VALVE_OPEN_US) and ~2 ms to close; a pulse shorter than the
 opening time gives no flow at all. At 60 Hz (16.67 ms period) that is any duty below
 config.VALVE_MIN_DUTY_U16 = 13763 (21 %). What this driver does with such requests:
 
@@ -25,7 +25,6 @@ except ImportError:  # CPython
         return v
 
 # Constants of this stage only (named, with units; config.py holds the shared ones).
-_VALVE_OPEN_US = const(3500)  # pulses shorter than this give no flow on the real valve
 _VALVE_HYST_U16 = const(1376)
 
 
