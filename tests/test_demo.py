@@ -79,8 +79,8 @@ def test_quick_demo_end_to_end(tmp_path):
     assert all(1 <= d <= 10 for d in s["degrees"]) and all(0 < t < 5 for t in s["thresholds_n"])
     assert all(q <= 0.001 for q in s["max_quantization_error_n"])
     # the world's true forces: contact seen after it happened (to within the clock alignment: one 5 ms
-    # truth period plus a control step) and within a second (thesis: ~400 ms with a 2 N threshold)
-    assert all(d is not None and -10 <= d < 1000 for d in s["contact_delay_ms"]), s["contact_delay_ms"]
+    # truth period plus one 10 ms telemetry period) and within a second (thesis: ~400 ms with a 2 N threshold)
+    assert all(d is not None and -15 <= d < 1000 for d in s["contact_delay_ms"]), s["contact_delay_ms"]
     assert all(r is not None and r < 0.5 for r in s["rmse_true_n"]), s["rmse_true_n"]
     assert s["link"]["crc_errors"] == 0 and s["link"]["gaps"] == 0
     assert s["sweep"]["gaps"] == 0 and min(s["sweep"]["rows"].values()) > 200

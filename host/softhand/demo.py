@@ -349,9 +349,9 @@ def run_demo(out_dir, quick=False, speed=1.0, seed=1, plant_seed=7, cycles=None,
             try:
                 b.drain()
                 b.reset_stats()
-                # one record per control step (200 Hz): the clock alignment and the detection times are
-                # then exact to the step (USB CDC carries it; a 115200-baud UART would not)
-                b.telemetry(200)
+                # 100 Hz (the thesis's feedback rate): detection times and the clock alignment are then
+                # known to 10 ms
+                b.telemetry(100)
                 ph.pump(0.3)
                 marks["grasp"] = ph.t_ms
                 progress("grasp plastic_cup (%s N)" % "/".join("%.1f" % (t / 1000.0) for t in targets))
