@@ -368,3 +368,11 @@ if machine.reset_cause() == machine.PWRON_RESET:
     assert 800000 <= st["now"] <= 820000             # stalled from 0.3 s, reset 500 ms after the last feed
     recs = [json.loads(l) for l in truth.read_text().splitlines()]
     assert recs[-1]["angle_deg"][1] == 90.0 and recs[-1]["angle_deg"][0] == 0.0   # the jig (calibrate bend)
+
+
+def test_button_held_at_power_up_reads_pressed_at_once(tmp_path):
+    main = "from machine import Pin\nb = Pin(15, Pin.IN, Pin.PULL_UP)\nprint('BTN', b.value())\n"
+    p, _ = boot(tmp_path, main, duration_s=0.5, events=[{"t": 0.0, "do": "press_button", "hold_s": 2.0}])
+    assert lines(p, "BTN") == ["0"], p.stdout           # safe boot (issue 5) sees the held button
+    p, _ = boot(tmp_path, main, duration_s=0.5, events=[{"t": 0.1, "do": "press_button", "hold_s": 2.0}])
+    assert lines(p, "BTN") == ["1"]

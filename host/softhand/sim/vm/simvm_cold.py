@@ -186,6 +186,14 @@ def init(self, cfg):
         self._wall0 = _rt.time_ns() // 1000
         self._virt0 = self.now
     self._due()
+    # events due now (t = 0: e.g. a button held while the board powers up, the safe-boot case) are in
+    # place before boot.py reads a single pin
+    evs = self.events
+    while self.ev_i < len(evs) and evs[self.ev_i]["t_us"] <= self.now and evs[self.ev_i].get("do") != "host":
+        ev = evs[self.ev_i]
+        self.ev_i += 1
+        self.handle_event(ev)
+    self._due()
 
 
 def open_files(self):

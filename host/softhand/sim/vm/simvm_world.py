@@ -354,7 +354,7 @@ class World:
 
     def press_button(self, hold_s, bounce=False):
         """Press the button now for hold_s; bounce (True or ms) adds contact chatter at both edges."""
-        t0 = self.now + 1
+        t0 = self.now
         t1 = t0 + int(hold_s * 1000000)
         edges = []
         b_ms = (3 if bounce is True else float(bounce)) if bounce else 0
