@@ -40,7 +40,7 @@ def test_calibration_and_accuracy(sb):
 
 
 def test_contact_and_free_space(sb):
-    cd = B.contact_detection(sb, [(1, 2)])
+    cd = B.contact_detection(sb, [(1, 2)], dur=8.0)
     assert [r["finger"] for r in cd] == [1, 2, 3]
     assert any(r["detect_s"] is not None for r in cd)        # the can is in reach: contact is seen
     fs = B.free_space(sb, [(1, 101)], 1)
@@ -63,17 +63,15 @@ def test_three_finger_step_and_grasp(sb):
     assert gt[0]["outcome"] in ("held", "dropped", "deformed", "released", "untouched")
 
 
-def test_telemetry_rate(sb, tmp_path):
-    import bench_tele
-    res = bench_tele.telemetry_rates(sb.flash_tpl, tmp_path / "tele", rates=(100,), seconds=2.0, heapsize=sb.heap)
-    r = res["rows"][0]
-    assert r["requested_hz"] == 100 and r["records"] > 0 and r["wall_s"] >= 2.0
-
-
-def test_report_writer(tmp_path):
+def test_report_writer_and_telemetry(tmp_path):
     import bench
     out = tmp_path / "B.md"
-    assert bench.main(["--quick", "--only", "accuracy", "--out", str(out), "--workdir", str(tmp_path / "w")]) == 0
+    js = tmp_path / "B.json"
+    assert bench.main(["--quick", "--only", "telemetry", "--tele-seconds", "1", "--out", str(out), "--json", str(js),
+                       "--workdir", str(tmp_path / "w")]) == 0
     text = out.read_text()
-    assert "## 3. Fixed-point accuracy" in text and "## Targets" in text and "Quick mode" in text
+    assert "## 4. Telemetry throughput" in text and "## Targets" in text and "Quick mode" in text
     assert "not measured" in text          # sections not run are marked so in the targets table
+    import json
+    rows = json.loads(js.read_text())["telemetry"]["rows"]
+    assert [r["requested_hz"] for r in rows] == [100, 1000] and all(r["records"] > 0 for r in rows)

@@ -73,7 +73,7 @@ def git_rev():
                              timeout=10).stdout.strip()
         dirty = subprocess.run(["git", "status", "--porcelain", "--", "board", "shared", "host", "tools"], cwd=ROOT,
                                capture_output=True, text=True, timeout=10).stdout.strip()
-        return rev + ("+uncommitted changes" if dirty else "")
+        return (rev or "unknown") + ("+uncommitted changes" if rev and dirty else "")
     except (OSError, subprocess.SubprocessError):
         return "unknown"
 
@@ -169,9 +169,10 @@ def section_cost(ctx):
     rows = []
     names = (("sensing", "sensing (3 fingers: bend + FSR + pressure counts -> angle, F_m)"),
              ("estimation", "estimation (median + IIR, F_i polynomial, F_c)"),
-             ("control", "control (contact, PI, valve, limits, state machine, button, LED; by difference)"),
+             ("control", "control (contact, PI, valve, limits, diagnostics, state machine, button, LED)"),
              ("fill", "telemetry record fill"),
              ("encode", "telemetry line encode (same encoder in both)"),
+             ("rest", "unattributed: whole step minus the four stages above"),
              ("step", "whole control step (Controller.step)"),
              ("total", "step + telemetry line"))
     for k, label in names:
@@ -189,7 +190,8 @@ def section_cost(ctx):
         "`valgrind --tool=callgrind --toggle-collect=micropython_unix_main` on the real VM (unix port). Each stage "
         "ran for n = %d and 2n iterations in separate runs; the difference cancels start-up, imports and warm-up, "
         "and the same difference of an empty loop (%s instructions per iteration) is subtracted. Profile esp32s3 "
-        "(native ADC: no mux settle sleep in the step), ADC counts frozen at the simulator's state after %d steps "
+        "(native ADC: no mux settle sleep in the step). Control is the step with each finger's sensing and "
+        "estimation replaced by no-op stubs, minus the stub calls and the record fill. ADC counts frozen at the simulator's state after %d steps "
         "of a live grasp (the plant is not integrated inside the counted loops; per-read ADC noise still drawn). "
         "Baseline: tools/bench_vm/float_ctl.py, the same math in floats with the same structure, on the same "
         "hal objects, measured in the same run.\n" % (cg["n"], fmt(cg["empty_per_iter"], 1), 600 if not ctx.quick else 300),
@@ -366,17 +368,20 @@ def section_sim(ctx):
     fs = B.free_space(sb, chunks, per)
     res["free"] = fs
     n_att = sum(c["attempts"] for c in fs)
+    n_sched = sum(c["scheduled"] for c in fs)
     n_false = sum(sum(c["false"]) for c in fs)
     n_fing = sum(sum(1 for x in c["no_object"]) * c["attempts"] for c in fs)
     n_noobj = sum(sum(c["no_object"]) for c in fs)
-    rows = [(c["plant_seed"], c["seed"], c["attempts"], "/".join(str(x) for x in c["false"]),
-             "/".join(str(x) for x in c["no_object"]), c["refused"]) for c in fs]
+    rows = [(c["plant_seed"], c["seed"], "%d/%d" % (c["attempts"], c["scheduled"]), "/".join(str(x) for x in c["false"]),
+             "/".join(str(x) for x in c["no_object"]),
+             ", ".join("%s x%d" % kv for kv in sorted(c["faults"].items())) or "none",
+             ("%d: %s" % (c["refused"], "; ".join(c["refused_why"]))) if c["refused"] else "0") for c in fs]
     out += ["### 5b. False contact detections in free space\n",
-            "Each attempt: `grasp 1000 1000 2000` with no object, the thesis ramp to maximum closure, NO_OBJECT after "
-            "1 s at the top, `release`; %d attempts (x 3 fingers) over %d runs with different noise seeds.\n"
-            % (n_att, len(fs)),
-            table(("plant", "seed", "attempts", "false detections f1/f2/f3", "NO_OBJECT reports f1/f2/f3",
-                   "refused commands"), rows), "",
+            "Each attempt: `clear`, `grasp 1000 1000 2000` with no object, the thesis ramp to maximum closure "
+            "(90 %%), NO_OBJECT after 1 s at the top, `release`; %d attempts scheduled (x 3 fingers) over %d runs "
+            "with different noise seeds; attempts = grasps the board accepted.\n" % (n_sched, len(fs)),
+            table(("plant", "seed", "attempts accepted", "false detections f1/f2/f3", "NO_OBJECT reports f1/f2/f3",
+                   "faults latched", "grasps refused"), rows), "",
             "False detections: %d in %d approaches (%d finger-approaches; %d ended NO_OBJECT as they should). "
             "Target 0 in 100 sweeps: %s%s." % (n_false, n_att, n_fing, n_noobj,
                                                verdict(n_false == 0 and n_att >= 100),
@@ -406,14 +411,16 @@ def section_sim(ctx):
     for r in of:
         rows.append((r["gains"], fmt(r["target_n"], 1), fmt(thesis.get((r["gains"], r["target_n"])), 2),
                      fmt(r.get("rmse_true_from_contact_n"), 3), fmt(r.get("rmse_est_from_contact_n"), 3),
-                     fmt(r.get("rmse_true_hold_n"), 3), fmt(r.get("rmse_est_hold_n"), 3),
-                     fmt_s(r.get("settling_true_s")), fmt_s(r.get("settling_est_s")), fmt(r.get("max_true_n"), 2),
+                     fmt(r.get("rmse_true_hold_n"), 3), fmt(r.get("rmse_est_hold_n"), 3), fmt(r.get("holding_s"), 1),
+                     fmt(r.get("rmse_true_last3_n"), 3), fmt_s(r.get("settling_true_s")), fmt_s(r.get("settling_est_s")), fmt(r.get("max_true_n"), 2),
                      verdict((r.get("rmse_true_hold_n") or 9) <= 0.1)))
     out += ["### 5d. One finger, 2.5 N and 4 N targets, both thesis gain sets (finger 1 against the can)\n",
-            "RMSE against the target from contact detection to the end (as the thesis) and over the last 3 s "
-            "(holding); settling = time from detection until the true force stays within max(0.1 N, 5 %).\n",
+            "20 s runs. RMSE against the target from contact detection to the end (as the thesis), while the board "
+            "reports HOLDING (status 3: |error| within max(0.1 N, 10 %) for 100 ms), and over the last 3 s; "
+            "settling = time from detection until the force stays within max(0.1 N, 5 %) to the end.\n",
             table(("gains", "target (N)", "thesis RMSE (N)", "true RMSE from contact (N)", "board-estimate RMSE (N)",
-                   "true RMSE holding (N)", "estimate RMSE holding (N)", "settling true (s)", "settling estimate (s)",
+                   "true RMSE while HOLDING (N)", "estimate RMSE while HOLDING (N)", "time HOLDING (s)",
+                   "true RMSE last 3 s (N)", "settling true (s)", "settling estimate (s)",
                    "max true force (N)",
                    "holding RMSE <= 0.1 N"), rows), ""]
     # 5e three fingers
@@ -426,12 +433,15 @@ def section_sim(ctx):
         rows.append((r["finger"], fmt(ts, 1), fmt_s(r.get("settle_up_s")), fmt_s(r.get("settle_down_s")),
                      fmt_s(r.get("settle_up_est_s")), fmt_s(r.get("settle_down_est_s")),
                      fmt_s(ol["settle_up_s"]), fmt_s(ol["settle_down_s"]), fmt(tr, 3), fmt(r.get("rmse_true_n"), 3),
-                     fmt(r.get("rmse_est_n"), 3), fmt(r.get("rmse_true_hold_n"), 3)))
+                     fmt(r.get("rmse_est_n"), 3), fmt(r.get("rmse_true_hold_n"), 3), fmt(r.get("holding_s"), 1),
+                     fmt(r.get("rmse_true_last3_n"), 3)))
     sets = [r.get("settle_down_s") for r in st["closed"]] + [r.get("settle_up_s") for r in st["closed"]]
     never = any(v is None or math.isnan(v) for v in sets)
     worst_set = float("inf") if never else _max(sets)
-    worst_hold = _max([r.get("rmse_true_hold_n") for r in st["closed"]] +
-                      [r.get("rmse_true_hold_n") for r in of if r["gains"] == "Kp 10 Ki 1.5"])
+    holds = ([r.get("rmse_true_hold_n") for r in st["closed"]] +
+             [r.get("rmse_true_hold_n") for r in of if r["gains"] == "Kp 10 Ki 1.5"])
+    never_held = any(v is None or math.isnan(v) for v in holds)
+    worst_hold = float("inf") if never_held else _max(holds)
     out += ["### 5e. Three fingers, step reference 0 -> 3 -> 2 N (thesis fig. 5.20), and the open-loop bound\n",
             "Closed loop: `grasp 3000 3000 3000` (the thesis ramp until contact, then PI), `target 2000 2000 2000` "
             "at 8 s. Settling: true force within 0.15 N of 3 N (from detection) / 0.1 N of 2 N (from the change). "
@@ -441,14 +451,16 @@ def section_sim(ctx):
             table(("finger", "thesis settling (s)", "true 0->3 N (s)", "true 3->2 N (s)", "estimate 0->3 N (s)",
                    "estimate 3->2 N (s)",
                    "open loop 0->u3 (s)", "open loop u3->u2 (s)", "thesis RMSE (N)", "true RMSE (N)",
-                   "estimate RMSE (N)", "true RMSE holding 2 N (N)"), rows), "",
-            "Target settling <= 300 ms: %s (worst %s s). Target true-force RMSE while holding <= 0.1 N: %s (worst %s N, "
+                   "estimate RMSE (N)", "true RMSE while HOLDING 2 N (N)", "time HOLDING (s)",
+                   "true RMSE last 3 s (N)"), rows), "",
+            "Target settling <= 300 ms: %s (worst %s). Target true-force RMSE while holding <= 0.1 N: %s (worst %s N, "
             "three fingers and the Kp 10 Ki 1.5 single finger)." % (
-                verdict(worst_set <= 0.3), "never (true force) for some finger" if never else fmt(worst_set, 2),
-                verdict(worst_hold <= 0.1), fmt(worst_hold, 3)), ""]
+                verdict(worst_set <= 0.3), "never (true force, some finger)" if never else fmt(worst_set, 2) + " s",
+                verdict(worst_hold <= 0.1), "never HOLDING for some finger" if never_held else fmt(worst_hold, 3) + " N"), ""]
     ctx.results["targets"]["settling"] = (worst_set <= 0.3, "three-finger step, true force: worst %s" % (
         "never within the band for some finger" if never else fmt(worst_set, 2) + " s"))
-    ctx.results["targets"]["rmse"] = (worst_hold <= 0.1, "worst %s N" % fmt(worst_hold, 3))
+    ctx.results["targets"]["rmse"] = (worst_hold <= 0.1, "while the board reports HOLDING: " + (
+        "never HOLDING for some finger" if never_held else "worst %s N" % fmt(worst_hold, 3)))
     # 5f grasp trials
     cups = ("plastic_cup", "paper_cup")
     levels = [B.BEST_LEVEL["plastic_cup"], B.BEST_LEVEL["paper_cup"]] if q else list(range(len(B.THESIS_LEVELS)))

@@ -168,6 +168,18 @@ def settling_s(series, t0, t_end, target, band):
     return last_out - t0
 
 
+def holding_times(r, off, finger):
+    """Virtual times of the telemetry records in which the board reports this finger HOLDING (status 3)."""
+    return [rec["t_ms"] / 1000.0 + off for rec in tele_list(r) if rec["fingers"][finger]["status"] == 3]
+
+
+def rmse_at(series, times, ref):
+    """RMSE of the (interpolated) series against ref at the given times; nan if there are none."""
+    if not times:
+        return float("nan")
+    return math.sqrt(sum((truth_at(series, t) - ref) ** 2 for t in times) / len(times))
+
+
 def detect_times(r, off):
     """Per finger: (virtual time, record) of the first telemetry record in FORCE, or (None, None)."""
     out = []
@@ -189,12 +201,12 @@ def _base(plant_seed, seed, obj, duration_s, events, tele=True):
 
 
 # ------------------------------------------------------------------------------------------ protocols
-def contact_detection(sb, seeds):
+def contact_detection(sb, seeds, dur=16.0):
     """Thesis 5.5: ramp +2 %/200 ms from 0 onto a rigid object (the simulator's can, touched at ~40 % duty)."""
     rows = []
 
     def one(ps, s):
-        r = sb.run(_base(ps, s, {"kind": "rigid"}, 16.0, [{"t": 0.5, "do": "host", "line": "grasp 1000 1000 2000"}]))
+        r = sb.run(_base(ps, s, {"kind": "rigid"}, dur, [{"t": 0.5, "do": "host", "line": "grasp 1000 1000 2000"}]))
         off = clock_offset_s(r)
         det = detect_times(r, off)
         out = []
@@ -216,8 +228,10 @@ def contact_detection(sb, seeds):
 
 
 def free_space(sb, chunks, attempts_per_chunk):
-    """Free-space approaches (no object): every contact detection is a false one. One approach: grasp,
-    ramp to max closure, NO_OBJECT after 1 s, release; then the next (new noise in every chunk)."""
+    """Free-space approaches (no object): every contact detection is a false one. One approach: `clear`
+    (a fault latched by the previous attempt would refuse the grasp; faults are counted), grasp, ramp to
+    max closure, NO_OBJECT after 1 s, release; then the next (new noise in every chunk). Only grasps the
+    board accepted count as attempts."""
     period = 12.5
 
     def one(arg):
@@ -225,6 +239,7 @@ def free_space(sb, chunks, attempts_per_chunk):
         ev = []
         for j in range(attempts_per_chunk):
             t = 0.5 + j * period
+            ev.append({"t": t - 0.2, "do": "host", "line": "clear"})
             ev.append({"t": t, "do": "host", "line": "grasp 1000 1000 2000"})
             ev.append({"t": t + 11.2, "do": "host", "line": "release"})
         r = sb.run(_base(ps, s, {"kind": "none"}, 0.5 + attempts_per_chunk * period, ev, tele=False))
@@ -241,9 +256,16 @@ def free_space(sb, chunks, attempts_per_chunk):
             if e.get("status") == "NO_OBJECT" and last[i] != "RELEASE" and e.get("state") == "RELEASE":
                 noobj[i] += 1
             last[i] = e.get("state")
-        refused = sum(1 for h in r["host"] if h.get("reply") and not h["reply"].get("ok"))
-        return {"plant_seed": ps, "seed": s, "attempts": attempts_per_chunk, "false": false,
-                "no_object": noobj, "refused": refused, "virtual_s": r["timing"]["virtual_s"]}
+        grasps = [h for h in r["host"] if h["line"].startswith("grasp")]
+        accepted = sum(1 for h in grasps if h.get("reply") and h["reply"].get("ok"))
+        refused = [h["reply"].get("message", "") for h in grasps if h.get("reply") and not h["reply"].get("ok")]
+        faults = {}
+        for e in r["faults"]:
+            k = str(e.get("code"))
+            faults[k] = faults.get(k, 0) + 1
+        return {"plant_seed": ps, "seed": s, "attempts": accepted, "scheduled": attempts_per_chunk, "false": false,
+                "no_object": noobj, "refused": len(refused), "refused_why": sorted(set(refused))[:3],
+                "faults": faults, "virtual_s": r["timing"]["virtual_s"]}
     with ThreadPoolExecutor(max_workers=2) as ex:
         return list(ex.map(one, chunks))
 
@@ -282,7 +304,7 @@ def estimation_error(sb, plant_seed, angles_deg, targets_mN, hold_s=6.0):
     return rows
 
 
-def one_finger(sb, plant_seed, targets_mN=(2500, 4000), gains=GAINS, dur=12.0):
+def one_finger(sb, plant_seed, targets_mN=(2500, 4000), gains=GAINS, dur=20.0):
     """Thesis 5.7 gain experiment: finger 1 alone against the can, 2.5 N and 4 N, both gain sets."""
     jobs = [(g, t) for g in gains for t in targets_mN]
 
@@ -304,8 +326,11 @@ def one_finger(sb, plant_seed, targets_mN=(2500, 4000), gains=GAINS, dur=12.0):
             return res
         res["rmse_true_from_contact_n"] = rmse(window(ser, td, end), tgn)
         res["rmse_est_from_contact_n"] = rmse(window(est, td, end), tgn)
-        res["rmse_true_hold_n"] = rmse(window(ser, end - 3.0, end), tgn)
-        res["rmse_est_hold_n"] = rmse(window(est, end - 3.0, end), tgn)
+        ht = [t for t in holding_times(r, off, 0) if t <= end]
+        res["holding_s"] = len(ht) * 0.005
+        res["rmse_true_hold_n"] = rmse_at(ser, ht, tgn)
+        res["rmse_est_hold_n"] = rmse_at(est, ht, tgn)
+        res["rmse_true_last3_n"] = rmse(window(ser, end - 3.0, end), tgn)
         res["settling_true_s"] = settling_s(ser, td, end, tgn, max(0.1, 0.05 * tgn))
         res["settling_est_s"] = settling_s(est, td, end, tgn, max(0.1, 0.05 * tgn))
         res["max_true_n"] = max(window(ser, td, end))
@@ -314,7 +339,7 @@ def one_finger(sb, plant_seed, targets_mN=(2500, 4000), gains=GAINS, dur=12.0):
         return list(ex.map(one, jobs))
 
 
-def three_finger_step(sb, plant_seed, t_change=8.0, dur=14.0):
+def three_finger_step(sb, plant_seed, t_change=10.0, dur=20.0):
     """Thesis fig. 5.20: all fingers 0 -> 3 N (from contact) then 3 -> 2 N; then the same plant driven
     open loop: the duty steps straight to the duties the closed loop ended at (no ramp, no feedback)."""
     ev = [{"t": 0.5, "do": "host", "line": "grasp 3000 3000 3000"},
@@ -344,7 +369,10 @@ def three_finger_step(sb, plant_seed, t_change=8.0, dur=14.0):
             row["settle_down_s"] = settling_s(ser, t_change, end, 2.0, 0.1)
             row["settle_up_est_s"] = settling_s(est, td, t_change, 3.0, 0.15)
             row["settle_down_est_s"] = settling_s(est, t_change, end, 2.0, 0.1)
-            row["rmse_true_hold_n"] = rmse(window(ser, end - 3.0, end), 2.0)
+            ht = [t for t in holding_times(r, off, i) if t_change <= t <= end]
+            row["holding_s"] = len(ht) * 0.005
+            row["rmse_true_hold_n"] = rmse_at(ser, ht, 2.0)
+            row["rmse_true_last3_n"] = rmse(window(ser, end - 3.0, end), 2.0)
         rows.append(row)
     # open loop on the same plant and seed
     ev = []

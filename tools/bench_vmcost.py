@@ -31,8 +31,8 @@ PY = sys.executable
 MICROPYTHON = str(Path(PY).with_name("micropython"))
 VALGRIND = shutil.which("valgrind") or "/usr/bin/valgrind"
 
-STAGES_FIXED = ("empty", "adc", "sensing", "estimation", "fill", "encode", "step", "total")
-STAGES_FLOAT = ("sensing", "estimation", "fill", "step", "total")
+STAGES_FIXED = ("empty", "adc", "sensing", "estimation", "control", "stubs", "fill", "encode", "step", "total")
+STAGES_FLOAT = ("sensing", "estimation", "control", "stubs", "fill", "step", "total")
 
 
 REPO_BOARD_SRC = BOARD  # where the simulator's world reads profiles.py (source) from
@@ -155,12 +155,15 @@ def callgrind_costs(calib_path, live_fixed, workdir, n=1000, heapsize="512k", jo
                 continue
             d = counts[(mode, st, 2)] - counts[(mode, st, 1)] - empty
             out[mode][st] = d / n
-    # control = what the step does besides sensing, estimation and the record fill (contact, PI, valve,
-    # limits, state machine, button, LED): by difference of measured stages
+    # control = the step with sensing and estimation stubbed out, minus the stub calls and the record fill
+    # (contact, PI, valve, limits, diagnostics, state machine, button, LED); "rest" = what the separately
+    # measured stages leave of the whole step (interactions, e.g. GC work triggered in another stage)
     for mode in ("fixed", "float"):
         m = out[mode]
-        if all(k in m for k in ("step", "sensing", "estimation", "fill")):
-            m["control"] = m["step"] - m["sensing"] - m["estimation"] - m["fill"]
+        if all(k in m for k in ("control", "stubs", "fill")):
+            m["control"] = m["control"] - m["stubs"] - m["fill"]
+        if all(k in m for k in ("step", "sensing", "estimation", "control", "fill")):
+            m["rest"] = m["step"] - m["sensing"] - m["estimation"] - m["control"] - m["fill"]
     for k in ("encode", "adc"):                             # the same encoder / fake ADC in both
         if k in out["fixed"]:
             out["float"][k] = out["fixed"][k]

@@ -207,6 +207,27 @@ def cost():
         for _ in r:
             now = (now + 5000) & MASK
             step(now)
+    elif stage in ("control", "stubs"):
+        # control measured directly: the step with every finger's sensing and estimation replaced by
+        # no-op stubs (their outputs stay at the last real values); "stubs" is the cost of those 6 calls
+        def _read():
+            pass
+
+        def _update(a, b):
+            pass
+        for s in (s0, s1, s2):
+            s.read = _read
+        for e in (e0, e1, e2):
+            e.update = _update
+        if stage == "control":
+            for _ in r:
+                now = (now + 5000) & MASK
+                step(now)
+        else:
+            r0, r1, r2 = s0.read, s1.read, s2.read
+            u0, u1, u2 = e0.update, e1.update, e2.update
+            for _ in r:
+                r0(); u0(1, 2); r1(); u1(1, 2); r2(); u2(1, 2)  # noqa: E702
     elif stage == "total":
         for _ in r:
             now = (now + 5000) & MASK
