@@ -4,7 +4,7 @@ VENV      := .venv
 PY        := $(VENV)/bin/python
 STAMP     := $(VENV)/.installed-stamp
 
-.PHONY: venv test demo bench clean
+.PHONY: venv test demo bench soak clean
 
 venv: $(STAMP)
 
@@ -22,6 +22,10 @@ demo: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) tools/bench.py --out BENCHMARKS.md
+
+# issue 7: 10,000 grasp/release cycles of the firmware on the VM (heap, step time, stuck states); ~1 h
+soak: $(STAMP)
+	$(PY) tools/soak.py --cycles 10000
 
 clean:
 	rm -rf $(VENV) demo-out bench-out .pytest_cache
