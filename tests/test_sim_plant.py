@@ -54,7 +54,7 @@ def hold(pl, duty, seconds, every_us=5000, sample=None):
     while pl.t_us < end:
         pl.step_to(pl.t_us + every_us)
         pl.sense(codes)
-        out.append((pl.t_us, list(codes), [f.fc for f in pl.fingers], [f.theta for f in pl.fingers]))
+        out.append((pl.t_us, list(codes), [f.s[SP.FC] for f in pl.fingers], [f.s[SP.TH] for f in pl.fingers]))
     return out
 
 
@@ -116,15 +116,15 @@ def test_plant_seed_draws_a_different_hand():
 def test_pressure_follows_duty_with_valve_dead_time():
     pl = SP.Plant(3, 3, {"lpf_ml": 30})
     hold(pl, 13000, 2.0)                        # 19.8 % duty: 3.3 ms pulse < 3.5 ms opening delay
-    assert pl.fingers[0].pc < 0.01
+    assert pl.fingers[0].s[SP.PC] < 0.01
     res = {}
     for pct in (40, 60, 80):
         hold(pl, int(pct * 655.35), 3.0)
-        res[pct] = pl.fingers[0].pc
+        res[pct] = pl.fingers[0].s[SP.PC]
     assert res[40] < res[60] < res[80] <= 65.0
     assert 40.0 < res[80] < 62.0                # thesis 5.1.2: 0..80 % duty gives 0..~60 kPa
     hold(pl, 65535, 3.0)
-    assert pl.fingers[0].theta > 120.0          # free bending beyond 120 deg at high duty (thesis 5.3)
+    assert pl.fingers[0].s[SP.TH] > 120.0          # free bending beyond 120 deg at high duty (thesis 5.3)
 
 
 def _ripple(lpf_ml):
@@ -150,7 +150,7 @@ def test_bigger_syringe_is_slower():
     for ml in (20, 30, 40):
         pl = SP.Plant(5, 5, {"lpf_ml": ml})
         rows = hold(pl, 32768, 2.0, every_us=2000)
-        final = pl.fingers[0].theta
+        final = pl.fingers[0].s[SP.TH]
         t63 = next(t for t, _, _, th in rows if th[0] >= 0.63 * final)
         times[ml] = t63
     assert times[20] < times[30] < times[40]    # thesis 5.2: 40 ml rises slowly
@@ -230,7 +230,7 @@ class TrueForceHold:
         pl = self.pl
         for _ in range(int(seconds / dt)):
             for k in range(3):
-                e = self.t[k] - pl.fingers[k].fc
+                e = self.t[k] - pl.fingers[k].s[SP.FC]
                 self.i[k] += e * dt
                 u = 0.28 + 0.05 * e + 0.08 * self.i[k]
                 pl.duty[k] = int(min(max(u, 0.0), 0.9) * 65535)
@@ -250,7 +250,7 @@ def _grasp_trial(kind, targets, seed, lift=True):
         c.run(2.5)
         pl.rotate(0.0, 1.0)
         c.run(1.5)
-    return pl.object_state(), max(f.max_fc for f in pl.fingers)
+    return pl.object_state(), max(f.s[SP.MAXFC] for f in pl.fingers)
 
 
 def test_cup_squeezed_too_hard_ends_deformed():
@@ -294,17 +294,17 @@ def test_faults_change_the_readings():
     quiet = np.array([c[1] for _, c, _, _ in hold(pl, 30000, 0.4)])
     assert noisy.std() > 5 * max(quiet.std(), 1.0)
     # leak: pressure falls although the valve keeps feeding; stuck-closed: nothing arrives
-    p_ok = pl.fingers[2].pc
+    p_ok = pl.fingers[2].s[SP.PC]
     pl.fault("leak", finger=3)
     hold(pl, 30000, 2.0)
-    assert pl.fingers[2].pc < 0.8 * p_ok
+    assert pl.fingers[2].s[SP.PC] < 0.8 * p_ok
     pl.fault("stuck_closed", finger=1)
     hold(pl, 60000, 2.0)
-    assert pl.fingers[0].pc < 1.0
+    assert pl.fingers[0].s[SP.PC] < 1.0
     pl.fault("clear")
     pl.fault("stuck_open", finger=2)
     hold(pl, 0, 3.0)
-    assert pl.fingers[1].pc > 60.0              # stuck open: full supply with duty 0
+    assert pl.fingers[1].s[SP.PC] > 60.0              # stuck open: full supply with duty 0
 
 
 def test_state_snapshot_round_trip():

@@ -188,7 +188,7 @@ print("BOOT", machine.reset_cause(), W.now // 1000, W.boots)
 if machine.reset_cause() == machine.PWRON_RESET:
     pw = machine.PWM(machine.Pin(10), freq=60, duty_u16=40000)
     time.sleep_ms(500)
-    print("PRESS", round(W.plant.fingers[0].pc, 1))
+    print("PRESS", round(W.plant.fingers[0].s[1], 1))
     wd = machine.WDT(timeout=200)
     wd.feed()
     time.sleep_ms(150)
@@ -196,9 +196,9 @@ if machine.reset_cause() == machine.PWRON_RESET:
     time.sleep_ms(1000)            # a stalled loop: no feed
     print("NOT REACHED")
 else:
-    print("RESUMED", W.plant.duty, round(W.plant.fingers[0].pc, 1))
+    print("RESUMED", W.plant.duty, round(W.plant.fingers[0].s[1], 1))
     time.sleep_ms(300)
-    print("VENTED", round(W.plant.fingers[0].pc, 1))
+    print("VENTED", round(W.plant.fingers[0].s[1], 1))
 """
     p, cfg = boot(tmp_path, main, duration_s=3.0)
     assert p.returncode == vmproc.EXIT_WATCHDOG, p.stdout + p.stderr

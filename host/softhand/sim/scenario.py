@@ -389,6 +389,7 @@ def _assemble(sc, run, world, exits, error, truth_path, t_vm, cpu_vm=0.0):
         "plant_events": world.get("plant_events", []),
         "led": world.get("led", []),
         "boots": len(exits),
+        "sim_heap_bytes": world.get("sim_heap_bytes"),
         "exits": [{"code": e["code"], "kind": e["kind"]} for e in exits],
         "console": run.console[-100:],
         # speed-up over real time: by the VM processes' wall time, and by their CPU time (what an idle

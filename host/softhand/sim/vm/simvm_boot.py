@@ -69,7 +69,8 @@ def _main():
         except ImportError:
             pass
     gc.collect()
-    W.sim_heap_bytes = gc.mem_alloc()     # the simulator's own share of the heap (not the firmware's)
+    # the simulator's own share of the heap (not the firmware's; the placeholder is not counted)
+    W.sim_heap_bytes = gc.mem_alloc() - (len(hold) if hold is not None else 0)
     flash = cfg.get("flash_dir")
     vm_dir = cfg.get("vm_dir", "")
     if flash:

@@ -57,7 +57,10 @@ class FlashVfs:
 
     def rename(self, old, new):
         # VfsPosix.rename joins both paths in one shared buffer: with both absolute the old one is lost
-        # (ENOENT); the new path relative to the root lands in the same place
+        # (ENOENT); the new path relative to the root lands in the same place. VfsPosix hands a relative
+        # path to the OS as is, so the process's working directory must be the root: chdir there first
+        # (os.chdir on this mount moves only self._cwd, and the VM may have started anywhere).
+        self._v.chdir("/")
         self._v.rename(self._p(old), self._p(new)[1:])
 
     def ilistdir(self, path):

@@ -152,8 +152,9 @@ class Move:
 
 class Finger:
     """One finger's parameters (``prm``, from simvm_params.hand) and state. The continuously changing
-    state lives unboxed in ``s`` (array of doubles): storing a float there leaves no long-lived float
-    object behind, so the simulator does not fragment the heap the firmware allocates from."""
+    state lives unboxed in ``s`` (array of doubles, indices PS, PC, PSLOW, TH, FC, NOISE, ENV, TLOAD,
+    MAXFC): storing a float there leaves no long-lived float object behind, so the simulator does not
+    fragment the heap the firmware allocates from (and no property functions cost heap either)."""
 
     def __init__(self, prm):
         self.prm = prm
@@ -165,78 +166,6 @@ class Finger:
         self.load_n = 0.0     # known external load on the FSR (calibrate force)
         self.valve = 0        # 0 ok, 1 stuck open, 2 stuck closed
         self.leak = False
-
-    @property
-    def ps(self):
-        return self.s[0]
-
-    @ps.setter
-    def ps(self, v):
-        self.s[0] = v
-
-    @property
-    def pc(self):
-        return self.s[1]
-
-    @pc.setter
-    def pc(self, v):
-        self.s[1] = v
-
-    @property
-    def pslow(self):
-        return self.s[2]
-
-    @pslow.setter
-    def pslow(self, v):
-        self.s[2] = v
-
-    @property
-    def theta(self):
-        return self.s[3]
-
-    @theta.setter
-    def theta(self, v):
-        self.s[3] = v
-
-    @property
-    def fc(self):
-        return self.s[4]
-
-    @fc.setter
-    def fc(self, v):
-        self.s[4] = v
-
-    @property
-    def noise(self):
-        return self.s[5]
-
-    @noise.setter
-    def noise(self, v):
-        self.s[5] = v
-
-    @property
-    def env(self):
-        return self.s[6]
-
-    @env.setter
-    def env(self, v):
-        self.s[6] = v
-
-    @property
-    def t_load(self):
-        return self.s[7]
-
-    @t_load.setter
-    def t_load(self, v):
-        self.s[7] = v
-
-    @property
-    def max_fc(self):
-        return self.s[8]
-
-    @max_fc.setter
-    def max_fc(self, v):
-        self.s[8] = v
 
     def internal_n(self, theta):
         """Bend-induced FSR load g(theta) in N (thesis 3.3): non-linear, per finger, 0 when flat."""
@@ -634,13 +563,13 @@ class Plant:
 
     def _drop(self, t, why):
         obj = self.obj
-        tot = self.fingers[0].fc + self.fingers[1].fc + self.fingers[2].fc
+        tot = self.fingers[0].s[FC] + self.fingers[1].s[FC] + self.fingers[2].s[FC]
         obj["dropped"] = True
         obj["released"] = tot < 0.05 and obj["was_gripped"]
         obj["gripped"] = False
         self.events.append((t, "dropped: " + why))
         for f in self.fingers:
-            f.fc = 0.0
+            f.s[FC] = 0.0
 
     # ----- sensors ----------------------------------------------------------------------------------
     def _adc_code(self, v):
@@ -798,9 +727,9 @@ class Plant:
         """Per-finger true force/angle/pressure and the object's state (for results and benchmarks)."""
         t = self.t_us * 1e-6
         d = {"t": self.t_us * 1e-6,
-             "force_n": [f.fc for f in self.fingers],
-             "angle_deg": [f.theta for f in self.fingers],
-             "pressure_kpa": [f.pc for f in self.fingers],
+             "force_n": [f.s[FC] for f in self.fingers],
+             "angle_deg": [f.s[TH] for f in self.fingers],
+             "pressure_kpa": [f.s[PC] for f in self.fingers],
              "duty_u16": list(self.duty),
              "lift_m": self.z.value(t), "rotation_deg": self.rot.value(t)}
         d["object"] = self.object_state()

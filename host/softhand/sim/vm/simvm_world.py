@@ -331,7 +331,7 @@ class World:
                 a = None
             f.jig = None if a is None else float(a)
             if a is None:
-                f.fc = 0.0
+                f.s[4] = 0.0
         elif do == "load":
             f = pl.fingers[int(ev.get("finger", 1)) - 1]
             if "mass_g" in ev:
@@ -504,10 +504,10 @@ class World:
         return {
             "virtual_s": self.now * 1e-6,
             "object_state": pl.object_state(),
-            "max_true_force_n": [f.max_fc for f in pl.fingers],
-            "final_true_force_n": [f.fc for f in pl.fingers],
-            "final_angle_deg": [f.theta for f in pl.fingers],
-            "final_pressure_kpa": [f.pc for f in pl.fingers],
+            "max_true_force_n": [f.s[8] for f in pl.fingers],     # Finger.s: MAXFC, FC, TH, PC
+            "final_true_force_n": [f.s[4] for f in pl.fingers],
+            "final_angle_deg": [f.s[3] for f in pl.fingers],
+            "final_pressure_kpa": [f.s[1] for f in pl.fingers],
             "final_duty_u16": list(self.duty),
             "lift_m": pl.z.value(pl.t_us * 1e-6), "rotation_deg": pl.rot.value(pl.t_us * 1e-6),
             "dropped": bool(o and o["dropped"] and not o["released"]),
@@ -515,6 +515,7 @@ class World:
             "released": bool(o and o["released"]),
             "was_gripped": bool(o and o["was_gripped"]),
             "boots": self.boots,
+            "sim_heap_bytes": getattr(self, "sim_heap_bytes", 0),
             # wall time the simulator itself took inside the VM processes (plant, events, files)
             "sim_s": (self.stats.get("sim_us", 0) + self.sim_us) * 1e-6,
         }
