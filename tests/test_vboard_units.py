@@ -1,4 +1,5 @@
 """Unit checks of the virtual board's output fix-ups, fed in awkward chunkings (no VM, no pty)."""
+import os
 import random
 
 from softhand.sim.vboard import RAW_BANNER, VirtualBoard
@@ -68,3 +69,32 @@ def test_raw_paste_ack_passes_end_marks_wait_for_the_prompt(tmp_path):
     assert bytes(b._out) == b"\x0442\r\n\x04\x04>"
     b._vm_output(b"\x04\x04\x04")            # ack + end marks in one read: the ack goes out at once
     assert bytes(b._out).endswith(b">\x04")
+
+
+def test_flash_mount_on_the_vm_confines_renames_and_lists_sizes(tmp_path):
+    """vm/simvm_flashfs.FlashVfs on the real VM, started outside the flash folder (cwd /)."""
+    from vmrun import SIMVM, run_vm
+    flash = tmp_path / "flash"
+    (flash / "d").mkdir(parents=True)
+    (flash / "a.txt").write_text("abc")
+    (tmp_path / "beside.txt").write_text("host")
+    ino_a, ino_d = os.stat(flash / "a.txt").st_ino, os.stat(flash / "d").st_ino
+    code = """
+import os, simvm_flashfs
+os.umount('/'); os.mount(simvm_flashfs.FlashVfs(%r), '/'); os.chdir('/')
+print(sorted(os.listdir('/..')), sorted(os.ilistdir('/')))
+for p in ('../beside.txt', '/../beside.txt', 'd/../../beside.txt'):
+    try:
+        open(p); print('ESCAPED', p)
+    except OSError as e:
+        print('ERR', e.errno)
+os.rename('/a.txt', '/d/b.txt')
+os.chdir('d'); os.rename('b.txt', '../../c.txt'); print(os.getcwd()); os.chdir('/')
+print(sorted(os.listdir('/')), os.listdir('/d'), open('c.txt').read())
+""" % str(flash)
+    out = run_vm(code, path=[SIMVM], cwd="/", timeout=60).split("\n")
+    assert out[0] == "['a.txt', 'd'] [('a.txt', 32768, %d, 3), ('d', 16384, %d, 0)]" % (ino_a, ino_d)
+    assert out[1:4] == ["ERR 2"] * 3
+    assert out[4] == "/d"
+    assert out[5] == "['c.txt', 'd'] [] abc"
+    assert sorted(os.listdir(flash)) == ["c.txt", "d"] and (tmp_path / "beside.txt").read_text() == "host"
