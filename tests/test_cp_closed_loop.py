@@ -147,6 +147,24 @@ microcontroller.nvm.erase()          # a power cut during the nvm write: back to
 r5 = cprig.CPRig()
 R["after_nvm_loss"] = [r5.ctl.hand.calib_source, J(r5.cmd("calib show"))["calibration"]["board"]]
 
+# with the drive writable for code (boot.py saw softhand_rw) a commit also replaces calib.json, so the
+# drive shows what the board uses, and the next start does not take the file over again
+W.mount(%(flash)r, False)
+rw = dict(CAL)
+rw.pop("checksum")
+rw["board"] = "written by the board"
+rw = calib.seal(rw)
+text = calib.dumps(rw).encode()
+r5.cmd("calib begin %%d %%s" %% (len(text), calib.crc32_hex(text)))
+for i in range(0, len(text), 64):
+    r5.cmd("calib data " + "".join("%%02x" %% b for b in text[i:i + 64]))
+R["rw_commit"] = r5.cmd("calib commit")[:9]
+with open("/calib.json") as f:
+    R["rw_file"] = json.load(f)["board"]
+r5 = cprig.CPRig()
+R["rw_next_boot"] = [r5.ctl.hand.calib_source, J(r5.cmd("calib show"))["calibration"]["board"]]
+W.mount(%(flash)r, True)
+
 # button through keypad.Keys: one 200 ms press -> one short press event from the firmware
 r6 = r5
 r6.plant = plant
@@ -339,6 +357,8 @@ def test_calibration_store_on_a_read_only_drive(runs):
     assert c["after_host_write"] == ["file", "copied by the host"]
     assert c["next_boot"] == ["nvm", "copied by the host"]        # taken over into nvm, not re-imported
     assert c["after_nvm_loss"] == ["file", "copied by the host"]
+    assert c["rw_commit"] == "OK calib " and c["rw_file"] == "written by the board"
+    assert c["rw_next_boot"] == ["nvm", "written by the board"]
 
 
 def test_button_through_keypad(runs):

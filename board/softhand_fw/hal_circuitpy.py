@@ -543,7 +543,7 @@ class CalStore:
                 return None, reason
         if fs is None:
             import os as fs
-        fobj, _ = self.file_store(path, text, fs, obj)   # fails (read-only drive) unless boot.py remounted
+        fobj, self.file_reason = self.file_store(path, text, fs, obj)   # fails (read-only drive) unless remounted
         cur = _read_file(path)
         src = _crc(cur) if cur is not None else 0
         err = nvm_write(self.nvm, text, src)

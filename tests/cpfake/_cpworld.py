@@ -47,16 +47,88 @@ vfs = None          # the VFS object mounted as "/" (the simulator swaps it out 
 on_mount = None     # callable(vfs) told about every (re)mount (the simulator's World keeps it)
 
 
+EROFS = 30
+
+
+class Drive:
+    """The CIRCUITPY drive: a host folder as "/", read-only to code when ``ro`` (OSError 30, EROFS, on
+    any write, as CircuitPython raises). Paths go to an os.VfsPosix of the folder, with its rename
+    fixed: VfsPosix joins both paths in one shared buffer, so with both absolute the old one is lost
+    (ENOENT); the new one is passed relative to the root, with the process's cwd at the root."""
+
+    def __init__(self, folder, ro):
+        import os
+        self._v = os.VfsPosix(folder)
+        self.ro = ro
+        self._cwd = "/"
+
+    def _p(self, path):
+        if path[:1] == "/":
+            return path
+        return (self._cwd.rstrip("/") + "/" + path) if path else self._cwd
+
+    def _w(self):
+        if self.ro:
+            raise OSError(EROFS)
+
+    def mount(self, readonly, mkfs):
+        pass
+
+    def umount(self):
+        pass
+
+    def open(self, path, mode):
+        if "w" in mode or "a" in mode or "+" in mode or "x" in mode:
+            self._w()
+        return self._v.open(self._p(path), mode)
+
+    def stat(self, path):
+        return self._v.stat(self._p(path))
+
+    def statvfs(self, path):
+        return self._v.statvfs(self._p(path))
+
+    def ilistdir(self, path):
+        return self._v.ilistdir(self._p(path))
+
+    def mkdir(self, path):
+        self._w()
+        self._v.mkdir(self._p(path))
+
+    def rmdir(self, path):
+        self._w()
+        self._v.rmdir(self._p(path))
+
+    def remove(self, path):
+        self._w()
+        self._v.remove(self._p(path))
+
+    def rename(self, old, new):
+        self._w()
+        self._v.chdir("/")
+        self._v.rename(self._p(old), self._p(new).lstrip("/"))
+
+    def chdir(self, path):
+        p = self._p(path)
+        if not self._v.stat(p)[0] & 0x4000:
+            raise OSError(20)   # ENOTDIR
+        self._cwd = p
+
+    def getcwd(self):
+        return self._cwd
+
+
 def mount(folder, ro):
-    """(Re)mount ``folder`` as "/" with ``readonly`` = ro (a fresh VfsPosix: its readonly flag sticks)."""
+    """(Re)mount ``folder`` as "/" (a :class:`Drive`), read-only to code if ``ro``."""
     global readonly, vfs
     import os
     try:
         os.umount("/")
     except OSError:
         pass
-    vfs = os.VfsPosix(folder)
-    os.mount(vfs, "/", readonly=ro)
+    vfs = Drive(folder, ro)
+    os.mount(vfs, "/")
+    os.chdir("/")
     readonly = ro
     if on_mount is not None:
         on_mount(vfs)
