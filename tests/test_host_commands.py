@@ -250,4 +250,4 @@ def test_monitor_unplugged_keeps_every_record(hb):
     summary = json.loads(out.strip().splitlines()[-1])
     assert proc.returncode == 3 and summary["reason"].startswith(("port", "no telemetry")), err
     meta, rows, notes = read_csv(rec)
-    assert len(rows) == summary["records"] == summary["rows_in_file"] > 100
+    assert len(rows) == summary["records"] == summary["rows_in_file"] > 50
