@@ -508,6 +508,7 @@ class CalStore:
         self.nvm = nvm
         self.file_load = file_load
         self.file_store = file_store
+        self.file_reason = None   # why the last store could not write calib.json (EROFS: drive read-only)
 
     def load(self, path, fs=None):
         from softhand_shared import calib
