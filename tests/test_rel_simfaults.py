@@ -173,7 +173,7 @@ def sim_calibration(tmp_path_factory):
 
 
 def test_faults_while_holding_a_cup(sim_calibration):
-    """Each fault 8 s into holding a fresh cup (placed, grasped); window = bound + margin."""
+    """Each fault 6 s after the grasp of a fresh cup (placed, grasped; holding after ~5 s)."""
     grasp = {"do": "host", "line": "grasp plastic_cup"}
     items = []
     for label, ev, win, want in (
@@ -187,8 +187,8 @@ def test_faults_while_holding_a_cup(sim_calibration):
              # the surge crushes the cup: F_m jumps up and back, so NOISE may be the first trip (misnamed)
              ("STUCK_VALVE|FORCE_CEILING|PRESSURE|NOISE", 2, 3500, False))):
         # grasp, hold ~8 s, then the fault
-        items.append((label, [(-8.0, grasp), (0.0, ev)], win, want))     # grasp, hold 8 s, then the fault
-    evs, exp, end = _timeline_with_lead(items, lead=8.5)
+        items.append((label, [(-6.0, grasp), (0.0, ev)], win, want))     # grasp, hold ~1.5 s, then the fault
+    evs, exp, end = _timeline_with_lead(items, lead=6.5)
     r = _run(evs, end + 0.5, calibration=sim_calibration, obj="plastic_cup")
     _check(r, exp, "faults while holding a plastic cup in the simulator")
 

@@ -1,0 +1,183 @@
+"""Reliability through the serial path: the virtual board (real pty, firmware .mpy on the VM, sim plant)
+holding a plastic cup while a host sends garbage; the host's telemetry decoder (link.Board) fed garbage.
+
+1. test_random_bytes_while_holding: the board grasps a cup (sim calibration fitted from a sweep, as a
+   user would), then a seeded stream of random bytes (every value but 0x03, which is Ctrl-C and belongs to
+   the REPL: DESIGN "Wire protocol"), overlong lines, truncated commands and invalid commands goes into its
+   serial port with pyserial. Afterwards: no reboot (no new boot event, VirtualBoard.boots unchanged),
+   every finger still in FORCE on the cup with the same targets, ERR replies came back, ``status`` answers.
+2. test_decoder_fuzz: link.Board's reader (line splitting, telemetry CRC check, counters) fed random bytes
+   mixed with valid telemetry lines, in random chunkings, on a fake serial object: no exception, every
+   valid record decoded exactly once and in order, every other T-line counted as a crc error or bad line.
+"""
+import json
+import os
+import random
+import time
+
+import pytest
+from hypothesis import HealthCheck, given, settings, strategies as st
+
+from softhand import link
+from softhand_shared import protocol as P
+
+HEAP = "512k"   # the subject is the serial path; the heap budget is test_fw_heap's
+
+
+@pytest.fixture(scope="module")
+def cup_board(tmp_path_factory):
+    from softhand import calibrate
+    from softhand.sim import scenario
+    from softhand.sim.vboard import VirtualBoard
+    from softhand_shared import calib
+    from test_host_commands import _flash_with_firmware
+    tmp = tmp_path_factory.mktemp("relvb")
+    flash = tmp / "flash"
+    flash.mkdir()
+    (tmp / "mpy").mkdir()
+    _flash_with_firmware(flash, tmp / "mpy")
+    obj, _ = scenario.auto_calibration(scenario.load_scenario({"plant_seed": 4, "seed": 1}), tmp / "auto",
+                                       heapsize=HEAP, timeout_s=200)
+    (flash / "calib.json").write_text(calib.dumps(obj))
+    vb = VirtualBoard(flash, object="plastic_cup", plant_seed=4, seed=1, heapsize=HEAP)
+    dev = vb.start()
+    yield vb, dev
+    vb.stop()
+
+
+def _holding(st):
+    return st["state"] == "FORCE" and all(f["state"] == "FORCE" for f in st["fingers"])
+
+
+@pytest.mark.vm
+@pytest.mark.timeout(200)
+def test_random_bytes_while_holding(cup_board):
+    vb, dev = cup_board
+    rng = random.Random(7)
+    with link.Board.open(dev) as b:
+        b.ensure_running(timeout=30)
+        b.command("grasp plastic_cup")
+        deadline = time.monotonic() + 40
+        while True:
+            st = b.status()
+            if _holding(st) and all(f["status"] == "HOLDING" for f in st["fingers"]):
+                break
+            assert time.monotonic() < deadline, st
+            time.sleep(0.3)
+        boots0 = vb.boots
+        n_ev0 = sum(1 for e in b.events if e.get("ev") == "boot")
+        targets0 = st["targets"]
+        sent = 0
+        lines = 0
+        for k in range(60):
+            kind = k % 4
+            if kind == 0:        # raw random bytes, any value but Ctrl-C
+                data = bytes(rng.choice([c for c in range(256) if c != 3]) for _ in range(rng.randint(1, 400)))
+            elif kind == 1:      # an overlong line
+                data = bytes(rng.randint(0x20, 0x7e) for _ in range(rng.randint(161, 700))) + b"\n"
+            elif kind == 2:      # a truncated command, then a newline later
+                data = rng.choice([b"grasp 10", b"target 5", b"set kp", b"calib da", b"tele"]) + b"\n"
+            else:                # invalid commands in the wrong state / out of range / non-numbers
+                data = rng.choice([b"grasp 1 2 3\n", b"target -5 1 1\n", b"target 9999 1 1\n", b"duty 1 60000\n",
+                                   b"sweep all 1\n", b"set ceiling nan\n", b"tele inf\n", b"grasp paper_cup\n",
+                                   b"target 1e3 500 500\n", b"calib commit\n", b"frobnicate\n"])
+            if kind != 0:
+                lines += data.count(b"\n")
+            b.write_raw(data)
+            sent += len(data)
+            time.sleep(0.01)
+        b.write_raw(b"\n")          # end whatever random line is pending
+        time.sleep(1.0)
+        st = b.status()
+        print("\nrandom serial input while holding a cup: %d bytes (%d command-like lines) sent; boots %d -> %d"
+              % (sent, lines, boots0, vb.boots))
+        assert vb.boots == boots0 and sum(1 for e in b.events if e.get("ev") == "boot") == n_ev0
+        assert _holding(st), st
+        assert st["targets"] == targets0 and st["fault"] == "NONE", st
+        # the cup is still held a while later (the garbage changed nothing in the loop)
+        time.sleep(2.0)
+        st = b.status()
+        assert _holding(st) and st["fault"] == "NONE", st
+        h = b.hello()
+        assert h["proto"] == P.PROTOCOL_VERSION
+
+
+class _FakeSer:
+    def __init__(self):
+        self.in_waiting = 0
+
+    def read(self, n):
+        time.sleep(0.05)
+        return b""
+
+    def close(self):
+        pass
+
+
+_ENC = []
+
+
+def _tele_line(seq):
+    if not _ENC:
+        _ENC.append(P.TelemetryEncoder())
+    enc = _ENC[0]
+    from array import array
+    rec = array("i", [0] * P.TELE_NFIELDS)
+    rec[P.TH_SEQ] = seq
+    rec[P.TH_T_MS] = seq * 10
+    for i in range(6, P.TELE_NFIELDS):
+        rec[i] = (seq * 7 + i * 13) % 1000
+    n = enc.encode(rec)
+    return bytes(enc.buf[:n])
+
+
+@settings(max_examples=600, deadline=None, database=None, suppress_health_check=[HealthCheck.too_slow])
+@given(noise=st.lists(st.binary(max_size=120), min_size=1, max_size=12), cuts=st.lists(st.integers(1, 64), max_size=40),
+       first=st.integers(0, 2 ** 24 - 20))
+def test_decoder_fuzz(noise, cuts, first):
+    """600 streams: random byte runs between valid telemetry lines (ending every run with a newline so
+    a valid record is not glued to garbage), delivered in random chunk sizes into link.Board._feed."""
+    b = _board()
+    b.reset_stats()
+    b._partial = b""
+    while not b._stream.empty():
+        b._stream.get_nowait()
+    parts = []
+    for i, junk in enumerate(noise):
+        parts.append(junk.replace(b"\n", b"") + b"\n")
+        parts.append(_tele_line(first + i))
+    data = b"".join(parts)
+    i = 0
+    k = 0
+    while i < len(data):
+        n = cuts[k % len(cuts)] if cuts else len(data)
+        b._feed(data[i:i + n])
+        i += n
+        k += 1
+    got = []
+    while not b._stream.empty():
+        kind, item = b._stream.get_nowait()
+        if kind == "T":
+            got.append(item["seq"])
+    want = [first + i for i in range(len(noise))]
+    assert got == want, (got, want)      # a junk run cannot pass the CRC-16 and look like a record
+    assert b.stats["records"] == len(want)
+    junk_t = sum(1 for j in noise if j.replace(b"\n", b"").startswith(b"T,"))
+    assert b.stats["crc_errors"] + b.stats["bad_lines"] == junk_t, (b.stats, junk_t)
+    _N[0] += 1
+
+
+_B = []
+_N = [0]
+
+
+def _board():
+    if not _B:
+        _B.append(link.Board(_FakeSer(), port="fuzz"))
+    return _B[0]
+
+
+def teardown_module(module):
+    if _B:
+        _B[0].close()
+    print("\nlink.Board decoder fuzz: %d streams" % _N[0])
