@@ -14,7 +14,7 @@ import sys
 SIM_BUDGET = 120 * 1024      # heap the simulator's set-up may use (its resident share is ~70 KB)
 
 
-def _main():
+def _setup():
     import gc
     import io
     import json
@@ -69,8 +69,6 @@ def _main():
         except ImportError:
             pass
     gc.collect()
-    # the simulator's own share of the heap (not the firmware's; the placeholder is not counted)
-    W.sim_heap_bytes = gc.mem_alloc() - (len(hold) if hold is not None else 0)
     flash = cfg.get("flash_dir")
     vm_dir = cfg.get("vm_dir", "")
     if flash:
@@ -92,47 +90,59 @@ def _main():
     hold = None
     gc.collect()        # the set-up's garbage and the placeholder go before the firmware allocates
 
-    def report(e):
-        buf = io.StringIO()
-        sys.print_exception(e, buf)
-        out = []
-        for line in buf.getvalue().split("\n"):
-            # hide the simulator's own frames: on a board machine/time are C code
-            if line.startswith("  File ") and ("simvm_" in line or (vm_dir and vm_dir in line)) \
-                    and not cfg.get("sim_frames"):
-                continue
-            out.append(line)
-        sys.stdout.write("\n".join(out))
-
-    def run(name):
-        try:
-            with open(name) as f:
-                src = f.read()
-        except OSError:
-            return
-        g = globals()        # this script is __main__: the REPL afterwards sees main.py's names
-        try:
-            exec(compile(src, name, "exec"), g)
-        except SystemExit:
-            if not W.exiting:
-                W.exit_vm(simvm_world.EXIT_SOFT_RESET, "soft")
-            raise
-        except BaseException as e:          # KeyboardInterrupt too: printed, then the REPL
-            if W.exiting:
-                raise SystemExit(W.exiting)
-            report(e)
-
-    W.in_script = True
-    run("boot.py")
-    if cfg.get("run_main", True):
-        run("main.py")
-    W.in_script = False
-    if not cfg["interactive"]:
-        # headless: the board sits idle (valves keep their last duty) until the scenario ends
-        if W.end_us < simvm_world.NEVER:
-            while True:
-                W.sleep_us(10000)
+    W.sim_frames = bool(cfg.get("sim_frames"))
+    W.run_main = bool(cfg.get("run_main", True))
+    return W
 
 
-_main()
-del _main
+def _report(e):
+    import io
+    W = _W
+    buf = io.StringIO()
+    sys.print_exception(e, buf)
+    out = []
+    vm_dir = W.cfg.get("vm_dir", "")
+    for line in buf.getvalue().split("\n"):
+        # hide the simulator's own frames: on a board machine/time are C code
+        if line.startswith("  File ") and ("simvm_" in line or (vm_dir and vm_dir in line)) and not W.sim_frames:
+            continue
+        out.append(line)
+    sys.stdout.write("\n".join(out))
+
+
+def _run(name):
+    W = _W
+    try:
+        with open(name) as f:
+            src = f.read()
+    except OSError:
+        return
+    try:
+        # in this script's globals (__main__): the REPL afterwards sees main.py's names, as on a board
+        exec(compile(src, name, "exec"), globals())
+    except SystemExit:
+        if not W.exiting:
+            W.exit_vm(W.EXIT_SOFT_RESET, "soft")
+        raise
+    except BaseException as e:          # KeyboardInterrupt too: printed, then the REPL
+        if W.exiting:
+            raise SystemExit(W.exiting)
+        _report(e)
+
+
+# the set-up function's code is freed before the firmware runs (only _report/_run stay resident)
+_W = _setup()
+del _setup
+import gc as _gc
+_gc.collect()
+_W.sim_heap_bytes = _gc.mem_alloc()     # the simulator's own share of the heap (not the firmware's)
+del _gc
+_W.in_script = True
+_run("boot.py")
+if _W.run_main:
+    _run("main.py")
+_W.in_script = False
+if not _W.cfg["interactive"] and _W.end_us < _W.NEVER:
+    # headless: the board sits idle (valves keep their last duty) until the scenario ends
+    while True:
+        _W.sleep_us(10000)

@@ -127,6 +127,9 @@ def setup(cfg):
 
 
 class World:
+    EXIT_SOFT_RESET = EXIT_SOFT_RESET
+    NEVER = NEVER
+
     def __init__(self, cfg):
         c = _cold()
         c.init(self, cfg)
