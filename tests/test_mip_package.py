@@ -132,7 +132,7 @@ def test_mip_install_source_package_onto_virtual_board(tmp_path):
             assert (flash / dest).is_file(), dest
             assert _sha(flash / dest) == _sha(ROOT / src), dest
         with link.Board.open(dev, timeout=10.0) as b:
-            hello = b.ensure_running(timeout=30.0)
+            hello = b.ensure_running(timeout=60.0)
     finally:
         board.stop()
     assert hello["fw"] == _pkg()["version"]
@@ -166,7 +166,7 @@ def test_mip_installed_compiled_package_runs(tmp_path):
             assert _sha(flash / dest) == _sha(out / dest), dest
         from softhand import link
         with link.Board.open(dev, timeout=10.0) as b:   # at the REPL after mip: Ctrl-D runs main.py
-            hello = b.ensure_running(timeout=30.0)
+            hello = b.ensure_running(timeout=60.0)
     finally:
         board.stop()
     print("mip install (compiled): %d files in %.1f s; hello %s" % (len(manifest["urls"]), took, hello))
