@@ -181,3 +181,65 @@ def teardown_module(module):
     if _B:
         _B[0].close()
     print("\nlink.Board decoder fuzz: %d streams" % _N[0])
+
+
+class _FullDisk:
+    """Fallback when no tmpfs can be mounted: a file that takes ``limit`` bytes, then a partial write and
+    OSError(ENOSPC), as a full disk does."""
+
+    def __init__(self, path, limit):
+        self.f = open(path, "wb", buffering=0)
+        self.left = limit
+
+    def write(self, data):
+        import errno
+        if self.left <= 0:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        n = min(len(data), self.left)
+        self.left -= n
+        return self.f.write(data[:n])
+
+    def truncate(self, n):
+        return self.f.truncate(n)
+
+    def close(self):
+        self.f.close()
+
+
+@pytest.mark.vm
+@pytest.mark.timeout(120)
+def test_disk_full_while_recording(cup_board, tmp_path):
+    """`monitor --record` (commands.run_monitor + TelemetryRecorder) on the real board's 100 Hz telemetry
+    onto a 64 KB tmpfs (a real ENOSPC from the kernel; a file object raising ENOSPC after 64 KB where
+    mounting is not allowed): the run stops with reason "disk: ...", the file holds only whole rows, every
+    one of them a record received (consecutive seq, no gap), as many as the recorder says it kept."""
+    import subprocess
+    from softhand.commands import run_monitor
+    from softhand.recorder import TelemetryRecorder, read_csv
+    tiny = tmp_path / "tiny"
+    tiny.mkdir()
+    mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(tiny)],
+                             capture_output=True, timeout=10).returncode == 0
+    path = tiny / "rec.csv"
+    opener = None if mounted else (lambda p: _FullDisk(p, 64 * 1024))
+    try:
+        vb, dev = cup_board
+        with link.Board.open(dev) as b:
+            b.ensure_running(timeout=30)
+            rec = TelemetryRecorder(path, meta={"board": "vboard"}, flush_s=0.2, opener=opener)
+            reason, code = run_monitor(b, duration=30, rate_hz=100, recorder=rec)
+            received = b.stats["records"]
+            rec.close(reason=reason)
+            b.telemetry(0)
+        meta, rows, notes = read_csv(path)
+        seqs = [r["seq"] for r in rows]
+        print("\ndisk full (%s): reason %r, exit %d; %d records received, %d accepted, %d rows in the file"
+              % ("tmpfs 64k" if mounted else "ENOSPC file", reason, code, received, rec.rows, len(rows)))
+        assert reason.startswith("disk:") and code != 0, reason
+        assert "space" in reason.lower() or "ENOSPC" in reason
+        assert len(rows) == rec.rows_on_disk > 100
+        assert all(b2 - a2 == 1 for a2, b2 in zip(seqs, seqs[1:])), "a gap in what reached the disk"
+        assert path.read_bytes().endswith(b"\n")
+    finally:
+        if mounted:
+            subprocess.run(["umount", str(tiny)], capture_output=True, timeout=10)
