@@ -220,8 +220,8 @@ def test_commands_against_softhand_sim_process(tmp_path):
     flash = tmp_path / "flash"
     (tmp_path / "mpy").mkdir()
     _flash_with_firmware(flash, tmp_path / "mpy")
-    # (`softhand sim` runs the VM at the simulator's board-sized heap: this also checks the .mpy firmware fits)
-    sim = subprocess.Popen([sys.executable, "-m", "softhand", "sim", "--flash", str(flash), "--object", "rigid"],
+    sim = subprocess.Popen([sys.executable, "-m", "softhand", "sim", "--flash", str(flash), "--object", "rigid",
+                            "--heapsize", HEAP],
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         dev = sim.stdout.readline().strip()
