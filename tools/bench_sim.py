@@ -149,8 +149,29 @@ def rmse(vals, ref):
     return math.sqrt(sum((v - ref) ** 2 for v in vals) / len(vals))
 
 
-def settling_s(series, t0, t_end, target, band):
-    """Time from t0 after which the series stays within target +- band up to t_end (nan if never)."""
+SMOOTH_S = 0.1      # settling is judged on a 100 ms moving average: the FSR's 0.15 N noise (thesis 5.1.3)
+                    # would otherwise leave a +-0.1 N band on single samples however well the loop settles
+
+
+def smooth(series, win_s=SMOOTH_S):
+    """Trailing moving average of a (t, v) series over win_s seconds."""
+    out = []
+    acc = 0.0
+    j = 0
+    for i, (t, v) in enumerate(series):
+        acc += v
+        while series[j][0] < t - win_s:
+            acc -= series[j][1]
+            j += 1
+        out.append((t, acc / (i - j + 1)))
+    return out
+
+
+def settling_s(series, t0, t_end, target, band, win_s=SMOOTH_S):
+    """Time from t0 after which the series' moving average (win_s) stays within target +- band up to t_end
+    (nan if it never does)."""
+    if win_s:
+        series = smooth(series, win_s)
     last_out = None
     seen = False
     for t, v in series:
@@ -391,7 +412,33 @@ def three_finger_step(sb, plant_seed, t_change=10.0, dur=20.0):
         ol.append({"finger": i + 1, "duty_u16": duties[i], "final_n": (v3, v2),
                    "settle_up_s": settling_s(ser, 0.5, t_change, v3, 0.15),
                    "settle_down_s": settling_s(ser, t_change, end2, v2, 0.1)})
-    return {"closed": rows, "open": ol}
+    # minimum-time open loop (the physical bound): full duty (max closure, 90 %) until the true force
+    # reaches 3 N, then straight to the holding duty; run A finds each finger's crossing time, run B switches
+    # there. Settling is counted from the first touch (the closed loop's from its detection).
+    full = 58982
+    ev = [{"t": 0.5, "do": "host", "line": "duty %d %d" % (i + 1, full)} for i in range(3)]
+    ra = sb.run(_base(plant_seed, 31, {"kind": "rigid"}, 8.0, ev))
+    mt = []
+    ev = []
+    for i in range(3):
+        ser = truth_series(ra, i)
+        tc = next((t for t, v in ser if v > 0.0), None)
+        t3 = next((t for t, v in ser if v >= 3.0), None)
+        mt.append({"finger": i + 1, "touch_s": tc, "reach_s": t3})
+        ev.append({"t": 0.5, "do": "host", "line": "duty %d %d" % (i + 1, full)})
+        if t3 is not None:
+            ev.append({"t": t3, "do": "host", "line": "duty %d %d" % (i + 1, duties[i][0])})
+    rb = sb.run(_base(plant_seed, 31, {"kind": "rigid"}, 12.0, ev))
+    endb = rb["timing"]["virtual_s"] - 0.2
+    for i in range(3):
+        m = mt[i]
+        ser = truth_series(rb, i)
+        fin = window(ser, endb - 1.0, endb)
+        vf = sum(fin) / len(fin) if fin else float("nan")
+        m["final_n"] = vf
+        m["rise_s"] = (m["reach_s"] - m["touch_s"]) if (m["reach_s"] is not None and m["touch_s"] is not None) else None
+        m["settle_s"] = settling_s(ser, m["touch_s"], endb, vf, 0.15) if m["touch_s"] is not None else float("nan")
+    return {"closed": rows, "open": ol, "min_time": mt}
 
 
 def grasp_trials(sb, cups, levels, attempts, plant_seeds):
