@@ -120,7 +120,8 @@ def test_calibrate_quickly(hb):
         b.hello()
         base = calibrate.nominal_calibration("test")
         bend = calibrate.capture_bend(b, [1, 2, 3], calibrate.world_positioner(world, "bend", 0.2), base["divider_ohm"])
-        fsr = calibrate.capture_force(b, [1, 2, 3], calibrate.world_positioner(world, "force", 0.2), base["divider_ohm"])
+        fsr = calibrate.capture_force(b, [1, 2, 3], calibrate.world_positioner(world, "force", 0.2), base["divider_ohm"],
+                                      samples=8)
         sens = calibrate.update_sensors(base, bend=bend, fsr=fsr)
         calibrate.flash_calibration(b, sens)
         csv = tmp / "sweep.csv"
@@ -169,6 +170,7 @@ def test_grasp_wait_reports_no_object(hb):
     its edge value, and a one-cycle calibration then reads the free bend at 90 % duty as contact."""
     vb, dev, world, tmp = hb
     assert cli(dev, "set", "max_closure", "52428").returncode == 0
+    assert cli(dev, "set", "ramp_ms", "50").returncode == 0        # 4x the thesis ramp: a shorter test
     try:
         p = cli(dev, "grasp", "--force", "0.5,0.5,1.0", "--wait", "--json", "--wait-timeout", "40", timeout=60)
         assert p.returncode == 1 and json.loads(p.stdout)["outcome"] == "no_object", p.stderr
@@ -176,6 +178,7 @@ def test_grasp_wait_reports_no_object(hb):
     finally:
         cli(dev, "release", "--wait")
         cli(dev, "set", "max_closure", "58982")
+        cli(dev, "set", "ramp_ms", "200")
 
 
 def test_board_at_repl_is_reported_and_soft_reset_brings_it_back(hb):

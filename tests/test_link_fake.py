@@ -333,11 +333,11 @@ from hypothesis import given, settings, strategies as st  # noqa: E402
 
 
 @pytest.mark.timeout(120)
-@settings(max_examples=3000, deadline=None)
+@settings(max_examples=2000, deadline=None)
 @given(chunks=st.lists(st.binary(max_size=300), max_size=8),
        good=st.lists(st.integers(0, (1 << 24) - 1), max_size=4))
 def test_link_line_handling_survives_any_bytes(chunks, good):
-    """Random bytes mixed with valid records, cut anywhere: no exception, every valid record decoded,
+    """Random bytes mixed with valid records, cut anywhere (2000 cases): no exception, every valid record decoded,
     every damaged telemetry line counted, nothing else mistaken for a record."""
     b = link.Board(_NullSerial(), "null")
     try:

@@ -309,7 +309,9 @@ def run_demo(out_dir, quick=False, speed=1.0, seed=1, plant_seed=7, cycles=None,
             progress("calibrating bend sensors (jig at 0 and 90 deg)")
             bend = calibrate.capture_bend(b, [1, 2, 3], calibrate.world_positioner(world, "bend", 0.3), div)
             progress("calibrating FSRs (no load, 108.2 g)")
-            fsr = calibrate.capture_force(b, [1, 2, 3], calibrate.world_positioner(world, "force", 0.3), div)
+            # --quick: fewer averaged readings per load point (the FSR's 0.15 N noise then shows more)
+            fsr = calibrate.capture_force(b, [1, 2, 3], calibrate.world_positioner(world, "force", 0.3), div,
+                                          samples=8 if quick else 20)
             sensors_cal = calibrate.update_sensors(base, bend=bend, fsr=fsr)
             calibrate.flash_calibration(b, sensors_cal)
             summary["sensors"] = {str(f): {"r0_ohm": int(bend[f][0]), "r90_ohm": int(bend[f][1]),
