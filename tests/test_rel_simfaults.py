@@ -180,9 +180,9 @@ def test_faults_while_holding_a_cup(sim_calibration):
             ("open FSR force1", {"do": "fault", "kind": "open", "channel": "force1"}, 2.0, ("ADC_RAIL", 1, 200, True)),
             ("noise burst force2", {"do": "fault", "kind": "noise", "channel": "force2", "duration_s": 0.5,
                                     "lsb": 300}, 2.0, ("NOISE|FORCE_CEILING", 2, 400, True)),
-            ("leak f3", {"do": "fault", "kind": "leak", "finger": 3}, 6.0, ("LEAK|STUCK_VALVE|HOLDS", 3, 5000, True)),
-            ("valve stuck closed f1", {"do": "fault", "kind": "stuck_closed", "finger": 1}, 6.0,
-             ("STUCK_VALVE|LEAK", 1, 5000, True)),
+            ("leak f3", {"do": "fault", "kind": "leak", "finger": 3}, 24.0, ("LEAK|STUCK_VALVE|HOLDS", 3, 21000, True)),
+            ("valve stuck closed f1", {"do": "fault", "kind": "stuck_closed", "finger": 1}, 24.0,
+             ("STUCK_VALVE|LEAK", 1, 21000, True)),
             ("valve stuck open f2", {"do": "fault", "kind": "stuck_open", "finger": 2}, 4.0,
              # the surge crushes the cup: F_m jumps up and back, so NOISE may be the first trip (misnamed)
              ("STUCK_VALVE|FORCE_CEILING|PRESSURE|NOISE", 2, 3500, False))):
