@@ -116,25 +116,43 @@ def _mip(dev, pkg_json, timeout=120):
     return time.monotonic() - t0
 
 
+def _power_up_hello(flash, heapsize, timeout=60.0):
+    """Power the board on again (a new VirtualBoard on the same flash: main.py runs at power-up) and ask
+    ``hello`` until the firmware answers. A power cycle, not Ctrl-D from whatever REPL mip left: this
+    tests what got installed, not the REPL hand-over."""
+    from softhand import link
+    board = _board(flash, heapsize)
+    dev = board.start()
+    try:
+        with link.Board.open(dev, timeout=10.0) as b:
+            deadline = time.monotonic() + timeout
+            while True:
+                try:
+                    return b.hello(timeout=2.0)
+                except link.BoardTimeout:       # still starting (compiling, on a loaded machine)
+                    if time.monotonic() > deadline:
+                        raise
+    finally:
+        board.stop()
+
+
 @pytest.mark.timeout(180)
 def test_mip_install_source_package_onto_virtual_board(tmp_path):
     """The repository's package.json (what ``mip install github:OWNER/REPO`` reads), from a local path.
 
     Its .py sources compile on the board at import, which needs more than the 128 KB budget (README): the
     VM gets 512 KB here, to show the installed package is complete and runs."""
-    from softhand import link
     flash = tmp_path / "flash"
     board = _board(flash, heapsize="512k")
     dev = board.start()
     try:
         took = _mip(dev, PKG)
-        for dest, src in _pkg()["urls"]:
-            assert (flash / dest).is_file(), dest
-            assert _sha(flash / dest) == _sha(ROOT / src), dest
-        with link.Board.open(dev, timeout=10.0) as b:
-            hello = b.ensure_running(timeout=60.0)
     finally:
         board.stop()
+    for dest, src in _pkg()["urls"]:
+        assert (flash / dest).is_file(), dest
+        assert _sha(flash / dest) == _sha(ROOT / src), dest
+    hello = _power_up_hello(flash, "512k")
     assert hello["fw"] == _pkg()["version"]
     print("mip install (source): %d files in %.1f s; hello fw %s" % (len(_pkg()["urls"]), took, hello["fw"]))
 
@@ -162,13 +180,11 @@ def test_mip_installed_compiled_package_runs(tmp_path):
         assert manifest["version"] == _pkg()["version"]
         assert sum(1 for d, _ in manifest["urls"] if d.endswith(".mpy")) == len(manifest["urls"]) - 2
         took = _mip(dev, out / "package.json")
-        for dest, _ in manifest["urls"]:
-            assert _sha(flash / dest) == _sha(out / dest), dest
-        from softhand import link
-        with link.Board.open(dev, timeout=10.0) as b:   # at the REPL after mip: Ctrl-D runs main.py
-            hello = b.ensure_running(timeout=60.0)
     finally:
         board.stop()
+    for dest, _ in manifest["urls"]:
+        assert _sha(flash / dest) == _sha(out / dest), dest
+    hello = _power_up_hello(flash, "256k")
     print("mip install (compiled): %d files in %.1f s; hello %s" % (len(manifest["urls"]), took, hello))
     assert hello["fw"] == _pkg()["version"]
     assert circuitpy.check_fw_version(hello, ROOT) is None
