@@ -55,12 +55,13 @@ EXIT_KINDS = {
 # the world's reset_cause name for each restart kind
 RESET_CAUSE = {"hard": "hard", "soft": "soft", "watchdog": "wdt", "power": "power"}
 
-# The simulator's own modules and tables take ~60 KB of the VM heap (simvm_boot records it as
-# World.sim_heap_bytes; the flash mount, vm/simvm_flashfs.py, ~1.6 KB of it); 128 KB is the firmware's
-# budget (DESIGN), and the project caps the VM at 192 KB. simvm_boot keeps the firmware's share in one
-# contiguous piece (it sets itself up above a placeholder). SOFTHAND_SIM_HEAPSIZE (e.g. "256k") overrides
-# the size for a firmware that is over its budget.
-DEFAULT_HEAPSIZE = os.environ.get("SOFTHAND_SIM_HEAPSIZE") or "192k"
+# The virtual board's VM holds the simulator (~60 KB: plant, world, tables; simvm_boot records it as
+# World.sim_heap_bytes) next to the firmware, and it is a 64-bit VM whose objects are up to twice a 32-bit
+# board's. So its heap is not the firmware's budget: that is proven on its own (tests/test_fw_heap.py,
+# `micropython -X heapsize=128k`). 512k gives the firmware plus the plant room to run every command without
+# a MemoryError that a real board would not see. SOFTHAND_SIM_HEAPSIZE (e.g. "256k") overrides it, to run the
+# virtual board closer to a real one.
+DEFAULT_HEAPSIZE = os.environ.get("SOFTHAND_SIM_HEAPSIZE") or "512k"
 
 
 def micropython_path():
