@@ -12,11 +12,13 @@
    settling time, true-force RMSE while holding (the world's own forces from its truth log, not the
    board's estimate) and the outcome (held / dropped / crushed), plus the PNG figures written.
 
-Speed factor: the virtual board runs in real time (``speed=1.0``): the firmware's 200 Hz control step, the
-thesis's 200 ms ramp and the 100 Hz telemetry then have their real-world timing on the serial link, so the
-demo also shows that host, link and firmware keep up as they would with a real hand; the whole run still
-takes well under the 5-minute budget. ``--speed`` changes it (``--quick`` for tests: one sweep cycle,
-shorter holds).
+Speed factor: the virtual board runs at ``speed=0.5`` (half a virtual second per wall-clock second). The
+firmware's 200 Hz control step and the world's physics then get twice their real-time CPU budget, so the
+virtual board keeps its timing when the machine is busy too (at 1.0 on a loaded 2-core machine the
+firmware's main loop was seen to stall past its watchdog); every timing the demo reports is in virtual
+time, so nothing measured changes, and the run still takes well under the 5-minute budget. Host waits
+are scaled by the factor. ``--speed 1`` runs in real time, ``--quick`` (for tests) does one sweep cycle
+and shorter holds.
 """
 import json
 import math
@@ -37,6 +39,7 @@ from softhand.recorder import RecorderError
 # budget (tests/test_host_deploy.py::test_fresh_board_with_mpy_runs_within_the_heap_budget shows it) the
 # demo gives the VM room, as the other serial-link tests do. The summary records the heap used.
 DEMO_HEAP = "512k"
+DEMO_SPEED = 0.5             # see the module doc
 PLASTIC_CUP_MN = (500, 500, 1000)   # thesis table 5.1: the best plastic-cup forces, F1 + F2 = F3
 LIFT_M = 0.30                       # thesis 5.8: lifted 30 cm ...
 ROTATE_DEG = 90                     # ... and rotated +-90 degrees about x
@@ -50,7 +53,8 @@ def add_arguments(p):
     p.add_argument("--out", default="demo-out", help="folder for the recordings, calibration and figures (default %(default)s)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
     p.add_argument("--quick", action="store_true", help="shorter run (one sweep cycle, short holds) for tests")
-    p.add_argument("--speed", type=float, default=1.0, help="virtual-time rate of the simulated board (default 1.0 = real time)")
+    p.add_argument("--speed", type=float, default=DEMO_SPEED,
+                   help="virtual seconds per wall-clock second of the simulated board (default %(default)s; 1 = real time)")
     p.add_argument("--seed", type=int, default=1, help="noise seed of the simulated world (default %(default)s)")
     p.add_argument("--plant-seed", type=int, default=7, help="part-to-part seed of the simulated hand (default %(default)s)")
     p.add_argument("--cycles", type=int, default=None, help="calibration sweep cycles (default 2, --quick 1)")
@@ -232,9 +236,10 @@ def check_flash_confined(dev, flash_dir, timeout=30.0):
 class _Phase:
     """Consumes telemetry (every record to the recorder and to memory) while the demo waits."""
 
-    def __init__(self, board, recorder):
+    def __init__(self, board, recorder, speed=1.0):
         self.b = board
         self.rec = recorder
+        self.speed = speed
         self.records = []
         self.events = []
 
@@ -244,8 +249,10 @@ class _Phase:
         return self.records[-1]["t_ms"] if self.records else None
 
     def pump(self, seconds, until=None, idle_timeout=3.0):
-        """Read for ``seconds`` or until ``until(record)`` is true; returns the record that ended it."""
-        for kind, item in self.b.records(timeout=idle_timeout, duration=seconds, events=True):
+        """Read for ``seconds`` of virtual time (wall time / speed) or until ``until(record)`` is true;
+        returns the record that ended it."""
+        for kind, item in self.b.records(timeout=idle_timeout / min(self.speed, 1.0),
+                                         duration=seconds / self.speed, events=True):
             if kind == "EV":
                 self.events.append(item)
                 self.rec.event(item)
@@ -261,7 +268,7 @@ def _used_statuses(rec, targets):
     return [fd["status"] for fd, t in zip(rec["fingers"], targets) if t > 0]
 
 
-def run_demo(out_dir, quick=False, speed=1.0, seed=1, plant_seed=7, cycles=None, keep_flash=False,
+def run_demo(out_dir, quick=False, speed=DEMO_SPEED, seed=1, plant_seed=7, cycles=None, keep_flash=False,
              heapsize=None, progress=None):
     """Run the demo (see the module doc); return the summary dict. Raises DemoError / LinkError."""
     from softhand import calibrate, deploy
@@ -307,10 +314,10 @@ def run_demo(out_dir, quick=False, speed=1.0, seed=1, plant_seed=7, cycles=None,
             base = calibrate.nominal_calibration("virtual pico")
             div = base["divider_ohm"]
             progress("calibrating bend sensors (jig at 0 and 90 deg)")
-            bend = calibrate.capture_bend(b, [1, 2, 3], calibrate.world_positioner(world, "bend", 0.3), div)
+            bend = calibrate.capture_bend(b, [1, 2, 3], calibrate.world_positioner(world, "bend", 0.3 / speed), div)
             progress("calibrating FSRs (no load, 108.2 g)")
             # --quick: fewer averaged readings per load point (the FSR's 0.15 N noise then shows more)
-            fsr = calibrate.capture_force(b, [1, 2, 3], calibrate.world_positioner(world, "force", 0.3), div,
+            fsr = calibrate.capture_force(b, [1, 2, 3], calibrate.world_positioner(world, "force", 0.3 / speed), div,
                                           samples=8 if quick else 20)
             sensors_cal = calibrate.update_sensors(base, bend=bend, fsr=fsr)
             calibrate.flash_calibration(b, sensors_cal)
@@ -345,7 +352,7 @@ def run_demo(out_dir, quick=False, speed=1.0, seed=1, plant_seed=7, cycles=None,
             rec = TelemetryRecorder(out / "grasp.csv", meta={
                 "board": info.get("board"), "firmware": info.get("fw"), "protocol": info.get("proto"),
                 "calibration": got, "object": "plastic_cup", "targets_mN": "/".join(map(str, targets))})
-            ph = _Phase(b, rec)
+            ph = _Phase(b, rec, speed)
             marks = {}
             outcome_detail = None
             try:
