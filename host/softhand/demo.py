@@ -230,7 +230,7 @@ def check_flash_confined(dev, flash_dir, timeout=30.0):
         path.unlink()
     if "CONFINED True" not in out:
         raise DemoError("the virtual board's / is not its flash folder %s (the simulator's flash mount "
-                        "failed?): refusing to write to it" % flash_dir)
+                        "failed?): refusing to write to it (board said: %r)" % (flash_dir, out.strip()[-200:]))
 
 
 class _Phase:
@@ -280,7 +280,7 @@ def run_demo(out_dir, quick=False, speed=DEMO_SPEED, seed=1, plant_seed=7, cycle
     if heapsize == "board":
         heapsize = None
     t0 = time.monotonic()
-    out = Path(out_dir)
+    out = Path(out_dir).resolve()     # absolute: the VM opens the truth file from its own cwd
     out.mkdir(parents=True, exist_ok=True)
     figs_dir = out / "figures"
     cycles = cycles or (1 if quick else 2)
