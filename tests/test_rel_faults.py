@@ -22,7 +22,7 @@ import pytest
 
 from vmrun import run_vm
 
-pytestmark = [pytest.mark.vm, pytest.mark.timeout(240)]
+pytestmark = [pytest.mark.vm, pytest.mark.timeout(240), pytest.mark.xdist_group("rel_faults")]
 
 # code, bound (ms from the fault's onset). Why each bound holds is in board/softhand_fw/diagnostics.py
 # and limits.py: rails RAIL_MS 50; pressure/ceiling 3 steps; noise: 4 reversing jumps; stuck: 1.5 s of

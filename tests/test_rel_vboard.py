@@ -22,6 +22,7 @@ from softhand import link
 from softhand_shared import protocol as P
 
 HEAP = "512k"   # the subject is the serial path; the heap budget is test_fw_heap's
+pytestmark = pytest.mark.xdist_group("rel_vboard")   # one cup board (module fixture) for the module
 
 
 @pytest.fixture(scope="module")
@@ -100,6 +101,60 @@ def test_random_bytes_while_holding(cup_board):
         assert _holding(st) and st["fault"] == "NONE", st
         h = b.hello()
         assert h["proto"] == P.PROTOCOL_VERSION
+
+
+@pytest.mark.vm
+@pytest.mark.timeout(120)
+def test_host_killed_mid_hold_changes_nothing(cup_board):
+    """Issue 5 with issue 7's eye: a host attaches while the cup is held, turns 100 Hz telemetry on, reads,
+    and is SIGKILLed with the port open (no close, no `tele 0`). 3 s later a new host finds the hand still
+    holding with the same targets, no reboot, no fault, the board still streaming (telemetry it could not
+    deliver is dropped, never waited for: the watchdog did not fire)."""
+    import signal
+    import subprocess
+    import sys
+    vb, dev = cup_board
+    with link.Board.open(dev) as b:
+        b.ensure_running(timeout=30)
+        st = b.status()
+        if not _holding(st):
+            b.command("grasp plastic_cup")
+            deadline = time.monotonic() + 40
+            while not (_holding(st) and all(f["status"] == "HOLDING" for f in st["fingers"])):
+                assert time.monotonic() < deadline, st
+                time.sleep(0.3)
+                st = b.status()
+        b.telemetry(0)
+    boots0 = vb.boots
+    targets0 = st["targets"]
+    code = ("import sys, time, serial\n"
+            "s = serial.Serial(sys.argv[1], 115200, timeout=0.1)\n"
+            "s.write(b'tele 100\\n')\n"
+            "n = 0\n"
+            "t = time.time()\n"
+            "while time.time() - t < 1.5:\n"
+            "    n += s.read(4096).count(b'T,')\n"
+            "print(n, flush=True)\n"
+            "time.sleep(60)\n")
+    p = subprocess.Popen([sys.executable, "-c", code, dev], stdout=subprocess.PIPE, text=True)
+    try:
+        n = int(p.stdout.readline())
+    finally:
+        p.send_signal(signal.SIGKILL)
+        p.wait(10)
+    time.sleep(3.0)
+    with link.Board.open(dev) as b:
+        b.ensure_running(timeout=30)
+        st2 = b.status()
+        recs = 0
+        for _ in b.records(timeout=3.0, duration=1.0):
+            recs += 1
+        b.telemetry(0)
+    print("\nhost killed mid-hold: it read %d records; after: %s, tele_hz %d, records in 1 s %d, boots %d -> %d"
+          % (n, st2["state"], st2["tele_hz"], recs, boots0, vb.boots))
+    assert n > 50
+    assert vb.boots == boots0 and _holding(st2) and st2["targets"] == targets0 and st2["fault"] == "NONE"
+    assert recs > 50
 
 
 class _FakeSer:
