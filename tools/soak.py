@@ -40,6 +40,7 @@ import fwplant
 from softhand_shared import calib
 from softhand_fw import config
 CAL = %(cal)r
+PROGRESS = %(progress)r
 CYCLES = %(cycles)d
 SAMPLE = %(sample)d
 f = open(CAL, "w"); f.write(calib.dumps(fwplant.test_calibration())); f.close()
@@ -167,6 +168,11 @@ for c in range(CYCLES):
         gc.collect()
         mem[n_mem] = gc.mem_free()
         n_mem += 1
+        if PROGRESS:        # after the sample: the file object is garbage before the next one
+            pf = open(PROGRESS, "a")
+            pf.write("%%d cycles, mem_free %%d, held %%d, stuck %%d, faults %%d, steps %%d, hist %%s\n" %% (
+                c + 1, mem[n_mem - 1], stats["held"], stats["stuck"], stats["faults"], stats["steps"], hist))
+            pf.close()
     if n_prob > 20:
         break
 st = json.loads(ctl.handle_line(b"status")[10:])
@@ -177,14 +183,15 @@ print("RESULT " + json.dumps({"stats": stats, "mem_free": mem[:n_mem], "problems
 """
 
 
-def run(cycles=10000, seed=1, sample=None, heap="256k", timeout=None, workdir=None):
+def run(cycles=10000, seed=1, sample=None, heap="256k", timeout=None, workdir=None, progress=None):
     """Run the soak on the VM; returns the result dict (stats, mem_free samples, problems, verdict)."""
     import fwplant
     from vmrun import run_vm
     sample = sample or max(1, min(100, cycles // 20))
     tmp = Path(workdir or tempfile.mkdtemp(prefix="softhand-soak-"))
     lib = fwplant.compile_mpy(tmp / "lib")
-    code = VM_SCRIPT % {"cal": str(tmp / "calib.json"), "cycles": cycles, "seed": seed, "sample": sample}
+    code = VM_SCRIPT % {"cal": str(tmp / "calib.json"), "cycles": cycles, "seed": seed, "sample": sample,
+                        "progress": str(progress) if progress else ""}
     t0 = time.monotonic()
     out = run_vm(code, path=[lib], heapsize=heap, timeout=timeout or max(120, cycles * 2))
     res = json.loads(out.split("RESULT ", 1)[1])
@@ -231,8 +238,9 @@ def main(argv=None):
     ap.add_argument("--heap", default="256k")
     ap.add_argument("--heap-tol", type=int, default=1024, help="bytes of mem_free spread allowed")
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--progress", metavar="FILE", help="append a line per heap sample to FILE while running")
     a = ap.parse_args(argv)
-    res = run(a.cycles, a.seed, heap=a.heap)
+    res = run(a.cycles, a.seed, heap=a.heap, progress=a.progress)
     bad = verdict(res, a.heap_tol)
     res["failed"] = bad
     if a.json:
