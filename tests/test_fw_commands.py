@@ -240,3 +240,61 @@ print(json.dumps(out))
             return (a, b, json.loads(c))
         return s
     assert [norm(s) for s in got] == [norm(s) for s in want]
+
+
+def test_a_failing_command_or_full_heap_does_not_stop_the_hand(tmp_path):
+    """Host I/O is best effort: an exception inside a command becomes ERR io, a MemoryError while writing
+    events is absorbed; the main loop keeps controlling (it would otherwise vent and drop the object)."""
+    import fwplant
+    r = _rig(tmp_path)
+    for f in r.plant.fingers:
+        f.obj_cdeg = 3000
+    _ok(r.cmd("grasp plastic_cup"), "grasp")
+    r.run_ms(6000)
+    r.ctl.handle_line(b"hello")                       # loads commands.py
+
+    def boom(name, args):
+        raise RuntimeError("bug")
+    r.ctl.cmds.dispatch = boom
+    _err(r.cmd("status"), "status", "io")
+    assert r.states() == [2, 2, 2]
+
+    class Ser:
+        n = 0
+
+        def read_into(self, buf):
+            return 0
+
+        def writable(self):
+            return True
+
+        def write(self, buf, nbytes):
+            Ser.n += 1
+            if bytes(buf[:3]) == b"EV ":
+                raise MemoryError("heap full")
+            return True
+    clk = r.clk
+    stop = clk.us + 3000000
+
+    class StopClock(fwplant.FakeClock):
+        def sleep_us(self, n):
+            fwplant.FakeClock.sleep_us(self, n)
+            if self.us >= stop:
+                raise KeyboardInterrupt
+    sc = StopClock(r.plant, r.m)
+    sc.us = clk.us
+    r.ctl.clock = sc
+    r.ctl.board.clock = sc
+    r.ctl.hand.push_ev(1, 1, 2, 3)                     # an event to write: its write fails
+    states = []
+    orig = r.ctl.step
+
+    def step(now):
+        orig(now)
+        states.append(tuple(f.state for f in r.ctl.hand.fingers))
+    r.ctl.step = step
+    with pytest.raises(KeyboardInterrupt):
+        r.ctl.run(serial=Ser(), watchdog=False)
+    assert r.ctl.io_errors >= 1 and len(states) > 500
+    assert states[-1] == (2, 2, 2)                     # held until the Ctrl-C ...
+    assert r.duties() == [0, 0, 0]                     # ... which vents

@@ -92,6 +92,9 @@ class Commands:
         except MemoryError:
             self.up = None
             return P.format_err(name, P.ERR_BUSY, "out of memory")
+        except Exception as e:  # a fault in a command must not stop the controller (and drop the object);
+            # KeyboardInterrupt is not an Exception: Ctrl-C still reaches the REPL
+            return P.format_err(name, P.ERR_IO, "internal error: %r" % (e,))
 
     # ---- helpers ----------------------------------------------------------------------------------
     def _ok_or_raise(self, r):

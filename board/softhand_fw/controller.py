@@ -55,6 +55,7 @@ class Controller:
         self.tele_acc = 0
         self.tele_due = 0
         self.tele_dropped = 0
+        self.io_errors = 0
         self.steps = 0
         self.overruns = 0
         self.max_step_us = 0
@@ -195,8 +196,11 @@ class Controller:
         try:
             if watchdog:
                 self.wd = Watchdog.start(self.board.machine, clk, self.board.profile.get("timer_id", -1))
-            b = self.boot_event()
-            ser.write(b, len(b))
+            try:
+                b = self.boot_event()
+                ser.write(b, len(b))
+            except MemoryError:
+                self.io_errors += 1
             period = config.CONTROL_PERIOD_US
             nxt = clk.ticks_us()
             enc = self.enc
@@ -223,9 +227,15 @@ class Controller:
                         self.seq = (self.seq + 1) & 0xFFFFFF
                     else:
                         self.tele_dropped += 1
-                if self.hand.ev_head != self.hand.ev_tail:
-                    self.drain_events(ser)
-                self.poll_serial(ser)
+                try:
+                    if self.hand.ev_head != self.hand.ev_tail:
+                        self.drain_events(ser)
+                    self.poll_serial(ser)
+                except MemoryError:
+                    # host I/O is best effort: a full heap must not stop the control loop (the finally
+                    # would vent and drop what the hand holds); the pending events are dropped instead
+                    self.io_errors += 1
+                    self.hand.ev_tail = self.hand.ev_head
                 if self.wd is not None:
                     self.wd.beat()
         finally:
