@@ -34,11 +34,9 @@ from softhand.calibrate import CalibrateError
 from softhand.deploy import DeployError
 from softhand.recorder import RecorderError
 
-# MicroPython VM heap of the virtual board. The firmware (as .mpy) plus the simulator's world should fit
-# the simulator's board-sized default (DESIGN: 128 KB firmware budget); while the firmware is over that
-# budget (tests/test_host_deploy.py::test_fresh_board_with_mpy_runs_within_the_heap_budget shows it) the
-# demo gives the VM room, as the other serial-link tests do. The summary records the heap used.
-DEMO_HEAP = "512k"
+# MicroPython VM heap of the virtual board: None = the simulator's board-sized default (DESIGN: the 128 KB
+# firmware budget plus the simulator's own share), so the demo also shows the firmware (as .mpy) fits.
+DEMO_HEAP = None
 DEMO_SPEED = 0.5             # see the module doc
 PLASTIC_CUP_MN = (500, 500, 1000)   # thesis table 5.1: the best plastic-cup forces, F1 + F2 = F3
 LIFT_M = 0.30                       # thesis 5.8: lifted 30 cm ...
@@ -60,8 +58,7 @@ def add_arguments(p):
     p.add_argument("--cycles", type=int, default=None, help="calibration sweep cycles (default 2, --quick 1)")
     p.add_argument("--keep-flash", action="store_true", help="keep the virtual board's flash folder (printed)")
     p.add_argument("--heap", default=DEMO_HEAP, metavar="SIZE",
-                   help="MicroPython VM heap of the virtual board (default %(default)s; 'board' = the simulator's "
-                        "board-sized heap)")
+                   help="MicroPython VM heap of the virtual board, e.g. 512k (default: the simulator's board-sized heap)")
 
 
 def run_cli(args):
@@ -295,7 +292,7 @@ def run_demo(out_dir, quick=False, speed=DEMO_SPEED, seed=1, plant_seed=7, cycle
                       control=str(control), extra_config={"truth": str(truth_path), "truth_period_ms": 5}, heapsize=heapsize,
                       log=_LogToProgress(progress))
     summary = {"object": "plastic_cup", "speed": speed, "quick": bool(quick), "out": str(out),
-               "vm_heap": heapsize or "simulator default"}
+               "vm_heap": heapsize or "board-sized (simulator default)"}
     try:
         dev = vb.start()
         progress("virtual board (plant seed %d, noise seed %d, speed %g) on %s" % (plant_seed, seed, speed, dev))
