@@ -14,7 +14,8 @@ firmware's stdin at their virtual time; telemetry at 100 Hz is decoded and kept)
    to ~55 %% of its normal pressure, and the firmware does not know the supply pressure; the sweep's 80 %%
    top and its vent bound it. test_leak_in_a_sweep_is_bounded checks that);
 3. a calibrated hand (the scenario runner's "auto" calibration: a sweep fitted as a user would) holding
-   a plastic cup: open FSR, noise on an FSR, a leak, a valve stuck closed, a valve stuck open. The sim's
+   a plastic cup: open bend divider, open FSR, noise on an FSR (no squeeze while they are detected: the
+   true force is checked), a leak, a valve stuck closed, a valve stuck open. The sim's
    leak is one the PI can make up for with more duty: then the hand keeps holding (FORCE, mean F_c over the last second within 30 %% of target; duty
    bounded by max_closure, 90 %) and nothing is reported -- accepted as "HOLDS"; a leak that makes the
    target unreachable is LEAK within 20 s (diagnostics FAR_MS; shown on the test plant in test_rel_faults).
@@ -177,6 +178,8 @@ def test_faults_while_holding_a_cup(sim_calibration):
     grasp = {"do": "host", "line": "grasp plastic_cup"}
     items = []
     for label, ev, win, want in (
+            ("open bend divider bend1", {"do": "fault", "kind": "open", "channel": "bend1"}, 2.0,
+             ("ADC_RAIL", 1, 120, True)),
             ("open FSR force1", {"do": "fault", "kind": "open", "channel": "force1"}, 2.0, ("ADC_RAIL", 1, 200, True)),
             ("noise burst force2", {"do": "fault", "kind": "noise", "channel": "force2", "duration_s": 0.5,
                                     "lsb": 300}, 2.0, ("NOISE|FORCE_CEILING", 2, 400, True)),
@@ -191,6 +194,18 @@ def test_faults_while_holding_a_cup(sim_calibration):
     evs, exp, end = _timeline_with_lead(items, lead=6.5)
     r = _run(evs, end + 0.5, calibration=sim_calibration, obj="plastic_cup")
     _check(r, exp, "faults while holding a plastic cup in the simulator")
+    # no squeeze while a fault is being detected: the true contact force in the 0.3 s after an input
+    # fault stays within 15 % (+50 mN) of its peak in the second before (an open flex divider used to read
+    # 360 deg, and the PI squeezed the cup for the 50 ms debounce: 0.8 -> 1.75 N, cup deformed)
+    tr = r["truth"]
+    for x in exp[:3]:
+        before = [q["force_n"] for q in tr if x["t"] - 1.0 <= q["t"] < x["t"]]
+        after = [q["force_n"] for q in tr if x["t"] <= q["t"] < x["t"] + 0.3]
+        for i in range(3):
+            b = max(f[i] for f in before)
+            a = max(f[i] for f in after)
+            assert a <= 1.15 * b + 0.05, ("%s: finger %d squeezed %.2f -> %.2f N" % (x["label"], i + 1, b, a))
+    print("  true force did not rise after the input faults (open bend, open FSR, FSR noise)")
 
 
 def _timeline_with_lead(items, lead):

@@ -219,3 +219,9 @@ def check(f, v, dt_ms):
 def channel(v):
     """Channel (limits.CH_*) of the last trip."""
     return v[_CH]
+
+
+def suspect(v):
+    """True while an input reads like a broken divider but is not yet a fault (an FSR at the bottom rail
+    while holding): the finger holds its valve rather than act on the reading (finger.update)."""
+    return v[_FOPEN] > 0

@@ -197,6 +197,12 @@ class Finger:
                 self.new_fault = code
                 self.fault(code, self.limits.channel)
                 return
+            if self.limits.rail_ch or diagnostics.suspect(self.diag):
+                # an input at a rail: a glitch or a broken divider (ADC_RAIL within RAIL_MS). Until that is
+                # decided, do not act on it: an open flex divider reads as 360 deg, F_i jumps by newtons and
+                # the PI would squeeze for those 50 ms (it crushed a held cup in the simulator). Hold the valve.
+                self.valve.set(self.req_u16)
+                return
         self.t_ms += dt_ms
         if st == APPROACH:
             self._approach(dt_ms)
