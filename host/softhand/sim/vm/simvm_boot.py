@@ -71,6 +71,8 @@ def _setup():
     gc.collect()
     flash = cfg.get("flash_dir")
     vm_dir = cfg.get("vm_dir", "")
+    if not flash:
+        raise ValueError("the config names no flash_dir: refusing to run on the host's filesystem")
     if flash:
         host_vfs = os.VfsPosix("/")
         v = simvm_flashfs.FlashVfs(flash)
@@ -130,9 +132,30 @@ def _run(name):
         _report(e)
 
 
+def _refuse(e):
+    """A set-up that failed must never leave a VM running on the host's own filesystem (a deploy would
+    write the firmware into the host's root): say why and end the process, even under -i."""
+    import os
+    sys.stdout.write("softhand sim: simulator set-up failed, not starting the board:\n")
+    sys.print_exception(e)
+    interactive = True                 # unknown: assume -i, where a SystemExit would land in the REPL
+    try:
+        import json
+        with open(sys.argv[1]) as f:
+            interactive = bool(json.load(f).get("interactive", True))
+    except BaseException:
+        pass
+    if interactive:
+        os.system("kill -9 $PPID")     # the VM process itself (the shell's parent)
+    sys.exit(95)                       # vmproc.EXIT_ERROR
+
+
 # the set-up function's code is freed before the firmware runs (only _report/_run stay resident)
-_W = _setup()
-del _setup
+try:
+    _W = _setup()
+except BaseException as _e:
+    _refuse(_e)
+del _setup, _refuse
 import gc as _gc
 _gc.collect()
 _W.sim_heap_bytes = _gc.mem_alloc()     # the simulator's own share of the heap (not the firmware's)
