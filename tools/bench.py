@@ -445,10 +445,14 @@ def section_sim(ctx):
     worst_hold = float("inf") if never_held else _max(holds)
     out += ["### 5e. Three fingers, step reference 0 -> 3 -> 2 N (thesis fig. 5.20), and the open-loop bound\n",
             "Closed loop: `grasp 3000 3000 3000` (the thesis ramp until contact, then PI), `target 2000 2000 2000` "
-            "at 8 s. Settling: true force within 0.15 N of 3 N (from detection) / 0.1 N of 2 N (from the change). "
-            "Open loop on the same plant and seeds: the valve duty stepped straight to the duties the closed "
-            "loop ended at in each phase (%s), no ramp, no feedback; settling to its own final force.\n"
-            % ", ".join("f%d %d->%d" % (o["finger"], o["duty_u16"][0], o["duty_u16"][1]) for o in st["open"]),
+            "at %g s, %g s run. Settling: the 100 ms moving average of the force (true, and the board's "
+            "estimate) within 0.15 N of 3 N (from detection) / 0.1 N of 2 N (from the change) until the phase "
+            "ends; \"never\" = not within the band before the phase ended. Open loop on the same plant and seeds: "
+            "the valve duty stepped straight to the duties the closed loop ended at in each phase (%s), no ramp, "
+            "no feedback; settling to its own final force (0 -> u3 counted from the command, free travel "
+            "included).\n"
+            % (st["t_change"], st["dur"],
+               ", ".join("f%d %d->%d" % (o["finger"], o["duty_u16"][0], o["duty_u16"][1]) for o in st["open"])),
             table(("finger", "thesis settling (s)", "true 0->3 N (s)", "true 3->2 N (s)", "estimate 0->3 N (s)",
                    "estimate 3->2 N (s)",
                    "open loop 0->u3 (s)", "open loop u3->u2 (s)", "thesis RMSE (N)", "true RMSE (N)",
@@ -456,7 +460,7 @@ def section_sim(ctx):
                    "true RMSE last 3 s (N)"), rows), "",
             "Minimum-time open loop (the physical bound): every valve at full duty (90 %) until that finger's "
             "true force reaches 3 N, then straight to its holding duty; times from the first touch:\n",
-            table(("finger", "touch -> 3 N at full duty (s)", "settling within 0.15 N of its final force (s)",
+            table(("finger", "touch -> 3 N at full duty (s)", "settling within 0.15 N of its final force (100 ms average, s)",
                    "final force (N)"),
                   [(m["finger"], fmt(m["rise_s"], 3), fmt_s(m["settle_s"]), fmt(m["final_n"], 2))
                    for m in st.get("min_time", [])]), "",

@@ -438,7 +438,7 @@ def three_finger_step(sb, plant_seed, t_change=10.0, dur=20.0):
         m["final_n"] = vf
         m["rise_s"] = (m["reach_s"] - m["touch_s"]) if (m["reach_s"] is not None and m["touch_s"] is not None) else None
         m["settle_s"] = settling_s(ser, m["touch_s"], endb, vf, 0.15) if m["touch_s"] is not None else float("nan")
-    return {"closed": rows, "open": ol, "min_time": mt}
+    return {"closed": rows, "open": ol, "min_time": mt, "t_change": t_change, "dur": dur}
 
 
 def grasp_trials(sb, cups, levels, attempts, plant_seeds):
