@@ -42,7 +42,7 @@ def cmd_sweep(cmds, args):
     for i in which:
         h.fingers[i].sweep(cycles)
     p = cmds.ctl.params
-    per_cycle_ms = ((p.sweep_max_u16 - 1) // p.ramp_step_u16 + 2) * p.ramp_period_ms + config.SWEEP_REST_MS
+    per_cycle_ms = (2 * ((p.sweep_max_u16 - 1) // p.ramp_step_u16 + 1) + 1) * p.ramp_period_ms + config.SWEEP_REST_MS
     return {"fingers": [i + 1 for i in which], "cycles": cycles, "duration_ms": cycles * per_cycle_ms,
             "calib": bool(h.calib_ok)}
 

@@ -31,8 +31,8 @@ VALVE_MIN_DUTY_U16 = const(13763)
 RAMP_STEP_U16 = const(1311)       # 2 % of 65535
 RAMP_PERIOD_MS = const(200)
 MAX_CLOSURE_U16 = const(58982)    # 90 %: the approach never asks for more
-SWEEP_MAX_U16 = const(52428)      # 80 %: the thesis's free-space sweep top (5.1.2, 5.1.3)
-SWEEP_REST_MS = const(2000)       # vented pause between sweep cycles (finger returns to flat)
+SWEEP_MAX_U16 = const(58982)      # 90 %: the thesis's calibration sweep top (4.3), = MAX_CLOSURE_U16
+SWEEP_REST_MS = const(500)        # vented pause at 0 % between sweep cycles (thesis: straight back up)
 
 # --- PI force controller (thesis eq. 3.15; gains of 5.7: Kp 10 %/N, Ki 1.5 %/(N s)) ---------------------
 KP_U16_PER_N = const(6554)        # 10 % duty per N of error

@@ -19,8 +19,8 @@ States (protocol.STATE_*) and what the valve does:
   dropped, and the finger never opens without a command.
 - RELEASE: vented for RELEASE_MS, then IDLE.
 - FAULT: vented, latched until clear() (status FAULT; fault_code, fault_channel say why).
-- SWEEP: calibration ramp (thesis 5.1.3): ramp up like APPROACH to sweep_max_u16 (80 %), then vent for
-  SWEEP_REST_MS, ``cycles`` times; then IDLE with ``sweep_done`` set. Status MOVING.
+- SWEEP: calibration ramp (thesis 4.3): ramp up like APPROACH to sweep_max_u16 (90 %), back down by the
+  same step to 0, rest SWEEP_REST_MS, ``cycles`` times; then IDLE with ``sweep_done`` set. Status MOVING.
 - MANUAL: the `duty` command's duty, open loop. duty 0 -> IDLE.
 
 Stiffness cue (thesis 5.6: the angle stays put on a rigid object while the contact force rises, and rises
@@ -86,7 +86,7 @@ class Finger:
         self.at_max_ms = 0
         self.hold_ms = 0
         self.cycles = 0
-        self.sweep_phase = 0          # 0 ramping up, 1 resting vented
+        self.sweep_phase = 0          # 0 ramping up, 1 ramping down, 2 resting vented
         self.sweep_done = 0
         self.manual_u16 = 0
         self.fault_code = 0
@@ -305,17 +305,24 @@ class Finger:
                 self.changed = 1
 
     def _sweep(self, dt_ms):
+        # thesis 4.3 "Record the data": +2 % every 200 ms up to 90 %, then -2 % every 200 ms back to 0 %,
+        # and up again; slow both ways, so every sample is quasi-static and the calibrated angle range
+        # covers all the approach can reach (its max closure is the same 90 %)
         p = self.params
         if self.sweep_phase == 0:
             if self.req_u16 >= p.sweep_max_u16:
-                # hold the top for one ramp period, then vent (thesis 5.1.3: at 80 % set to 0 %)
-                self.ramp_ms += dt_ms
-                if self.ramp_ms >= p.ramp_period_ms:
-                    self.sweep_phase = 1
-                    self.req_u16 = 0
-                    self.t_ms = 0
+                self.sweep_phase = 1
             else:
                 self._ramp(dt_ms, p.sweep_max_u16)
+        elif self.sweep_phase == 1:
+            self.ramp_ms += dt_ms
+            if self.ramp_ms >= p.ramp_period_ms:
+                self.ramp_ms -= p.ramp_period_ms
+                d = self.req_u16 - p.ramp_step_u16
+                self.req_u16 = d if d > 0 else 0
+                if d <= 0:
+                    self.sweep_phase = 2
+                    self.t_ms = 0
         else:
             self.req_u16 = 0
             if self.t_ms >= config.SWEEP_REST_MS:

@@ -21,7 +21,7 @@ _MAX_PRESSURE_PA = const(75000)  # supply is 65 kPa in the thesis; above 75 kPa 
 # (key, attribute, lo, hi). Meanings (units in the attribute names):
 #   kp, ki: PI gains, duty_u16 per N / per N s (thesis 10 %/N = 6554, 1.5 %/(N s) = 983)
 #   ramp_step, ramp_ms, ramp_start: approach/sweep ramp (thesis +2 % = 1311 every 200 ms, from 0)
-#   max_closure: approach and PI output ceiling (90 % = 58982); sweep_max: sweep top (thesis 80 % = 52428)
+#   max_closure: approach and PI output ceiling (90 % = 58982); sweep_max: sweep top (thesis 4.3: 90 % = 58982)
 #   max_duty: MAX_DUTY fault above this output (95 %); max_inflate_ms: INFLATION_TIME fault (open loop)
 #   ceiling: FORCE_CEILING fault on F_c, mN; max_pressure: PRESSURE fault, Pa
 #   pi_bumpless: 1 = PI starts without the proportional kick (I = u0 - P(e0)), 0 = thesis (I = u0)

@@ -7,7 +7,7 @@ Subcommands (exit codes as softhand.cli: 0 ok, 1 bad input / failed check, 2 usa
 - ``force``: zero-load and known-weight captures for the FSR's conductance-force line (thesis 5.1.3 used a
   108.2 g battery): F_m = (G_uS - offset_uS) * gain;
 - ``record``: the board runs its free-space calibration sweep (thesis 4.3: +2 % duty every 200 ms; this
-  firmware ramps to 80 %, vents and rests, per cycle) while every telemetry sample goes to a CSV;
+  firmware ramps to 90 % and back down by 2 % every 200 ms, per cycle, thesis 4.3) while every telemetry sample goes to a CSV;
 - ``fit``: per finger BIC over degrees 1-10 with the automatic plausibility check (softhand.fit, thesis 3.3.2
   and 5.3), the contact threshold, quantisation with the board's own fixed-point code; writes calib.json;
 - ``predict``: F_i per finger at given angles by the board's evaluator (softhand_shared.fixedpoint);
@@ -501,7 +501,7 @@ def _sweep_seconds(cycles):
     try:
         from softhand_fw import config as fwc
         steps = -(-fwc.SWEEP_MAX_U16 // fwc.RAMP_STEP_U16)
-        return cycles * ((steps + 1) * fwc.RAMP_PERIOD_MS + fwc.SWEEP_REST_MS) / 1000.0
+        return cycles * ((2 * steps + 1) * fwc.RAMP_PERIOD_MS + fwc.SWEEP_REST_MS) / 1000.0
     except (ImportError, AttributeError):
         return cycles * SWEEP_CYCLE_S
 
