@@ -101,7 +101,9 @@ def test_full_calibration_on_the_simulated_hand(sim, capsys):
         got = force["fsr"][str(prm["finger"])]
         # plant: G_uS = 80 uS/N * part gain * F -> F_m = G / (80 * gain): 12.5 mN/uS / gain
         want_mN_per_uS = 1000.0 / (simvm_params.FSR_US_PER_N * prm["fsr_gain"])
-        assert got["mN_per_uS_q8"] / 256.0 == pytest.approx(want_mN_per_uS, rel=0.06)
+        # two loads, each a mean of 20 readings of an FSR with ~15 % noise (thesis 5.1.3: 16 g on 108 g) and
+        # hysteresis from the previous load: ~3.5 % sigma per point, so 10 % is the slope's ~3 sigma
+        assert got["mN_per_uS_q8"] / 256.0 == pytest.approx(want_mN_per_uS, rel=0.10)
         assert abs(got["offset_uS"]) <= 1
     fcal = calibmod.loads((d / "force.json").read_text())[0]
     assert [f["bend"] for f in fcal["fingers"]] == [
