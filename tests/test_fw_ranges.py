@@ -33,6 +33,7 @@ STEP_MODULES = [
     ("softhand_fw.estimation", ROOT / "board/softhand_fw/estimation.py"),
     ("softhand_fw.sensing", ROOT / "board/softhand_fw/sensing.py"),
     ("softhand_fw.contact", ROOT / "board/softhand_fw/contact.py"),
+    ("softhand_fw.diagnostics", ROOT / "board/softhand_fw/diagnostics.py"),
     ("softhand_fw.pi", ROOT / "board/softhand_fw/pi.py"),
     ("softhand_fw.valve", ROOT / "board/softhand_fw/valve.py"),
     ("softhand_fw.limits", ROOT / "board/softhand_fw/limits.py"),

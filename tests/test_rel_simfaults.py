@@ -150,15 +150,15 @@ def test_stuck_inputs_leak_and_closed_valve_in_a_sweep():
 
 
 def test_leak_in_a_sweep_is_bounded():
-    """A leak during the open-loop sweep: the ramp stops at its 80 % top and vents (no fault is raised)."""
+    """A leak during the open-loop sweep: the ramp stops at its 90 % top and ramps back to 0 (no fault)."""
     evs = [{"t": 0.3, "do": "host", "line": "tele 100"}, {"t": 1.0, "do": "fault", "kind": "leak", "finger": 1},
            {"t": 1.1, "do": "host", "line": "sweep 1 1"}]
-    r = _run(evs, 13.0)
+    r = _run(evs, 22.0)      # thesis 4.3 sweep: 9 s up to 90 %, 9 s back down
     tl = r["telemetry"]["list"]
     duties = [q["fingers"][0]["duty_u16"] for q in tl]
-    assert max(duties) <= 52428 and duties[-1] == 0, (max(duties), duties[-1])
+    assert max(duties) <= 58982 and duties[-1] == 0, (max(duties), duties[-1])
     assert any(e.get("ev") == "sweep_done" for e in r["events"])
-    print("\nleak in a sweep: peak duty %d (80 %% = 52428), ends vented, faults %s" % (max(duties), r["faults"]))
+    print("\nleak in a sweep: peak duty %d (90 %% = 58982), ends vented, faults %s" % (max(duties), r["faults"]))
 
 
 @pytest.fixture(scope="module")
@@ -184,8 +184,10 @@ def test_faults_while_holding_a_cup(sim_calibration):
             ("noise burst force2", {"do": "fault", "kind": "noise", "channel": "force2", "duration_s": 0.5,
                                     "lsb": 300}, 2.0, ("NOISE|FORCE_CEILING", 2, 400, True)),
             ("leak f3", {"do": "fault", "kind": "leak", "finger": 3}, 24.0, ("LEAK|STUCK_VALVE|HOLDS", 3, 21000, True)),
+            # the finger deflates off the cup: its unloaded FSR (> 10 MOhm) then reads at the bottom rail,
+            # which is exactly what an open FSR divider reads, so ADC_RAIL is a right answer too
             ("valve stuck closed f1", {"do": "fault", "kind": "stuck_closed", "finger": 1}, 24.0,
-             ("STUCK_VALVE|LEAK", 1, 21000, True)),
+             ("STUCK_VALVE|LEAK|ADC_RAIL", 1, 21000, True)),
             ("valve stuck open f2", {"do": "fault", "kind": "stuck_open", "finger": 2}, 4.0,
              # the surge crushes the cup: F_m jumps up and back, so NOISE may be the first trip (misnamed)
              ("STUCK_VALVE|FORCE_CEILING|PRESSURE|NOISE", 2, 3500, False))):
