@@ -30,12 +30,13 @@ import time
 from pathlib import Path
 
 from softhand import link
+from softhand.sim import vmproc
 from softhand.calibrate import CalibrateError
 from softhand.deploy import DeployError
 from softhand.recorder import RecorderError
 
-# MicroPython VM heap of the virtual board: None = the simulator's board-sized default (DESIGN: the 128 KB
-# firmware budget plus the simulator's own share), so the demo also shows the firmware (as .mpy) fits.
+# MicroPython VM heap of the virtual board: None = the simulator's default (vmproc.DEFAULT_HEAPSIZE: the
+# plant and the firmware on a 64-bit VM; the firmware's own 128 KB budget is proven by tests/test_fw_heap.py).
 DEMO_HEAP = None
 DEMO_SPEED = 0.5             # see the module doc
 PLASTIC_CUP_MN = (500, 500, 1000)   # thesis table 5.1: the best plastic-cup forces, F1 + F2 = F3
@@ -58,7 +59,7 @@ def add_arguments(p):
     p.add_argument("--cycles", type=int, default=None, help="calibration sweep cycles (default 2, --quick 1)")
     p.add_argument("--keep-flash", action="store_true", help="keep the virtual board's flash folder (printed)")
     p.add_argument("--heap", default=DEMO_HEAP, metavar="SIZE",
-                   help="MicroPython VM heap of the virtual board, e.g. 512k (default: the simulator's board-sized heap)")
+                   help="MicroPython VM heap of the virtual board, e.g. 256k (default: the simulator's, vmproc.DEFAULT_HEAPSIZE)")
 
 
 def run_cli(args):
@@ -292,7 +293,7 @@ def run_demo(out_dir, quick=False, speed=DEMO_SPEED, seed=1, plant_seed=7, cycle
                       control=str(control), extra_config={"truth": str(truth_path), "truth_period_ms": 5}, heapsize=heapsize,
                       log=_LogToProgress(progress))
     summary = {"object": "plastic_cup", "speed": speed, "quick": bool(quick), "out": str(out),
-               "vm_heap": heapsize or "board-sized (simulator default)"}
+               "vm_heap": heapsize or vmproc.DEFAULT_HEAPSIZE}
     try:
         dev = vb.start()
         progress("virtual board (plant seed %d, noise seed %d, speed %g) on %s" % (plant_seed, seed, speed, dev))
