@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 
+from fulldisk import FullDisk
 from softhand import commands, link
 from softhand.recorder import RecorderError, TelemetryRecorder, read_csv, COLUMNS
 from test_link_fake import FakeBoard, fake  # noqa: F401  (fixture)
@@ -53,27 +54,6 @@ def test_flushes_within_half_a_second_without_close(tmp_path):
     r.poll()                      # a quiet stream still lands
     assert len(read_csv(p)[1]) == 3
     r.close()
-
-
-class FullDisk:
-    """A file that accepts ``limit`` bytes then fails like a full disk: a partial write, then ENOSPC."""
-
-    def __init__(self, path, limit):
-        self.f = open(path, "wb", buffering=0)
-        self.left = limit
-
-    def write(self, data):
-        if self.left <= 0:
-            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
-        n = min(len(data), self.left)
-        self.left -= n
-        return self.f.write(data[:n])
-
-    def truncate(self, n):
-        return self.f.truncate(n)
-
-    def close(self):
-        self.f.close()
 
 
 def test_disk_full_keeps_whole_rows_and_says_so(tmp_path):

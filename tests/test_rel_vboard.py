@@ -18,6 +18,7 @@ import time
 import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
+from fulldisk import FullDisk
 from softhand import link
 from softhand_shared import protocol as P
 
@@ -238,29 +239,6 @@ def teardown_module(module):
     print("\nlink.Board decoder fuzz: %d streams" % _N[0])
 
 
-class _FullDisk:
-    """Fallback when no tmpfs can be mounted: a file that takes ``limit`` bytes, then a partial write and
-    OSError(ENOSPC), as a full disk does."""
-
-    def __init__(self, path, limit):
-        self.f = open(path, "wb", buffering=0)
-        self.left = limit
-
-    def write(self, data):
-        import errno
-        if self.left <= 0:
-            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
-        n = min(len(data), self.left)
-        self.left -= n
-        return self.f.write(data[:n])
-
-    def truncate(self, n):
-        return self.f.truncate(n)
-
-    def close(self):
-        self.f.close()
-
-
 @pytest.mark.vm
 @pytest.mark.timeout(120)
 def test_disk_full_while_recording(cup_board, tmp_path):
@@ -276,7 +254,7 @@ def test_disk_full_while_recording(cup_board, tmp_path):
     mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(tiny)],
                              capture_output=True, timeout=10).returncode == 0
     path = tiny / "rec.csv"
-    opener = None if mounted else (lambda p: _FullDisk(p, 64 * 1024))
+    opener = None if mounted else (lambda p: FullDisk(p, 64 * 1024))
     try:
         vb, dev = cup_board
         with link.Board.open(dev) as b:
