@@ -123,12 +123,16 @@ def world():
 def setup(cfg):
     global _WORLD
     _WORLD = World(cfg)
+    # safe boot: the button is held down as the board powers up, for this long from the first time the
+    # firmware reads the pin (pressed then, not at set-up: a real-time world's clock catches up first)
+    _WORLD.boot_hold_s = float(cfg.get("button_held_s") or 0)
     return _WORLD
 
 
 class World:
     EXIT_SOFT_RESET = EXIT_SOFT_RESET
     NEVER = NEVER
+    boot_hold_s = 0.0      # safe-boot button hold (setup: cfg "button_held_s")
 
     def __init__(self, cfg):
         c = _cold()
@@ -142,7 +146,7 @@ class World:
             return
         self.stats["sim_us"] = self.stats.get("sim_us", 0) + self.sim_us
         self.sim_us = 0
-        edges = [self.btn_edges[i] for i in range(self.btn_i, self.btn_n)]
+        edges = [self.btn_edges[i] for i in range(self.btn_i - (self.btn_i & 1), self.btn_n)]  # parity kept
         st = {"resume": bool(resume), "now": self.now, "plant_seed": self.plant_seed,
               "plant": self.plant.state(), "ev_i": self.ev_i, "host_i": self.host_i, "boots": self.boots,
               "stats": self.stats, "btn_edges": edges, "off_us": off_us}
@@ -371,7 +375,7 @@ class World:
                     tt += 50 + r.next_u32() % int(b_ms * 1000 / n * 2)
                     edges.append(tt)
         # drop consumed edges, then append (allocation here is fine: events are not in the control step)
-        keep = [self.btn_edges[i] for i in range(self.btn_i, self.btn_n)]
+        keep = [self.btn_edges[i] for i in range(self.btn_i - (self.btn_i & 1), self.btn_n)]  # parity kept
         allv = keep + edges
         if len(allv) > len(self.btn_edges):
             allv = allv[-len(self.btn_edges):]
@@ -409,6 +413,9 @@ class World:
     # ----- pins -------------------------------------------------------------------------------------
     def pin_read(self, pid):
         if pid == self.btn_pin:
+            if self.boot_hold_s:
+                self.press_button(self.boot_hold_s)
+                self.boot_hold_s = 0.0
             a = self.btn_edges
             i = self.btn_i
             n = self.btn_n
