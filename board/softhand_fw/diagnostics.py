@@ -179,9 +179,7 @@ def check(f, v, dt_ms):
         else:
             v[_FOPEN] = 0
         pi = f.pi
-        tol = f.target_mN // 10
-        if tol < config.HOLD_TOL_MN:
-            tol = config.HOLD_TOL_MN
+        tol = f.hold_tol_mN()
         if pi.e > tol:
             v[_SATHI] += dt_ms
             if v[_SATHI] >= _FAR_MS or (pi.u >= pi.u_max and v[_SATHI] >= _SAT_MS):

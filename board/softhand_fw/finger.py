@@ -228,6 +228,11 @@ class Finger:
                 return
         self.valve.set(req)
 
+    def hold_tol_mN(self):
+        """The 'at target' band in mN: max(HOLD_TOL_MN, target / 10) (HOLDING status, leak check)."""
+        tol = self.target_mN // 10
+        return tol if tol > config.HOLD_TOL_MN else config.HOLD_TOL_MN
+
     def _ramp(self, dt_ms, top):
         self.ramp_ms += dt_ms
         p = self.params
@@ -278,9 +283,7 @@ class Finger:
             err = self.pi.e
             if err < 0:
                 err = -err
-            tol = self.target_mN // 10
-            if tol < config.HOLD_TOL_MN:
-                tol = config.HOLD_TOL_MN
+            tol = self.hold_tol_mN()
             if err <= tol:
                 if self.hold_ms < _HOLD_MS:
                     self.hold_ms += dt_ms
