@@ -112,8 +112,11 @@ def test_power_cut_at_every_step_leaves_old_or_new(tmp_path, old_new, with_bak):
         assert not os.path.exists(path + ".new")
         if done:
             assert obj["checksum"] == b["checksum"]
-            assert json.loads((d / "calib.json.bak").read_text())["checksum"] == a["checksum"]  # last good kept
+            assert json.loads((d / "calib.json.bak").read_text())["checksum"] == a["checksum"]  # previous kept
+            assert (d / "calib.json.good").read_bytes() == b_text                                  # last good
             break
+        # whatever the cut left in .good, the boot made it the calibration in use
+        assert (d / "calib.json.good").read_bytes() == (d / "calib.json").read_bytes(), cut
         cut += 1
     assert outcomes == {"old", "new"} and cut >= 5         # both outcomes occur; every step was cut once
 
@@ -135,11 +138,12 @@ def test_boot_rules(tmp_path, old_new):
     # missing everything
     obj, reason, src = calstore.load(str(path))
     assert obj is None and "missing" in reason
-    # damaged main, good bak: the previous calibration is used
+    # damaged main, no .good, good bak: the previous calibration is used, the note says why
     path.write_bytes(a_text[:-40])
     (tmp_path / "calib.json.bak").write_bytes(b_text)
     obj, reason, src = calstore.load(str(path))
     assert obj["checksum"] == b["checksum"] and src == "bak"
+    assert "JSON" in reason and reason.endswith("using %s.bak" % path), reason
     # damaged main and bak: no calibration, the reason names the main file's problem
     (tmp_path / "calib.json.bak").write_bytes(b"{}")
     obj, reason, src = calstore.load(str(path))
@@ -148,6 +152,59 @@ def test_boot_rules(tmp_path, old_new):
     path.write_bytes(b" " * 5000)
     obj, reason, src = calstore.load(str(path))
     assert obj is None and "too large" in reason
+
+
+def test_last_good_copy(tmp_path, old_new):
+    """Issue 7: a bad file copied by hand over /calib.json -> the board keeps the LAST good calibration (the
+    one the copy overwrote), not the one before the last store; with none of the copies valid, none."""
+    a, a_text, b, b_text = old_new
+    path = tmp_path / "calib.json"
+    path.write_bytes(a_text)
+    # first store ever (no .bak is made): .good = B
+    obj, reason = calstore.store(str(path), b_text)
+    assert reason is None
+    assert (tmp_path / "calib.json.good").read_bytes() == b_text
+    assert (tmp_path / "calib.json.bak").read_bytes() == a_text
+    for bad in (b_text[:len(b_text) // 2], b_text.replace(b'"paper_cup"', b'"paper_cuq"'), b"", b"\xff" * 300):
+        path.write_bytes(bad)
+        obj, reason, src = calstore.load(str(path))
+        assert obj["checksum"] == b["checksum"] and src == "good", (bad[:30], src)
+        assert reason.startswith(str(path)) and reason.endswith("using %s.good" % path), reason
+        assert path.read_bytes() == bad                      # left for inspection
+        assert (tmp_path / "calib.json.good").read_bytes() == b_text
+    # .good torn too: the previous calibration (.bak)
+    (tmp_path / "calib.json.good").write_bytes(b_text[:-10])
+    obj, reason, src = calstore.load(str(path))
+    assert obj["checksum"] == a["checksum"] and src == "bak"
+    # a VALID file copied by hand is the new last good one: .good follows it at the next boot
+    path.write_bytes(a_text)
+    obj, reason, src = calstore.load(str(path))
+    assert obj["checksum"] == a["checksum"] and src == "main" and reason is None
+    assert (tmp_path / "calib.json.good").read_bytes() == a_text
+    # an unchanged .good is not rewritten at boot (no flash wear): any mutating step would raise PowerCut
+    fs = CuttingFS(0)
+    obj, reason, src = calstore.load(str(path), _OsWith(fs))
+    assert src == "main" and fs.n == 0
+    # the first store on a board that never had a calibration leaves .good too; no .bak
+    d = tmp_path / "fresh"
+    d.mkdir()
+    obj, reason = calstore.store(str(d / "calib.json"), b_text)
+    assert sorted(os.listdir(d)) == ["calib.json", "calib.json.good"]
+    (d / "calib.json").write_bytes(b"{}")
+    obj, reason, src = calstore.load(str(d / "calib.json"))
+    assert obj["checksum"] == b["checksum"] and src == "good"
+
+
+class _OsWith:
+    """os with CuttingFS's counted remove/rename/open_file (its writes are counted as steps too)."""
+
+    def __init__(self, cfs):
+        self.cfs = cfs
+
+    def __getattr__(self, k):
+        if k in ("remove", "rename", "open_file"):
+            return getattr(self.cfs, k)
+        return getattr(os, k)
 
 
 def test_store_and_load_on_the_vm(tmp_path, old_new):

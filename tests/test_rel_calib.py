@@ -9,9 +9,10 @@ allows so that the targeted check is the one that refuses:
 1. given to ``softhand calibrate flash --port PTY FILE`` (the real CLI, a subprocess): exit code non-zero,
    the reason on stderr, and not one byte written to the port;
 2. copied by hand over /calib.json of a board (the firmware on the VM, then a power-up): the board
-   refuses it (calib_reason says why), never actuates on it, and falls back to the last good calibration
-   it still has on its flash (/calib.json.bak, the one before the last commit) -- or, when it has none,
-   refuses every closed-loop command (ERR calib) and keeps the valves at 0;
+   refuses it (calib_reason says why), never actuates on it, and falls back to the last good calibration:
+   /calib.json.good, the copy of the file the hand copy overwrote (not /calib.json.bak, the one before the
+   last commit) -- or, when it has none, refuses every closed-loop command (ERR calib) and keeps the valves
+   at 0;
 3. the same hand copy with the real ``mpremote cp`` onto the virtual board, then a soft reset, and the board
    asked over its serial port.
 """
@@ -207,15 +208,27 @@ for name, data in BAD:
     clean()
     f = open("calib.json", "w"); f.write(A); f.close()
     r = rig()
-    commit(r, B)                      # /calib.json = B, /calib.json.bak = A
+    commit(r, B)                      # /calib.json = B = /calib.json.good, /calib.json.bak = A
     f = open("calib.json", "wb"); f.write(data); f.close()
     r = rig()                         # power-up
     h = r.ctl.hand
-    res = {"name": name, "a_ok": h.calib_ok, "a_src": h.calib_source, "a_ck": h.calib_checksum}
+    res = {"name": name, "a_ok": h.calib_ok, "a_src": h.calib_source, "a_ck": h.calib_checksum,
+           "a_note": h.calib_reason, "a_status": json.loads(r.cmd("status")[10:])}
     g = r.cmd("grasp plastic_cup")
     r.run_ms(3000)
     res["a_grasp"] = g[:8]
     res["a_left"] = open("calib.json", "rb").read() == data   # the bad file is left for inspection
+    # (c) the first calibration the board ever had, by the protocol (no .bak), then the bad copy
+    clean()
+    r = rig()
+    commit(r, B)
+    res["c_files"] = sorted(os.listdir("."))
+    f = open("calib.json", "wb"); f.write(data); f.close()
+    r = rig()
+    h = r.ctl.hand
+    res["c_ok"] = h.calib_ok
+    res["c_src"] = h.calib_source
+    res["c_ck"] = h.calib_checksum
     # (b) the bad file is the only calibration
     clean()
     f = open("calib.json", "wb"); f.write(data); f.close()
@@ -238,9 +251,11 @@ print("RESULT " + json.dumps(out))
 
 @pytest.mark.vm
 def test_board_refuses_hand_copied_files(tmp_path):
-    """Each bad file copied over /calib.json: the board boots, refuses it, uses its previous good
-    calibration (source "bak", checksum of A) and only that; with no good one left: ERR calib for grasp
-    and target, valves 0, telemetry fault CALIB, status says calib false with the reason."""
+    """Each bad file copied over /calib.json: the board boots, refuses it and keeps its LAST good
+    calibration, the one the copy overwrote (source "good", checksum of B, not the older A in .bak), also
+    when B was the first calibration it ever had; status says calib true, source good, and why
+    /calib.json was refused. With no good one left: ERR calib for grasp and target, valves 0, telemetry
+    fault CALIB, status says calib false with the reason."""
     import fwplant
     lib = fwplant.compile_mpy(tmp_path / "lib")
     d = tmp_path / "flash"
@@ -253,13 +268,19 @@ def test_board_refuses_hand_copied_files(tmp_path):
     res = json.loads(out.split("RESULT ", 1)[1])
     assert len(res) == len(bad)
     for r in res:
-        assert r["a_ok"] == 1 and r["a_src"] == "bak" and r["a_ck"] == a["checksum"], r
+        assert r["a_ok"] == 1 and r["a_src"] == "good" and r["a_ck"] == b["checksum"], r
+        st = r["a_status"]
+        assert st["calib"] is True and st["calib_source"] == "good", st
+        assert st["calib_reason"].startswith("calib.json") and "using calib.json.good" in st["calib_reason"], st
         assert r["a_grasp"] == "OK grasp" and r["a_left"], r
+        assert r["c_files"] == ["calib.json", "calib.json.good"], r
+        assert r["c_ok"] == 1 and r["c_src"] == "good" and r["c_ck"] == b["checksum"], r
         assert r["b_ok"] == 0 and r["b_reason"], r
         assert r["b_grasp"].startswith("ERR grasp calib ") and r["b_target"].startswith("ERR target"), r
         assert r["b_duties"] == [0, 0, 0] and r["b_tele_fault"] == 6 and r["b_status_calib"] is False, r
         print("  %-28s board: %s" % (r["name"], r["b_reason"][:110]))
-    print("board refused %d hand-copied bad files (fell back to .bak each time when it had one)" % len(res))
+    print("board refused %d hand-copied bad files; each time it kept the last good calibration (.good), "
+          "also after a first-ever commit" % len(res))
 
 
 # ------------------------------------------------------------------------------------------- mpremote
@@ -267,7 +288,8 @@ def test_board_refuses_hand_copied_files(tmp_path):
 @pytest.mark.timeout(180)
 def test_mpremote_copy_onto_the_virtual_board(tmp_path):
     """The real mpremote copies 3 bad files (truncated, NaN, huge coefficient) onto the virtual board and
-    soft-resets it: each time the board says the file is invalid and runs on the previous calibration."""
+    soft-resets it: each time the board says the file is invalid and runs on the last good calibration
+    (B, the one the copy overwrote), and `softhand status` says so."""
     from softhand import calibrate, link
     from test_host_commands import _flash_with_firmware
     from test_vboard_common import mp
@@ -297,8 +319,16 @@ def test_mpremote_copy_onto_the_virtual_board(tmp_path):
                 show = bd.command("calib show")
             print("  mpremote cp %-20s -> calib %s source %s checksum %s" % (
                 name, st["calib"], st["calib_source"], show["checksum"]))
-            assert st["calib"] is True and st["calib_source"] == "bak", st
-            assert show["checksum"] == a["checksum"], show
+            assert st["calib"] is True and st["calib_source"] == "good", st
+            assert st["calib_reason"].endswith("using /calib.json.good"), st
+            assert show["checksum"] == b["checksum"], show
+            # what `softhand status` prints for it (exactly the CLI's code path, on this port)
+            proc = subprocess.run([sys.executable, "-m", "softhand", "status", "--port", dev],
+                                  capture_output=True, text=True, timeout=60)
+            line = [x for x in proc.stdout.splitlines() if x.startswith("calibration:")]
+            print("    softhand status: " + line[0] if line else proc.stdout + proc.stderr)
+            assert proc.returncode == 0 and line and "valid" in line[0] and "WARNING" in line[0] \
+                and "using /calib.json.good" in line[0], (proc.returncode, proc.stdout, proc.stderr)
             assert (flash / "calib.json").read_bytes() == kinds[name]
     finally:
         vb.stop()

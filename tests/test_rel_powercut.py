@@ -14,9 +14,10 @@ recovery rules) and reports what calibration it has. For EVERY kill point, in tw
 
 the board after the restart has exactly OLD or NEW (checksums compared) -- or, in "first", no calibration
 -- never a broken one, never a refusal to boot; and a second boot gives the same answer (the recovery
-is stable). A further pass kills the *recovery itself* at every one of its file operations, for the last
-three kill points (where recovery has to finish the write: rename .new into place) and for one cut
-mid-write (the partial .new is removed), and boots once more.
+is stable). A further pass kills the *recovery itself* at every one of its file operations, for the
+commit point and the two operations before it (where recovery has to finish the write: rename .new into
+place, refresh /calib.json.good), the last operation (.good written) and one cut mid-write (the partial
+.new is removed), and boots once more.
 """
 import json
 import os
@@ -37,8 +38,10 @@ DIR = %(dir)r
 KILL = %(kill)d          # kill at this file operation (1-based); 0 = never
 MODE = %(mode)r          # "store" NEW, or "boot" (power-up only)
 N = [0]
+OPS = []
 def point(what):
     N[0] += 1
+    OPS.append(what)
     if N[0] == KILL:
         print("KILLPOINT %%d %%s" %% (N[0], what))
         os.system("kill -9 $PPID")
@@ -105,7 +108,8 @@ if MODE == "store":
         r = ctl.handle_line(b"calib data " + hx[i:i + 128].encode())
         assert r.startswith(b"OK"), r
     r = ctl.handle_line(b"calib commit")
-    print("COMMIT " + json.dumps({"reply": r.decode().strip(), "ops": N[0] - N0, "total": N[0]}))
+    print("COMMIT " + json.dumps({"reply": r.decode().strip(), "ops": N[0] - N0, "total": N[0],
+                                 "names": OPS[N0:]}))
 """
 
 
@@ -148,7 +152,7 @@ def _prepare(env, d, situation):
     if situation == "replace":
         r = _vm(env["lib"], d, 0, "store", env["base"] / "old.json")
         assert r["rc"] == 0 and r["commit"]["reply"].startswith("OK calib"), r
-        assert sorted(p.name for p in d.iterdir()) == ["calib.json"]
+        assert sorted(p.name for p in d.iterdir()) == ["calib.json", "calib.json.good"]
 
 
 def _allowed(env, situation):
@@ -174,6 +178,8 @@ def _one(env, situation, k):
     assert got["checksum"] in _allowed(env, situation), ("broken calibration after a cut", k, r["killed"], got)
     assert bool(got["ok"]) == (got["checksum"] != ""), got
     assert boots[1]["checksum"] == got["checksum"], ("recovery not stable", boots)
+    if got["ok"]:   # the boot left the last-good copy equal to the calibration in use, whatever the cut tore
+        assert (d / "calib.json.good").read_bytes() == (d / "calib.json").read_bytes(), (k, r["killed"])
     # kill the recovery itself at each of its file operations (only where a second boot did work)
     rec = []
     n_rec = boots[0]["ops"]
@@ -205,7 +211,13 @@ def test_power_cut_at_every_file_operation(env, situation):
     first_op = full["commit"]["total"] - n_ops + 1
     assert n_ops >= 10, full
     ks = list(range(first_op, full["commit"]["total"] + 1))
-    for k in (ks[len(ks) // 2], ks[-3], ks[-2], ks[-1]):
+    names = full["commit"]["names"]
+    # the commit point (rename .new -> calib.json) and the two operations before it leave recovery work
+    # (finish the rename); the last one (closing .good) leaves .good to check at boot
+    commit_at = [i for i, w in enumerate(names) if w.startswith("rename calib.json.new ")]
+    assert len(commit_at) == 1 and names[-1] == "close", names
+    c = ks[commit_at[0]]
+    for k in (ks[len(ks) // 2], c - 2, c - 1, c, ks[-1]):
         MID.add((k, situation))
     with ThreadPoolExecutor(2) as ex:
         res = list(ex.map(lambda k: _one(env, situation, k), ks))

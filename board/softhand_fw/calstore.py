@@ -1,25 +1,35 @@
 """Calibration storage on the board's flash: load + validate at boot, atomic replace with recovery.
 
 Files (``path`` is "/calib.json" on a board): ``path`` (the calibration in use), ``path + ".new"`` (a write
-in progress), ``path + ".bak"`` (the previous good calibration, kept).
+in progress), ``path + ".good"`` (a byte copy of the last calibration that validated as ``path``: the last
+good one), ``path + ".bak"`` (the calibration before the last ``store``).
 
 ``store(path, text)`` writes a new calibration so that a power cut at ANY point leaves the old or the new
 one, never a broken one:
 
 1. refuse text that calib.loads() does not accept (the files are not touched);
 2. write ``.new`` completely, close it, read it back and check it byte for byte;
-3. remove the old ``.bak``, rename ``path`` -> ``.bak`` (the last good one survives);
-4. rename ``.new`` -> ``path``.
+3. remove the old ``.bak``, rename ``path`` -> ``.bak`` (the previous one survives);
+4. rename ``.new`` -> ``path`` (the commit point);
+5. write ``.good`` = the new text. A cut here leaves a torn ``.good``, which validation refuses and the
+   next boot rewrites from the valid ``path``.
 
 No rename ever targets an existing file (FAT's rename is not atomic onto one; littlefs's is).
 
-``load(path)`` at boot applies the recovery rule, then returns (obj, None, source) or (None, reason, ""):
+``load(path)`` at boot applies the recovery rule, then returns (obj, note, source) or (None, reason, ""):
 
-- ``path`` valid: use it; a leftover ``.new`` is an unfinished write cut before step 3 -> removed (old kept).
-- ``path`` missing or invalid and ``.new`` valid: the cut came between steps 3 and 4 (or the file was
-  damaged later) -> finish the write (rename ``.new`` -> ``path``) and use it (new).
-- else ``.bak`` valid: use the previous calibration (source "bak"; the bad file is left for inspection).
+- ``path`` valid: use it (source "main"); a leftover ``.new`` is an unfinished write cut before step 4
+  -> removed (old kept). If ``.good`` is not byte-identical to ``path`` it is rewritten, so a valid file
+  copied by hand becomes the last good one.
+- ``path`` missing or invalid and ``.new`` valid: the cut came between steps 3 and 4 -> finish the write
+  (rename ``.new`` -> ``path``, refresh ``.good``) and use it (source "new").
+- else ``.good`` valid: ``path`` was replaced by a bad file (a hand copy with mpremote, a damaged flash):
+  use the last good calibration (source "good"). The bad file is left for inspection.
+- else ``.bak`` valid: the previous calibration (source "bak"; only if ``.good`` is gone too).
 - else no calibration: the reason for ``path`` (missing, truncated, checksum, range...).
+
+``note`` is None for "main"/"new"; for a fallback it names ``path``'s problem and the copy in use, so
+``status`` can say why the board is not running on ``/calib.json``.
 
 ``fs`` is the ``os`` module (injectable for tests). Allocates freely; never runs in the control step.
 
@@ -88,33 +98,50 @@ def _remove(fs, p):
 
 
 def _check(fs, p):
+    """-> (obj, None, data) for a valid calibration file, or (None, reason, None)."""
     data = _read(fs, p)
     if data is None:
-        return None, "%s missing" % p
+        return None, "%s missing" % p, None
     obj, reason = calib_module().loads(data)
     if obj is None:
-        return None, "%s: %s" % (p, reason)
-    return obj, None
+        return None, "%s: %s" % (p, reason), None
+    return obj, None, data
+
+
+def _keep_good(fs, p, data, compare=True):
+    """Make ``p`` (the .good copy) byte-identical to ``data``, a validated calibration. Best effort: a
+    failed write only costs the fallback (retried next boot); it never blocks the calibration in use.
+    ``compare``: read ``p`` first and leave it alone when it already matches (boot: no flash wear)."""
+    if compare and _read(fs, p) == data:
+        return
+    try:
+        with _open(fs, p, "wb") as f:
+            f.write(data)
+    except OSError:
+        pass
 
 
 def load(path, fs=os):
-    obj, reason = _check(fs, path)
+    obj, reason, data = _check(fs, path)
     if obj is not None:
         if _exists(fs, path + ".new"):
             _remove(fs, path + ".new")
+        _keep_good(fs, path + ".good", data)
         return obj, None, "main"
-    nobj, _ = _check(fs, path + ".new")
+    nobj, _, ndata = _check(fs, path + ".new")
     if nobj is not None:
         try:
             if _exists(fs, path):
                 _remove(fs, path)
             fs.rename(path + ".new", path)
-            return nobj, None, "new"
         except OSError:
             return nobj, None, "new-unrenamed"
-    bobj, _ = _check(fs, path + ".bak")
-    if bobj is not None:
-        return bobj, None, "bak"
+        _keep_good(fs, path + ".good", ndata)
+        return nobj, None, "new"
+    for ext, source in ((".good", "good"), (".bak", "bak")):
+        fobj, _, _ = _check(fs, path + ext)
+        if fobj is not None:
+            return fobj, "%s; using %s%s" % (reason, path, ext), source
     return None, reason, ""
 
 
@@ -144,6 +171,7 @@ def store(path, text, fs=os, obj=None):
         fs.rename(tmp, path)
     except OSError as e:
         return None, "write failed: %s" % e
+    _keep_good(fs, path + ".good", text, False)
     return obj, None
 
 

@@ -5,8 +5,8 @@ again after commit/abort/show, so its code does not sit in the heap of a hand th
 ``run(cmds, sub, args)`` -> the reply's JSON object, or raises commands._Err. The upload state (buffer,
 announced size and CRC-32) lives on the Commands object, so it survives between lines.
 commit: the length and CRC-32 must match what ``begin`` announced, then softhand_shared.calib validates the
-text, calstore.store() installs it atomically (the old one becomes /calib.json.bak) and the hand takes the
-new model at once; the hand must be idle (ERR busy otherwise). Any refusal keeps the old calibration.
+text, calstore.store() installs it atomically (the old one becomes /calib.json.bak, the new one is also
+copied to /calib.json.good) and the hand takes the new model at once; the hand must be idle (ERR busy otherwise). Any refusal keeps the old calibration.
 """
 import gc
 

@@ -492,7 +492,7 @@ class CalStore:
     Rule: the host writes ``/calib.json`` (``softhand calibrate flash --circuitpy``), the board writes nvm
     (``calib commit`` over serial). At boot, a valid file whose CRC differs from the one the nvm record
     was taken from is newer than the record: it is copied into nvm and used (source "file"). Otherwise a
-    valid nvm record is used (source "nvm"). Otherwise calstore's file rules apply (``.new``/``.bak``).
+    valid nvm record is used (source "nvm"). Otherwise calstore's file rules apply (``.new``/``.good``/``.bak``).
     ``store`` writes nvm with the CRC of the current file, so that file does not override it later; if the
     drive happens to be writable for code (boot.py remounted it), the file is also replaced, so what the
     drive shows is what the board uses.

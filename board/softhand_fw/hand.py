@@ -12,7 +12,9 @@ Faults: a limit trip on any finger vents the WHOLE hand (a grasp with one finger
 off the others) and latches until ``clear()``; ``fault_code``/``fault_finger``(1..3)/``fault_channel``
 name the first trip. Calibration: without a valid one (``calib_ok`` 0, ``calib_reason`` says why) the
 closed-loop commands are refused and the hand reports FAULT_CALIB in ``calib_fault`` (telemetry shows it as
-the fault code while idle); sweep/raw/duty/vent still work on nominal sensor parameters.
+the fault code while idle); sweep/raw/duty/vent still work on nominal sensor parameters. A valid
+calibration taken from a fallback copy (``calib_source`` "good"/"bak") keeps ``calib_reason`` saying why
+``/calib.json`` was refused.
 
 Events for the host (EV lines) are queued in a preallocated ring (``ev``, 4 ints per event) by the step
 and formatted by app.py outside it: EV_STATE (finger, state, status), EV_FAULT (finger, code, channel),
@@ -112,7 +114,10 @@ class Hand:
 
     # ---- calibration ------------------------------------------------------------------------------
     def apply_calibration(self, obj, reason=None, source=""):
-        """Install a validated calibration object (or None with a reason: nominal parameters, no model)."""
+        """Install a validated calibration object (or None with a reason: nominal parameters, no model).
+
+        With a valid object, ``reason`` is calstore's note when it is a fallback copy (``calib_reason``
+        then says why ``/calib.json`` itself was refused); "" otherwise."""
         if obj is None:
             for m in self.models:
                 m.set_nominal()
@@ -123,7 +128,7 @@ class Hand:
             for i in range(3):
                 self.models[i].apply(obj["fingers"][i], obj["divider_ohm"])
             self.calib_ok = 1
-            self.calib_reason = ""
+            self.calib_reason = reason or ""
             self.calib_checksum = obj.get("checksum", "")
             p = obj.get("preset")
             if p in protocol.PRESET_NAMES:

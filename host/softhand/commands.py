@@ -165,8 +165,12 @@ def _calib_info(hello, st):
         return {"valid": bool(valid), "reason": c.get("reason") or c.get("why"),
                 "checksum": c.get("checksum") or c.get("crc")}
     if isinstance(c, bool):
-        return {"valid": c, "reason": st.get("calib_reason", hello.get("calib_reason")),
-                "checksum": st.get("calib_checksum", hello.get("calib_checksum"))}
+        out = {"valid": c, "reason": st.get("calib_reason", hello.get("calib_reason")) or None,
+               "checksum": st.get("calib_checksum", hello.get("calib_checksum"))}
+        src = st.get("calib_source", hello.get("calib_source"))
+        if src:
+            out["source"] = src
+        return out
     if isinstance(c, str):
         ok = c in ("ok", "valid")
         return {"valid": ok, "reason": None if ok else c,
@@ -200,7 +204,7 @@ def calibration_info(b, hello, st, timeout=5.0):
             obj = shown.get("calibration")
             if isinstance(obj, dict):
                 cal["checksum"] = obj.get("checksum")
-                cal["source"] = shown.get("source")
+                cal["source"] = shown.get("source") or cal.get("source")
         except link.BoardError:
             pass
     return cal
@@ -249,6 +253,8 @@ def format_status(s):
     c = s["calibration"]
     if c["valid"]:
         cal = "valid" + (" (checksum %s)" % c["checksum"] if c.get("checksum") else "")
+        if c.get("reason"):   # a fallback copy: /calib.json itself was refused
+            cal += "; WARNING %s" % c["reason"]
     elif c["valid"] is None:
         cal = "unknown (%s)" % c["reason"]
     else:
