@@ -18,6 +18,10 @@ fault's onset; 200 Hz step) are the constants below:
   moved FSR_SPAN counts too (the internal force rises with the bend), else the FSR channel is stuck.
 - ADC_RAIL (5) on the FSR: while holding (FORCE) the FSR reads at least F_i + F_c, so counts <= FSR_OPEN
   for FSR_OPEN_MS = an open FSR divider (idle, an unloaded FSR at the bottom rail is normal: limits.py).
+  Only while the valve is open or the model puts F_i at FSR_OPEN_FI_MN or more: a vented finger in FORCE
+  at rest (its PI output still below the valve's minimum pulse, nothing touching it) has an unloaded FSR,
+  which also reads the bottom rail. (F_i alone is not enough: at a cup's contact angle it is below 0.3 N,
+  and an open FSR there makes the PI squeeze the cup, so the valve is held as soon as it reads open.)
 - LEAK (8): closed loop (FORCE) with F_c below target - tolerance for SAT_MS with the PI at its output
   ceiling, or for FAR_MS whatever the PI does: the finger cannot build the force -> air is escaping (or
   the object is gone, or the force input reads low); without this a FORCE finger would sit inflated
@@ -55,6 +59,7 @@ _SAT_MS = const(3000)           # PI saturated (ceiling or 0) this long without 
 _FAR_MS = const(20000)          # F_c below target - tolerance this long in FORCE, saturated or not
 _FSR_OPEN = const(256)          # FSR counts (< 0.05 N) ...
 _FSR_OPEN_MS = const(100)       # ... this long while holding: open FSR divider (F_i alone reads more)
+_FSR_OPEN_FI_MN = const(300)    # ... where F_i(angle) is at least this (an intact strip reads > 0.2 N there)
 _PRESS_DUTY_U16 = const(21627)  # 33 % duty (~24 % flow after the valve's 3.5 ms opening delay) ...
 _PRESS_MS = const(1500)         # ... this long must give some pressure:
 _SHUT_PA = const(2000)          # below 2 kPa: no air at all -> valve stuck closed
@@ -171,7 +176,7 @@ def check(f, v, dt_ms):
             return protocol.FAULT_SENSOR_STUCK
     # --- closed loop: open FSR, target out of reach (leak), valve that will not vent ----------------
     if st == protocol.STATE_FORCE:
-        if fr <= _FSR_OPEN:
+        if fr <= _FSR_OPEN and (duty > 0 or f.est.fi_mN >= _FSR_OPEN_FI_MN):
             v[_FOPEN] += dt_ms
             if v[_FOPEN] >= _FSR_OPEN_MS:
                 v[_CH] = _CH_FORCE
