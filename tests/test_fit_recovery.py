@@ -238,3 +238,23 @@ def test_vent_collapse_would_bias_the_fit_and_the_mask_prevents_it():
     assert np.abs(clean.predict_n(g) - curve(g)).max() < NOISE_N
     assert clean.residual_min_n > -5 * NOISE_N                       # no collapse outliers left
     assert raw.residual_min_n < clean.residual_min_n - 0.3           # the premise: they were there
+
+
+def test_threshold_follows_the_noisiest_bend_band():
+    """FSR noise grows with its reading (thesis 5.1.3: ~15 % of the load), so in free space it grows with the
+    bend. The threshold must clear the noise where the finger is most bent, not the all-sample sigma that
+    the quiet small-bend samples dominate: here sigma rises from 0.02 N at 0 deg to 0.12 N at 130 deg."""
+    a = sweep_angles()
+    sig = 0.02 + 0.10 * a / 130.0
+    rng = np.random.default_rng(5)
+    y = CURVES["exponential"][0](a) + rng.normal(0.0, 1.0, a.size) * sig
+    r = fit.fit_internal_force(a, y)
+    res = y - r.predict_n(a)
+    top = a > 113.75                                      # the top eighth of the angle range
+    glob = fit._robust_sigma(res)
+    print("\nall-sample robust sigma %.3f N (4 sigma %.2f N); top-band sigma %.3f N; threshold %.2f N"
+          % (glob, 4 * glob, fit._robust_sigma(res[top]), r.threshold_n))
+    assert 4 * glob < 0.9 * r.threshold_n                 # the old rule would have sat lower ...
+    assert r.threshold_n >= 4 * 0.9 * 0.11                # ... this one clears ~4 sigma of the top band
+    assert np.mean(res[top] > r.threshold_n) < 0.001
+    assert r.threshold_n < 0.7                            # and not more than that

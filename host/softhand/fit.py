@@ -40,8 +40,10 @@ MAX_QUANT_ERROR_MN = 1             # issue 4: the board's fixed point may differ
 THRESHOLD_FLOOR_N = 0.3            # never below the FSR's turn-on region (~0.2 N, Interlink datasheet)
 THRESHOLD_SIGMAS = 4.0
 THRESHOLD_PERCENTILE = 99.5
-THRESHOLD_RULE = ("threshold = max(0.3 N, 4 * robust sigma of the residuals, 99.5th percentile of |residual|), "
-                  "rounded up to 10 mN: free-space samples then exceed it less than 0.5 % of the time")
+THRESHOLD_BANDS = 8                # sigma is taken in the noisiest of this many equal bend-angle bands ...
+THRESHOLD_BAND_MIN = 30            # ... that hold at least this many samples
+THRESHOLD_RULE = ("threshold = max(0.3 N, 4 * robust sigma of the residuals in the noisiest of 8 bend-angle "
+                  "bands, 99.5th percentile of |residual|), rounded up to 10 mN")
 
 
 class FitError(ValueError):
@@ -219,6 +221,28 @@ def _robust_sigma(r):
     return float(1.4826 * np.median(np.abs(r - np.median(r))))
 
 
+def _band_sigma(x, res, bands=THRESHOLD_BANDS, min_n=THRESHOLD_BAND_MIN):
+    """Largest robust sigma of the residuals over equal bands of x (bands with < min_n samples skipped).
+
+    Why not one sigma over all samples: an FSR's noise grows with its reading (thesis 5.1.3: ~15 % of the
+    load), and in free space the reading is F_i(angle), so the residuals are quiet at small bends and several
+    times noisier near full closure. A single sigma is dominated by the quiet samples; a threshold from it
+    sits inside the noise at the top of every approach (make bench counted 67 false contacts in 100
+    free-space approaches with it). The detector must hold everywhere in the range, so the noisiest band
+    sets it."""
+    lo, hi = float(np.min(x)), float(np.max(x))
+    if hi <= lo:
+        return _robust_sigma(res)
+    edges = np.linspace(lo, hi, bands + 1)
+    k = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, bands - 1)
+    best = 0.0
+    for b in range(bands):
+        r = res[k == b]
+        if len(r) >= min_n:
+            best = max(best, _robust_sigma(r))
+    return best if best > 0.0 else _robust_sigma(res)
+
+
 def _plausibility(cand, ctx):
     """'' if the candidate's float fit behaves like the data over the board's whole domain, else why not."""
     g_deg, gx = ctx["grid_deg"], ctx["grid_x"]
@@ -394,7 +418,8 @@ def fit_internal_force(angle_deg, force_n, degrees=DEGREES):
 
     res = y - pick.predict_n(x)
     sig = _robust_sigma(res)
-    thr = max(THRESHOLD_FLOOR_N, THRESHOLD_SIGMAS * sig, float(np.percentile(np.abs(res), THRESHOLD_PERCENTILE)))
+    thr = max(THRESHOLD_FLOOR_N, THRESHOLD_SIGMAS * _band_sigma(x, res),
+              float(np.percentile(np.abs(res), THRESHOLD_PERCENTILE)))
     thr = math.ceil(thr * 100.0 - 1e-9) / 100.0          # round up to 10 mN
     return FingerFit(
         n=n, angle_min_deg=amin, angle_max_deg=amax, center_cdeg=center, half_cdeg=half,
