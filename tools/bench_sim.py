@@ -248,12 +248,12 @@ def contact_detection(sb, seeds, dur=16.0):
     return rows
 
 
-def free_space(sb, chunks, attempts_per_chunk):
+def free_space(sb, chunks, attempts_per_chunk, period=12.5):
     """Free-space approaches (no object): every contact detection is a false one. One approach: `clear`
     (a fault latched by the previous attempt would refuse the grasp; faults are counted), grasp, ramp to
-    max closure, NO_OBJECT after 1 s, release; then the next (new noise in every chunk). Only grasps the
-    board accepted count as attempts."""
-    period = 12.5
+    max closure, NO_OBJECT after 1 s, release; then the next, ``period`` s after the last (new noise in
+    every chunk). Only grasps the board accepted count as attempts. The approach reaches NO_OBJECT (and
+    vents) ~10 s after its grasp, so the default period starts the next one ~2 s after the fingers vented."""
 
     def one(arg):
         ps, s = arg
@@ -262,7 +262,7 @@ def free_space(sb, chunks, attempts_per_chunk):
             t = 0.5 + j * period
             ev.append({"t": t - 0.2, "do": "host", "line": "clear"})
             ev.append({"t": t, "do": "host", "line": "grasp 1000 1000 2000"})
-            ev.append({"t": t + 11.2, "do": "host", "line": "release"})
+            ev.append({"t": t + min(11.2, period - 0.25), "do": "host", "line": "release"})
         r = sb.run(_base(ps, s, {"kind": "none"}, 0.5 + attempts_per_chunk * period, ev, tele=False))
         false = [0, 0, 0]
         noobj = [0, 0, 0]
