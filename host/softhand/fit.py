@@ -42,8 +42,8 @@ THRESHOLD_SIGMAS = 4.0
 THRESHOLD_PERCENTILE = 99.5
 THRESHOLD_BANDS = 8                # sigma is taken in the noisiest of this many equal bend-angle bands ...
 THRESHOLD_BAND_MIN = 30            # ... that hold at least this many samples
-THRESHOLD_RULE = ("threshold = max(0.3 N, 4 * robust sigma of the residuals in the noisiest of 8 bend-angle "
-                  "bands, 99.5th percentile of |residual|), rounded up to 10 mN")
+THRESHOLD_RULE = ("threshold = max(0.3 N, 4 * standard deviation of the residuals in the noisiest of 8 "
+                  "bend-angle bands, 99.5th percentile of |residual|), rounded up to 10 mN")
 
 
 class FitError(ValueError):
@@ -222,25 +222,27 @@ def _robust_sigma(r):
 
 
 def _band_sigma(x, res, bands=THRESHOLD_BANDS, min_n=THRESHOLD_BAND_MIN):
-    """Largest robust sigma of the residuals over equal bands of x (bands with < min_n samples skipped).
+    """Largest standard deviation of the residuals over equal bands of x (bands with < min_n samples skipped).
 
     Why not one sigma over all samples: an FSR's noise grows with its reading (thesis 5.1.3: ~15 % of the
     load), and in free space the reading is F_i(angle), so the residuals are quiet at small bends and several
     times noisier near full closure. A single sigma is dominated by the quiet samples; a threshold from it
     sits inside the noise at the top of every approach (make bench counted 67 false contacts in 100
     free-space approaches with it). The detector must hold everywhere in the range, so the noisiest band
-    sets it."""
+    sets it. Within a band the plain standard deviation, not the MAD-based one: a band's residuals mix
+    loading and unloading (hysteresis) and the fit's local misfit, a flat-topped spread whose MAD overstates
+    its tails (in the simulator it set one finger's threshold 0.1-0.2 N above the others)."""
     lo, hi = float(np.min(x)), float(np.max(x))
     if hi <= lo:
-        return _robust_sigma(res)
+        return float(np.std(res))
     edges = np.linspace(lo, hi, bands + 1)
     k = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, bands - 1)
     best = 0.0
     for b in range(bands):
         r = res[k == b]
         if len(r) >= min_n:
-            best = max(best, _robust_sigma(r))
-    return best if best > 0.0 else _robust_sigma(res)
+            best = max(best, float(np.std(r)))
+    return best if best > 0.0 else float(np.std(res))
 
 
 def _plausibility(cand, ctx):
