@@ -138,6 +138,44 @@ def test_fit_with_sensors_recomputes_from_raw_counts(tmp_path):
         assert s["fingers"][str(f)]["angle_max_deg"] == pytest.approx(130.0, abs=0.2)
 
 
+def test_fit_with_the_sensors_the_board_recorded_with_uses_its_filtered_columns(tmp_path):
+    """A --sensors calibration identical (divider, bend, fsr) to the one the board used while recording: the
+    CSV's own angle/F_m columns (board-filtered, what the contact detector sees) are fitted, not a
+    recomputation from single raw counts. Shown with raw columns of a different curve: the fit follows the
+    CSV's columns; with other sensor values given, it follows the raw counts."""
+    cal = calibmod.example_calibration()
+    hdr = ("# softhand calibration sweep", "# board: synthetic", "# calibration: " + cal["checksum"],
+           "# calibration_json: " + calibmod.canonical(cal))
+    cols = {1: lambda a: 0.6 + 0.015 * a}
+    raw = {1: lambda a: 0.2 + 0.030 * a}
+    c1 = write_sweep(tmp_path / "cols.csv", curves=cols, header=hdr)
+    c2 = write_sweep(tmp_path / "raw.csv", curves=raw, header=hdr, raw_from=cal)
+    # splice: the CSV columns of c1 with the raw counts of c2 (same rows)
+    l1, l2 = c1.read_text().splitlines(), c2.read_text().splitlines()
+    out = []
+    for a, b in zip(l1, l2):
+        if a[:1].isdigit():
+            pa, pb = a.split(","), b.split(",")
+            pa[5], pa[6] = pb[5], pb[6]
+            a = ",".join(pa)
+        out.append(a)
+    csv = tmp_path / "s.csv"
+    csv.write_text("\n".join(out) + "\n")
+    g = np.arange(0, 131, 5.0)
+    same = tmp_path / "same.json"
+    same.write_text(calibmod.dumps(cal))
+    calibrate.fit_file(str(csv), sensors_calib=str(same), out_json=str(tmp_path / "a.json"))
+    pred = np.array(calibrate.predict(calibrate.load_calibration(str(tmp_path / "a.json")), list(g))["1"])
+    assert np.abs(pred - cols[1](g)).max() < NOISE_N
+    other = json.loads(json.dumps(cal))
+    other["fingers"][1]["bend"] = {"r0_ohm": 26000, "r90_ohm": 74000}        # finger 2 differs
+    other = calibmod.seal({k: v for k, v in other.items() if k != "checksum"})
+    (tmp_path / "other.json").write_text(calibmod.dumps(other))
+    calibrate.fit_file(str(csv), sensors_calib=str(tmp_path / "other.json"), out_json=str(tmp_path / "b.json"))
+    pred = np.array(calibrate.predict(calibrate.load_calibration(str(tmp_path / "b.json")), list(g))["1"])
+    assert np.abs(pred - raw[1](g)).max() < NOISE_N
+
+
 BAD_CSVS = {
     "missing_column": ("# x\nseq,finger,angle_deg\n1,1,10\n", "missing column"),
     "not_a_number": ("finger,angle_deg,force_n\n1,10,abc\n", "'abc' is not a number"),

@@ -225,6 +225,17 @@ def _is_float(s):
         return False
 
 
+def _same_sensors(a, b):
+    """True if calibrations a and b map raw counts to angle and F_m identically (divider, bend, fsr)."""
+    if not a or not b:
+        return False
+    try:
+        return a["divider_ohm"] == b["divider_ohm"] and all(
+            fa["bend"] == fb["bend"] and fa["fsr"] == fb["fsr"] for fa, fb in zip(a["fingers"], b["fingers"]))
+    except (KeyError, TypeError):
+        return False
+
+
 def recompute_from_raw(sweep, calib_obj):
     """(angle_deg, force_n) arrays per finger from the raw counts with ``calib_obj``'s bend/fsr sections.
 
@@ -283,7 +294,10 @@ def fit_file(csv_path, sensors_calib=None, out_json=None, plot_dir=None, degrees
     """Fit every finger of a sweep CSV; write the calibration (and plots); return a summary dict.
 
     csv_path: a sweep CSV. sensors_calib: None, a calibration dict or a path: its bend/fsr/divider go into the
-    output and angle/F_m are recomputed from the raw counts with them; without it the CSV's angle_deg/force_n
+    output and angle/F_m are recomputed from the raw counts with them -- unless the board already used exactly
+    these while recording (the CSV header's calibration): then its own angle/F_m columns are fitted, which
+    went through the board's median + IIR filter like everything the contact detector sees, where a
+    recomputation from single raw samples would be unfiltered and set the threshold from noisier residuals; without it the CSV's angle_deg/force_n
     are used and the base is the calibration recorded in the CSV header (else the firmware's nominal sensor
     values, nominal_calibration(); the summary's "base" says which). out_json: where to write calib.json (atomically; nothing on failure).
     plot_dir: write bic.png, fits.png, residuals.png there.
@@ -304,7 +318,7 @@ def fit_file(csv_path, sensors_calib=None, out_json=None, plot_dir=None, degrees
         base_src = "calibration recorded in the CSV header"
         if base is None:
             base, base_src = nominal_calibration(), "nominal sensor values (the CSV names no valid calibration)"
-    if sensors_calib is not None:
+    if sensors_calib is not None and not _same_sensors(base, sweep.calibration_in_force()):
         data = recompute_from_raw(sweep, base)
     else:
         data = {fin: (cols["angle_deg"], cols["force_n"]) for fin, cols in sweep.rows.items()}
