@@ -50,12 +50,16 @@ def test_cost_task_runs_every_stage_plain_vm(cal, tmp_path):
 
 def test_callgrind_difference(cal, tmp_path):
     live = {"codes": [2000, 1960, 1960, 3600, 3700, 3700, 600, 690, 740, 0], "ns": 12345}
-    cg = V.callgrind_costs(cal, live, tmp_path / "cg", n=4, jobs=2, timeout=200,
+    cg = V.callgrind_costs(cal, live, tmp_path / "cg", n=20, jobs=2, timeout=200,
                            stages_fixed=("empty", "total"), stages_float=())
-    assert cg["n"] == 4
-    assert cg["empty_per_iter"] > 0
-    assert cg["fixed"]["total"] > 0
+    assert cg["n"] == 20
+    # the empty loop costs a few instructions per iteration; its difference is within run-to-run noise
+    # (a few thousand instructions: the step reads the clock), so it is only bounded here
+    print("\nper step: total %.0f instructions, empty loop %.1f" % (cg["fixed"]["total"], cg["empty_per_iter"]))
+    assert abs(cg["empty_per_iter"]) < 0.02 * cg["fixed"]["total"]
+    assert cg["fixed"]["total"] > 50000
     assert set(cg["states"]) == {"fixed/empty", "fixed/total"}
+    assert len(cg["states"]["fixed/total"]) == 3    # (these synthetic codes end in FAULT; make bench's live codes in FORCE)
 
 
 def test_mem_task(cal, tmp_path):

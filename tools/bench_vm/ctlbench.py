@@ -151,10 +151,18 @@ def live():
 
 def cost():
     codes = CFG["codes"]
-    for i in range(len(codes)):
-        W.codes[i] = codes[i]
     W.ns = CFG.get("ns", W.ns)
     now = 0
+    # first the same bend with unloaded FSRs (codes 3..5 = 0): the contact detector measures F_c from its
+    # lowest value of the approach (contact.py), so a force that is there from the first step is never
+    # contact; the grasp must see it arrive to switch to FORCE
+    for i in range(len(codes)):
+        W.codes[i] = 0 if 3 <= i <= 5 else codes[i]
+    for _ in range(20):
+        now = (now + 5000) & MASK
+        step(now)
+    for i in range(len(codes)):
+        W.codes[i] = codes[i]
     for _ in range(CFG.get("warm_steps", 200)):       # frozen plant: never sleeps, time passed in
         now = (now + 5000) & MASK
         step(now)
