@@ -297,8 +297,8 @@ def fit_file(csv_path, sensors_calib=None, out_json=None, plot_dir=None, degrees
     output and angle/F_m are recomputed from the raw counts with them -- unless the board already used exactly
     these while recording (the CSV header's calibration): then its own angle/F_m columns are fitted, which
     went through the board's median + IIR filter like everything the contact detector sees, where a
-    recomputation from single raw samples would be unfiltered and set the threshold from noisier residuals; without it the CSV's angle_deg/force_n
-    are used and the base is the calibration recorded in the CSV header (else the firmware's nominal sensor
+    recomputation from single raw samples would be unfiltered and set the threshold from noisier residuals;
+    without it the CSV's angle_deg/force_n are used and the base is the calibration recorded in the CSV header (else the firmware's nominal sensor
     values, nominal_calibration(); the summary's "base" says which). out_json: where to write calib.json (atomically; nothing on failure).
     plot_dir: write bic.png, fits.png, residuals.png there.
 
