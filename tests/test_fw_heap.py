@@ -214,13 +214,16 @@ def test_controller_heap(tmp_path, heap, commit):
     (tmp_path / "new.hex").write_text("%d\n" % len(text) + "".join(hx[k:k + 128] + "\n" for k in range(0, len(hx), 128)))
     # Paths as short as a board's ("/calib.json"), relative to the VM's working folder: the test's own
     # strings (a pytest tmp path is ~90 characters, longer under xdist) must not eat into the budget --
-    # with them, whether `status` fitted depended on the temp folder's name.
+    # with them, whether `status` fitted depended on the temp folder's name (CI failed once on it).
     code = ("CAL = %r\nNEWCAL_HEX = %r\nCRC = %r\nCOMMIT = %r\n"
             % ("calib.json", "new.hex", calib.crc32_hex(text), commit)) + SCRIPT
     # The scenario is fed to the VM one top-level statement at a time (compiled, run, dropped), so the
     # heap holds the firmware and a few fake pin classes, not the whole test script's code.
     (tmp_path / "heapscn.py").write_text(_chunked(code))
-    out = run_vm(DRIVER % "heapscn.py", path=["lib"], heapsize=heap, timeout=120, cwd=tmp_path)
+    # MICROPYPATH only "lib" (every module is compiled there): the checkout's own path, which differs per
+    # machine, then takes no heap either
+    out = run_vm(DRIVER % "heapscn.py", heapsize=heap, timeout=120, cwd=tmp_path,
+                 env={"MICROPYPATH": "lib:.frozen"})
     r = json.loads(out.strip().splitlines()[-1])
     print("%s heap: gc.mem_alloc() after boot %d B (of which the test's fakes %d B), highest seen %d B, "
           "trace %s" % (heap, r["boot"], r["start"], r["peak"], r["trace"]))
