@@ -22,6 +22,7 @@ from array import array
 from softhand_shared import protocol as P
 
 from softhand_fw import config
+from softhand_fw.estimation import med3  # the firmware's own median of 3 (compares only: floats work)
 
 
 
@@ -53,16 +54,6 @@ FORCE = P.STATE_FORCE
 RELEASE = P.STATE_RELEASE
 FAULT = P.STATE_FAULT
 _HI = 65535 - RAIL_MARGIN
-
-
-def med3(a, b, c):
-    if a > b:
-        if b >= c:
-            return b
-        return c if a > c else a
-    if a >= c:
-        return a
-    return c if b > c else b
 
 
 class FSensing:
