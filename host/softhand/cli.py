@@ -12,7 +12,7 @@ from softhand import __version__
 
 # module name -> its add_parser(subparsers) registers one or more subcommands
 COMMAND_MODULES = (
-    "softhand.commands",      # deploy, status, grasp, release, set, monitor, demo (host issue)
+    "softhand.commands",      # deploy, status, grasp, release, clear, set, monitor, demo
     "softhand.calibrate",     # calibrate bend|force|record|fit|predict|flash
     "softhand.sim.cli",       # sim, sim run
 )

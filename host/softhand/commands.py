@@ -1,4 +1,4 @@
-"""User-facing board commands: deploy, status, grasp, release, set, monitor, demo.
+"""User-facing board commands: deploy, status, grasp, release, clear, set, monitor, demo.
 
 Every command takes ``--port PORT`` (default: ``$SOFTHAND_PORT``) and ``--help``. Exit codes:
 
@@ -9,16 +9,20 @@ Every command takes ``--port PORT`` (default: ``$SOFTHAND_PORT``) and ``--help``
 - 3: board or protocol error (no port, port failed/unplugged, no answer, board at the REPL without the
   firmware running, protocol version mismatch, deploy failed).
 
+After a refusal or an error a newcomer meets (no calibration, fault latched, board at the REPL...) the
+command prints what to run next, from the one table in softhand.hints.
+
 Forces are newtons on the command line and millinewtons on the wire; duty is shown in percent.
 ``--json`` output goes to stdout, messages and live views to stderr.
 """
 import argparse
+import contextlib
 import json
 import math
 import sys
 import time
 
-from softhand import link
+from softhand import hints, link
 from softhand_shared import protocol
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_BOARD = 0, 1, 2, 3
@@ -116,25 +120,56 @@ def _open(args):
     return b
 
 
+def _simulated(args):
+    return hints.is_simulated(link.default_port(getattr(args, "port", None)))
+
+
+def say_hint(args, key):
+    """Print the hints table's next step for situation ``key`` (softhand.hints.HINTS) on stderr."""
+    if key:
+        say(hints.format_hint(key, _simulated(args), args.command))
+
+
+def _hint_key(args, e):
+    """The hints key for an exception a handler raised, or None."""
+    if isinstance(e, link.BoardError):
+        return hints.for_board_error(e)
+    if isinstance(e, link.NotRunning):
+        return "no_firmware" if getattr(args, "soft_reset", False) else "repl"
+    if isinstance(e, link.ProtocolMismatch):
+        return "mismatch"
+    if isinstance(e, link.BoardTimeout):
+        return "no_reply"
+    if isinstance(e, link.PortError) and "exclusively lock" in str(e):
+        return "port_busy"
+    if isinstance(e, UsageError) and "no serial port" in str(e):
+        return "no_port"
+    return None
+
+
 def _run(func):
-    """Wrap a handler: map exceptions to exit codes and clear messages."""
+    """Wrap a handler: map exceptions to exit codes and clear messages (and what to run next)."""
     def handler(args):
         try:
             return func(args)
         except UsageError as e:
             say("softhand %s: %s" % (args.command, e))
+            say_hint(args, _hint_key(args, e))
             return EXIT_USAGE
         except link.CommandTextError as e:      # e.g. a non-ASCII key for `set`: nothing was sent
             say("softhand %s: %s" % (args.command, e))
             return EXIT_USAGE
         except link.BoardError as e:
             say("softhand %s: the board refused it: %s (%s)" % (args.command, e.message, e.code))
+            say_hint(args, _hint_key(args, e))
             return EXIT_FAILED
         except link.ProtocolMismatch as e:
             say("softhand %s: %s" % (args.command, e))
+            say_hint(args, _hint_key(args, e))
             return EXIT_BOARD
         except link.LinkError as e:
             say("softhand %s: %s" % (args.command, e))
+            say_hint(args, _hint_key(args, e))
             return EXIT_BOARD
         except _deploy_error() as e:
             say("softhand %s: deploy failed: %s" % (args.command, e))
@@ -249,6 +284,15 @@ def gather_status(b, timeout=5.0):
     }
 
 
+def status_hint_key(s):
+    """The hints key for a gather_status() dict: no valid calibration, else a latched fault, else None."""
+    if s["calibration"]["valid"] is False:
+        return "calib"
+    if s["fault"] is not None and s["fault"]["name"] != "CALIB":
+        return "fault"
+    return None
+
+
 def format_status(s):
     c = s["calibration"]
     if c["valid"]:
@@ -260,9 +304,8 @@ def format_status(s):
     else:
         cal = "NOT valid: %s" % (c["reason"] or "no calibration")
     f = s["fault"]
-    fault = "none" if f is None else "%s%s%s" % (
-        f["name"], " on finger %s" % f["finger"] if f.get("finger") else "",
-        ": " + f["message"] if f.get("message") else "")
+    fault = "none" if f is None else hints.fault_text(f["name"], f.get("finger"), f.get("channel"),
+                                                       c.get("reason")) + (": " + f["message"] if f.get("message") else "")
     lines = ["board %s on %s: firmware %s, protocol %s (host %s)" % (
                  s["board"], s["port"], s["firmware"], s["protocol"], s["host_protocol"]),
              "state: %s   fault: %s" % (s["state"], fault),
@@ -281,10 +324,14 @@ def format_status(s):
 def cmd_status(args):
     with _open(args) as b:
         s = gather_status(b, args.timeout)
+    key = status_hint_key(s)
     if args.json:
+        s["next"] = hints.commands(key, _simulated(args), args.command) if key else []
         print(json.dumps(s, indent=1))
     else:
         print(format_status(s))
+        if key:
+            print(hints.format_hint(key, _simulated(args), args.command))
     return EXIT_OK
 
 
@@ -372,6 +419,8 @@ def cmd_grasp(args):
            "fault": "fault: %s" % (result["fault"] or {}).get("name", "?"),
            "timeout": "no outcome within %.0f s (finger status: %s)" % (args.wait_timeout, result["fingers"])}[outcome]
     say(msg)
+    if outcome == "fault":
+        say_hint(args, "fault")
     return EXIT_OK if outcome == "holding" else EXIT_FAILED
 
 
@@ -383,8 +432,13 @@ def cmd_release(args):
             t0 = time.monotonic()
             while time.monotonic() - t0 < args.wait_timeout:
                 st = b.command("status", timeout=args.timeout)
-                if state_name(st.get("state", st.get("hand_state"))) == "IDLE":
+                hs = state_name(st.get("state", st.get("hand_state")))
+                if hs == "IDLE":
                     break
+                if hs == "FAULT":       # vented, but a latched fault keeps the hand in FAULT
+                    say("released (valves vented), but fault %s is latched" % fault_name(st.get("fault")))
+                    say_hint(args, "fault")
+                    return EXIT_FAILED
                 time.sleep(0.1)
             else:
                 say("released, but the hand is not IDLE after %.0f s" % args.wait_timeout)
@@ -393,6 +447,24 @@ def cmd_release(args):
         print(json.dumps({"reply": reply}))
     else:
         say("released (valves venting)")
+    return EXIT_OK
+
+
+@_run
+def cmd_clear(args):
+    """Clear a latched fault (the firmware's ``clear``); CALIB stays until the board is calibrated."""
+    with _open(args) as b:
+        reply = b.command("clear", timeout=args.timeout)
+        s = gather_status(b, args.timeout)
+    was = reply.get("cleared")
+    if args.json:
+        print(json.dumps({"cleared": was, "fault": s["fault"], "calibration": s["calibration"]}))
+    else:
+        say("cleared fault %s" % was if was not in (None, "NONE") else "no fault was latched")
+    if s["calibration"]["valid"] is False:
+        say("the board still has no valid calibration (%s): it shows fault CALIB until it has one"
+            % (s["calibration"]["reason"] or "no calibration"))
+        say_hint(args, "calib")
     return EXIT_OK
 
 
@@ -453,10 +525,12 @@ def format_record(rec):
     return " ".join(parts)
 
 
-def run_monitor(b, duration=None, rate_hz=100, recorder=None, show=None, show_every_s=0.25, idle_timeout=3.0):
+def run_monitor(b, duration=None, rate_hz=100, recorder=None, show=None, show_every_s=0.25, idle_timeout=3.0,
+                watch=None):
     """Stream telemetry from ``b`` until ``duration`` s (None: until Ctrl-C), recording every record.
 
-    ``show(text)`` gets a readable line at most every ``show_every_s``. Returns (reason, exit code):
+    ``show(text)`` gets a readable line at most every ``show_every_s``; ``watch(kind, item)`` gets every
+    record ("T") and event ("EV") as it arrives (the live view). Returns (reason, exit code):
     reasons "duration", "ctrl-c", "port: ...", "disk: ...", "no telemetry: ...". A board reset (boot
     event or seq restart) is noted in the recording and telemetry re-enabled; it makes the exit code 1.
     """
@@ -477,6 +551,8 @@ def run_monitor(b, duration=None, rate_hz=100, recorder=None, show=None, show_ev
             try:
                 for kind, item in b.records(timeout=idle_timeout, duration=left, events=True):
                     retried = False
+                    if watch:
+                        watch(kind, item)
                     if kind == "EV":
                         if recorder:
                             recorder.event(item)
@@ -544,6 +620,21 @@ def recording_meta(b, st=None):
             "port": b.port}
 
 
+def _live_view(args, b, start):
+    """The redrawn-in-place view (softhand.liveview) when its stream is a terminal and not --plain, else
+    None. ``start``: {"calibration", "fault"} as the board reported them when the monitor started."""
+    stream = sys.stderr if args.json else sys.stdout
+    if args.plain or not stream.isatty():
+        return None
+    from softhand import liveview
+    info = b.info or {}
+    model = liveview.MonitorModel(
+        port=b.port, board=info.get("board"), firmware=info.get("fw"), asked_hz=args.rate,
+        calib=start["calibration"], stats=b.stats, simulated=_simulated(args),
+        fault_channel=(start["fault"] or {}).get("channel"))
+    return liveview.LiveView(model, file=stream)
+
+
 @_run
 def cmd_monitor(args):
     from softhand.recorder import TelemetryRecorder
@@ -562,13 +653,18 @@ def cmd_monitor(args):
                 rec = TelemetryRecorder(args.record, meta=recording_meta(b, st))
             except OSError as e:
                 raise UsageError("cannot create %s: %s" % (args.record, e.strerror or e))
-        show = None if args.quiet else (lambda line: print(line, file=sys.stderr if args.json else sys.stdout,
-                                                          flush=True))
+        start = {"calibration": calibration_info(b, b.info or {}, st, args.timeout), "fault": _fault_info(st)}
+        view = None if args.quiet else _live_view(args, b, start)
+        show = None if args.quiet or view else (
+            lambda line: print(line, file=sys.stderr if args.json else sys.stdout, flush=True))
         say("monitoring %s at %d Hz%s; Ctrl-C to stop" % (
             b.port, args.rate, " for %g s" % args.duration if args.duration else ""))
+        say_hint(args, status_hint_key(start) if st else None)
         reason, code = "error", EXIT_BOARD
         try:
-            reason, code = run_monitor(b, args.duration, args.rate, rec, show)
+            with view or contextlib.nullcontext():
+                reason, code = run_monitor(b, args.duration, args.rate, rec, show,
+                                           watch=view.feed if view else None)
         finally:
             if rec is not None:
                 rec.close(reason=reason, stats=b.stats)
@@ -609,7 +705,7 @@ def cmd_demo(args):
 # -- registration -------------------------------------------------------------------------------------
 
 def add_parser(sub):
-    """Register deploy, status, grasp, release, set, monitor, demo on the ``softhand`` CLI."""
+    """Register deploy, status, grasp, release, clear, set, monitor, demo on the ``softhand`` CLI."""
     from softhand import deploy
 
     p = sub.add_parser("deploy", help="put the firmware on the board (mpremote), verify, restart",
@@ -635,6 +731,11 @@ def add_parser(sub):
     p.add_argument("--wait-timeout", type=float, default=20.0, help="seconds --wait waits (default %(default)s)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_grasp)
+
+    p = sub.add_parser("clear", help="clear a latched fault (after fixing its cause)")
+    _common(p)
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_clear)
 
     p = sub.add_parser("release", help="release: vent every finger")
     _common(p)
@@ -662,6 +763,9 @@ def add_parser(sub):
     p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds (default: until Ctrl-C)")
     p.add_argument("--rate", type=int, default=100, metavar="HZ", help="telemetry rate 1..1000 Hz (default 100)")
     p.add_argument("--quiet", action="store_true", help="no live view")
+    p.add_argument("--plain", action="store_true",
+                   help="one line per record (every 0.25 s) instead of the view redrawn in place; the default "
+                        "when the output is not a terminal")
     p.add_argument("--json", action="store_true", help="print the final stats as JSON on stdout (live view on stderr)")
     p.set_defaults(func=cmd_monitor)
 
