@@ -284,13 +284,14 @@ def gather_status(b, timeout=5.0):
     }
 
 
-def status_hint_key(s):
-    """The hints key for a gather_status() dict: no valid calibration, else a latched fault, else None."""
-    if s["calibration"]["valid"] is False:
-        return "calib"
+def status_hint_keys(s):
+    """The hints keys for a gather_status() dict: a latched fault ("fault"), no valid calibration ("calib")."""
+    keys = []
     if s["fault"] is not None and s["fault"]["name"] != "CALIB":
-        return "fault"
-    return None
+        keys.append("fault")
+    if s["calibration"]["valid"] is False:
+        keys.append("calib")
+    return keys
 
 
 def format_status(s):
@@ -324,14 +325,14 @@ def format_status(s):
 def cmd_status(args):
     with _open(args) as b:
         s = gather_status(b, args.timeout)
-    key = status_hint_key(s)
+    keys = status_hint_keys(s)
     if args.json:
-        s["next"] = hints.commands(key, _simulated(args), args.command) if key else []
+        s["next"] = [c for k in keys for c in hints.commands(k, _simulated(args), args.command)]
         print(json.dumps(s, indent=1))
     else:
         print(format_status(s))
-        if key:
-            print(hints.format_hint(key, _simulated(args), args.command))
+        for k in keys:
+            print(hints.format_hint(k, _simulated(args), args.command))
     return EXIT_OK
 
 
@@ -628,10 +629,11 @@ def _live_view(args, b, start):
         return None
     from softhand import liveview
     info = b.info or {}
+    f = start["fault"]
     model = liveview.MonitorModel(
         port=b.port, board=info.get("board"), firmware=info.get("fw"), asked_hz=args.rate,
         calib=start["calibration"], stats=b.stats, simulated=_simulated(args),
-        fault_channel=(start["fault"] or {}).get("channel"))
+        fault_event={"code": f["name"], "finger": f.get("finger") or 0, "channel": f.get("channel")} if f else None)
     return liveview.LiveView(model, file=stream)
 
 
@@ -659,7 +661,8 @@ def cmd_monitor(args):
             lambda line: print(line, file=sys.stderr if args.json else sys.stdout, flush=True))
         say("monitoring %s at %d Hz%s; Ctrl-C to stop" % (
             b.port, args.rate, " for %g s" % args.duration if args.duration else ""))
-        say_hint(args, status_hint_key(start) if st else None)
+        for key in status_hint_keys(start) if st else ():
+            say_hint(args, key)
         reason, code = "error", EXIT_BOARD
         try:
             with view or contextlib.nullcontext():

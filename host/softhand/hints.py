@@ -45,7 +45,7 @@ _CAL_BOARD = (
     "softhand calibrate flash calib.json",
 )
 _CAL_SIM = (
-    "softhand demo                 # the whole job on its own simulated hand, to see it work",
+    "softhand demo                 # the whole job on its own simulated hand",
     "# or calibrate this one: start it as `softhand sim --control FIFO`, then",
     "softhand calibrate bend --world FIFO -o calib.json --flash",
     "softhand calibrate force --world FIFO --base calib.json -o calib.json --flash",
@@ -58,34 +58,34 @@ _CAL_SIM = (
 # In the commands, {cmd} is the softhand command that was refused (e.g. "status").
 HINTS = {
     "calib": ("no or invalid calibration",
-              "the board refuses closed-loop grasps until it has a valid calibration (thesis 4.3)",
+              "grasps need a valid calibration (thesis 4.3)",
               _CAL_BOARD, _CAL_SIM),
     "fault": ("a fault is latched",
-              "the hand vented and stays in FAULT until cleared; `softhand status` names the fault",
+              "the hand vented and stays in FAULT until cleared",
               ("softhand clear                # after fixing the cause",), None),
     "busy": ("the hand is grasping",
              "a new grasp needs the hand idle (or change the targets of this one)",
              ("softhand release --wait",), None),
     "repl": ("the board is at the MicroPython REPL",
-             "main.py (the firmware) is not running: stopped by Ctrl-C, or never installed",
+             "main.py (the firmware) is not running: stopped by Ctrl-C or not installed",
              ("softhand {cmd} --soft-reset     # Ctrl-D at the REPL runs main.py",
               "softhand deploy               # if the board has no firmware yet"), None),
     "no_firmware": ("no working firmware on the board",
-                    "a soft reset brought the REPL back: there is no main.py, or it crashes",
+                    "a soft reset brought the REPL back: no main.py, or it crashes",
                     ("softhand deploy",), None),
     "mismatch": ("host and firmware speak different protocols",
                  "the firmware on the board is older or newer than this host package",
                  ("softhand deploy               # the firmware of this host package",), None),
     "no_reply": ("the board does not answer",
-                 "wrong port, a board that is restarting, or firmware that is not running",
+                 "wrong port, a board restarting, or no firmware running",
                  ("softhand {cmd} --soft-reset",
                   "softhand deploy               # if the board has no firmware yet"), None),
     "port_busy": ("the port is in use",
-                  "another program has the board's port open: a `softhand monitor` or an mpremote session",
+                  "another program has the port open (a `softhand monitor`, mpremote)",
                   ("# stop the other program (Ctrl-C in its terminal), then again:", "softhand {cmd}"), None),
     "no_port": ("no serial port",
                 "every board command needs the board's port",
-                ("softhand {cmd} --port /dev/ttyACM0   # the board's port (macOS: /dev/cu.usbmodem...)",
+                ("softhand {cmd} --port /dev/ttyACM0   # the board's port (macOS: /dev/cu.usbmodem*)",
                  "export SOFTHAND_PORT=/dev/ttyACM0    # then no --port is needed",
                  "softhand sim                  # no board? a simulated hand: it prints its port"), None),
 }
@@ -112,7 +112,7 @@ def commands(key, simulated=False, cmd="status"):
 def format_hint(key, simulated=False, cmd="status"):
     """Several lines: ``next (simulated hand): <why>; run:`` then the commands, indented."""
     _, why, _, _ = HINTS[key]
-    head = "next%s: %s; run:" % (" (this is the simulated hand)" if simulated and HINTS[key][3] else "", why)
+    head = "next%s: %s; run:" % (" (simulated hand)" if simulated and HINTS[key][3] else "", why)
     return "\n".join([head] + ["  " + c for c in commands(key, simulated, cmd)])
 
 

@@ -44,12 +44,13 @@ class MonitorModel:
     """The latest telemetry and what the host knows about the board, for :func:`render`.
 
     ``calib``: {"valid", "reason", "checksum"} (commands.calibration_info); ``stats``: the link's counters
-    (records, gaps = lost records, crc_errors, bad_lines, resets), read at render time; ``fault_channel``:
-    the channel `status` named for the fault latched at the start (later faults: from their EV).
+    (records, gaps = lost records, crc_errors, bad_lines, resets), read at render time; ``fault_event``:
+    {"code": name, "finger", "channel"} of the fault `status` reported at the start (later faults: their
+    EV), the only source of the channel (telemetry carries code and finger).
     """
 
     def __init__(self, port=None, board=None, firmware=None, asked_hz=None, calib=None, stats=None,
-                 simulated=False, fault_channel=None, trend_s=TREND_S, rate_window_s=RATE_WINDOW_S):
+                 simulated=False, fault_event=None, trend_s=TREND_S, rate_window_s=RATE_WINDOW_S):
         self.port, self.board, self.firmware, self.asked_hz = port, board, firmware, asked_hz
         self.calib = calib or {"valid": None, "reason": None, "checksum": None}
         self.stats = stats if stats is not None else {}
@@ -59,7 +60,7 @@ class MonitorModel:
         self.last = None
         self.fingers = None
         self.records = 0
-        self.fault_event = None if not fault_channel else {"channel": fault_channel, "code": None}
+        self.fault_event = fault_event
         self.hist = [collections.deque() for _ in range(3)]     # (t_ms, fc_mN) over trend_s
         self.arrivals = collections.deque()                       # host times (s) over rate_window_s
 
@@ -109,12 +110,13 @@ class MonitorModel:
         return name, finger, channel
 
     def hint_key(self):
-        """The hints.HINTS key the header shows, or None."""
-        if self.calib.get("valid") is False:
-            return "calib"
+        """The hints.HINTS key the header shows, or None: a latched fault first (the board shows it over
+        CALIB), then a missing calibration."""
         f = self.fault()
         if f and f[0] != "CALIB":
             return "fault"
+        if self.calib.get("valid") is False:
+            return "calib"
         return None
 
 
