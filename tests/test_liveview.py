@@ -135,7 +135,7 @@ def test_view_without_calibration_names_the_next_command():
     assert "calibration: NOT valid: /calib.json missing" in text
     assert "next: softhand demo" in text
     m.simulated = False
-    assert "next: softhand calibrate bend" in _screen(m, 120)
+    assert "next: softhand calibrate bend, force, record, fit, flash" in _screen(m, 120)
     empty = liveview.MonitorModel()
     assert "(no record yet)" in _screen(empty, 80)
 
@@ -152,6 +152,15 @@ def test_live_view_redraws_in_place():
     assert out.count("softhand monitor") >= 10 and "\x1b[1A" in out and "\x1b[2K" in out
     plain = re.sub(r"\x1b\[[0-9;?]*[A-Za-z]", "", out)
     assert plain.rstrip().splitlines()[-1].startswith("3  ")   # the last frame stays: finger 3's row
+
+
+def test_a_view_that_fails_to_draw_never_stops_the_stream(capsys):
+    con = Console(file=io.StringIO(), force_terminal=True, width=100, color_system=None)
+    v = liveview.LiveView(liveview.MonitorModel(), console=con, refresh_s=0.0)
+    with v:
+        v.feed("T", {"seq": 1})                       # not a record: the model cannot take it
+        v.feed("T", {"seq": 2})
+    assert isinstance(v.failed, KeyError) and "monitoring goes on" in capsys.readouterr().err
 
 
 def test_sparkline_levels_and_gaps():

@@ -117,11 +117,13 @@ def format_hint(key, simulated=False, cmd="status"):
 
 
 def short_hint(key, simulated=False, cmd="status"):
-    """One line for a live view's header: the first command (and where the rest are)."""
+    """One line for a live view's header: the first command (and, for a calibration, where the rest are)."""
+    if key == "calib":
+        if simulated:
+            return "next: softhand demo to see it work, or calibrate this hand (the steps: softhand status)"
+        return "next: softhand calibrate bend, force, record, fit, flash (the steps: softhand status)"
     first = [c for c in commands(key, simulated, cmd) if not c.startswith("#")]
-    text = first[0].split("  #")[0].strip()
-    more = " (then the other steps: `softhand status` lists them)" if key == "calib" else ""
-    return "next: %s%s" % (text, more)
+    return "next: %s" % first[0].split("  #")[0].strip()
 
 
 def for_board_error(err):

@@ -323,23 +323,39 @@ class LiveView:
         self.console = console or Console(file=file or sys.stdout)
         self._live = Live(MonitorView(model), console=self.console, auto_refresh=False, transient=False)
         self._last = 0.0
+        self.failed = None
 
     def __enter__(self):
         self._live.start(refresh=True)
         return self
 
     def __exit__(self, *exc):
+        if self.failed:
+            return
         try:
             self._live.refresh()
         finally:
             self._live.stop()
 
     def feed(self, kind, item):
+        """Take one stream item; redraw if refresh_s has passed. A view that fails to draw stops drawing
+        (said once on stderr) and never stops the monitor: the recording matters more than the view."""
         now = time.monotonic()
-        self.model.feed(kind, item, now)
-        if now - self._last >= self.refresh_s:
-            self._last = now
-            self._live.refresh()
+        if self.failed:
+            return
+        try:
+            self.model.feed(kind, item, now)
+            if now - self._last >= self.refresh_s:
+                self._last = now
+                self._live.refresh()
+        except Exception as e:
+            self.failed = e
+            try:
+                self._live.stop()
+            except Exception:
+                pass
+            print("softhand monitor: the live view stopped (%s: %s); monitoring goes on" % (type(e).__name__, e),
+                  file=sys.stderr)
 
 
 # -- a view without a board: synthetic grasp, or a recording ------------------------------------------
