@@ -44,15 +44,11 @@ _CAL_BOARD = (
     "softhand calibrate fit sweep.csv --sensors calib.json -o calib.json",
     "softhand calibrate flash calib.json",
 )
-_CAL_SIM = (
-    "softhand demo                 # the whole job on its own simulated hand",
-    "# or calibrate this one: start it as `softhand sim --control FIFO`, then",
-    "softhand calibrate bend --world FIFO -o calib.json --flash",
-    "softhand calibrate force --world FIFO --base calib.json -o calib.json --flash",
-    "softhand calibrate record --finger all --cycles 2 -o sweep.csv",
-    "softhand calibrate fit sweep.csv --sensors calib.json -o calib.json",
-    "softhand calibrate flash calib.json",
-)
+# the simulated hand: the same steps, its jig and known loads moved through its control FIFO (--world)
+_CAL_SIM = ("softhand demo                 # the whole job on its own simulated hand",
+            "# or calibrate this one: start it as `softhand sim --control FIFO`, then") + tuple(
+    c.replace("bend ", "bend --world FIFO ").replace("force ", "force --world FIFO ").replace(
+        "--cycles 3", "--cycles 2") for c in _CAL_BOARD)
 
 # key -> (situation, why, commands on a real board, commands on the simulated hand (None: the same)).
 # In the commands, {cmd} is the softhand command that was refused (e.g. "status").
