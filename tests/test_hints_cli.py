@@ -34,7 +34,10 @@ def board(tmp_path_factory):
     dev = vb.start()
     check_flash_confined(dev, flash)
     with link.Board.open(dev) as b:
-        b.ensure_running(timeout=30)
+        try:
+            b.ensure_running(timeout=30)
+        except link.LinkError:                 # a VM starting on a loaded machine: one more soft reset
+            b.ensure_running(timeout=60, force_reset=True)
     yield vb, dev
     vb.stop()
 
