@@ -4,7 +4,7 @@ VENV      := .venv
 PY        := $(VENV)/bin/python
 STAMP     := $(VENV)/.installed-stamp
 
-.PHONY: venv test demo bench soak clean
+.PHONY: venv test demo bench soak clean arm
 
 venv: $(STAMP)
 
@@ -26,6 +26,11 @@ bench: $(STAMP)
 # issue 7: 10,000 grasp/release cycles of the firmware on the VM (heap, step time, stuck states); ~1 h
 soak: $(STAMP)
 	$(PY) tools/soak.py --cycles 10000
+
+# issue 13: MicroPython for QEMU's Cortex-M0 (ARMv6-M) with the firmware frozen in (build/arm/, cached);
+# MICROPY_SRC=checkout-or-tarball overrides ../shared/vendor/. tools/bench_arm.py measures on it.
+arm:
+	python3 tools/arm/build.py
 
 clean:
 	rm -rf $(VENV) demo-out bench-out .pytest_cache

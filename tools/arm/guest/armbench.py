@@ -1,0 +1,224 @@
+"""Measurements that run ON the QEMU Cortex-M0 MicroPython (frozen by tools/arm/build.py; driven by
+tools/bench_arm.py and tests/test_arm_fw.py).
+
+- ``instr_per_tick()``: ARMv6-M instructions per time.ticks_us() unit, measured with an asm_thumb loop of
+  exactly 2 instructions per iteration (QEMU's -icount advances the guest clock per instruction; the
+  port's SysTick arithmetic and QEMU's nRF51 clock decide how many make one "microsecond").
+- ``Rig(calib_path, profile, pressure)``: fwplant's plant + fake machine + virtual clock around the real
+  ``app.build()``; ``m0`` = gc.mem_alloc() before the firmware is imported (the plant is the test's, not
+  the firmware's), ``boot`` = bytes above m0 after build(), ``peak`` = the highest bytes above m0 seen
+  (live steps: after gc.collect(); commands: collected before, not after, so their garbage counts).
+- ``Rig.freeze()``: every ADC returns the code it read last (no plant in the measured loop: only firmware
+  work is timed), ``Rig.stages(n)``: ticks per n iterations of each stage (``empty`` loop subtracted by
+  the host).
+All measured loops allocate nothing; the host turns ticks into instructions.
+"""
+import gc
+import sys
+import time
+
+import micropython
+
+import fwplant
+
+MASK = 0x3FFFFFFF
+
+
+@micropython.asm_thumb
+def _spin(r0):
+    label(loop)   # noqa: F821
+    sub(r0, 1)    # noqa: F821
+    bne(loop)     # noqa: F821
+
+
+def instr_per_tick(n=2000000):
+    t = time.ticks_us()
+    _spin(n)
+    d = time.ticks_diff(time.ticks_us(), t)
+    return 2 * n / d
+
+
+def profile(name="esp32s3", pressure=False):
+    """A copy of the firmware's board profile (pressure channels dropped unless ``pressure``)."""
+    from softhand_fw import profiles
+    p = dict(profiles.PROFILES[name])
+    if not pressure:
+        p["pressure"] = None
+    sys.modules.pop("softhand_fw.profiles", None)
+    return p
+
+
+class FrozenADC:
+    def __init__(self, v):
+        self.v = v
+
+    def read_u16(self):
+        return self.v
+
+
+class Rig:
+    def __init__(self, calib_path="/calib.json", prof="esp32s3", pressure=False, plant_calib=None):
+        import json
+        prof = profile(prof, pressure) if isinstance(prof, str) else prof
+        if plant_calib is None:
+            with open(calib_path) as f:
+                plant_calib = json.load(f)
+        self.plant = fwplant.Plant(plant_calib)
+        del plant_calib
+        self.m = fwplant.FakeMachine(self.plant, prof)
+        self.clk = fwplant.FakeClock(self.plant, self.m)
+        self.prof = prof
+        gc.collect()
+        self.m0 = gc.mem_alloc()
+        from softhand_fw import app
+        self.ctl = app.build(prof, self.clk, calib_path, self.m)
+        gc.collect()
+        self.boot = gc.mem_alloc() - self.m0
+        self.peak = self.boot
+        self.peak_what = "boot"
+        self.fingers = self.ctl.hand.fingers
+
+    def _sample(self, what):
+        a = gc.mem_alloc() - self.m0
+        if a > self.peak:
+            self.peak = a
+            self.peak_what = what
+
+    def cmd(self, line):
+        if isinstance(line, str):
+            line = line.encode()
+        gc.collect()
+        r = self.ctl.handle_line(line)
+        self._sample(line[:12].decode())
+        return r
+
+    def live(self, n, collect_every=50, tele=True):
+        """n steps of 5 ms against the plant (telemetry line encoded each step if ``tele``)."""
+        ctl, clk, enc = self.ctl, self.clk, self.ctl.enc
+        for k in range(n):
+            clk.sleep_us(5000)
+            ctl.step(clk.ticks_us())
+            if tele:
+                enc.encode(ctl.tele)
+            if collect_every and k % collect_every == 0:
+                gc.collect()
+                self._sample("steps")
+                ctl.drain_events()
+                self._sample("events")
+
+    def states(self):
+        return [f.state for f in self.fingers]
+
+    def freeze(self):
+        """Every ADC input keeps returning the code it read last; returns those codes."""
+        codes = []
+        for f in self.fingers:
+            s = f.sense
+            for name in ("bend_in", "force_in", "press_in"):
+                a = getattr(s, name, None)
+                if a is None or not hasattr(a, "adc"):
+                    continue
+                v = a.adc.read_u16()
+                a.adc = FrozenADC(v)
+                codes.append(v)
+        return codes
+
+    def stages(self, n, which=None):
+        """ticks_us for n iterations of each stage; the controller keeps its state between stages."""
+        from softhand_fw import telemetry
+        ctl = self.ctl
+        step, tele, hand = ctl.step, ctl.tele, ctl.hand
+        encode = ctl.enc.encode
+        f0, f1, f2 = self.fingers
+        s0, s1, s2 = f0.sense, f1.sense, f2.sense
+        e0, e1, e2 = f0.est, f1.est, f2.est
+        ticks = time.ticks_us
+        diff = time.ticks_diff
+        out = {}
+        now = self.clk.ticks_us()
+        r = range(n)
+        order = which or ("empty", "adc", "sensing", "estimation", "fill", "encode", "step", "total",
+                          "stubs", "control")
+        for st in order:
+            gc.collect()
+            if st == "empty":
+                t = ticks()
+                for _ in r:
+                    pass
+            elif st == "adc":
+                ins = [a for s in (s0, s1, s2) for a in (s.bend_in, s.force_in, getattr(s, "press_in", None))
+                       if a is not None]
+                if len(ins) == 6:
+                    a0, a1, a2, a3, a4, a5 = (a.read_u16 for a in ins)
+                    t = ticks()
+                    for _ in r:
+                        a0(); a1(); a2(); a3(); a4(); a5()  # noqa: E702
+                else:
+                    rd = [a.read_u16 for a in ins]
+                    t = ticks()
+                    for _ in r:
+                        for g in rd:
+                            g()
+            elif st == "sensing":
+                r0, r1, r2 = s0.read, s1.read, s2.read
+                t = ticks()
+                for _ in r:
+                    r0(); r1(); r2()  # noqa: E702
+            elif st == "estimation":
+                u0, u1, u2 = e0.update, e1.update, e2.update
+                t = ticks()
+                for _ in r:
+                    u0(s0.angle_cdeg, s0.fm_mN); u1(s1.angle_cdeg, s1.fm_mN); u2(s2.angle_cdeg, s2.fm_mN)  # noqa: E702,E501
+            elif st == "fill":
+                fill = telemetry.fill
+                t = ticks()
+                for _ in r:
+                    fill(tele, hand, 0, now)
+            elif st == "encode":
+                t = ticks()
+                for _ in r:
+                    encode(tele)
+            elif st in ("step", "total"):
+                t = ticks()
+                if st == "step":
+                    for _ in r:
+                        now = (now + 5000) & MASK
+                        step(now)
+                else:
+                    for _ in r:
+                        now = (now + 5000) & MASK
+                        step(now)
+                        encode(tele)
+            elif st in ("stubs", "control"):
+                # control = the step with sensing and estimation replaced by no-op stubs (outputs stay at
+                # their last real values) minus "stubs", the cost of those 6 calls
+                def _read():
+                    pass
+
+                def _update(a, b):
+                    pass
+                for s in (s0, s1, s2):
+                    s.read = _read
+                for e in (e0, e1, e2):
+                    e.update = _update
+                try:
+                    if st == "control":
+                        t = ticks()
+                        for _ in r:
+                            now = (now + 5000) & MASK
+                            step(now)
+                    else:
+                        q0, q1, q2 = s0.read, s1.read, s2.read
+                        v0, v1, v2 = e0.update, e1.update, e2.update
+                        t = ticks()
+                        for _ in r:
+                            q0(); v0(1, 2); q1(); v1(1, 2); q2(); v2(1, 2)  # noqa: E702
+                finally:   # back to the class's methods
+                    for s in (s0, s1, s2):
+                        del s.read
+                    for e in (e0, e1, e2):
+                        del e.update
+            else:
+                raise ValueError("unknown stage " + st)
+            out[st] = diff(ticks(), t)
+        return out
