@@ -26,7 +26,9 @@ in and the native emitter on, and measures there:
 - overruns: ``Controller.run()`` itself (the main loop, 200 Hz, telemetry at 100 Hz over the UART) for
   ``--overrun-seconds`` of the firmware's clock at ``-icount shift=4``: one ticks_us unit is then 97.7
   instructions, i.e. an RP2040 at 125 MHz with CPI 1.28. Prints the loop's overrun count, steps and
-  max_step_us. ADC codes frozen as for cost (a board's ADC is C); the serial link is the REPL's UART.
+  max_step_us. ADC codes frozen in the holding state (the test plant costs ~100k instructions per simulated
+  ms on this VM; a board's ADC read is C); if a finger leaves FORCE the step where it did is printed. The
+  serial link is the REPL's UART.
 
 Every figure is measured in this run; the calibration is fwplant.test_calibration() (the example
 calibration with 300 mN thresholds) unless ``--calib``. ``measure()`` returns (figures dict, markdown) for
@@ -134,8 +136,8 @@ print("ARM " + json.dumps({"boot_bytes": boot, "peak_run_bytes": peak_run, "peak
 """
 
 RUN = GRASP + r"""
-codes = rig.freeze()
-states = rig.states()
+codes = rig.freeze()              # the plant stops: the test plant is not 32-bit-cheap (~100k instructions
+states = rig.states()             # per simulated ms here), a board's ADC read is C
 from softhand_fw import hal
 import time
 ctl = rig.ctl
@@ -144,10 +146,22 @@ ctl.started = 0
 ctl.set_tele(100)
 class StopRun(Exception):
     pass
-END = time.ticks_add(time.ticks_us(), %d)
+ticks, tdiff = time.ticks_us, time.ticks_diff
+END = time.ticks_add(ticks(), %d)
+fingers = rig.fingers
+FIRST = [-1, None]                # the first loop step where a finger left FORCE, and the fault codes then
+AT_END = [None, None]
 class Ser(hal.Serial):
+    # called once per loop iteration (Controller.run -> poll_serial)
     def read_into(self, buf):
-        if time.ticks_diff(time.ticks_us(), END) >= 0:
+        if FIRST[0] < 0:
+            for f in fingers:
+                if f.state != 2:
+                    FIRST[0] = ctl.steps - steps0
+                    FIRST[1] = [g.fault_code for g in fingers]
+        if tdiff(ticks(), END) >= 0:
+            AT_END[0] = rig.states()      # before run()'s finally vents the hand
+            AT_END[1] = [g.fault_code for g in fingers]
             raise StopRun
         return hal.Serial.read_into(self, buf)
     def writable(self):       # the qemu port's poll never reports stdout writable; its UART always takes data
@@ -161,7 +175,8 @@ except StopRun:
 print()
 print("ARM " + json.dumps({"steps": ctl.steps - steps0, "overruns": ctl.overruns, "max_step_us": ctl.max_step_us,
                            "tele_dropped": ctl.tele_dropped, "seq": ctl.seq, "states": states,
-                           "states_end": rig.states()}))
+                           "states_end": AT_END[0], "faults": AT_END[1], "left_force_at_step": FIRST[0],
+                           "faults_then": FIRST[1]}))
 """
 
 
@@ -199,12 +214,12 @@ def run_cost(info, cal, n=200, scenario="3 FORCE (holding)", timeout=600):
     return r
 
 
-def run_mem(info, cal, warm=600, timeout=600):
+def run_mem(info, cal, warm=600, timeout=600, icount_shift=0):
     import zlib
     text = cal.encode()
     crc = "%08x" % (zlib.crc32(text) & 0xFFFFFFFF)
     code = prelude(info, cal) + MEM % (TARGETS_MN + (warm, text, crc))
-    return _arm_json(qemu.run(info, code, timeout=timeout, icount_shift=0))
+    return _arm_json(qemu.run(info, code, timeout=timeout, icount_shift=icount_shift))
 
 
 def run_overruns(info, cal, seconds=60.0, timeout=1200):
@@ -296,10 +311,16 @@ def markdown(fig):
     if o:
         L += ["", "Main loop (`Controller.run`, 200 Hz, telemetry 100 Hz) for %.0f s of firmware time at "
               "`-icount shift=%d` (RP2040 at 125 MHz with CPI 1.28): **%s overruns** in %s steps, longest "
-              "step %s us, %s telemetry records sent (%s dropped); %.0f s of host time." % (
+              "step %s us, %s telemetry records sent (%s dropped); hand %s at the start, %s at the end "
+              "(fault codes %s); %.0f s of host time." % (
                   o["seconds"], o["icount_shift"], "{:,}".format(o["overruns"]), "{:,}".format(o["steps"]),
                   "{:,}".format(o["max_step_us"]), "{:,}".format(o["seq"]), "{:,}".format(o["tele_dropped"]),
-                  o["host_s"])]
+                  ", ".join(state_names(o["states"])), ", ".join(state_names(o["states_end"])),
+                  o.get("faults"), o["host_s"]),
+              "ADC codes frozen in the holding state; %s." % (
+                  "the hand held in FORCE throughout" if o["left_force_at_step"] < 0 else
+                  "a finger left FORCE at loop step %d (fault codes %s), so later steps cost less" % (
+                      o["left_force_at_step"], o["faults_then"]))]
     return "\n".join(L) + "\n"
 
 

@@ -22,8 +22,9 @@ class GuestError(RuntimeError):
 
 
 def qemu_cmd(elf, icount_shift=0):
-    return ["qemu-system-arm", "-machine", "microbit", "-nographic", "-monitor", "null", "-semihosting",
-            "-icount", "shift=%d" % icount_shift,
+    """``icount_shift=None``: no -icount (about 3x faster; guest time is then QEMU's host-paced clock)."""
+    ic = [] if icount_shift is None else ["-icount", "shift=%d" % icount_shift]
+    return ["qemu-system-arm", "-machine", "microbit", "-nographic", "-monitor", "null", "-semihosting"] + ic + [
             "-global", "nrf51-soc.flash-size=1048576", "-global", "nrf51-soc.sram-size=262144",
             "-kernel", str(elf)]
 

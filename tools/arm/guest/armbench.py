@@ -222,3 +222,81 @@ class Rig:
                 raise ValueError("unknown stage " + st)
             out[st] = diff(ticks(), t)
         return out
+
+
+class Sampled:
+    """fwplant's FakeMachine with every ADC code computed BEFORE the step (``refresh()``, after the plant
+    advanced) and only looked up inside it: fwplant's sensor model multiplies past 2**30 (and its noise
+    generator is 32-bit), which on this 32-bit VM allocates, so under heap_lock only the firmware's own
+    work may run. The lookup itself allocates nothing (small ints, dict/list reads)."""
+
+    def __init__(self, m):
+        self.m = m
+        self.orig = m.read_channel
+        self.native = {}
+        self.mux_codes = [0] * 16
+        m.read_channel = self.read
+
+    def refresh(self):
+        """Every channel's code from fwplant's own model (mux channels: the select pins set for each)."""
+        m = self.m
+        for pid in m.chan:
+            self.native[pid] = self.orig(pid)
+        if m.mux is not None:
+            sel = [m.pins[p] for p in m.mux["sel"]]
+            saved = [p.v for p in sel]
+            for n in range(16):
+                if m.mux_chan[n] is not None:
+                    for b in range(4):
+                        sel[b].v = (n >> b) & 1
+                    self.mux_codes[n] = self.orig(m.mux["sig"])
+            for b in range(4):
+                sel[b].v = saved[b]
+
+    def read(self, pin_id):
+        m = self.m
+        if m.mux is not None and pin_id == m.mux["sig"]:
+            sel = m.mux["sel"]
+            n = 0
+            for b in range(4):
+                p = m.pins.get(sel[b])
+                if p is not None and p.v:
+                    n |= 1 << b
+            return self.mux_codes[n]
+        return self.native.get(pin_id, 0)
+
+
+def locked_steps(rig, smp, n, watch=None):
+    """n steps of 5 ms: plant + ADC refresh unlocked, then step + telemetry encode under heap_lock (any
+    allocation in the firmware raises MemoryError, a small int past +-2**30 included). -> steps done.
+    A sleep inside the step (the pico mux's settle time) only advances the clock there; the plant catches
+    up on it after the unlock (its physics is not 32-bit-safe)."""
+    ctl, clk, enc = rig.ctl, rig.clk, rig.ctl.enc
+    lock, unlock = micropython.heap_lock, micropython.heap_unlock
+    real_sleep = fwplant.FakeClock.sleep_us
+    pend = [0]
+
+    def lite_sleep(us):
+        if us > 0:
+            clk.us += us
+            pend[0] += us
+    clk.sleep_us = lite_sleep
+    try:
+        for _ in range(n):
+            real_sleep(clk, 5000)
+            smp.refresh()
+            now = clk.ticks_us()
+            lock()
+            try:
+                ctl.step(now)
+                enc.encode(ctl.tele)
+            finally:
+                unlock()
+            if pend[0]:
+                clk.plant.advance(pend[0])
+                pend[0] = 0
+            if watch is not None:
+                watch()
+    finally:
+        del clk.sleep_us
+    return n
