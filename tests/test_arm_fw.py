@@ -219,3 +219,43 @@ def test_closed_loop_grasp_on_32bit(arm_fw, cal):
     for tgt, fc in zip(r["targets"], r["true_fc"]):
         assert abs(fc - tgt) <= 0.2 * tgt, r           # the plant's true force near the target
     assert r["after_release"] == [0, 0, 0] and r["duties"] == [0, 0, 0]
+
+
+@pytest.mark.timeout(60)
+def test_missing_source_or_tools_named():
+    why = arm_build.missing("/nonexistent/micropython.tar.gz")
+    assert why is not None and ("MICROPY_SRC" in why or "apt-get install" in why)
+
+
+@pytest.mark.timeout(120)
+def test_board_manifest_freezes_every_firmware_module(arm_fw):
+    """board/manifest.py, read by MicroPython's own manifest tool (as a port's build does), freezes every
+    module of softhand_fw and softhand_shared under its import name."""
+    sys.path.insert(0, str(Path(arm_fw["mp_tree"]) / "tools"))
+    try:
+        import manifestfile
+    finally:
+        sys.path.pop(0)
+    m = manifestfile.ManifestFile(manifestfile.MODE_FREEZE, {"MPY_DIR": arm_fw["mp_tree"],
+                                                            "PORT_DIR": arm_fw["mp_tree"] + "/ports/qemu",
+                                                            "BOARD_DIR": "", "MPY_LIB_DIR": ""})
+    m.execute(str(ROOT / "board" / "manifest.py"))
+    frozen = {r.target_path for r in m.files()}
+    want = {"softhand_fw/" + p.name for p in (ROOT / "board" / "softhand_fw").glob("*.py")}
+    want |= {"softhand_shared/" + p.name for p in (ROOT / "shared" / "softhand_shared").glob("*.py")}
+    assert frozen == want
+
+
+@pytest.mark.timeout(120)
+def test_build_cache_key_follows_frozen_sources(arm_fw, tmp_path):
+    """Same sources -> same build (reused); one changed frozen byte -> a different key (a rebuild)."""
+    import shutil
+    assert arm_build.build()["key"] == arm_fw["key"]
+    src_id = arm_fw["src_id"]
+    for d in ("board", "shared"):
+        shutil.copytree(ROOT / d, tmp_path / d, ignore=shutil.ignore_patterns("__pycache__"))
+    k0 = arm_build.cache_keys(tmp_path, src_id)
+    p = tmp_path / "board" / "softhand_fw" / "pi.py"
+    p.write_text(p.read_text() + "\n# changed\n")
+    k1 = arm_build.cache_keys(tmp_path, src_id)
+    assert k1[0] == k0[0] and k1[1] != k0[1]        # same objects, new firmware

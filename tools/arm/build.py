@@ -147,6 +147,23 @@ def _manifest(repo):
     return "\n".join(lines) + "\n", files
 
 
+def cache_keys(repo, src_id):
+    """(object-files key, firmware key, manifest text): the first covers the source and the flags, the
+    second also every frozen file's path and bytes."""
+    text, files = _manifest(Path(repo))
+    h = hashlib.sha256()
+    for part in (BUILD_VERSION, src_id, " ".join(MAKE_VARS)):
+        h.update(part.encode() + b"\0")
+    for um in sorted((HERE / "usermod").rglob("*")):
+        if um.is_file():
+            h.update(um.read_bytes() + b"\0")
+    flags_key = h.hexdigest()[:16]
+    h.update(text.encode())
+    for f in files:
+        h.update(str(f.relative_to(f.parents[1])).encode() + b"\0" + f.read_bytes() + b"\0")
+    return flags_key, h.hexdigest()[:16], text
+
+
 def build(repo=None, src=None, out=None, jobs=2, quiet=True):
     """Build (or reuse) the firmware; returns a dict: elf, key, ebss, estack, heap, stack, src, repo."""
     why = missing(src)
@@ -162,22 +179,13 @@ def build(repo=None, src=None, out=None, jobs=2, quiet=True):
         fcntl.flock(lk, fcntl.LOCK_EX)
         log = out / "build.log"
         tree, src_id = _mp_tree(src, out, log, jobs)
-        text, files = _manifest(repo)
-        h = hashlib.sha256()
-        for part in (BUILD_VERSION, src_id, " ".join(MAKE_VARS)):
-            h.update(part.encode() + b"\0")
-        for um in sorted((HERE / "usermod").rglob("*")):
-            if um.is_file():
-                h.update(um.read_bytes() + b"\0")
-        flags_key = h.hexdigest()[:16]
-        h.update(text.encode())
-        for f in files:
-            h.update(str(f.relative_to(f.parents[1])).encode() + b"\0" + f.read_bytes() + b"\0")
-        key = h.hexdigest()[:16]
+        flags_key, key, text = cache_keys(repo, src_id)
         fw = out / ("fw-" + key)
         info_p = fw / "info.json"
         if info_p.exists():
-            return json.loads(info_p.read_text())
+            info = json.loads(info_p.read_text())
+            info["mp_tree"] = str(tree)
+            return info
         if not quiet:
             print("building MicroPython (qemu %s, armv6m) with the firmware of %s ..." % (BOARD, repo),
                   file=sys.stderr)
@@ -204,6 +212,7 @@ def build(repo=None, src=None, out=None, jobs=2, quiet=True):
         if fw.exists():
             shutil.rmtree(fw)
         tmp.rename(fw)
+        info["mp_tree"] = str(tree)
         return info
 
 
