@@ -259,3 +259,18 @@ def test_build_cache_key_follows_frozen_sources(arm_fw, tmp_path):
     p.write_text(p.read_text() + "\n# changed\n")
     k1 = arm_build.cache_keys(tmp_path, src_id)
     assert k1[0] == k0[0] and k1[1] != k0[1]        # same objects, new firmware
+
+
+@pytest.mark.timeout(600)
+def test_bench_arm_runs_at_quick_size(arm_fw):
+    """tools/bench_arm.py's code paths at small sizes (the figures are the bench's, not judged here)."""
+    fig, md = bench_arm.measure(quick=True, overrun_seconds=1.0, log=print)
+    print(md)
+    c = fig["cost"]
+    assert 2 * 1000 > c["instr_per_tick"] > 500          # QEMU's clock: measured, not assumed
+    ins = c["instr"]
+    assert 0 < ins["sensing"] and 0 < ins["estimation"] and 0 < ins["control"] and 0 < ins["encode"]
+    assert ins["step"] < ins["total"]
+    assert c["states"] == [2, 2, 2] and fig["cost_issue"]["states"] == [2, 2, 1]
+    assert fig["memory"]["boot_bytes"] > 0 and fig["overruns"]["steps"] > 0
+    assert "| **whole-hand step** |" in md and "overruns" in md

@@ -26,8 +26,9 @@ in and the native emitter on, and measures there:
 - overruns: ``Controller.run()`` itself (the main loop, 200 Hz, telemetry at 100 Hz over the UART) for
   ``--overrun-seconds`` of the firmware's clock at ``-icount shift=4``: one ticks_us unit is then 97.7
   instructions, i.e. an RP2040 at 125 MHz with CPI 1.28. Prints the loop's overrun count, steps and
-  max_step_us. ADC codes frozen in the holding state (the test plant costs ~100k instructions per simulated
-  ms on this VM; a board's ADC read is C); if a finger leaves FORCE the step where it did is printed. The
+  max_step_us. ADC codes frozen in the holding state and the targets set to the forces they read (the test
+  plant costs ~100k instructions per simulated ms on this VM; a board's ADC read is C; a PI winding up
+  against a frozen force would trip the leak diagnostic); if a finger leaves FORCE, the step is printed. The
   serial link is the REPL's UART.
 
 Every figure is measured in this run; the calibration is fwplant.test_calibration() (the example
@@ -137,7 +138,13 @@ print("ARM " + json.dumps({"boot_bytes": boot, "peak_run_bytes": peak_run, "peak
 
 RUN = GRASP + r"""
 codes = rig.freeze()              # the plant stops: the test plant is not 32-bit-cheap (~100k instructions
-states = rig.states()             # per simulated ms here), a board's ADC read is C
+rig.live(20, collect_every=0)     # per simulated ms here), a board's ADC read is C
+# hold exactly what the frozen codes read, so the PI does not wind up against a force that cannot change
+# (the leak and duty diagnostics would trip on that after a while)
+r = rig.cmd(b"target %%d %%d %%d" %% tuple(f.est.fc_mN for f in rig.fingers))
+assert r.startswith(b"OK"), r
+rig.live(20, collect_every=0)
+states = rig.states()
 from softhand_fw import hal
 import time
 ctl = rig.ctl
@@ -310,14 +317,15 @@ def markdown(fig):
     o = fig.get("overruns")
     if o:
         L += ["", "Main loop (`Controller.run`, 200 Hz, telemetry 100 Hz) for %.0f s of firmware time at "
-              "`-icount shift=%d` (RP2040 at 125 MHz with CPI 1.28): **%s overruns** in %s steps, longest "
-              "step %s us, %s telemetry records sent (%s dropped); hand %s at the start, %s at the end "
+              "`-icount shift=%d` (RP2040 at 125 MHz with CPI 1.28): **%s overruns** in %s steps (%s were due), "
+              "longest step %s us, %s telemetry records sent (%s dropped); hand %s at the start, %s at the end "
               "(fault codes %s); %.0f s of host time." % (
                   o["seconds"], o["icount_shift"], "{:,}".format(o["overruns"]), "{:,}".format(o["steps"]),
+                  "{:,}".format(int(o["seconds"] * 1e6 // PERIOD_US)),
                   "{:,}".format(o["max_step_us"]), "{:,}".format(o["seq"]), "{:,}".format(o["tele_dropped"]),
                   ", ".join(state_names(o["states"])), ", ".join(state_names(o["states_end"])),
                   o.get("faults"), o["host_s"]),
-              "ADC codes frozen in the holding state; %s." % (
+              "ADC codes frozen in the holding state, targets set to the forces they read; %s." % (
                   "the hand held in FORCE throughout" if o["left_force_at_step"] < 0 else
                   "a finger left FORCE at loop step %d (fault codes %s), so later steps cost less" % (
                       o["left_force_at_step"], o["faults_then"]))]
