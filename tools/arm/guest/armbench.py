@@ -224,46 +224,40 @@ class Rig:
         return out
 
 
+def _no_noise(amp):
+    return 0
+
+
 class Sampled:
-    """fwplant's FakeMachine with every ADC code computed BEFORE the step (``refresh()``, after the plant
-    advanced) and only looked up inside it: fwplant's sensor model multiplies past 2**30 (and its noise
-    generator is 32-bit), which on this 32-bit VM allocates, so under heap_lock only the firmware's own
-    work may run. The lookup itself allocates nothing (small ints, dict/list reads)."""
+    """fwplant's FakeMachine with every sensor value computed BEFORE the step (``refresh()``, after the
+    plant advanced) and only looked up inside it: fwplant's sensor model multiplies past 2**30 (and its
+    noise generator is 32-bit), which on this 32-bit VM allocates, so under heap_lock only the firmware's
+    own work may run. The fingers' bend/force/pressure models are replaced by lookups of the refreshed
+    values (noise included) and the plant's noise by 0; fwplant's read_channel (mux decoding, clamping)
+    runs unchanged and allocates nothing."""
 
     def __init__(self, m):
         self.m = m
-        self.orig = m.read_channel
-        self.native = {}
-        self.mux_codes = [0] * 16
-        m.read_channel = self.read
+        self.codes = [[0, 0, 0] for _ in range(3)]
+        for i in range(3):
+            f = m.plant.fingers[i]
+            c = self.codes[i]
+            f.bend_counts = lambda c=c: c[0]
+            f.force_counts = lambda noise, c=c: c[1]
+            f.press_counts = lambda c=c: c[2]
+        m.plant.noise = _no_noise
+        self.refresh()
 
     def refresh(self):
-        """Every channel's code from fwplant's own model (mux channels: the select pins set for each)."""
-        m = self.m
-        for pid in m.chan:
-            self.native[pid] = self.orig(pid)
-        if m.mux is not None:
-            sel = [m.pins[p] for p in m.mux["sel"]]
-            saved = [p.v for p in sel]
-            for n in range(16):
-                if m.mux_chan[n] is not None:
-                    for b in range(4):
-                        sel[b].v = (n >> b) & 1
-                    self.mux_codes[n] = self.orig(m.mux["sig"])
-            for b in range(4):
-                sel[b].v = saved[b]
-
-    def read(self, pin_id):
-        m = self.m
-        if m.mux is not None and pin_id == m.mux["sig"]:
-            sel = m.mux["sel"]
-            n = 0
-            for b in range(4):
-                p = m.pins.get(sel[b])
-                if p is not None and p.v:
-                    n |= 1 << b
-            return self.mux_codes[n]
-        return self.native.get(pin_id, 0)
+        pl = self.m.plant
+        noise = fwplant.Plant.noise
+        FP = fwplant.FingerPlant
+        for i in range(3):
+            f = pl.fingers[i]
+            c = self.codes[i]
+            c[0] = FP.bend_counts(f) + noise(pl, 2)
+            c[1] = FP.force_counts(f, noise(pl, f.noise_mN))
+            c[2] = FP.press_counts(f)
 
 
 def locked_steps(rig, smp, n, watch=None):
