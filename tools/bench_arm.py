@@ -96,7 +96,8 @@ K = armbench.instr_per_tick()
 states = rig.states()
 codes = rig.freeze()
 st = rig.stages(%d, %r)
-print("ARM " + json.dumps({"instr_per_tick": K, "states": states, "codes": codes, "ticks": st, "n": %d,
+loops = armbench.emitter_loops(%d)
+print("ARM " + json.dumps({"instr_per_tick": K, "loops": loops, "states": states, "codes": codes, "ticks": st, "n": %d,
                            "states_end": rig.states(), "fc_mN": [f.est.fc_mN for f in rig.fingers]}))
 """
 
@@ -202,7 +203,7 @@ SCENARIOS = {"2 FORCE + 1 APPROACH": ((3000, 3000, 6000), 700, ("empty", "step",
 
 def run_cost(info, cal, n=200, scenario="3 FORCE (holding)", timeout=600):
     objs, warm, stages = SCENARIOS[scenario]
-    code = prelude(info, cal) + COST % ((objs,) + TARGETS_MN + (warm, n, stages, n))
+    code = prelude(info, cal) + COST % ((objs,) + TARGETS_MN + (warm, n, stages, 100 * n, n))
     r = _arm_json(qemu.run(info, code, timeout=timeout, icount_shift=0))
     k = r["instr_per_tick"]
     t = r["ticks"]
@@ -218,6 +219,8 @@ def run_cost(info, cal, n=200, scenario="3 FORCE (holding)", timeout=600):
         ins["control"] = per("control", "stubs")
     r["instr"] = ins
     r["scenario"] = scenario
+    lp = r["loops"]
+    r["loop_instr"] = {m: (lp["%s_%d" % (m, lp["n"])] - lp["%s_0" % m]) * k / lp["n"] for m in ("bytecode", "viper")}
     return r
 
 
@@ -295,6 +298,9 @@ def markdown(fig):
         v = ins[k]
         L.append("| %s | %s | %.0f | %.1f %% |" % (label, "{:,}".format(int(round(v))), _us(v),
                                                    100 * _us(v) / PERIOD_US))
+    li = c["loop_instr"]
+    L += ["", "Integer loop `x = (x + i * 3) & 0xFFFF`: %.0f instructions per iteration as bytecode, %.0f as "
+          "frozen viper (%.0fx)." % (li["bytecode"], li["viper"], li["bytecode"] / li["viper"])]
     ci = fig.get("cost_issue")
     if ci:
         L += ["", "%s (the issue's case: %s -> %s over the %d measured steps): step **%s**, telemetry line %s, "

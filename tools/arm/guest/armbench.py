@@ -4,6 +4,7 @@ tools/bench_arm.py and tests/test_arm_fw.py).
 - ``instr_per_tick()``: ARMv6-M instructions per time.ticks_us() unit, measured with an asm_thumb loop of
   exactly 2 instructions per iteration (QEMU's -icount advances the guest clock per instruction; the
   port's SysTick arithmetic and QEMU's nRF51 clock decide how many make one "microsecond").
+- ``emitter_loops(n)``: the same integer loop as bytecode and as viper (frozen with -march=armv6m).
 - ``Rig(calib_path, profile, pressure)``: fwplant's plant + fake machine + virtual clock around the real
   ``app.build()``; ``m0`` = gc.mem_alloc() before the firmware is imported (the plant is the test's, not
   the firmware's), ``boot`` = bytes above m0 after build(), ``peak`` = the highest bytes above m0 seen
@@ -36,6 +37,35 @@ def instr_per_tick(n=2000000):
     _spin(n)
     d = time.ticks_diff(time.ticks_us(), t)
     return 2 * n / d
+
+
+@micropython.viper
+def _loop_viper(n: int) -> int:
+    x = 0
+    i = 0
+    while i < n:
+        x = (x + i * 3) & 0xFFFF
+        i += 1
+    return x
+
+
+def _loop_bytecode(n):
+    x = 0
+    for i in range(n):
+        x = (x + i * 3) & 0xFFFF
+    return x
+
+
+def emitter_loops(n=20000):
+    """ticks for n iterations of x = (x + i * 3) & 0xFFFF as bytecode and as (frozen) viper, and n = 0."""
+    out = {}
+    for name, fn in (("bytecode", _loop_bytecode), ("viper", _loop_viper)):
+        for k in (0, n):
+            t = time.ticks_us()
+            fn(k)
+            out["%s_%d" % (name, k)] = time.ticks_diff(time.ticks_us(), t)
+    out["n"] = n
+    return out
 
 
 def profile(name="esp32s3", pressure=False):
