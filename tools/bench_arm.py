@@ -31,6 +31,9 @@ in and the native emitter on, and measures there:
   against a frozen force would trip the leak diagnostic); if a finger leaves FORCE, the step is printed. The
   serial link is the REPL's UART.
 
+Counts are exact for one build; between builds freezing different code they move by a few per cent
+(MicroPython's map lookup cache is indexed by qstr number, which the frozen names shift).
+
 Every figure is measured in this run; the calibration is fwplant.test_calibration() (the example
 calibration with 300 mN thresholds) unless ``--calib``. ``measure()`` returns (figures dict, markdown) for
 tools/bench.py.
