@@ -56,6 +56,10 @@ SWEEP_CYCLE_S = 2 * 45 * 0.2
 THESIS_WEIGHT_G = 108.2              # thesis 5.1.3: the battery used as a known load ...
 THESIS_WEIGHTS_G = (108.2, 216.4)    # ... once, then two of them
 G_N_PER_KG = 9.80665
+# `raw` readings averaged per known-load point. The FSR's noise is ~15 % of the load (thesis 5.1.3) and
+# correlated over ~20 ms: 20 readings (~0.2 s) left the fitted gain up to 15 % off on the simulated hand,
+# worse than the nominal constant's +-6 % part spread; 100 (~1 s per point) keep it within ~5 % (issue 12).
+FORCE_SAMPLES = 100
 HEX_CHUNK = 128                      # `calib data <hex>`: at most 128 hex characters (64 bytes) per line
 
 
@@ -610,13 +614,13 @@ def capture_bend(board, fingers, prepare, divider_ohm, samples=5):
     return out
 
 
-def capture_force(board, fingers, prepare, divider_ohm, weights_g=THESIS_WEIGHTS_G, samples=20):
+def capture_force(board, fingers, prepare, divider_ohm, weights_g=THESIS_WEIGHTS_G, samples=FORCE_SAMPLES):
     """Zero-load and known-load FSR captures: {finger: (mN_per_uS_q8, offset_uS, points)}.
 
     prepare(finger, force_n) loads the FSR with ``force_n`` (0 = unloaded; None = done). The line
     F = (G - offset) * gain is fitted by least squares through the zero-load point (thesis 5.1.3 checked the
     FSR with one and two 108.2 g batteries); points = [(force_n, G_uS), ...]. An FSR is noisy (the thesis
-    read 108.2 g as 107.65 g mean, 15.97 g std: 15 %), hence the default of 20 `raw` readings per point;
+    read 108.2 g as 107.65 g mean, 15.97 g std: 15 %), hence the default of FORCE_SAMPLES `raw` readings per point;
     it also remembers recent loads (hysteresis), so let it settle after bending or loading it.
     """
     out = {}
@@ -905,7 +909,8 @@ def add_parser(subparsers):
     q.add_argument("--base", help="calibration file to start from (default: the board's, else nominal values)")
     q.add_argument("-o", "--output", required=True, help="calibration JSON to write")
     q.add_argument("--flash", action="store_true", help="also write it to the board")
-    q.add_argument("--samples", type=int, default=20, help="`raw` readings averaged per point (default 20)")
+    q.add_argument("--samples", type=int, default=FORCE_SAMPLES,
+                   help="`raw` readings averaged per point (default %(default)s)")
     q.add_argument("--world", metavar="PATH", help="simulator only: its control path; the world rests the loads "
                    "on the FSR instead of asking you")
     q.add_argument("--settle", type=float, default=1.0,

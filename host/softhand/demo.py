@@ -1,6 +1,8 @@
 """``softhand demo`` (``make demo``): the whole job on a virtual board, with no hardware.
 
 1. start a VirtualBoard with a fresh flash folder and a plastic cup in the world (thesis 5.8);
+2-4: the user's calibration workflow, ``softhand.workflow`` (the same function the bench and scenarios with
+"calibration": "workflow" run):
 2. ``softhand deploy`` machinery (the real mpremote) puts the firmware on it and restarts it;
 3. bend and force calibration (thesis 4.3, 5.1): the world's jig holds each finger flat and at 90 degrees,
    then known loads (the thesis's 108.2 g battery) press each FSR;
@@ -34,6 +36,8 @@ from softhand.sim import vmproc
 from softhand.calibrate import CalibrateError
 from softhand.deploy import DeployError
 from softhand.recorder import RecorderError
+from softhand import workflow
+from softhand.workflow import WorkflowError, check_flash_confined  # noqa: F401  (check_flash_confined: tests use it from here)
 
 # MicroPython VM heap of the virtual board: None = the simulator's default (vmproc.DEFAULT_HEAPSIZE: the
 # plant and the firmware on a 64-bit VM; the firmware's own 128 KB budget is proven by tests/test_fw_heap.py).
@@ -44,7 +48,7 @@ LIFT_M = 0.30                       # thesis 5.8: lifted 30 cm ...
 ROTATE_DEG = 90                     # ... and rotated +-90 degrees about x
 
 
-class DemoError(Exception):
+class DemoError(WorkflowError):
     pass
 
 
@@ -69,7 +73,7 @@ def run_cli(args):
         summary = run_demo(args.out, quick=args.quick, speed=args.speed, seed=args.seed,
                            plant_seed=args.plant_seed, cycles=args.cycles, keep_flash=args.keep_flash,
                            heapsize=args.heap, progress=progress)
-    except (DemoError, link.LinkError, CalibrateError, DeployError, RecorderError) as e:
+    except (WorkflowError, link.LinkError, CalibrateError, DeployError, RecorderError) as e:
         progress("FAILED (%s): %s" % (type(e).__name__, e))
         return 1
     if args.json:
@@ -209,28 +213,6 @@ def outcome_of(truth, t_from_s, t_to_s):
     return "not gripped"
 
 
-def check_flash_confined(dev, flash_dir, timeout=30.0):
-    """Raise DemoError unless the virtual board on ``dev`` sees ``flash_dir`` as its "/".
-
-    Deploy and calibration write /main.py, /lib/..., /calib.json through the board: on a simulator whose
-    flash mount failed they would land in the host's own root. A marker file written here must show up in
-    the board's ``os.listdir('/')``.
-    """
-    import secrets
-    from softhand import deploy
-    marker = ".softhand-flash-%s" % secrets.token_hex(4)
-    path = Path(flash_dir) / marker
-    path.write_text("")
-    try:
-        out = deploy.Mpremote(dev).run(["exec", "import os; print('CONFINED', %r in os.listdir('/'))" % marker],
-                                       timeout=timeout, what="checking the flash mount")
-    finally:
-        path.unlink()
-    if "CONFINED True" not in out:
-        raise DemoError("the virtual board's / is not its flash folder %s (the simulator's flash mount "
-                        "failed?): refusing to write to it (board said: %r)" % (flash_dir, out.strip()[-200:]))
-
-
 class _Phase:
     """Consumes telemetry (every record to the recorder and to memory) while the demo waits."""
 
@@ -269,7 +251,7 @@ def _used_statuses(rec, targets):
 def run_demo(out_dir, quick=False, speed=DEMO_SPEED, seed=1, plant_seed=7, cycles=None, keep_flash=False,
              heapsize=None, progress=None):
     """Run the demo (see the module doc); return the summary dict. Raises DemoError / LinkError."""
-    from softhand import calibrate, deploy
+    from softhand import calibrate
     from softhand.recorder import TelemetryRecorder
     from softhand.sim.vboard import VirtualBoard
     from softhand.sim.world_client import send_event
@@ -297,42 +279,22 @@ def run_demo(out_dir, quick=False, speed=DEMO_SPEED, seed=1, plant_seed=7, cycle
     try:
         dev = vb.start()
         progress("virtual board (plant seed %d, noise seed %d, speed %g) on %s" % (plant_seed, seed, speed, dev))
-        check_flash_confined(dev, flash)
-        # .mpy: the board then need not compile ~150 KB of source in its 128 KB heap (as on a real Pico)
-        dep = deploy.deploy(dev, mpy=True, profile="pico", progress=lambda m: progress("deploy: " + m))
-        summary["deploy"] = {k: dep[k] for k in ("seconds", "bytes", "mpy_version", "arch", "firmware")}
-        summary["deploy"]["files"] = len(dep["copied"])
+        # -- steps 1-5 of the user's calibration workflow (softhand.workflow: deploy, bend two-point, FSR with
+        # known weights, free-space sweep, BIC fit, flash), the same function the bench and scenarios use
+        summary["deploy"] = workflow.prepare_board(dev, flash, profile="pico", progress=progress)
         with link.Board.open(dev) as b:
             info = b.ensure_running()
             progress("firmware %s, protocol %s, calibration %s" % (
                 info.get("fw"), info.get("proto"), "valid" if info.get("calib") else "none"))
             world = str(control)
-
-            # -- sensor calibration: flex two-point (jig at 0 / 90 deg), FSR zero + 108.2 g (thesis 5.1)
-            base = calibrate.nominal_calibration("virtual pico")
-            div = base["divider_ohm"]
-            progress("calibrating bend sensors (jig at 0 and 90 deg)")
-            bend = calibrate.capture_bend(b, [1, 2, 3], calibrate.world_positioner(world, "bend", 0.3 / speed), div)
-            progress("calibrating FSRs (no load, 108.2 g)")
+            settle = workflow.SETTLE_S / speed
             # --quick: fewer averaged readings per load point (the FSR's 0.15 N noise then shows more)
-            fsr = calibrate.capture_force(b, [1, 2, 3], calibrate.world_positioner(world, "force", 0.3 / speed), div,
-                                          samples=8 if quick else 20)
-            sensors_cal = calibrate.update_sensors(base, bend=bend, fsr=fsr)
-            calibrate.flash_calibration(b, sensors_cal)
-            summary["sensors"] = {str(f): {"r0_ohm": int(bend[f][0]), "r90_ohm": int(bend[f][1]),
-                                           "fsr_mN_per_uS_q8": fsr[f][0], "fsr_offset_uS": fsr[f][1]}
-                                  for f in (1, 2, 3)}
-
-            # -- free-space sweep on every finger, BIC fit, flash (thesis 4.3, 3.3.2, 5.3)
-            progress("calibration sweep, %d cycle(s) on every finger" % cycles)
-            sweep_csv = out / "sweep.csv"
-            sw = calibrate.record_sweep(b, "all", cycles, str(sweep_csv), progress=_coarse_progress(progress))
-            progress("fitting (BIC over degrees 1-10, plausibility check)")
-            fit = calibrate.fit_file(str(sweep_csv), sensors_calib=sensors_cal, out_json=str(out / "calib.json"),
-                                     plot_dir=str(figs_dir))
-            cal = fit["calibration"]
-            got = calibrate.flash_calibration(b, cal)
-            progress("calibration %s flashed" % got)
+            wf = workflow.calibrate_hand(b, calibrate.world_positioner(world, "bend", settle),
+                                         calibrate.world_positioner(world, "force", settle), out, cycles=cycles,
+                                         force_samples=workflow.FORCE_SAMPLES_QUICK if quick else workflow.FORCE_SAMPLES,
+                                         plot_dir=figs_dir, progress=progress)
+            fit, got, sw = wf["fit"], wf["checksum"], wf["sweep"]
+            summary["sensors"] = wf["sensors"]
             fingers_fit = [fit["fingers"][str(f)] for f in (1, 2, 3)]
             summary.update(
                 degrees=[ff["degree"] for ff in fingers_fit],
@@ -457,18 +419,6 @@ def run_demo(out_dir, quick=False, speed=DEMO_SPEED, seed=1, plant_seed=7, cycle
 
 
 STATUS_NAMES = ("IDLE", "MOVING", "CONTACT", "HOLDING", "NO_OBJECT", "LOST", "FAULT")
-
-
-def _coarse_progress(progress):
-    """A record_sweep progress callback that reports every 20 % (readable in a log, no redrawn bar)."""
-    last = [-1]
-
-    def show(frac, rows):
-        step = int(frac * 5)
-        if step > last[0]:
-            last[0] = step
-            progress("sweep %3d %%, %d rows" % (int(frac * 100), rows))
-    return show
 
 
 def _plant_events(truth):

@@ -417,6 +417,11 @@ def _install_calibration(sc, flash, tmp, heapsize, deadline):
     if isinstance(cal, dict):
         (flash / "calib.json").write_text(json.dumps(cal))
         return {"source": "inline", "checksum": cal.get("checksum")}
+    if cal == "workflow":
+        obj, info = workflow_calibration(sc, tmp / "wfcal", heapsize=heapsize)
+        from softhand_shared import calib as calibmod
+        (flash / "calib.json").write_text(calibmod.dumps(obj))
+        return info
     if cal == "auto":
         obj, info = auto_calibration(sc, tmp / "autocal", heapsize=heapsize,
                                      timeout_s=max(30.0, deadline - time.monotonic()))
@@ -426,6 +431,27 @@ def _install_calibration(sc, flash, tmp, heapsize, deadline):
     src = Path(cal)
     shutil.copyfile(src, flash / "calib.json")
     return {"source": str(src)}
+
+
+def workflow_calibration(sc, workdir, heapsize=None, speed=None, cycles=None, progress=None):
+    """Calibrate sc's hand with the user's whole workflow (softhand.workflow: deploy with mpremote, bend
+    two-point capture on the world's jig, FSR capture with the thesis's known weights, free-space sweep, fit,
+    flash) on a virtual board of the same plant_seed in REAL time (``calibration_speed``, default 1.0,
+    virtual seconds per wall second; ``calibration_cycles`` sweep cycles, default 2). Unlike "auto", the
+    FSR gain and the flex R0/R90 are then measured on this very hand. Returns (calibration dict, info)."""
+    from softhand import workflow
+    speed = float(speed or sc.get("calibration_speed", 1.0))
+    cycles = int(cycles or sc.get("calibration_cycles", workflow.SWEEP_CYCLES))
+    res = workflow.calibrate_virtual_hand(sc["plant_seed"], sc["seed"] + 1000003, workdir, speed=speed,
+                                          cycles=cycles, heapsize=heapsize, profile=sc.get("profile", "pico"),
+                                          progress=progress)
+    obj = res["calibration"]
+    sw = res["sweep"]
+    return obj, {"source": "workflow", "checksum": res["checksum"], "sensors": res["sensors"],
+                 "degrees": {k: v.get("degree") for k, v in res["fit"]["fingers"].items()},
+                 "sweep": {"records": sw["records"], "gaps": sw["gaps"], "crc_errors": sw["crc_errors"]},
+                 "seconds": res["seconds"], "speed": speed, "cycles": cycles,
+                 "fsr_gain": workflow.gain_errors(res, sc["plant_seed"])}
 
 
 def sweep_scenario(sc, cycles=2):
