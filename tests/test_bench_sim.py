@@ -20,7 +20,7 @@ pytestmark = [pytest.mark.vm, pytest.mark.timeout(300), pytest.mark.xdist_group(
 
 @pytest.fixture(scope="module")
 def sb(tmp_path_factory):
-    s = B.SimBench(tmp_path_factory.mktemp("simbench"), timeout_s=240)
+    s = B.SimBench(tmp_path_factory.mktemp("simbench"), timeout_s=240, cal_cycles=1, cal_quick=True)
     s.calibrate(1)
     return s
 
@@ -31,7 +31,12 @@ def _num(v):
 
 def test_calibration_and_accuracy(sb):
     import bench_acc
-    assert sb.cal_info[1]["rows"] > 100
+    ci = sb.cal_info[1]
+    assert ci["source"] == "workflow" and ci["rows"] > 100
+    # the hand's own FSR gain was measured (not the nominal constant) and compared with the plant's truth
+    assert [g["finger"] for g in ci["fsr_gain"]] == [1, 2, 3]
+    assert all(_num(g["calibrated_err_pct"]) and _num(g["true_mN_per_uS"]) for g in ci["fsr_gain"])
+    assert [g["calibrated_mN_per_uS"] for g in ci["fsr_gain"]] != [g["nominal_mN_per_uS"] for g in ci["fsr_gain"]]
     rows = bench_acc.calibration_accuracy(sb.cals[1], sb.sweep_csv(1))
     assert [r["finger"] for r in rows] == [1, 2, 3]
     for r in rows:
@@ -43,24 +48,48 @@ def test_contact_and_free_space(sb):
     cd = B.contact_detection(sb, [(1, 2)], dur=8.0)
     assert [r["finger"] for r in cd] == [1, 2, 3]
     assert any(r["detect_s"] is not None for r in cd)        # the can is in reach: contact is seen
-    fs = B.free_space(sb, [(1, 101)], 1)
+    fs = B.free_space(sb, [(1, 101)], 1, method=[])
     assert fs[0]["attempts"] == 1 and len(fs[0]["false"]) == 3
     assert fs[0]["virtual_s"] >= 12.0
 
 
 def test_estimation_and_one_finger(sb):
-    ee = B.estimation_error(sb, 1, (55.0,), (2000,), hold_s=1.0)
+    ee = B.estimation_error(sb, [(1, 12, 55.0, 2000)], hold_s=1.0)
     assert len(ee) == 3 and all(_num(r["mean_true_n"]) for r in ee)
-    of = B.one_finger(sb, 1, targets_mN=(2500,), gains={"Kp 10 Ki 1.5": B.GAINS["Kp 10 Ki 1.5"]}, dur=9.0)
+    assert all(r["plant_seed"] == 1 and r["seed"] == 12 for r in ee)
+    of = B.one_finger(sb, [(1, 21, "Kp 10 Ki 1.5", 2500)], gains={"Kp 10 Ki 1.5": B.GAINS["Kp 10 Ki 1.5"]}, dur=9.0)
     assert of[0]["detect_s"] is not None and _num(of[0]["rmse_true_from_contact_n"])
 
 
 def test_three_finger_step_and_grasp(sb):
-    st = B.three_finger_step(sb, 1, t_change=7.0, dur=9.0)
+    st = B.three_finger_step(sb, 1, 31, t_change=7.0, dur=9.0)
     assert len(st["closed"]) == 3 and len(st["open"]) == 3
     assert all(len(o["duty_u16"]) == 2 for o in st["open"])
-    gt = B.grasp_trials(sb, ("paper_cup",), (B.BEST_LEVEL["paper_cup"],), 1, [1])
+    gt = B.grasp_trials(sb, ("paper_cup",), (B.BEST_LEVEL["paper_cup"],), 1, [1], seeds=[4242])
+    assert gt[0]["seed"] == 4242
     assert gt[0]["outcome"] in ("held", "dropped", "deformed", "released", "untouched")
+
+
+def test_method_parameters_are_applied_and_an_unknown_key_fails_loudly(sb):
+    # a known key: the firmware takes it (its reply is checked by SimBench.run) and the run goes on
+    kp = B.GAINS["Kp 10 Ki 1.5"][0]
+    r = sb.run(B._base(1, 5, {"kind": "none"}, 1.0, [{"t": 0.5, "do": "host", "line": "get kp"}]), method=[("kp", kp)])
+    got = [h for h in r["host"] if h["line"] == "get kp"][0]["reply"]
+    assert got["ok"] and got["data"] == {"kp": kp}
+    # a key the firmware does not know must not be skipped silently
+    with pytest.raises(RuntimeError, match="refused by the firmware"):
+        sb.run(B._base(1, 5, {"kind": "none"}, 1.0, []), method=[("no_such_param", 1)])
+    with pytest.raises(ValueError):
+        B.parse_methods("thesis,ctl")
+    assert B.parse_methods("thesis,ctl=1+est=2") == [("thesis", []), ("ctl=1+est=2", [("ctl", 1), ("est", 2)])]
+
+
+def test_seed_plan_is_reproducible_and_changes_with_the_master_seed():
+    a, b, c = B.SeedPlan(1), B.SeedPlan(1), B.SeedPlan(2)
+    assert a.draw("grasps", 5) == b.draw("grasps", 5)
+    assert a.draw("grasps", 5) != c.draw("grasps", 5)
+    assert a.draw("grasps", 5) != a.draw("contact", 5)
+    assert len(set(a.draw("grasps", 50))) == 50
 
 
 def test_report_writer_and_telemetry(tmp_path):
@@ -73,5 +102,10 @@ def test_report_writer_and_telemetry(tmp_path):
     assert "## 4. Telemetry throughput" in text and "## Targets" in text and "Quick mode" in text
     assert "not measured" in text          # sections not run are marked so in the targets table
     import json
-    rows = json.loads(js.read_text())["telemetry"]["rows"]
+    data = json.loads(js.read_text())
+    assert data["meta"]["master_seed"] == 1 and data["meta"]["commit"] and data["meta"]["plant_seeds"] == [1]
+    rows = data["results"]["telemetry"]["rows"]
     assert [r["requested_hz"] for r in rows] == [100, 1000] and all(r["records"] > 0 for r in rows)
+    # measured while the hand holds the can, with the firmware's own dropped records counted
+    assert all(r["all_holding"] and r["longest_record_bytes"] > 100 and r["fw_tele_dropped"] is not None
+               for r in rows)

@@ -6,8 +6,9 @@ from its telemetry (200 Hz, every control step; t_ms is the firmware's clock); t
 the world's truth log (``record_truth``, every ``TRUTH_MS``). The two clocks are aligned on the first
 non-zero valve duty, which both logs contain (error below one truth period).
 
-Calibrations are made as a user would (scenario.auto_calibration: a free-space sweep of that very hand,
-fitted by softhand.calibrate), once per plant seed, and passed inline to every scenario of that hand.
+Calibrations are made as a user makes them (softhand.workflow, the workflow `softhand demo` runs: deploy,
+bend two-point capture, FSR capture with known weights, free-space sweep, fit, flash) on a real-time
+virtual board of that very hand, once per plant seed, and passed inline to every scenario of that hand.
 Nothing here changes the plant: objects use the simulator's defaults except where a protocol says where
 the object sits (e.g. contact angle for "several finger configurations").
 """
@@ -35,50 +36,143 @@ BEST_LEVEL = {"plastic_cup": 4, "paper_cup": 2}     # the thesis's green columns
 GAINS = {"Kp 20 Ki 3": (13107, 1966), "Kp 10 Ki 1.5": (6554, 983)}   # duty_u16 per N, per N s
 
 
-class SimBench:
-    """Calibrations per plant seed + a template flash; ``run(sc)`` runs one scenario on a copy of it."""
+# Named firmware methods the quality protocols run side by side on the same hands and seeds: each is a list
+# of `set KEY VALUE` commands sent after calibration, before the protocol's own commands. "thesis" = the
+# firmware's defaults (thesis PI and estimator). Extend here or give `--methods thesis,ctl=1,ctl=1+est=1`.
+METHODS = {"thesis": []}
 
-    def __init__(self, workdir, heapsize=HEAP, timeout_s=600):
+
+def parse_methods(text):
+    """"thesis,ctl=1,ctl=1+est=2" -> [(name, [(key, value), ...]), ...]; names from METHODS or key=value
+    lists joined by '+'. ValueError on a malformed entry (the firmware refuses an unknown key at run time)."""
+    out = []
+    for name in [t.strip() for t in text.split(",") if t.strip()]:
+        if name in METHODS:
+            out.append((name, list(METHODS[name])))
+            continue
+        sets = []
+        for kv in name.split("+"):
+            k, sep, v = kv.partition("=")
+            if not sep or not k.strip() or not v.strip().lstrip("-").isdigit():
+                raise ValueError("method %r: give a name from %s or KEY=INT[+KEY=INT...]" % (name, sorted(METHODS)))
+            sets.append((k.strip(), int(v)))
+        out.append((name, sets))
+    if not out:
+        raise ValueError("no method given")
+    return out
+
+
+class SeedPlan:
+    """Object and noise seeds for every attempt, drawn from one master seed (printed in the report): a rerun
+    with another --seed gives new instances; every method gets the same seeds for the same attempt."""
+
+    def __init__(self, master):
+        self.master = int(master)
+
+    def draw(self, protocol, n):
+        import random
+        rng = random.Random("%d/%s" % (self.master, protocol))
+        return [rng.randrange(1, 2 ** 31 - 1) for _ in range(n)]
+
+
+class SimBench:
+    """Calibrations per plant seed (the user's workflow, softhand.workflow) + a template flash; ``run(sc)``
+    runs one scenario on a copy of it."""
+
+    def __init__(self, workdir, heapsize=HEAP, timeout_s=600, cal_speed=1.0, cal_cycles=2, cal_quick=False,
+                 master_seed=1, cal_jobs=4, cal_kind="workflow"):
         self.dir = Path(workdir)
         self.dir.mkdir(parents=True, exist_ok=True)
         self.heap = heapsize
         self.timeout = timeout_s
+        self.cal_speed = cal_speed
+        self.cal_cycles = cal_cycles
+        self.cal_quick = cal_quick
+        self.cal_jobs = cal_jobs
+        if cal_kind not in ("workflow", "auto"):
+            raise ValueError("calibration must be workflow or auto")
+        self.cal_kind = cal_kind
+        self.plan = SeedPlan(master_seed)
         self.flash_tpl = S.build_flash(self.dir / "flash_tpl", mpy=True)
         self.cals = {}
         self.cal_info = {}
         self.lock = threading.Lock()
+        self._cal_locks = {}
         self.n = 0
+        self.virtual_s = 0.0        # totals over every scenario run: what the section cost, to extrapolate sizes
+        self.vm_cpu_s = 0.0
+        self.vm_wall_s = 0.0
+
+    def calibrate_all(self, plant_seeds):
+        """Calibrate these hands, ``cal_jobs`` at a time (virtual boards in real time: mostly waiting)."""
+        with ThreadPoolExecutor(max_workers=max(1, self.cal_jobs)) as ex:
+            list(ex.map(self.calibrate, plant_seeds))
 
     def calibrate(self, plant_seed):
+        from softhand import workflow
         with self.lock:
+            lk = self._cal_locks.setdefault(plant_seed, threading.Lock())
+        with lk:
             if plant_seed in self.cals:
                 return self.cals[plant_seed]
-        # a sweep can fail (e.g. a fault latched mid-sweep): a user would repeat it; so do we, with new
-        # noise, and the report lists the failed attempts
-        failed = []
-        obj = info = None
-        for s in (7, 8, 9, 10):
-            sc = S.load_scenario({"plant_seed": plant_seed, "seed": s})
-            try:
-                obj, info = S.auto_calibration(sc, self.dir / ("cal%d" % plant_seed), heapsize=self.heap,
-                                               timeout_s=self.timeout)
-                break
-            except Exception as e:           # ScenarioError, CalibrateError
-                failed.append("sweep seed %d: %s" % (s, str(e)[:200]))
-        if obj is None:
-            raise RuntimeError("plant %d could not be calibrated: %s" % (plant_seed, "; ".join(failed)))
-        info = dict(info, failed_attempts=failed)
-        with self.lock:
-            self.cals[plant_seed] = obj
-            self.cal_info[plant_seed] = info
-        return obj
+            # a calibration can fail (a fault latched mid-sweep, a stalled virtual board): a user would repeat
+            # it; so do we, with new noise, and the report lists the failed attempts
+            failed = []
+            res = None
+            for s in self.plan.draw("calibration/%d" % plant_seed, 3):
+                try:
+                    if self.cal_kind == "auto":
+                        res = self._auto(plant_seed, s)
+                        break
+                    res = workflow.calibrate_virtual_hand(plant_seed, s, self.cal_dir(plant_seed), speed=self.cal_speed,
+                                                          cycles=self.cal_cycles, quick=self.cal_quick,
+                                                          heapsize=self.heap)
+                    break
+                except Exception as e:           # CalibrateError, LinkError, DeployError, WorkflowError
+                    failed.append("noise seed %d: %s: %s" % (s, type(e).__name__, str(e)[:200]))
+            if res is None:
+                raise RuntimeError("plant %d could not be calibrated: %s" % (plant_seed, "; ".join(failed)))
+            fit = res["fit"]
+            info = {"source": self.cal_kind, "seed": res["seed"], "seconds": res["seconds"], "speed": res["speed"],
+                    "cycles": self.cal_cycles, "rows": sum(res["sweep"]["rows"].values()),
+                    "sweep_gaps": res["sweep"]["gaps"], "checksum": res["checksum"], "sensors": res["sensors"],
+                    "degrees": {k: v.get("degree") for k, v in fit["fingers"].items()},
+                    "fsr_gain": workflow.gain_errors(res, plant_seed), "failed_attempts": failed}
+            with self.lock:
+                self.cals[plant_seed] = res["calibration"]
+                self.cal_info[plant_seed] = info
+            return res["calibration"]
+
+    def _auto(self, plant_seed, seed):
+        """The former way ("before" figures): a headless sweep fitted on NOMINAL sensor constants
+        (scenario.auto_calibration); no bend or force capture, so the FSR gain stays the nominal one."""
+        from softhand import calibrate
+        obj, info = S.auto_calibration({"plant_seed": plant_seed, "seed": seed}, self.cal_dir(plant_seed),
+                                       heapsize=self.heap, timeout_s=self.timeout, cycles=self.cal_cycles)
+        nom = calibrate.nominal_calibration()["fingers"]
+        sensors = {str(i + 1): {"r0_ohm": f["bend"]["r0_ohm"], "r90_ohm": f["bend"]["r90_ohm"],
+                                "fsr_mN_per_uS_q8": f["fsr"]["mN_per_uS_q8"], "fsr_offset_uS": f["fsr"]["offset_uS"]}
+                   for i, f in enumerate(obj["fingers"])}
+        return {"calibration": obj, "checksum": obj.get("checksum"), "sensors": sensors, "seed": seed,
+                "seconds": 0.0, "speed": None, "sweep": {"rows": {"all": info["rows"]}, "gaps": 0},
+                "fit": {"fingers": {k: {"degree": v} for k, v in info["degrees"].items()}},
+                "nominal": {"fsr_mN_per_uS_q8": [f["fsr"]["mN_per_uS_q8"] for f in nom]}}
+
+    def cal_dir(self, plant_seed):
+        return self.dir / ("cal%d" % plant_seed)
 
     def sweep_csv(self, plant_seed):
-        return self.dir / ("cal%d" % plant_seed) / "sweep.csv"
+        return self.cal_dir(plant_seed) / "sweep.csv"
 
-    def run(self, sc):
+    def run(self, sc, method=None):
+        """One scenario on a copy of the template flash with this hand's calibration. ``method``: a list of
+        (key, value) firmware parameters set at 0.25 s (after boot, before the protocol's commands); a
+        `set` the firmware refuses (unknown key, out of range) raises RuntimeError."""
         sc = dict(sc)
         sc["calibration"] = self.calibrate(sc["plant_seed"])
+        sets = ["set %s %d" % kv for kv in (method or [])]
+        if sets:
+            sc["events"] = [{"t": 0.25, "do": "host", "line": ln} for ln in sets] + list(sc.get("events", []))
         with self.lock:
             self.n += 1
             k = self.n
@@ -89,8 +183,17 @@ class SimBench:
                                workdir=self.dir / ("run%04d" % k) / "tmp")
         finally:
             shutil.rmtree(self.dir / ("run%04d" % k), ignore_errors=True)
+        t = r.get("timing", {})
+        with self.lock:
+            self.virtual_s += t.get("virtual_s") or 0.0
+            self.vm_cpu_s += t.get("vm_cpu_s") or 0.0
+            self.vm_wall_s += t.get("vm_wall_s") or 0.0
         if r.get("error"):
             raise RuntimeError("scenario failed: %s %s" % (r["error"], " | ".join(r.get("console", [])[-4:])))
+        for h in r.get("host", []):
+            if h["line"] in sets and not (h.get("reply") or {}).get("ok"):
+                raise RuntimeError("method parameter `%s` refused by the firmware: %s" % (
+                    h["line"], (h.get("reply") or {}).get("line", "no reply")))
         return r
 
 
@@ -222,12 +325,14 @@ def _base(plant_seed, seed, obj, duration_s, events, tele=True):
 
 
 # ------------------------------------------------------------------------------------------ protocols
-def contact_detection(sb, seeds, dur=16.0):
-    """Thesis 5.5: ramp +2 %/200 ms from 0 onto a rigid object (the simulator's can, touched at ~40 % duty)."""
+def contact_detection(sb, seeds, dur=16.0, method=None):
+    """Thesis 5.5: ramp +2 %/200 ms from 0 onto a rigid object (the simulator's can, touched at ~40 % duty).
+    seeds: [(plant_seed, seed), ...]."""
     rows = []
 
     def one(ps, s):
-        r = sb.run(_base(ps, s, {"kind": "rigid"}, dur, [{"t": 0.5, "do": "host", "line": "grasp 1000 1000 2000"}]))
+        r = sb.run(_base(ps, s, {"kind": "rigid"}, dur, [{"t": 0.5, "do": "host", "line": "grasp 1000 1000 2000"}]),
+                   method)
         off = clock_offset_s(r)
         det = detect_times(r, off)
         out = []
@@ -248,7 +353,7 @@ def contact_detection(sb, seeds, dur=16.0):
     return rows
 
 
-def free_space(sb, chunks, attempts_per_chunk, period=12.5):
+def free_space(sb, chunks, attempts_per_chunk, period=12.5, method=None):
     """Free-space approaches (no object): every contact detection is a false one. One approach: `clear`
     (a fault latched by the previous attempt would refuse the grasp; faults are counted), grasp, ramp to
     max closure, NO_OBJECT after 1 s, release; then the next, ``period`` s after the last (new noise in
@@ -263,7 +368,7 @@ def free_space(sb, chunks, attempts_per_chunk, period=12.5):
             ev.append({"t": t - 0.2, "do": "host", "line": "clear"})
             ev.append({"t": t, "do": "host", "line": "grasp 1000 1000 2000"})
             ev.append({"t": t + min(11.2, period - 0.25), "do": "host", "line": "release"})
-        r = sb.run(_base(ps, s, {"kind": "none"}, 0.5 + attempts_per_chunk * period, ev, tele=False))
+        r = sb.run(_base(ps, s, {"kind": "none"}, 0.5 + attempts_per_chunk * period, ev, tele=False), method)
         false = [0, 0, 0]
         noobj = [0, 0, 0]
         last = [None, None, None]
@@ -291,14 +396,14 @@ def free_space(sb, chunks, attempts_per_chunk, period=12.5):
         return list(ex.map(one, chunks))
 
 
-def estimation_error(sb, plant_seed, angles_deg, targets_mN, hold_s=6.0):
-    """Board F_c vs true force while holding a rigid object placed at several contact angles."""
-    jobs = [(a, t) for a in angles_deg for t in targets_mN]
+def estimation_error(sb, jobs, hold_s=6.0, method=None):
+    """Board F_c vs true force while holding a rigid object placed at several contact angles.
+    jobs: [(plant_seed, seed, contact angle deg, target mN), ...]."""
 
     def one(arg):
-        ang, tg = arg
-        r = sb.run(_base(plant_seed, 11 + int(ang), {"kind": "rigid", "contact_deg": ang}, 1.0 + 12.0 + hold_s,
-                         [{"t": 0.5, "do": "host", "line": "grasp %d %d %d" % (tg, tg, tg)}]))
+        ps, seed, ang, tg = arg
+        r = sb.run(_base(ps, seed, {"kind": "rigid", "contact_deg": ang}, 1.0 + 12.0 + hold_s,
+                         [{"t": 0.5, "do": "host", "line": "grasp %d %d %d" % (tg, tg, tg)}]), method)
         off = clock_offset_s(r)
         t1 = r["timing"]["virtual_s"] - 0.3
         t0 = t1 - 3.0
@@ -311,7 +416,7 @@ def estimation_error(sb, plant_seed, angles_deg, targets_mN, hold_s=6.0):
                 if t0 <= tv <= t1 and rec["fingers"][i]["state"] == 2:
                     errs.append(rec["fingers"][i]["fc_mN"] / 1000.0 - truth_at(ser, tv))
             tw = window(ser, t0, t1)
-            out.append({"angle_deg": ang, "target_n": tg / 1000.0, "finger": i + 1,
+            out.append({"plant_seed": ps, "seed": seed, "angle_deg": ang, "target_n": tg / 1000.0, "finger": i + 1,
                         "mean_true_n": sum(tw) / len(tw) if tw else float("nan"),
                         "mean_err_n": sum(errs) / len(errs) if errs else float("nan"),
                         "rms_err_n": rmse(errs, 0.0) if errs else float("nan"),
@@ -325,23 +430,23 @@ def estimation_error(sb, plant_seed, angles_deg, targets_mN, hold_s=6.0):
     return rows
 
 
-def one_finger(sb, plant_seed, targets_mN=(2500, 4000), gains=GAINS, dur=20.0):
-    """Thesis 5.7 gain experiment: finger 1 alone against the can, 2.5 N and 4 N, both gain sets."""
-    jobs = [(g, t) for g in gains for t in targets_mN]
+def one_finger(sb, jobs, gains=GAINS, dur=20.0, method=None):
+    """Thesis 5.7 gain experiment: finger 1 alone against the can, 2.5 N and 4 N, both gain sets.
+    jobs: [(plant_seed, seed, gain-set name in ``gains``, target mN), ...]."""
 
     def one(arg):
-        gname, tg = arg
+        ps, seed, gname, tg = arg
         kp, ki = gains[gname]
         ev = [{"t": 0.3, "do": "host", "line": "set kp %d" % kp}, {"t": 0.35, "do": "host", "line": "set ki %d" % ki},
               {"t": 0.5, "do": "host", "line": "grasp %d 0 0" % tg}]
-        r = sb.run(_base(plant_seed, 21, {"kind": "rigid"}, dur, ev))
+        r = sb.run(_base(ps, seed, {"kind": "rigid"}, dur, ev), method)
         off = clock_offset_s(r)
         td, _ = detect_times(r, off)[0]
         ser = truth_series(r, 0)
         end = r["timing"]["virtual_s"] - 0.2
         est = [(rec["t_ms"] / 1000.0 + off, rec["fingers"][0]["fc_mN"] / 1000.0) for rec in tele_list(r)]
         tgn = tg / 1000.0
-        res = {"gains": gname, "target_n": tgn, "detect_s": td}
+        res = {"plant_seed": ps, "seed": seed, "gains": gname, "target_n": tgn, "detect_s": td}
         if td is None:
             res["error"] = "no contact detected"
             return res
@@ -360,12 +465,18 @@ def one_finger(sb, plant_seed, targets_mN=(2500, 4000), gains=GAINS, dur=20.0):
         return list(ex.map(one, jobs))
 
 
-def three_finger_step(sb, plant_seed, t_change=10.0, dur=20.0):
+def three_finger_steps(sb, jobs, t_change=10.0, dur=20.0, method=None, open_loop=True):
+    """three_finger_step on every (plant_seed, seed) of jobs, two at a time."""
+    with ThreadPoolExecutor(max_workers=2) as ex:
+        return list(ex.map(lambda a: three_finger_step(sb, a[0], a[1], t_change, dur, method, open_loop), jobs))
+
+
+def three_finger_step(sb, plant_seed, seed=31, t_change=10.0, dur=20.0, method=None, open_loop=True):
     """Thesis fig. 5.20: all fingers 0 -> 3 N (from contact) then 3 -> 2 N; then the same plant driven
     open loop: the duty steps straight to the duties the closed loop ended at (no ramp, no feedback)."""
     ev = [{"t": 0.5, "do": "host", "line": "grasp 3000 3000 3000"},
           {"t": t_change, "do": "host", "line": "target 2000 2000 2000"}]
-    r = sb.run(_base(plant_seed, 31, {"kind": "rigid"}, dur, ev))
+    r = sb.run(_base(plant_seed, seed, {"kind": "rigid"}, dur, ev), method)
     off = clock_offset_s(r)
     det = detect_times(r, off)
     end = r["timing"]["virtual_s"] - 0.2
@@ -379,7 +490,7 @@ def three_finger_step(sb, plant_seed, t_change=10.0, dur=20.0):
               if t_change - 1.0 <= rec["t_ms"] / 1000.0 + off < t_change]
         u2 = [rec["fingers"][i]["duty_u16"] for rec in tele_list(r) if end - 1.0 <= rec["t_ms"] / 1000.0 + off]
         duties.append((int(sum(u3) / max(1, len(u3))), int(sum(u2) / max(1, len(u2)))))
-        row = {"finger": i + 1, "detect_s": td}
+        row = {"plant_seed": plant_seed, "seed": seed, "finger": i + 1, "detect_s": td}
         if td is not None:
             ref = [(t, 3.0 if t < t_change else 2.0) for t, _ in ser]
             vals = [(v - rv) for (t, v), (_, rv) in zip(ser, ref) if t >= td and t <= end]
@@ -395,12 +506,15 @@ def three_finger_step(sb, plant_seed, t_change=10.0, dur=20.0):
             row["rmse_true_hold_n"] = rmse_at(ser, ht, 2.0)
             row["rmse_true_last3_n"] = rmse(window(ser, end - 3.0, end), 2.0)
         rows.append(row)
-    # open loop on the same plant and seed
+    if not open_loop:
+        return {"closed": rows, "open": [], "min_time": [], "t_change": t_change, "dur": dur,
+                "plant_seed": plant_seed, "seed": seed}
+    # open loop on the same plant and seed (the plant's bound: the same for every method, run once)
     ev = []
     for i in range(3):
         ev.append({"t": 0.5, "do": "host", "line": "duty %d %d" % (i + 1, duties[i][0])})
         ev.append({"t": t_change, "do": "host", "line": "duty %d %d" % (i + 1, duties[i][1])})
-    r2 = sb.run(_base(plant_seed, 31, {"kind": "rigid"}, dur, ev))
+    r2 = sb.run(_base(plant_seed, seed, {"kind": "rigid"}, dur, ev))
     end2 = r2["timing"]["virtual_s"] - 0.2
     ol = []
     for i in range(3):
@@ -409,7 +523,7 @@ def three_finger_step(sb, plant_seed, t_change=10.0, dur=20.0):
         f2 = window(ser, end2 - 0.5, end2)
         v3 = sum(f3) / len(f3) if f3 else float("nan")
         v2 = sum(f2) / len(f2) if f2 else float("nan")
-        ol.append({"finger": i + 1, "duty_u16": duties[i], "final_n": (v3, v2),
+        ol.append({"plant_seed": plant_seed, "finger": i + 1, "duty_u16": duties[i], "final_n": (v3, v2),
                    "settle_up_s": settling_s(ser, 0.5, t_change, v3, 0.15),
                    "settle_down_s": settling_s(ser, t_change, end2, v2, 0.1)})
     # minimum-time open loop (the physical bound): full duty (max closure, 90 %) until the true force
@@ -417,18 +531,18 @@ def three_finger_step(sb, plant_seed, t_change=10.0, dur=20.0):
     # there. Settling is counted from the first touch (the closed loop's from its detection).
     full = 58982
     ev = [{"t": 0.5, "do": "host", "line": "duty %d %d" % (i + 1, full)} for i in range(3)]
-    ra = sb.run(_base(plant_seed, 31, {"kind": "rigid"}, 8.0, ev))
+    ra = sb.run(_base(plant_seed, seed, {"kind": "rigid"}, 8.0, ev))
     mt = []
     ev = []
     for i in range(3):
         ser = truth_series(ra, i)
         tc = next((t for t, v in ser if v > 0.0), None)
         t3 = next((t for t, v in ser if v >= 3.0), None)
-        mt.append({"finger": i + 1, "touch_s": tc, "reach_s": t3})
+        mt.append({"plant_seed": plant_seed, "finger": i + 1, "touch_s": tc, "reach_s": t3})
         ev.append({"t": 0.5, "do": "host", "line": "duty %d %d" % (i + 1, full)})
         if t3 is not None:
             ev.append({"t": t3, "do": "host", "line": "duty %d %d" % (i + 1, duties[i][0])})
-    rb = sb.run(_base(plant_seed, 31, {"kind": "rigid"}, 12.0, ev))
+    rb = sb.run(_base(plant_seed, seed, {"kind": "rigid"}, 12.0, ev))
     endb = rb["timing"]["virtual_s"] - 0.2
     for i in range(3):
         m = mt[i]
@@ -438,20 +552,23 @@ def three_finger_step(sb, plant_seed, t_change=10.0, dur=20.0):
         m["final_n"] = vf
         m["rise_s"] = (m["reach_s"] - m["touch_s"]) if (m["reach_s"] is not None and m["touch_s"] is not None) else None
         m["settle_s"] = settling_s(ser, m["touch_s"], endb, vf, 0.15) if m["touch_s"] is not None else float("nan")
-    return {"closed": rows, "open": ol, "min_time": mt, "t_change": t_change, "dur": dur}
+    return {"closed": rows, "open": ol, "min_time": mt, "t_change": t_change, "dur": dur, "plant_seed": plant_seed,
+            "seed": seed}
 
 
-def grasp_trials(sb, cups, levels, attempts, plant_seeds):
+def grasp_trials(sb, cups, levels, attempts, plant_seeds, seeds=None, method=None):
     """Thesis tables 5.1/5.2: grasp, lift 30 cm, rotate +90 then -90 degrees; dropped/deformed counts.
-    Seeds vary per attempt (object instance, noise) and the hand cycles over ``plant_seeds``."""
+    Seeds vary per attempt (object instance, noise: ``seeds[k]`` for the k-th attempt overall, default a
+    fixed formula) and the hand cycles over ``plant_seeds``."""
     jobs = []
     for cup in cups:
         for li in levels:
             for a in range(attempts):
-                jobs.append((cup, li, a))
+                k = len(jobs)
+                jobs.append((cup, li, a, seeds[k] if seeds else 1000 + 97 * li + a))
 
     def one(arg):
-        cup, li, a = arg
+        cup, li, a, seed = arg
         f = THESIS_LEVELS[li]
         ps = plant_seeds[a % len(plant_seeds)]
         ev = [{"t": 0.5, "do": "host", "line": "grasp %d %d %d" % f},
@@ -459,9 +576,9 @@ def grasp_trials(sb, cups, levels, attempts, plant_seeds):
               {"t": 8.0, "do": "rotate", "deg": 90},
               {"t": 10.0, "do": "rotate", "deg": -90},
               {"t": 12.0, "do": "rotate", "deg": 0}]
-        r = sb.run({"plant_seed": ps, "seed": 1000 + 97 * li + a, "object": {"kind": cup}, "duration_s": 14.0,
-                    "events": ev, "final_status": False})
-        return {"cup": cup, "level": li, "attempt": a, "outcome": r["outcome"],
+        r = sb.run({"plant_seed": ps, "seed": seed, "object": {"kind": cup}, "duration_s": 14.0,
+                    "events": ev, "final_status": False}, method)
+        return {"cup": cup, "level": li, "attempt": a, "plant_seed": ps, "seed": seed, "outcome": r["outcome"],
                 "dropped": r["object"]["dropped"], "deformed": r["object"]["deformed"],
                 "max_true_force_n": r["max_true_force_n"], "faults": [e.get("code") for e in r["faults"]]}
     with ThreadPoolExecutor(max_workers=2) as ex:
