@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from softhand import cli, deploy, link
+from softhand import calibrate, cli, deploy, link
 from softhand.sim.vboard import VirtualBoard
 from softhand_shared import calib as calibmod
 from vmrun import run_vm
@@ -26,7 +26,10 @@ sys.path.insert(0, str(ROOT / "host" / "softhand" / "sim" / "vm"))
 import simvm_params  # noqa: E402  (the plant's parameters, plain Python: the test's ground truth)
 
 pytestmark = [pytest.mark.timeout(300), pytest.mark.vm]
-PLANT_SEED = 7
+# Hand 2: its finger 2's FSR gain is 11.6 % off the nominal constant (simvm_params.hand(2)), so the gain
+# check below fails when the force calibration is skipped (asserted in the test itself).
+PLANT_SEED = 2
+FSR_GAIN_TOL = 0.07
 # The subject here is calibration over the serial link, not the firmware's heap budget (that is the
 # firmware's and the VM side's tests' business): the VM gets room to spare, as in test_vboard_firmware.
 HEAP = os.environ.get("SOFTHAND_TEST_HEAP", "512k")
@@ -97,14 +100,26 @@ def test_full_calibration_on_the_simulated_hand(sim, capsys):
                              "-o", str(d / "force.json"), "--flash", "--json")
     assert code == 0, err
     force = json.loads(out)
+    nominal = [f["fsr"]["mN_per_uS_q8"] / 256.0 for f in calibrate.nominal_calibration()["fingers"]]
+    nominal_passes = True
     for prm in hand:
         got = force["fsr"][str(prm["finger"])]
         # plant: G_uS = 80 uS/N * part gain * F -> F_m = G / (80 * gain): 12.5 mN/uS / gain
         want_mN_per_uS = 1000.0 / (simvm_params.FSR_US_PER_N * prm["fsr_gain"])
-        # two loads, each a mean of 20 readings of an FSR with ~15 % noise (thesis 5.1.3: 16 g on 108 g) and
-        # hysteresis from the previous load: ~3.5 % sigma per point, so 10 % is the slope's ~3 sigma
-        assert got["mN_per_uS_q8"] / 256.0 == pytest.approx(want_mN_per_uS, rel=0.10)
-        assert abs(got["offset_uS"]) <= 1
+        # two loads, each a mean of 100 readings (calibrate.FORCE_SAMPLES, ~1 s) of an FSR with ~15 % noise
+        # (thesis 5.1.3: 16 g on 108 g) correlated over ~20 ms, plus hysteresis and its turn-on: measured
+        # within 5.6 % in 18 finger captures on this hand (2.3 % sigma), so 7 % is the slope's ~3 sigma
+        err = abs(got["mN_per_uS_q8"] / 256.0 - want_mN_per_uS) / want_mN_per_uS
+        # (stderr: this test reads the CLI's JSON from stdout through capsys)
+        print("finger %d: FSR gain %.3f mN/uS, true %.3f (%.1f %% off; nominal %.1f %% off)" % (
+            prm["finger"], got["mN_per_uS_q8"] / 256.0, want_mN_per_uS, 100 * err,
+            100 * abs(nominal[prm["finger"] - 1] - want_mN_per_uS) / want_mN_per_uS), file=sys.stderr)
+        assert err <= FSR_GAIN_TOL, (prm["finger"], err)
+        nominal_passes &= abs(nominal[prm["finger"] - 1] - want_mN_per_uS) <= FSR_GAIN_TOL * want_mN_per_uS
+        # the unloaded FSR: its leak plus what the jig's bend left in its memory (hysteresis, 3 s): < 50 mN
+        assert abs(got["offset_uS"]) * want_mN_per_uS <= 50, got
+    # the check can fail: with the nominal constant (calibration skipped) it would
+    assert not nominal_passes
     fcal = calibmod.loads((d / "force.json").read_text())[0]
     assert [f["bend"] for f in fcal["fingers"]] == [
         {"r0_ohm": v["r0_ohm"], "r90_ohm": v["r90_ohm"]} for _, v in sorted(bend["bend"].items())]

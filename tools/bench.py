@@ -674,11 +674,15 @@ def section_sim(ctx):
                 table(head, rows), ""]
     for m in mnames:
         ok = att >= 10
+        figs = []
         for cup in cups:
             rs = [g for g in res[m]["grasps"] if g["cup"] == cup and g["level"] == B.BEST_LEVEL[cup]]
-            if any(g["dropped"] or g["deformed"] for g in rs):
+            good = sum(1 for g in rs if not (g["dropped"] or g["deformed"]))
+            figs.append("%s %d/%d intact" % (cup.replace("_", " "), good, len(rs)))
+            if good != len(rs):
                 ok = False
-        target("grasps", m, ok, "see 5f" + ("" if att >= 10 else " (1 attempt per level in this run)"))
+        target("grasps", m, ok, "at the thesis's best level: " + ", ".join(figs)
+               + ("" if att >= 10 else " (1 attempt per level in this run)"))
     out.append("Simulator runs: %d scenarios, %.0f virtual s in %.0f s of VM CPU time "
                "(%.1fx real time per core; printed, not judged)." % (
                    sb.n, sb.virtual_s, sb.vm_cpu_s, sb.virtual_s / sb.vm_cpu_s if sb.vm_cpu_s else float("nan")))
@@ -738,11 +742,13 @@ def compare_note(old_path, ctx, mnames):
         return "## Before / after\n\nnot compared: cannot read %s: %s\n" % (old_path, e)
     om = old.get("meta", {})
     same = om.get("master_seed") == ctx.seed and om.get("plant_seeds") == ctx.plant_seeds()
-    before = {r[0]: (r[1], r[2]) for r in _target_rows(old.get("results", {}).get("targets", {}),
+    # a JSON of the bench before issue 12 (--json) holds the results at its top level, without "meta"
+    before = {r[0]: (r[1], r[2]) for r in _target_rows(old.get("results", old).get("targets", {}),
                                                        list(om.get("methods", {}) or mnames))}
     rows = []
     for label, fig, v in _target_rows(ctx.results["targets"], mnames):
-        b = before.get(label, ("not in the earlier run", ""))
+        # an earlier run without methods has the thesis method's figures under the bare label
+        b = before.get(label) or before.get(label.rsplit(" [", 1)[0], ("not in the earlier run", ""))
         rows.append((label, "%s (%s)" % b if b[1] else b[0], "%s (%s)" % (fig, v)))
     return "\n".join([
         "## Before / after\n",
