@@ -30,6 +30,7 @@ pytestmark = [pytest.mark.timeout(300), pytest.mark.vm]
 # check below fails when the force calibration is skipped (asserted in the test itself).
 PLANT_SEED = 2
 FSR_GAIN_TOL = 0.07
+BEND_TOL = 0.005
 # The subject here is calibration over the serial link, not the firmware's heap budget (that is the
 # firmware's and the VM side's tests' business): the VM gets room to spare, as in test_vboard_firmware.
 HEAP = os.environ.get("SOFTHAND_TEST_HEAP", "512k")
@@ -88,11 +89,18 @@ def test_full_calibration_on_the_simulated_hand(sim, capsys):
                              "-o", str(d / "bend.json"), "--flash", "--json")
     assert code == 0, err
     bend = json.loads(out)
+    # the jig's captures (means of 5 `raw` readings) were within 0.15 % of the plant's R0 / R90 in 18 finger
+    # captures of this hand; the nominal 30 k / 70 k are 2.3-6.4 % / 1.6-1.7 % off, so 0.5 % tells them apart
+    nom_bend = [f["bend"] for f in calibrate.nominal_calibration()["fingers"]]
     for prm in hand:
         got = bend["bend"][str(prm["finger"])]
         r90 = prm["r0_ohm"] * (1.0 + prm["flex_s_per_deg"] * 90.0)
-        assert got["r0_ohm"] == pytest.approx(prm["r0_ohm"], rel=0.02)
-        assert got["r90_ohm"] == pytest.approx(r90, rel=0.02)
+        assert got["r0_ohm"] == pytest.approx(prm["r0_ohm"], rel=BEND_TOL)
+        assert got["r90_ohm"] == pytest.approx(r90, rel=BEND_TOL)
+        # the check can fail: the nominal constants (bend calibration skipped) would fail it on every finger
+        nb = nom_bend[prm["finger"] - 1]
+        assert (abs(nb["r0_ohm"] - prm["r0_ohm"]) > BEND_TOL * prm["r0_ohm"]
+                or abs(nb["r90_ohm"] - r90) > BEND_TOL * r90)
     assert bend["flashed"] == bend["checksum"]
 
     # 2. force: known loads on each (flat) finger's FSR; the thesis's 108.2 g battery, once and twice
