@@ -539,7 +539,10 @@ def section_sim(ctx):
     angles = (55.0,) if q else (35.0, 55.0, 75.0)
     targets = (2000,) if q else (2000, 4000)
     hands = seeds[:1] if q else seeds
-    combos = [(ps, a, t) for ps in hands for a in angles for t in targets]
+    # every hand at every target; the contact angle cycles over the configurations (each one on several
+    # hands), which keeps 8 hands within the bench's time budget
+    combos = [(ps, angles[(k * len(targets) + j) % len(angles)], t) for k, ps in enumerate(hands)
+              for j, t in enumerate(targets)]
     jobs = [(ps, s, a, t) for (ps, a, t), s in zip(combos, plan.draw("estimation", len(combos)))]
     rows = []
     for m, sets in methods:
@@ -552,8 +555,9 @@ def section_sim(ctx):
                         + mw_cells(sub, "max_abs_err_n", 3, False, None, "angle_deg", "finger"))
     mark("5c estimation")
     out += ["### 5c. Contact-force estimation error (board F_c - true force) while holding\n",
-            "Rigid object with its contact angle set per run (%s deg: finger configurations), all fingers at the "
-            "target, last 3 s of the hold, on %d hand(s).\n" % ("/".join("%g" % a for a in angles), len(hands)),
+            "Rigid object with its contact angle set per run (%s deg: finger configurations, cycling over the "
+            "hands and targets), all fingers at the target, last 3 s of the hold, on %d hand(s).\n"
+            % ("/".join("%g" % a for a in angles), len(hands)),
             table(("method", "target (N)", "finger runs", "mean |mean error| (N)", "worst |mean error| (N)",
                    "mean RMS error (N)", "worst RMS error (N)", "mean max |error| (N)", "worst max |error| (N)"), rows),
             "", "Thesis: 0.1-0.5 N.", ""]
