@@ -96,14 +96,17 @@ def test_report_writer_and_telemetry(tmp_path):
     import bench
     out = tmp_path / "B.md"
     js = tmp_path / "B.json"
+    # --calibration auto (the headless nominal-constant sweep): the workflow itself is the sb fixture's, and
+    # this keeps a second real-time calibration out of the test suite's time
     assert bench.main(["--quick", "--only", "telemetry", "--tele-seconds", "1", "--out", str(out), "--json", str(js),
-                       "--workdir", str(tmp_path / "w")]) == 0
+                       "--calibration", "auto", "--workdir", str(tmp_path / "w")]) == 0
     text = out.read_text()
     assert "## 4. Telemetry throughput" in text and "## Targets" in text and "Quick mode" in text
     assert "not measured" in text          # sections not run are marked so in the targets table
     import json
     data = json.loads(js.read_text())
     assert data["meta"]["master_seed"] == 1 and data["meta"]["commit"] and data["meta"]["plant_seeds"] == [1]
+    assert data["meta"]["calibration"] == "auto"
     rows = data["results"]["telemetry"]["rows"]
     assert [r["requested_hz"] for r in rows] == [100, 1000] and all(r["records"] > 0 for r in rows)
     # measured while the hand holds the can, with the firmware's own dropped records counted

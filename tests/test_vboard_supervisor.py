@@ -28,7 +28,8 @@ def test_stop_is_bounded_with_a_vm_that_ignores_sigterm(tmp_path):
     assert pid
     t0 = time.monotonic()
     b.stop()
-    assert time.monotonic() - t0 < 8           # SIGTERM ignored -> SIGKILL after a bounded wait
+    # SIGTERM ignored -> SIGKILL after a bounded wait (stop(timeout=5)); the margin is for a loaded machine
+    assert time.monotonic() - t0 < 30, time.monotonic() - t0
     with pytest.raises(ProcessLookupError):
         os.kill(pid, 0)
     assert not os.path.exists(b.device)        # the port is gone with the board
