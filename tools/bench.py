@@ -496,7 +496,8 @@ def section_sim(ctx):
         res[m]["contact"] = cd
         mean, v, r, miss = mean_worst(cd, "delay_ms")
         ok = miss == 0 and v is not None and v <= 100.0
-        target("contact", m, ok, "worst %s ms" % (fmt(v) if v is not None else "never detected"))
+        target("contact", m, ok, ("worst %s ms" % fmt(v)) if v is not None else
+               "never detected on %d of %d finger approaches" % (miss, len(cd)))
         rows.append((m, len(cd)) + mw_cells(cd, "delay_ms", 0, False, None, "finger") +
                     (miss,) + mw_cells(cd, "true_force_at_detect_n", 3, False, None, "finger")
                     + (fmt(_mean([x["duty_pct_at_detect"] for x in cd]), 1), verdict(ok)))
