@@ -708,6 +708,17 @@ TARGETS = (("alloc", "allocation 0 bytes per control step"),
            ("rmse", "true-force RMSE while holding <= 0.1 N"),
            ("grasps", "10/10 grasps, neither drop nor deformation, at the thesis's best force, both cups"))
 
+def section_arm(ctx):
+    """The 32-bit ARM reference (tools/bench_arm.py, QEMU Cortex-M0): its own figures and markdown."""
+    try:
+        import bench_arm
+    except ImportError as e:
+        return "## 32-bit ARM reference\n\nnot measured: tools/bench_arm.py cannot be imported (%s)\n" % e
+    fig, md = bench_arm.measure(quick=ctx.quick, log=lambda m: print("bench: " + m, file=sys.stderr, flush=True))
+    ctx.results["arm"] = fig
+    return md
+
+
 # The report's sections in order: (name, function(ctx) -> markdown text). A new section is one line here
 # (e.g. ("arm", bench_arm.section) after importing tools/bench_arm.py); the function may put raw figures in
 # ctx.results[name] (they go to BENCHMARKS.json) and target verdicts in ctx.results["targets"][key] =
@@ -719,6 +730,7 @@ SECTIONS = [
     ("accuracy", section_accuracy),
     ("telemetry", section_telemetry),
     ("sim", section_sim),
+    ("arm", section_arm),
 ]
 
 
