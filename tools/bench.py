@@ -706,7 +706,8 @@ TARGETS = (("alloc", "allocation 0 bytes per control step"),
            ("false", "0 false contact detections in 100 free-space sweeps"),
            ("settling", "settling within 300 ms"),
            ("rmse", "true-force RMSE while holding <= 0.1 N"),
-           ("grasps", "10/10 grasps, neither drop nor deformation, at the thesis's best force, both cups"))
+           ("grasps", "10/10 grasps, neither drop nor deformation, at the thesis's best force, both cups"),
+           ("arm_step", "step + telemetry line <= 120,000 ARMv6-M instructions (issue 13)"))
 
 def section_arm(ctx):
     """The 32-bit ARM reference (tools/bench_arm.py, QEMU Cortex-M0): its own figures and markdown."""
@@ -714,8 +715,13 @@ def section_arm(ctx):
         import bench_arm
     except ImportError as e:
         return "## 32-bit ARM reference\n\nnot measured: tools/bench_arm.py cannot be imported (%s)\n" % e
-    fig, md = bench_arm.measure(quick=ctx.quick, log=lambda m: print("bench: " + m, file=sys.stderr, flush=True))
+    # the firmware measured is the one this run measures everywhere else (working tree or --firmware-rev)
+    fig, md = bench_arm.measure(repo=Path(ctx.board_dir).parent, quick=ctx.quick,
+                                log=lambda m: print("bench: " + m, file=sys.stderr, flush=True))
     ctx.results["arm"] = fig
+    tot = fig["cost"]["instr"]["total"]
+    ctx.results["targets"]["arm_step"] = (tot <= 120000, "{:,} ARMv6-M instructions per step + line".format(
+        int(round(tot))))
     return md
 
 
