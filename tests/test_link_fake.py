@@ -251,7 +251,7 @@ def test_illegal_command_text_is_refused_before_sending(fake):
         for bad in ("grasp\x03", "x" * 161, "", "two  spaces", "caf\u00e9"):
             with pytest.raises(ValueError):
                 b.send(bad)
-    assert fb.received == b""
+    assert fb.received == b"\n"     # only the session-start newline (link.Board.resync)
 
 
 def test_records_stats_gaps_and_crc(fake):

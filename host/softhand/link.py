@@ -74,6 +74,11 @@ class PortError(LinkError):
     """The serial port failed (unplugged, closed, permission): wraps the serial/OS exception."""
 
 
+class LineNoise(LinkError):
+    """The board answered, but with a line this host cannot parse, or it refused a line the host never
+    sent (``ERR ? parse ...``): the serial line is noisy or another program wrote to the port."""
+
+
 def crc16_ccitt_false(data, crc=0xFFFF):
     """CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, no reflection, no xorout) of ``data`` bytes.
 
@@ -135,7 +140,7 @@ class Board:
         self.port = port
         self.events = []
         self.other_lines = collections.deque(maxlen=_KEEP_OTHER)
-        self.stats = {"records": 0, "gaps": 0, "crc_errors": 0, "bad_lines": 0, "resets": 0}
+        self.stats = {"records": 0, "gaps": 0, "crc_errors": 0, "bad_lines": 0, "resets": 0, "stray_replies": 0}
         self.info = None
         self.boot_error = None            # last exception line the board printed (e.g. main.py's crash)
         self._replies = queue.Queue()
@@ -147,15 +152,17 @@ class Board:
         self._error = None
         self._closing = False
         self._wlock = threading.Lock()
+        self._cmd_lock = threading.RLock()   # one command at a time (API users, live-view services)
         self._thread = threading.Thread(target=self._reader, name="softhand-link", daemon=True)
         self._thread.start()
 
     # -- opening and closing ---------------------------------------------------------------------
     @classmethod
-    def open(cls, port, baud=DEFAULT_BAUD, timeout=2.0):
+    def open(cls, port, baud=DEFAULT_BAUD, timeout=2.0, resync=True):
         """Open ``port`` (a device path, or any pyserial URL) at ``baud``.
 
         ``timeout`` (s) bounds the open itself; raises PortError when the port cannot be opened.
+        ``resync`` (default): start the session with a lone ``\\n`` (see :meth:`resync`).
         """
         if not port:
             raise PortError("no serial port given: use --port PORT or set SOFTHAND_PORT")
@@ -170,7 +177,26 @@ class Board:
                 if time.monotonic() >= deadline:
                     raise PortError("cannot open %s: %s" % (port, e)) from e
                 time.sleep(0.1)   # a board that just reset re-enumerates its USB port after a moment
-        return cls(ser, port)
+        b = cls(ser, port)
+        if resync:
+            try:
+                b.resync()
+            except BaseException:
+                b.close()
+                raise
+        return b
+
+    def resync(self):
+        """Start a session on a clean line: send a lone ``\\n``.
+
+        Noise on the line (bytes without a newline) leaves a partial line in the firmware's line reader;
+        without this, our first command would be glued to it and refused (``ERR ? parse ...``), and
+        its own reply would never come. The firmware ignores an empty line, and answers a completed
+        garbage line with one ``ERR ? parse|unknown ...``, which :meth:`command` recognises as stray
+        and drops (counted in ``stats["stray_replies"]``). At a MicroPython REPL the newline just
+        prints another prompt. Never 0x03.
+        """
+        self.write_raw(b"\n")
 
     def close(self):
         """Stop the reader and close the port (idempotent)."""
@@ -325,6 +351,10 @@ class Board:
         Raises BoardError for ``ERR``, NotRunning if the board shows a REPL prompt instead of
         answering, BoardTimeout if nothing answers within ``timeout`` seconds, PortError.
         """
+        with self._cmd_lock:
+            return self._command(text, timeout)
+
+    def _command(self, text, timeout):
         name = text.split(" ", 1)[0]
         self._drain_replies()        # a late reply to an earlier, timed-out command is not ours
         self.send(text)
@@ -385,7 +415,14 @@ class Board:
         cmd = parts[1]
         if cmd != name and cmd != "?":
             return None
-        raise BoardError(name, parts[2], parts[3] if len(parts) > 3 else "")
+        msg = parts[3] if len(parts) > 3 else ""
+        if cmd == "?" and _stray_error(parts[2], msg, name):
+            # the board refused a line we never sent (noise completed by our resync newline, or by a
+            # command of ours that followed garbage): not the answer to `name`
+            self.stats["stray_replies"] += 1
+            self._note_other(line)
+            return None
+        raise BoardError(name, parts[2], msg)
 
     def hello(self, timeout=5.0):
         """Ask ``hello``; return its dict (``proto``, ``fw``, ``board``, calibration validity).
@@ -396,6 +433,13 @@ class Board:
         try:
             info = self.command("hello", timeout=timeout)
         except BoardError as e:
+            if e.code == "io" and e.message.startswith("unparseable reply"):
+                raise LineNoise("the board on %s answered 'hello' with a garbled line (%s): the serial line is "
+                                "noisy or another program uses the port; try again" % (self.port, e.message))
+            if e.code != protocol.ERR_UNKNOWN:
+                raise LineNoise("the board on %s refused 'hello' (%s: %s): it runs softhand firmware but got a "
+                                "damaged line; the serial line is noisy or another program writes to the port"
+                                % (self.port, e.code, e.message))
             raise ProtocolMismatch(
                 "the board on %s does not answer 'hello' like softhand firmware (%s: %s); host protocol is "
                 "version %d: run `softhand deploy`" % (self.port, e.code, e.message, protocol.PROTOCOL_VERSION))
@@ -544,6 +588,17 @@ _NOT_RUNNING_MSG = ("%s is at the MicroPython REPL prompt: the softhand firmware
 
 _EXC_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_.]*(Error|Exception|Interrupt|Exit)\b")
 _OWN_NAME_ERROR_RE = re.compile(r"^NameError: name '(%s)' isn't defined" % "|".join(sorted(protocol.COMMANDS)))
+
+
+def _stray_error(code, message, name):
+    """True if ``ERR ? <code> <message>`` cannot be the answer to our command ``name``: a line that passed
+    check_command_text never draws a parse error, and an unknown-command error names the command it got
+    (as ``'<name>'``, at most 16 characters)."""
+    if code == protocol.ERR_PARSE:
+        return True
+    if code == protocol.ERR_UNKNOWN:
+        return ("%r" % name[:16]) not in message
+    return False
 
 
 def _is_boot_event(ev):
