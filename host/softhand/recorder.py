@@ -187,6 +187,18 @@ class TelemetryRecorder:
         self.closed = True
 
 
+def open_recorder(path, meta=None, board=None, **kw):
+    """The recorder for ``path`` by its file name: ``*.mcap`` -> softhand.mcaplog.McapRecorder (ROS 2
+    messages; with ``board``, a link.Board, its calibration, params and hello go in as attachments),
+    anything else -> TelemetryRecorder (CSV). Both have the same write/event/note/poll/flush/close
+    interface and durability rules."""
+    if str(path).lower().endswith(".mcap"):
+        from softhand import mcaplog
+        att = mcaplog.board_attachments(board) if board is not None else None
+        return mcaplog.McapRecorder(path, meta=meta, attachments=att, **kw)
+    return TelemetryRecorder(path, meta=meta, **kw)
+
+
 def _open_raw(path):
     # unbuffered: each flush() is one write() to the OS, so rows_on_disk is exact
     return open(path, "wb", buffering=0)
