@@ -15,6 +15,7 @@ COMMAND_MODULES = (
     "softhand.commands",      # deploy, status, grasp, release, set, monitor, demo (host issue)
     "softhand.calibrate",     # calibrate bend|force|record|fit|predict|flash
     "softhand.sim.cli",       # sim, sim run
+    "softhand.convert",       # convert CSV -> MCAP (issue 17)
 )
 
 

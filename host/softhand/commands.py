@@ -546,11 +546,18 @@ def recording_meta(b, st=None):
 
 @_run
 def cmd_monitor(args):
-    from softhand.recorder import TelemetryRecorder
+    from softhand.recorder import open_recorder
     if args.rate is not None and not 1 <= args.rate <= 1000:
         raise UsageError("--rate must be 1..1000 Hz")
     if args.duration is not None and args.duration <= 0:
         raise UsageError("--duration must be > 0 s")
+    live = None
+    if args.foxglove:            # issue 17: the optional extra softhand[live]
+        from softhand import live as livemod
+        try:
+            livemod._foxglove()
+        except livemod.LiveUnavailable as e:
+            raise UsageError("--foxglove: %s" % e)
     rec = None
     with _open(args) as b:
         try:
@@ -559,17 +566,27 @@ def cmd_monitor(args):
             st = {}
         if args.record:
             try:
-                rec = TelemetryRecorder(args.record, meta=recording_meta(b, st))
+                rec = open_recorder(args.record, meta=recording_meta(b, st), board=b)   # CSV or .mcap
             except OSError as e:
                 raise UsageError("cannot create %s: %s" % (args.record, e.strerror or e))
+        if args.foxglove:
+            try:
+                live = livemod.LiveServer(board=b, port=args.ws_port)
+            except Exception as e:    # the port is taken, ...
+                if rec is not None:
+                    rec.close(reason="live view failed")
+                raise UsageError("--foxglove: cannot serve on port %d: %s" % (args.ws_port, e))
+            say("live view (Foxglove WebSocket) on %s: open it in Foxglove or Lichtblick" % live.url)
         show = None if args.quiet else (lambda line: print(line, file=sys.stderr if args.json else sys.stdout,
                                                           flush=True))
         say("monitoring %s at %d Hz%s; Ctrl-C to stop" % (
             b.port, args.rate, " for %g s" % args.duration if args.duration else ""))
         reason, code = "error", EXIT_BOARD
         try:
-            reason, code = run_monitor(b, args.duration, args.rate, rec, show)
+            reason, code = run_monitor(b, args.duration, args.rate, livemod.Tee(rec, live) if live else rec, show)
         finally:
+            if live is not None:
+                live.close()
             if rec is not None:
                 rec.close(reason=reason, stats=b.stats)
         stats = dict(b.stats)
@@ -654,11 +671,16 @@ def add_parser(sub):
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_set)
 
-    p = sub.add_parser("monitor", help="live telemetry per finger, optionally recorded to CSV without loss",
+    p = sub.add_parser("monitor", help="live telemetry per finger, optionally recorded (CSV or MCAP) without loss",
                        epilog="exit 0: duration reached or Ctrl-C; 1: recording stopped by a write error "
                               "(disk full) or the board reset during it; 3: port failed or telemetry stopped")
     _common(p)
-    p.add_argument("--record", metavar="FILE", help="record every telemetry record to this CSV file")
+    p.add_argument("--record", metavar="FILE", help="record every telemetry record to FILE: MCAP with ROS 2 "
+                   "messages if it ends .mcap (Foxglove, Lichtblick, ros2 bag), else CSV")
+    p.add_argument("--foxglove", action="store_true", help="serve the live channels over the Foxglove WebSocket "
+                   "protocol, grasp/release/target as services (needs: pip install 'softhand[live]')")
+    p.add_argument("--ws-port", type=int, default=8765, metavar="N",
+                   help="WebSocket port for --foxglove (default %(default)s; --port is the serial port)")
     p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds (default: until Ctrl-C)")
     p.add_argument("--rate", type=int, default=100, metavar="HZ", help="telemetry rate 1..1000 Hz (default 100)")
     p.add_argument("--quiet", action="store_true", help="no live view")
