@@ -337,3 +337,41 @@ def test_foxglove_without_the_extra_says_how_to_install(tmp_path):
                        capture_output=True, text=True, timeout=60, env=env)
     print("\n" + p.stderr.strip())
     assert p.returncode == 2 and "pip install 'softhand[live]'" in p.stderr
+
+
+@pytest.mark.timeout(60)
+def test_convert_with_truth_lines_up(tmp_path):
+    """`softhand convert --truth`: the world's truth lands on the host clock where the board's estimate is,
+    for a virtual board at speed 0.5 (board/world ms run at half the host's rate) with a clock offset."""
+    csv_p = tmp_path / "g.csv"
+    r = TelemetryRecorder(csv_p, meta={"board": "x"})
+    host0, board0 = 5000.0, 12345      # host s, board ms at the first record
+    for i in range(300):
+        rec = _fake_record(i)
+        rec["t_ms"] = board0 + 10 * i
+        for f in rec["fingers"]:
+            f["duty_u16"] = 0 if i < 100 else 30000      # valves open at record 100
+        r.write(rec, host_time_s=host0 + 2 * (10 * i) / 1000.0)
+    r.close()
+    off_ms = 777.0                      # board - world
+    truth = []
+    for k in range(600):
+        t_w = (board0 - off_ms) / 1000.0 + k * 0.005
+        on = (board0 + 10 * 100 - off_ms) / 1000.0 <= t_w + 1e-9
+        truth.append({"t": t_w, "force_n": [0.1 * k] * 3, "angle_deg": [1.0] * 3, "pressure_kpa": [2.0] * 3,
+                      "duty_u16": [30000 if on else 0] * 3, "object": "free"})
+    tp = tmp_path / "truth.jsonl"
+    tp.write_text("".join(json.dumps(s) + "\n" for s in truth))
+    p = subprocess.run([sys.executable, "-m", "softhand", "convert", str(csv_p), str(tmp_path / "g.mcap"),
+                        "--truth", str(tp), "--json"], capture_output=True, text=True, timeout=60)
+    assert p.returncode == 0, p.stderr
+    d = mcaplog.read_mcap(tmp_path / "g.mcap")
+    tru = d["messages"]["/sim/truth/finger1/wrench"]
+    assert len(tru) == len(truth) and d["messages"]["/sim/truth/world"][0][1]["object"] == "free"
+    # world sample at board time board0 + 1000 ms (the valve opening) -> host time of record 100
+    k = next(i for i, s in enumerate(truth) if s["duty_u16"][0])
+    t_host = tru[k][0] / 1e9
+    print("\ntruth sample %d (valves open) at host %.4f s; record 100 at %.4f s" % (k, t_host, host0 + 2.0))
+    assert t_host == pytest.approx(host0 + 2.0, abs=0.011)    # one truth period (5 ms world = 10 ms host)
+    pr = d["messages"]["/sim/truth/finger1/pressure"][0][1].fluid_pressure
+    assert pr == pytest.approx(2000.0 + mcaplog.ATMOSPHERE_PA)

@@ -83,24 +83,8 @@ def test_without_resync_the_first_command_is_lost(board):
 @pytest.mark.timeout(120)
 def test_garbled_reply_is_diagnosed_as_noise_not_wrong_firmware():
     """A reply the host cannot parse says what it is (LineNoise), not "run softhand deploy"."""
-    class _Null:
-        in_waiting = 0
-
-        def read(self, n):
-            import time
-            time.sleep(0.05)
-            return b""
-
-        def write(self, d):
-            return len(d)
-
-        def flush(self):
-            pass
-
-        def close(self):
-            pass
-
-    b = link.Board(_Null(), "fake")
+    from test_link_fake import _NullSerial
+    b = link.Board(_NullSerial(), "fake")
     try:
         reply = ['OK hello {"proto": 1, "fw": ']                     # cut short by noise
         b.send = lambda text: b._replies.put(("R", reply[0]))

@@ -414,6 +414,13 @@ def run_demo(out_dir, quick=False, speed=DEMO_SPEED, seed=1, plant_seed=7, cycle
     off = clock_offset_ms([r for r in recs if r["t_ms"] >= g], truth)
     off = 0.0 if off is None else off
     summary["clock_offset_ms"] = round(off, 1)
+    try:   # issue 17: grasp.csv and the world's truth as MCAP (ROS 2 messages) for Foxglove / ros2 bag
+        from softhand import mcaplog
+        mcaplog.convert_csv(out / "grasp.csv", out / "grasp.mcap", truth=truth, board_offset_ms=off,
+                            attachments={p.name: p.read_bytes() for p in [out / "calib.json"] if p.exists()})
+        summary["mcap"] = str(out / "grasp.mcap")
+    except (ImportError, OSError, ValueError) as e:
+        progress("grasp.mcap not written: %s" % e)
 
     def w(t_ms):            # board ms -> world s
         return (t_ms - off) / 1000.0

@@ -45,7 +45,6 @@ the recorder stops (:attr:`McapRecorder.failed`) and :attr:`~McapRecorder.rows_o
 records it keeps.
 """
 import datetime
-import errno
 import json
 import math
 import time
@@ -315,15 +314,11 @@ class _Out:
         self.size = 0
 
     def write(self, data):
-        data = memoryview(bytes(data))
-        done = 0
-        while done < len(data):
-            n = self.raw.write(data[done:])
-            if not n:
-                raise OSError(errno.EIO, "write returned %r" % n)
-            done += n
-            self.size += n
-        return done
+        from softhand.recorder import write_all
+        data = bytes(data)
+        write_all(self.raw, data)   # OSError: the recorder truncates the file to its last flush
+        self.size += len(data)
+        return len(data)
 
     def tell(self):
         return self.size
@@ -482,7 +477,8 @@ class McapRecorder:
 
 
 def _meta_str(v):
-    return " ".join(str(v).split())
+    from softhand.recorder import _one_line
+    return _one_line(v)
 
 
 # ---- reading -------------------------------------------------------------------------------------------
@@ -534,26 +530,39 @@ def read_mcap(path):
 
 # ---- conversion ----------------------------------------------------------------------------------------
 
-def truth_offset_s(records, truth):
-    """host time - world time (s) for the simulator's truth: the world's clock and the board's ``t_ms``
-    are aligned where a valve first opens (softhand.demo.clock_offset_ms), the board's ``t_ms`` and the
-    host clock by the median of ``host_time_s - t_ms``. None when the logs never show it."""
-    from softhand.demo import clock_offset_ms
+def truth_clock(records, truth, board_offset_ms=None):
+    """A function world time (s) -> host time (s) for the simulator's truth samples, or None when the logs
+    never show it. The world's clock and the board's ``t_ms`` share a rate (both virtual time) and are
+    aligned where a valve first opens (``board_offset_ms`` = board - world, default
+    softhand.demo.clock_offset_ms); board ``t_ms`` -> host clock is a least-squares line through every
+    record's (``t_ms``, ``host_time_s``), so a virtual board running at ``speed`` != 1 lines up too."""
     recs = [r if "fingers" in r else dict(r, fingers=fingers_of(r)) for r in records]
-    off_ms = clock_offset_ms(recs, truth)
-    if off_ms is None or not recs:
+    if len(recs) < 2:
         return None
-    d = sorted(r["host_time_s"] - r["t_ms"] / 1000.0 for r in recs)
-    return d[len(d) // 2] + off_ms / 1000.0
+    if board_offset_ms is None:
+        from softhand.demo import clock_offset_ms
+        board_offset_ms = clock_offset_ms(recs, truth)
+        if board_offset_ms is None:
+            return None
+    xs = [r["t_ms"] / 1000.0 for r in recs]
+    ys = [r["host_time_s"] for r in recs]
+    mx, my = sum(xs) / len(xs), sum(ys) / len(ys)
+    sxx = sum((x - mx) ** 2 for x in xs)
+    if sxx <= 0:
+        return None
+    slope = sum((x - mx) * (y - my) for x, y in zip(xs, ys)) / sxx
+    off_s = board_offset_ms / 1000.0
+    return lambda world_s: my + slope * (world_s + off_s - mx)
 
 
-def convert_csv(csv_path, mcap_path, truth=None, truth_offset=None, attachments=None, progress=None):
+def convert_csv(csv_path, mcap_path, truth=None, truth_offset=None, board_offset_ms=None, attachments=None):
     """Convert a CSV recording (softhand.recorder format) to MCAP; returns a summary dict.
 
     Every row becomes a record on every channel at its ``host_time_s``; ``# event`` comment lines go
     to /softhand/events, other notes as notes, the ``# end`` line's counts to metadata ``softhand.end``.
     ``truth``: a list of simulator truth samples (or a path to the JSON-lines truth log), written to
-    /sim/truth/...; ``truth_offset`` (s, host - world) defaults to :func:`truth_offset_s`.
+    /sim/truth/...; ``truth_offset`` (s, host - world, a constant) defaults to :func:`truth_clock`'s
+    alignment (``board_offset_ms`` passed on to it).
     """
     from softhand.recorder import read_csv
     meta, rows, notes = read_csv(csv_path)
@@ -597,14 +606,19 @@ def convert_csv(csv_path, mcap_path, truth=None, truth_offset=None, attachments=
             rec.note(text, host_time_s=t_last)
         summary["events"] = len(events)
         if truth:
-            off = truth_offset if truth_offset is not None else truth_offset_s(rows, truth)
-            if off is None:
-                off = (rows[0]["host_time_s"] - truth[0]["t"]) if rows else 0.0
+            if truth_offset is not None:
+                clock = lambda world_s: world_s + truth_offset   # noqa: E731
+                summary["truth_alignment"] = "given offset"
+            else:
+                clock = truth_clock(rows, truth, board_offset_ms)
+                summary["truth_alignment"] = "first valve opening"
+            if clock is None:
+                t0 = rows[0]["host_time_s"] if rows else time.time()
+                clock = lambda world_s: t0 + world_s - truth[0]["t"]   # noqa: E731
                 summary["truth_alignment"] = "first sample (no valve opening in both logs)"
-            for s in truth:
-                rec.truth(s, s["t"] + off)
+            for sample in truth:
+                rec.truth(sample, clock(sample["t"]))
             summary["truth_samples"] = len(truth)
-            summary["truth_offset_s"] = off
     finally:
         rec.close(reason=end.pop("reason", "converted"), stats=end)
     summary["bytes"] = rec._out.size

@@ -1,4 +1,4 @@
-"""Telemetry recorder: every decoded record to a CSV file, safely.
+"""Telemetry recorder: every decoded record to a CSV file, safely (MCAP: softhand.mcaplog, see open_recorder).
 
 File format (one **wide row per record**, all three fingers on it, so a row is exactly one control-step
 snapshot and a row count is a record count)::
@@ -140,12 +140,7 @@ class TelemetryRecorder:
         pending, self._pending = self._pending, []
         for i, (data, is_rec) in enumerate(pending):
             try:
-                done = 0
-                while done < len(data):
-                    n = self._f.write(data[done:])
-                    if not n:
-                        raise OSError(errno.EIO, "write returned %r" % n)
-                    done += n
+                write_all(self._f, data)
             except OSError as e:
                 self.failed = e
                 self._cut_back()
@@ -185,6 +180,19 @@ class TelemetryRecorder:
             if self.failed is None:
                 self.failed = e
         self.closed = True
+
+
+def write_all(f, data):
+    """Write every byte of ``data`` to the unbuffered file ``f`` (a short write is retried; 0 written is
+    EIO); raises the OSError of a failed write. Returns len(data)."""
+    data = memoryview(data)
+    done = 0
+    while done < len(data):
+        n = f.write(data[done:])
+        if not n:
+            raise OSError(errno.EIO, "write returned %r" % n)
+        done += n
+    return done
 
 
 def open_recorder(path, meta=None, board=None, **kw):
