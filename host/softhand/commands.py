@@ -554,8 +554,10 @@ def cmd_monitor(args):
     live = None
     if args.foxglove:            # issue 17: the optional extra softhand[live]
         from softhand import live as livemod
+        if not 0 <= args.ws_port <= 65535:
+            raise UsageError("--ws-port must be 0..65535 (0: any free port)")
         try:
-            livemod._foxglove()
+            livemod.require()
         except livemod.LiveUnavailable as e:
             raise UsageError("--foxglove: %s" % e)
     rec = None
@@ -575,7 +577,7 @@ def cmd_monitor(args):
             except Exception as e:    # the port is taken, ...
                 if rec is not None:
                     rec.close(reason="live view failed")
-                raise UsageError("--foxglove: cannot serve on port %d: %s" % (args.ws_port, e))
+                raise UsageError("--foxglove: cannot serve on port %d (%s): try another --ws-port" % (args.ws_port, e))
             say("live view (Foxglove WebSocket) on %s: open it in Foxglove or Lichtblick" % live.url)
         show = None if args.quiet else (lambda line: print(line, file=sys.stderr if args.json else sys.stdout,
                                                           flush=True))

@@ -37,6 +37,11 @@ def _foxglove():
     return foxglove
 
 
+def require():
+    """Raise LiveUnavailable (its message: how to install the extra) unless foxglove-sdk is importable."""
+    _foxglove()
+
+
 class _FoxgloveSink:
     def __init__(self, fg, context):
         self.fg = fg
