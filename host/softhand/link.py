@@ -153,6 +153,7 @@ class Board:
         self._closing = False
         self._wlock = threading.Lock()
         self._cmd_lock = threading.RLock()   # one command at a time (API users, live-view services)
+        self._last_rx = 0.0                  # monotonic time bytes last arrived
         self._thread = threading.Thread(target=self._reader, name="softhand-link", daemon=True)
         self._thread.start()
 
@@ -230,6 +231,7 @@ class Board:
                 self._replies.put(("X", self._error))
 
     def _feed(self, data):
+        self._last_rx = time.monotonic()
         buf = self._partial + data
         lines = buf.split(b"\n")
         self._partial = lines.pop()
@@ -487,6 +489,11 @@ class Board:
         if self._raw_repl:
             self.write_raw(b"\x02")        # Ctrl-B: leave the raw REPL for the friendly one
             time.sleep(0.2)
+        # let the REPL finish answering what we sent (the resync newline, our hello): a prompt arriving
+        # after the soft reset would read as "back at the REPL" (a slow VM took > 0.3 s for it)
+        quiet_by = time.monotonic() + 3.0
+        while time.monotonic() - self._last_rx < 0.4 and time.monotonic() < quiet_by:
+            time.sleep(0.05)
         self._repl_seen = 0.0
         n_ev = len(self.events)
         self.write_raw(b"\x04")            # Ctrl-D at the friendly REPL: soft reset, runs main.py
