@@ -100,3 +100,21 @@ def test_garbled_reply_is_diagnosed_as_noise_not_wrong_firmware():
         assert b.stats["stray_replies"] == 1
     finally:
         b.close()
+
+
+@pytest.mark.timeout(30)
+def test_prompt_left_by_the_resync_newline_is_not_a_repl_after_soft_reboot():
+    """At the REPL the resync newline draws a prompt that ends no line; the soft reboot's first line then
+    completes it (">>> MPY: soft reboot"): that is the REPL being left, not the REPL again."""
+    from test_link_fake import _NullSerial
+    b = link.Board(_NullSerial(), "fake")
+    try:
+        b._feed(b"\r\n>>> ")
+        assert b.at_repl()
+        b._repl_seen = 0.0          # what ensure_running does before Ctrl-D
+        b._feed(b"MPY: soft reboot\r\n")
+        assert not b.at_repl()
+        b._feed(b"Traceback (most recent call last):\r\nMemoryError: boom\r\nMicroPython v1.29.0 on x\r\n>>> ")
+        assert b.at_repl() and b.boot_error == "MemoryError: boom"    # a crashing main.py still shows
+    finally:
+        b.close()

@@ -253,9 +253,15 @@ class Board:
 
     def _note_other(self, line):
         self.other_lines.append(line)
-        if line.startswith("MPY: soft reboot"):
+        bare = line
+        while bare.startswith(">>> "):
+            bare = bare[4:]       # a prompt that ended no line (e.g. after our resync newline), completed by what followed
+        if bare.startswith("MPY: soft reboot"):
             self.boot_error = None
-        elif _EXC_RE.match(line) and not _OWN_NAME_ERROR_RE.match(line):
+            self._repl_seen = 0.0     # the REPL is being left: main.py runs next (a crash shows the banner again)
+            self._raw_repl = False
+            return
+        if _EXC_RE.match(line) and not _OWN_NAME_ERROR_RE.match(line):
             # the exception that ended main.py (not the NameError our own command typed at a REPL makes)
             self.boot_error = line
         if line.startswith("MicroPython v") or line.startswith("Type \"help()\""):
