@@ -639,11 +639,20 @@ def _live_view(args, b, start):
 
 @_run
 def cmd_monitor(args):
-    from softhand.recorder import TelemetryRecorder
+    from softhand.recorder import open_recorder
     if args.rate is not None and not 1 <= args.rate <= 1000:
         raise UsageError("--rate must be 1..1000 Hz")
     if args.duration is not None and args.duration <= 0:
         raise UsageError("--duration must be > 0 s")
+    live = None
+    if args.foxglove:            # issue 17: the optional extra softhand[live]
+        from softhand import live as livemod
+        if not 0 <= args.ws_port <= 65535:
+            raise UsageError("--ws-port must be 0..65535 (0: any free port)")
+        try:
+            livemod.require()
+        except livemod.LiveUnavailable as e:
+            raise UsageError("--foxglove: %s" % e)
     rec = None
     with _open(args) as b:
         try:
@@ -652,9 +661,17 @@ def cmd_monitor(args):
             st = {}
         if args.record:
             try:
-                rec = TelemetryRecorder(args.record, meta=recording_meta(b, st))
+                rec = open_recorder(args.record, meta=recording_meta(b, st), board=b)   # CSV or .mcap
             except OSError as e:
                 raise UsageError("cannot create %s: %s" % (args.record, e.strerror or e))
+        if args.foxglove:
+            try:
+                live = livemod.LiveServer(board=b, port=args.ws_port)
+            except Exception as e:    # the port is taken, ...
+                if rec is not None:
+                    rec.close(reason="live view failed")
+                raise UsageError("--foxglove: cannot serve on port %d (%s): try another --ws-port" % (args.ws_port, e))
+            say("live view (Foxglove WebSocket) on %s: open it in Foxglove or Lichtblick" % live.url)
         start = {"calibration": calibration_info(b, b.info or {}, st, args.timeout), "fault": _fault_info(st)}
         view = None if args.quiet else _live_view(args, b, start)
         show = None if args.quiet or view else (
@@ -666,9 +683,11 @@ def cmd_monitor(args):
         reason, code = "error", EXIT_BOARD
         try:
             with view or contextlib.nullcontext():
-                reason, code = run_monitor(b, args.duration, args.rate, rec, show,
-                                           watch=view.feed if view else None)
+                reason, code = run_monitor(b, args.duration, args.rate, livemod.Tee(rec, live) if live else rec,
+                                           show, watch=view.feed if view else None)
         finally:
+            if live is not None:
+                live.close()
             if rec is not None:
                 rec.close(reason=reason, stats=b.stats)
         stats = dict(b.stats)
@@ -758,11 +777,16 @@ def add_parser(sub):
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_set)
 
-    p = sub.add_parser("monitor", help="live telemetry per finger, optionally recorded to CSV without loss",
+    p = sub.add_parser("monitor", help="live telemetry per finger, optionally recorded (CSV or MCAP) without loss",
                        epilog="exit 0: duration reached or Ctrl-C; 1: recording stopped by a write error "
                               "(disk full) or the board reset during it; 3: port failed or telemetry stopped")
     _common(p)
-    p.add_argument("--record", metavar="FILE", help="record every telemetry record to this CSV file")
+    p.add_argument("--record", metavar="FILE", help="record every telemetry record to FILE: MCAP with ROS 2 "
+                   "messages if it ends .mcap (Foxglove, Lichtblick, ros2 bag), else CSV")
+    p.add_argument("--foxglove", action="store_true", help="serve the live channels over the Foxglove WebSocket "
+                   "protocol, grasp/release/target as services (needs: pip install 'softhand[live]')")
+    p.add_argument("--ws-port", type=int, default=8765, metavar="N",
+                   help="WebSocket port for --foxglove (default %(default)s; --port is the serial port)")
     p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds (default: until Ctrl-C)")
     p.add_argument("--rate", type=int, default=100, metavar="HZ", help="telemetry rate 1..1000 Hz (default 100)")
     p.add_argument("--quiet", action="store_true", help="no live view")

@@ -1,4 +1,4 @@
-"""Telemetry recorder: every decoded record to a CSV file, safely.
+"""Telemetry recorder: every decoded record to a CSV file, safely (MCAP: softhand.mcaplog, see open_recorder).
 
 File format (one **wide row per record**, all three fingers on it, so a row is exactly one control-step
 snapshot and a row count is a record count)::
@@ -140,12 +140,7 @@ class TelemetryRecorder:
         pending, self._pending = self._pending, []
         for i, (data, is_rec) in enumerate(pending):
             try:
-                done = 0
-                while done < len(data):
-                    n = self._f.write(data[done:])
-                    if not n:
-                        raise OSError(errno.EIO, "write returned %r" % n)
-                    done += n
+                write_all(self._f, data)
             except OSError as e:
                 self.failed = e
                 self._cut_back()
@@ -185,6 +180,31 @@ class TelemetryRecorder:
             if self.failed is None:
                 self.failed = e
         self.closed = True
+
+
+def write_all(f, data):
+    """Write every byte of ``data`` to the unbuffered file ``f`` (a short write is retried; 0 written is
+    EIO); raises the OSError of a failed write. Returns len(data)."""
+    data = memoryview(data)
+    done = 0
+    while done < len(data):
+        n = f.write(data[done:])
+        if not n:
+            raise OSError(errno.EIO, "write returned %r" % n)
+        done += n
+    return done
+
+
+def open_recorder(path, meta=None, board=None, **kw):
+    """The recorder for ``path`` by its file name: ``*.mcap`` -> softhand.mcaplog.McapRecorder (ROS 2
+    messages; with ``board``, a link.Board, its calibration, params and hello go in as attachments),
+    anything else -> TelemetryRecorder (CSV). Both have the same write/event/note/poll/flush/close
+    interface and durability rules."""
+    if str(path).lower().endswith(".mcap"):
+        from softhand import mcaplog
+        att = mcaplog.board_attachments(board) if board is not None else None
+        return mcaplog.McapRecorder(path, meta=meta, attachments=att, **kw)
+    return TelemetryRecorder(path, meta=meta, **kw)
 
 
 def _open_raw(path):
