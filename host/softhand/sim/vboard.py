@@ -71,6 +71,10 @@ RAW_RESTART_TIMEOUT_S = 15.0   # longest wait for a restarted VM to reach its ra
 EXIT_WAIT_S = 3.0              # longest wait for a VM whose console closed to exit
 CTRL_C_HOLD_S = 10.0           # longest a Ctrl-C waits for a starting VM to install its SIGINT handler
 EOT_HOLD_S = 1.0               # longest trailing 0x04s wait to see whether the VM exits (hard reset)
+SOFT_RESET_DEADLINE_S = 5.0    # a VM that has not exited this long after a soft reset request is killed
+CTRL_C_GAP_S = 0.25            # least time between two 0x03 sent while code runs (see _in_held)
+# the console line of a board whose simulated world could not be carried over (DESIGN.md, issue 19)
+LOST_TAIL = b": simulated world starts fresh\r\n"
 SELECT_PERIOD_S = 0.05         # relay loop tick (bounds every wait)
 
 # Restart kinds, from the VM's exit status. 0 is what the unix REPL returns on Ctrl-D (soft reset).
@@ -201,6 +205,14 @@ class VirtualBoard:
         self._spawned_at = 0.0
         self._restart_at = None           # monotonic time of a delayed restart (crash back-off)
         self._restart_args = None
+        # the REPL's input state, followed from the VM's prompts and the host's bytes (_scan_host):
+        # _at "friendly" | "raw" while a REPL reads a line (None: code runs or unknown), _empty its line
+        self._at = None
+        self._empty = False
+        self._reset_req = None            # (deadline, "friendly" | "raw"): host asked for a soft reset
+        self._ctrl_c_at = 0.0             # last 0x03 written while code ran
+        self._console_tty = None          # pty B's slave path, what the VM's fds 0/1 must point to
+        self._fresh_next = False          # the next VM starts a fresh world (default launcher)
 
     # ----- public ---------------------------------------------------------------------------------
     def start(self):
@@ -286,7 +298,28 @@ class VirtualBoard:
         from softhand.sim import vmproc
         # reason sets the firmware's reset_cause; "power-up"/"crash" start a fresh world, the others
         # resume the plant and virtual clock from the state file the last VM left
-        return vmproc.build_command(interactive=True, reason=reason, **self.config(run_main))
+        fresh, self._fresh_next = self._fresh_next, False
+        return vmproc.build_command(interactive=True, reason=reason, fresh=fresh, **self.config(run_main))
+
+    def _state_path(self):
+        from softhand.sim import vmproc
+        return Path(self.extra_config.get("state") or vmproc.state_dir(self.flash_dir) / "state.json")
+
+    def _world_saved(self):
+        """True if the last VM left a resumable snapshot (always True with a custom launcher)."""
+        if self._launcher != self._vmproc_launcher:
+            return True
+        import json
+        try:
+            return bool(json.loads(self._state_path().read_text()).get("resume"))
+        except (OSError, ValueError, AttributeError):
+            return False
+
+    def _say_lost(self, why):
+        """Say on the console (as a board prints after a crash) and on the log that the simulated world
+        could not be carried over and starts fresh."""
+        self._say(why + "; the simulated world starts fresh")
+        self._emit(b"virtual board: " + why.encode("ascii", "replace") + LOST_TAIL)
 
     def _say(self, msg):
         try:
@@ -294,10 +327,15 @@ class VirtualBoard:
         except Exception:
             pass
 
-    def _spawn(self, run_main, reason):
+    def _spawn(self, run_main, reason, raw=None):
+        """Start a VM. ``raw``: put it into the raw REPL (default: a soft reset without main.py)."""
         argv, env = self._launcher(run_main, reason)
         mb, sb = os.openpty()
         _set_raw(sb, isig=True)
+        try:
+            self._console_tty = os.ttyname(sb)
+        except OSError:
+            self._console_tty = None
 
         def pre():
             # own session with pty B as controlling terminal, so 0x03 -> SIGINT reaches the VM only.
@@ -321,7 +359,10 @@ class VirtualBoard:
         self._binary_out = False          # a new VM has no remote mount
         self._spawned_at = time.monotonic()
         self._tail = b""
-        if reason == KIND_SOFT and not run_main:
+        self._at, self._empty, self._reset_req = None, False, None
+        if raw is None:
+            raw = reason == KIND_SOFT and not run_main
+        if raw:
             # soft reset from the raw REPL: swallow the friendly banner, enter raw REPL (see _vm_output)
             self._phase = "to_raw"
             self._hold = bytearray()
@@ -361,6 +402,8 @@ class VirtualBoard:
             except subprocess.TimeoutExpired:
                 self._say("VM closed its console but did not exit; killing it")
         was_raw = self._mode == "raw"
+        req, idle = self._reset_req, self._at
+        self._reset_req = None
         self._kill_vm()
         self._flush_carry()
         if self._phase == "to_raw":      # died before reaching raw REPL: let its output through
@@ -370,14 +413,32 @@ class VirtualBoard:
         kinds = _exit_kinds()
         kinds.update(self._exit_kinds_override)
         kind = kinds.get(code, KIND_CRASH) if code is not None else KIND_CRASH
+        how = ("signal %d" % -code) if code is not None and code < 0 else "code %s" % code
+        if req is not None and kind == KIND_CRASH:
+            # the host asked for a soft reset and the VM died on its way out (user code broke the exit
+            # path): still a soft reset for the host, as on a board, with a fresh world
+            kind, was_raw = KIND_SOFT, req[1] == "raw"
         if kind == KIND_SOFT:
             self._emit(self._eot)   # a board prints the exec's end marks before a soft reboot
         self._eot = b""
         if self._stop.is_set():
             return
+        if kind in (KIND_SOFT, KIND_HARD, KIND_WATCHDOG, KIND_POWER) and not self._world_saved():
+            self._say_lost("the VM could not save the simulated world (exit %s)" % how)
         if kind == KIND_SOFT:
             self._emit(SOFT_REBOOT)
             self._respawn(run_main=not was_raw, reason=KIND_SOFT)
+            return
+        now = time.monotonic()
+        recent = [t for t in self._crash_times if now - t < 10.0]
+        if kind == KIND_CRASH and idle is not None and len(recent) < 3:
+            # died while its REPL sat idle (user code closed sys.stdin, ...): the host's REPL session goes
+            # on in a fresh VM, in the same REPL mode, without main.py
+            self._crash_times = recent + [now]
+            self.crashes += 1
+            self._say_lost("VM exited unexpectedly at the %s REPL (%s)" % (idle, how))
+            self._fresh_next = True
+            self._respawn(run_main=False, reason=KIND_SOFT, raw=idle == "raw")
             return
         if kind == KIND_WATCHDOG:
             self._say("watchdog reset")
@@ -385,8 +446,8 @@ class VirtualBoard:
             self._say("power cut: booting again")
         elif kind == KIND_CRASH:
             self.crashes += 1
-            how = ("signal %d" % -code) if code is not None and code < 0 else "code %s" % code
             self._say("VM exited unexpectedly (%s); restarting it with power-up semantics" % how)
+            self._emit(b"virtual board: VM exited unexpectedly (" + how.encode() + b")" + LOST_TAIL)
             now = time.monotonic()
             self._crash_times = [t for t in self._crash_times if now - t < 10.0] + [now]
             if len(self._crash_times) > 3:
@@ -396,14 +457,99 @@ class VirtualBoard:
                 return
         self._respawn(run_main=True, reason=kind)
 
-    def _respawn(self, run_main, reason):
+    def _respawn(self, run_main, reason, raw=None):
         """Start the next VM from the relay; if that fails, say so and retry in a second."""
         try:
-            self._spawn(run_main=run_main, reason=reason)
+            self._spawn(run_main=run_main, reason=reason, raw=raw)
         except Exception as e:
             self._say("cannot start the VM (%r); retrying in 1 s" % (e,))
             self._restart_at = time.monotonic() + 1.0
             self._restart_args = (run_main, reason)
+
+    def _restart_lost(self, why, soft, raw):
+        """The VM cannot go on (its console is closed, or it did not finish a soft reset in time): kill
+        it and start a fresh world in the same REPL mode, saying so on the console. ``soft``: the host
+        asked for a soft reset (``MPY: soft reboot``; main.py runs after a friendly one); else (Ctrl-C)
+        the new VM waits at its REPL."""
+        self._kill_vm()
+        self._flush_carry()
+        if self._phase == "to_raw":
+            self._emit(bytes(self._hold))
+            self._hold = bytearray()
+            self._sent_ctrl_a = False
+            self._phase = "run"
+        self._eot = b""
+        self._in.clear()                  # typed for the dead VM
+        self.crashes += 1
+        self._say_lost(why)
+        if soft:
+            self._emit(SOFT_REBOOT)
+        self._fresh_next = True
+        self._respawn(run_main=soft and not raw, reason=KIND_SOFT, raw=raw)
+
+    def _console_ok(self):
+        """False if the VM closed its console (sys.stdin/sys.stdout.close(): fd 0 or 1 no longer pty B)."""
+        p = self._proc
+        if p is None or self._console_tty is None or p.poll() is not None:
+            return True
+        for fd in (0, 1):
+            try:
+                if os.readlink("/proc/%d/fd/%d" % (p.pid, fd)) != self._console_tty:
+                    return False
+            except FileNotFoundError:
+                return False
+            except OSError:
+                return True               # no /proc (or not ours to read): cannot tell
+        return True
+
+    def _scan_host(self, data, now):
+        """Follow the host's bytes through the REPL's line state; returns the bytes to queue for the VM,
+        or None when the VM was restarted (Ctrl-C/Ctrl-D reaching a VM whose console is closed).
+
+        A Ctrl-D on an empty REPL line is a soft reset request: if the VM has not exited
+        SOFT_RESET_DEADLINE_S later it is killed (_relay_loop), and whatever status it exits with it is
+        a soft reset for the host (_vm_exited)."""
+        for i in range(len(data)):
+            b = data[i]
+            if b in (3, 4) and not self._console_ok():
+                raw = self._mode == "raw"
+                self._restart_lost("the VM's console was closed (sys.stdin/sys.stdout)", soft=b == 4,
+                                   raw=raw)
+                rest = data[i + 1:]
+                return rest.replace(b"", b"") if b == 3 else rest
+            at = self._at
+            if at is None:
+                continue
+            if b == 3:
+                self._empty = True
+            elif b == 4:
+                if self._empty:
+                    self._reset_req = (now + SOFT_RESET_DEADLINE_S, at)
+                    self._at = None
+                elif at == "raw":
+                    self._at = None       # raw REPL: run the line
+            elif b == 1:
+                if self._empty or at == "raw":
+                    self._at, self._empty = "raw", True
+            elif b == 2:
+                if at == "raw" or self._empty:
+                    self._at, self._empty = "friendly", True
+            elif b in (10, 13) and at == "friendly":
+                if not self._empty:
+                    self._at = None       # a line to run (or a continuation: unknown until a prompt)
+            elif b == 5:
+                self._at = None           # paste / raw-paste mode: unknown until the next prompt
+            else:
+                self._empty = False
+        return data
+
+    def _track_prompt(self):
+        """A REPL prompt at the end of the VM's output: the REPL now reads an empty line."""
+        t = self._tail
+        if t.endswith(b">>> "):
+            self._at, self._empty, self._reset_req = "friendly", True, None
+        elif t.endswith(RAW_BANNER + b">") or t.endswith(b"\x04>"):
+            self._at, self._empty, self._reset_req = "raw", True, None
 
     # ----- byte paths -----------------------------------------------------------------------------
     def _wake(self):
@@ -460,6 +606,7 @@ class VirtualBoard:
 
     def _vm_output(self, data):
         self._track(data)
+        self._track_prompt()
         if self._binary_out and self._phase != "to_raw":
             self._emit(data)
             return
@@ -506,6 +653,20 @@ class VirtualBoard:
             return False
         return not _sigint_caught(self._proc.pid)
 
+    def _isig(self):
+        try:
+            return bool(termios.tcgetattr(self._mb)[3] & termios.ISIG)
+        except (termios.error, TypeError):
+            return False
+
+    def _in_held(self, now):
+        """True while the host's input must wait: a Ctrl-C for a VM still starting (_hold_ctrl_c), or a
+        second 0x03 within CTRL_C_GAP_S of the last while code runs: the unix VM exits at once (status 1)
+        on a SIGINT that arrives while the previous one is still pending, a board does not."""
+        if self._hold_ctrl_c(now):
+            return True
+        return self._in[:1] == b"\x03" and now - self._ctrl_c_at < CTRL_C_GAP_S and self._isig()
+
     def _write_vm(self, data):
         if self._mb is None:
             return
@@ -549,6 +710,11 @@ class VirtualBoard:
                 self._hold = bytearray()
                 self._sent_ctrl_a = False
                 self._phase = "run"
+            if self._reset_req is not None and now > self._reset_req[0] and self._proc is not None:
+                raw = self._reset_req[1] == "raw"
+                self._restart_lost("the VM did not finish its soft reset in %.0f s" % SOFT_RESET_DEADLINE_S,
+                                   soft=True, raw=raw)
+                continue
             if self._carry and now - self._carry_at > 2 * SELECT_PERIOD_S:
                 self._flush_carry()      # output went quiet in the middle of a line: let it out
             if self._eot and now - self._eot_at > EOT_HOLD_S:
@@ -573,7 +739,7 @@ class VirtualBoard:
                 ev = 0
                 if len(self._out) <= OUT_HIGH_BYTES:      # else back-pressure: the VM waits, as on USB
                     ev |= select.POLLIN
-                if self._in and self._phase == "run" and not self._hold_ctrl_c(now):
+                if self._in and self._phase == "run" and not self._in_held(now):
                     ev |= select.POLLOUT
                 poll.register(self._mb, ev)
             try:
@@ -617,6 +783,10 @@ class VirtualBoard:
                         raise
                     data = b""
                 if data:
+                    data = self._scan_host(data, now)
+                    if data is None:
+                        continue
+                if data:
                     scan = self._in_tail + data
                     if _MOUNT_CALL in scan:
                         # mpremote mount: its file protocol runs binary through stdout from now on
@@ -625,9 +795,16 @@ class VirtualBoard:
                     self._in += data
                     if len(self._in) > IN_LIMIT_BYTES:
                         del self._in[:len(self._in) - IN_LIMIT_BYTES]
-            if evb & select.POLLOUT and self._in:
+            if evb & select.POLLOUT and self._in and self._mb is not None:
+                chunk = self._in
+                i = chunk.find(b"\x03")
+                if i >= 0 and self._isig():
+                    # one Ctrl-C per write, spaced (see _in_held)
+                    chunk = chunk[:i + 1] if i == 0 else chunk[:i]
                 try:
-                    n = os.write(self._mb, self._in)
+                    n = os.write(self._mb, chunk)
+                    if chunk[n - 1:n] == b"\x03":
+                        self._ctrl_c_at = now
                     del self._in[:n]
                 except (BlockingIOError, InterruptedError):
                     pass

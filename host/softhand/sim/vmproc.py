@@ -89,6 +89,38 @@ def state_dir(flash_dir):
     return d
 
 
+_PIN_CACHE = {}
+
+
+def pin_builtins():
+    """{module: [builtin names it reads]} for the simulator's VM modules (vm/*.py but the boot script).
+
+    simvm_boot binds these into each module's globals before any user code runs, from the original
+    builtins, so a script that replaces ``builtins.abs``/``print``/``__import__``... changes its own code,
+    not the simulated world (on a board the world is physics and the boot sequence is C; issue 19).
+    Computed from the sources' syntax trees (names read, not assigned at module level), cached per file
+    version.
+    """
+    import ast
+    import builtins
+    known = set(dir(builtins))
+    out = {}
+    for src in sorted(VM_DIR.glob("*.py")):
+        if src.name == "simvm_boot.py":
+            continue
+        st = src.stat()
+        key = (str(src), st.st_mtime_ns, st.st_size)
+        names = _PIN_CACHE.get(key)
+        if names is None:
+            tree = ast.parse(src.read_text(), str(src))
+            used = {n.id for n in ast.walk(tree) if isinstance(n, ast.Name) and isinstance(n.ctx, ast.Load)}
+            names = sorted(used & known)
+            _PIN_CACHE[key] = names
+        if names:
+            out[src.stem] = names
+    return out
+
+
 def make_config(flash_dir, profile="pico", plant_seed=1, seed=1, object="none", realtime=False, speed=1.0,
                 run_main=True, interactive=False, control=None, state=None, truth=None, result=None,
                 ack_fifo=None, events=None, duration_s=None, plant=None, reset_cause=None,
@@ -107,6 +139,7 @@ def make_config(flash_dir, profile="pico", plant_seed=1, seed=1, object="none", 
         "repo_board": str(REPO_BOARD),
         "vm_dir": str(VM_DIR),
         "truth_period_ms": int(truth_period_ms),
+        "pin_builtins": pin_builtins(),
     }
     for k, v in (("control", control), ("state", state), ("truth", truth), ("result", result),
                  ("ack_fifo", ack_fifo), ("duration_s", duration_s), ("reset_cause", reset_cause)):

@@ -8,6 +8,9 @@ folder as "/" (simvm_flashfs.FlashVfs over os.VfsPosix: files are confined to it
 into its REPL; without -i (headless scenarios) virtual time runs on to the scenario's end.
 A SystemExit from main.py (sys.exit(), as on a board) is a soft reset.
 """
+import micropython as _mp
+_mp.kbd_intr(-1)     # no KeyboardInterrupt inside the simulator's set-up (C on a board): the supervisor holds
+#                      a Ctrl-C while the VM has no SIGINT handler, and this makes it SIG_DFL until boot.py
 import sys
 
 
@@ -68,6 +71,25 @@ def _setup():
             __import__(name)
         except ImportError:
             pass
+    # issue 19: the simulator's modules keep the builtins they use, bound before any user code runs
+    # (vmproc.pin_builtins); cold modules get them when imported; the reset path's other dependencies
+    # are bound in simvm_world itself
+    import builtins
+    pins = cfg.pop("pin_builtins", None) or {}
+    bi = simvm_world.BUILTINS
+    for names in pins.values():
+        for n in names:
+            if n not in bi and hasattr(builtins, n):
+                bi[n] = getattr(builtins, n)
+    for mod, names in pins.items():
+        m = sys.modules.get(mod)
+        if m is not None:
+            simvm_world.pin_builtins(m, names)
+        else:
+            simvm_world.COLD_PINS[mod] = names
+    del builtins, pins, bi
+    W.main_globals = globals()       # what a soft reset frees (World._free_user, a snapshot's last resort)
+    W.boot_modules = set(sys.modules)
     gc.collect()
     flash = cfg.get("flash_dir")
     vm_dir = cfg.get("vm_dir", "")
@@ -161,6 +183,8 @@ _gc.collect()
 _W.sim_heap_bytes = _gc.mem_alloc()     # the simulator's own share of the heap (not the firmware's)
 del _gc
 _W.in_script = True
+_mp.kbd_intr(3)      # from boot.py on, Ctrl-C interrupts as on a board
+del _mp
 _run("boot.py")
 if _W.run_main:
     _run("main.py")

@@ -30,7 +30,6 @@ Per finger (thesis chapter 4/5 and plant-parameters.md "A lumped plant"):
 """
 import array
 import math
-import sys
 
 from simvm_rng import Rng
 import simvm_params as _P
@@ -94,10 +93,12 @@ SUBSTEP_US = 5000
 FAULT_KINDS = ("leak", "stuck_open", "stuck_closed", "open", "short", "stuck_adc", "noise", "clear")
 
 
+cold_import = None      # simvm_world's (set when it is imported: the VM); plain import on CPython
+
+
 def _params():
-    w = sys.modules.get("simvm_world")
-    if w is not None:
-        return w.cold_import("simvm_params")
+    if cold_import is not None:
+        return cold_import("simvm_params")
     import simvm_params
     return simvm_params
 

@@ -23,6 +23,7 @@ with "resume": true, so the next process continues the same plant at the same vi
 script under ``micropython -i`` a SystemExit would fall into the REPL, so there the process kills itself
 with a signal instead (SIGUSR1 hard, SIGUSR2 soft, SIGALRM watchdog; negative exit statuses).
 """
+import gc
 import json
 import os
 import sys
@@ -61,6 +62,41 @@ HOST_MARK = "#SIMHOST"
 
 _WORLD = None
 
+# The reset/exit/snapshot path (World.at_exit, exit_vm, save_state, _room) must work whatever user code did
+# to the VM (issue 19): it takes everything it needs as default arguments bound when this module is
+# imported at boot, before any user code runs, so replaced builtins (builtins.__import__, print, len...),
+# deleted sys.modules entries and rebound globals of this module cannot reach it; it imports nothing
+# (an import statement always goes through builtins.__import__), unlocks a heap the user left locked and
+# never raises out of the atexit hook (MicroPython aborts with "FATAL: uncaught NLR" then). A snapshot that
+# still fails leaves the state file without "resume": the supervisor then starts a fresh world and says so.
+_KILL_CMD = {}
+for _c in EXIT_SIGNALS:
+    _KILL_CMD[_c] = "kill -s %s $PPID" % EXIT_SIGNALS[_c]
+del _c
+
+
+def _unlock_heap(_mp=micropython):
+    """Undo every micropython.heap_lock() still in force (heap_unlock returns the remaining depth)."""
+    if _mp is None:
+        return
+    _mp.heap_lock()
+    n = _mp.heap_unlock()       # the depth the caller left
+    while n > 0:
+        n = _mp.heap_unlock()
+
+
+# builtins the simulator's modules use, captured at boot (simvm_boot pin_builtins): cold modules imported
+# later get the same originals, not what user code may have put into builtins by then
+BUILTINS = {}
+
+
+def pin_builtins(mod, names, _bi=BUILTINS):
+    """Bind ``names`` (builtins) into module ``mod``'s globals, from the boot-time originals."""
+    d = mod.__dict__
+    for n in names:
+        if n in _bi and n not in d:
+            d[n] = _bi[n]
+
 
 COLD_PATH = None        # the folder of simvm_cold / simvm_params on the host, set by simvm_boot
 
@@ -69,19 +105,32 @@ def cold_import(name):
     """Import a cold module from the host while the flash is mounted over "/": the host filesystem is
     swapped in for the import only (the firmware is not running: we are inside a world call)."""
     if COLD_PATH is None or name in sys.modules:
-        return __import__(name)
+        return _cold_pinned(__import__(name))
     W = _WORLD
     cwd = os.getcwd()
     os.umount("/")
     os.mount(W.host_vfs, "/")
     sys.path.insert(0, COLD_PATH)
     try:
-        return __import__(name)
+        return _cold_pinned(__import__(name))
     finally:
         sys.path.pop(0)
         os.umount("/")
         os.mount(W.flash_vfs, "/")
         os.chdir(cwd)
+
+
+import simvm_plant as _simvm_plant   # noqa: E402
+_simvm_plant.cold_import = cold_import      # its params import works with sys.modules entries deleted
+
+COLD_PINS = {}          # module name -> builtins it uses (simvm_boot, from the host's pin_builtins)
+
+
+def _cold_pinned(m):
+    names = COLD_PINS.get(getattr(m, "__name__", ""))
+    if names:
+        pin_builtins(m, names)
+    return m
 
 
 def parse_channel(ev):
@@ -133,6 +182,8 @@ class World:
     EXIT_SOFT_RESET = EXIT_SOFT_RESET
     NEVER = NEVER
     boot_hold_s = 0.0      # safe-boot button hold (setup: cfg "button_held_s")
+    main_globals = None    # the REPL's globals and the sys.modules keys at boot (simvm_boot; _free_user)
+    boot_modules = None
 
     def __init__(self, cfg):
         c = _cold()
@@ -140,26 +191,29 @@ class World:
         _release()
 
     # ----- files (opened before the flash is mounted over "/") ---------------------------------------
-    def save_state(self, resume=True, cause=None, off_us=0):
-        """Snapshot the world into the state file (rewritten in place, padded: no truncate on the VM)."""
+    def save_state(self, resume=True, cause=None, off_us=0, _dumps=json.dumps, _bool=bool, _int=int, _range=range,
+                   _len=len):
+        """Snapshot the world into the state file (rewritten in place, padded: no truncate on the VM).
+        Part of the exit path: its dependencies are bound at import (see _KILL_CMD's comment)."""
         if self.state_f is None:
             return
         self.stats["sim_us"] = self.stats.get("sim_us", 0) + self.sim_us
         self.sim_us = 0
-        edges = [self.btn_edges[i] for i in range(self.btn_i - (self.btn_i & 1), self.btn_n)]  # parity kept
-        st = {"resume": bool(resume), "now": self.now, "plant_seed": self.plant_seed,
+        edges = [self.btn_edges[i] for i in _range(self.btn_i - (self.btn_i & 1), self.btn_n)]  # parity kept
+        st = {"resume": _bool(resume), "now": self.now, "plant_seed": self.plant_seed,
               "plant": self.plant.state(), "ev_i": self.ev_i, "host_i": self.host_i, "boots": self.boots,
-              "stats": self.stats, "btn_edges": edges, "off_us": off_us}
+              "stats": self.stats, "btn_edges": edges, "off_us": _int(off_us)}
         if cause:
             st["cause"] = cause
-        txt = json.dumps(st)
+        txt = _dumps(st)
         f = self.state_f
         f.seek(0)
         f.write(txt)
-        if len(txt) < self._state_len:
-            f.write(" " * (self._state_len - len(txt)))
+        n = _len(txt)
+        if n < self._state_len:
+            f.write(" " * (self._state_len - n))
         else:
-            self._state_len = len(txt)
+            self._state_len = n
         f.flush()
 
     # ----- clock ------------------------------------------------------------------------------------
@@ -530,12 +584,44 @@ class World:
             "sim_s": (self.stats.get("sim_us", 0) + self.sim_us) * 1e-6,
         }
 
-    def _room(self):
-        """Free the emergency reserve and collect: the firmware may have left the heap full and in
-        pieces, and a result or a snapshot must still be written (the process ends right after)."""
+    def _room(self, _unlock=_unlock_heap, _collect=gc.collect):
+        """Free the emergency reserve and collect: the firmware may have left the heap full, in pieces or
+        locked, and a result or a snapshot must still be written (the process ends right after)."""
+        _unlock()
         self.reserve = None
-        import gc
-        gc.collect()
+        _collect()
+
+    def _free_user(self, _mods=sys.modules, _collect=gc.collect, _list=list, _exc=Exception):
+        """Last resort before a snapshot retry: drop what user code holds (the REPL's globals, modules
+        imported after boot), as the soft reset about to happen would. The process ends right after."""
+        g = self.main_globals
+        if g is not None:
+            for k in _list(g):
+                if k != "__name__":
+                    del g[k]
+        keep = self.boot_modules
+        if keep is not None:
+            for k in _list(_mods):
+                if k not in keep:
+                    del _mods[k]
+        _collect()
+
+    def _snapshot(self, cause, _exc=BaseException, _mem=MemoryError):
+        """The exit snapshot ("resume": true); True if written. Never raises: user code may have broken
+        anything, and the supervisor starts a fresh world (and says so) when the file does not resume."""
+        try:
+            self._room()
+        except _exc:
+            pass
+        for attempt in (0, 1):
+            try:
+                if attempt:
+                    self._free_user()
+                self.save_state(True, cause)
+                return True
+            except _exc:
+                pass
+        return False
 
     def finish(self):
         """Scenario time is up: write the result and end the VM (EXIT_DONE). Written piece by piece,
@@ -575,31 +661,36 @@ class World:
             f.flush()
         self.exit_vm(EXIT_DONE, None)
 
-    def _flush(self):
+    def _flush(self, _out=sys.stdout, _exc=Exception):
         try:
-            sys.stdout.flush()
-        except Exception:
+            _out.flush()
+        except _exc:
             pass
 
-    def exit_vm(self, code, cause):
+    def exit_vm(self, code, cause, _system=os.system, _sleep=_rt.sleep, _kill=_KILL_CMD, _exit=SystemExit,
+                _done=EXIT_DONE, _unlock=_unlock_heap):
         """End this VM process with ``code`` after venting and snapshotting (see module doc)."""
         if self.exiting:
-            raise SystemExit(self.exiting)
+            raise _exit(self.exiting)
         self.duty[0] = self.duty[1] = self.duty[2] = 0
-        if code != EXIT_DONE:
-            self._room()
-            self.save_state(True, cause)
+        if code != _done:
+            self._snapshot(cause)
         self.exiting = code
         self._flush()
-        if self.interactive and self.in_script and code in EXIT_SIGNALS:
+        if self.interactive and self.in_script and code in _kill:
             # a SystemExit here would land in the -i REPL: end the process from outside instead
-            os.system("kill -s %s $PPID" % EXIT_SIGNALS[code])
-            _rt.sleep(5)
-        raise SystemExit(code)
+            _unlock()
+            _system(_kill[code])
+            _sleep(5)
+        raise _exit(code)
 
-    def at_exit(self):
-        """sys.atexit hook: any other normal exit (Ctrl-D soft reset at the REPL, sys.exit) resumes too."""
-        if not self.exiting:
+    def at_exit(self, _exc=BaseException):
+        """sys.atexit hook: any other normal exit (Ctrl-D soft reset at the REPL, sys.exit) resumes too.
+        Never raises (an exception escaping an atexit hook aborts the VM: "FATAL: uncaught NLR")."""
+        try:
+            if self.exiting:
+                return
             self.duty[0] = self.duty[1] = self.duty[2] = 0
-            self._room()
-            self.save_state(True, "soft")
+        except _exc:
+            pass
+        self._snapshot("soft")
