@@ -166,13 +166,16 @@ def mpy_cache():
 
     Loading .mpy needs no compiler memory: the simulator's modules then cost the VM heap only their
     bytecode, and the cold ones (simvm_cold, simvm_params, imported on demand) load without a parse peak
-    next to a running firmware. The folder is named by a hash of the sources, so checkouts with
-    different versions (parallel worktrees) never share or overwrite each other's files.
+    next to a running firmware. The folder is named by a hash of the sources and their folder, so checkouts
+    with different versions (parallel worktrees) never share or overwrite each other's files. Each
+    module's source name is its full path, so the supervisor can hide its frames from tracebacks (on a
+    board ``machine`` and ``time`` are C: a Ctrl-C inside ``time.sleep_ms`` shows no "time.py" frame).
     """
     import hashlib
     base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
     srcs = [p for p in sorted(VM_DIR.glob("*.py")) if p.name != "simvm_boot.py"]   # the script stays source
     h = hashlib.sha1()
+    h.update(str(VM_DIR).encode() + b"\0")     # the full source paths are compiled in (below)
     for p in srcs:
         h.update(p.name.encode() + b"\0" + p.read_bytes() + b"\0")
     d = Path(base) / "softhand" / ("simvm-mpy-" + h.hexdigest()[:16])
@@ -183,7 +186,7 @@ def mpy_cache():
         for src in srcs:
             out = d / (src.stem + ".mpy")
             tmp = d / (src.stem + ".mpy.tmp%d" % os.getpid())
-            p = subprocess.run([sys.executable, "-m", "mpy_cross", "-s", src.name, "-o", str(tmp), str(src)],
+            p = subprocess.run([sys.executable, "-m", "mpy_cross", "-s", str(src), "-o", str(tmp), str(src)],
                                capture_output=True, text=True, timeout=60)
             if p.returncode != 0:
                 return None
