@@ -28,6 +28,11 @@ differently from a board:
   ``machine`` and the boot sequence are C and never show.
 * a Ctrl-C that reaches a VM still starting (no SIGINT handler yet) would be lost: it is held until
   MicroPython can raise KeyboardInterrupt, so mpremote gets in even while a board is restarting.
+* user code shares the VM with the simulator, so the supervisor does not trust the VM to reset itself
+  (issue 19): a Ctrl-D on an empty REPL line is a soft reset whatever status the VM exits with, a VM that
+  has not exited SOFT_RESET_DEADLINE_S later is killed, a VM whose console fds were closed is replaced on
+  the next Ctrl-C/Ctrl-D, and one that dies idle at its REPL is replaced in the same REPL mode. When the
+  world's snapshot is missing the console says ``virtual board: <why>: simulated world starts fresh``.
 
 Which REPL the VM is in is tracked from its output: ``raw REPL; CTRL-B to exit\\r\\n`` means raw,
 the friendly banner's ``Type "help()" for more information.\\r\\n`` means friendly.

@@ -55,7 +55,7 @@ EXIT_KINDS = {
 # the world's reset_cause name for each restart kind
 RESET_CAUSE = {"hard": "hard", "soft": "soft", "watchdog": "wdt", "power": "power"}
 
-# The virtual board's VM holds the simulator (~60 KB: plant, world, tables; simvm_boot records it as
+# The virtual board's VM holds the simulator (~75 KB: plant, world, tables; simvm_boot records it as
 # World.sim_heap_bytes) next to the firmware, and it is a 64-bit VM whose objects are up to twice a 32-bit
 # board's. So its heap is not the firmware's budget: that is proven on its own (tests/test_fw_heap.py,
 # `micropython -X heapsize=128k`). 512k gives the firmware plus the plant room to run every command without
