@@ -123,15 +123,22 @@ HOSTILE = {
     "stdout_closed": "import sys\nsys.stdout.close()\n",
     "stdin_closed": "import sys\nsys.stdin.close()\n",
     "stdio_closed": "import sys\nsys.stdin.close()\nsys.stdout.close()\n",
+    # beyond the list: the simulator's own exit path patched to hang, or its atexit hook replaced
+    "sim_exit_hangs": "import simvm_world\ndef hang(*a):\n    while True:\n        pass\n"
+                      "simvm_world.World._snapshot = hang\n",
+    "atexit_replaced": "import sys\nsys.atexit(None)\n",
 }
 # where the script leaves the VM unable to take a snapshot, the board restarts fresh and says so
-WORLD_LOST = {"stdout_closed", "stdin_closed", "stdio_closed"}
+WORLD_LOST = {"stdout_closed", "stdin_closed", "stdio_closed", "sim_exit_hangs", "atexit_replaced"}
 
 
 @pytest.mark.parametrize("name", list(HOSTILE))
 def test_hostile_script_then_soft_reset_firmware_answers(board, probe, name):
     soft_reset_raw(probe)
-    assert raw_exec(probe, "print(6 * 7)") == (b"42\r\n", b"")
+    clock = "import time\nprint(time.ticks_ms())"
+    out, err = raw_exec(probe, clock)
+    assert err == b"", err
+    before_ms = int(out)
     t0 = time.monotonic()
     probe.write(HOSTILE[name].encode() + b"\x04")
     probe.read_until(b"OK", 10)
@@ -142,7 +149,8 @@ def test_hostile_script_then_soft_reset_firmware_answers(board, probe, name):
     if name in WORLD_LOST:
         assert LOST in seen, seen
     else:
-        assert LOST not in seen, seen        # the world's state survived the script
+        assert LOST not in seen, seen        # the world's state survived the script:
+        assert int(raw_exec(probe, clock)[0]) >= before_ms   # its virtual clock went on
     # the new VM has pristine builtins and modules
     assert raw_exec(probe, "import sys\nprint(abs(-3), len('ab'), 'machine' in sys.modules)") == \
         (b"3 2 True\r\n", b"")

@@ -521,7 +521,9 @@ class VirtualBoard:
                 self._restart_lost("the VM's console was closed (sys.stdin/sys.stdout)", soft=b == 4,
                                    raw=raw)
                 rest = data[i + 1:]
-                return rest.replace(b"", b"") if b == 3 else rest
+                # what the host typed after the key goes to the new VM (a Ctrl-C's repeats are spent)
+                self._in += rest.replace(b"\x03", b"") if b == 3 else rest
+                return None
             at = self._at
             if at is None:
                 continue
