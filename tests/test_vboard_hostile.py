@@ -172,8 +172,9 @@ def test_ctrl_c_interrupts_a_busy_loop_then_soft_reset(board, probe):
 def test_hostile_script_then_machine_reset(board, probe):
     # a hard reset (mpremote reset's machine.reset()) from a VM whose builtins and heap are broken
     soft_reset_raw(probe)
-    probe.write(b"import builtins, machine, micropython\nbuiltins.__import__ = None\nbuiltins.abs = None\n"
-                b"micropython.heap_lock()\nmachine.reset()\n\x04")
+    probe.write(b"import builtins, machine, micropython, sys\nreset = machine.reset\n"
+                b"for k in list(sys.modules):\n    del sys.modules[k]\nmachine._W = None\n"
+                b"builtins.__import__ = None\nbuiltins.abs = None\nmicropython.heap_lock()\nreset()\n\x04")
     probe.read_until(b"OK", 10)
     seen = probe.read_until(b'"boot"', 30)        # power-up: main.py starts the firmware again
     seen += probe.read_until(b"\r\n", 10)

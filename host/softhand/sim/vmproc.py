@@ -98,15 +98,15 @@ def pin_builtins():
     simvm_boot binds these into each module's globals before any user code runs, from the original
     builtins, so a script that replaces ``builtins.abs``/``print``/``__import__``... changes its own code,
     not the simulated world (on a board the world is physics and the boot sequence is C; issue 19).
-    Computed from the sources' syntax trees (names read, not assigned at module level), cached per file
-    version.
+    Computed from the sources' syntax trees (names read), cached per file version. Not for the fakes
+    ``machine`` and ``time``: the user imports them, and ``dir(machine)`` must show their API only.
     """
     import ast
     import builtins
     known = set(dir(builtins))
     out = {}
     for src in sorted(VM_DIR.glob("*.py")):
-        if src.name == "simvm_boot.py":
+        if src.name in ("simvm_boot.py", "machine.py", "time.py"):
             continue
         st = src.stat()
         key = (str(src), st.st_mtime_ns, st.st_size)

@@ -163,12 +163,19 @@ class Timer:
         _W.remove_timer(self)
 
 
-def reset():
-    _W.exit_vm(simvm_world.EXIT_HARD_RESET, "hard")
+def _resets(w=_W, hard=simvm_world.EXIT_HARD_RESET, soft=simvm_world.EXIT_SOFT_RESET):
+    # closures over the world bound at import: a script that rebinds this module's globals (machine._W)
+    # or deletes sys.modules entries still resets the board (issue 19)
+    def reset():
+        w.exit_vm(hard, "hard")
+
+    def soft_reset():
+        w.exit_vm(soft, "soft")
+    return reset, soft_reset
 
 
-def soft_reset():
-    _W.exit_vm(simvm_world.EXIT_SOFT_RESET, "soft")
+reset, soft_reset = _resets()
+del _resets
 
 
 def unique_id():

@@ -591,7 +591,7 @@ class World:
         self.reserve = None
         _collect()
 
-    def _free_user(self, _mods=sys.modules, _collect=gc.collect, _list=list, _exc=Exception):
+    def _free_user(self, _mods=sys.modules, _collect=gc.collect, _list=list):
         """Last resort before a snapshot retry: drop what user code holds (the REPL's globals, modules
         imported after boot), as the soft reset about to happen would. The process ends right after."""
         g = self.main_globals
@@ -606,7 +606,7 @@ class World:
                     del _mods[k]
         _collect()
 
-    def _snapshot(self, cause, _exc=BaseException, _mem=MemoryError):
+    def _snapshot(self, cause, _exc=BaseException):
         """The exit snapshot ("resume": true); True if written. Never raises: user code may have broken
         anything, and the supervisor starts a fresh world (and says so) when the file does not resume."""
         try:
