@@ -21,7 +21,7 @@ import pytest
 from softhand_shared import protocol
 from test_vboard_common import ROOT, Probe, make_board
 
-pytestmark = pytest.mark.timeout(90)
+pytestmark = [pytest.mark.timeout(90), pytest.mark.xdist_group("vboard_hostile")]   # one board for the module
 
 RAW_BANNER = b"raw REPL; CTRL-B to exit\r\n"
 LOST = b"simulated world starts fresh"        # the console line of a board whose world state was lost
