@@ -55,7 +55,7 @@ EXIT_KINDS = {
 # the world's reset_cause name for each restart kind
 RESET_CAUSE = {"hard": "hard", "soft": "soft", "watchdog": "wdt", "power": "power"}
 
-# The virtual board's VM holds the simulator (~60 KB: plant, world, tables; simvm_boot records it as
+# The virtual board's VM holds the simulator (~75 KB: plant, world, tables; simvm_boot records it as
 # World.sim_heap_bytes) next to the firmware, and it is a 64-bit VM whose objects are up to twice a 32-bit
 # board's. So its heap is not the firmware's budget: that is proven on its own (tests/test_fw_heap.py,
 # `micropython -X heapsize=128k`). 512k gives the firmware plus the plant room to run every command without
@@ -89,6 +89,38 @@ def state_dir(flash_dir):
     return d
 
 
+_PIN_CACHE = {}
+
+
+def pin_builtins():
+    """{module: [builtin names it reads]} for the simulator's VM modules (vm/*.py but the boot script).
+
+    simvm_boot binds these into each module's globals before any user code runs, from the original
+    builtins, so a script that replaces ``builtins.abs``/``print``/``__import__``... changes its own code,
+    not the simulated world (on a board the world is physics and the boot sequence is C; issue 19).
+    Computed from the sources' syntax trees (names read), cached per file version. Not for the fakes
+    ``machine`` and ``time``: the user imports them, and ``dir(machine)`` must show their API only.
+    """
+    import ast
+    import builtins
+    known = set(dir(builtins))
+    out = {}
+    for src in sorted(VM_DIR.glob("*.py")):
+        if src.name in ("simvm_boot.py", "machine.py", "time.py"):
+            continue
+        st = src.stat()
+        key = (str(src), st.st_mtime_ns, st.st_size)
+        names = _PIN_CACHE.get(key)
+        if names is None:
+            tree = ast.parse(src.read_text(), str(src))
+            used = {n.id for n in ast.walk(tree) if isinstance(n, ast.Name) and isinstance(n.ctx, ast.Load)}
+            names = sorted(used & known)
+            _PIN_CACHE[key] = names
+        if names:
+            out[src.stem] = names
+    return out
+
+
 def make_config(flash_dir, profile="pico", plant_seed=1, seed=1, object="none", realtime=False, speed=1.0,
                 run_main=True, interactive=False, control=None, state=None, truth=None, result=None,
                 ack_fifo=None, events=None, duration_s=None, plant=None, reset_cause=None,
@@ -107,6 +139,7 @@ def make_config(flash_dir, profile="pico", plant_seed=1, seed=1, object="none", 
         "repo_board": str(REPO_BOARD),
         "vm_dir": str(VM_DIR),
         "truth_period_ms": int(truth_period_ms),
+        "pin_builtins": pin_builtins(),
     }
     for k, v in (("control", control), ("state", state), ("truth", truth), ("result", result),
                  ("ack_fifo", ack_fifo), ("duration_s", duration_s), ("reset_cause", reset_cause)):
@@ -133,13 +166,16 @@ def mpy_cache():
 
     Loading .mpy needs no compiler memory: the simulator's modules then cost the VM heap only their
     bytecode, and the cold ones (simvm_cold, simvm_params, imported on demand) load without a parse peak
-    next to a running firmware. The folder is named by a hash of the sources, so checkouts with
-    different versions (parallel worktrees) never share or overwrite each other's files.
+    next to a running firmware. The folder is named by a hash of the sources and their folder, so checkouts
+    with different versions (parallel worktrees) never share or overwrite each other's files. Each
+    module's source name is its full path, so the supervisor can hide its frames from tracebacks (on a
+    board ``machine`` and ``time`` are C: a Ctrl-C inside ``time.sleep_ms`` shows no "time.py" frame).
     """
     import hashlib
     base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
     srcs = [p for p in sorted(VM_DIR.glob("*.py")) if p.name != "simvm_boot.py"]   # the script stays source
     h = hashlib.sha1()
+    h.update(str(VM_DIR).encode() + b"\0")     # the full source paths are compiled in (below)
     for p in srcs:
         h.update(p.name.encode() + b"\0" + p.read_bytes() + b"\0")
     d = Path(base) / "softhand" / ("simvm-mpy-" + h.hexdigest()[:16])
@@ -150,7 +186,7 @@ def mpy_cache():
         for src in srcs:
             out = d / (src.stem + ".mpy")
             tmp = d / (src.stem + ".mpy.tmp%d" % os.getpid())
-            p = subprocess.run([sys.executable, "-m", "mpy_cross", "-s", src.name, "-o", str(tmp), str(src)],
+            p = subprocess.run([sys.executable, "-m", "mpy_cross", "-s", str(src), "-o", str(tmp), str(src)],
                                capture_output=True, text=True, timeout=60)
             if p.returncode != 0:
                 return None
