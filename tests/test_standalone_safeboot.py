@@ -12,13 +12,21 @@ from softhand.sim.vboard import VirtualBoard
 pytestmark = [pytest.mark.vm, pytest.mark.timeout(120)]
 
 
+_pending = {}    # port -> bytes read past the last token (a later token may already be in them)
+
+
 def _read_until(s, token, timeout=20.0):
-    buf = b""
+    """Bytes up to and including ``token``; what came after it in the same read is kept for the next call."""
+    buf = _pending.pop(id(s), b"")
     end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        buf += s.read(256)
+    while True:
         if token in buf:
-            return buf
+            i = buf.index(token) + len(token)
+            _pending[id(s)] = buf[i:]
+            return buf[:i]
+        if time.monotonic() >= end:
+            break
+        buf += s.read(256)
     raise AssertionError("no %r in %r" % (token, buf[-400:]))
 
 
@@ -29,6 +37,7 @@ def test_button_held_at_power_up_skips_the_controller(tmp_path, held_s):
     with VirtualBoard(flash, extra_config=extra) as b:
         dev = b.start()
         with serial.Serial(dev, 115200, timeout=0.2) as s:
+            _pending.clear()
             # power-cycle with the host listening, so the boot output is seen
             s.write(b"\r\x03\x03")
             time.sleep(0.5)
