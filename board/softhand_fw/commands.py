@@ -231,9 +231,8 @@ class Commands:
         v = P.parse_int(args[1], e[2], e[3], args[0])
         p = self.ctl.params
         setattr(p, e[1], v)
-        for f in self.ctl.hand.fingers:  # gains and the output ceiling take effect at once, even while holding
-            f.pi.set_gains(p.kp_u16_per_N, p.ki_u16_per_Ns)
-            f.pi.u_max = p.max_closure_u16
+        for f in self.ctl.hand.fingers:  # gains, controller and ceiling take effect at once, even while holding
+            f.ctl_params()
         return {args[0]: v}
 
     def cmd_get(self, args):

@@ -38,7 +38,15 @@ SWEEP_REST_MS = const(500)        # vented pause at 0 % between sweep cycles (th
 KP_U16_PER_N = const(6554)        # 10 % duty per N of error
 KI_U16_PER_NS = const(983)        # 1.5 % duty per N s of accumulated error
 GAIN_MAX = const(20000)           # largest settable kp_u16_per_N (a product with ERR_MAX_MN stays < 2**30)
-KI_MAX = const(10000)             # largest settable ki_u16_per_Ns (see pi.py for the range argument)
+KI_MAX = const(65535)             # largest settable ki_u16_per_Ns (see pi.py for the range argument)
+# ctl = 1 (pi.PI2, issue 15): two-degree-of-freedom PI; defaults tuned on the simulated hand (DESIGN)
+CTL_DEFAULT = const(1)            # 0 = thesis PI (pi.PI), 1 = pi.PI2
+KP2_U16_PER_N = const(6554)       # 10 % duty per N (the thesis's Kp)
+TI2_MS = const(67)                # integral time: thesis Ki 1.5 read per 10 ms sample -> 10 / 1.5 * 10 ms
+SP2_PCT = const(50)               # setpoint weight b of the P term, %
+HOLD2_PCT = const(50)             # gains in the quiet hold phase, % of the full ones
+TI_MIN_MS = const(20)             # settable integral time range (pi.PI2's range argument needs >= 20 ms)
+TI_MAX_MS = const(10000)
 HOLD_TOL_MN = const(100)          # "holding at target" when |error| <= max(HOLD_TOL_MN, target / 10) ...
 
 # --- estimation and contact detection (thesis 3.3.3, 5.5) ----------------------------------------------

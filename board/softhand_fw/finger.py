@@ -35,7 +35,7 @@ from .contact import ContactDetector
 from . import diagnostics
 from .estimation import Estimator
 from .limits import Limits
-from .pi import PI
+from .pi import PI, PI2
 from .valve import ValveDriver
 
 try:
@@ -73,7 +73,9 @@ class Finger:
         self.model = sense.model
         self.est = Estimator(sense.model)
         self.det = ContactDetector()
-        self.pi = PI(params.kp_u16_per_N, params.ki_u16_per_Ns, params.max_closure_u16)
+        self.pi0 = PI(params.kp_u16_per_N, params.ki_u16_per_Ns, params.max_closure_u16)
+        self.pi1 = PI2(params.kp2_u16_per_N, params.ti_ms, params.sp_pct, params.hold_pct, params.max_closure_u16)
+        self.pi = self.pi1 if params.ctl else self.pi0   # the force controller `ctl` selects
         self.valve = ValveDriver(hal_valve)
         self.limits = Limits(params)
         self.diag = diagnostics.new()    # plausibility checks' state (noise, stuck input, leak, stuck valve)
@@ -111,8 +113,7 @@ class Finger:
         self.det.reset()
         self.det.n_samples = self.params.contact_samples
         self.limits.reset()
-        self.pi.u_max = self.params.max_closure_u16
-        self.pi.set_gains(self.params.kp_u16_per_N, self.params.ki_u16_per_Ns)
+        self.ctl_params()
         self.req_u16 = self.params.ramp_start_u16
         self.ramp_ms = 0
         self.at_max_ms = 0
@@ -121,6 +122,20 @@ class Finger:
         self.stiff_slope = 0
         self.stiff_reported = 0
         self._enter(APPROACH, protocol.STATUS_MOVING)
+
+    def ctl_params(self):
+        """(Re)configure both force controllers from params and select the one ``ctl`` names; a change of
+        controller while in FORCE starts the new one bumplessly from the duty commanded now."""
+        p = self.params
+        self.pi0.set_gains(p.kp_u16_per_N, p.ki_u16_per_Ns)
+        self.pi1.set_gains(p.kp2_u16_per_N, p.ti_ms, p.sp_pct, p.hold_pct)
+        self.pi0.u_max = p.max_closure_u16
+        self.pi1.u_max = p.max_closure_u16
+        new = self.pi1 if p.ctl else self.pi0
+        if new is not self.pi:
+            if self.state == FORCE:
+                new.reset_bumpless(self.pi.u, self.target_mN, self.est.fc_mN)
+            self.pi = new
 
     def set_target(self, target_mN):
         self.target_mN = target_mN

@@ -26,6 +26,10 @@ _MAX_PRESSURE_PA = const(75000)  # supply is 65 kPa in the thesis; above 75 kPa 
 #   ceiling: FORCE_CEILING fault on F_c, mN; max_pressure: PRESSURE fault, Pa
 #   pi_bumpless: 1 = PI starts without the proportional kick (I = u0 - P(e0)), 0 = thesis (I = u0)
 #   contact_n: consecutive steps above threshold for contact; th1..th3: contact thresholds, mN (0 = calib's)
+#   ctl: force controller, 0 = thesis PI (pi.PI: kp, ki), 1 = two-degree-of-freedom PI (pi.PI2: kp2, ti_ms,
+#        sp_pct, hold_pct); a change while holding switches bumplessly
+#   kp2: PI2 gain, duty_u16 per N; ti_ms: PI2 integral time, ms; sp_pct: setpoint weight of PI2's P term, %;
+#   hold_pct: PI2's gains in the quiet hold phase, % of the full ones (100 = no quiet phase)
 KEYS = (
     ("kp", "kp_u16_per_N", 0, config.GAIN_MAX),
     ("ki", "ki_u16_per_Ns", 0, config.KI_MAX),
@@ -43,6 +47,11 @@ KEYS = (
     ("th1", "th1_mN", 0, 20000),
     ("th2", "th2_mN", 0, 20000),
     ("th3", "th3_mN", 0, 20000),
+    ("ctl", "ctl", 0, 1),
+    ("kp2", "kp2_u16_per_N", 0, config.GAIN_MAX),
+    ("ti_ms", "ti_ms", config.TI_MIN_MS, config.TI_MAX_MS),
+    ("sp_pct", "sp_pct", 0, 100),
+    ("hold_pct", "hold_pct", 1, 100),
 )
 
 
@@ -64,4 +73,9 @@ class Params:
         self.th1_mN = 0
         self.th2_mN = 0
         self.th3_mN = 0
+        self.ctl = config.CTL_DEFAULT
+        self.kp2_u16_per_N = config.KP2_U16_PER_N
+        self.ti_ms = config.TI2_MS
+        self.sp_pct = config.SP2_PCT
+        self.hold_pct = config.HOLD2_PCT
 
