@@ -44,7 +44,7 @@ CTL_DEFAULT = const(1)            # 0 = thesis PI (pi.PI), 1 = pi.PI2
 KP2_U16_PER_N = const(6554)       # 10 % duty per N (the thesis's Kp)
 TI2_MS = const(67)                # integral time: thesis Ki 1.5 read per 10 ms sample -> 10 / 1.5 * 10 ms
 SP2_PCT = const(50)               # setpoint weight b of the P term, %
-HOLD2_PCT = const(50)             # gains in the quiet hold phase, % of the full ones
+HOLD2_PCT = const(10)             # gains in the quiet hold phase, % of the full ones
 TI_MIN_MS = const(20)             # settable integral time range (pi.PI2's range argument needs >= 20 ms)
 TI_MAX_MS = const(10000)
 HOLD_TOL_MN = const(100)          # "holding at target" when |error| <= max(HOLD_TOL_MN, target / 10) ...

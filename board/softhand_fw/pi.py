@@ -112,9 +112,10 @@ class PI:
 _I_SPAN_Q10 = const(268435456)  # I may range over +-4 full scales (262144 duty_u16, Q10): setpoint
                                 # weighting moves the P term by up to Kp * target
 _EF_SHIFT = const(3)            # error low-pass for the quiet-hold decision: alpha 1/8 per step (~40 ms)
-_QUIET_BAND_MN = const(60)      # quiet hold once |filtered error| <= 60 mN ...
+_QUIET_BAND_MN = const(120)     # quiet hold once |filtered error| <= 120 mN ...
 _QUIET_STEPS = const(20)        # ... for 20 steps (100 ms)
-_QUIET_EXIT_MN = const(250)     # full gains again once |filtered error| > 250 mN (a disturbance)
+_QUIET_EXIT_MN = const(300)     # full gains again once |filtered error| > 300 mN ...
+_QUIET_EXIT_STEPS = const(8)    # ... for 8 steps (40 ms: a disturbance, not one FSR noise excursion)
 
 
 class PI2:
@@ -135,7 +136,7 @@ class PI2:
     Quiet hold: once the error, low-passed over ~40 ms (``ef``), stayed within _QUIET_BAND_MN for
     _QUIET_STEPS steps, Kp and the integral gain are scaled by hold_pct % (the P term feeds the FSR's
     ~0.15 N noise straight into the valve; a slower loop holds a steadier duty). A new target, or ``ef``
-    leaving _QUIET_EXIT_MN, restores the full gains. Every gain change moves I so that the output
+    beyond _QUIET_EXIT_MN for _QUIET_EXIT_STEPS steps, restores the full gains. Every gain change moves I so that the output
     does not jump (bumpless), also a `set` while holding.
 
     Anti-windup: conditional integration (no integration that would push a saturated output further),
@@ -245,7 +246,11 @@ class PI2:
             self.r = target_mN
         elif self.quiet:
             if ef > _QUIET_EXIT_MN:
-                self._gains(0)
+                self.qn += 1
+                if self.qn >= _QUIET_EXIT_STEPS:
+                    self._gains(0)
+            else:
+                self.qn = 0
         elif ef <= _QUIET_BAND_MN:
             self.qn += 1
             if self.qn >= _QUIET_STEPS:
