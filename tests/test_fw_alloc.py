@@ -1,6 +1,7 @@
 """The whole hand's control step allocates nothing: >= 10,000 steps under micropython.heap_lock() on the VM.
 
-The steps cover every finger state (approach, force/holding, target change, release, sweep, manual,
+The steps cover every finger state (approach, force/holding with both force controllers (ctl 0 and 1,
+switched while holding), target change, release, sweep, manual,
 fault + clear) and button presses, on both profiles (pico: through the CD74HC4067 mux; esp32s3: native
 ADC with attenuation), and include the telemetry encoding. Any allocation raises MemoryError inside the
 lock and fails the test. The heap here is 256 KB because the test plant (fwplant, ~16 KB) shares it; the
@@ -73,6 +74,9 @@ def phase(cmd, n):
 
 phase(b"grasp plastic_cup", 2400)
 phase(b"target 700 700 1400", 1000)
+phase(b"set ctl %d" % (1 - ctl.params.ctl), 600)   # the other force controller, switched while holding
+phase(b"target 900 900 1800", 600)
+phase(b"set ctl %d" % (1 - ctl.params.ctl), 200)
 phase(b"release", 300)
 for f in plant.fingers:
     f.obj_cdeg = -1

@@ -9,7 +9,7 @@ assignments) wrapped in a range check (AST instrumentation), and then driven wit
 - the estimation with calibrations at validate()'s limits (largest coefficients poly_range_ok allows,
   domain extremes) over every angle the sensing can produce;
 - whole-hand closed-loop grasps and a random-count fuzz of the complete step (sensing, estimation,
-  contact, PI with the largest settable gains, valve, limits, finger/hand state machines, button, LED,
+  contact, both force controllers (ctl 0 and 1) with the largest settable gains, valve, limits, finger/hand state machines, button, LED,
   telemetry fill), any count on any channel at any time.
 
 A value outside [-2**30, 2**30) anywhere fails the test with its module and line.
@@ -243,17 +243,33 @@ def _rig(v, tmp_path, calib_obj, profile="pico"):
     return r
 
 
-def test_closed_loop_grasps_stay_in_range(instrumented, tmp_path):
+# (ctl, settings): the thesis PI and PI2 at the largest settable gains and the shortest integral time,
+# with the setpoint weight and the hold gains at both ends of their ranges
+CTL_EXTREMES = [
+    (0, ("kp 20000", "ki 65535")),
+    (1, ("kp2 20000", "ti_ms 20", "sp_pct 0", "hold_pct 1")),
+    (1, ("kp2 20000", "ti_ms 20", "sp_pct 100", "hold_pct 100")),
+]
+
+
+@pytest.mark.parametrize("ctl,settings", CTL_EXTREMES)
+def test_closed_loop_grasps_stay_in_range(instrumented, tmp_path, ctl, settings):
     import fwplant
     r = _rig(instrumented, tmp_path, fwplant.test_calibration())
     for f in r.plant.fingers:
         f.obj_cdeg = 3000
     assert r.cmd("set ceiling 20000").startswith("OK")
-    assert r.cmd("set kp 20000").startswith("OK") and r.cmd("set ki 10000").startswith("OK")
+    assert r.cmd("set ctl %d" % ctl).startswith("OK")
+    for kv in settings:
+        assert r.cmd("set " + kv).startswith("OK"), kv
     assert r.cmd("grasp 4000 4000 4900").startswith("OK")
     r.run_ms(8000)
     assert r.cmd("target 100 100 200").startswith("OK")
     r.run_ms(3000)
+    assert r.cmd("set ctl %d" % (1 - ctl)).startswith("OK")     # controller switch while holding
+    r.run_ms(500)
+    assert r.cmd("target 19999 19999 19999").startswith("OK")   # error far beyond the output's reach
+    r.run_ms(1500)
     r.cmd("release")
     r.run_ms(1500)
     for f in r.plant.fingers:
@@ -276,7 +292,12 @@ def test_random_counts_fuzz_whole_step(instrumented, tmp_path):
         cal = _calib_with(coefs, degree, center, half)
         r = _rig(instrumented, tmp_path, cal, rng.choice(["pico", "esp32s3"]))
         r.cmd("set kp %d" % rng.choice([0, 6554, 20000]))
-        r.cmd("set ki %d" % rng.choice([0, 983, 10000]))
+        r.cmd("set ki %d" % rng.choice([0, 983, 65535]))
+        r.cmd("set ctl %d" % rng.choice([0, 1]))
+        r.cmd("set kp2 %d" % rng.choice([0, 6554, 20000]))
+        r.cmd("set ti_ms %d" % rng.choice([20, 67, 10000]))
+        r.cmd("set sp_pct %d" % rng.choice([0, 50, 100]))
+        r.cmd("set hold_pct %d" % rng.choice([1, 10, 100]))
         r.cmd("set ceiling 50000")
         r.cmd("set max_duty 65535")
         r.cmd("set max_closure 65535")

@@ -42,7 +42,7 @@ KI_MAX = const(65535)             # largest settable ki_u16_per_Ns (see pi.py fo
 # ctl = 1 (pi.PI2, issue 15): two-degree-of-freedom PI; defaults tuned on the simulated hand (DESIGN)
 CTL_DEFAULT = const(1)            # 0 = thesis PI (pi.PI), 1 = pi.PI2
 KP2_U16_PER_N = const(6554)       # 10 % duty per N (the thesis's Kp)
-TI2_MS = const(67)                # integral time: thesis Ki 1.5 read per 10 ms sample -> 10 / 1.5 * 10 ms
+TI2_MS = const(120)               # integral time, ms (thesis Ki per 10 ms sample would be 67 ms: DESIGN)
 SP2_PCT = const(50)               # setpoint weight b of the P term, %
 HOLD2_PCT = const(10)             # gains in the quiet hold phase, % of the full ones
 TI_MIN_MS = const(20)             # settable integral time range (pi.PI2's range argument needs >= 20 ms)

@@ -157,11 +157,13 @@ class PI2:
         self.r = 0
         self.kp_now = 0
         self.ki_now = 0
+        self.sp_pct = 0
         self.set_gains(kp_u16_per_N, ti_ms, sp_pct, hold_pct)
 
     def set_gains(self, kp_u16_per_N, ti_ms, sp_pct, hold_pct):
         """kp 0..GAIN_MAX duty_u16/N, ti_ms TI_MIN_MS..TI_MAX_MS, sp_pct 0..100, hold_pct 1..100 (the `set`
         command checks the ranges). Bumpless: I absorbs the change of the P term."""
+        p_old = self._p(self.kp_now)
         self.kp = kp_u16_per_N
         self.sp_pct = sp_pct
         # Kp T / Ti per mN in Q12: kp [u16/N] * (T / 1000) [ms] * 4096 / (Ti [ms] * 1000 [mN/N])
@@ -169,7 +171,7 @@ class PI2:
                                            ti_ms * 1000)
         self.kp_hold = (kp_u16_per_N * hold_pct) // 100
         self.ki_hold_q12 = (self.ki_step_q12 * hold_pct) // 100
-        self._gains(self.quiet)
+        self._gains(self.quiet, p_old)
 
     def _ep(self, y):
         ep = (self.sp_pct * self.r) // 100 - y
@@ -179,12 +181,15 @@ class PI2:
             return -_ERR_MAX_MN
         return ep
 
-    def _gains(self, quiet):
-        """Switch to the full (quiet 0) or hold (1) gains, moving I by the change of P (bumpless). P is
-        taken at the low-passed force (r - ef): one noisy sample would leave its noise in I."""
+    def _p(self, kp):
+        """The P term at the low-passed force (r - ef), for bumpless gain changes: one noisy sample would
+        leave its noise in I. |result| <= 1e6 duty_u16."""
+        return (kp * self._ep(self.r - self.ef)) // 1000
+
+    def _gains(self, quiet, p_old):
+        """Switch to the full (quiet 0) or hold (1) gains; I takes up p_old - the new P term (bumpless)."""
         kp = self.kp_hold if quiet else self.kp
-        ep = self._ep(self.r - self.ef)
-        d = (self.kp_now * ep) // 1000 - (kp * ep) // 1000    # |d| <= 1e6 duty_u16
+        d = p_old - self._p(kp)
         if d > 262144:
             d = 262144
         elif d < -262144:
@@ -241,20 +246,20 @@ class PI2:
         if target_mN != self.r:
             # a new target: full gains (bumpless with the old target's P term), then follow the new one
             if self.quiet:
-                self._gains(0)
+                self._gains(0, self._p(self.kp_now))
             self.qn = 0
             self.r = target_mN
         elif self.quiet:
             if ef > _QUIET_EXIT_MN:
                 self.qn += 1
                 if self.qn >= _QUIET_EXIT_STEPS:
-                    self._gains(0)
+                    self._gains(0, self._p(self.kp_now))
             else:
                 self.qn = 0
         elif ef <= _QUIET_BAND_MN:
             self.qn += 1
             if self.qn >= _QUIET_STEPS:
-                self._gains(1)
+                self._gains(1, self._p(self.kp_now))
         else:
             self.qn = 0
         p = (self.kp_now * self._ep(fc_mN)) // 1000
