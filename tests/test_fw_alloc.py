@@ -74,9 +74,9 @@ def phase(cmd, n):
 
 phase(b"grasp plastic_cup", 2400)
 phase(b"target 700 700 1400", 1000)
-phase(b"set ctl %d" % (1 - ctl.params.ctl), 600)   # the other force controller, switched while holding
+phase(b"set ctl %%d" %% (1 - ctl.params.ctl), 600)   # the other force controller, switched while holding
 phase(b"target 900 900 1800", 600)
-phase(b"set ctl %d" % (1 - ctl.params.ctl), 200)
+phase(b"set ctl %%d" %% (1 - ctl.params.ctl), 200)
 phase(b"release", 300)
 for f in plant.fingers:
     f.obj_cdeg = -1

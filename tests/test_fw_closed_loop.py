@@ -66,6 +66,7 @@ R["rigid"] = {"touch_ms": touch, "cross_ms": cross, "detect_ms": det, "states": 
 acc["on"] = 0
 R["target_reply"] = r.cmd("target 800 800 1600")
 r.run_ms(12000)
+R["rigid_stiffness_after_target"] = [f.stiffness for f in r.ctl.hand.fingers]
 acc["se"] = [0, 0, 0]; acc["maxerr"] = [0, 0, 0]; acc["on"] = 1
 for i in range(3):
     pass
@@ -288,7 +289,11 @@ def test_rail_fault_names_finger(res):
 
 
 def test_stiffness_cue(res):
-    assert res["rigid"]["stiffness"] == [1, 1, 1]
+    # the cue needs F_c to rise 300 mN above its value at contact: the 0.5 N targets (contact at ~0.3 N)
+    # give it only with a controller that overshoots (ctl 0's P kick); it is never wrong, and known on every
+    # finger once the target rose (0.8 / 1.6 N)
+    assert all(s in (0, 1) for s in res["rigid"]["stiffness"]), res["rigid"]
+    assert res["rigid_stiffness_after_target"] == [1, 1, 1]
     assert res["soft"]["stiffness"] == [2, 2, 2], res["soft"]
 
 

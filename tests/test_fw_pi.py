@@ -1,10 +1,11 @@
-"""The force controllers (pi.PI = ctl 0, thesis; pi.PI2 = ctl 1) on the real MicroPython VM and on CPython.
+"""The force controller (pi.PI: ctl 0 = thesis parameterisation, ctl 1 = two-degree-of-freedom PI) on the real MicroPython VM and on CPython.
 
 One script runs on both and prints its figures as JSON; the two outputs must be identical (integer code:
 bit for bit). It drives the controllers directly against a small integer plant (duty -> force: the valve's
 dead zone, a first-order lag and two steps of dead time, about the gain of the simulated hand on a rigid
 can: 0.35 mN per duty_u16) and then the whole firmware through tests/fwplant.py with the `ctl` param:
 
+- ctl 0 reproduces the thesis PI as implemented before (eq. 3.15, Q18 integral step) bit for bit;
 - step response: PI2 settles a 0 -> 3 N step within +-100 mN, the thesis PI (Ki per second) does not in
   the same time;
 - anti-windup: an unreachable target saturates the output; once the target is reachable again the
@@ -61,6 +62,28 @@ def run(c, plant, target, n, trace=None):
             trace.append((u, plant.y))
     return c.u
 
+def pi2(hold=config.HOLD2_PCT):
+    c = pi.PI()
+    c.set_2dof(config.KP2_U16_PER_N, config.TI2_MS, config.SP2_PCT, hold)
+    return c
+
+class Thesis:
+    # oracle: thesis eq. 3.15 as the firmware implemented it before ctl existed (Q18 integral step,
+    # I in [0, u_max], conditional integration); ctl 0 must reproduce it bit for bit
+    def __init__(self, kp, ki, u_max):
+        self.kp = kp; self.u_max = u_max; self.i = 0
+        self.ks = ki * 5000 * 4096 // 15625000
+    def reset(self, u0):
+        self.i = u0 << 10
+    def update(self, r, y):
+        e = max(-50000, min(50000, r - y))
+        p = (self.kp * e) // 1000
+        u = p + (self.i >> 10)
+        if not ((u >= self.u_max and e > 0) or (u <= 0 and e < 0)):
+            self.i = max(0, min(self.u_max << 10, self.i + ((e * self.ks) >> 8)))
+            u = p + (self.i >> 10)
+        return max(0, min(self.u_max, u))
+
 def settle_steps(tr, target, band):
     last = -1
     for k in range(len(tr)):
@@ -69,7 +92,7 @@ def settle_steps(tr, target, band):
     return last + 1
 
 # ---- step response from the duty reached at contact (30000), 0 -> 3000 mN, 3 s ----
-for name, c in (("pi0", pi.PI()), ("pi2", pi.PI2())):
+for name, c in (("pi0", pi.PI()), ("pi2", pi2())):
     p = Plant()
     run(c, p, 0, 0)
     c.reset_bumpless(30000, 3000, 0) if name == "pi2" else c.reset(30000)
@@ -85,7 +108,7 @@ for name, c in (("pi0", pi.PI()), ("pi2", pi.PI2())):
     R[name + "_down_min_mN"] = min(t[1] for t in tr)
 
 # ---- anti-windup: unreachable target for 2 s, then a reachable one ----
-c = pi.PI2()
+c = pi2()
 p = Plant()
 c.reset_bumpless(30000, 19000, 0)
 run(c, p, 19000, 400)
@@ -99,24 +122,25 @@ R["aw_leave_sat_steps"] = next(k for k in range(len(tr)) if tr[k][0] < c.u_max)
 R["aw_settle_steps"] = settle_steps(tr, 2000, 100)
 
 # ---- bumpless: start, gain change while holding, quiet switch ----
-c = pi.PI2()
+c = pi2()
 p = Plant()
 run(c, p, 0, 0)
 c.reset_bumpless(31000, 3000, 800)
 R["bl_first_u"] = c.update(3000, 800)
-R["bl_first_step"] = (2200 * c.ki_step_q12) >> 12
+R["bl_first_step"] = (2200 * c.ki_step) >> 12
 run(c, p, 3000, 400)
 u0 = c.update(3000, p.y)
-c.set_gains(13107, 120, 30, 50)
+c.set_2dof(13107, 120, 30, 50)
 u1 = c.update(3000, p.y)
 R["bl_gain_change_du"] = u1 - u0
 R["bl_ki_step"] = (abs(3000 - p.y) * c.ki_now) >> 12
-c = pi.PI2()
+c = pi2()
 p = Plant(150)
 c.reset_bumpless(30000, 3000, 0)
 jumps = []
 prev = c.u
 q = 0
+q600 = 1
 du_quiet = 0
 du_full = 0
 for k in range(1200):
@@ -125,25 +149,50 @@ for k in range(1200):
     if c.quiet != q:
         jumps.append(u - prev)
         q = c.quiet
-    elif k > 300:
-        if q:
-            du_quiet += abs(u - prev)
+    if k > 600:
+        du_quiet += abs(u - prev)
+        q600 = q600 and c.quiet
     prev = u
 R["quiet_switches"] = len(jumps)
 R["quiet_switch_jumps"] = jumps
 R["quiet_final"] = c.quiet
 R["quiet_du"] = du_quiet
-c = pi.PI2(hold_pct=100)
+R["quiet_after_600"] = q600
+c = pi2(100)
 p = Plant(150)
 c.reset_bumpless(30000, 3000, 0)
 prev = c.u
 for k in range(1200):
     u = c.update(3000, p.meas())
     p.step(u)
-    if k > 300 and c.quiet:
+    if k > 600:
         du_full += abs(u - prev)
     prev = u
 R["full_du"] = du_full
+
+# ---- ctl 0 is the thesis PI of before, bit for bit (noisy plant, random targets, two gain sets) ----
+mism = 0
+n = 0
+for kp, ki in ((6554, 983), (20000, 10000), (13107, 1966)):
+    c = pi.PI()
+    c.set_thesis(kp, ki)
+    o = Thesis(kp, ki, c.u_max)
+    p = Plant(150)
+    c.reset(30000)
+    o.reset(30000)
+    s = 99
+    for k in range(3000):
+        if k %% 300 == 0:
+            s = (s * 1103515245 + 12345) & 0x7fffffff
+            r = s %% 20000
+        y = p.meas()
+        u = c.update(r, y)
+        if u != o.update(r, y):
+            mism += 1
+        p.step(u)
+        n += 1
+R["thesis_mismatch"] = mism
+R["thesis_steps"] = n
 
 # ---- the firmware: the ctl param and a grasp of a rigid object (tests/fwplant.py) ----
 import fwplant
@@ -225,6 +274,11 @@ def test_vm_and_cpython_identical(figures):
     assert r_vm == r_cp
 
 
+def test_ctl0_is_the_thesis_pi_bit_for_bit(figures):
+    r = figures[0]
+    assert r["thesis_steps"] == 9000 and r["thesis_mismatch"] == 0, r
+
+
 def test_pi2_step_settles_and_thesis_pi_does_not(figures):
     r = figures[0]
     # 0 -> 3 N within +-100 mN in <= 0.75 s (150 steps), overshoot <= 100 mN; the thesis PI is not there in 3 s
@@ -256,7 +310,7 @@ def test_pi2_bumpless(figures):
 
 def test_pi2_quiet_hold_moves_the_valve_less(figures):
     r = figures[0]
-    assert r["quiet_du"] * 3 < r["full_du"], r
+    assert r["quiet_after_600"] == 1 and r["quiet_du"] * 3 < r["full_du"], r
 
 
 def test_firmware_ctl_param(figures):

@@ -246,7 +246,7 @@ def _rig(v, tmp_path, calib_obj, profile="pico"):
 # (ctl, settings): the thesis PI and PI2 at the largest settable gains and the shortest integral time,
 # with the setpoint weight and the hold gains at both ends of their ranges
 CTL_EXTREMES = [
-    (0, ("kp 20000", "ki 65535")),
+    (0, ("kp 20000", "ki 10000")),
     (1, ("kp2 20000", "ti_ms 20", "sp_pct 0", "hold_pct 1")),
     (1, ("kp2 20000", "ti_ms 20", "sp_pct 100", "hold_pct 100")),
 ]
@@ -292,7 +292,7 @@ def test_random_counts_fuzz_whole_step(instrumented, tmp_path):
         cal = _calib_with(coefs, degree, center, half)
         r = _rig(instrumented, tmp_path, cal, rng.choice(["pico", "esp32s3"]))
         r.cmd("set kp %d" % rng.choice([0, 6554, 20000]))
-        r.cmd("set ki %d" % rng.choice([0, 983, 65535]))
+        r.cmd("set ki %d" % rng.choice([0, 983, 10000]))
         r.cmd("set ctl %d" % rng.choice([0, 1]))
         r.cmd("set kp2 %d" % rng.choice([0, 6554, 20000]))
         r.cmd("set ti_ms %d" % rng.choice([20, 67, 10000]))

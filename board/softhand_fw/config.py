@@ -38,7 +38,7 @@ SWEEP_REST_MS = const(500)        # vented pause at 0 % between sweep cycles (th
 KP_U16_PER_N = const(6554)        # 10 % duty per N of error
 KI_U16_PER_NS = const(983)        # 1.5 % duty per N s of accumulated error
 GAIN_MAX = const(20000)           # largest settable kp_u16_per_N (a product with ERR_MAX_MN stays < 2**30)
-KI_MAX = const(65535)             # largest settable ki_u16_per_Ns (see pi.py for the range argument)
+KI_MAX = const(10000)             # largest settable ki_u16_per_Ns (see pi.py for the range argument)
 # ctl = 1 (pi.PI2, issue 15): two-degree-of-freedom PI; defaults tuned on the simulated hand (DESIGN)
 CTL_DEFAULT = const(1)            # 0 = thesis PI (pi.PI), 1 = pi.PI2
 KP2_U16_PER_N = const(6554)       # 10 % duty per N (the thesis's Kp)

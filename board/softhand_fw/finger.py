@@ -35,7 +35,7 @@ from .contact import ContactDetector
 from . import diagnostics
 from .estimation import Estimator
 from .limits import Limits
-from .pi import PI, PI2
+from .pi import PI
 from .valve import ValveDriver
 
 try:
@@ -73,9 +73,7 @@ class Finger:
         self.model = sense.model
         self.est = Estimator(sense.model)
         self.det = ContactDetector()
-        self.pi0 = PI(params.kp_u16_per_N, params.ki_u16_per_Ns, params.max_closure_u16)
-        self.pi1 = PI2(params.kp2_u16_per_N, params.ti_ms, params.sp_pct, params.hold_pct, params.max_closure_u16)
-        self.pi = self.pi1 if params.ctl else self.pi0   # the force controller `ctl` selects
+        self.pi = PI(params.max_closure_u16)   # force controller; ctl_params() sets its gains
         self.valve = ValveDriver(hal_valve)
         self.limits = Limits(params)
         self.diag = diagnostics.new()    # plausibility checks' state (noise, stuck input, leak, stuck valve)
@@ -100,6 +98,7 @@ class Finger:
         self.c_angle = 0              # angle and F_c at the moment of contact
         self.c_fc = 0
         self.changed = 0              # state or status changed this step (for EV events)
+        self.ctl_params()
 
     # ---- commands (from hand.py; may run outside the step) -----------------------------------------
     def _enter(self, state, status):
@@ -124,18 +123,14 @@ class Finger:
         self._enter(APPROACH, protocol.STATUS_MOVING)
 
     def ctl_params(self):
-        """(Re)configure both force controllers from params and select the one ``ctl`` names; a change of
-        controller while in FORCE starts the new one bumplessly from the duty commanded now."""
+        """Set the force controller's parameterisation and gains from params (``ctl`` 0: thesis PI, 1: the
+        two-degree-of-freedom PI, pi.py); a change while in FORCE is bumpless."""
         p = self.params
-        self.pi0.set_gains(p.kp_u16_per_N, p.ki_u16_per_Ns)
-        self.pi1.set_gains(p.kp2_u16_per_N, p.ti_ms, p.sp_pct, p.hold_pct)
-        self.pi0.u_max = p.max_closure_u16
-        self.pi1.u_max = p.max_closure_u16
-        new = self.pi1 if p.ctl else self.pi0
-        if new is not self.pi:
-            if self.state == FORCE:
-                new.reset_bumpless(self.pi.u, self.target_mN, self.est.fc_mN)
-            self.pi = new
+        if p.ctl:
+            self.pi.set_2dof(p.kp2_u16_per_N, p.ti_ms, p.sp_pct, p.hold_pct)
+        else:
+            self.pi.set_thesis(p.kp_u16_per_N, p.ki_u16_per_Ns)
+        self.pi.u_max = p.max_closure_u16
 
     def set_target(self, target_mN):
         self.target_mN = target_mN
