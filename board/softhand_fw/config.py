@@ -39,13 +39,13 @@ KP_U16_PER_N = const(6554)        # 10 % duty per N of error
 KI_U16_PER_NS = const(983)        # 1.5 % duty per N s of accumulated error
 GAIN_MAX = const(20000)           # largest settable kp_u16_per_N (a product with ERR_MAX_MN stays < 2**30)
 KI_MAX = const(10000)             # largest settable ki_u16_per_Ns (see pi.py for the range argument)
-# ctl = 1 (pi.PI2, issue 15): two-degree-of-freedom PI; defaults tuned on the simulated hand (DESIGN)
-CTL_DEFAULT = const(1)            # 0 = thesis PI (pi.PI), 1 = pi.PI2
+# ctl = 1 (pi.py set_2dof, issue 15): two-degree-of-freedom PI; defaults chosen on the simulated hand (DESIGN)
+CTL_DEFAULT = const(1)            # param ctl: 0 = thesis PI, 1 = two-degree-of-freedom PI
 KP2_U16_PER_N = const(6554)       # 10 % duty per N (the thesis's Kp)
 TI2_MS = const(120)               # integral time, ms (thesis Ki per 10 ms sample would be 67 ms: DESIGN)
 SP2_PCT = const(50)               # setpoint weight b of the P term, %
 HOLD2_PCT = const(10)             # gains in the quiet hold phase, % of the full ones
-TI_MIN_MS = const(20)             # settable integral time range (pi.PI2's range argument needs >= 20 ms)
+TI_MIN_MS = const(20)             # settable integral time range (pi.py's range argument needs >= 20 ms)
 TI_MAX_MS = const(10000)
 HOLD_TOL_MN = const(100)          # "holding at target" when |error| <= max(HOLD_TOL_MN, target / 10) ...
 

@@ -20,16 +20,17 @@ _MAX_PRESSURE_PA = const(75000)  # supply is 65 kPa in the thesis; above 75 kPa 
 
 # (key, attribute, lo, hi). Meanings (units in the attribute names):
 #   kp, ki: PI gains, duty_u16 per N / per N s (thesis 10 %/N = 6554, 1.5 %/(N s) = 983)
-#   ramp_step, ramp_ms, ramp_start: approach/sweep ramp (thesis +2 % = 1311 every 200 ms, from 0)
+#   ramp_step, ramp_ms, ramp_start: approach/sweep ramp (thesis +2 % = 1311 every 200 ms, from 0; ramp_start
+#        13763 = config.VALVE_MIN_DUTY_U16 starts the approach at the valve's flow threshold, 21 % at 60 Hz)
 #   max_closure: approach and PI output ceiling (90 % = 58982); sweep_max: sweep top (thesis 4.3: 90 % = 58982)
 #   max_duty: MAX_DUTY fault above this output (95 %); max_inflate_ms: INFLATION_TIME fault (open loop)
 #   ceiling: FORCE_CEILING fault on F_c, mN; max_pressure: PRESSURE fault, Pa
 #   pi_bumpless: 1 = PI starts without the proportional kick (I = u0 - P(e0)), 0 = thesis (I = u0)
 #   contact_n: consecutive steps above threshold for contact; th1..th3: contact thresholds, mN (0 = calib's)
-#   ctl: force controller, 0 = thesis PI (pi.PI: kp, ki), 1 = two-degree-of-freedom PI (pi.PI2: kp2, ti_ms,
-#        sp_pct, hold_pct); a change while holding switches bumplessly
-#   kp2: PI2 gain, duty_u16 per N; ti_ms: PI2 integral time, ms; sp_pct: setpoint weight of PI2's P term, %;
-#   hold_pct: PI2's gains in the quiet hold phase, % of the full ones (100 = no quiet phase)
+#   ctl: force controller (pi.py), 0 = thesis PI (kp, ki), 1 = two-degree-of-freedom PI (kp2, ti_ms, sp_pct,
+#        hold_pct); a change while holding is bumpless
+#   kp2: ctl 1 gain, duty_u16 per N; ti_ms: ctl 1 integral time, ms; sp_pct: setpoint weight of its P term, %;
+#   hold_pct: ctl 1 gains in the quiet hold phase, % of the full ones (100 = no quiet phase)
 KEYS = (
     ("kp", "kp_u16_per_N", 0, config.GAIN_MAX),
     ("ki", "ki_u16_per_Ns", 0, config.KI_MAX),
