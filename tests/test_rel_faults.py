@@ -45,7 +45,8 @@ EXPECT = {
     ("hold", "noise", "bend"): ("NOISE", 300), ("hold", "open", "force"): ("ADC_RAIL", 150),
     ("hold", "short", "force"): ("ADC_RAIL|FORCE_CEILING", 60), ("hold", "noise", "force"): ("NOISE|FORCE_CEILING", 400),
     ("hold", "open", "press"): ("ADC_RAIL", 60), ("hold", "short", "press"): ("PRESSURE|ADC_RAIL", 60),
-    ("hold", "noise", "press"): ("NOISE", 300), ("hold", "leak", ""): ("LEAK", 3000),
+    ("hold", "noise", "press"): ("NOISE", 300), ("hold", "leak", ""): ("LEAK", 3100),  # 3 s at the ceiling; ctl 1
+    # leaves its quiet hold phase and reaches the ceiling a few tens of ms after the error exceeds the band
     ("hold", "stuck_open", ""): ("FORCE_CEILING|STUCK_VALVE", 600), ("hold", "stuck_closed", ""): ("STUCK_VALVE", 3000),
 }
 # not detectable by design: nothing is actuated, so nothing contradicts the reading (or it is harmless)
