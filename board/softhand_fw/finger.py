@@ -73,7 +73,7 @@ class Finger:
         self.model = sense.model
         self.est = Estimator(sense.model)
         self.det = ContactDetector()
-        self.pi = PI(params.kp_u16_per_N, params.ki_u16_per_Ns, params.max_closure_u16)
+        self.pi = PI(params.max_closure_u16)   # force controller; ctl_params() sets its gains
         self.valve = ValveDriver(hal_valve)
         self.limits = Limits(params)
         self.diag = diagnostics.new()    # plausibility checks' state (noise, stuck input, leak, stuck valve)
@@ -98,6 +98,7 @@ class Finger:
         self.c_angle = 0              # angle and F_c at the moment of contact
         self.c_fc = 0
         self.changed = 0              # state or status changed this step (for EV events)
+        self.ctl_params()
 
     # ---- commands (from hand.py; may run outside the step) -----------------------------------------
     def _enter(self, state, status):
@@ -111,8 +112,7 @@ class Finger:
         self.det.reset()
         self.det.n_samples = self.params.contact_samples
         self.limits.reset()
-        self.pi.u_max = self.params.max_closure_u16
-        self.pi.set_gains(self.params.kp_u16_per_N, self.params.ki_u16_per_Ns)
+        self.ctl_params()
         self.req_u16 = self.params.ramp_start_u16
         self.ramp_ms = 0
         self.at_max_ms = 0
@@ -121,6 +121,16 @@ class Finger:
         self.stiff_slope = 0
         self.stiff_reported = 0
         self._enter(APPROACH, protocol.STATUS_MOVING)
+
+    def ctl_params(self):
+        """Set the force controller's parameterisation and gains from params (``ctl`` 0: thesis PI, 1: the
+        two-degree-of-freedom PI, pi.py); a change while in FORCE is bumpless."""
+        p = self.params
+        if p.ctl:
+            self.pi.set_2dof(p.kp2_u16_per_N, p.ti_ms, p.sp_pct, p.hold_pct)
+        else:
+            self.pi.set_thesis(p.kp_u16_per_N, p.ki_u16_per_Ns)
+        self.pi.u_max = p.max_closure_u16
 
     def set_target(self, target_mN):
         self.target_mN = target_mN
