@@ -792,7 +792,7 @@ def main(argv=None):
     ap.add_argument("--only", default=",".join(names), help="comma-separated: " + ",".join(names))
     ap.add_argument("--seed", type=int, default=1, help="master seed of every object and noise seed (default %(default)s)")
     ap.add_argument("--hands", type=int, default=None, help="plant seeds 1..N (default 8, --quick 1)")
-    ap.add_argument("--methods", default="thesis",
+    ap.add_argument("--methods", default="thesis,ctl1",
                     help="firmware methods side by side: names from bench_sim.METHODS (%s) or KEY=INT[+KEY=INT], "
                          "comma-separated, e.g. thesis,ctl=1 (default %%(default)s)" % ",".join(sorted(bench_sim.METHODS)))
     ap.add_argument("--cal-speed", type=float, default=1.0,
