@@ -3,12 +3,12 @@
 working hand's heap does not hold them. All of them work without a valid calibration (the thesis ran its
 sweep before any model existed); they are open loop and bounded by the same limits as everything else.
 
-``run(cmds, name, args)`` -> the reply's JSON object, or raises commands._Err.
+``run(cmds, name, args)`` -> the reply's JSON object, or raises protocol.ProtocolError
+(commands.py turns it into the ``ERR`` reply).
 """
 from softhand_shared import protocol as P
 
 from . import config
-from .commands import _Err
 from .finger import IDLE, MANUAL
 from .params import KEYS
 
@@ -36,9 +36,9 @@ def cmd_sweep(cmds, args):
         which = (P.parse_int(args[0], 1, 3, "finger") - 1,)
     cycles = P.parse_int(args[1], 1, 100, "cycles")
     if h.fault_code:
-        raise _Err(P.ERR_STATE, "fault %s latched; send clear" % P.FAULT_NAMES[h.fault_code])
+        raise P.ProtocolError(P.ERR_STATE, "fault %s latched; send clear" % P.FAULT_NAMES[h.fault_code])
     if not h.idle():
-        raise _Err(P.ERR_STATE, "hand is %s; release first" % P.STATE_NAMES[h.state])
+        raise P.ProtocolError(P.ERR_STATE, "hand is %s; release first" % P.STATE_NAMES[h.state])
     for i in which:
         h.fingers[i].sweep(cycles)
     p = cmds.ctl.params
@@ -71,9 +71,9 @@ def cmd_duty(cmds, args):
     i = P.parse_int(args[0], 1, 3, "finger") - 1
     d = P.parse_int(args[1], 0, cmds.ctl.params.max_closure_u16, "duty_u16")
     if h.fault_code:
-        raise _Err(P.ERR_STATE, "fault %s latched; send clear" % P.FAULT_NAMES[h.fault_code])
+        raise P.ProtocolError(P.ERR_STATE, "fault %s latched; send clear" % P.FAULT_NAMES[h.fault_code])
     f = h.fingers[i]
     if f.state != IDLE and f.state != MANUAL or h.grasping():
-        raise _Err(P.ERR_STATE, "finger %d is %s; release first" % (i + 1, P.STATE_NAMES[f.state]))
+        raise P.ProtocolError(P.ERR_STATE, "finger %d is %s; release first" % (i + 1, P.STATE_NAMES[f.state]))
     f.manual(d)
     return {"finger": i + 1, "duty_u16": d}

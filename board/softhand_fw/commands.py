@@ -43,36 +43,6 @@ _TELE_MAX_HZ = const(1000)  # accepted; records are produced at most once per co
 P = protocol
 
 
-class _Err(Exception):
-    def __init__(self, code, msg):
-        self.code = code
-        self.msg = msg
-
-
-def _hexbytes(s):
-    if len(s) % 2:
-        raise _Err(P.ERR_PARSE, "odd number of hex digits")
-    out = bytearray(len(s) // 2)
-    for i in range(len(out)):
-        hi = _hexval(s[2 * i])
-        lo = _hexval(s[2 * i + 1])
-        if hi < 0 or lo < 0:
-            raise _Err(P.ERR_PARSE, "not hex: %r" % s[2 * i:2 * i + 2])
-        out[i] = (hi << 4) | lo
-    return out
-
-
-def _hexval(ch):
-    c = ord(ch)
-    if 48 <= c <= 57:
-        return c - 48
-    if 97 <= c <= 102:
-        return c - 87
-    if 65 <= c <= 70:
-        return c - 55
-    return -1
-
-
 class Commands:
     def __init__(self, ctl):
         self.ctl = ctl
@@ -87,8 +57,6 @@ class Commands:
             return P.format_ok(name, json.dumps(self.dispatch(name, args)))
         except P.ProtocolError as e:
             return P.format_err(e.cmd if name == "?" else name, e.code, e.message)
-        except _Err as e:
-            return P.format_err(name, e.code, e.msg)
         except MemoryError:
             self.up = None
             return P.format_err(name, P.ERR_BUSY, "out of memory")
@@ -102,20 +70,20 @@ class Commands:
             return
         h = self.ctl.hand
         if r == R_CALIB:
-            raise _Err(P.ERR_CALIB, h.calib_reason)
+            raise P.ProtocolError(P.ERR_CALIB, h.calib_reason)
         if r == R_FAULT:
-            raise _Err(P.ERR_STATE, "fault %s latched; send clear" % P.FAULT_NAMES[h.fault_code])
+            raise P.ProtocolError(P.ERR_STATE, "fault %s latched; send clear" % P.FAULT_NAMES[h.fault_code])
         if r == R_BUSY:
-            raise _Err(P.ERR_STATE, "hand is %s; release first or use target" % P.STATE_NAMES[h.state])
+            raise P.ProtocolError(P.ERR_STATE, "hand is %s; release first or use target" % P.STATE_NAMES[h.state])
         if r == R_RANGE:
-            raise _Err(P.ERR_RANGE, "targets must be 0..%d mN (below the force ceiling)" % (self.ctl.params.ceiling_mN - 1))
+            raise P.ProtocolError(P.ERR_RANGE, "targets must be 0..%d mN (below the force ceiling)" % (self.ctl.params.ceiling_mN - 1))
         if r == R_ZERO:
-            raise _Err(P.ERR_RANGE, "at least one target must be above 0")
+            raise P.ProtocolError(P.ERR_RANGE, "at least one target must be above 0")
         if r == R_NOT_GRASPING:
-            raise _Err(P.ERR_STATE, "not grasping (hand is %s)" % P.STATE_NAMES[h.state])
+            raise P.ProtocolError(P.ERR_STATE, "not grasping (hand is %s)" % P.STATE_NAMES[h.state])
         if r == R_FINGER_ZERO:
-            raise _Err(P.ERR_RANGE, "a grasping finger's target must stay above 0")
-        raise _Err(P.ERR_STATE, "refused (%d)" % r)
+            raise P.ProtocolError(P.ERR_RANGE, "a grasping finger's target must stay above 0")
+        raise P.ProtocolError(P.ERR_STATE, "refused (%d)" % r)
 
     def _targets(self, args):
         lim = self.ctl.params.ceiling_mN - 1
@@ -162,7 +130,7 @@ class Commands:
             return self.cmd_vent(args)
         if name == "calib":
             return self.cmd_calib(args)
-        raise _Err(P.ERR_UNKNOWN, name)
+        raise P.ProtocolError(P.ERR_UNKNOWN, name)
 
     def cmd_hello(self, args):
         c = self.ctl
@@ -189,7 +157,7 @@ class Commands:
         h = self.ctl.hand
         if len(args) == 1:
             if args[0] not in P.PRESETS:
-                raise _Err(P.ERR_RANGE, "unknown preset %s (one of %s)" % (args[0], " ".join(P.PRESET_NAMES)))
+                raise P.ProtocolError(P.ERR_RANGE, "unknown preset %s (one of %s)" % (args[0], " ".join(P.PRESET_NAMES)))
             idx = P.PRESET_NAMES.index(args[0])
             self._ok_or_raise(h.grasp_preset(idx))
         else:
@@ -224,7 +192,7 @@ class Commands:
         for e in KEYS:
             if e[0] == k:
                 return e
-        raise _Err(P.ERR_RANGE, "unknown key %s (see params)" % k)
+        raise P.ProtocolError(P.ERR_RANGE, "unknown key %s (see params)" % k)
 
     def cmd_set(self, args):
         e = self._key(args[0])
