@@ -244,7 +244,7 @@ def runs(tmp_path_factory):
 
 def test_circuitpython_backend_is_the_one_running(runs):
     _, c = runs
-    assert c["classes"] == ["Board@softhand_fw.hal_circuitpy", "Clock@softhand_fw.hal_circuitpy",
+    assert c["classes"] == ["Board@softhand_fw.hal", "Clock@softhand_fw.hal_circuitpy",
                             "Valve@softhand_fw.hal_circuitpy", "Button@softhand_fw.hal_circuitpy"]
     assert c["pwm"] == [[60, 10], [60, 11], [60, 12]]      # pwmio.PWMOut at 60 Hz on the profile's pins
     assert c["calib_source"] == "file"

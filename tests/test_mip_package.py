@@ -33,7 +33,7 @@ def _expected_dests():
     """Every destination the firmware needs, from the source tree (independently of circuitpy.py)."""
     want = {"main.py", "boot.py"}
     for p in (ROOT / "board" / "softhand_fw").glob("*.py"):
-        if p.name != "hal_circuitpy.py":       # CircuitPython only
+        if p.name not in ("hal_circuitpy.py", "calstore_nvm.py"):       # CircuitPython only
             want.add("lib/softhand_fw/" + p.name)
     for p in (ROOT / "shared" / "softhand_shared").glob("*.py"):
         want.add("lib/softhand_shared/" + p.name)

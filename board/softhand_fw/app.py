@@ -5,8 +5,10 @@ Public API (the simulator, benchmarks and the host's tests use it):
 - ``main(profile=None)``: build() then Controller.run(); never returns (except by an exception, e.g.
   KeyboardInterrupt from Ctrl-C, after every valve has been vented).
 - ``build(profile=None, clock=None, calib_path="/calib.json", machine=None, fs=None)`` -> Controller.
-  ``profile``: a profile name or dict (profiles.select()); ``clock``: a hal.Clock (virtual time in tests);
-  ``machine``: the machine module (default: import machine) or a test fake; ``fs``: the os module.
+  ``profile``: a profile name or dict (profiles.select()); ``clock``: a Clock of hal_api's contract
+  (virtual time in tests); ``machine``: the machine module (default: the backend's default_machine()) or
+  a test fake; ``fs``: the os module. Picks the HAL backend (hal.backend(): hal_machine or
+  hal_circuitpy), loads the calibration through that backend's store, builds the hal.Board.
 - ``Controller`` (softhand_fw.controller): ``.step(now_us)`` one allocation-free control step of the whole hand (read every sensor,
   estimate, detect, control, write every PWM, button + LED, fill ``.tele``); ``.hand`` (hand.Hand);
   ``.tele`` (array('i') of protocol.TELE_NFIELDS, the current record); ``.handle_line(bytes)`` -> reply
@@ -25,28 +27,12 @@ valve, tells the watchdog the exit was clean, and the exception propagates to th
 """
 import sys
 
-
-def fw_version():
-    try:
-        from softhand_shared.version import FW_VERSION
-        return FW_VERSION
-    except ImportError:
-        return "0.1.0"
+from . import forget as _forget
 
 
-def _forget(name):
-    """MicroPython: drop a module that is no longer needed so its code can be collected (128 KB heap).
-    It is imported again if ever needed. CPython keeps its modules (tests share one process)."""
-    if sys.implementation.name == "cpython":   # (CircuitPython needs the RAM as much: issue 8)
-        return
-    sys.modules.pop(name, None)
-    pkg, _, attr = name.rpartition(".")
-    p = sys.modules.get(pkg)
-    if p is not None and attr in p.__dict__:
-        try:
-            delattr(p, attr)
-        except (AttributeError, TypeError):
-            pass
+# What stays loaded after main() returns to the REPL: the watchdog's timer and the HAL still run.
+_KEEP = ("softhand_fw.watchdog", "softhand_fw.hal", "softhand_fw.hal_machine", "softhand_fw.hal_circuitpy",
+         "softhand_fw.config")
 
 
 def _profile(profile):
@@ -68,14 +54,18 @@ def build(profile=None, clock=None, calib_path="/calib.json", machine=None, fs=N
     prof = _profile(profile)
     if fs is None:
         import os as fs
-    from . import calstore
-    loaded = calstore.load(calib_path, fs)
-    calstore.unload()
+    from . import hal
+    be = hal.backend()    # the port's HAL backend (hal_api.py), chosen here and only here
+    cs = be.calstore()    # calstore, or calstore_nvm on CircuitPython
+    loaded = cs.load(calib_path, fs)
+    cs.unload()
+    cs = None
+    _forget("softhand_fw.calstore_nvm")
     _forget("softhand_fw.calstore")
-    calstore = None
     gc.collect()
+    board = hal.Board(prof, be, machine, clock)
     from .controller import Controller
-    return Controller(prof, clock, calib_path, machine, fs, loaded)
+    return Controller(board, calib_path, fs, loaded)
 
 
 def main(profile=None):
@@ -89,8 +79,7 @@ def main(profile=None):
         ctl = None
         if sys.implementation.name == "micropython":
             for name in list(sys.modules):
-                if name.startswith("softhand_fw.") and name != "softhand_fw.watchdog" \
-                        and name != "softhand_fw.hal" and name != "softhand_fw.config":
+                if name.startswith("softhand_fw.") and name not in _KEEP:
                     _forget(name)
             import gc
             gc.collect()

@@ -31,7 +31,8 @@ No rename ever targets an existing file (FAT's rename is not atomic onto one; li
 ``note`` is None for "main"/"new"; for a fallback it names ``path``'s problem and the copy in use, so
 ``status`` can say why the board is not running on ``/calib.json``.
 
-``fs`` is the ``os`` module (injectable for tests). Allocates freely; never runs in the control step.
+``fs`` is the ``os`` module (injectable for tests). On CircuitPython the backend's store is calstore_nvm,
+which keeps a copy in ``microcontroller.nvm`` over these same file rules (hal_api.calstore()). Allocates freely; never runs in the control step.
 
 RAM: softhand_shared.calib (schema, JSON, CRC-32; ~12 KB of code and objects on the VM) is needed only at
 boot and at ``calib commit``, so it is imported on demand (``calib_module()``) and dropped again
@@ -173,11 +174,3 @@ def store(path, text, fs=os, obj=None):
         return None, "write failed: %s" % e
     _keep_good(fs, path + ".good", text, False)
     return obj, None
-
-
-# CircuitPython: the drive may be read-only to code; its backend layers an nvm copy over these file rules.
-from .hal import CIRCUITPYTHON as _CP  # noqa: E402
-
-if _CP:
-    from .hal_circuitpy import calstore_backend
-    load, store = calstore_backend(load, store)

@@ -91,7 +91,7 @@ def cal_commit(cmds, a):
     up = cmds.up
     cmds.up = None
     gc.collect()
-    from . import calstore
+    calstore = c.board.hal.calstore()   # the port's store (calstore, or calstore_nvm on CircuitPython)
     calib = calstore.calib_module()
     try:
         got = calib.crc32_hex(up)
@@ -124,7 +124,7 @@ def cal_show(cmds, a):
     h = cmds.ctl.hand
     obj = None
     if h.calib_ok:  # re-read the file rather than keep the parsed object in RAM
-        from . import calstore
+        calstore = cmds.ctl.board.hal.calstore()
         obj, _, _ = calstore.load(cmds.ctl.calib_path, cmds.ctl.fs)
         calstore.unload()
     return {"valid": bool(h.calib_ok), "reason": h.calib_reason, "source": h.calib_source,

@@ -221,4 +221,5 @@ class Commands:
         finally:
             if sub != "begin" and sub != "data":
                 self.ctl.forget("softhand_fw.calupload")
+                self.ctl.forget("softhand_fw.calstore_nvm")
                 self.ctl.forget("softhand_fw.calstore")

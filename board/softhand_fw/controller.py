@@ -1,6 +1,6 @@
 """The Controller: one object holding the whole hand, its I/O and the main loop (built by app.build()).
 
-See app.py for the public API. ``Controller(profile, clock, calib_path, machine, fs, loaded)``: ``loaded`` is
+See app.py for the public API. ``Controller(board, calib_path, fs, loaded)``: ``board`` a hal.Board; ``loaded`` is
 (calibration object or None, reason, source) from calstore.load(), done by app.build() before this module
 is imported so that the calibration schema code and the controller never have to share the heap.
 """
@@ -9,8 +9,8 @@ from array import array
 
 from softhand_shared import protocol
 
-from . import config, hal, telemetry
-from .app import fw_version
+from . import config, telemetry
+from softhand_shared.version import FW_VERSION
 from .button import ButtonInput, EV_LONG, EV_SHORT
 from .hand import Hand, EV_STATE, EV_FAULT, EV_SWEEP, EV_STIFF, EV_BUTTON, EV_PRESET, ACT_NAMES
 from .led import LedDriver
@@ -31,9 +31,9 @@ P = protocol
 
 
 class Controller:
-    def __init__(self, profile, clock, calib_path, machine, fs, loaded):
+    def __init__(self, board, calib_path, fs, loaded):
         self.params = Params()
-        self.board = hal.Board(profile, machine, clock)
+        self.board = board
         self.clock = self.board.clock
         self.hand = Hand(self.board, self.params)
         self.board.vent_all()
@@ -106,12 +106,12 @@ class Controller:
         self.tele_acc = 1000000 if hz else 0  # first record at the next step
 
     def fw_version(self):
-        return fw_version()
+        return FW_VERSION
 
     def forget(self, name):
-        """Drop a module no longer needed (MicroPython; see app._forget)."""
-        from .app import _forget
-        _forget(name)
+        """Drop a module no longer needed (MicroPython; see softhand_fw.forget)."""
+        from . import forget
+        forget(name)
 
     def handle_line(self, line):
         if self.cmds is None:
@@ -166,7 +166,7 @@ class Controller:
         except Exception:
             pass
         return P.format_event(json.dumps({
-            "ev": "boot", "fw": fw_version(), "proto": P.PROTOCOL_VERSION,
+            "ev": "boot", "fw": FW_VERSION, "proto": P.PROTOCOL_VERSION,
             "board": self.board.profile.get("name", "?"), "calib": bool(h.calib_ok),
             "calib_reason": h.calib_reason, "calib_source": h.calib_source, "reset_cause": cause,
             "tele_hz": self.tele_hz}))
@@ -190,7 +190,7 @@ class Controller:
     def run(self, serial=None, watchdog=True):
         """The main loop (see module docstring). Returns only by an exception."""
         from .watchdog import Watchdog
-        ser = serial if serial is not None else hal.Serial()
+        ser = serial if serial is not None else self.board.hal.Serial()
         self.serial = ser
         clk = self.clock
         try:

@@ -1,9 +1,9 @@
-"""CircuitPython backend of the HAL (issue 8): the classes of hal.py on analogio, pwmio, digitalio, keypad.
+"""CircuitPython backend of the HAL (issue 8): hal_api's contract on analogio, pwmio, digitalio, keypad.
 
-CircuitPython has no ``machine`` module. When hal.py finds none (and is not on CPython) it takes
-``Clock``, ``AnalogIn``, ``Valve``, ``Button``, ``Led``, ``Watchdog``, ``Serial`` and ``Board`` from here,
-so app.py, mux.py, watchdog.py and every estimation/control module run unchanged; calstore.py likewise
-takes its ``load``/``store`` from :func:`calstore_backend`. Same signatures and units as hal.py:
+CircuitPython has no ``machine`` module; hal.backend() picks this module there (and in the MicroPython VM
+tests of it, tests/cpfake), so app.py, mux.py, watchdog.py and every estimation/control module run
+unchanged. Names and signatures are hal_api's (tests/board/test_hal_api.py checks it); particular to
+this port:
 
 - ``Clock()``: ticks_us/ticks_ms wrap at 2**30 like MicroPython's, built from ``supervisor.ticks_ms()``
   (which wraps at 2**29 ms): so ticks_us has 1 ms resolution here (CircuitPython has no microsecond tick
@@ -18,26 +18,24 @@ takes its ``load``/``store`` from :func:`calstore_backend`. Same signatures and 
   its events with ``get_into`` (no allocation) and returns 1 while pressed. keypad debounces in the
   background (20 ms scan); button.py's own debounce stays, it costs 20 ms of latency and nothing else.
 - ``Led(machine, pin)``: ``digitalio.DigitalInOut`` output, written only on change.
-- ``Watchdog(machine, timeout_ms)``: ``microcontroller.watchdog`` in RESET mode, timeout in seconds.
 - ``Serial()``: the USB console (``usb_cdc.console``, the port the REPL and the host share) with zero
-  read timeout; same read_into/writable/write(buf, n) as hal.Serial.
-- ``Board(profile, machine=None, clock=None)``: as hal.Board. Its ``.machine`` is a small stand-in
-  (:class:`Machine`: ``Pin`` outputs for the mux select lines, ``WDT``, a polled ``Timer``,
-  ``reset_cause()``) so mux.Mux and watchdog.Watchdog work without change.
+  read timeout.
+- ``default_machine(clock)``: :class:`Machine`, a small stand-in (``Pin`` outputs for the mux select
+  lines, ``WDT`` on ``microcontroller.watchdog``, a polled ``Timer``, ``reset_cause()``) so hal.Board,
+  mux.Mux and watchdog.Watchdog work without change.
+- ``calstore()``: calstore_nvm (the calibration's copy in ``microcontroller.nvm``).
 
 Pins: a profile's integer ``n`` is ``microcontroller.pin.GPIO<n>``, the chip's own pin name, identical on
 every RP2040 and ESP32-S3 board (docs/wiring.md). Everything the control step calls (read_u16,
 duty_u16, pressed, set, ticks_*) allocates nothing.
 """
-import sys
-
 try:
     from micropython import const
 except ImportError:  # CPython (tools that import the module to read it)
     def const(v):
         return v
 
-PWM_FREQ_HZ = const(60)       # thesis 4.1.2: valves at 60 Hz (same value as hal.py's)
+PWM_FREQ_HZ = const(60)       # thesis 4.1.2: valves at 60 Hz (same value as config.PWM_FREQ_HZ)
 # MicroPython's ticks period is 2**30. 2**30 itself is NOT a small int on a 32-bit port (they end at
 # 2**30 - 1), and any arithmetic with it would allocate a big int: the tick code below only ever uses
 # the mask 2**30 - 1 and the half period 2**29, and keeps every intermediate within +-2**30.
@@ -209,25 +207,6 @@ class Led:
             self.on = on
 
 
-class Watchdog:
-    """``microcontroller.watchdog`` in RESET mode.
-
-    CircuitPython stops it itself when code.py ends normally, by Ctrl-C or by a reload (a file written
-    to the drive), so the REPL stays usable; code.py ending with any other exception leaves it running,
-    and the board resets WDT_TIMEOUT_MS later (shared-module/watchdog/__init__.c, watchdog_reset)."""
-
-    def __init__(self, machine, timeout_ms):
-        import microcontroller
-        import watchdog
-        self.wdt = microcontroller.watchdog
-        self.wdt.timeout = timeout_ms / 1000
-        self.wdt.mode = watchdog.WatchDogMode.RESET   # starts it
-        self.wdt.feed()
-
-    def feed(self):
-        self.wdt.feed()
-
-
 class Serial:
     """Host link on the USB console (``usb_cdc.console``), never blocking the control loop.
 
@@ -356,6 +335,7 @@ class Machine:
         self.Timer = _TimerFactory(clock)
 
     def WDT(self, timeout=5000):
+        """machine.WDT(timeout=ms): starts ``microcontroller.watchdog`` (see :class:`_WDT`)."""
         return _WDT(timeout)
 
     def reset_cause(self):
@@ -370,194 +350,31 @@ class Machine:
 
 
 class _WDT:
-    """machine.WDT(timeout=ms) on microcontroller.watchdog."""
+    """machine.WDT(timeout=ms) on ``microcontroller.watchdog`` in RESET mode (starts at once).
+
+    CircuitPython stops it itself when code.py ends normally, by Ctrl-C or by a reload (a file written
+    to the drive), so the REPL stays usable; code.py ending with any other exception leaves it running,
+    and the board resets WDT_TIMEOUT_MS later (shared-module/watchdog/__init__.c, watchdog_reset)."""
 
     def __init__(self, timeout):
-        self.w = Watchdog(None, timeout)
+        import microcontroller
+        import watchdog
+        self.wdt = microcontroller.watchdog
+        self.wdt.timeout = timeout / 1000
+        self.wdt.mode = watchdog.WatchDogMode.RESET   # starts it
+        self.wdt.feed()
 
     def feed(self):
-        self.w.feed()
+        self.wdt.feed()
 
 
-class Board:
-    """All hardware of one profile (profiles.py) on CircuitPython's modules; same attributes as hal.Board."""
-
-    def __init__(self, profile, machine=None, clock=None):
-        from . import mux as muxmod
-        self.profile = profile
-        self.clock = clock if clock is not None else Clock()
-        m = machine if machine is not None else Machine(self.clock)
-        self.machine = m
-        self.mux = None
-        if profile.get("adc_mux"):
-            mp = profile["adc_mux"]
-            # mux.Mux reaches hal.AnalogIn (this module's, when this backend is active) and m.Pin
-            self.mux = muxmod.Mux(m, self.clock, mp["sig"], mp["sel"], mp.get("settle_us", 20), False)
-
-        def chan(c):
-            if isinstance(c, tuple) and c[0] == "mux":
-                if self.mux is None:
-                    raise ValueError("profile uses a mux channel but has no adc_mux")
-                return muxmod.MuxChannel(self.mux, c[1])
-            return AnalogIn(m, c)
-
-        self.bend = tuple(chan(c) for c in profile["bend"])
-        self.force = tuple(chan(c) for c in profile["force"])
-        p = profile.get("pressure")
-        self.press = tuple(chan(c) for c in p) if p else None
-        self.valves = tuple(Valve(m, v, profile.get("pwm_freq_hz", PWM_FREQ_HZ)) for v in profile["valves"])
-        self.button = Button(m, profile["button"]) if profile.get("button") is not None else None
-        self.led = Led(m, profile["led"]) if profile.get("led") is not None else None
-
-    def vent_all(self):
-        for v in self.valves:
-            v.duty_u16(0)
+def default_machine(clock):
+    """The :class:`Machine` stand-in (CircuitPython has no ``machine`` module)."""
+    return Machine(clock)
 
 
-# ----------------------------------------------------------------------------------------------------
-# Calibration store: CIRCUITPY is read-only to code (unless boot.py remounted it, and then the USB host
-# cannot write it), so the board keeps its calibration in microcontroller.nvm.
-#
-# nvm record: b"SHC1", payload length (u16 LE), 2 zero bytes, CRC-32 of the payload (u32 LE), CRC-32 of the
-# calib.json text it was taken over from (u32 LE, 0 = none), then the payload (calibration text).
-# Written in ONE slice assignment: CircuitPython erases and programs the nvm sector in one call, so a power
-# cut leaves the old record or an erased one (bad magic), and then calib.json is used.
-
-NVM_MAGIC = b"SHC1"
-NVM_HEADER = 16
-
-
-def _u32(b, i):
-    return b[i] | (b[i + 1] << 8) | (b[i + 2] << 16) | (b[i + 3] << 24)
-
-
-def _put_u32(b, i, v):
-    for k in range(4):
-        b[i + k] = (v >> (8 * k)) & 0xFF
-
-
-def _crc(data):
-    from softhand_shared import calib
-    return int(calib.crc32_hex(data), 16)
-
-
-def nvm_read(nvm):
-    """(payload bytes, source crc) of a valid nvm record, or (None, 0)."""
-    if nvm is None or len(nvm) < NVM_HEADER:
-        return None, 0
-    h = bytes(nvm[0:NVM_HEADER])
-    if h[0:4] != NVM_MAGIC:
-        return None, 0
-    n = h[4] | (h[5] << 8)
-    if n == 0 or NVM_HEADER + n > len(nvm):
-        return None, 0
-    data = bytes(nvm[NVM_HEADER:NVM_HEADER + n])
-    if _crc(data) != _u32(h, 8):
-        return None, 0
-    return data, _u32(h, 12)
-
-
-def nvm_write(nvm, data, src_crc):
-    """Store ``data`` (bytes) in ``nvm`` with ``src_crc``; read it back. -> None or a reason."""
-    if nvm is None:
-        return "this board has no microcontroller.nvm"
-    n = len(data)
-    if NVM_HEADER + n > len(nvm) or n > 0xFFFF:
-        return "calibration is %d bytes, nvm holds %d" % (n, len(nvm) - NVM_HEADER)
-    rec = bytearray(NVM_HEADER + n)
-    rec[0:4] = NVM_MAGIC
-    rec[4] = n & 0xFF
-    rec[5] = n >> 8
-    _put_u32(rec, 8, _crc(data))
-    _put_u32(rec, 12, src_crc)
-    rec[NVM_HEADER:] = data
-    nvm[0:NVM_HEADER + n] = rec
-    back, src = nvm_read(nvm)
-    if back != bytes(data) or src != src_crc:
-        return "nvm read-back differs"
-    return None
-
-
-def _read_file(path):
-    try:
-        with open(path, "rb") as f:
-            return f.read()
-    except OSError:
-        return None
-
-
-class CalStore:
-    """calstore.load/store for CircuitPython: ``calib.json`` on the drive + a copy in nvm.
-
-    Rule: the host writes ``/calib.json`` (``softhand calibrate flash --circuitpy``), the board writes nvm
-    (``calib commit`` over serial). At boot, a valid file whose CRC differs from the one the nvm record
-    was taken from is newer than the record: it is copied into nvm and used (source "file"). Otherwise a
-    valid nvm record is used (source "nvm"). Otherwise calstore's file rules apply (``.new``/``.good``/``.bak``).
-    ``store`` writes nvm with the CRC of the current file, so that file does not override it later; if the
-    drive happens to be writable for code (boot.py remounted it), the file is also replaced, so what the
-    drive shows is what the board uses.
-    """
-
-    def __init__(self, file_load, file_store, nvm=None):
-        if nvm is None:
-            try:
-                import microcontroller
-                nvm = microcontroller.nvm
-            except ImportError:
-                nvm = None
-        self.nvm = nvm
-        self.file_load = file_load
-        self.file_store = file_store
-        self.file_reason = None   # why the last store could not write calib.json (EROFS: drive read-only)
-
-    def load(self, path, fs=None):
-        from softhand_shared import calib
-        data = _read_file(path)
-        rec, src = nvm_read(self.nvm)
-        file_reason = None
-        if data is not None:
-            fcrc = _crc(data)
-            if rec is None or fcrc != src:
-                obj, file_reason = calib.loads(data)
-                if obj is not None:
-                    nvm_write(self.nvm, data, fcrc)   # failure only costs re-importing next boot
-                    return obj, None, "file"
-        if rec is not None:
-            obj, reason = calib.loads(rec)
-            if obj is not None:
-                return obj, None, "nvm"
-        if fs is None:
-            import os as fs
-        obj, reason, source = self.file_load(path, fs)
-        if obj is None and file_reason:
-            reason = "%s: %s" % (path, file_reason)
-        return obj, reason, source
-
-    def store(self, path, text, fs=None, obj=None):
-        """Same contract as calstore.store: -> (obj, None) or (None, reason). ``obj``: already parsed."""
-        if isinstance(text, str):
-            text = text.encode()
-        if obj is None:
-            from softhand_shared import calib
-            obj, reason = calib.loads(text)
-            if obj is None:
-                return None, reason
-        if fs is None:
-            import os as fs
-        fobj, self.file_reason = self.file_store(path, text, fs, obj)   # fails (read-only drive) unless remounted
-        cur = _read_file(path)
-        src = _crc(cur) if cur is not None else 0
-        err = nvm_write(self.nvm, text, src)
-        if err is not None and fobj is None:
-            return None, err
-        return obj, None
-
-
-def calstore_backend(file_load, file_store):
-    """What calstore.py uses on CircuitPython: (load, store) of a :class:`CalStore` over its file rules."""
-    cs = CalStore(file_load, file_store)
-    return cs.load, cs.store
-
-
-def is_circuitpython():
-    return sys.implementation.name == "circuitpython"
+def calstore():
+    """The calibration store of this port: calstore_nvm (a copy in ``microcontroller.nvm`` over the file
+    rules, because CIRCUITPY is read-only to code)."""
+    from . import calstore_nvm
+    return calstore_nvm

@@ -15,7 +15,6 @@ use safe boot (button held at power-up) for long mpremote sessions.
 ``Watchdog.start(machine, clock, timer_id)`` returns None when the port has no WDT/Timer (unix VM).
 """
 from . import config
-from . import hal
 
 try:
     from micropython import const
@@ -35,7 +34,7 @@ class Watchdog:
         self.clean = 0
         self.feeds = 0
         self.beat_ms = clock.ticks_ms()
-        self.wdt = hal.Watchdog(machine, timeout_ms)
+        self.wdt = machine.WDT(timeout=timeout_ms)   # hal_circuitpy's Machine has one too
         self.timer = machine.Timer(timer_id, mode=machine.Timer.PERIODIC, period=feed_ms, callback=self._cb)
 
     @staticmethod

@@ -35,7 +35,7 @@ FW_PACKAGE = "softhand_fw"
 SHARED_PACKAGE = "softhand_shared"
 # Files of board/softhand_fw that only CircuitPython imports: left out of the MicroPython mip package
 # (they import analogio & co. and would only waste a MicroPython board's flash).
-CIRCUITPY_ONLY = ("hal_circuitpy.py",)
+CIRCUITPY_ONLY = ("hal_circuitpy.py", "calstore_nvm.py")
 
 CALIB_NAME = "calib.json"
 PROFILE_NAME = "softhand_profile"

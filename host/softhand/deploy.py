@@ -39,7 +39,7 @@ PROFILE_PATH = "/softhand_profile"
 PROFILES = ("pico", "esp32s3")
 PROBE_TAG = "SOFTHAND_PROBE"
 # firmware modules only CircuitPython imports (see softhand.circuitpy): not shipped to a MicroPython board
-CIRCUITPY_ONLY = ("hal_circuitpy.py",)
+CIRCUITPY_ONLY = ("hal_circuitpy.py", "calstore_nvm.py")
 
 
 class DeployError(Exception):

@@ -45,7 +45,7 @@ class CPRig:
         import microcontroller
         from softhand_fw import app, hal, profiles
         microcontroller.release_all()   # a new CPRig models a reload: pins free, nvm and drive kept
-        assert hal.CIRCUITPYTHON, "the CircuitPython backend was not selected"
+        assert hal.circuitpython(), "the CircuitPython backend was not selected"
         self.prof = profiles.PROFILES[profile]
         self.ctl = app.build(self.prof, calib_path=calib_path)
         self.clk = self.ctl.clock

@@ -53,9 +53,9 @@ def sample():
         PEAK[0] = a
 
 
-from softhand_fw import app, hal  # noqa: E402
+from softhand_fw import app, hal_machine  # noqa: E402
 
-ctl = app.build(PROF, hal.Clock(time), CFG["calib"], machine)
+ctl = app.build(PROF, hal_machine.Clock(time), CFG["calib"], machine)
 gc.collect()
 BOOT_BYTES = gc.mem_alloc()
 sample()
