@@ -23,6 +23,7 @@ import sys
 import time
 
 from softhand import hints, link
+from softhand.records import finger_list as _finger_list
 from softhand_shared import protocol
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_BOARD = 0, 1, 2, 3
@@ -505,14 +506,6 @@ def cmd_set(args):
 
 
 # -- monitor ------------------------------------------------------------------------------------------
-
-def _finger_list(rec):
-    fs = rec.get("fingers")
-    if fs is not None:
-        return fs
-    return [{f: rec["f%d_%s" % (i, f)] for f in ("state", "status", "angle_cdeg", "fm_mN", "fi_mN", "fc_mN",
-                                               "target_mN", "duty_u16")} for i in (1, 2, 3)]
-
 
 def format_record(rec):
     """One readable line for a telemetry record (angles in degrees, forces in N, duty in %)."""

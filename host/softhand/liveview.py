@@ -24,6 +24,7 @@ from rich.table import Table
 from rich.text import Text
 
 from softhand import hints
+from softhand.records import finger_list as _finger_list
 from softhand_shared import protocol
 
 TREND_S = 10.0            # the F_c sparkline covers the last 10 s of board time
@@ -73,7 +74,6 @@ class MonitorModel:
             return
         if kind != "T":
             return
-        from softhand.commands import _finger_list
         now = time.monotonic() if now is None else now
         fingers = _finger_list(item)
         t = item["t_ms"]

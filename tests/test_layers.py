@@ -1,0 +1,164 @@
+"""One-way layers (issue 18): no import cycle among the project's modules, and the layer rules.
+
+The imports of every module under board/, shared/ and host/ are read with ``ast`` (function-level imports
+included: a lazy import still couples two modules), resolved to the project's own modules, and checked:
+
+- no cycle (Tarjan's strongly connected components; a cycle is printed with its modules);
+- shared/ (softhand_shared) imports nothing from board/ or host/; board/ nothing from host/;
+- the simulator package (softhand.sim, and its VM half) imports nothing of the host's calibration or
+  deploy code, directly or through another module.
+
+The documented exception: the simulator's VM half (host/softhand/sim/vm) provides the fake ``machine`` and
+``time`` modules the firmware imports on the virtual board; those two names are the port's own modules
+(on a board, and on CPython for the sim's fallback), so an ``import machine``/``import time`` is never an
+edge, in any layer. The fakes' own imports (of simvm_world) are.
+Names imported by string (``__import__``, importlib) are not seen; the project has none in board/shared.
+"""
+import ast
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+SIM_VM = ROOT / "host" / "softhand" / "sim" / "vm"
+PORT_MODULES = {"machine", "time"}          # the sim's fakes of them are not edges into host/
+
+
+def _module_name(path):
+    """Import name of a source file: packages from board/, shared/, host/; the sim's VM files (on the
+    VM's path, no package) and board/'s top-level scripts by their own name."""
+    if path.parent == SIM_VM:
+        return path.stem
+    for top in ("board", "shared", "host"):
+        base = ROOT / top
+        if base in path.parents:
+            parts = list(path.relative_to(base).with_suffix("").parts)
+            if parts[-1] == "__init__":
+                parts.pop()
+            return ".".join(parts)
+    raise ValueError(path)
+
+
+def _layer(path):
+    return path.relative_to(ROOT).parts[0]
+
+
+def _modules():
+    mods = {}
+    for top in ("board", "shared", "host"):
+        for p in sorted((ROOT / top).rglob("*.py")):
+            if "__pycache__" in p.parts or ".egg-info" in str(p):
+                continue
+            mods[_module_name(p)] = p
+    return mods
+
+
+def _imports(path, name, mods):
+    """Project modules that ``path`` (module ``name``) imports, anywhere in the file."""
+    tree = ast.parse(path.read_text(), str(path))
+    pkg = name if path.name == "__init__.py" else name.rpartition(".")[0]
+    out = set()
+    for n in ast.walk(tree):
+        if isinstance(n, ast.Import):
+            for a in n.names:
+                parts = a.name.split(".")
+                for i in range(len(parts), 0, -1):      # import a.b.c also imports a.b and a
+                    if ".".join(parts[:i]) in mods:
+                        out.add(".".join(parts[:i]))
+        elif isinstance(n, ast.ImportFrom):
+            if n.level:
+                b = pkg.split(".") if pkg else []
+                b = b[:len(b) - (n.level - 1)] if n.level > 1 else b
+                base = ".".join(b + ([n.module] if n.module else []))
+            else:
+                base = n.module
+            if base in mods:
+                out.add(base)
+            for a in n.names:
+                if base and base + "." + a.name in mods:
+                    out.add(base + "." + a.name)
+    out -= PORT_MODULES       # the port's machine/time (on the virtual board: the sim's fakes of them)
+    out.discard(name)
+    return out
+
+
+MODS = _modules()
+GRAPH = {m: _imports(p, m, MODS) for m, p in MODS.items()}
+
+
+def _cycles(graph):
+    sys.setrecursionlimit(max(sys.getrecursionlimit(), 10000))
+    idx, low, stack, on, out = {}, {}, [], set(), []
+
+    def visit(v):
+        idx[v] = low[v] = len(idx)
+        stack.append(v)
+        on.add(v)
+        for w in sorted(graph[v]):
+            if w not in idx:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], idx[w])
+        if low[v] == idx[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                out.append(sorted(comp))
+
+    for v in sorted(graph):
+        if v not in idx:
+            visit(v)
+    return out
+
+
+def _reach(start):
+    seen, todo = set(), list(start)
+    while todo:
+        m = todo.pop()
+        for w in GRAPH[m]:
+            if w not in seen:
+                seen.add(w)
+                todo.append(w)
+    return seen
+
+
+def test_the_walk_sees_the_layers():
+    # guards the walker itself: known edges of each kind are found (a function-level one included)
+    assert "softhand_fw.hal" in GRAPH["softhand_fw.app"]
+    assert "softhand_shared.protocol" in GRAPH["softhand_fw.commands"]
+    assert "softhand_fw.caltools" in GRAPH["softhand_fw.commands"]      # imported inside dispatch()
+    assert "softhand.link" in GRAPH["softhand.deploy"]
+    assert "machine" not in GRAPH["softhand_fw.hal_machine"]            # the port exception
+    assert len([m for m in MODS if m.startswith("softhand_fw.")]) >= 20
+
+
+def test_a_cycle_is_found():
+    assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+
+
+def test_no_import_cycle():
+    assert _cycles(GRAPH) == []
+
+
+ALLOWED = {"shared": {"shared"}, "board": {"board", "shared"}}   # host may import all three
+
+
+@pytest.mark.parametrize("layer", sorted(ALLOWED))
+def test_lower_layers_import_nothing_above(layer):
+    bad = sorted((m, w) for m, p in MODS.items() if _layer(p) == layer
+                 for w in GRAPH[m] if _layer(MODS[w]) not in ALLOWED[layer])
+    assert bad == []
+
+
+@pytest.mark.xfail(strict=True, reason="issue 18: scenario runner still imports calibrate/deploy (next session)")
+def test_simulator_imports_no_calibration_or_deploy():
+    sim = [m for m, p in MODS.items() if m.startswith("softhand.sim") or p.parent == SIM_VM]
+    reached = _reach(sim)
+    assert sorted(w for w in reached if w in ("softhand.calibrate", "softhand.deploy")) == []
