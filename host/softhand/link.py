@@ -75,16 +75,10 @@ class PortError(LinkError):
 
 
 def crc16_ccitt_false(data, crc=0xFFFF):
-    """CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, no reflection, no xorout) of ``data`` bytes.
-
-    Kept here, bit for bit the wire protocol's CRC, only to tell a CRC failure from a malformed line
-    when ``protocol.decode_telemetry`` rejects one (both are a ValueError there).
-    """
-    for b in data:
-        crc ^= b << 8
-        for _ in range(8):
-            crc = ((crc << 1) ^ 0x1021) & 0xFFFF if crc & 0x8000 else (crc << 1) & 0xFFFF
-    return crc
+    """CRC-16/CCITT-FALSE of all of ``data`` (bytes): the wire protocol's one implementation,
+    ``protocol.crc16``, for callers holding bytes rather than a buffer and a length. Used to tell a CRC
+    failure from a malformed line when ``protocol.decode_telemetry`` rejects one (both are a ValueError)."""
+    return protocol.crc16(data, len(data), crc)
 
 
 def classify_bad_telemetry(line):
