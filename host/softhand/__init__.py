@@ -1,2 +1,2 @@
 """softhand host package: the ``softhand`` CLI, calibration fitting and the simulated hand."""
-__version__ = "0.1.0"
+from softhand_shared.version import FW_VERSION as __version__  # noqa: F401  (the one version source)

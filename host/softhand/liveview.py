@@ -26,6 +26,7 @@ from rich.text import Text
 from softhand import hints
 from softhand.records import finger_list as _finger_list
 from softhand_shared import protocol
+from softhand_shared.version import FW_VERSION
 
 TREND_S = 10.0            # the F_c sparkline covers the last 10 s of board time
 RATE_WINDOW_S = 2.0       # record rate: arrivals over the last 2 s of host time
@@ -418,7 +419,7 @@ def main(argv=None):
         for r in rows:
             m.feed("T", r, r["host_time_s"])
     else:
-        m = model_from_lines(synthetic_stream(), port="/dev/ttyACM0", board="pico", firmware="0.1.0",
+        m = model_from_lines(synthetic_stream(), port="/dev/ttyACM0", board="pico", firmware=FW_VERSION,
                              asked_hz=100, calib={"valid": True, "checksum": "df1e0fb0", "reason": None})
     console = Console(width=args.width, file=sys.stdout, color_system=None, force_terminal=False)
     console.print(render(m, args.width))
