@@ -123,9 +123,9 @@ def test_cli_deploy_and_calibrate_flash_circuitpy(tmp_path):
     assert calib.loads((d / "calib.json").read_bytes())[1] is None
     p = _softhand("deploy", "--circuitpy", str(d), "--mpy")
     assert p.returncode == 2 and "--mpy" in p.stderr
-    # not a CIRCUITPY drive: a clear error, exit 1, nothing written
+    # not a CIRCUITPY drive: a clear error, exit 3 (README "Exit codes": deploy failed), nothing written
     other = tmp_path / "empty"
     other.mkdir()
     p = _softhand("deploy", "--circuitpy", str(other))
-    assert p.returncode == 1 and "boot_out.txt" in p.stderr
+    assert p.returncode == 3 and "boot_out.txt" in p.stderr
     assert list(other.iterdir()) == []

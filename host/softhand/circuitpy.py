@@ -28,6 +28,10 @@ import re
 import sys
 from pathlib import Path
 
+# One DeployError for both ways of deploying (the CLI maps it to exit code 3, README "Exit codes"), and
+# one list of the CircuitPython-only firmware files (left out of a MicroPython board and its mip package).
+from softhand.deploy import CIRCUITPY_ONLY, DeployError  # noqa: F401  (re-exported)
+
 # The repository checkout this module sits in (host/softhand/circuitpy.py -> repo root).
 REPO_ROOT = Path(__file__).resolve().parents[2]
 
@@ -35,14 +39,9 @@ FW_PACKAGE = "softhand_fw"
 SHARED_PACKAGE = "softhand_shared"
 # Files of board/softhand_fw that only CircuitPython imports: left out of the MicroPython mip package
 # (they import analogio & co. and would only waste a MicroPython board's flash).
-CIRCUITPY_ONLY = ("hal_circuitpy.py", "calstore_nvm.py")
 
 CALIB_NAME = "calib.json"
 PROFILE_NAME = "softhand_profile"
-
-
-class DeployError(Exception):
-    """The target is not usable (not a CIRCUITPY drive, missing source, bad calibration)."""
 
 
 # ----------------------------------------------------------------------------------------------------
@@ -364,8 +363,9 @@ CIRCUITPY_HELP = ("mounted CIRCUITPY drive (a folder) of a CircuitPython board: 
 
 
 def cli_deploy(args):
-    """``softhand deploy --circuitpy PATH [--profile NAME] [--json]``: exit code 0, 1 on DeployError,
-    2 for options that only mean something over mpremote (--mpy, --reset hard)."""
+    """``softhand deploy --circuitpy PATH [--profile NAME] [--json]``: exit code 0; 2 for options that
+    only mean something over mpremote (--mpy, --reset hard); a DeployError propagates to the CLI's
+    handler, which prints it and exits 3 like a failed deploy over mpremote (README "Exit codes")."""
     if getattr(args, "mpy", False):
         print("softhand deploy: --mpy does not apply to CircuitPython (its .mpy format is not "
               "MicroPython's); the .py sources are copied", file=sys.stderr)
@@ -374,13 +374,9 @@ def cli_deploy(args):
         print("softhand deploy: --reset hard does not apply to --circuitpy: CircuitPython reloads "
               "code.py by itself after the copy", file=sys.stderr)
         return 2
-    try:
-        done = deploy_circuitpy(args.circuitpy, profile=getattr(args, "profile", None),
-                                force=getattr(args, "force", False),
-                                log=lambda m: print("deploy: " + m, file=sys.stderr, flush=True))
-    except DeployError as e:
-        print("softhand deploy: %s" % e, file=sys.stderr)
-        return 1
+    done = deploy_circuitpy(args.circuitpy, profile=getattr(args, "profile", None),
+                            force=getattr(args, "force", False),
+                            log=lambda m: print("deploy: " + m, file=sys.stderr, flush=True))
     summary = {"drive": str(args.circuitpy), "written": done, "firmware": fw_version(),
                "profile": getattr(args, "profile", None)}
     if getattr(args, "json", False):

@@ -39,6 +39,7 @@ PROFILE_PATH = "/softhand_profile"
 PROFILES = ("pico", "esp32s3")
 PROBE_TAG = "SOFTHAND_PROBE"
 # firmware modules only CircuitPython imports (see softhand.circuitpy): not shipped to a MicroPython board
+# nor in its mip package
 CIRCUITPY_ONLY = ("hal_circuitpy.py", "calstore_nvm.py")
 
 
