@@ -4,7 +4,7 @@ VENV      := .venv
 PY        := $(VENV)/bin/python
 STAMP     := $(VENV)/.installed-stamp
 
-.PHONY: venv test demo bench soak clean
+.PHONY: venv test test-unit demo bench soak clean
 
 venv: $(STAMP)
 
@@ -16,6 +16,11 @@ $(STAMP): requirements.txt pyproject.toml
 
 test: $(STAMP)
 	$(PY) -m pytest -n 2 --dist loadgroup $(PYTEST_ARGS)
+
+# The edit-run loop: the tests that mirror the source (tests/board, tests/shared: each module's checks on
+# CPython and on the MicroPython VM) and the import-layer rules; no simulator, no pty. ~1 min on 2 cores.
+test-unit: $(STAMP)
+	$(PY) -m pytest -n 2 --dist loadgroup tests/board tests/shared tests/test_layers.py tests/test_mirror.py $(PYTEST_ARGS)
 
 demo: $(STAMP)
 	$(VENV)/bin/softhand demo --out demo-out

@@ -1,0 +1,35 @@
+"""Tests mirror the source (issue 18): every firmware module has a test file of its own name.
+
+``board/softhand_fw/<m>.py`` is tested by ``tests/board/test_<m>.py`` (new files; their checks run on CPython
+and on the MicroPython VM) or, until the flat files move into the mirror tree, ``tests/test_fw_<m>.py``.
+The package's ``__init__.py`` (one helper, ``forget``) is tested in tests/board/test_app.py.
+"""
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+FW = ROOT / "board" / "softhand_fw"
+
+
+def _test_files(m):
+    return [p for p in (ROOT / "tests" / "board" / ("test_%s.py" % m), ROOT / "tests" / ("test_fw_%s.py" % m))
+            if p.exists()]
+
+
+def test_every_firmware_module_has_its_test_file():
+    mods = sorted(p.stem for p in FW.glob("*.py") if p.stem != "__init__")
+    assert len(mods) >= 25
+    assert [m for m in mods if not _test_files(m)] == []
+
+
+def test_every_test_file_of_the_mirror_tree_names_a_module():
+    # and the other way round: no tests/board/test_x.py for a module that is gone or renamed
+    mods = {p.stem for p in FW.glob("*.py")}
+    orphans = [p.name for p in (ROOT / "tests" / "board").glob("test_*.py") if p.stem[5:] not in mods]
+    assert orphans == []
+
+
+def test_mirror_test_files_run_on_the_vm_too():
+    # a firmware test that never runs on the real VM tests CPython, not the firmware (GUIDE "Tests that matter")
+    for p in (ROOT / "tests" / "board").glob("test_*.py"):
+        text = p.read_text()
+        assert "pytest.mark.vm" in text, p.name
