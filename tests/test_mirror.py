@@ -32,4 +32,4 @@ def test_mirror_test_files_run_on_the_vm_too():
     # a firmware test that never runs on the real VM tests CPython, not the firmware (GUIDE "Tests that matter")
     for p in (ROOT / "tests" / "board").glob("test_*.py"):
         text = p.read_text()
-        assert "pytest.mark.vm" in text, p.name
+        assert "pytest.mark.vm" in text or "dual.tests(" in text, p.name

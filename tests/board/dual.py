@@ -60,3 +60,20 @@ def run_on_vm(mod, tmp, heapsize="2m", timeout=240):
 
 def expect_all_ok(mod):
     return {n: "ok" for n in names(mod)}
+
+
+def tests(mod):
+    """The two tests of a mirror-tree file for check module ``mod``: ``test_cpython`` (one test per check)
+    and ``test_vm`` (every check in one VM process). Usage: ``test_cpython, test_vm = dual.tests(MOD)``."""
+    import pytest
+
+    @pytest.mark.parametrize("name", names(mod))
+    def test_cpython(name, tmp_path):
+        run_cpython(mod, name, tmp_path)
+
+    @pytest.mark.vm
+    @pytest.mark.timeout(300)
+    def test_vm(tmp_path):
+        assert run_on_vm(mod, tmp_path) == expect_all_ok(mod)
+
+    return test_cpython, test_vm

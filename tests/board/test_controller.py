@@ -1,21 +1,8 @@
 """controller.py: the step, the telemetry record, events, the host link and the main loop's exit.
 
 Tests board/softhand_fw/controller.py: the checks of tests/board/vm/check_controller.py, each on CPython, and all of
-them on the real MicroPython VM in one process.
+them on the real MicroPython VM in one process (dual.py).
 """
-import pytest
-
 import dual
 
-MOD = "check_controller"
-
-
-@pytest.mark.parametrize("name", dual.names(MOD))
-def test_cpython(name, tmp_path):
-    dual.run_cpython(MOD, name, tmp_path)
-
-
-@pytest.mark.vm
-@pytest.mark.timeout(300)
-def test_vm(tmp_path):
-    assert dual.run_on_vm(MOD, tmp_path) == dual.expect_all_ok(MOD)
+test_cpython, test_vm = dual.tests("check_controller")

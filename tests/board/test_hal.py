@@ -1,21 +1,8 @@
 """hal.py: the backend chooser and the one Board built on a backend from a profile.
 
 Tests board/softhand_fw/hal.py: the checks of tests/board/vm/check_hal.py, each on CPython, and all of
-them on the real MicroPython VM in one process.
+them on the real MicroPython VM in one process (dual.py).
 """
-import pytest
-
 import dual
 
-MOD = "check_hal"
-
-
-@pytest.mark.parametrize("name", dual.names(MOD))
-def test_cpython(name, tmp_path):
-    dual.run_cpython(MOD, name, tmp_path)
-
-
-@pytest.mark.vm
-@pytest.mark.timeout(300)
-def test_vm(tmp_path):
-    assert dual.run_on_vm(MOD, tmp_path) == dual.expect_all_ok(MOD)
+test_cpython, test_vm = dual.tests("check_hal")

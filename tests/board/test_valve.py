@@ -1,21 +1,8 @@
 """valve.py: requested duty -> written duty, with the VQ110U's minimum pulse and hysteresis (thesis 4.1.2).
 
 Tests board/softhand_fw/valve.py: the checks of tests/board/vm/check_valve.py, each on CPython, and all of
-them on the real MicroPython VM in one process.
+them on the real MicroPython VM in one process (dual.py).
 """
-import pytest
-
 import dual
 
-MOD = "check_valve"
-
-
-@pytest.mark.parametrize("name", dual.names(MOD))
-def test_cpython(name, tmp_path):
-    dual.run_cpython(MOD, name, tmp_path)
-
-
-@pytest.mark.vm
-@pytest.mark.timeout(300)
-def test_vm(tmp_path):
-    assert dual.run_on_vm(MOD, tmp_path) == dual.expect_all_ok(MOD)
+test_cpython, test_vm = dual.tests("check_valve")
