@@ -6,7 +6,7 @@
 #    (docs/wiring.md) then keeps the valves shut until code.py drives them.
 # 2. Who may write the CIRCUITPY drive: by default the USB host (deploys and `softhand calibrate flash
 #    --circuitpy` copy files onto it), and the board keeps calibrations it receives over serial in
-#    microcontroller.nvm (softhand_fw.hal_circuitpy.CalStore), so code never needs to write the drive.
+#    microcontroller.nvm (softhand_fw.calstore_nvm.CalStore), so code never needs to write the drive.
 #    If a file named `softhand_rw` is on the drive, the drive is remounted writable for code instead
 #    (the host then sees it read-only): for a hand run standalone, without a USB host, that should keep
 #    /calib.json itself current. To give the drive back to the host, delete the flag from the REPL

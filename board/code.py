@@ -1,8 +1,8 @@
 # code.py: CircuitPython's main.py. Starts the softhand controller at power-up and after every reload,
 # unless the button is held (safe boot), exactly as board/main.py does on MicroPython.
 #
-# The firmware is the same package (lib/softhand_fw): hal.py finds no ``machine`` module and takes its
-# classes from hal_circuitpy (analogio, pwmio, digitalio, keypad, supervisor, microcontroller).
+# The firmware is the same package (lib/softhand_fw): app.build() finds no ``machine`` module and picks the
+# HAL backend hal_circuitpy (analogio, pwmio, digitalio, keypad, supervisor, microcontroller).
 # Safe boot: hold the button while the board starts: code.py prints a message and returns, the valves
 # stay vented, the REPL is free. CircuitPython's own safe mode (reset pressed twice) skips boot.py and
 # code.py altogether. Ctrl-C at any later time stops the controller with every valve vented (app.py).

@@ -7,7 +7,7 @@ Two ways onto a board besides ``softhand deploy`` over the REPL (issue 8):
   ``code.py`` (from ``board/code.py``), ``boot.py`` (from ``board/boot_circuitpy.py``),
   ``lib/softhand_fw/``, ``lib/softhand_shared/`` and optionally ``softhand_profile`` and ``calib.json``;
   :func:`flash_calibration_circuitpy` writes ``calib.json`` alone (``softhand calibrate flash --circuitpy``).
-  The board-side half (``softhand_fw.hal_circuitpy.CalStore``) decides between that file and the copy it
+  The board-side half (``softhand_fw.calstore_nvm.CalStore``) decides between that file and the copy it
   keeps in ``microcontroller.nvm``: a file the host wrote later than the board last stored one wins.
 - **MicroPython** users run ``mpremote mip install --target / <package.json>``: :func:`package_manifest`
   builds the repository's ``package.json`` listing every firmware file as source
@@ -336,7 +336,7 @@ def flash_calibration_circuitpy(drive, calib, force=False, log=None):
     """Write a validated calibration to ``calib.json`` on a CIRCUITPY drive and read it back.
 
     On its next start the board takes this file over into its own store (``microcontroller.nvm``), because
-    its checksum differs from the one the board took over last (see ``hal_circuitpy.CalStore``).
+    its checksum differs from the one the board took over last (see ``calstore_nvm.CalStore``).
     Returns ``["calib.json"]``. Raises DeployError if the drive is not CIRCUITPY (unless ``force``), the
     calibration is invalid, or the read-back differs.
     """

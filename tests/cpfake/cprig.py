@@ -11,8 +11,8 @@ World through :func:`_cpworld.use_sim`):
 3. sets sys.path = ["/_cp", "/lib"] and forgets every softhand module imported before, so the firmware
    comes from the drive.
 
-Afterwards ``import machine`` fails (this folder's machine.py refuses), so softhand_fw.hal takes its
-classes from hal_circuitpy, as on a CircuitPython board. ``CPRig`` steps a controller built there at
+Afterwards ``import machine`` fails (this folder's machine.py refuses), so softhand_fw.hal.backend() picks
+hal_circuitpy, as on a CircuitPython board. ``CPRig`` steps a controller built there at
 200 Hz exactly like fwplant.Rig does on the ``machine`` backend, so one scenario runs on both.
 """
 import sys
