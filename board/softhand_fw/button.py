@@ -10,13 +10,9 @@
   the user sees the preset change without letting go; its release then gives nothing.
 - Short press: fired on the debounced release of a press shorter than LONG_PRESS_MS.
 """
-from . import config
+from softhand_shared import const
 
-try:
-    from micropython import const
-except ImportError:  # CPython
-    def const(v):
-        return v
+from . import config
 
 # Constants of this stage only (named, with units; config.py holds the shared ones).
 _BUTTON_DEBOUNCE_MS = const(20)  # the raw level must agree for 20 ms to change the debounced state

@@ -23,18 +23,12 @@ Runs in the main loop between control steps (it may allocate; the control step d
 import gc
 import json
 
-from softhand_shared import protocol
+from softhand_shared import const, protocol
 
 from . import config
 from .finger import STIFF_NAMES
 from .hand import R_OK, R_CALIB, R_FAULT, R_BUSY, R_RANGE, R_ZERO, R_NOT_GRASPING, R_FINGER_ZERO
 from .params import KEYS
-
-try:
-    from micropython import const
-except ImportError:  # CPython
-    def const(v):
-        return v
 
 # Constants of this stage only (named, with units; config.py holds the shared ones).
 _TELE_MAX_HZ = const(1000)  # accepted; records are produced at most once per control step

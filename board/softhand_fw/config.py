@@ -6,11 +6,7 @@ time in us or ms. Values a lab user may tune at run time are only the *defaults*
 ``const`` at the top of that stage's file (valve.py, limits.py, finger.py, ...): no module global and no
 interned name in a 128 KB heap. The DESIGN's timing constants and those the host reads stay here.
 """
-try:
-    from micropython import const
-except ImportError:  # CPython (unit tests)
-    def const(v):
-        return v
+from softhand_shared import const
 
 # --- control loop -------------------------------------------------------------------------------------
 CONTROL_PERIOD_US = const(5000)   # 200 Hz control step for the whole hand (thesis fed sensors at 100 Hz)

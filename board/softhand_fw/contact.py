@@ -19,13 +19,9 @@ pressing the finger when the grasp starts is then detected one threshold above t
 After contact, ``lost`` becomes 1 when F_c stays below half of min(threshold, target) for _LOST_MS
 (the object slipped out or was taken); it clears as soon as contact is seen again. Allocation-free.
 """
-from . import config
+from softhand_shared import const
 
-try:
-    from micropython import const
-except ImportError:  # CPython
-    def const(v):
-        return v
+from . import config
 
 # Constants of this stage only (named, with units; config.py holds the shared ones).
 _LOST_MS = const(200)  # F_c below half the contact level this long while holding = LOST

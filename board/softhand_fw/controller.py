@@ -7,7 +7,7 @@ is imported so that the calibration schema code and the controller never have to
 import json
 from array import array
 
-from softhand_shared import protocol
+from softhand_shared import const, protocol
 
 from . import config, telemetry
 from softhand_shared.version import FW_VERSION
@@ -17,12 +17,6 @@ from .led import LedDriver
 from .limits import CH_NAMES
 from .params import Params
 from .finger import STIFF_NAMES
-
-try:
-    from micropython import const
-except ImportError:  # CPython
-    def const(v):
-        return v
 
 # Constants of this stage only (named, with units; config.py holds the shared ones).
 _MAX_DT_US = const(20000)  # a step after a stall counts at most this much time (timers stay sane)

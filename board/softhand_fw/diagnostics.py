@@ -35,15 +35,10 @@ fault's onset; 200 Hz step) are the constants below:
 A stuck-open valve cannot be vented by the board: the fault is reported (EV fault, telemetry) and every
 other finger is vented. Allocation-free: one array('i') per finger; no product at all (sums and compares of counts, ms, Pa).
 """
-try:
-    from micropython import const
-except ImportError:
-    def const(v):
-        return v
 
 from array import array
 
-from softhand_shared import protocol
+from softhand_shared import const, protocol
 
 from . import config
 

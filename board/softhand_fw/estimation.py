@@ -17,15 +17,9 @@ angle_cdeg, fm_mN (filtered), fi_mN, fc_mN, all in +-100000 mN / -18000..36000 c
 4 fractional bits (q4) so a 1/4 step does not truncate small changes away. Allocation-free.
 """
 
-from softhand_shared import fixedpoint, sensors
+from softhand_shared import const, fixedpoint, sensors
 
 from . import config
-
-try:
-    from micropython import const
-except ImportError:  # CPython
-    def const(v):
-        return v
 
 # Constants of this stage only (named, with units; config.py holds the shared ones).
 _IIR_SHIFT = const(2)  # first-order low-pass, alpha = 1/4 per step: time constant ~17 ms

@@ -28,7 +28,7 @@ with it on a soft one): after contact, once F_c has risen STIFF_DF_MN above its 
 d(angle)/d(F_c) in cdeg per N gives stiffness 1 (rigid, slope < STIFF_RIGID_CDEG_PER_N) or 2 (soft);
 0 = not known yet. ``stiff_slope`` holds the slope.
 """
-from softhand_shared import protocol
+from softhand_shared import const, protocol
 
 from . import config
 from .contact import ContactDetector
@@ -37,12 +37,6 @@ from .estimation import Estimator
 from .limits import Limits
 from .pi import PI
 from .valve import ValveDriver
-
-try:
-    from micropython import const
-except ImportError:  # CPython
-    def const(v):
-        return v
 
 # Constants of this stage only (named, with units; config.py holds the shared ones).
 _NO_OBJECT_MS = const(1000)  # at max closure this long without contact -> NO_OBJECT, vent

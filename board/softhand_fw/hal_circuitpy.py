@@ -29,11 +29,7 @@ Pins: a profile's integer ``n`` is ``microcontroller.pin.GPIO<n>``, the chip's o
 every RP2040 and ESP32-S3 board (docs/wiring.md). Everything the control step calls (read_u16,
 duty_u16, pressed, set, ticks_*) allocates nothing.
 """
-try:
-    from micropython import const
-except ImportError:  # CPython (tools that import the module to read it)
-    def const(v):
-        return v
+from softhand_shared import const
 
 PWM_FREQ_HZ = const(60)       # thesis 4.1.2: valves at 60 Hz (same value as config.PWM_FREQ_HZ)
 # MicroPython's ticks period is 2**30. 2**30 itself is NOT a small int on a 32-bit port (they end at

@@ -20,15 +20,10 @@ Events for the host (EV lines) are queued in a preallocated ring (``ev``, 4 ints
 and formatted by app.py outside it: EV_STATE (finger, state, status), EV_FAULT (finger, code, channel),
 EV_SWEEP (finger), EV_STIFF (finger, stiffness, slope), EV_BUTTON (kind, action), EV_PRESET (index).
 """
-try:
-    from micropython import const
-except ImportError:  # CPython
-    def const(v):
-        return v
 
 from array import array
 
-from softhand_shared import protocol
+from softhand_shared import const, protocol
 
 from . import config
 from .estimation import FingerModel

@@ -12,15 +12,9 @@ A pattern is a 20-bit mask over a 2 s frame of 20 slots of 100 ms (bit k = slot 
 
 Presets count 1 = plastic_cup, 2 = paper_cup, 3 = eggshell (protocol.PRESET_NAMES order).
 """
-from softhand_shared import protocol
+from softhand_shared import const, protocol
 
 from . import config
-
-try:
-    from micropython import const
-except ImportError:  # CPython
-    def const(v):
-        return v
 
 # Constants of this stage only (named, with units; config.py holds the shared ones).
 _LED_SLOT_MS = const(100)  # LED patterns are 20 slots of 100 ms (a 2 s frame); see led.py

@@ -18,15 +18,9 @@ Checked every step by ``Limits.check_inputs(finger, dt_ms)`` (before control) an
 
 Allocation-free: counters are int attributes.
 """
-from softhand_shared import protocol
+from softhand_shared import const, protocol
 
 from . import config
-
-try:
-    from micropython import const
-except ImportError:  # CPython
-    def const(v):
-        return v
 
 # Constants of this stage only (named, with units; config.py holds the shared ones).
 _RAIL_MARGIN = const(64)  # counts within 64 of 0 or 65535 = at a rail

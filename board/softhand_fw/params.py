@@ -4,13 +4,9 @@ One ``Params`` object is shared by every finger; its attributes are plain ints r
 ``KEYS`` lists (key, attribute, lo, hi): the `set` command refuses keys not listed and values
 outside [lo, hi] (ERR range) and changes nothing then. Defaults come from config.py.
 """
-from . import config
+from softhand_shared import const
 
-try:
-    from micropython import const
-except ImportError:  # CPython
-    def const(v):
-        return v
+from . import config
 
 # Constants of this stage only (named, with units; config.py holds the shared ones).
 _MAX_DUTY_U16 = const(62258)  # 95 %: the output check, independent of the controllers' own clamps

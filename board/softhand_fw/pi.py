@@ -21,15 +21,9 @@ Integer ranges: |e| <= 50000 and kp <= 20000 give |kp * e| <= 1e9 < 2**30; the p
 precomputed as ki_step_q18 = ki * T * 2**18 / 10**9 (983 -> 1288, 0.04 % quantisation), so with ki <= 10000,
 |e * ki_step_q18| <= 50000 * 13107 < 2**30, and I in Q10 is at most 65535 * 1024 < 2**26. Allocation-free.
 """
-from softhand_shared import sensors
+from softhand_shared import const, sensors
 
 from . import config
-
-try:
-    from micropython import const
-except ImportError:  # CPython
-    def const(v):
-        return v
 
 # Constants of this stage only (named, with units; config.py holds the shared ones).
 _ERR_MAX_MN = const(50000)  # the force error fed to the PI is clamped to +-50 N

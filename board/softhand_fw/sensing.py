@@ -11,15 +11,9 @@ and converts with softhand_shared.sensors (the same integer functions the host's
 
 Allocation-free; every intermediate within +-2**30 (see sensors.py).
 """
-from softhand_shared import sensors
+from softhand_shared import const, sensors
 
 from . import config
-
-try:
-    from micropython import const
-except ImportError:  # CPython
-    def const(v):
-        return v
 
 # Constants of this stage only (named, with units; config.py holds the shared ones).
 _PRESSURE_PMAX_PA = const(689476)  # ASDX 0..100 psi gauge full scale

@@ -16,13 +16,9 @@ The top end needs no rule: an off-time under VALVE_CLOSE_US (duty > 88 %) simply
 the controllers never ask for more than MAX_CLOSURE_U16 (90 %). ``out_u16`` is the last written duty, the
 value telemetry reports. Allocation-free.
 """
-from . import config
+from softhand_shared import const
 
-try:
-    from micropython import const
-except ImportError:  # CPython
-    def const(v):
-        return v
+from . import config
 
 # Constants of this stage only (named, with units; config.py holds the shared ones).
 _VALVE_HYST_U16 = const(1376)

@@ -14,13 +14,9 @@ use safe boot (button held at power-up) for long mpremote sessions.
 
 ``Watchdog.start(machine, clock, timer_id)`` returns None when the port has no WDT/Timer (unix VM).
 """
-from . import config
+from softhand_shared import const
 
-try:
-    from micropython import const
-except ImportError:  # CPython
-    def const(v):
-        return v
+from . import config
 
 # Constants of this stage only (named, with units; config.py holds the shared ones).
 _WDT_TIMEOUT_MS = const(2000)  # rp2 allows up to 8388 ms; esp32 any

@@ -17,11 +17,7 @@ quantisation check all call it, so board and host agree to the millinewton.
 Runs unchanged on MicroPython and CPython; the evaluation path allocates nothing (checked under
 ``micropython.heap_lock()``).
 """
-try:
-    from micropython import const
-except ImportError:  # CPython
-    def const(v):
-        return v
+from . import const
 
 X_FRAC = const(14)
 COEF_FRAC = const(6)

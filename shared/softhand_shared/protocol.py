@@ -11,11 +11,7 @@ Runs unchanged on MicroPython and CPython.
 """
 from array import array
 
-try:
-    from micropython import const
-except ImportError:  # CPython
-    def const(v):
-        return v
+from . import const
 
 PROTOCOL_VERSION = 1
 MAX_LINE = 160  # bytes of one host -> board line, without "\r" and "\n"

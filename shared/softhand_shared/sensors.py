@@ -29,11 +29,7 @@ Parameter ranges (calib.validate enforces narrower ones): divider_ohm 1 .. 2**24
 ``finger_values`` is a host convenience (it returns a tuple, which allocates): the firmware calls the
 single-value functions. Runs unchanged on MicroPython and CPython.
 """
-try:
-    from micropython import const
-except ImportError:  # CPython
-    def const(v):
-        return v
+from . import const
 
 COUNTS_MAX = const(65535)
 R_MAX_OHM = const(1 << 28)
