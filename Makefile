@@ -18,7 +18,7 @@ test: $(STAMP)
 	$(PY) -m pytest -n 2 --dist loadgroup $(PYTEST_ARGS)
 
 # The edit-run loop: the tests that mirror the source (tests/board, tests/shared: each module's checks on
-# CPython and on the MicroPython VM) and the import-layer rules; no simulator, no pty. ~1 min on 2 cores.
+# CPython and on the MicroPython VM) and the import-layer rules; no simulator, no pty: well under a minute.
 test-unit: $(STAMP)
 	$(PY) -m pytest -n 2 --dist loadgroup tests/board tests/shared tests/test_layers.py tests/test_mirror.py $(PYTEST_ARGS)
 
