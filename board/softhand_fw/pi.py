@@ -42,15 +42,9 @@ Ki_step is Q18 in ctl 0 (ki * T * 2**18 / 10**9: 983 -> 1288, 0.04 % quantisatio
 in ctl 1 (kp * T * 4096 / Ti: <= 20480 for Ti >= TI_MIN_MS = 20 ms), so |e * Ki_step| <= 50000 * 20480
 < 2**30; |I| in Q10 <= 2**28. Allocation-free.
 """
-from softhand_shared import sensors
+from softhand_shared import const, sensors
 
 from . import config
-
-try:
-    from micropython import const
-except ImportError:  # CPython
-    def const(v):
-        return v
 
 # Constants of this stage only (named, with units; config.py holds the shared ones).
 _ERR_MAX_MN = const(50000)      # the force error fed to the PI is clamped to +-50 N

@@ -2,7 +2,7 @@
 
 Python API: ``softhand.Hand(port)`` (softhand.api; ``softhand.Hand.sim()`` for a simulated hand).
 """
-__version__ = "0.1.0"
+from softhand_shared.version import FW_VERSION as __version__  # noqa: F401  (the one version source)
 
 
 def __getattr__(name):

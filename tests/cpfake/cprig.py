@@ -11,8 +11,8 @@ World through :func:`_cpworld.use_sim`):
 3. sets sys.path = ["/_cp", "/lib"] and forgets every softhand module imported before, so the firmware
    comes from the drive.
 
-Afterwards ``import machine`` fails (this folder's machine.py refuses), so softhand_fw.hal takes its
-classes from hal_circuitpy, as on a CircuitPython board. ``CPRig`` steps a controller built there at
+Afterwards ``import machine`` fails (this folder's machine.py refuses), so softhand_fw.hal.backend() picks
+hal_circuitpy, as on a CircuitPython board. ``CPRig`` steps a controller built there at
 200 Hz exactly like fwplant.Rig does on the ``machine`` backend, so one scenario runs on both.
 """
 import sys
@@ -45,7 +45,7 @@ class CPRig:
         import microcontroller
         from softhand_fw import app, hal, profiles
         microcontroller.release_all()   # a new CPRig models a reload: pins free, nvm and drive kept
-        assert hal.CIRCUITPYTHON, "the CircuitPython backend was not selected"
+        assert hal.circuitpython(), "the CircuitPython backend was not selected"
         self.prof = profiles.PROFILES[profile]
         self.ctl = app.build(self.prof, calib_path=calib_path)
         self.clk = self.ctl.clock
