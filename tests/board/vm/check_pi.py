@@ -5,14 +5,22 @@ from softhand_fw.pi import PI
 STEPS_PER_S = 1000000 // config.CONTROL_PERIOD_US
 
 
+def _thesis(kp, ki, u_max=config.MAX_CLOSURE_U16):
+    """The thesis parameterisation (param ctl 0) with these gains."""
+    p = PI(u_max)
+    p.set_thesis(kp, ki)
+    return p
+
+
 def check_thesis_gains_are_the_defaults():
     p = PI()
-    assert p.kp == 6554 and p.ki == 983          # 10 %/N and 1.5 %/(N s) of 65535
+    assert p.ctl == 0 and p.kp == 6554           # 10 %/N of 65535
+    assert p.ki_step == 1288                     # 1.5 %/(N s) = 983 duty_u16/(N s), per 5 ms step in Q18
     assert p.u_max == config.MAX_CLOSURE_U16
 
 
 def check_proportional_part_is_kp_per_newton():
-    p = PI(6554, 0)
+    p = _thesis(6554, 0)
     p.reset(0)
     assert p.update(1000, 0) == 6554              # 1 N of error -> Kp
     assert p.update(1500, 1000) == 3277           # 0.5 N -> Kp / 2
@@ -20,7 +28,7 @@ def check_proportional_part_is_kp_per_newton():
 
 
 def check_integral_is_ki_per_newton_second():
-    p = PI(0, 983)
+    p = _thesis(0, 983)
     p.reset(0)
     u = 0
     for _ in range(STEPS_PER_S):                  # 1 N for 1 s
@@ -29,7 +37,7 @@ def check_integral_is_ki_per_newton_second():
 
 
 def check_output_is_clamped_to_0_and_u_max():
-    p = PI(20000, 0, u_max=40000)
+    p = _thesis(20000, 0, u_max=40000)
     p.reset(0)
     assert p.update(10000, 0) == 40000
     assert p.update(0, 10000) == 0
@@ -40,14 +48,14 @@ def check_output_is_clamped_to_0_and_u_max():
 
 
 def check_error_is_clamped_to_50_N():
-    p = PI(1000, 0, u_max=65535)
+    p = _thesis(1000, 0, u_max=65535)
     p.reset(0)
     assert p.update(200000, 0) == 50000           # 50 N * 1000 u16/N
     assert p.e == 50000
 
 
 def check_conditional_integration_stops_windup():
-    p = PI(0, 983, u_max=20000)
+    p = _thesis(0, 983, u_max=20000)
     p.reset(20000)
     for _ in range(10 * STEPS_PER_S):             # saturated high, error still positive
         p.update(5000, 0)
@@ -77,6 +85,6 @@ def check_bumpless_reset_starts_at_u0():
 def check_set_gains_takes_effect():
     p = PI()
     p.reset(0)
-    p.set_gains(3277, 0)
+    p.set_thesis(3277, 0)
     assert p.update(1000, 0) == 3277
-    assert p.ki_step_q18 == 0
+    assert p.ki_step == 0
