@@ -80,7 +80,10 @@ def _imports(path, name, mods):
                     out.add(base + "." + a.name)
     out -= PORT_MODULES       # the port's machine/time (on the virtual board: the sim's fakes of them)
     out.discard(name)
-    return out
+    # a module's own enclosing packages are imported before it whatever it says (`from softhand import x`
+    # inside softhand.commands names the package it lives in): not an edge, or every package __init__ that
+    # offers a submodule lazily (softhand.Hand -> softhand.api) would close a "cycle" with its children
+    return {m for m in out if not name.startswith(m + ".")}
 
 
 MODS = _modules()

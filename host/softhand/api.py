@@ -239,7 +239,7 @@ class Hand:
         """Record every telemetry record for ``duration`` s to ``path`` (.mcap: MCAP with ROS 2 messages,
         else CSV), with the CLI's no-loss rules. Returns {"reason", "records", "gaps", ..., "rows_in_file"}."""
         from softhand.commands import recording_meta, run_monitor
-        from softhand.recorder import open_recorder
+        from softhand.recording import open_recorder
         b = self._b()
         try:
             st = b.command("status", timeout=self.timeout)

@@ -632,7 +632,7 @@ def _live_view(args, b, start):
 
 @_run
 def cmd_monitor(args):
-    from softhand.recorder import open_recorder
+    from softhand.recording import open_recorder
     if args.rate is not None and not 1 <= args.rate <= 1000:
         raise UsageError("--rate must be 1..1000 Hz")
     if args.duration is not None and args.duration <= 0:

@@ -31,6 +31,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from softhand.truth import clock_offset_ms, load_truth
 from softhand import link
 from softhand.sim import vmproc
 from softhand.calibrate import CalibrateError
@@ -105,39 +106,6 @@ def _fmt(v, f):
 
 
 # -- analysis (pure functions on the recorded telemetry and the world's truth log) -------------------
-
-def load_truth(path):
-    """The sim's truth log (JSON lines: t in s, force_n / angle_deg lists per finger, object state)."""
-    out = []
-    with open(path) as f:
-        for line in f:
-            line = line.strip()
-            if not line:
-                continue
-            try:
-                out.append(json.loads(line))
-            except ValueError:
-                continue     # a line cut by the VM's exit
-    return out
-
-
-def clock_offset_ms(records, truth):
-    """Board t_ms minus world t*1000, from the moment the valves open for the grasp: the first record
-    (of ``records``, the grasp phase) with any duty > 0, and the world's LAST switch from every valve
-    closed to one open (the sweep's activity comes earlier; after the release no valve opens again).
-    None if either log never shows it. Accurate to one truth period."""
-    t_rec = next((r["t_ms"] for r in records if any(fd["duty_u16"] > 0 for fd in r["fingers"])), None)
-    t_tru = None
-    prev_on = True
-    for s in truth:
-        on = any(d > 0 for d in s.get("duty_u16", (0, 0, 0)))
-        if on and not prev_on:
-            t_tru = s["t"] * 1000.0
-        prev_on = on
-    if t_rec is None or t_tru is None:
-        return None
-    return t_rec - t_tru
-
 
 def contact_delays_ms(records, truth, offset_ms, t0_ms=None, eps_n=0.02):
     """Per finger: (board's CONTACT time) - (world's first true touch), in ms (thesis 5.5 measured ~400 ms

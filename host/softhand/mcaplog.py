@@ -209,7 +209,7 @@ def record_messages(rec, host_time_s):
 
 
 def truth_messages(sample, stamp_s):
-    """[(topic, schema, message)] for one simulator truth sample (softhand.demo.load_truth's dicts:
+    """[(topic, schema, message)] for one simulator truth sample (softhand.truth.load_truth's dicts:
     ``force_n``, ``angle_deg``, ``pressure_kpa`` per finger (gauge), ``object``, ``lift_m``...)."""
     st = _stamp(stamp_s)
     out = []
@@ -534,13 +534,13 @@ def truth_clock(records, truth, board_offset_ms=None):
     """A function world time (s) -> host time (s) for the simulator's truth samples, or None when the logs
     never show it. The world's clock and the board's ``t_ms`` share a rate (both virtual time) and are
     aligned where a valve first opens (``board_offset_ms`` = board - world, default
-    softhand.demo.clock_offset_ms); board ``t_ms`` -> host clock is a least-squares line through every
+    softhand.truth.clock_offset_ms); board ``t_ms`` -> host clock is a least-squares line through every
     record's (``t_ms``, ``host_time_s``), so a virtual board running at ``speed`` != 1 lines up too."""
     recs = [r if "fingers" in r else dict(r, fingers=fingers_of(r)) for r in records]
     if len(recs) < 2:
         return None
     if board_offset_ms is None:
-        from softhand.demo import clock_offset_ms
+        from softhand.truth import clock_offset_ms
         board_offset_ms = clock_offset_ms(recs, truth)
         if board_offset_ms is None:
             return None
@@ -567,7 +567,7 @@ def convert_csv(csv_path, mcap_path, truth=None, truth_offset=None, board_offset
     from softhand.recorder import read_csv
     meta, rows, notes = read_csv(csv_path)
     if isinstance(truth, (str, bytes)) or hasattr(truth, "__fspath__"):
-        from softhand.demo import load_truth
+        from softhand.truth import load_truth
         truth = load_truth(truth)
     summary = {"records": len(rows), "truth_samples": 0, "events": 0, "file": str(mcap_path)}
     end, events = {}, []

@@ -1,4 +1,4 @@
-"""Telemetry recorder: every decoded record to a CSV file, safely (MCAP: softhand.mcaplog, see open_recorder).
+"""Telemetry recorder: every decoded record to a CSV file, safely (MCAP: softhand.mcaplog; softhand.recording.open_recorder picks by file name).
 
 File format (one **wide row per record**, all three fingers on it, so a row is exactly one control-step
 snapshot and a row count is a record count)::
@@ -193,18 +193,6 @@ def write_all(f, data):
             raise OSError(errno.EIO, "write returned %r" % n)
         done += n
     return done
-
-
-def open_recorder(path, meta=None, board=None, **kw):
-    """The recorder for ``path`` by its file name: ``*.mcap`` -> softhand.mcaplog.McapRecorder (ROS 2
-    messages; with ``board``, a link.Board, its calibration, params and hello go in as attachments),
-    anything else -> TelemetryRecorder (CSV). Both have the same write/event/note/poll/flush/close
-    interface and durability rules."""
-    if str(path).lower().endswith(".mcap"):
-        from softhand import mcaplog
-        att = mcaplog.board_attachments(board) if board is not None else None
-        return mcaplog.McapRecorder(path, meta=meta, attachments=att, **kw)
-    return TelemetryRecorder(path, meta=meta, **kw)
 
 
 def _open_raw(path):
