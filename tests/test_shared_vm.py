@@ -337,3 +337,51 @@ for q, deg, c, h, angles in json.loads(open(%r).read()):
     out = run_vm(code, heapsize="8m", timeout=60).rstrip("\n").split("\n")
     want = [" ".join(str(fp.eval_poly_mN(q, deg, a, c, h)) for a in angles) for q, deg, c, h, angles in cases]
     assert out == want
+
+
+def _tele_records(n, seed):
+    """Telemetry value sets for the encoder: every digit-count edge, the clamps, the seq wrap, int32 extremes,
+    then random ones (mostly in the firmware's ranges, some anywhere in int32)."""
+    rnd = random.Random(seed)
+    edges = [0, 1, -1, 9, 10, -10, 99, 100, 999, 1000, 9999, 10000, -10000, 99999, 100000, 10 ** 6 - 1, 10 ** 6,
+             10 ** 7, 10 ** 8 - 1, 10 ** 8, 10 ** 9 - 1, 10 ** 9, -(10 ** 9), (1 << 30) - 1, 1 << 30, -(1 << 30) + 1,
+             -(1 << 30), (1 << 31) - 1, -(1 << 31), 0xFFFFFF, 1 << 24, 65535, -18000, 36000, 123456789]
+    recs = [[edges[(k + j) % len(edges)] for j in range(pr.TELE_NFIELDS)] for k in range(len(edges))]
+    while len(recs) < n:
+        recs.append([rnd.randint(-(1 << 31), (1 << 31) - 1) if rnd.random() < 0.2 else
+                     rnd.randint(-10 ** rnd.randint(0, 6), 10 ** rnd.randint(0, 6)) for _ in range(pr.TELE_NFIELDS)])
+    return recs
+
+
+def test_vm_viper_telemetry_encoder_identical(tmp_path):
+    """The viper encoder (_native.tele_encode, what TelemetryEncoder.encode runs on a port with the native
+    emitter) writes exactly encode_py's bytes, the pure-Python reference that CPython and CircuitPython run,
+    for 3,000 records: on the VM both are compared, and the VM's output against CPython's encode_py."""
+    recs = _tele_records(3000, 17)
+    src = tmp_path / "recs.json"
+    src.write_text(json.dumps(recs))
+    code = """
+import json, binascii
+from array import array
+from softhand_shared import protocol as pr
+print(pr.TELE_IMPL)
+e = pr.TelemetryEncoder()
+same = 0
+for v in json.loads(open(%r).read()):
+    a = array('i', v)
+    n = e.encode(a)
+    x = bytes(e.buf[:n])
+    m = e.encode_py(a)
+    same += x == bytes(e.buf[:m])
+    print(binascii.hexlify(x).decode())
+print(same)
+""" % str(src)
+    out = run_vm(code, heapsize="8m", timeout=120).rstrip("\n").split("\n")
+    assert out[0] == "viper"
+    assert int(out[-1]) == len(recs)
+    e = pr.TelemetryEncoder()
+    want = []
+    for v in recs:
+        n = e.encode_py(array("i", v))
+        want.append(bytes(e.buf[:n]).hex())
+    assert out[1:-1] == want
