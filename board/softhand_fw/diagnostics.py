@@ -111,8 +111,10 @@ def reset(v):
     v[_FMIN] = 65535
 
 
-def check(f, v, dt_ms):
-    """One step's checks for finger ``f`` with its state ``v``; -> 0 or a fault code (channel in v[_CH])."""
+def check_py(f, v, dt_ms):
+    """One step's checks for finger ``f`` with its state ``v``; -> 0 or a fault code (channel in v[_CH]).
+    The reference: ``check`` is softhand_fw._native.diag_check, its machine-code twin, where the port has
+    the native emitter (tests/test_fw_native.py proves them identical)."""
     s = f.sense
     st = f.state
     if st != v[_LAST] or v[_CH]:
@@ -217,6 +219,12 @@ def check(f, v, dt_ms):
         else:
             v[_VENT] = 0
     return 0
+
+
+try:
+    from ._native import diag_check as check
+except (ImportError, SyntaxError, NotImplementedError, ValueError):
+    check = check_py  # no native emitter (CircuitPython, CPython)
 
 
 def channel(v):

@@ -45,10 +45,47 @@ def med3(a, b, c):
     return c if b > c else b
 
 
+# FingerModel.par: the parameters the step reads, in one array('i') (a native kernel reads it in a few
+# instructions; the attributes of the same names are kept for everything outside the step).
+_P_DIVIDER = const(0)
+_P_R0 = const(1)
+_P_R90 = const(2)
+_P_GAIN = const(3)
+_P_OFFSET = const(4)
+_P_VALID = const(5)
+_P_DEGREE = const(6)
+_P_CENTER = const(7)
+_P_HALF = const(8)
+_P_N = const(9)
+
+# Estimator.st: filter state, array('i')
+_ST_ANGLE_Q4 = const(0)
+_ST_FM_Q4 = const(1)
+_ST_FM_1 = const(2)      # the two previous F_m samples, for the median of 3
+_ST_FM_2 = const(3)
+_ST_AN_1 = const(4)      # the same for the angle
+_ST_AN_2 = const(5)
+_ST_PRIMED = const(6)
+_ST_N = const(7)
+
+
 class FingerModel:
     def __init__(self):
         self.coefs_q6 = config.int_array(fixedpoint.MAX_DEGREE + 1)
+        self.par = config.int_array(_P_N)
         self.set_nominal()
+
+    def _pack(self):
+        p = self.par
+        p[_P_DIVIDER] = self.divider_ohm
+        p[_P_R0] = self.r0_ohm
+        p[_P_R90] = self.r90_ohm
+        p[_P_GAIN] = self.gain_q8
+        p[_P_OFFSET] = self.offset_uS
+        p[_P_VALID] = self.valid
+        p[_P_DEGREE] = self.degree
+        p[_P_CENTER] = self.center_cdeg
+        p[_P_HALF] = self.half_cdeg
 
     def set_nominal(self):
         self.valid = 0
@@ -63,6 +100,7 @@ class FingerModel:
         for i in range(len(self.coefs_q6)):
             self.coefs_q6[i] = 0
         self.threshold_mN = _DEFAULT_THRESHOLD_MN
+        self._pack()
 
     def apply(self, fc, divider_ohm):
         """Copy one validated calibration finger dict (DESIGN "Calibration file") into the model."""
@@ -83,58 +121,68 @@ class FingerModel:
             self.coefs_q6[i] = c
         self.threshold_mN = fc.get("threshold_mN", _DEFAULT_THRESHOLD_MN)
         self.valid = 1
+        self._pack()
+
+
+def _estimate_py(e, st, par, coefs, angle_cdeg, fm_mN):
+    """Estimator.update's math (the reference; softhand_shared._native.estimate is its machine-code twin)."""
+    f1 = st[_ST_FM_1]
+    f2 = st[_ST_FM_2]
+    st[_ST_FM_2] = f1
+    st[_ST_FM_1] = fm_mN
+    g1 = st[_ST_AN_1]
+    g2 = st[_ST_AN_2]
+    st[_ST_AN_2] = g1
+    st[_ST_AN_1] = angle_cdeg
+    if not st[_ST_PRIMED]:  # start the filters at the first sample, not at zero
+        aq = angle_cdeg << 4
+        fq = fm_mN << 4
+        st[_ST_FM_2] = fm_mN
+        st[_ST_AN_2] = angle_cdeg
+        st[_ST_PRIMED] = 1
+    else:
+        aq = st[_ST_ANGLE_Q4]
+        aq += ((med3(angle_cdeg, g1, g2) << 4) - aq) >> _IIR_SHIFT
+        fq = st[_ST_FM_Q4]
+        fq += ((med3(fm_mN, f1, f2) << 4) - fq) >> _IIR_SHIFT
+    st[_ST_ANGLE_Q4] = aq
+    st[_ST_FM_Q4] = fq
+    a = aq >> 4
+    fm = fq >> 4
+    e.angle_cdeg = a
+    e.fm_mN = fm
+    if par[_P_VALID]:
+        fi = fixedpoint.eval_poly_mN(coefs, par[_P_DEGREE], a, par[_P_CENTER], par[_P_HALF])
+        if fi > F_LIMIT_MN:
+            fi = F_LIMIT_MN
+        elif fi < -F_LIMIT_MN:
+            fi = -F_LIMIT_MN
+    else:
+        fi = 0
+    e.fi_mN = fi
+    e.fc_mN = fm - fi
+
+
+try:
+    from softhand_shared._native import estimate as _estimate
+    IMPL = "viper"
+except (ImportError, SyntaxError, NotImplementedError, ValueError):
+    _estimate = _estimate_py  # no native emitter (CircuitPython, CPython)
+    IMPL = "python"
 
 
 class Estimator:
     def __init__(self, model):
         self.model = model
-        self.angle_q4 = 0
-        self.fm_q4 = 0
-        self.fm_1 = 0      # the two previous F_m samples, for the median of 3
-        self.fm_2 = 0
-        self.an_1 = 0      # the same for the angle
-        self.an_2 = 0
-        self.primed = 0
+        self.st = config.int_array(_ST_N)
         self.angle_cdeg = 0
         self.fm_mN = 0
         self.fi_mN = 0
         self.fc_mN = 0
 
     def reset(self):
-        self.primed = 0
+        self.st[_ST_PRIMED] = 0
 
     def update(self, angle_cdeg, fm_mN):
-        f1 = self.fm_1
-        f2 = self.fm_2
-        self.fm_2 = f1
-        self.fm_1 = fm_mN
-        g1 = self.an_1
-        g2 = self.an_2
-        self.an_2 = g1
-        self.an_1 = angle_cdeg
-        if not self.primed:  # start the filters at the first sample, not at zero
-            self.angle_q4 = angle_cdeg << 4
-            self.fm_q4 = fm_mN << 4
-            self.fm_2 = fm_mN
-            self.an_2 = angle_cdeg
-            self.primed = 1
-        else:
-            fm_mN = med3(fm_mN, f1, f2)
-            angle_cdeg = med3(angle_cdeg, g1, g2)
-            self.angle_q4 += ((angle_cdeg << 4) - self.angle_q4) >> _IIR_SHIFT
-            self.fm_q4 += ((fm_mN << 4) - self.fm_q4) >> _IIR_SHIFT
-        a = self.angle_q4 >> 4
-        fm = self.fm_q4 >> 4
-        self.angle_cdeg = a
-        self.fm_mN = fm
         m = self.model
-        if m.valid:
-            fi = fixedpoint.eval_poly_mN(m.coefs_q6, m.degree, a, m.center_cdeg, m.half_cdeg)
-            if fi > F_LIMIT_MN:
-                fi = F_LIMIT_MN
-            elif fi < -F_LIMIT_MN:
-                fi = -F_LIMIT_MN
-        else:
-            fi = 0
-        self.fi_mN = fi
-        self.fc_mN = fm - fi
+        _estimate(self, self.st, m.par, m.coefs_q6, angle_cdeg, fm_mN)

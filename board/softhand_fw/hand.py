@@ -178,7 +178,8 @@ class Hand:
         return False
 
     def display_fault(self):
-        """Fault code to show: the latched one, else CALIB when there is no valid calibration."""
+        """Fault code to show: the latched one, else CALIB when there is no valid calibration.
+        (softhand_fw._native.tele_fill inlines this rule.)"""
         if self.fault_code:
             return self.fault_code
         return 0 if self.calib_ok else protocol.FAULT_CALIB

@@ -44,6 +44,11 @@ CH_NAMES = ("none", "bend", "force", "pressure", "valve")
 
 _HI = 65535 - _RAIL_MARGIN
 
+try:
+    from ._native import limits_inputs as _check_inputs
+except (ImportError, SyntaxError, NotImplementedError, ValueError):
+    _check_inputs = None  # no native emitter (CircuitPython, CPython): Limits.check_inputs_py
+
 
 class Limits:
     def __init__(self, params):
@@ -62,7 +67,9 @@ class Limits:
         self.inflate_ms = 0
         self.channel = _CH_NONE
 
-    def check_inputs(self, f, dt_ms):
+    def check_inputs_py(self, f, dt_ms):
+        """check_inputs in Python: the reference (softhand_fw._native.limits_inputs is its machine-code twin,
+        used as check_inputs where the port has the native emitter; tests/test_fw_native.py)."""
         s = f.sense
         ch = 0
         b = s.bend_raw
@@ -112,6 +119,8 @@ class Limits:
         else:
             self.inflate_ms = 0
         return 0
+
+    check_inputs = _check_inputs if _check_inputs is not None else check_inputs_py
 
     def check_output(self, f, duty_u16):
         if duty_u16 > self.params.max_duty_u16:

@@ -9,7 +9,8 @@ and converts with softhand_shared.sensors (the same integer functions the host's
 - fm_mN: F_m from the FSR's conductance through the calibration's fsr gain/offset, 0..100000;
 - press_Pa: chamber gauge pressure (ASDX transfer function), 0 without a sensor.
 
-Allocation-free; every intermediate within +-2**30 (see sensors.py).
+Allocation-free; every intermediate within +-2**30 (see sensors.py). Where the port has the native emitter
+the conversion runs as machine code (softhand_shared._native.sense, proven identical to ``_convert_py``).
 """
 from softhand_shared import sensors
 
@@ -23,6 +24,23 @@ except ImportError:  # CPython
 
 # Constants of this stage only (named, with units; config.py holds the shared ones).
 _PRESSURE_PMAX_PA = const(689476)  # ASDX 0..100 psi gauge full scale
+
+
+def _convert_py(s, par, b, f):
+    """Counts -> angle and F_m through softhand_shared.sensors (the reference; softhand_shared._native.sense
+    is its machine-code twin). ``par``: the model's parameter array (estimation.FingerModel.par)."""
+    s.bend_raw = b
+    s.force_raw = f
+    s.angle_cdeg = sensors.angle_cdeg(sensors.resistance_ohm(b, par[0]), par[1], par[2])
+    s.fm_mN = sensors.force_from_nS(sensors.conductance_nS(f, par[0]), par[3], par[4])
+
+
+try:
+    from softhand_shared._native import sense as _convert
+    IMPL = "viper"
+except (ImportError, SyntaxError, NotImplementedError, ValueError):
+    _convert = _convert_py  # no native emitter (CircuitPython, CPython)
+    IMPL = "python"
 
 
 class FingerSensing:
@@ -39,13 +57,7 @@ class FingerSensing:
         self.press_Pa = 0
 
     def read(self):
-        m = self.model
-        b = self.bend_in.read_u16()
-        f = self.force_in.read_u16()
-        self.bend_raw = b
-        self.force_raw = f
-        self.angle_cdeg = sensors.angle_cdeg(sensors.resistance_ohm(b, m.divider_ohm), m.r0_ohm, m.r90_ohm)
-        self.fm_mN = sensors.force_from_nS(sensors.conductance_nS(f, m.divider_ohm), m.gain_q8, m.offset_uS)
+        _convert(self, self.model.par, self.bend_in.read_u16(), self.force_in.read_u16())
         if self.press_in is not None:
             p = self.press_in.read_u16()
             self.press_raw = p

@@ -12,7 +12,9 @@ _B = protocol.TELE_FINGER_BASE
 _S = protocol.TELE_FINGER_STRIDE
 
 
-def fill(v, hand, seq, t_ms):
+def fill_py(v, hand, seq, t_ms):
+    """The reference; ``fill`` is softhand_fw._native.tele_fill, its machine-code twin, where the port has the
+    native emitter (tests/test_fw_native.py proves them identical)."""
     v[protocol.TH_SEQ] = seq
     v[protocol.TH_T_MS] = t_ms
     v[protocol.TH_HAND_STATE] = hand.state
@@ -36,3 +38,9 @@ def fill(v, hand, seq, t_ms):
         v[j + protocol.TF_BEND_RAW] = s.bend_raw
         v[j + protocol.TF_FORCE_RAW] = s.force_raw
         v[j + protocol.TF_PRESS_RAW] = s.press_raw
+
+
+try:
+    from ._native import tele_fill as fill
+except (ImportError, SyntaxError, NotImplementedError, ValueError):
+    fill = fill_py  # no native emitter (CircuitPython, CPython)

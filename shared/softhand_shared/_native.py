@@ -109,3 +109,200 @@ def tele_encode(buf, vals, n: int, d2, table) -> int:
     b[pos + 4] = h + (0x30 if h < 10 else 0x37)
     b[pos + 5] = 0x0A
     return pos + 6
+
+
+@micropython.viper
+def sense(s, par, b: int, f: int):
+    """One finger's sensing (sensors.bend_angle_cdeg and sensors.force_mN, the references) in machine code.
+
+    ``par``: array('i') [divider_ohm, r0_ohm, r90_ohm, mN_per_uS_q8, offset_uS, ...] (parameter ranges as in
+    sensors.py; only the offset may be negative); ``b``, ``f``: read_u16 counts of the bend sensor and the FSR. Sets ``s.bend_raw``,
+    ``s.force_raw``, ``s.angle_cdeg``, ``s.fm_mN``. The same operations on the same values as the Python
+    functions (so every intermediate stays within their +-2**30); identical results on every input
+    (tests/test_shared_vm.py). Allocation-free."""
+    p = ptr32(par)
+    div = int(p[0])
+    rmax = 1 << 28
+    res = 0
+    k = 0
+    while k < 2:                            # sensors.resistance_ohm of the bend (k 0), then the FSR
+        c = b if k == 0 else f
+        if c <= 0:
+            v = rmax
+        elif c >= 65535:
+            v = 0
+        else:
+            n = 65535 - c
+            q = div // c
+            r = div - q * c
+            if q > rmax // n:
+                v = rmax
+            else:
+                # sensors.mul_div_frac(r, n, c): base-16 long multiplication
+                qq = 0
+                rem = 0
+                sh = 12
+                while sh >= 0:
+                    qq = qq << 4
+                    rem = (rem << 4) + r * ((n >> sh) & 15)
+                    t = rem // c
+                    qq += t
+                    rem = rem - t * c
+                    sh -= 4
+                v = q * n + qq
+                if v > rmax:
+                    v = rmax
+        if k == 0:
+            res = v
+        k += 1
+    # sensors.angle_cdeg(res, r0, r90)
+    r0 = int(p[1])
+    span = int(p[2]) - r0
+    d = res - r0
+    if span < 0:
+        span = 0 - span
+        d = 0 - d
+    a = 0
+    if span != 0:
+        neg = d < 0
+        if neg:
+            d = 0 - d
+        while span >= (1 << 24):
+            span = span >> 1
+            d = d >> 1
+        if span != 0:
+            lim = 18000 if neg else 36000
+            if d // span >= lim // 9000:
+                a = lim
+            else:
+                # sensors.mul_div(d, 9000, span): d = q span + r, q * 9000 + mul_div_frac(r, 9000, span)
+                q = d // span
+                r = d - q * span
+                if q > 0 and q > (0x3FFFFFFF - 9000) // 9000:
+                    a = 0x3FFFFFFF
+                else:
+                    qq = 0
+                    rem = 0
+                    sh = 12
+                    while sh >= 0:
+                        qq = qq << 4
+                        rem = (rem << 4) + r * ((9000 >> sh) & 15)
+                        t = rem // span
+                        qq += t
+                        rem = rem - t * span
+                        sh -= 4
+                    a = q * 9000 + qq
+                if a > lim:
+                    a = lim
+            if neg:
+                a = 0 - a
+    # sensors.conductance_nS(f) from the FSR's resistance v, then sensors.force_from_nS
+    if v <= 1:
+        g = 1000000000
+    else:
+        g = 1000000000 // v
+    gain = int(p[3])
+    sb = 1
+    sb = sb << 31                           # the offset may be negative: sign-extend (64-bit ports)
+    dd = g - ((int(p[4]) ^ sb) - sb) * 1000
+    if dd <= 0 or gain <= 0:
+        fm = 0
+    elif dd // 256000 >= 100000 // gain + 1:
+        fm = 100000
+    else:
+        fm = ((dd >> 10) * gain + (((dd & 1023) * gain) >> 10)) // 250
+        if fm > 100000:
+            fm = 100000
+    s.bend_raw = b
+    s.force_raw = f
+    s.angle_cdeg = a
+    s.fm_mN = fm
+
+
+@micropython.viper
+def estimate(e, st, par, coefs, angle: int, fm: int):
+    """One finger's estimation step (softhand_fw.estimation._estimate_py, the reference) in machine code:
+    median of 3 and q4 IIR of angle and F_m, F_i = fixedpoint.eval_poly_mN at the filtered angle (clamped
+    to +-100 N), F_c = F_m - F_i. ``st``: the estimator's filter state array('i') (estimation._ST_*),
+    ``par``: the model's parameters array('i') (estimation._P_*), ``coefs``: its array('i') coef_q6. Sets
+    ``e.angle_cdeg``, ``e.fm_mN``, ``e.fi_mN``, ``e.fc_mN``. Identical results (tests/test_shared_vm.py)."""
+    s = ptr32(st)
+    p = ptr32(par)
+    cf = ptr32(coefs)
+    sb = 1
+    sb = sb << 31                       # sign bit: a 64-bit port loads int32 items zero-extended
+    f1 = (int(s[2]) ^ sb) - sb
+    f2 = (int(s[3]) ^ sb) - sb
+    s[3] = f1
+    s[2] = fm
+    g1 = (int(s[4]) ^ sb) - sb
+    g2 = (int(s[5]) ^ sb) - sb
+    s[5] = g1
+    s[4] = angle
+    if int(s[6]) == 0:                  # start the filters at the first sample
+        aq = angle << 4
+        fq = fm << 4
+        s[3] = fm
+        s[5] = angle
+        s[6] = 1
+    else:
+        # estimation.med3 of the angles and of the forces
+        x = angle
+        if x > g1:
+            if g1 >= g2:
+                x = g1
+            elif x > g2:
+                x = g2
+        elif x >= g2:
+            pass
+        elif g1 > g2:
+            x = g2
+        else:
+            x = g1
+        aq = (int(s[0]) ^ sb) - sb
+        aq += ((x << 4) - aq) >> 2
+        x = fm
+        if x > f1:
+            if f1 >= f2:
+                x = f1
+            elif x > f2:
+                x = f2
+        elif x >= f2:
+            pass
+        elif f1 > f2:
+            x = f2
+        else:
+            x = f1
+        fq = (int(s[1]) ^ sb) - sb
+        fq += ((x << 4) - fq) >> 2
+    s[0] = aq
+    s[1] = fq
+    a = aq >> 4
+    fmf = fq >> 4
+    fi = 0
+    if int(p[5]):                       # a valid model: fixedpoint.eval_poly_mN(coefs, degree, a, center, half)
+        deg = int(p[6])
+        c = (int(p[7]) ^ sb) - sb
+        half = int(p[8])
+        if a >= c + half:
+            d = half
+        elif a <= c - half:
+            d = 0 - half
+        else:
+            d = a - c
+        hh = half >> 1
+        acc = (int(cf[deg]) ^ sb) - sb
+        k = deg - 1
+        while k >= 0:
+            q = acc // half
+            acc = q * d + ((acc - q * half) * d + hh) // half + ((int(cf[k]) ^ sb) - sb)
+            k -= 1
+        fi = (acc + 32) >> 6
+        if fi > 100000:
+            fi = 100000
+        elif fi < -100000:
+            fi = -100000
+    e.angle_cdeg = a
+    e.fm_mN = fmf
+    e.fi_mN = fi
+    e.fc_mN = fmf - fi

@@ -1,0 +1,346 @@
+"""The firmware's machine-code kernels (softhand_shared/_native.py) against their pure-Python references, on
+the real MicroPython VM (x64 native emitter): identical outputs on every input tried.
+
+- sensing: every count 0..65535 on the bend and the FSR channel for the corner and nominal calibration
+  parameters (test_fw_ranges.py's set, plus a falling bend sensor), and 20,000 random parameter/count sets;
+- estimation: 200 random valid models (degrees 1..10, coefficients up to poly_range_ok's edge, any domain)
+  fed 60 random samples each (in and beyond the domain, resets between), every output and filter state.
+
+The references are what CPython and CircuitPython run, and what tests/test_fw_ranges.py instruments
+(every intermediate within +-2**30); the kernels do the same operations on the same values, so with
+identical results their intermediates stay in that range too, and 32-bit and 64-bit words agree.
+"""
+import json
+import random
+
+import pytest
+
+from softhand_shared import calib, fixedpoint as fp
+from vmrun import run_vm, vm_available
+
+pytestmark = [pytest.mark.vm, pytest.mark.timeout(300),
+              pytest.mark.skipif(not vm_available(), reason="MicroPython VM not installed")]
+
+
+def _sense_params():
+    rmin, rmax, span = calib.R_OHM_MIN, calib.R_OHM_MAX, calib.BEND_SPAN_OHM_MIN
+    bends = ((rmin, rmin + span), (rmin, rmax), (rmax - span, rmax), (30000, 70000), (70000, 30000))
+    gains = (calib.FSR_GAIN_Q8_MIN, 3200, calib.FSR_GAIN_Q8_MAX)
+    offsets = (calib.FSR_OFFSET_US_MIN, 0, calib.FSR_OFFSET_US_MAX)
+    out = []
+    k = 0
+    for div in (calib.DIVIDER_OHM_MIN, 47000, calib.DIVIDER_OHM_MAX):
+        for r0, r90 in bends:
+            out.append([div, r0, r90, gains[k % 3], offsets[(k // 3) % 3]])
+            k += 1
+    return out
+
+
+_SENSE_CODE = """
+import json
+from array import array
+from softhand_fw import sensing
+from softhand_shared import _native
+print(sensing.IMPL)
+class S:
+    pass
+a = S()
+b = S()
+d = json.loads(open(%r).read())
+bad = 0
+n = 0
+tot = 0
+for par in d['full']:
+    p = array('i', par + [0, 0, 0, 0])
+    for c in range(65536):
+        _native.sense(a, p, c, 65535 - c)
+        sensing._convert_py(b, p, c, 65535 - c)
+        n += 1
+        if a.angle_cdeg != b.angle_cdeg or a.fm_mN != b.fm_mN or a.bend_raw != b.bend_raw or a.force_raw != b.force_raw:
+            bad += 1
+        elif c %% 97 == 0:
+            tot += a.angle_cdeg * 7 + a.fm_mN
+for par, c, f in d['rand']:
+    p = array('i', par + [0, 0, 0, 0])
+    _native.sense(a, p, c, f)
+    sensing._convert_py(b, p, c, f)
+    n += 1
+    if a.angle_cdeg != b.angle_cdeg or a.fm_mN != b.fm_mN:
+        bad += 1
+    tot += a.angle_cdeg * 7 + a.fm_mN
+print(n, bad, tot)
+"""
+
+
+def test_vm_sensing_kernel_identical(tmp_path):
+    from softhand_fw import sensing
+    from softhand_shared import sensors
+    rnd = random.Random(23)
+    rand = []
+    for _ in range(20000):
+        r0 = rnd.randint(calib.R_OHM_MIN, calib.R_OHM_MAX)
+        r90 = rnd.randint(calib.R_OHM_MIN, calib.R_OHM_MAX)
+        if r90 == r0:
+            r90 += 1
+        par = [rnd.randint(calib.DIVIDER_OHM_MIN, calib.DIVIDER_OHM_MAX), r0, r90,
+               rnd.randint(calib.FSR_GAIN_Q8_MIN, calib.FSR_GAIN_Q8_MAX),
+               rnd.randint(calib.FSR_OFFSET_US_MIN, calib.FSR_OFFSET_US_MAX)]
+        rand.append([par, rnd.choice([0, 1, 65534, 65535, rnd.randint(0, 65535)]), rnd.randint(0, 65535)])
+    full = _sense_params()
+    src = tmp_path / "sense.json"
+    src.write_text(json.dumps({"full": full, "rand": rand}))
+    out = run_vm(_SENSE_CODE % str(src), heapsize="8m", timeout=280).split()
+    assert out[0] == "viper"
+    n, bad, tot = int(out[1]), int(out[2]), int(out[3])
+    assert n == len(full) * 65536 + len(rand)
+    assert bad == 0, "%d of %d inputs differ" % (bad, n)
+
+    class S:
+        pass
+    s = S()
+    want = 0
+    for par in full:
+        for c in range(0, 65536, 97):
+            sensing._convert_py(s, par, c, 65535 - c)
+            want += s.angle_cdeg * 7 + s.fm_mN
+    for par, c, f in rand:
+        sensing._convert_py(s, par, c, f)
+        want += s.angle_cdeg * 7 + s.fm_mN
+    assert tot == want                               # and the VM's results are CPython's
+    assert sensors.R_MAX_OHM == 1 << 28               # the constant the kernel inlines
+
+
+_EST_CODE = """
+import json
+from array import array
+from softhand_fw import estimation
+from softhand_shared import _native
+print(estimation.IMPL)
+class E:
+    pass
+a = E()
+b = E()
+d = json.loads(open(%r).read())
+bad = 0
+n = 0
+for par, coefs, seq in d:
+    p = array('i', par)
+    cf = array('i', coefs + [0] * (11 - len(coefs)))
+    sa = array('i', [0] * 7)
+    sb = array('i', [0] * 7)
+    for ang, fm in seq:
+        if ang is None:
+            sa[6] = 0
+            sb[6] = 0
+            continue
+        _native.estimate(a, sa, p, cf, ang, fm)
+        estimation._estimate_py(b, sb, p, cf, ang, fm)
+        n += 1
+        if (a.angle_cdeg, a.fm_mN, a.fi_mN, a.fc_mN) != (b.angle_cdeg, b.fm_mN, b.fi_mN, b.fc_mN) or sa != sb:
+            bad += 1
+        print(a.angle_cdeg, a.fm_mN, a.fi_mN, a.fc_mN)
+print(n, bad)
+"""
+
+
+def test_vm_estimation_kernel_identical(tmp_path):
+    from softhand_fw import estimation
+    rnd = random.Random(29)
+    cases = []
+    while len(cases) < 200:
+        deg = rnd.randint(1, fp.MAX_DEGREE)
+        mag = rnd.choice([1 << 10, 1 << 18, 1 << 24, fp.SMALL_INT_LIMIT // 12])
+        q = [rnd.randint(-mag, mag) for _ in range(deg + 1)]
+        if not fp.poly_range_ok(q, deg):
+            continue
+        half = rnd.randint(calib.HALF_CDEG_MIN, calib.HALF_CDEG_MAX)
+        center = rnd.randint(calib.CENTER_CDEG_MIN, calib.CENTER_CDEG_MAX)
+        valid = 0 if len(cases) % 10 == 0 else 1
+        par = [47000, 30000, 70000, 3200, 0, valid, deg, center, half]
+        seq = []
+        for k in range(60):
+            if k in (20, 40):
+                seq.append([None, None])
+            seq.append([rnd.randint(-18000, 36000) if rnd.random() < 0.3 else
+                        rnd.randint(center - 2 * half, center + 2 * half) // 1,
+                        rnd.choice([0, 100000, rnd.randint(0, 100000), rnd.randint(0, 3000)])])
+        for s in seq:
+            if s[0] is not None:
+                s[0] = max(-18000, min(36000, s[0]))
+        cases.append([par, q, seq])
+    src = tmp_path / "est.json"
+    src.write_text(json.dumps(cases))
+    out = run_vm(_EST_CODE % str(src), heapsize="8m", timeout=280).rstrip("\n").split("\n")
+    assert out[0] == "viper"
+    n, bad = (int(x) for x in out[-1].split())
+    assert n == 200 * 60 and bad == 0, "%d of %d steps differ" % (bad, n)
+
+    class E:
+        pass
+    e = E()
+    want = []
+    for par, coefs, seq in cases:
+        cf = coefs + [0] * (11 - len(coefs))
+        st = [0] * 7
+        for ang, fm in seq:
+            if ang is None:
+                st[6] = 0
+                continue
+            estimation._estimate_py(e, st, par, cf, ang, fm)
+            want.append("%d %d %d %d" % (e.angle_cdeg, e.fm_mN, e.fi_mN, e.fc_mN))
+    assert out[1:-1] == want                            # the VM's values are CPython's
+
+
+_STEP_CODE = r"""
+import fwplant
+from softhand_fw import sensing, estimation, diagnostics, limits, telemetry, _native
+from softhand_shared import _native as shn
+NAT = (shn.sense, shn.estimate, _native.diag_check, _native.limits_inputs, _native.tele_fill)
+REF = (sensing._convert_py, estimation._estimate_py, diagnostics.check_py, limits.Limits.check_inputs_py,
+       telemetry.fill_py)
+print(sensing.IMPL, estimation.IMPL, diagnostics.check is NAT[2], limits.Limits.check_inputs is NAT[3],
+      telemetry.fill is NAT[4])
+
+def use(k):
+    sensing._convert, estimation._estimate, diagnostics.check, limits.Limits.check_inputs, telemetry.fill = k
+
+class Rng:
+    def __init__(self, s):
+        self.s = s
+    def next(self, n):
+        x = self.s
+        x ^= (x << 13) & 0xFFFFFFFF
+        x ^= x >> 17
+        x ^= (x << 5) & 0xFFFFFFFF
+        self.s = x
+        return x %% n
+    def choice(self, seq):
+        return seq[self.next(len(seq))]
+
+def state(r):
+    c = r.ctl
+    h = c.hand
+    out = [list(c.tele), r.duties(), h.state, h.fault_code, h.fault_channel]
+    for f in h.fingers:
+        out += [list(f.diag), list(f.est.st), f.limits.rail_ms, f.limits.rail_ch, f.limits.press_n,
+                f.limits.ceil_n, f.limits.inflate_ms, f.limits.channel, f.req_u16, f.sense.press_Pa,
+                f.sense.angle_cdeg, f.sense.fm_mN]
+    return out
+
+steps = 0
+diff = 0
+first = None
+seen = {}
+records = 0
+for cal, prof, fuzz, seed in %(runs)r:
+    use(NAT)
+    a = fwplant.Rig(cal, prof)
+    use(REF)
+    b = fwplant.Rig(cal, prof)
+    rng = Rng(seed)
+    for r in (a, b):
+        for f in r.plant.fingers:
+            f.obj_cdeg = 3000 + 500 * (seed %% 3)
+    plan = ["grasp plastic_cup", "sweep all 1", "grasp 1500 1500 3000", "duty 2 30000", "release"]
+    for k in range(%(nsteps)d):
+        if k %% 1200 == 0:
+            line = plan[(k // 1200 + seed) %% len(plan)]
+            for r in (a, b):
+                r.cmd("clear")
+                r.cmd("release")
+            ra = a.cmd(line)
+            rb = b.cmd(line)
+            if ra != rb:
+                diff += 1
+        if k %% 1200 == 900:
+            ra = a.cmd("target 1000 1000 2000")
+            rb = b.cmd("target 1000 1000 2000")
+        if fuzz and k %% 7 == 0:
+            # glitches: rails, jumps, stuck readings, on any channel, identical in both rigs
+            for i in range(3):
+                ov = (-1, -1, -1, 0, 65535, 1, 65534, rng.next(65536))
+                bo = rng.choice(ov)
+                fo = rng.choice(ov)
+                po = rng.choice(ov)
+                for r in (a, b):
+                    pf = r.plant.fingers[i]
+                    pf.bend_override = bo
+                    pf.force_override = fo
+                    pf.press_override = po
+        use(NAT)
+        a.step()
+        na = a.ctl.enc.encode(a.ctl.tele)
+        la = bytes(a.ctl.enc.buf[:na])
+        use(REF)
+        b.step()
+        nb = b.ctl.enc.encode_py(b.ctl.tele)
+        lb = bytes(b.ctl.enc.buf[:nb])
+        records += 1
+        steps += 1
+        sa = state(a)
+        if la != lb or sa != state(b):
+            diff += 1
+            if first is None:
+                first = (cal, prof, seed, k, la, lb)
+        for f in a.ctl.hand.fingers:
+            seen[f.state] = 1
+        seen[100 + a.ctl.hand.fault_code] = 1
+print(steps, diff, records, sorted(seen))
+print(first)
+"""
+
+
+def test_vm_whole_step_native_identical_to_reference(tmp_path):
+    """Two controllers on fake plants side by side on the VM, one with every kernel (sensing, estimation,
+    diagnostics, limits, telemetry fill and encoder), one with every pure-Python reference: after each step
+    the telemetry record (and its encoded line), the duties, the diagnostic and filter state and the limit
+    counters are identical. Grasps, target changes, sweeps, manual duty and release on both board profiles
+    (pico with pressure sensors), with and without calibration, with and without glitch fuzzing (rails,
+    jumps, stuck inputs: the faults fire)."""
+    import fwplant
+    from softhand_shared import calib
+    lib = fwplant.compile_mpy(tmp_path / "lib")
+    cal = tmp_path / "calib.json"
+    cal.write_text(calib.dumps(fwplant.test_calibration()))
+    runs = [[str(cal), "esp32s3", 0, 1], [str(cal), "pico", 0, 2], [str(cal), "pico", 1, 3],
+            [str(cal), "esp32s3", 1, 4], [str(tmp_path / "missing.json"), "pico", 1, 5]]
+    out = run_vm(_STEP_CODE % {"runs": runs, "nsteps": 3600}, path=[lib], heapsize="2m",
+                 timeout=280).rstrip("\n").split("\n")
+    assert out[0] == "viper viper True True True"
+    steps, diff, records, seen = out[1].split(" ", 3)
+    print(out[1:])
+    assert int(steps) == 5 * 3600 and int(records) == int(steps)
+    assert int(diff) == 0, out[2]
+    seen = eval(seen)
+    assert {1, 2, 4, 5, 6} <= set(seen)                 # approach, force, fault, sweep and manual were run
+    assert len([s for s in seen if s > 100]) >= 2          # and at least two different faults latched
+
+
+def test_kernel_constants_match_the_stages():
+    """The kernels inline the stage constants (viper needs compile-time ints): the same values."""
+    import ast
+    from pathlib import Path
+    from softhand_shared import protocol as pr
+    root = Path(__file__).resolve().parents[1] / "board" / "softhand_fw"
+
+    def consts(name):
+        out = {}
+        for node in ast.parse((root / name).read_text()).body:
+            if isinstance(node, ast.Assign) and isinstance(node.value, ast.Call) and \
+                    getattr(node.value.func, "id", "") == "const" and isinstance(node.targets[0], ast.Name):
+                out[node.targets[0].id] = ast.literal_eval(node.value.args[0])
+        return out
+    k = consts("_native.py")
+    for mod in ("diagnostics.py", "limits.py"):
+        for name, v in consts(mod).items():
+            if name in k:
+                assert k[name] == v, (mod, name)
+    assert k["_HI"] == 65535 - k["_RAIL_MARGIN"]
+    from softhand_fw import config
+    assert k["_VALVE_MIN_DUTY_U16"] == config.VALVE_MIN_DUTY_U16
+    for name in ("APPROACH", "FORCE", "SWEEP", "MANUAL"):
+        assert k["_" + name] == getattr(pr, "STATE_" + name)
+    for name in ("INFLATION_TIME", "FORCE_CEILING", "PRESSURE", "ADC_RAIL", "LEAK", "STUCK_VALVE", "SENSOR_STUCK",
+                 "NOISE", "CALIB"):
+        assert k["_FAULT_" + name] == getattr(pr, "FAULT_" + name)
+    assert len([n for n in k if n in consts("diagnostics.py")]) > 30
