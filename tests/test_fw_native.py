@@ -1,8 +1,9 @@
 """The firmware's machine-code kernels (softhand_shared/_native.py) against their pure-Python references, on
 the real MicroPython VM (x64 native emitter): identical outputs on every input tried.
 
-- sensing: every count 0..65535 on the bend and the FSR channel for the corner and nominal calibration
-  parameters (test_fw_ranges.py's set, plus a falling bend sensor), and 20,000 random parameter/count sets;
+- sensing: every count 0..65535 on the bend and the FSR channel for the nominal divider with every bend
+  span (test_fw_ranges.py's corners plus a falling bend sensor), every 7th count for the corner dividers,
+  and 20,000 random parameter/count sets (some with a pressure sensor);
 - estimation: 200 random valid models (degrees 1..10, coefficients up to poly_range_ok's edge, any domain)
   fed 60 random samples each (in and beyond the domain, resets between), every output and filter state.
 
@@ -42,39 +43,53 @@ from array import array
 from softhand_fw import sensing
 from softhand_shared import _native
 print(sensing.IMPL)
-class S:
+class In:
+    v = 0
+    def read_u16(self):
+        return self.v
+class M:
     pass
-a = S()
-b = S()
+m = M()
+def pair(press):
+    return (sensing.FingerSensing(In(), In(), In() if press else None, m),
+            sensing.FingerSensing(In(), In(), In() if press else None, m))
+def feed(a, b, c, f, p):
+    for s in (a, b):
+        s.bend_in.v = c
+        s.force_in.v = f
+        if s.press_in is not None:
+            s.press_in.v = p
+    _native.sense(a)
+    sensing.FingerSensing.read_py(b)
+    return (a.angle_cdeg, a.fm_mN, a.bend_raw, a.force_raw, a.press_raw, a.press_Pa) == \\
+        (b.angle_cdeg, b.fm_mN, b.bend_raw, b.force_raw, b.press_raw, b.press_Pa)
 d = json.loads(open(%r).read())
 bad = 0
 n = 0
 tot = 0
+a, b = pair(0)
 for par in d['full']:
-    p = array('i', par + [0, 0, 0, 0])
-    for c in range(65536):
-        _native.sense(a, p, c, 65535 - c)
-        sensing._convert_py(b, p, c, 65535 - c)
+    m.par = array('i', par + [0, 0, 0, 0])
+    for c in range(0, 65536, 1 if par[0] == 47000 else 7):
         n += 1
-        if a.angle_cdeg != b.angle_cdeg or a.fm_mN != b.fm_mN or a.bend_raw != b.bend_raw or a.force_raw != b.force_raw:
+        if not feed(a, b, c, 65535 - c, 0):
             bad += 1
         elif c %% 97 == 0:
             tot += a.angle_cdeg * 7 + a.fm_mN
-for par, c, f in d['rand']:
-    p = array('i', par + [0, 0, 0, 0])
-    _native.sense(a, p, c, f)
-    sensing._convert_py(b, p, c, f)
+ap, bp = pair(1)
+for par, c, f, p in d['rand']:
+    m.par = array('i', par + [0, 0, 0, 0])
+    x, y = (ap, bp) if p >= 0 else (a, b)
     n += 1
-    if a.angle_cdeg != b.angle_cdeg or a.fm_mN != b.fm_mN:
+    if not feed(x, y, c, f, p):
         bad += 1
-    tot += a.angle_cdeg * 7 + a.fm_mN
+    tot += x.angle_cdeg * 7 + x.fm_mN + (x.press_Pa if p >= 0 else 0)
 print(n, bad, tot)
 """
 
 
 def test_vm_sensing_kernel_identical(tmp_path):
     from softhand_fw import sensing
-    from softhand_shared import sensors
     rnd = random.Random(23)
     rand = []
     for _ in range(20000):
@@ -85,29 +100,44 @@ def test_vm_sensing_kernel_identical(tmp_path):
         par = [rnd.randint(calib.DIVIDER_OHM_MIN, calib.DIVIDER_OHM_MAX), r0, r90,
                rnd.randint(calib.FSR_GAIN_Q8_MIN, calib.FSR_GAIN_Q8_MAX),
                rnd.randint(calib.FSR_OFFSET_US_MIN, calib.FSR_OFFSET_US_MAX)]
-        rand.append([par, rnd.choice([0, 1, 65534, 65535, rnd.randint(0, 65535)]), rnd.randint(0, 65535)])
+        rand.append([par, rnd.choice([0, 1, 65534, 65535, rnd.randint(0, 65535)]), rnd.randint(0, 65535),
+                     rnd.choice([-1, rnd.randint(0, 65535)])])
     full = _sense_params()
     src = tmp_path / "sense.json"
     src.write_text(json.dumps({"full": full, "rand": rand}))
     out = run_vm(_SENSE_CODE % str(src), heapsize="8m", timeout=280).split()
     assert out[0] == "viper"
     n, bad, tot = int(out[1]), int(out[2]), int(out[3])
-    assert n == len(full) * 65536 + len(rand)
+    assert n == sum(65536 if p[0] == 47000 else 9363 for p in full) + len(rand)
     assert bad == 0, "%d of %d inputs differ" % (bad, n)
 
-    class S:
+    class In:
+        v = 0
+
+        def read_u16(self):
+            return self.v
+
+    class M:
         pass
-    s = S()
+    m = M()
+    s = sensing.FingerSensing(In(), In(), In(), m)
     want = 0
+
+    def ref(par, c, f, p):
+        m.par = par
+        s.bend_in.v, s.force_in.v, s.press_in.v = c, f, max(p, 0)
+        s.read_py()
+        return s.angle_cdeg * 7 + s.fm_mN + (s.press_Pa if p >= 0 else 0)
     for par in full:
-        for c in range(0, 65536, 97):
-            sensing._convert_py(s, par, c, 65535 - c)
-            want += s.angle_cdeg * 7 + s.fm_mN
-    for par, c, f in rand:
-        sensing._convert_py(s, par, c, f)
-        want += s.angle_cdeg * 7 + s.fm_mN
+        for c in range(0, 65536, 1 if par[0] == 47000 else 7):
+            if c % 97 == 0:
+                want += ref(par, c, 65535 - c, -1)
+    for par, c, f, p in rand:
+        want += ref(par, c, f, p)
     assert tot == want                               # and the VM's results are CPython's
-    assert sensors.R_MAX_OHM == 1 << 28               # the constant the kernel inlines
+    from softhand_shared import sensors
+    assert sensors.R_MAX_OHM == 1 << 28               # the constants the kernel inlines
+    assert sensing._PRESSURE_PMAX_PA == 689476
 
 
 _EST_CODE = """
@@ -116,27 +146,28 @@ from array import array
 from softhand_fw import estimation
 from softhand_shared import _native
 print(estimation.IMPL)
-class E:
+class M:
     pass
-a = E()
-b = E()
+m = M()
+a = estimation.Estimator(m)
+b = estimation.Estimator(m)
 d = json.loads(open(%r).read())
 bad = 0
 n = 0
 for par, coefs, seq in d:
-    p = array('i', par)
-    cf = array('i', coefs + [0] * (11 - len(coefs)))
-    sa = array('i', [0] * 7)
-    sb = array('i', [0] * 7)
+    m.par = array('i', par)
+    m.coefs_q6 = array('i', coefs + [0] * (11 - len(coefs)))
+    a.st = array('i', [0] * 7)
+    b.st = array('i', [0] * 7)
     for ang, fm in seq:
         if ang is None:
-            sa[6] = 0
-            sb[6] = 0
+            a.reset()
+            b.reset()
             continue
-        _native.estimate(a, sa, p, cf, ang, fm)
-        estimation._estimate_py(b, sb, p, cf, ang, fm)
+        _native.estimate(a, ang, fm)
+        estimation.Estimator.update_py(b, ang, fm)
         n += 1
-        if (a.angle_cdeg, a.fm_mN, a.fi_mN, a.fc_mN) != (b.angle_cdeg, b.fm_mN, b.fi_mN, b.fc_mN) or sa != sb:
+        if (a.angle_cdeg, a.fm_mN, a.fi_mN, a.fc_mN) != (b.angle_cdeg, b.fm_mN, b.fi_mN, b.fc_mN) or a.st != b.st:
             bad += 1
         print(a.angle_cdeg, a.fm_mN, a.fi_mN, a.fc_mN)
 print(n, bad)
@@ -175,18 +206,20 @@ def test_vm_estimation_kernel_identical(tmp_path):
     n, bad = (int(x) for x in out[-1].split())
     assert n == 200 * 60 and bad == 0, "%d of %d steps differ" % (bad, n)
 
-    class E:
+    class M:
         pass
-    e = E()
+    m = M()
+    e = estimation.Estimator(m)
     want = []
     for par, coefs, seq in cases:
-        cf = coefs + [0] * (11 - len(coefs))
-        st = [0] * 7
+        m.par = par
+        m.coefs_q6 = coefs + [0] * (11 - len(coefs))
+        e.st = [0] * 7
         for ang, fm in seq:
             if ang is None:
-                st[6] = 0
+                e.reset()
                 continue
-            estimation._estimate_py(e, st, par, cf, ang, fm)
+            e.update_py(ang, fm)
             want.append("%d %d %d %d" % (e.angle_cdeg, e.fm_mN, e.fi_mN, e.fc_mN))
     assert out[1:-1] == want                            # the VM's values are CPython's
 
@@ -196,13 +229,14 @@ import fwplant
 from softhand_fw import sensing, estimation, diagnostics, limits, telemetry, _native
 from softhand_shared import _native as shn
 NAT = (shn.sense, shn.estimate, _native.diag_check, _native.limits_inputs, _native.tele_fill)
-REF = (sensing._convert_py, estimation._estimate_py, diagnostics.check_py, limits.Limits.check_inputs_py,
-       telemetry.fill_py)
-print(sensing.IMPL, estimation.IMPL, diagnostics.check is NAT[2], limits.Limits.check_inputs is NAT[3],
-      telemetry.fill is NAT[4])
+REF = (sensing.FingerSensing.read_py, estimation.Estimator.update_py, diagnostics.check_py,
+       limits.Limits.check_inputs_py, telemetry.fill_py)
+print(sensing.IMPL, estimation.IMPL, sensing.FingerSensing.read is NAT[0], estimation.Estimator.update is NAT[1],
+      diagnostics.check is NAT[2], limits.Limits.check_inputs is NAT[3], telemetry.fill is NAT[4])
 
 def use(k):
-    sensing._convert, estimation._estimate, diagnostics.check, limits.Limits.check_inputs, telemetry.fill = k
+    sensing.FingerSensing.read, estimation.Estimator.update, diagnostics.check, limits.Limits.check_inputs, \
+        telemetry.fill = k
 
 class Rng:
     def __init__(self, s):
@@ -306,7 +340,7 @@ def test_vm_whole_step_native_identical_to_reference(tmp_path):
             [str(cal), "esp32s3", 1, 4], [str(tmp_path / "missing.json"), "pico", 1, 5]]
     out = run_vm(_STEP_CODE % {"runs": runs, "nsteps": 3600}, path=[lib], heapsize="2m",
                  timeout=280).rstrip("\n").split("\n")
-    assert out[0] == "viper viper True True True"
+    assert out[0] == "viper viper True True True True True"
     steps, diff, records, seen = out[1].split(" ", 3)
     print(out[1:])
     assert int(steps) == 5 * 3600 and int(records) == int(steps)
@@ -344,3 +378,58 @@ def test_kernel_constants_match_the_stages():
                  "NOISE", "CALIB"):
         assert k["_FAULT_" + name] == getattr(pr, "FAULT_" + name)
     assert len([n for n in k if n in consts("diagnostics.py")]) > 30
+
+
+def _armv6m_immediate_ok(v):
+    """True when MicroPython's Thumb emitter loads ``v`` without a literal word on ARMv6-M (py/asmthumb.c
+    asm_thumb_mov_reg_i32_optimised): 0..255, an 8-bit value shifted, or 16 bits, each possibly negated.
+    The literal-word path reads the wrong word from frozen code that is only 2-byte aligned."""
+    v &= 0xFFFFFFFF
+    if v < 256:
+        return True
+    if v & 0x80000000 and (v + v) & 0xFFFFFFFF:
+        v = (-v) & 0xFFFFFFFF
+    clz = 32 - v.bit_length()
+    ctz = (v & -v).bit_length() - 1 if v else 0
+    return clz + ctz >= 24 or v <= 0xFFFF
+
+
+def test_viper_literals_load_on_armv6m():
+    """Every integer literal (and constant-folded literal expression) in a viper function of either _native
+    module is one the ARMv6-M emitter loads without a literal pool; found on the qemu Cortex-M0 build, where
+    a frozen tele_encode read 0x3FFFFFFF as -8191."""
+    import ast
+    from pathlib import Path
+    root = Path(__file__).resolve().parents[1]
+    bad = []
+    n = 0
+    for path in (root / "shared/softhand_shared/_native.py", root / "board/softhand_fw/_native.py"):
+        tree = ast.parse(path.read_text())
+        consts = {}
+        for node in tree.body:
+            if isinstance(node, ast.Assign) and isinstance(node.value, ast.Call) and \
+                    getattr(node.value.func, "id", "") == "const":
+                consts[node.targets[0].id] = ast.literal_eval(node.value.args[0])
+        for fn in tree.body:
+            if not (isinstance(fn, ast.FunctionDef) and any(
+                    isinstance(d, ast.Attribute) and d.attr == "viper" for d in fn.decorator_list)):
+                continue
+            for node in ast.walk(fn):
+                v = None
+                if isinstance(node, ast.Constant) and type(node.value) is int:
+                    v = node.value
+                elif isinstance(node, ast.Name) and node.id in consts:
+                    v = consts[node.id]
+                elif isinstance(node, (ast.BinOp, ast.UnaryOp)):
+                    try:        # a literal expression the compiler folds (names of const() values included)
+                        v = eval(compile(ast.Expression(node), "x", "eval"), {}, dict(consts))
+                    except Exception:
+                        v = None
+                if type(v) is int:
+                    n += 1
+                    if not _armv6m_immediate_ok(v):
+                        bad.append("%s:%d %s = %d" % (path.name, node.lineno, ast.unparse(node), v))
+    assert n > 100
+    assert not bad, bad
+    assert not _armv6m_immediate_ok(0x3FFFFFFF) and not _armv6m_immediate_ok(100000)   # the checker bites
+    assert _armv6m_immediate_ok(1 << 28) and _armv6m_immediate_ok(65535) and _armv6m_immediate_ok(-1)

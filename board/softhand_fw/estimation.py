@@ -124,50 +124,11 @@ class FingerModel:
         self._pack()
 
 
-def _estimate_py(e, st, par, coefs, angle_cdeg, fm_mN):
-    """Estimator.update's math (the reference; softhand_shared._native.estimate is its machine-code twin)."""
-    f1 = st[_ST_FM_1]
-    f2 = st[_ST_FM_2]
-    st[_ST_FM_2] = f1
-    st[_ST_FM_1] = fm_mN
-    g1 = st[_ST_AN_1]
-    g2 = st[_ST_AN_2]
-    st[_ST_AN_2] = g1
-    st[_ST_AN_1] = angle_cdeg
-    if not st[_ST_PRIMED]:  # start the filters at the first sample, not at zero
-        aq = angle_cdeg << 4
-        fq = fm_mN << 4
-        st[_ST_FM_2] = fm_mN
-        st[_ST_AN_2] = angle_cdeg
-        st[_ST_PRIMED] = 1
-    else:
-        aq = st[_ST_ANGLE_Q4]
-        aq += ((med3(angle_cdeg, g1, g2) << 4) - aq) >> _IIR_SHIFT
-        fq = st[_ST_FM_Q4]
-        fq += ((med3(fm_mN, f1, f2) << 4) - fq) >> _IIR_SHIFT
-    st[_ST_ANGLE_Q4] = aq
-    st[_ST_FM_Q4] = fq
-    a = aq >> 4
-    fm = fq >> 4
-    e.angle_cdeg = a
-    e.fm_mN = fm
-    if par[_P_VALID]:
-        fi = fixedpoint.eval_poly_mN(coefs, par[_P_DEGREE], a, par[_P_CENTER], par[_P_HALF])
-        if fi > F_LIMIT_MN:
-            fi = F_LIMIT_MN
-        elif fi < -F_LIMIT_MN:
-            fi = -F_LIMIT_MN
-    else:
-        fi = 0
-    e.fi_mN = fi
-    e.fc_mN = fm - fi
-
-
 try:
-    from softhand_shared._native import estimate as _estimate
+    from softhand_shared._native import estimate as _update
     IMPL = "viper"
 except (ImportError, SyntaxError, NotImplementedError, ValueError):
-    _estimate = _estimate_py  # no native emitter (CircuitPython, CPython)
+    _update = None  # no native emitter (CircuitPython, CPython): Estimator.update_py
     IMPL = "python"
 
 
@@ -183,6 +144,45 @@ class Estimator:
     def reset(self):
         self.st[_ST_PRIMED] = 0
 
-    def update(self, angle_cdeg, fm_mN):
-        m = self.model
-        _estimate(self, self.st, m.par, m.coefs_q6, angle_cdeg, fm_mN)
+    def update_py(self, angle_cdeg, fm_mN):
+        """update() in Python: the reference (softhand_shared._native.estimate is its machine-code twin)."""
+        st = self.st
+        par = self.model.par
+        coefs = self.model.coefs_q6
+        f1 = st[_ST_FM_1]
+        f2 = st[_ST_FM_2]
+        st[_ST_FM_2] = f1
+        st[_ST_FM_1] = fm_mN
+        g1 = st[_ST_AN_1]
+        g2 = st[_ST_AN_2]
+        st[_ST_AN_2] = g1
+        st[_ST_AN_1] = angle_cdeg
+        if not st[_ST_PRIMED]:  # start the filters at the first sample, not at zero
+            aq = angle_cdeg << 4
+            fq = fm_mN << 4
+            st[_ST_FM_2] = fm_mN
+            st[_ST_AN_2] = angle_cdeg
+            st[_ST_PRIMED] = 1
+        else:
+            aq = st[_ST_ANGLE_Q4]
+            aq += ((med3(angle_cdeg, g1, g2) << 4) - aq) >> _IIR_SHIFT
+            fq = st[_ST_FM_Q4]
+            fq += ((med3(fm_mN, f1, f2) << 4) - fq) >> _IIR_SHIFT
+        st[_ST_ANGLE_Q4] = aq
+        st[_ST_FM_Q4] = fq
+        a = aq >> 4
+        fm = fq >> 4
+        self.angle_cdeg = a
+        self.fm_mN = fm
+        if par[_P_VALID]:
+            fi = fixedpoint.eval_poly_mN(coefs, par[_P_DEGREE], a, par[_P_CENTER], par[_P_HALF])
+            if fi > F_LIMIT_MN:
+                fi = F_LIMIT_MN
+            elif fi < -F_LIMIT_MN:
+                fi = -F_LIMIT_MN
+        else:
+            fi = 0
+        self.fi_mN = fi
+        self.fc_mN = fm - fi
+
+    update = _update if _update is not None else update_py

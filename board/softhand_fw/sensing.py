@@ -10,7 +10,7 @@ and converts with softhand_shared.sensors (the same integer functions the host's
 - press_Pa: chamber gauge pressure (ASDX transfer function), 0 without a sensor.
 
 Allocation-free; every intermediate within +-2**30 (see sensors.py). Where the port has the native emitter
-the conversion runs as machine code (softhand_shared._native.sense, proven identical to ``_convert_py``).
+``read`` runs as machine code (softhand_shared._native.sense, proven identical to ``read_py``).
 """
 from softhand_shared import sensors
 
@@ -23,23 +23,13 @@ except ImportError:  # CPython
         return v
 
 # Constants of this stage only (named, with units; config.py holds the shared ones).
-_PRESSURE_PMAX_PA = const(689476)  # ASDX 0..100 psi gauge full scale
-
-
-def _convert_py(s, par, b, f):
-    """Counts -> angle and F_m through softhand_shared.sensors (the reference; softhand_shared._native.sense
-    is its machine-code twin). ``par``: the model's parameter array (estimation.FingerModel.par)."""
-    s.bend_raw = b
-    s.force_raw = f
-    s.angle_cdeg = sensors.angle_cdeg(sensors.resistance_ohm(b, par[0]), par[1], par[2])
-    s.fm_mN = sensors.force_from_nS(sensors.conductance_nS(f, par[0]), par[3], par[4])
-
+_PRESSURE_PMAX_PA = const(689476)  # ASDX 0..100 psi gauge full scale (softhand_shared._native.sense inlines it)
 
 try:
-    from softhand_shared._native import sense as _convert
+    from softhand_shared._native import sense as _read
     IMPL = "viper"
 except (ImportError, SyntaxError, NotImplementedError, ValueError):
-    _convert = _convert_py  # no native emitter (CircuitPython, CPython)
+    _read = None  # no native emitter (CircuitPython, CPython): FingerSensing.read_py
     IMPL = "python"
 
 
@@ -56,9 +46,18 @@ class FingerSensing:
         self.fm_mN = 0
         self.press_Pa = 0
 
-    def read(self):
-        _convert(self, self.model.par, self.bend_in.read_u16(), self.force_in.read_u16())
+    def read_py(self):
+        """read() in Python: the reference (softhand_shared._native.sense is its machine-code twin)."""
+        par = self.model.par     # estimation.FingerModel.par: divider, r0, r90, FSR gain, FSR offset, ...
+        b = self.bend_in.read_u16()
+        f = self.force_in.read_u16()
+        self.bend_raw = b
+        self.force_raw = f
+        self.angle_cdeg = sensors.angle_cdeg(sensors.resistance_ohm(b, par[0]), par[1], par[2])
+        self.fm_mN = sensors.force_from_nS(sensors.conductance_nS(f, par[0]), par[3], par[4])
         if self.press_in is not None:
             p = self.press_in.read_u16()
             self.press_raw = p
             self.press_Pa = sensors.pressure_Pa(p, _PRESSURE_PMAX_PA)
+
+    read = _read if _read is not None else read_py

@@ -1,11 +1,18 @@
 """Viper (machine-code) versions of the shared hot loops, for MicroPython ports with the native emitter.
 
+ARMv6-M (RP2040, Cortex-M0): a constant outside 0..65535 that is not an 8-bit value shifted loads from a
+literal word that frozen code only finds when the function happens to be 4-byte aligned (MicroPython 1.29
+aligns frozen Thumb code to 2 bytes; mpy-tool.py), so such constants are formed at run time from small ones
+here (``sat``, ``gmax``, ...). tests/test_fw_native.py checks every literal of every viper function.
+
 Imported only through ``try``: a port without viper (CircuitPython, a minimal build) refuses this module at
 compile time with SyntaxError and the callers keep their pure-Python versions, which stay the reference (the
 tests check both give identical results). Values stay below 2**16, so 32- and 64-bit ports agree.
 Deploying as .mpy needs ``mpy-cross -march=<board arch>`` (host/softhand/deploy.py does that).
 """
 import micropython
+
+from .sensors import pressure_Pa as _pressure_Pa
 
 
 @micropython.viper
@@ -22,18 +29,21 @@ def crc16_ccitt(buf, n: int, crc: int, table) -> int:
 
 
 @micropython.viper
-def tele_encode(buf, vals, n: int, d2, table) -> int:
+def tele_encode(buf, vals, n: int, d2, table, p10) -> int:
     """protocol.TelemetryEncoder.encode_py in machine code: the record ``T,v0,...*XXXX\\n`` of the first n
     items of array('i') ``vals`` into bytearray ``buf``; -> its length. ``d2``: protocol._D2 (two digits per
     value 0..99), ``table``: the CRC table. Same bytes as encode_py for every input (tests/test_shared_vm.py);
-    every intermediate is a clamped value below 2**30, so 32- and 64-bit ports agree. Allocation-free."""
+    every intermediate is a clamped value below 2**30, so 32- and 64-bit ports agree. ``p10``: array('i') of
+10**0 .. 10**9 (protocol._P10). Allocation-free."""
     b = ptr8(buf)
     p = ptr32(vals)
     d = ptr8(d2)
     t = ptr16(table)
-    sb = 1
-    sb = sb << 31           # sign bit of an int32 item (a 64-bit port loads items zero-extended); formed at
-    lim = 0x3FFFFFFF        # run time: a folded 1 << 31 constant is a big-int object on a 32-bit port
+    t10 = ptr32(p10)
+    one = 1
+    sb = one << 31          # sign bit of an int32 item (a 64-bit port loads items zero-extended); formed at
+    lim = (one << 30) - one  # run time (module docstring), 1 << 31 also because it is a big int on 32 bits
+    m24 = (one << 24) - one
     b[0] = 0x54
     pos = 1
     i = 0
@@ -42,7 +52,7 @@ def tele_encode(buf, vals, n: int, d2, table) -> int:
         pos += 1
         v = (int(p[i]) ^ sb) - sb
         if i == 0:
-            v = v & 0xFFFFFF
+            v = v & m24
         elif v > lim:
             v = lim
         elif v < 0 - lim:
@@ -56,16 +66,9 @@ def tele_encode(buf, vals, n: int, d2, table) -> int:
             b[pos] = 0x30 + v
             pos += 1
             continue
-        if v < 100:
-            nd = 2
-        elif v < 10000:
-            nd = 3 if v < 1000 else 4
-        elif v < 1000000:
-            nd = 5 if v < 100000 else 6
-        elif v < 100000000:
-            nd = 7 if v < 10000000 else 8
-        else:
-            nd = 9 if v < 1000000000 else 10
+        nd = 2
+        while nd < 10 and v >= int(t10[nd]):
+            nd += 1
         j = pos + nd - 1
         pos += nd
         while v >= 10000:
@@ -112,15 +115,19 @@ def tele_encode(buf, vals, n: int, d2, table) -> int:
 
 
 @micropython.viper
-def sense(s, par, b: int, f: int):
-    """One finger's sensing (sensors.bend_angle_cdeg and sensors.force_mN, the references) in machine code.
+def sense(s):
+    """softhand_fw.sensing.FingerSensing.read_py (the reference) in machine code: one finger's sensing.
 
-    ``par``: array('i') [divider_ohm, r0_ohm, r90_ohm, mN_per_uS_q8, offset_uS, ...] (parameter ranges as in
-    sensors.py; only the offset may be negative); ``b``, ``f``: read_u16 counts of the bend sensor and the FSR. Sets ``s.bend_raw``,
-    ``s.force_raw``, ``s.angle_cdeg``, ``s.fm_mN``. The same operations on the same values as the Python
-    functions (so every intermediate stays within their +-2**30); identical results on every input
-    (tests/test_shared_vm.py). Allocation-free."""
-    p = ptr32(par)
+    ``s``: the FingerSensing. Reads the bend sensor's and the FSR's counts (in that order) and converts them
+    as sensors.bend_angle_cdeg and sensors.force_mN do, with the parameters of ``s.model.par``: array('i')
+    [divider_ohm, r0_ohm, r90_ohm, mN_per_uS_q8, offset_uS, ...] (ranges as in sensors.py; only the offset
+    may be negative). Sets ``s.bend_raw``, ``s.force_raw``, ``s.angle_cdeg``, ``s.fm_mN``, and with a
+    pressure sensor ``s.press_raw``, ``s.press_Pa`` (sensors.pressure_Pa). The same operations on the same
+    values as the Python functions (so every intermediate stays within their +-2**30); identical results
+    on every input (tests/test_fw_native.py). Allocation-free."""
+    b = int(s.bend_in.read_u16())
+    f = int(s.force_in.read_u16())
+    p = ptr32(s.model.par)
     div = int(p[0])
     rmax = 1 << 28
     res = 0
@@ -178,8 +185,10 @@ def sense(s, par, b: int, f: int):
                 # sensors.mul_div(d, 9000, span): d = q span + r, q * 9000 + mul_div_frac(r, 9000, span)
                 q = d // span
                 r = d - q * span
-                if q > 0 and q > (0x3FFFFFFF - 9000) // 9000:
-                    a = 0x3FFFFFFF
+                one = 1
+                sat = (one << 30) - one             # 0x3FFFFFFF, sensors._SAT (module docstring)
+                if q > 0 and q > (sat - 9000) // 9000:
+                    a = sat
                 else:
                     qq = 0
                     rem = 0
@@ -197,38 +206,50 @@ def sense(s, par, b: int, f: int):
             if neg:
                 a = 0 - a
     # sensors.conductance_nS(f) from the FSR's resistance v, then sensors.force_from_nS
+    gmax = 32000
+    gmax = gmax * 31250                     # sensors.G_MAX_NS = 10**9 (module docstring)
     if v <= 1:
-        g = 1000000000
+        g = gmax
     else:
-        g = 1000000000 // v
+        g = gmax // v
     gain = int(p[3])
     sb = 1
     sb = sb << 31                           # the offset may be negative: sign-extend (64-bit ports)
     dd = g - ((int(p[4]) ^ sb) - sb) * 1000
     if dd <= 0 or gain <= 0:
         fm = 0
-    elif dd // 256000 >= 100000 // gain + 1:
-        fm = 100000
     else:
-        fm = ((dd >> 10) * gain + (((dd & 1023) * gain) >> 10)) // 250
-        if fm > 100000:
-            fm = 100000
+        fmax = 3125
+        fmax = fmax << 5                    # sensors.FORCE_MAX_MN = 100000
+        if dd // 256000 >= fmax // gain + 1:
+            fm = fmax
+        else:
+            fm = ((dd >> 10) * gain + (((dd & 1023) * gain) >> 10)) // 250
+            if fm > fmax:
+                fm = fmax
     s.bend_raw = b
     s.force_raw = f
     s.angle_cdeg = a
     s.fm_mN = fm
+    pin = s.press_in
+    if pin:                     # "is not None" (viper cannot compare with None; an input object is true)
+        pc = pin.read_u16()
+        s.press_raw = pc
+        pmax = 689
+        s.press_Pa = _pressure_Pa(pc, pmax * 1000 + 476)      # sensing._PRESSURE_PMAX_PA = 689476
 
 
 @micropython.viper
-def estimate(e, st, par, coefs, angle: int, fm: int):
-    """One finger's estimation step (softhand_fw.estimation._estimate_py, the reference) in machine code:
-    median of 3 and q4 IIR of angle and F_m, F_i = fixedpoint.eval_poly_mN at the filtered angle (clamped
-    to +-100 N), F_c = F_m - F_i. ``st``: the estimator's filter state array('i') (estimation._ST_*),
-    ``par``: the model's parameters array('i') (estimation._P_*), ``coefs``: its array('i') coef_q6. Sets
-    ``e.angle_cdeg``, ``e.fm_mN``, ``e.fi_mN``, ``e.fc_mN``. Identical results (tests/test_shared_vm.py)."""
-    s = ptr32(st)
-    p = ptr32(par)
-    cf = ptr32(coefs)
+def estimate(e, angle: int, fm: int):
+    """softhand_fw.estimation.Estimator.update_py (the reference) in machine code: median of 3 and q4 IIR of
+    angle and F_m, F_i = fixedpoint.eval_poly_mN at the filtered angle (clamped to +-100 N), F_c = F_m - F_i.
+    ``e``: the Estimator; its filter state ``e.st`` (array('i'), estimation._ST_*), the model's parameters
+    ``e.model.par`` (estimation._P_*) and coef_q6 ``e.model.coefs_q6``. Sets ``e.angle_cdeg``, ``e.fm_mN``,
+    ``e.fi_mN``, ``e.fc_mN``. Identical results (tests/test_fw_native.py)."""
+    m = e.model
+    s = ptr32(e.st)
+    p = ptr32(m.par)
+    cf = ptr32(m.coefs_q6)
     sb = 1
     sb = sb << 31                       # sign bit: a 64-bit port loads int32 items zero-extended
     f1 = (int(s[2]) ^ sb) - sb
@@ -298,10 +319,12 @@ def estimate(e, st, par, coefs, angle: int, fm: int):
             acc = q * d + ((acc - q * half) * d + hh) // half + ((int(cf[k]) ^ sb) - sb)
             k -= 1
         fi = (acc + 32) >> 6
-        if fi > 100000:
-            fi = 100000
-        elif fi < -100000:
-            fi = -100000
+        flim = 3125
+        flim = flim << 5                    # estimation.F_LIMIT_MN = 100000 (module docstring)
+        if fi > flim:
+            fi = flim
+        elif fi < 0 - flim:
+            fi = 0 - flim
     e.angle_cdeg = a
     e.fm_mN = fmf
     e.fi_mN = fi
