@@ -226,17 +226,20 @@ def test_vm_estimation_kernel_identical(tmp_path):
 
 _STEP_CODE = r"""
 import fwplant
-from softhand_fw import sensing, estimation, diagnostics, limits, telemetry, _native
+from softhand_fw import sensing, estimation, diagnostics, limits, telemetry, valve, contact, _native
 from softhand_shared import _native as shn
-NAT = (shn.sense, shn.estimate, _native.diag_check, _native.limits_inputs, _native.tele_fill)
+NAT = (shn.sense, shn.estimate, _native.diag_check, _native.limits_inputs, _native.tele_fill, _native.screen,
+       _native.valve_set, _native.contact_update)
 REF = (sensing.FingerSensing.read_py, estimation.Estimator.update_py, diagnostics.check_py,
-       limits.Limits.check_inputs_py, telemetry.fill_py)
-print(sensing.IMPL, estimation.IMPL, sensing.FingerSensing.read is NAT[0], estimation.Estimator.update is NAT[1],
-      diagnostics.check is NAT[2], limits.Limits.check_inputs is NAT[3], telemetry.fill is NAT[4])
+       limits.Limits.check_inputs_py, telemetry.fill_py, diagnostics.screen_py, valve.ValveDriver.set_py,
+       contact.ContactDetector.update_py)
+CUR = (sensing.FingerSensing.read, estimation.Estimator.update, diagnostics.check, limits.Limits.check_inputs,
+       telemetry.fill, diagnostics.screen, valve.ValveDriver.set, contact.ContactDetector.update)
+print(sensing.IMPL, estimation.IMPL, all([a is b for a, b in zip(CUR, NAT)]))
 
 def use(k):
     sensing.FingerSensing.read, estimation.Estimator.update, diagnostics.check, limits.Limits.check_inputs, \
-        telemetry.fill = k
+        telemetry.fill, diagnostics.screen, valve.ValveDriver.set, contact.ContactDetector.update = k
 
 class Rng:
     def __init__(self, s):
@@ -326,7 +329,8 @@ print(first)
 
 def test_vm_whole_step_native_identical_to_reference(tmp_path):
     """Two controllers on fake plants side by side on the VM, one with every kernel (sensing, estimation,
-    diagnostics, limits, telemetry fill and encoder), one with every pure-Python reference: after each step
+    diagnostics, limits, their screen, contact, valve, telemetry fill and encoder), one with every
+    pure-Python reference: after each step
     the telemetry record (and its encoded line), the duties, the diagnostic and filter state and the limit
     counters are identical. Grasps, target changes, sweeps, manual duty and release on both board profiles
     (pico with pressure sensors), with and without calibration, with and without glitch fuzzing (rails,
@@ -340,7 +344,7 @@ def test_vm_whole_step_native_identical_to_reference(tmp_path):
             [str(cal), "esp32s3", 1, 4], [str(tmp_path / "missing.json"), "pico", 1, 5]]
     out = run_vm(_STEP_CODE % {"runs": runs, "nsteps": 3600}, path=[lib], heapsize="2m",
                  timeout=280).rstrip("\n").split("\n")
-    assert out[0] == "viper viper True True True True True"
+    assert out[0] == "viper viper True"
     steps, diff, records, seen = out[1].split(" ", 3)
     print(out[1:])
     assert int(steps) == 5 * 3600 and int(records) == int(steps)
@@ -362,10 +366,10 @@ def test_kernel_constants_match_the_stages():
         for node in ast.parse((root / name).read_text()).body:
             if isinstance(node, ast.Assign) and isinstance(node.value, ast.Call) and \
                     getattr(node.value.func, "id", "") == "const" and isinstance(node.targets[0], ast.Name):
-                out[node.targets[0].id] = ast.literal_eval(node.value.args[0])
+                out[node.targets[0].id] = eval(compile(ast.Expression(node.value.args[0]), "c", "eval"), {})
         return out
     k = consts("_native.py")
-    for mod in ("diagnostics.py", "limits.py"):
+    for mod in ("diagnostics.py", "limits.py", "valve.py", "contact.py"):
         for name, v in consts(mod).items():
             if name in k:
                 assert k[name] == v, (mod, name)

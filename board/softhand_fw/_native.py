@@ -66,6 +66,9 @@ _LAST = const(19)
 _HAVE = const(20)
 _CH = const(21)
 
+_VALVE_HYST_U16 = const(1376)
+_LOST_MS = const(200)
+
 _RAIL_MARGIN = const(64)
 _RAIL_MS = const(50)
 _PRESS_RAIL_LO = const(3277)
@@ -291,3 +294,82 @@ def tele_fill(v, hand, seq: int, t_ms: int):
         a[j + 10] = int(s.press_raw)
         j += 11
         i += 1
+
+
+@micropython.viper
+def screen(f, dt_ms: int) -> int:
+    """diagnostics.screen_py (the reference) in machine code: limits, then diagnostics, for one step."""
+    lm = f.limits
+    code = int(limits_inputs(lm, f, dt_ms))
+    if code == 0:
+        v = f.diag
+        code = int(diag_check(f, v, dt_ms))
+        a = ptr32(v)
+        lm.channel = int(a[_CH])
+    if code:
+        return code
+    a = ptr32(f.diag)
+    if int(lm.rail_ch) or int(a[_FOPEN]) > 0:
+        return -1
+    return 0
+
+
+@micropython.viper
+def valve_set(vd, req_u16: int) -> int:
+    """valve.ValveDriver.set_py (the reference) in machine code: request -> written duty (see valve.py)."""
+    if req_u16 <= 0:
+        out = 0
+    elif req_u16 >= _VALVE_MIN_DUTY_U16:
+        out = req_u16
+    elif int(vd.on) and req_u16 >= _VALVE_MIN_DUTY_U16 - _VALVE_HYST_U16:
+        out = _VALVE_MIN_DUTY_U16
+    else:
+        out = 0
+    if out > 65535:
+        out = 65535
+    vd.on = 1 if out > 0 else 0
+    vd.out_u16 = out
+    vd.hw.duty_u16(out)
+    return out
+
+
+@micropython.viper
+def contact_update(det, fc_mN: int, threshold_mN: int, target_mN: int, dt_ms: int) -> int:
+    """contact.ContactDetector.update_py (the reference) in machine code: -> 1 once contact is established."""
+    x = fc_mN
+    contact = int(det.contact)
+    if not contact:
+        base = int(det.base_mN)
+        if fc_mN < base:
+            base = fc_mN
+            det.base_mN = base
+        if base > 0:
+            x = fc_mN - base
+    ns = int(det.n_samples)
+    above = int(det.above)
+    if x > threshold_mN:
+        if above < ns:
+            det.above = above + 1
+            above += 1
+    else:
+        det.above = 0
+        above = 0
+    if not contact:
+        if above >= ns:
+            det.contact = 1
+            det.low_ms = 0
+            return 1
+        return 0
+    level = threshold_mN if threshold_mN < target_mN else target_mN
+    if fc_mN < (level >> 1):
+        low = int(det.low_ms)
+        if low < _LOST_MS:
+            low += dt_ms
+            det.low_ms = low
+        if low >= _LOST_MS:
+            det.lost = 1
+    else:
+        det.low_ms = 0
+        if above >= ns:
+            det.lost = 0
+    return contact

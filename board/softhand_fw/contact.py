@@ -31,6 +31,11 @@ except ImportError:  # CPython
 _LOST_MS = const(200)  # F_c below half the contact level this long while holding = LOST
 _NO_BASE = const(1 << 29)  # base_mN before the first sample (any F_c is lower)
 
+try:
+    from ._native import contact_update as _update
+except (ImportError, SyntaxError, NotImplementedError, ValueError):
+    _update = None  # no native emitter (CircuitPython, CPython): ContactDetector.update_py
+
 
 class ContactDetector:
     def __init__(self):
@@ -44,8 +49,9 @@ class ContactDetector:
         self.low_ms = 0
         self.lost = 0
 
-    def update(self, fc_mN, threshold_mN, target_mN, dt_ms):
-        """Feed one step's F_c (mN); returns 1 once contact is established (stays 1 until reset())."""
+    def update_py(self, fc_mN, threshold_mN, target_mN, dt_ms):
+        """Feed one step's F_c (mN); returns 1 once contact is established (stays 1 until reset()).
+        The reference; ``update`` is softhand_fw._native.contact_update where the port has viper."""
         x = fc_mN
         if not self.contact:
             if fc_mN < self.base_mN:
@@ -73,3 +79,5 @@ class ContactDetector:
             if self.above >= self.n_samples:
                 self.lost = 0
         return self.contact
+
+    update = _update if _update is not None else update_py

@@ -221,10 +221,29 @@ def check_py(f, v, dt_ms):
     return 0
 
 
+def screen_py(f, dt_ms):
+    """Every input check of one step of finger ``f`` (finger.update): limits.check_inputs, then ``check``,
+    the channel of a trip into ``f.limits.channel``. -> a fault code; -1 = hold the valve (an input at a rail,
+    or one that reads like a broken divider, not yet decided: do not act on it); 0 = act on the readings.
+    The reference; ``screen`` is softhand_fw._native.screen where the port has the native emitter."""
+    lm = f.limits
+    code = lm.check_inputs(f, dt_ms)
+    if not code:
+        v = f.diag
+        code = check(f, v, dt_ms)
+        lm.channel = v[_CH]
+    if code:
+        return code
+    if lm.rail_ch or f.diag[_FOPEN] > 0:
+        return -1
+    return 0
+
+
 try:
-    from ._native import diag_check as check
+    from ._native import diag_check as check, screen
 except (ImportError, SyntaxError, NotImplementedError, ValueError):
     check = check_py  # no native emitter (CircuitPython, CPython)
+    screen = screen_py
 
 
 def channel(v):

@@ -189,15 +189,12 @@ class Finger:
         e.update(s.angle_cdeg, s.fm_mN)
         st = self.state
         if st != FAULT:
-            code = self.limits.check_inputs(self, dt_ms)
-            if not code:
-                code = diagnostics.check(self, self.diag, dt_ms)
-                self.limits.channel = diagnostics.channel(self.diag)
-            if code:
+            code = diagnostics.screen(self, dt_ms)    # limits + diagnostics: a fault, -1 hold, 0 go on
+            if code > 0:
                 self.new_fault = code
                 self.fault(code, self.limits.channel)
                 return
-            if self.limits.rail_ch or diagnostics.suspect(self.diag):
+            if code:
                 # an input at a rail: a glitch or a broken divider (ADC_RAIL within RAIL_MS). Until that is
                 # decided, do not act on it: an open flex divider reads as 360 deg, F_i jumps by newtons and
                 # the PI would squeeze for those 50 ms (it crushed a held cup in the simulator). Hold the valve.

@@ -44,6 +44,16 @@ EV_PRESET = 6
 _EV_CAP = const(32)
 NPRESETS = len(protocol.PRESET_NAMES)
 
+# 1 << protocol.STATE_* (hand._aggregate; checked at import)
+_M_APPROACH = const(1 << 1)
+_M_FORCE = const(1 << 2)
+_M_RELEASE = const(1 << 3)
+_M_SWEEP = const(1 << 5)
+_M_MANUAL = const(1 << 6)
+if (_M_APPROACH, _M_FORCE, _M_RELEASE, _M_SWEEP, _M_MANUAL) != (1 << APPROACH, 1 << FORCE, 1 << RELEASE,
+                                                                1 << SWEEP, 1 << MANUAL):
+    raise ImportError("hand.py: state masks do not match protocol.STATE_*")
+
 # Button actions reported in EV_BUTTON
 _ACT_NONE = const(0)
 ACT_GRASP = 1
@@ -333,22 +343,21 @@ class Hand:
                 self.push_ev(EV_SWEEP, i + 1, 0, 0)
         self.state = self._aggregate()
 
-    def _any(self, state):
-        fs = self.fingers
-        return fs[0].state == state or fs[1].state == state or fs[2].state == state
-
     def _aggregate(self):
-        # priority: FAULT, SWEEP, MANUAL, APPROACH (until every used finger touched), FORCE, RELEASE, IDLE
+        # priority: FAULT, SWEEP, MANUAL, APPROACH (until every used finger touched), FORCE, RELEASE, IDLE;
+        # one bit per finger state present (protocol.STATE_* values 0..6), so no call per state
         if self.fault_code:
             return FAULT
-        if self._any(SWEEP):
+        fs = self.fingers
+        m = (1 << fs[0].state) | (1 << fs[1].state) | (1 << fs[2].state)
+        if m & _M_SWEEP:
             return SWEEP
-        if self._any(MANUAL):
+        if m & _M_MANUAL:
             return MANUAL
-        if self._any(APPROACH):
+        if m & _M_APPROACH:
             return APPROACH
-        if self._any(FORCE):
+        if m & _M_FORCE:
             return FORCE
-        if self._any(RELEASE):
+        if m & _M_RELEASE:
             return RELEASE
         return IDLE

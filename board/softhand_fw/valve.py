@@ -27,6 +27,11 @@ except ImportError:  # CPython
 # Constants of this stage only (named, with units; config.py holds the shared ones).
 _VALVE_HYST_U16 = const(1376)
 
+try:
+    from ._native import valve_set as _set
+except (ImportError, SyntaxError, NotImplementedError, ValueError):
+    _set = None  # no native emitter (CircuitPython, CPython): ValveDriver.set_py
+
 
 class ValveDriver:
     def __init__(self, hal_valve):
@@ -34,7 +39,8 @@ class ValveDriver:
         self.on = 0
         self.out_u16 = 0
 
-    def set(self, req_u16):
+    def set_py(self, req_u16):
+        """set() in Python: the reference (softhand_fw._native.valve_set is its machine-code twin)."""
         if req_u16 <= 0:
             out = 0
         elif req_u16 >= config.VALVE_MIN_DUTY_U16:
@@ -49,6 +55,8 @@ class ValveDriver:
         self.out_u16 = out
         self.hw.duty_u16(out)
         return out
+
+    set = _set if _set is not None else set_py
 
     def vent(self):
         self.on = 0
