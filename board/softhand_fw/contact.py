@@ -33,7 +33,7 @@ _NO_BASE = const(1 << 29)  # base_mN before the first sample (any F_c is lower)
 
 try:
     from ._native import contact_update as _update
-except (ImportError, SyntaxError, NotImplementedError, ValueError, MemoryError):
+except (ImportError, AttributeError, SyntaxError, NotImplementedError, ValueError, MemoryError):
     _update = None  # no native emitter (CircuitPython, CPython): ContactDetector.update_py
 
 

@@ -241,7 +241,7 @@ def screen_py(f, dt_ms):
 
 try:
     from ._native import diag_check as check, screen
-except (ImportError, SyntaxError, NotImplementedError, ValueError, MemoryError):
+except (ImportError, AttributeError, SyntaxError, NotImplementedError, ValueError, MemoryError):
     check = check_py  # no native emitter (CircuitPython, CPython)
     screen = screen_py
 

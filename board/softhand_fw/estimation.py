@@ -127,7 +127,7 @@ class FingerModel:
 try:
     from softhand_shared._native import estimate as _update
     IMPL = "viper"
-except (ImportError, SyntaxError, NotImplementedError, ValueError, MemoryError):
+except (ImportError, AttributeError, SyntaxError, NotImplementedError, ValueError, MemoryError):
     _update = None  # no native emitter (CircuitPython, CPython): Estimator.update_py
     IMPL = "python"
 

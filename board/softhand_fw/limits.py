@@ -46,7 +46,7 @@ _HI = 65535 - _RAIL_MARGIN
 
 try:
     from ._native import limits_inputs as _check_inputs
-except (ImportError, SyntaxError, NotImplementedError, ValueError, MemoryError):
+except (ImportError, AttributeError, SyntaxError, NotImplementedError, ValueError, MemoryError):
     _check_inputs = None  # no native emitter (CircuitPython, CPython): Limits.check_inputs_py
 
 

@@ -28,7 +28,7 @@ _PRESSURE_PMAX_PA = const(689476)  # ASDX 0..100 psi gauge full scale (softhand_
 try:
     from softhand_shared._native import sense as _read
     IMPL = "viper"
-except (ImportError, SyntaxError, NotImplementedError, ValueError, MemoryError):
+except (ImportError, AttributeError, SyntaxError, NotImplementedError, ValueError, MemoryError):
     _read = None  # no native emitter (CircuitPython, CPython): FingerSensing.read_py
     IMPL = "python"
 

@@ -42,5 +42,5 @@ def fill_py(v, hand, seq, t_ms):
 
 try:
     from ._native import tele_fill as fill
-except (ImportError, SyntaxError, NotImplementedError, ValueError, MemoryError):
+except (ImportError, AttributeError, SyntaxError, NotImplementedError, ValueError, MemoryError):
     fill = fill_py  # no native emitter (CircuitPython, CPython)

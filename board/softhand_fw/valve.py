@@ -29,7 +29,7 @@ _VALVE_HYST_U16 = const(1376)
 
 try:
     from ._native import valve_set as _set
-except (ImportError, SyntaxError, NotImplementedError, ValueError, MemoryError):
+except (ImportError, AttributeError, SyntaxError, NotImplementedError, ValueError, MemoryError):
     _set = None  # no native emitter (CircuitPython, CPython): ValveDriver.set_py
 
 

@@ -183,7 +183,7 @@ except ImportError:
             """CRC-16/CCITT-FALSE of buf[0:n] (see crc16_py); here viper machine code, allocation-free."""
             return _crc16_viper(buf, n, crc, _CRC16_T)
         CRC16_IMPL = "viper"
-    except (ImportError, SyntaxError, NotImplementedError, ValueError, MemoryError):
+    except (ImportError, AttributeError, SyntaxError, NotImplementedError, ValueError, MemoryError):
         pass  # no native emitter on this port: keep crc16_py
 
 
@@ -193,7 +193,7 @@ _tele_viper = None
 _P10 = array("i", [1, 10, 100, 1000, 10000, 100000, 1000000, 10000000, 100000000, 1000000000])
 try:
     from ._native import tele_encode as _tele_viper
-except (ImportError, SyntaxError, NotImplementedError, ValueError, MemoryError):
+except (ImportError, AttributeError, SyntaxError, NotImplementedError, ValueError, MemoryError):
     pass  # no native emitter (CircuitPython, CPython): TelemetryEncoder.encode_py
 TELE_IMPL = "python" if _tele_viper is None else "viper"
 
