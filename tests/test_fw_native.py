@@ -7,7 +7,8 @@ the real MicroPython VM (x64 native emitter): identical outputs on every input t
 - estimation: 200 random valid models (degrees 1..10, coefficients up to poly_range_ok's edge, any domain)
   fed 60 random samples each (in and beyond the domain, resets between), every output and filter state.
 
-The references are what CPython and CircuitPython run, and what tests/test_fw_ranges.py instruments
+The firmware deletes the references where the kernels run (their bytecode would only take heap); these tests
+set softhand_fw._native.KEEP_REFERENCES first. The references are what CPython and CircuitPython run, and what tests/test_fw_ranges.py instruments
 (every intermediate within +-2**30); the kernels do the same operations on the same values, so with
 identical results their intermediates stay in that range too, and 32-bit and 64-bit words agree.
 """
@@ -38,6 +39,8 @@ def _sense_params():
 
 
 _SENSE_CODE = """
+from softhand_fw import _native as _fwn
+_fwn.KEEP_REFERENCES = True        # keep the Python references to compare (the firmware drops them)
 import json
 from array import array
 from softhand_fw import sensing
@@ -141,6 +144,8 @@ def test_vm_sensing_kernel_identical(tmp_path):
 
 
 _EST_CODE = """
+from softhand_fw import _native as _fwn
+_fwn.KEEP_REFERENCES = True        # keep the Python references to compare (the firmware drops them)
 import json
 from array import array
 from softhand_fw import estimation
@@ -225,6 +230,8 @@ def test_vm_estimation_kernel_identical(tmp_path):
 
 
 _STEP_CODE = r"""
+from softhand_fw import _native as _fwn
+_fwn.KEEP_REFERENCES = True        # keep the Python references to compare (the firmware drops them)
 import fwplant
 from softhand_fw import sensing, estimation, diagnostics, limits, telemetry, valve, contact, _native
 from softhand_shared import _native as shn

@@ -9,6 +9,11 @@ as the references, so every intermediate stays within their +-2**30. Allocation-
 import micropython
 from micropython import const
 
+# The stage modules delete their pure-Python references once these kernels are in place: on this port
+# the references' bytecode would only take heap (the tests set this to True before importing the stages,
+# to compare the two).
+KEEP_REFERENCES = False
+
 # = protocol.STATE_* / FAULT_* and the stage constants of diagnostics.py / limits.py (inlined: viper needs
 # compile-time ints; tests/test_fw_native.py checks they match)
 _APPROACH = const(1)

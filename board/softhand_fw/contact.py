@@ -81,3 +81,9 @@ class ContactDetector:
         return self.contact
 
     update = _update if _update is not None else update_py
+
+
+if _update is not None:
+    from ._native import KEEP_REFERENCES
+    if not KEEP_REFERENCES:
+        del ContactDetector.update_py               # the kernel runs instead: free the reference's bytecode

@@ -240,18 +240,9 @@ def screen_py(f, dt_ms):
 
 
 try:
-    from ._native import diag_check as check, screen
+    from ._native import diag_check as check, screen, KEEP_REFERENCES
+    if not KEEP_REFERENCES:
+        del check_py, screen_py     # the kernels run instead: free the references' bytecode
 except (ImportError, AttributeError, SyntaxError, NotImplementedError, ValueError, MemoryError):
     check = check_py  # no native emitter (CircuitPython, CPython)
     screen = screen_py
-
-
-def channel(v):
-    """Channel (limits.CH_*) of the last trip."""
-    return v[_CH]
-
-
-def suspect(v):
-    """True while an input reads like a broken divider but is not yet a fault (an FSR at the bottom rail
-    while holding): the finger holds its valve rather than act on the reading (finger.update)."""
-    return v[_FOPEN] > 0

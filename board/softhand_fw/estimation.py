@@ -46,7 +46,7 @@ def med3(a, b, c):
 
 
 # FingerModel.par: the parameters the step reads, in one array('i') (a native kernel reads it in a few
-# instructions; the attributes of the same names are kept for everything outside the step).
+# instructions).
 _P_DIVIDER = const(0)
 _P_R0 = const(1)
 _P_R90 = const(2)
@@ -70,58 +70,49 @@ _ST_N = const(7)
 
 
 class FingerModel:
+    """One finger's calibrated parameters: ``par`` (array('i'), _P_*: divider, bend r0/r90, FSR gain/offset,
+    valid, degree, center, half), ``coefs_q6`` (array('i')) and ``threshold_mN``."""
+
     def __init__(self):
         self.coefs_q6 = config.int_array(fixedpoint.MAX_DEGREE + 1)
         self.par = config.int_array(_P_N)
         self.set_nominal()
 
-    def _pack(self):
-        p = self.par
-        p[_P_DIVIDER] = self.divider_ohm
-        p[_P_R0] = self.r0_ohm
-        p[_P_R90] = self.r90_ohm
-        p[_P_GAIN] = self.gain_q8
-        p[_P_OFFSET] = self.offset_uS
-        p[_P_VALID] = self.valid
-        p[_P_DEGREE] = self.degree
-        p[_P_CENTER] = self.center_cdeg
-        p[_P_HALF] = self.half_cdeg
-
     def set_nominal(self):
-        self.valid = 0
-        self.divider_ohm = sensors.NOMINAL_DIVIDER_OHM
-        self.r0_ohm = sensors.NOMINAL_R0_OHM
-        self.r90_ohm = sensors.NOMINAL_R90_OHM
-        self.gain_q8 = sensors.NOMINAL_MN_PER_US_Q8
-        self.offset_uS = sensors.NOMINAL_OFFSET_US
-        self.degree = 1
-        self.center_cdeg = 0
-        self.half_cdeg = 9000
+        p = self.par
+        p[_P_VALID] = 0
+        p[_P_DIVIDER] = sensors.NOMINAL_DIVIDER_OHM
+        p[_P_R0] = sensors.NOMINAL_R0_OHM
+        p[_P_R90] = sensors.NOMINAL_R90_OHM
+        p[_P_GAIN] = sensors.NOMINAL_MN_PER_US_Q8
+        p[_P_OFFSET] = sensors.NOMINAL_OFFSET_US
+        p[_P_DEGREE] = 1
+        p[_P_CENTER] = 0
+        p[_P_HALF] = 9000
         for i in range(len(self.coefs_q6)):
             self.coefs_q6[i] = 0
         self.threshold_mN = _DEFAULT_THRESHOLD_MN
-        self._pack()
 
     def apply(self, fc, divider_ohm):
         """Copy one validated calibration finger dict (DESIGN "Calibration file") into the model."""
         b = fc["bend"]
         f = fc["fsr"]
-        p = fc["internal"]
-        self.divider_ohm = divider_ohm
-        self.r0_ohm = b["r0_ohm"]
-        self.r90_ohm = b["r90_ohm"]
-        self.gain_q8 = f["mN_per_uS_q8"]
-        self.offset_uS = f["offset_uS"]
-        self.degree = p["degree"]
-        self.center_cdeg = p["center_cdeg"]
-        self.half_cdeg = p["half_cdeg"]
+        q = fc["internal"]
+        p = self.par
+        p[_P_DIVIDER] = divider_ohm
+        p[_P_R0] = b["r0_ohm"]
+        p[_P_R90] = b["r90_ohm"]
+        p[_P_GAIN] = f["mN_per_uS_q8"]
+        p[_P_OFFSET] = f["offset_uS"]
+        p[_P_DEGREE] = q["degree"]
+        p[_P_CENTER] = q["center_cdeg"]
+        p[_P_HALF] = q["half_cdeg"]
         for i in range(len(self.coefs_q6)):
             self.coefs_q6[i] = 0
-        for i, c in enumerate(p["coef_q6"]):
+        for i, c in enumerate(q["coef_q6"]):
             self.coefs_q6[i] = c
         self.threshold_mN = fc.get("threshold_mN", _DEFAULT_THRESHOLD_MN)
-        self.valid = 1
-        self._pack()
+        p[_P_VALID] = 1
 
 
 try:
@@ -186,3 +177,9 @@ class Estimator:
         self.fc_mN = fm - fi
 
     update = _update if _update is not None else update_py
+
+
+if _update is not None:
+    from ._native import KEEP_REFERENCES
+    if not KEEP_REFERENCES:
+        del Estimator.update_py               # the kernel runs instead: free the reference's bytecode

@@ -127,3 +127,9 @@ class Limits:
             self.channel = _CH_VALVE
             return protocol.FAULT_MAX_DUTY
         return 0
+
+
+if _check_inputs is not None:
+    from ._native import KEEP_REFERENCES
+    if not KEEP_REFERENCES:
+        del Limits.check_inputs_py               # the kernel runs instead: free the reference's bytecode

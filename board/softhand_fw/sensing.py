@@ -61,3 +61,9 @@ class FingerSensing:
             self.press_Pa = sensors.pressure_Pa(p, _PRESSURE_PMAX_PA)
 
     read = _read if _read is not None else read_py
+
+
+if _read is not None:
+    from ._native import KEEP_REFERENCES
+    if not KEEP_REFERENCES:
+        del FingerSensing.read_py               # the kernel runs instead: free the reference's bytecode

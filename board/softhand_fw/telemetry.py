@@ -41,6 +41,8 @@ def fill_py(v, hand, seq, t_ms):
 
 
 try:
-    from ._native import tele_fill as fill
+    from ._native import tele_fill as fill, KEEP_REFERENCES
+    if not KEEP_REFERENCES:
+        del fill_py                 # the kernel runs instead: free the reference's bytecode
 except (ImportError, AttributeError, SyntaxError, NotImplementedError, ValueError, MemoryError):
     fill = fill_py  # no native emitter (CircuitPython, CPython)

@@ -62,3 +62,9 @@ class ValveDriver:
         self.on = 0
         self.out_u16 = 0
         self.hw.duty_u16(0)
+
+
+if _set is not None:
+    from ._native import KEEP_REFERENCES
+    if not KEEP_REFERENCES:
+        del ValveDriver.set_py               # the kernel runs instead: free the reference's bytecode

@@ -29,17 +29,15 @@ def crc16_ccitt(buf, n: int, crc: int, table) -> int:
 
 
 @micropython.viper
-def tele_encode(buf, vals, n: int, d2, table, p10) -> int:
+def tele_encode(buf, vals, n: int, d2, table) -> int:
     """protocol.TelemetryEncoder.encode_py in machine code: the record ``T,v0,...*XXXX\\n`` of the first n
     items of array('i') ``vals`` into bytearray ``buf``; -> its length. ``d2``: protocol._D2 (two digits per
     value 0..99), ``table``: the CRC table. Same bytes as encode_py for every input (tests/test_shared_vm.py);
-    every intermediate is a clamped value below 2**30, so 32- and 64-bit ports agree. ``p10``: array('i') of
-10**0 .. 10**9 (protocol._P10). Allocation-free."""
+    every intermediate is a clamped value below 2**30, so 32- and 64-bit ports agree. Allocation-free."""
     b = ptr8(buf)
     p = ptr32(vals)
     d = ptr8(d2)
     t = ptr16(table)
-    t10 = ptr32(p10)
     one = 1
     sb = one << 31          # sign bit of an int32 item (a 64-bit port loads items zero-extended); formed at
     lim = (one << 30) - one  # run time (module docstring), 1 << 31 also because it is a big int on 32 bits
@@ -67,8 +65,10 @@ def tele_encode(buf, vals, n: int, d2, table, p10) -> int:
             pos += 1
             continue
         nd = 2
-        while nd < 10 and v >= int(t10[nd]):
+        p10 = 100
+        while nd < 10 and v >= p10:     # digit count (10**nd formed as it goes: see module docstring)
             nd += 1
+            p10 = p10 * 10
         j = pos + nd - 1
         pos += nd
         while v >= 10000:

@@ -190,7 +190,6 @@ except ImportError:
 # --------------------------------------------------------------------------------------- telemetry
 _D2 = b"".join([b"%02d" % i for i in range(100)])  # "000102...99": two digits per division
 _tele_viper = None
-_P10 = array("i", [1, 10, 100, 1000, 10000, 100000, 1000000, 10000000, 100000000, 1000000000])
 try:
     from ._native import tele_encode as _tele_viper
 except (ImportError, AttributeError, SyntaxError, NotImplementedError, ValueError, MemoryError):
@@ -216,7 +215,7 @@ class TelemetryEncoder:
         faster on a Cortex-M0); anything else, or a port without viper, through encode_py, the reference.
         """
         if _tele_viper is not None and type(vals) is array:
-            return _tele_viper(self.buf, vals, TELE_NFIELDS, _D2, _CRC16_T, _P10)
+            return _tele_viper(self.buf, vals, TELE_NFIELDS, _D2, _CRC16_T)
         return self.encode_py(vals)
 
     def encode_py(self, vals):
