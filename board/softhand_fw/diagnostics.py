@@ -106,8 +106,10 @@ def reset(v):
     v[_FMIN] = 65535
 
 
-def check(f, v, dt_ms):
-    """One step's checks for finger ``f`` with its state ``v``; -> 0 or a fault code (channel in v[_CH])."""
+def check_py(f, v, dt_ms):
+    """One step's checks for finger ``f`` with its state ``v``; -> 0 or a fault code (channel in v[_CH]).
+    The reference: ``check`` is softhand_fw._native.diag_check, its machine-code twin, where the port has
+    the native emitter (tests/test_fw_native.py proves them identical)."""
     s = f.sense
     st = f.state
     if st != v[_LAST] or v[_CH]:
@@ -214,12 +216,28 @@ def check(f, v, dt_ms):
     return 0
 
 
-def channel(v):
-    """Channel (limits.CH_*) of the last trip."""
-    return v[_CH]
+def screen_py(f, dt_ms):
+    """Every input check of one step of finger ``f`` (finger.update): limits.check_inputs, then ``check``,
+    the channel of a trip into ``f.limits.channel``. -> a fault code; -1 = hold the valve (an input at a rail,
+    or one that reads like a broken divider, not yet decided: do not act on it); 0 = act on the readings.
+    The reference; ``screen`` is softhand_fw._native.screen where the port has the native emitter."""
+    lm = f.limits
+    code = lm.check_inputs(f, dt_ms)
+    if not code:
+        v = f.diag
+        code = check(f, v, dt_ms)
+        lm.channel = v[_CH]
+    if code:
+        return code
+    if lm.rail_ch or f.diag[_FOPEN] > 0:
+        return -1
+    return 0
 
 
-def suspect(v):
-    """True while an input reads like a broken divider but is not yet a fault (an FSR at the bottom rail
-    while holding): the finger holds its valve rather than act on the reading (finger.update)."""
-    return v[_FOPEN] > 0
+try:
+    from ._native import diag_check as check, screen, KEEP_REFERENCES
+    if not KEEP_REFERENCES:
+        del check_py, screen_py     # the kernels run instead: free the references' bytecode
+except (ImportError, AttributeError, SyntaxError, NotImplementedError, ValueError, MemoryError):
+    check = check_py  # no native emitter (CircuitPython, CPython)
+    screen = screen_py

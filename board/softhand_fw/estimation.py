@@ -39,21 +39,50 @@ def med3(a, b, c):
     return c if b > c else b
 
 
+# FingerModel.par: the parameters the step reads, in one array('i') (a native kernel reads it in a few
+# instructions).
+_P_DIVIDER = const(0)
+_P_R0 = const(1)
+_P_R90 = const(2)
+_P_GAIN = const(3)
+_P_OFFSET = const(4)
+_P_VALID = const(5)
+_P_DEGREE = const(6)
+_P_CENTER = const(7)
+_P_HALF = const(8)
+_P_N = const(9)
+
+# Estimator.st: filter state, array('i')
+_ST_ANGLE_Q4 = const(0)
+_ST_FM_Q4 = const(1)
+_ST_FM_1 = const(2)      # the two previous F_m samples, for the median of 3
+_ST_FM_2 = const(3)
+_ST_AN_1 = const(4)      # the same for the angle
+_ST_AN_2 = const(5)
+_ST_PRIMED = const(6)
+_ST_N = const(7)
+
+
 class FingerModel:
+    """One finger's calibrated parameters: ``par`` (array('i'), _P_*: divider, bend r0/r90, FSR gain/offset,
+    valid, degree, center, half), ``coefs_q6`` (array('i')) and ``threshold_mN``."""
+
     def __init__(self):
         self.coefs_q6 = config.int_array(fixedpoint.MAX_DEGREE + 1)
+        self.par = config.int_array(_P_N)
         self.set_nominal()
 
     def set_nominal(self):
-        self.valid = 0
-        self.divider_ohm = sensors.NOMINAL_DIVIDER_OHM
-        self.r0_ohm = sensors.NOMINAL_R0_OHM
-        self.r90_ohm = sensors.NOMINAL_R90_OHM
-        self.gain_q8 = sensors.NOMINAL_MN_PER_US_Q8
-        self.offset_uS = sensors.NOMINAL_OFFSET_US
-        self.degree = 1
-        self.center_cdeg = 0
-        self.half_cdeg = 9000
+        p = self.par
+        p[_P_VALID] = 0
+        p[_P_DIVIDER] = sensors.NOMINAL_DIVIDER_OHM
+        p[_P_R0] = sensors.NOMINAL_R0_OHM
+        p[_P_R90] = sensors.NOMINAL_R90_OHM
+        p[_P_GAIN] = sensors.NOMINAL_MN_PER_US_Q8
+        p[_P_OFFSET] = sensors.NOMINAL_OFFSET_US
+        p[_P_DEGREE] = 1
+        p[_P_CENTER] = 0
+        p[_P_HALF] = 9000
         for i in range(len(self.coefs_q6)):
             self.coefs_q6[i] = 0
         self.threshold_mN = _DEFAULT_THRESHOLD_MN
@@ -62,68 +91,76 @@ class FingerModel:
         """Copy one validated calibration finger dict (DESIGN "Calibration file") into the model."""
         b = fc["bend"]
         f = fc["fsr"]
-        p = fc["internal"]
-        self.divider_ohm = divider_ohm
-        self.r0_ohm = b["r0_ohm"]
-        self.r90_ohm = b["r90_ohm"]
-        self.gain_q8 = f["mN_per_uS_q8"]
-        self.offset_uS = f["offset_uS"]
-        self.degree = p["degree"]
-        self.center_cdeg = p["center_cdeg"]
-        self.half_cdeg = p["half_cdeg"]
+        q = fc["internal"]
+        p = self.par
+        p[_P_DIVIDER] = divider_ohm
+        p[_P_R0] = b["r0_ohm"]
+        p[_P_R90] = b["r90_ohm"]
+        p[_P_GAIN] = f["mN_per_uS_q8"]
+        p[_P_OFFSET] = f["offset_uS"]
+        p[_P_DEGREE] = q["degree"]
+        p[_P_CENTER] = q["center_cdeg"]
+        p[_P_HALF] = q["half_cdeg"]
         for i in range(len(self.coefs_q6)):
             self.coefs_q6[i] = 0
-        for i, c in enumerate(p["coef_q6"]):
+        for i, c in enumerate(q["coef_q6"]):
             self.coefs_q6[i] = c
         self.threshold_mN = fc.get("threshold_mN", _DEFAULT_THRESHOLD_MN)
-        self.valid = 1
+        p[_P_VALID] = 1
+
+
+try:
+    from softhand_shared._native import estimate as _update
+    IMPL = "viper"
+except (ImportError, AttributeError, SyntaxError, NotImplementedError, ValueError, MemoryError):
+    _update = None  # no native emitter (CircuitPython, CPython): Estimator.update_py
+    IMPL = "python"
 
 
 class Estimator:
     def __init__(self, model):
         self.model = model
-        self.angle_q4 = 0
-        self.fm_q4 = 0
-        self.fm_1 = 0      # the two previous F_m samples, for the median of 3
-        self.fm_2 = 0
-        self.an_1 = 0      # the same for the angle
-        self.an_2 = 0
-        self.primed = 0
+        self.st = config.int_array(_ST_N)
         self.angle_cdeg = 0
         self.fm_mN = 0
         self.fi_mN = 0
         self.fc_mN = 0
 
     def reset(self):
-        self.primed = 0
+        self.st[_ST_PRIMED] = 0
 
-    def update(self, angle_cdeg, fm_mN):
-        f1 = self.fm_1
-        f2 = self.fm_2
-        self.fm_2 = f1
-        self.fm_1 = fm_mN
-        g1 = self.an_1
-        g2 = self.an_2
-        self.an_2 = g1
-        self.an_1 = angle_cdeg
-        if not self.primed:  # start the filters at the first sample, not at zero
-            self.angle_q4 = angle_cdeg << 4
-            self.fm_q4 = fm_mN << 4
-            self.fm_2 = fm_mN
-            self.an_2 = angle_cdeg
-            self.primed = 1
+    def update_py(self, angle_cdeg, fm_mN):
+        """update() in Python: the reference (softhand_shared._native.estimate is its machine-code twin)."""
+        st = self.st
+        par = self.model.par
+        coefs = self.model.coefs_q6
+        f1 = st[_ST_FM_1]
+        f2 = st[_ST_FM_2]
+        st[_ST_FM_2] = f1
+        st[_ST_FM_1] = fm_mN
+        g1 = st[_ST_AN_1]
+        g2 = st[_ST_AN_2]
+        st[_ST_AN_2] = g1
+        st[_ST_AN_1] = angle_cdeg
+        if not st[_ST_PRIMED]:  # start the filters at the first sample, not at zero
+            aq = angle_cdeg << 4
+            fq = fm_mN << 4
+            st[_ST_FM_2] = fm_mN
+            st[_ST_AN_2] = angle_cdeg
+            st[_ST_PRIMED] = 1
         else:
-            fm_mN = med3(fm_mN, f1, f2)
-            angle_cdeg = med3(angle_cdeg, g1, g2)
-            self.angle_q4 += ((angle_cdeg << 4) - self.angle_q4) >> _IIR_SHIFT
-            self.fm_q4 += ((fm_mN << 4) - self.fm_q4) >> _IIR_SHIFT
-        a = self.angle_q4 >> 4
-        fm = self.fm_q4 >> 4
+            aq = st[_ST_ANGLE_Q4]
+            aq += ((med3(angle_cdeg, g1, g2) << 4) - aq) >> _IIR_SHIFT
+            fq = st[_ST_FM_Q4]
+            fq += ((med3(fm_mN, f1, f2) << 4) - fq) >> _IIR_SHIFT
+        st[_ST_ANGLE_Q4] = aq
+        st[_ST_FM_Q4] = fq
+        a = aq >> 4
+        fm = fq >> 4
         self.angle_cdeg = a
         self.fm_mN = fm
-        m = self.model
-        if m.valid:
-            fi = fixedpoint.eval_poly_mN(m.coefs_q6, m.degree, a, m.center_cdeg, m.half_cdeg)
+        if par[_P_VALID]:
+            fi = fixedpoint.eval_poly_mN(coefs, par[_P_DEGREE], a, par[_P_CENTER], par[_P_HALF])
             if fi > F_LIMIT_MN:
                 fi = F_LIMIT_MN
             elif fi < -F_LIMIT_MN:
@@ -132,3 +169,11 @@ class Estimator:
             fi = 0
         self.fi_mN = fi
         self.fc_mN = fm - fi
+
+    update = _update if _update is not None else update_py
+
+
+if _update is not None:
+    from ._native import KEEP_REFERENCES
+    if not KEEP_REFERENCES:
+        del Estimator.update_py               # the kernel runs instead: free the reference's bytecode

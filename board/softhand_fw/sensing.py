@@ -9,14 +9,22 @@ and converts with softhand_shared.sensors (the same integer functions the host's
 - fm_mN: F_m from the FSR's conductance through the calibration's fsr gain/offset, 0..100000;
 - press_Pa: chamber gauge pressure (ASDX transfer function), 0 without a sensor.
 
-Allocation-free; every intermediate within +-2**30 (see sensors.py).
+Allocation-free; every intermediate within +-2**30 (see sensors.py). Where the port has the native emitter
+``read`` runs as machine code (softhand_shared._native.sense, proven identical to ``read_py``).
 """
 from softhand_shared import const, sensors
 
 from . import config
 
 # Constants of this stage only (named, with units; config.py holds the shared ones).
-_PRESSURE_PMAX_PA = const(689476)  # ASDX 0..100 psi gauge full scale
+_PRESSURE_PMAX_PA = const(689476)  # ASDX 0..100 psi gauge full scale (softhand_shared._native.sense inlines it)
+
+try:
+    from softhand_shared._native import sense as _read
+    IMPL = "viper"
+except (ImportError, AttributeError, SyntaxError, NotImplementedError, ValueError, MemoryError):
+    _read = None  # no native emitter (CircuitPython, CPython): FingerSensing.read_py
+    IMPL = "python"
 
 
 class FingerSensing:
@@ -32,15 +40,24 @@ class FingerSensing:
         self.fm_mN = 0
         self.press_Pa = 0
 
-    def read(self):
-        m = self.model
+    def read_py(self):
+        """read() in Python: the reference (softhand_shared._native.sense is its machine-code twin)."""
+        par = self.model.par     # estimation.FingerModel.par: divider, r0, r90, FSR gain, FSR offset, ...
         b = self.bend_in.read_u16()
         f = self.force_in.read_u16()
         self.bend_raw = b
         self.force_raw = f
-        self.angle_cdeg = sensors.angle_cdeg(sensors.resistance_ohm(b, m.divider_ohm), m.r0_ohm, m.r90_ohm)
-        self.fm_mN = sensors.force_from_nS(sensors.conductance_nS(f, m.divider_ohm), m.gain_q8, m.offset_uS)
+        self.angle_cdeg = sensors.angle_cdeg(sensors.resistance_ohm(b, par[0]), par[1], par[2])
+        self.fm_mN = sensors.force_from_nS(sensors.conductance_nS(f, par[0]), par[3], par[4])
         if self.press_in is not None:
             p = self.press_in.read_u16()
             self.press_raw = p
             self.press_Pa = sensors.pressure_Pa(p, _PRESSURE_PMAX_PA)
+
+    read = _read if _read is not None else read_py
+
+
+if _read is not None:
+    from ._native import KEEP_REFERENCES
+    if not KEEP_REFERENCES:
+        del FingerSensing.read_py               # the kernel runs instead: free the reference's bytecode
