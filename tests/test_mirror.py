@@ -1,7 +1,8 @@
 """Tests mirror the source (issue 18): every firmware module has a test file of its own name.
 
 ``board/softhand_fw/<m>.py`` is tested by ``tests/board/test_<m>.py`` (new files; their checks run on CPython
-and on the MicroPython VM) or, until the flat files move into the mirror tree, ``tests/test_fw_<m>.py``.
+and on the MicroPython VM) or, until the flat files move into the mirror tree, ``tests/test_fw_<m>.py`` (``_native.py``:
+``tests/test_fw_native.py``).
 The package's ``__init__.py`` (one helper, ``forget``) is tested in tests/board/test_app.py.
 """
 from pathlib import Path
@@ -11,8 +12,9 @@ FW = ROOT / "board" / "softhand_fw"
 
 
 def _test_files(m):
-    return [p for p in (ROOT / "tests" / "board" / ("test_%s.py" % m), ROOT / "tests" / ("test_fw_%s.py" % m))
-            if p.exists()]
+    # a private module (_native.py, the viper kernels) may be tested by tests/test_fw_native.py
+    return [p for p in (ROOT / "tests" / "board" / ("test_%s.py" % m), ROOT / "tests" / ("test_fw_%s.py" % m),
+                        ROOT / "tests" / ("test_fw_%s.py" % m.lstrip("_"))) if p.exists()]
 
 
 def test_every_firmware_module_has_its_test_file():

@@ -4,6 +4,7 @@ from softhand_shared import protocol as P
 from softhand_fw import config, diagnostics
 
 DT = 5
+CH = 21     # diagnostics' _CH slot: the channel (limits.CH_*) of the last trip (a const, folded on the board)
 
 
 def _run(f, v, ms, each=None):
@@ -28,7 +29,7 @@ def check_reversing_bend_jumps_are_noise():
     def jump(f, k):
         f.sense.bend_raw = 20000 if k % 2 else 30000
     assert _run(f, v, 200, jump) == P.FAULT_NOISE
-    assert diagnostics.channel(v) == 1        # bend
+    assert v[CH] == 1        # bend
 
 
 def check_bend_that_never_moves_in_a_ramp_is_stuck():
@@ -36,7 +37,7 @@ def check_bend_that_never_moves_in_a_ramp_is_stuck():
     f.valve.out_u16 = config.VALVE_MIN_DUTY_U16
     v = diagnostics.new()
     assert _run(f, v, 1400) == 0
-    assert _run(f, v, 200) == P.FAULT_SENSOR_STUCK and diagnostics.channel(v) == 1
+    assert _run(f, v, 200) == P.FAULT_SENSOR_STUCK and v[CH] == 1
 
 
 def check_no_air_at_all_blames_the_valve():
@@ -45,7 +46,7 @@ def check_no_air_at_all_blames_the_valve():
     f.sense.press_raw = 6554                  # a fitted pressure sensor reading ~0 Pa
     f.sense.press_Pa = 0
     v = diagnostics.new()
-    assert _run(f, v, 2000) == P.FAULT_STUCK_VALVE and diagnostics.channel(v) == 4
+    assert _run(f, v, 2000) == P.FAULT_STUCK_VALVE and v[CH] == 4
 
 
 def check_a_moving_ramp_is_fine():

@@ -1,6 +1,8 @@
 """estimation.py: median-of-3 + IIR, F_i = h(theta) and F_c = F_m - F_i (thesis 3.3, eq. 3.10, 3.13)."""
 from softhand_fw.estimation import Estimator, FingerModel, med3
 
+P_VALID = 5   # estimation's _P_VALID slot of FingerModel.par (a const, folded on the board)
+
 
 def check_med3():
     for a, b, c in ((1, 2, 3), (3, 2, 1), (2, 3, 1), (2, 1, 3), (5, 5, 1), (-4, 9, 0)):
@@ -14,7 +16,7 @@ def _settle(e, angle, fm, n=100):
 
 def check_without_a_model_fc_is_fm():
     m = FingerModel()
-    assert not m.valid
+    assert not m.par[P_VALID]
     e = Estimator(m)
     _settle(e, 4500, 800)
     assert e.fi_mN == 0 and abs(e.fm_mN - 800) <= 1 and e.fc_mN == e.fm_mN
@@ -48,7 +50,7 @@ def check_internal_force_model_is_subtracted():
           "internal": {"degree": 1, "center_cdeg": 6000, "half_cdeg": 7000, "coef_q6": [64000, 64000]},
           "threshold_mN": 300}
     m.apply(fc, 47000)
-    assert m.valid
+    assert m.par[P_VALID]
     e = Estimator(m)
     _settle(e, 6000, 3000)                # at the centre, F_i = c0 = 64000 / 64 = 1000 mN
     assert abs(e.fi_mN - 1000) <= 2, e.fi_mN

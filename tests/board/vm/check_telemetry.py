@@ -14,6 +14,8 @@ def _hand():
     h.state = P.STATE_FORCE
     h.fault_finger = 2
     h.preset_idx = 1
+    h.fault_code = P.FAULT_LEAK          # what hand.display_fault() reads (the viper fill inlines it)
+    h.calib_ok = 1
     h.display_fault = lambda: P.FAULT_LEAK
     h.fingers = []
     for i in range(3):
@@ -53,3 +55,13 @@ def check_record_round_trips_through_the_wire_format():
     rec = P.decode_telemetry(bytes(enc.buf[:n]))
     assert rec["seq"] == 5 and rec["t_ms"] == 42
     assert rec["fingers"][2]["fc_mN"] == 1002 and rec["fingers"][0]["angle_cdeg"] == 4000
+
+
+def check_no_calibration_shows_fault_calib():
+    h = _hand()
+    h.fault_code = 0
+    h.calib_ok = 0
+    h.display_fault = lambda: P.FAULT_CALIB
+    v = array("i", [0] * P.TELE_NFIELDS)
+    telemetry.fill(v, h, 1, 1)
+    assert v[P.TH_FAULT_CODE] == P.FAULT_CALIB
