@@ -138,9 +138,10 @@ R["A"]["wdt_after_ctrl_c"] = m.wdt_expired
 plant, m, clk, ctl = make(3000, stop_us=20000000)
 press(plant, 300, 1300)                     # long press: plastic_cup -> paper_cup
 press(plant, 2500, 1200, bounce=2)          # long press: paper_cup -> eggshell
-press(plant, 5000, 1100)                    # long press: eggshell -> plastic_cup
-press(plant, 7000, 1200)                    # -> paper_cup
-press(plant, 9000, 100)                     # short: grasp paper_cup 1/1/2 N
+press(plant, 5000, 1100)                    # long press: eggshell -> auto (issue 16)
+press(plant, 7000, 1200)                    # -> plastic_cup
+press(plant, 9000, 1200)                    # -> paper_cup
+press(plant, 11000, 100)                    # short: grasp paper_cup 1/1/2 N
 ser = Ser(clk)
 snapb = {}
 orig_step_b = ctl.step
@@ -246,8 +247,8 @@ def test_ctrl_c_vents_and_watchdog_keeps_quiet(res):
 
 def test_long_press_cycles_presets_next_grasp_uses_it(res):
     b = res["B"]
-    assert b["presets"] == ["paper_cup", "eggshell", "plastic_cup", "paper_cup"]
-    assert [tuple(x) for x in b["buttons"]] == [("long", "next_preset")] * 4 + [("short", "grasp")]
+    assert b["presets"] == ["paper_cup", "eggshell", "auto", "plastic_cup", "paper_cup"]
+    assert [tuple(x) for x in b["buttons"]] == [("long", "next_preset")] * 5 + [("short", "grasp")]
     assert b["targets"] == [1000, 1000, 2000] and b["preset_idx"] == 1
     assert b["states"] == [2, 2, 2]
 

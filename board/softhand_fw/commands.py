@@ -183,7 +183,15 @@ class Commands:
                 "fingers": [self._finger_json(f) for f in h.fingers],
                 "steps": c.steps, "overruns": c.overruns, "max_step_us": c.max_step_us,
                 "tele_hz": c.tele_hz, "tele_dropped": c.tele_dropped, "ev_lost": h.ev_lost,
-                "button_presses": c.button.presses if c.button else 0}
+                "button_presses": c.button.presses if c.button else 0, "object": self._object_json(h)}
+
+    def _object_json(self, h):
+        # the auto grasp's classification (issue 16): None unless an auto grasp ran since the last grasp
+        o = h.obj
+        if o[0] < 0:
+            return {"class": "pending" if h.auto else None}
+        return {"class": P.OBJECT_CLASS_NAMES[o[0]], "targets": list(h.targets), "slope_cdeg_per_N": o[1],
+                "contact_cdeg": o[2], "rise_mN": o[3]}
 
     def cmd_grasp(self, args):
         h = self.ctl.hand

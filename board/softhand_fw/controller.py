@@ -12,7 +12,7 @@ from softhand_shared import protocol
 from . import config, hal, telemetry
 from .app import fw_version
 from .button import ButtonInput, EV_LONG, EV_SHORT
-from .hand import Hand, EV_STATE, EV_FAULT, EV_SWEEP, EV_STIFF, EV_BUTTON, EV_PRESET, ACT_NAMES
+from .hand import Hand, EV_STATE, EV_FAULT, EV_SWEEP, EV_STIFF, EV_BUTTON, EV_PRESET, EV_OBJECT, ACT_NAMES
 from .led import LedDriver
 from .limits import CH_NAMES
 from .params import Params
@@ -141,15 +141,22 @@ class Controller:
             return {"ev": "button", "press": "short" if a == 1 else "long", "action": ACT_NAMES[b]}
         if k == EV_PRESET:
             return {"ev": "preset", "preset": P.PRESET_NAMES[a], "index": a}
+        if k == EV_OBJECT:
+            return {"ev": "object", "class": P.OBJECT_CLASS_NAMES[a], "targets": list(self.hand.targets),
+                    "slope_cdeg_per_N": b, "contact_cdeg": c}
         return {"ev": "unknown", "kind": k}
 
     def drain_events(self, out=None):
         """Format queued events; write them to ``out`` (hal.Serial) or return them as a list of bytes."""
         h = self.hand
         got = [] if out is None else None
+        if h.auto and h.clsmod is None:    # an auto grasp started (its APPROACH events brought us here)
+            h.load_classifier()
         while True:
             j = h.pop_ev()
             if j < 0:
+                if h.classifier_done():
+                    self.forget("softhand_fw.classify")
                 return got
             line = P.format_event(json.dumps(self.event_json(j)))
             h.ev_done()

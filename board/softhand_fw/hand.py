@@ -18,7 +18,15 @@ calibration taken from a fallback copy (``calib_source`` "good"/"bak") keeps ``c
 
 Events for the host (EV lines) are queued in a preallocated ring (``ev``, 4 ints per event) by the step
 and formatted by app.py outside it: EV_STATE (finger, state, status), EV_FAULT (finger, code, channel),
-EV_SWEEP (finger), EV_STIFF (finger, stiffness, slope), EV_BUTTON (kind, action), EV_PRESET (index).
+EV_SWEEP (finger), EV_STIFF (finger, stiffness, slope), EV_BUTTON (kind, action), EV_PRESET (index),
+EV_OBJECT (class, slope cdeg/N, contact angle cdeg).
+
+The `auto` grasp (preset protocol.PRESET_AUTO, issue 16): the approach runs with the preset's probe targets;
+the main loop loads classify.py (``load_classifier``, outside the step: an import allocates) while ``auto``
+is set and drops it after (``classifier_done``); once classify.update has decided (~400 ms after finger 3's
+contact), the class's targets replace the probe's (set_target, as a `target` command would) and EV_OBJECT
+is queued. ``obj`` (classify.O_*: class, slope, contact angle, rise) keeps the result until the next grasp
+(class -1 = not decided / not an auto grasp).
 """
 try:
     from micropython import const
@@ -41,6 +49,7 @@ EV_SWEEP = 3
 EV_STIFF = 4
 EV_BUTTON = 5
 EV_PRESET = 6
+EV_OBJECT = 7
 _EV_CAP = const(32)
 NPRESETS = len(protocol.PRESET_NAMES)
 
@@ -82,13 +91,16 @@ class Hand:
         self.calib_reason = "no calibration loaded"
         self.calib_checksum = ""
         self.calib_source = ""
-        self.preset_idx = 0
+        self.preset_idx = protocol.PRESET_AUTO   # the button's default (a calibration's "preset" may change it)
         self.last_preset = 0       # preset the button uses after numeric targets
         self.targets = array("i", [0, 0, 0])
         self.ev = config.int_array(_EV_CAP * 4)
         self.ev_head = 0
         self.ev_tail = 0
         self.ev_lost = 0
+        self.obj = array("i", [-1, 0, 0, 0])   # the auto grasp's class and cues (classify.O_*)
+        self.auto = 0              # 1 while an auto grasp waits for its classification
+        self.clsmod = None         # classify.py while loaded
 
     # ---- events (ring buffer, allocation-free) ------------------------------------------------------
     def push_ev(self, kind, a, b, c):
@@ -204,6 +216,8 @@ class Hand:
         if err:
             return err
         self.preset_idx = preset_idx if preset_idx >= 0 else protocol.PRESET_CUSTOM
+        self.auto = 0
+        self.obj[0] = -1
         tg = self.targets
         tg[0] = t1
         tg[1] = t2
@@ -219,7 +233,10 @@ class Hand:
 
     def grasp_preset(self, idx):
         t = protocol.PRESETS[protocol.PRESET_NAMES[idx]]
-        return self.grasp_forces(t[0], t[1], t[2], idx)
+        err = self.grasp_forces(t[0], t[1], t[2], idx)
+        if err == R_OK and idx == protocol.PRESET_AUTO:
+            self.auto = 1
+        return err
 
     def active_preset(self):
         return self.preset_idx if self.preset_idx >= 0 else self.last_preset
@@ -240,6 +257,7 @@ class Hand:
         if self.preset_idx >= 0:
             self.last_preset = self.preset_idx
         self.preset_idx = protocol.PRESET_CUSTOM
+        self.auto = 0              # the user's targets win over a pending classification
         for i in range(3):
             t = t1 if i == 0 else (t2 if i == 1 else t3)
             self.targets[i] = t
@@ -249,6 +267,7 @@ class Hand:
         return R_OK
 
     def release(self):
+        self.auto = 0
         for f in self.fingers:
             if f.state != IDLE:
                 f.release()
@@ -330,7 +349,37 @@ class Hand:
             if f.sweep_done:
                 f.sweep_done = 0
                 self.push_ev(EV_SWEEP, i + 1, 0, 0)
+        if self.auto and self.clsmod is not None:
+            self._auto_step()
         self.state = self._aggregate()
+
+    def load_classifier(self):
+        """Main loop (not the step): import classify.py for an auto grasp."""
+        from . import classify
+        self.clsmod = classify
+
+    def classifier_done(self):
+        """Main loop: True when classify.py is loaded but no auto grasp needs it (the caller drops it)."""
+        if self.clsmod is not None and not self.auto:
+            self.clsmod = None
+            return True
+        return False
+
+    def _auto_step(self):
+        o = self.obj
+        cm = self.clsmod
+        c = cm.update(o, self.fingers, self.no_object())
+        if c == cm.CLS_PENDING:
+            return
+        self.auto = 0
+        if c != cm.CLS_NONE:
+            tg = self.targets
+            cm.targets(c, self.params.ceiling_mN, tg)
+            for i in range(3):
+                f = self.fingers[i]
+                if f.state == APPROACH or f.state == FORCE:
+                    f.set_target(tg[i])
+        self.push_ev(EV_OBJECT, c, o[1], o[2])
 
     def _any(self, state):
         fs = self.fingers

@@ -4,13 +4,13 @@ A pattern is a 20-bit mask over a 2 s frame of 20 slots of 100 ms (bit k = slot 
 
 | hand                                 | pattern                                   | mask     |
 |--------------------------------------|-------------------------------------------|----------|
-| idle, preset 1 / 2 / 3 active        | 1 / 2 / 3 short flashes, then dark        | 0x1 / 0x5 / 0x15 |
+| idle, preset 1 / 2 / 3 / 4 active    | 1 / 2 / 3 / 4 short flashes, then dark    | 0x1 / 0x5 / 0x15 / 0x55 |
 | approaching, sweep or manual         | even fast blink, 5 Hz                      | 0x55555  |
 | holding (any finger in FORCE)        | solid on                                   | 0xFFFFF  |
 | no object / object lost              | slow blink, 0.5 s on / 0.5 s off           | 0x7C1F   |
 | fault latched, or no valid calibration | burst of 5 fast flashes, then 1 s dark  | 0x155    |
 
-Presets count 1 = plastic_cup, 2 = paper_cup, 3 = eggshell (protocol.PRESET_NAMES order).
+Presets count 1 = plastic_cup, 2 = paper_cup, 3 = eggshell, 4 = auto (protocol.PRESET_NAMES order).
 """
 from softhand_shared import protocol
 
@@ -25,7 +25,7 @@ except ImportError:  # CPython
 # Constants of this stage only (named, with units; config.py holds the shared ones).
 _LED_SLOT_MS = const(100)  # LED patterns are 20 slots of 100 ms (a 2 s frame); see led.py
 
-PAT_PRESET = (0x1, 0x5, 0x15)
+PAT_PRESET = (0x1, 0x5, 0x15, 0x55)
 _PAT_MOVING = const(0x55555)
 _PAT_HOLDING = const(0xFFFFF)
 _PAT_NO_OBJECT = const(0x7C1F)

@@ -264,6 +264,7 @@ def nominal_calibration(board_name="nominal"):
     obj = json.loads(json.dumps(calibmod.example_calibration()))
     obj.pop("checksum")
     obj["board"] = _text_field(board_name)
+    obj["preset"] = "auto"      # the button's default grasp: classify the object, then its class's targets
     obj["divider_ohm"] = sensors.NOMINAL_DIVIDER_OHM
     for fo in obj["fingers"]:
         fo["bend"] = {"r0_ohm": sensors.NOMINAL_R0_OHM, "r90_ohm": sensors.NOMINAL_R90_OHM}

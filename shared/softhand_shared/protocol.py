@@ -58,8 +58,15 @@ FAULT_NAMES = ("NONE", "MAX_DUTY", "INFLATION_TIME", "FORCE_CEILING", "PRESSURE"
 
 # Grasp presets, targets per finger in mN, all with F1 + F2 = F3 (fingers 1, 2 face finger 3; thesis 5.8:
 # the best plastic-cup and paper-cup levels of tables 5.1/5.2; eggs never broke at any level the hand makes).
-PRESET_NAMES = ("plastic_cup", "paper_cup", "eggshell")
-PRESETS = {"plastic_cup": (500, 500, 1000), "paper_cup": (1000, 1000, 2000), "eggshell": (1000, 1000, 2000)}
+# "auto" (issue 16, the button's default): approach with its targets (the lowest cup level, a probe), then the
+# board classifies the object (board softhand_fw/classify.py) and sets that class's targets. Appended last so
+# the other presets keep their telemetry index.
+PRESET_NAMES = ("plastic_cup", "paper_cup", "eggshell", "auto")
+PRESETS = {"plastic_cup": (500, 500, 1000), "paper_cup": (1000, 1000, 2000), "eggshell": (1000, 1000, 2000),
+           "auto": (500, 500, 1000)}
+PRESET_AUTO = 3
+# The auto grasp's object classes (status "object", EV "object"; board softhand_fw/classify.py)
+OBJECT_CLASS_NAMES = ("none", "unknown", "rigid", "soft", "crushable")
 PRESET_CUSTOM = -1  # telemetry preset index when the targets were given as numbers
 
 # ERR codes

@@ -1,0 +1,90 @@
+"""Issue 16 on the simulated hand: `grasp auto` classifies each object kind and holds it with that class's
+targets; one button press on a freshly calibrated hand (the workflow's calibration makes `auto` the
+button's preset) does the same.
+
+The firmware runs unmodified on the MicroPython VM (softhand.sim.scenario); the hands are calibrated by the
+user's workflow (scenario.auto_calibration: free-space sweep + softhand.calibrate fit). Two plant seeds per
+kind. The classifier's own unit tests (VM == CPython, heap_lock) are test_fw_classify.py.
+"""
+import json
+
+import pytest
+
+from softhand.sim import scenario as S
+from softhand_shared import calib as calibmod
+
+pytestmark = [pytest.mark.vm, pytest.mark.xdist_group("auto_grasp_sim")]
+
+PLANT_SEEDS = (2, 5)
+WANT = {"rigid": "rigid", "egg": "rigid", "soft": "soft", "plastic_cup": "crushable", "paper_cup": "crushable"}
+TARGETS = {"rigid": [2000, 2000, 4000], "soft": [1000, 1000, 2000], "crushable": [500, 500, 1000]}
+
+
+@pytest.fixture(scope="module")
+def calibs(tmp_path_factory):
+    out = {}
+    for ps in PLANT_SEEDS:
+        d = tmp_path_factory.mktemp("autocal%d" % ps)
+        obj, _ = S.auto_calibration({"plant_seed": ps, "seed": 7}, d, timeout_s=240)
+        p = d / "calib.json"
+        p.write_text(calibmod.dumps(obj))
+        out[ps] = p
+    return out
+
+
+def _run(calib, ps, **sc):
+    base = {"plant_seed": ps, "seed": 40 + ps, "calibration": str(calib)}
+    base.update(sc)
+    r = S.run_scenario(base, timeout_s=300)
+    assert r["error"] is None, json.dumps({k: r.get(k) for k in ("error", "console", "exits")}, indent=1)
+    return r
+
+
+def _object_events(r):
+    return [e for e in r["events"] if isinstance(e, dict) and e.get("ev") == "object"]
+
+
+@pytest.mark.parametrize("ps", PLANT_SEEDS)
+@pytest.mark.parametrize("kind", sorted(WANT))
+def test_grasp_auto_classifies_and_holds(calibs, kind, ps):
+    r = _run(calibs[ps], ps, object={"kind": kind}, duration_s=12.0,
+             events=[{"t": 0.5, "do": "host", "line": "grasp auto"}])
+    ev = _object_events(r)
+    st = r["board"]["final_status"]
+    want = WANT[kind]
+    assert len(ev) == 1, ev
+    assert ev[0]["class"] == want and ev[0]["targets"] == TARGETS[want], (kind, ev)
+    assert st["object"]["class"] == want and st["targets"] == TARGETS[want], st["object"]
+    assert st["preset"] == "auto" and st["state"] == "FORCE", st["state"]
+    assert r["outcome"] == "held" and not r["object"]["deformed"], (r["outcome"], r["object"])
+    assert not r["faults"], r["faults"]
+    # the class's crush guard (classify.CLASS_F3_MN: no finger of the class is asked for more than F3): no
+    # grasp ends above it (10 % for noise); on the way the PI's overshoot after contact stays within 25 %
+    guard = TARGETS[want][2] / 1000.0
+    assert max(r["final_true_force_n"]) <= guard * 1.1, r["final_true_force_n"]
+    assert max(r["max_true_force_n"]) <= guard * 1.25, r["max_true_force_n"]
+    print("\n%s seed %d: class %s slope %d cdeg/N contact %d cdeg targets %s, max true force %s N"
+          % (kind, ps, ev[0]["class"], ev[0]["slope_cdeg_per_N"], ev[0]["contact_cdeg"], ev[0]["targets"],
+             r["max_true_force_n"]))
+
+
+def test_grasp_auto_in_empty_air_reports_no_object(calibs):
+    ps = PLANT_SEEDS[0]
+    r = _run(calibs[ps], ps, object={"kind": "none"}, duration_s=13.0,
+             events=[{"t": 0.5, "do": "host", "line": "grasp auto"}])
+    ev = _object_events(r)
+    assert [e["class"] for e in ev] == ["none"], ev
+    assert r["outcome"] == "no_object"
+    assert r["board"]["final_status"]["object"]["class"] == "none"
+
+
+def test_one_button_press_is_auto_on_a_workflow_calibrated_hand(calibs):
+    """The calibration the workflow writes names `auto` as the button's preset: one short press on a can."""
+    ps = PLANT_SEEDS[1]
+    r = _run(calibs[ps], ps, object={"kind": "rigid"}, duration_s=12.0,
+             events=[{"t": 0.5, "do": "press_button", "hold_s": 0.15, "bounce": True}])
+    ev = _object_events(r)
+    st = r["board"]["final_status"]
+    assert [e["class"] for e in ev] == ["rigid"], ev
+    assert st["preset"] == "auto" and st["targets"] == TARGETS["rigid"] and st["button_presses"] == 1, st
+    assert r["outcome"] == "held"
