@@ -54,7 +54,8 @@ def test_grasp_auto_classifies_and_holds(calibs, kind, ps):
     want = WANT[kind]
     assert len(ev) == 1, ev
     assert ev[0]["class"] == want and ev[0]["targets"] == TARGETS[want], (kind, ev)
-    assert st["object"]["class"] == want and st["targets"] == TARGETS[want], st["object"]
+    assert st["object"]["class"] == want and st["targets"] == TARGETS[want], (st["object"], st["targets"])
+    assert st["object"]["slope_cdeg_per_N"] == ev[0]["slope_cdeg_per_N"]
     assert st["preset"] == "auto" and st["state"] == "FORCE", st["state"]
     assert r["outcome"] == "held" and not r["object"]["deformed"], (r["outcome"], r["object"])
     assert not r["faults"], r["faults"]

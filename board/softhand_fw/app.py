@@ -70,12 +70,19 @@ def build(profile=None, clock=None, calib_path="/calib.json", machine=None, fs=N
         import os as fs
     from . import calstore
     loaded = calstore.load(calib_path, fs)
+    from . import presets       # presets stored on flash (issue 16), same atomic-file rules
+    stored = presets.load(fs, presets.path_for(calib_path))[0]
+    presets = None
+    _forget("softhand_fw.presets")
+    _forget("softhand_shared.presetfile")
     calstore.unload()
     _forget("softhand_fw.calstore")
     calstore = None
     gc.collect()
     from .controller import Controller
-    return Controller(prof, clock, calib_path, machine, fs, loaded)
+    ctl = Controller(prof, clock, calib_path, machine, fs, loaded)
+    ctl.hand.stored = stored
+    return ctl
 
 
 def main(profile=None):

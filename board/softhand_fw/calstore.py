@@ -97,12 +97,13 @@ def _remove(fs, p):
         pass
 
 
-def _check(fs, p):
-    """-> (obj, None, data) for a valid calibration file, or (None, reason, None)."""
+def _check(fs, p, loads=None):
+    """-> (obj, None, data) for a valid calibration file, or (None, reason, None). ``loads``: another
+    file's validator with calib.loads's contract (presets.py: the same atomic files, another content)."""
     data = _read(fs, p)
     if data is None:
         return None, "%s missing" % p, None
-    obj, reason = calib_module().loads(data)
+    obj, reason = (loads or calib_module().loads)(data)
     if obj is None:
         return None, "%s: %s" % (p, reason), None
     return obj, None, data
@@ -121,14 +122,14 @@ def _keep_good(fs, p, data, compare=True):
         pass
 
 
-def load(path, fs=os):
-    obj, reason, data = _check(fs, path)
+def load(path, fs=os, loads=None):
+    obj, reason, data = _check(fs, path, loads)
     if obj is not None:
         if _exists(fs, path + ".new"):
             _remove(fs, path + ".new")
         _keep_good(fs, path + ".good", data)
         return obj, None, "main"
-    nobj, _, ndata = _check(fs, path + ".new")
+    nobj, _, ndata = _check(fs, path + ".new", loads)
     if nobj is not None:
         try:
             if _exists(fs, path):
@@ -139,20 +140,20 @@ def load(path, fs=os):
         _keep_good(fs, path + ".good", ndata)
         return nobj, None, "new"
     for ext, source in ((".good", "good"), (".bak", "bak")):
-        fobj, _, _ = _check(fs, path + ext)
+        fobj, _, _ = _check(fs, path + ext, loads)
         if fobj is not None:
             return fobj, "%s; using %s%s" % (reason, path, ext), source
     return None, reason, ""
 
 
-def store(path, text, fs=os, obj=None):
+def store(path, text, fs=os, obj=None, loads=None):
     """Validate and atomically install calibration ``text`` (str or bytes). -> (obj, None) or (None, reason).
 
     ``obj``: the already validated object parsed from exactly this text (skips a second parse)."""
     if isinstance(text, str):
         text = text.encode()
     if obj is None:
-        obj, reason = calib_module().loads(text)
+        obj, reason = (loads or calib_module().loads)(text)
         if obj is None:
             return None, reason
     tmp = path + ".new"

@@ -162,6 +162,15 @@ class Commands:
             return self.cmd_vent(args)
         if name == "calib":
             return self.cmd_calib(args)
+        if name == "presets":
+            # stored presets (issue 16): presets.py, loaded for the command and dropped after it (RAM)
+            from . import presets
+            try:
+                return presets.run(self, args)
+            finally:
+                for m in ("softhand_fw.presets", "softhand_fw.calstore", "softhand_shared.presetfile",
+                          "softhand_shared.calib"):
+                    self.ctl.forget(m)
         raise _Err(P.ERR_UNKNOWN, name)
 
     def cmd_hello(self, args):
@@ -177,34 +186,34 @@ class Commands:
         from .limits import CH_NAMES
         return {"state": P.STATE_NAMES[h.state], "fault": P.FAULT_NAMES[h.display_fault()],
                 "fault_finger": h.fault_finger, "fault_channel": CH_NAMES[h.fault_channel],
-                "preset": P.PRESET_NAMES[h.active_preset()], "preset_idx": h.preset_idx,
+                "preset": h.preset_name(h.active_preset()), "preset_idx": h.preset_idx,
                 "targets": list(h.targets), "balanced": h.targets[0] + h.targets[1] == h.targets[2],
                 "calib": bool(h.calib_ok), "calib_reason": h.calib_reason, "calib_source": h.calib_source,
                 "fingers": [self._finger_json(f) for f in h.fingers],
                 "steps": c.steps, "overruns": c.overruns, "max_step_us": c.max_step_us,
                 "tele_hz": c.tele_hz, "tele_dropped": c.tele_dropped, "ev_lost": h.ev_lost,
-                "button_presses": c.button.presses if c.button else 0, "object": self._object_json(h)}
-
-    def _object_json(self, h):
-        # the auto grasp's classification (issue 16): None unless an auto grasp ran since the last grasp
-        o = h.obj
-        if o[0] < 0:
-            return {"class": "pending" if h.auto else None}
-        return {"class": P.OBJECT_CLASS_NAMES[o[0]], "targets": list(h.targets), "slope_cdeg_per_N": o[1],
-                "contact_cdeg": o[2], "rise_mN": o[3]}
+                "button_presses": c.button.presses if c.button else 0,
+                # the auto grasp's class and cues (issue 16); None: no auto grasp since the last grasp
+                "object": None if h.obj[0] < 0 and not h.auto else {
+                    "class": P.OBJECT_CLASS_NAMES[h.obj[0]] if h.obj[0] >= 0 else "pending",
+                    "slope_cdeg_per_N": h.obj[1], "contact_cdeg": h.obj[2], "rise_mN": h.obj[3]}}
 
     def cmd_grasp(self, args):
         h = self.ctl.hand
         if len(args) == 1:
-            if args[0] not in P.PRESETS:
-                raise _Err(P.ERR_RANGE, "unknown preset %s (one of %s)" % (args[0], " ".join(P.PRESET_NAMES)))
-            idx = P.PRESET_NAMES.index(args[0])
+            idx = P.PRESET_NAMES.index(args[0]) if args[0] in P.PRESETS else -1
+            for k in range(len(h.stored)):    # a preset stored on flash (issue 16)
+                if h.stored[k][0] == args[0]:
+                    idx = len(P.PRESET_NAMES) + k
+            if idx < 0:
+                raise _Err(P.ERR_RANGE, "unknown preset %s (one of %s)" % (
+                    args[0], " ".join(h.preset_name(i) for i in range(h.npresets()))))
             self._ok_or_raise(h.grasp_preset(idx))
         else:
             t = self._targets(args)
             self._ok_or_raise(h.grasp_forces(t[0], t[1], t[2]))
         tg = h.targets
-        return {"targets": list(tg), "preset": P.PRESET_NAMES[h.preset_idx] if h.preset_idx >= 0 else "custom",
+        return {"targets": list(tg), "preset": h.preset_name(h.preset_idx),
                 "balanced": tg[0] + tg[1] == tg[2]}
 
     def cmd_target(self, args):

@@ -140,7 +140,7 @@ class Controller:
         if k == EV_BUTTON:
             return {"ev": "button", "press": "short" if a == 1 else "long", "action": ACT_NAMES[b]}
         if k == EV_PRESET:
-            return {"ev": "preset", "preset": P.PRESET_NAMES[a], "index": a}
+            return {"ev": "preset", "preset": self.hand.preset_name(a), "index": a}
         if k == EV_OBJECT:
             return {"ev": "object", "class": P.OBJECT_CLASS_NAMES[a], "targets": list(self.hand.targets),
                     "slope_cdeg_per_N": b, "contact_cdeg": c}
@@ -151,11 +151,13 @@ class Controller:
         h = self.hand
         got = [] if out is None else None
         if h.auto and h.clsmod is None:    # an auto grasp started (its APPROACH events brought us here)
-            h.load_classifier()
+            from . import classify
+            h.clsmod = classify
         while True:
             j = h.pop_ev()
             if j < 0:
-                if h.classifier_done():
+                if h.clsmod is not None and not h.auto:   # classified: drop classify.py (RAM)
+                    h.clsmod = None
                     self.forget("softhand_fw.classify")
                 return got
             line = P.format_event(json.dumps(self.event_json(j)))

@@ -22,8 +22,8 @@ EV_SWEEP (finger), EV_STIFF (finger, stiffness, slope), EV_BUTTON (kind, action)
 EV_OBJECT (class, slope cdeg/N, contact angle cdeg).
 
 The `auto` grasp (preset protocol.PRESET_AUTO, issue 16): the approach runs with the preset's probe targets;
-the main loop loads classify.py (``load_classifier``, outside the step: an import allocates) while ``auto``
-is set and drops it after (``classifier_done``); once classify.update has decided (~400 ms after finger 3's
+the main loop (controller.drain_events, outside the step: an import allocates) puts classify.py in
+``clsmod`` while ``auto`` is set and drops it after; once classify.update has decided (~400 ms after finger 3's
 contact), the class's targets replace the probe's (set_target, as a `target` command would) and EV_OBJECT
 is queued. ``obj`` (classify.O_*: class, slope, contact angle, rise) keeps the result until the next grasp
 (class -1 = not decided / not an auto grasp).
@@ -101,6 +101,7 @@ class Hand:
         self.obj = array("i", [-1, 0, 0, 0])   # the auto grasp's class and cues (classify.O_*)
         self.auto = 0              # 1 while an auto grasp waits for its classification
         self.clsmod = None         # classify.py while loaded
+        self.stored = []           # presets stored on flash (presets.py): (name, f1, f2, f3), index NPRESETS + k
 
     # ---- events (ring buffer, allocation-free) ------------------------------------------------------
     def push_ev(self, kind, a, b, c):
@@ -231,7 +232,22 @@ class Hand:
                 f.status = protocol.STATUS_IDLE
         return R_OK
 
+    def npresets(self):
+        """Built-in presets, then the stored ones: what a long press cycles through."""
+        return NPRESETS + len(self.stored)
+
+    def preset_name(self, idx):
+        if idx < 0:
+            return "custom"
+        if idx < NPRESETS:
+            return protocol.PRESET_NAMES[idx]
+        k = idx - NPRESETS
+        return self.stored[k][0] if k < len(self.stored) else "?"
+
     def grasp_preset(self, idx):
+        if idx >= NPRESETS:
+            p = self.stored[idx - NPRESETS]
+            return self.grasp_forces(p[1], p[2], p[3], idx)
         t = protocol.PRESETS[protocol.PRESET_NAMES[idx]]
         err = self.grasp_forces(t[0], t[1], t[2], idx)
         if err == R_OK and idx == protocol.PRESET_AUTO:
@@ -320,7 +336,7 @@ class Hand:
             self.clear()
             act = ACT_CLEAR
         elif self.idle():
-            self.preset_idx = (self.active_preset() + 1) % NPRESETS
+            self.preset_idx = (self.active_preset() + 1) % (NPRESETS + len(self.stored))
             self.push_ev(EV_PRESET, self.preset_idx, 0, 0)
             act = ACT_PRESET
         else:
@@ -352,18 +368,6 @@ class Hand:
         if self.auto and self.clsmod is not None:
             self._auto_step()
         self.state = self._aggregate()
-
-    def load_classifier(self):
-        """Main loop (not the step): import classify.py for an auto grasp."""
-        from . import classify
-        self.clsmod = classify
-
-    def classifier_done(self):
-        """Main loop: True when classify.py is loaded but no auto grasp needs it (the caller drops it)."""
-        if self.clsmod is not None and not self.auto:
-            self.clsmod = None
-            return True
-        return False
 
     def _auto_step(self):
         o = self.obj

@@ -5,6 +5,7 @@ A pattern is a 20-bit mask over a 2 s frame of 20 slots of 100 ms (bit k = slot 
 | hand                                 | pattern                                   | mask     |
 |--------------------------------------|-------------------------------------------|----------|
 | idle, preset 1 / 2 / 3 / 4 active    | 1 / 2 / 3 / 4 short flashes, then dark    | 0x1 / 0x5 / 0x15 / 0x55 |
+| idle, a stored preset active         | one long 0.5 s flash, then dark           | 0x1F     |
 | approaching, sweep or manual         | even fast blink, 5 Hz                      | 0x55555  |
 | holding (any finger in FORCE)        | solid on                                   | 0xFFFFF  |
 | no object / object lost              | slow blink, 0.5 s on / 0.5 s off           | 0x7C1F   |
@@ -30,6 +31,7 @@ _PAT_MOVING = const(0x55555)
 _PAT_HOLDING = const(0xFFFFF)
 _PAT_NO_OBJECT = const(0x7C1F)
 _PAT_FAULT = const(0x155)
+_PAT_STORED = const(0x1F)   # a preset stored on flash (issue 16): one long 0.5 s flash
 
 
 def pattern_for(hand):
@@ -43,7 +45,8 @@ def pattern_for(hand):
         return _PAT_MOVING
     if hand.no_object():
         return _PAT_NO_OBJECT
-    return PAT_PRESET[hand.active_preset()]
+    i = hand.active_preset()
+    return PAT_PRESET[i] if i < 4 else _PAT_STORED
 
 
 class LedDriver:

@@ -15,6 +15,7 @@ COMMAND_MODULES = (
     "softhand.commands",      # deploy, status, grasp, release, clear, set, monitor, demo
     "softhand.calibrate",     # calibrate bend|force|record|fit|predict|flash
     "softhand.sim.cli",       # sim, sim run
+    "softhand.presets_cli",   # presets list|add|remove (issue 16)
 )
 
 

@@ -388,11 +388,17 @@ def wait_outcome(b, timeout, poll_s=0.1):
     return "timeout", st, time.monotonic() - t0
 
 
+def _stored_name(name):
+    # a preset stored on the board (softhand presets) may have any valid name: the board says if it exists
+    from softhand_shared import presetfile
+    return presetfile.check(name, 1, 1, 2) is None
+
+
 @_run
 def cmd_grasp(args):
     if args.preset:
         known = presets()
-        if known and args.preset not in known:
+        if known and args.preset not in known and not _stored_name(args.preset):
             raise UsageError("unknown preset %r: choose from %s" % (args.preset, ", ".join(sorted(known))))
         line = "grasp %s" % args.preset
         what = "preset %s" % args.preset

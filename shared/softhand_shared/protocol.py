@@ -85,7 +85,7 @@ ERR_CODES = (ERR_PARSE, ERR_UNKNOWN, ERR_ARITY, ERR_RANGE, ERR_STATE, ERR_CALIB,
 COMMANDS = {
     "hello": (0, 0), "status": (0, 0), "grasp": (1, 3), "target": (3, 3), "release": (0, 0),
     "clear": (0, 0), "tele": (1, 1), "set": (2, 2), "get": (1, 1), "params": (0, 0), "sweep": (2, 2),
-    "raw": (0, 0), "duty": (2, 2), "vent": (0, 0), "calib": (1, 3),
+    "raw": (0, 0), "duty": (2, 2), "vent": (0, 0), "calib": (1, 3), "presets": (0, 5),
 }
 CALIB_COMMANDS = {"begin": (2, 2), "data": (1, 1), "commit": (0, 0), "abort": (0, 0), "show": (0, 0)}
 CALIB_DATA_MAX_HEX = 128  # hex characters per "calib data" line
@@ -95,6 +95,7 @@ USAGE = {
     "set": "set <key> <int>", "get": "get <key>", "params": "params", "sweep": "sweep <1|2|3|all> <cycles>",
     "raw": "raw", "duty": "duty <finger> <u16>", "vent": "vent",
     "calib": "calib begin <nbytes> <crc32hex> | calib data <hex> | calib commit | calib abort | calib show",
+    "presets": "presets [list] | presets add <name> <f1_mN> <f2_mN> <f3_mN> | presets rm <name>",
 }
 
 # Telemetry record layout.
