@@ -120,3 +120,14 @@ def test_preset_file_on_the_vm_is_the_cpython_text(tmp_path):
     out = run_vm("from softhand_shared import presetfile as P\n"
                  "t = P.dumps(%r)\nprint(t.decode(), end=\"\")\nprint(P.loads(t)[0] == %r)\n" % (NEW, NEW))
     assert out == text.decode() + "True\n"
+
+
+def test_host_cli_refuses_bad_presets_before_touching_the_board(capsys):
+    from softhand import cli
+    port = ["--port", "/nonexistent/softhand-test"]
+    assert cli.main(["presets", "add", "Bad-Name", "--force", "1,1,2"] + port) == 2
+    assert "a-z" in capsys.readouterr().err
+    assert cli.main(["presets", "add", "big", "--force", "3,3,6"] + port) == 2
+    assert "crush guard" in capsys.readouterr().err
+    assert cli.main(["presets", "add", "mug"] + port) == 2
+    assert cli.main(["presets", "remove"] + port) == 2

@@ -41,7 +41,8 @@ def _between(truth, t0, t1):
 
 
 def test_press_grasps_holds_30s_through_lift_and_rotation_then_press_releases(calib):
-    """Bouncy short press -> plastic-cup preset grasp -> 30 s hold -> lift 30 cm, +-90 deg -> press -> released."""
+    """Bouncy short press -> auto grasp (the workflow's preset; a cup: crushable, 0.5/0.5/1 N) -> 30 s hold ->
+    lift 30 cm, +-90 deg -> press -> released."""
     r = _run(calib, object={"kind": "plastic_cup"}, duration_s=52.0, events=[
         {"t": 1.0, "do": "press_button", "hold_s": 0.15, "bounce": True},
         {"t": 36.0, "do": "lift", "height_m": 0.3, "duration_s": 1.0},
@@ -55,7 +56,9 @@ def test_press_grasps_holds_30s_through_lift_and_rotation_then_press_releases(ca
     # one action per bouncy press: the valves never fall back to 0 during the hold (a doubled press
     # would have released right after the grasp)
     assert all(min(q["duty_u16"]) > 0 for q in hold), min(min(q["duty_u16"]) for q in hold)
-    # the plastic-cup preset (0.5/0.5/1.0 N) held, over the 30 s hold before the lift
+    # classified crushable: the cup level (0.5/0.5/1.0 N) held, over the 30 s hold before the lift
+    st = r["board"]["final_status"]
+    assert st["preset"] == "auto" and st["object"]["class"] == "crushable", st["object"]
     still = _between(tr, 10.0, 35.0)
     means = [sum(q["force_n"][i] for q in still) / len(still) for i in range(3)]
     assert means == pytest.approx([0.5, 0.5, 1.0], abs=0.25), means
@@ -68,7 +71,8 @@ def test_press_grasps_holds_30s_through_lift_and_rotation_then_press_releases(ca
 
 
 def test_long_press_selects_the_next_preset_for_the_next_grasp(calib):
-    """Long press (1.5 s) -> next preset (paper cup, 1/1/2 N) -> short press grasps with it."""
+    """Long press (1.5 s) -> next preset (after the workflow's `auto`: plastic cup, 0.5/0.5/1 N) -> short
+    press grasps with it, not with what auto would give the can (2/2/4 N)."""
     r = _run(calib, object={"kind": "rigid"}, duration_s=16.0, events=[
         {"t": 1.0, "do": "press_button", "hold_s": 1.5, "bounce": True},
         {"t": 4.0, "do": "press_button", "hold_s": 0.15, "bounce": True}])
@@ -77,9 +81,10 @@ def test_long_press_selects_the_next_preset_for_the_next_grasp(calib):
     still = _between(tr, 12.0, 16.0)
     means = [sum(q["force_n"][i] for q in still) / len(still) for i in range(3)]
     st = r["board"]["final_status"]
-    assert st["preset"] == "paper_cup" and st["targets"] == [1000, 1000, 2000], st
+    assert st["preset"] == "plastic_cup" and st["targets"] == [500, 500, 1000], st
+    assert st["object"] is None, st["object"]      # a fixed preset: no classification
     assert st["button_presses"] == 2, st        # two bouncy presses, two actions
-    # and the hand squeezes with it: clearly above the boot preset's 0.5/0.5/1.0 N
-    assert means[0] > 0.75 and means[1] > 0.75 and means[2] > 1.4, means
+    # and the hand squeezes with it: the cup level, well below the can's auto level
+    assert means == pytest.approx([0.5, 0.5, 1.0], abs=0.3), means
     print("\nafter one long press: preset %s, targets %s mN, true force held %s N"
           % (st["preset"], st["targets"], [round(m, 3) for m in means]))
