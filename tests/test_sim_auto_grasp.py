@@ -89,3 +89,24 @@ def test_one_button_press_is_auto_on_a_workflow_calibrated_hand(calibs):
     assert [e["class"] for e in ev] == ["rigid"], ev
     assert st["preset"] == "auto" and st["targets"] == TARGETS["rigid"] and st["button_presses"] == 1, st
     assert r["outcome"] == "held"
+
+
+def test_long_press_reaches_a_stored_preset_and_the_button_grasps_with_it(calibs, tmp_path):
+    """A preset stored on the simulated board's flash (/presets.txt, as `softhand presets add` writes it):
+    after boot one long press moves from the workflow's `auto` to it, a short press grasps with it."""
+    from softhand_shared import presetfile
+    ps = PLANT_SEEDS[0]
+    flash = S.build_flash(tmp_path / "flash")
+    (flash / "presets.txt").write_bytes(presetfile.dumps([("jar", 750, 750, 1500)]))
+    sc = {"plant_seed": ps, "seed": 41, "calibration": str(calibs[ps]), "object": {"kind": "soft"},
+          "duration_s": 14.0, "events": [{"t": 1.0, "do": "press_button", "hold_s": 1.5, "bounce": True},
+                                         {"t": 4.0, "do": "press_button", "hold_s": 0.15, "bounce": True}]}
+    r = S.run_scenario(sc, flash_dir=flash, timeout_s=300)
+    assert r["error"] is None, r.get("console")
+    ev = [e for e in r["events"] if isinstance(e, dict) and e.get("ev") == "preset"]
+    st = r["board"]["final_status"]
+    assert [e["preset"] for e in ev] == ["jar"] and ev[0]["index"] == 4, ev
+    assert st["preset"] == "jar" and st["targets"] == [750, 750, 1500] and st["object"] is None, st
+    assert st["state"] == "FORCE" and r["outcome"] == "held"
+    print("\nstored preset via long press: %s %s mN, max true force %s N"
+          % (st["preset"], st["targets"], r["max_true_force_n"]))
