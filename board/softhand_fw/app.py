@@ -61,11 +61,18 @@ def build(profile=None, clock=None, calib_path="/calib.json", machine=None, fs=N
     cs.unload()
     cs = None
     _forget("softhand_fw.calstore_nvm")
+    from . import presets       # presets stored on flash (issue 16), same atomic-file rules
+    stored = presets.load(fs, presets.path_for(calib_path))[0]
+    presets = None
+    _forget("softhand_fw.presets")
+    _forget("softhand_shared.presetfile")
     _forget("softhand_fw.calstore")
     gc.collect()
     board = hal.Board(prof, be, machine, clock)
     from .controller import Controller
-    return Controller(board, calib_path, fs, loaded)
+    ctl = Controller(board, calib_path, fs, loaded)
+    ctl.hand.stored = stored
+    return ctl
 
 
 def main(profile=None):

@@ -16,6 +16,7 @@ COMMAND_MODULES = (
     "softhand.calibrate",     # calibrate bend|force|record|fit|predict|flash
     "softhand.sim.cli",       # sim, sim run
     "softhand.convert",       # convert CSV -> MCAP (issue 17)
+    "softhand.presets_cli",   # presets list|add|remove (issue 16)
 )
 
 

@@ -54,8 +54,15 @@ FAULT_NAMES = ("NONE", "MAX_DUTY", "INFLATION_TIME", "FORCE_CEILING", "PRESSURE"
 
 # Grasp presets, targets per finger in mN, all with F1 + F2 = F3 (fingers 1, 2 face finger 3; thesis 5.8:
 # the best plastic-cup and paper-cup levels of tables 5.1/5.2; eggs never broke at any level the hand makes).
-PRESET_NAMES = ("plastic_cup", "paper_cup", "eggshell")
-PRESETS = {"plastic_cup": (500, 500, 1000), "paper_cup": (1000, 1000, 2000), "eggshell": (1000, 1000, 2000)}
+# "auto" (issue 16, the button's default): approach with its targets (the lowest cup level, a probe), then the
+# board classifies the object (board softhand_fw/classify.py) and sets that class's targets. Appended last so
+# the other presets keep their telemetry index.
+PRESET_NAMES = ("plastic_cup", "paper_cup", "eggshell", "auto")
+PRESETS = {"plastic_cup": (500, 500, 1000), "paper_cup": (1000, 1000, 2000), "eggshell": (1000, 1000, 2000),
+           "auto": (500, 500, 1000)}
+PRESET_AUTO = 3
+# The auto grasp's object classes (status "object", EV "object"; board softhand_fw/classify.py)
+OBJECT_CLASS_NAMES = ("none", "unknown", "rigid", "soft", "crushable")
 PRESET_CUSTOM = -1  # telemetry preset index when the targets were given as numbers
 
 # ERR codes
@@ -74,7 +81,7 @@ ERR_CODES = (ERR_PARSE, ERR_UNKNOWN, ERR_ARITY, ERR_RANGE, ERR_STATE, ERR_CALIB,
 COMMANDS = {
     "hello": (0, 0), "status": (0, 0), "grasp": (1, 3), "target": (3, 3), "release": (0, 0),
     "clear": (0, 0), "tele": (1, 1), "set": (2, 2), "get": (1, 1), "params": (0, 0), "sweep": (2, 2),
-    "raw": (0, 0), "duty": (2, 2), "vent": (0, 0), "calib": (1, 3),
+    "raw": (0, 0), "duty": (2, 2), "vent": (0, 0), "calib": (1, 3), "presets": (0, 5),
 }
 CALIB_COMMANDS = {"begin": (2, 2), "data": (1, 1), "commit": (0, 0), "abort": (0, 0), "show": (0, 0)}
 CALIB_DATA_MAX_HEX = 128  # hex characters per "calib data" line
@@ -84,6 +91,7 @@ USAGE = {
     "set": "set <key> <int>", "get": "get <key>", "params": "params", "sweep": "sweep <1|2|3|all> <cycles>",
     "raw": "raw", "duty": "duty <finger> <u16>", "vent": "vent",
     "calib": "calib begin <nbytes> <crc32hex> | calib data <hex> | calib commit | calib abort | calib show",
+    "presets": "presets [list] | presets add <name> <f1_mN> <f2_mN> <f3_mN> | presets rm <name>",
 }
 
 # Telemetry record layout.
