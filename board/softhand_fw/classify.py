@@ -29,11 +29,7 @@ paper cup ~350-450, plastic cup ~700-850, hat > 1300.
 """
 from array import array
 
-try:
-    from micropython import const
-except ImportError:  # CPython
-    def const(v):
-        return v
+from softhand_shared import const
 
 CLS_PENDING = const(-1)
 CLS_NONE = const(0)         # nothing in the hand (the approach reached max closure without contact)

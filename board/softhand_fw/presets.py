@@ -15,7 +15,7 @@ import os
 from softhand_shared import presetfile, protocol
 
 from . import calstore
-from .hal import CIRCUITPYTHON
+from .hal import circuitpython
 
 PATH = "/presets.txt"
 
@@ -31,7 +31,7 @@ def _loads(data):
 
 
 def load(fs=os, path=PATH):
-    if CIRCUITPYTHON:
+    if circuitpython():
         return [], "stored presets need MicroPython"
     lst, reason, _ = calstore.load(path, fs, _loads)
     if lst is None:
@@ -40,7 +40,7 @@ def load(fs=os, path=PATH):
 
 
 def _store(fs, lst, path):
-    if CIRCUITPYTHON:
+    if circuitpython():
         return None, "stored presets need MicroPython"
     obj, reason = calstore.store(path, presetfile.dumps(lst), fs, None, _loads)
     return obj, reason

@@ -163,7 +163,11 @@ def markdown_table():
 def led_table():
     """The README's LED table, drawn from board/softhand_fw/led.py's masks (20 slots of 100 ms)."""
     from softhand_fw import led
-    pats = (("idle, preset 1 / 2 / 3 (plastic_cup / paper_cup / eggshell)", led.PAT_PRESET),
+    from softhand_shared import protocol
+    n = len(led.PAT_PRESET)
+    pats = (("idle, preset %s (%s)" % (" / ".join(str(i + 1) for i in range(n)), " / ".join(protocol.PRESET_NAMES[:n])),
+             led.PAT_PRESET),
+            ("idle, a preset stored on the board (`softhand presets`)", (led._PAT_STORED,)),
             ("approaching, sweep, manual", (led._PAT_MOVING,)),
             ("holding", (led._PAT_HOLDING,)),
             ("no object / object lost", (led._PAT_NO_OBJECT,)),

@@ -24,7 +24,8 @@ class H:
 
 
 def check_patterns_of_the_table():
-    assert [pattern_for(H(preset=i)) for i in range(3)] == list(PAT_PRESET) == [0x1, 0x5, 0x15]
+    assert [pattern_for(H(preset=i)) for i in range(4)] == list(PAT_PRESET) == [0x1, 0x5, 0x15, 0x55]
+    assert pattern_for(H(preset=4)) == pattern_for(H(preset=7)) == 0x1F    # a preset stored on flash
     assert pattern_for(H(state=P.STATE_APPROACH)) == 0x55555
     assert pattern_for(H(state=P.STATE_SWEEP)) == 0x55555
     assert pattern_for(H(state=P.STATE_FORCE)) == 0xFFFFF
