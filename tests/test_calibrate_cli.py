@@ -357,7 +357,7 @@ def test_fit_reads_a_monitor_recording_of_a_sweep(tmp_path):
     """`softhand monitor --record` writes one wide row per record (softhand.recorder): fit takes each finger's
     SWEEP samples from it."""
     from softhand import recorder
-    from softhand_shared import protocol
+    from softhand_shared import teledecode
     a = sweep_angles(120.0, 2400, 2)
     rng = np.random.default_rng(9)
     curves = {1: CURVES["cubic"][0], 3: CURVES["saturating"][0]}
@@ -367,11 +367,11 @@ def test_fit_reads_a_monitor_recording_of_a_sweep(tmp_path):
         for k in (1, 2, 3):
             sweeping = k in curves and i >= 100              # the first second: not yet sweeping
             fm = int(round(1000 * (curves[k](ai) + rng.normal(0, NOISE_N)))) if k in curves else 0
-            fd = dict.fromkeys(protocol.TELE_FINGER, 0)
+            fd = dict.fromkeys(teledecode.TELE_FINGER, 0)
             fd.update({"state": 5 if sweeping else 0, "angle_cdeg": int(round(ai * 100)),
                        "fm_mN": max(fm, 0) if sweeping else 9999, "press_raw": -1})
             fingers.append(fd)
-        rec = dict.fromkeys(protocol.TELE_HEAD, 0)
+        rec = dict.fromkeys(teledecode.TELE_HEAD, 0)
         rec.update({"seq": i, "t_ms": 10 * i, "hand_state": 5, "fingers": fingers})
         lines.append(",".join(recorder.record_row(rec, 1.0e9 + i / 100.0)))
     lines.append("# end records=%d" % a.size)

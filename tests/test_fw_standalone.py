@@ -222,9 +222,9 @@ def test_press_grasps_cup_holds_and_press_releases(res):
 
 
 def test_host_attaches_reads_telemetry_and_vanishes(res):
-    from softhand_shared import protocol as P
+    from softhand_shared import teledecode as TD
     a = res["A"]
-    recs = [P.decode_telemetry(o) for o in a["out"] if o.startswith("T,")]
+    recs = [TD.decode_telemetry(o) for o in a["out"] if o.startswith("T,")]
     assert recs and a["tele"] > 250                            # ~100 Hz from 12 s to 15 s
     assert all(r["hand_state"] == 2 for r in recs)
     assert [r["seq"] for r in recs[:3]] == [0, 1, 2]

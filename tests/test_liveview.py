@@ -17,7 +17,7 @@ from rich.cells import cell_len
 from rich.console import Console
 
 from softhand import hints, link, liveview
-from softhand_shared import protocol
+from softhand_shared import protocol, teledecode
 
 pytestmark = pytest.mark.timeout(60)
 
@@ -28,13 +28,13 @@ DAMAGE = {200, 500}             # records sent with a wrong CRC: counted as CRC 
 
 def _fault_tail(line, k):
     """The k-th record of the tail: finger 2's LEAK fault latched, the hand vented."""
-    rec = protocol.decode_telemetry(line)
+    rec = teledecode.decode_telemetry(line)
     rec["seq"] = k
     rec["t_ms"] += 10
     rec["hand_state"], rec["fault_code"], rec["fault_finger"] = protocol.STATE_FAULT, protocol.FAULT_LEAK, 2
     for fd in rec["fingers"]:
         fd["state"], fd["status"], fd["duty_u16"] = protocol.STATE_FAULT, protocol.STATUS_FAULT, 0
-    return protocol.TelemetryEncoder().encode_bytes(protocol.telemetry_values(rec))
+    return protocol.TelemetryEncoder().encode_bytes(teledecode.telemetry_values(rec))
 
 
 def _recorded_stream(with_fault):
@@ -127,7 +127,7 @@ def test_view_without_calibration_names_the_next_command():
     m = liveview.MonitorModel(port="/dev/pts/7", calib={"valid": False, "reason": "/calib.json missing",
                                                         "checksum": None}, simulated=True)
     for now, line in liveview.synthetic_stream(seconds=0.5):
-        rec = protocol.decode_telemetry(line)
+        rec = teledecode.decode_telemetry(line)
         rec["fault_code"], rec["fault_finger"] = protocol.FAULT_CALIB, 0     # how the board shows it
         m.feed("T", rec, now)
     text = _screen(m, 120)
@@ -147,7 +147,7 @@ def test_live_view_redraws_in_place():
     m = liveview.MonitorModel(asked_hz=100)
     with liveview.LiveView(m, console=con, refresh_s=0.0) as v:
         for now, line in liveview.synthetic_stream(seconds=0.2):
-            v.feed("T", protocol.decode_telemetry(line))
+            v.feed("T", teledecode.decode_telemetry(line))
     out = buf.getvalue()
     assert out.count("softhand monitor") >= 10 and "\x1b[1A" in out and "\x1b[2K" in out
     plain = re.sub(r"\x1b\[[0-9;?]*[A-Za-z]", "", out)
@@ -257,7 +257,7 @@ def test_liveview_renders_a_recording(tmp_path):
     rec = TelemetryRecorder(str(path), meta={"board": "pico", "firmware": "0.1.0", "protocol": 1,
                                              "calibration": "none (/calib.json missing)", "port": "/dev/x"})
     for now, line in liveview.synthetic_stream(seconds=1.0):
-        rec.write(protocol.decode_telemetry(line))
+        rec.write(teledecode.decode_telemetry(line))
     rec.close(reason="test", stats={})
     buf = io.StringIO()
     import contextlib

@@ -7,7 +7,7 @@ from array import array
 import pytest
 from hypothesis import given, settings, strategies as st, HealthCheck
 
-from softhand_shared import protocol as pr, version
+from softhand_shared import protocol as pr, teledecode as td, version
 
 FUZZ = settings(max_examples=3000, deadline=None, database=None, suppress_health_check=[HealthCheck.too_slow])
 
@@ -22,9 +22,9 @@ def test_constants_match_design():
     for name, (f1, f2, f3) in pr.PRESETS.items():
         assert f1 + f2 == f3, name  # fingers 1 and 2 oppose finger 3 (thesis 5.8)
     assert pr.PRESETS["plastic_cup"] == (500, 500, 1000) and pr.PRESETS["paper_cup"] == (1000, 1000, 2000)
-    assert len(pr.TELE_HEAD) == 6 and len(pr.TELE_FINGER) == 11 and pr.TELE_NFIELDS == 39
-    assert pr.tele_index(1, "state") == 6 and pr.tele_index(3, "press_raw") == 38
-    assert pr.tele_index(2, "duty_u16") == pr.TELE_FINGER_BASE + pr.TELE_FINGER_STRIDE + pr.TF_DUTY_U16
+    assert len(td.TELE_HEAD) == 6 and len(td.TELE_FINGER) == 11 and pr.TELE_NFIELDS == 39
+    assert td.tele_index(1, "state") == 6 and td.tele_index(3, "press_raw") == 38
+    assert td.tele_index(2, "duty_u16") == pr.TELE_FINGER_BASE + pr.TELE_FINGER_STRIDE + pr.TF_DUTY_U16
 
 
 @settings(max_examples=300, deadline=None, database=None)
@@ -46,7 +46,7 @@ def test_crc16_check_value():
 # ---------------------------------------------------------------------------------------- telemetry
 _val = st.integers(-(1 << 30) + 1, (1 << 30) - 1)
 _vals = st.lists(_val, min_size=pr.TELE_NFIELDS, max_size=pr.TELE_NFIELDS).map(
-    lambda v: [v[0] % pr.TELE_SEQ_MOD] + v[1:])
+    lambda v: [v[0] % td.TELE_SEQ_MOD] + v[1:])
 
 
 @settings(max_examples=800, deadline=None, database=None)
@@ -60,22 +60,22 @@ def test_encode_decode_round_trip(vals):
     body = "T," + ",".join(str(v) for v in vals)
     assert line == ("%s*%04X\n" % (body, binascii.crc_hqx(body.encode(), 0xFFFF))).encode()
     assert n <= pr.TELE_MAX_LINE
-    rec = pr.decode_telemetry(line)
-    assert pr.telemetry_values(rec) == vals
+    rec = td.decode_telemetry(line)
+    assert td.telemetry_values(rec) == vals
     assert rec["seq"] == vals[0] and rec["preset"] == vals[5]
     assert rec["fingers"][2]["press_raw"] == vals[38]
-    assert pr.decode_telemetry(line.rstrip(b"\n") + b"\r\n") == rec
+    assert td.decode_telemetry(line.rstrip(b"\n") + b"\r\n") == rec
 
 
 def test_encode_seq_wraps_and_values_clamp():
     enc = pr.TelemetryEncoder()
     vals = [0] * pr.TELE_NFIELDS
-    vals[0] = pr.TELE_SEQ_MOD + 5
+    vals[0] = td.TELE_SEQ_MOD + 5
     vals[1] = (1 << 31) - 1
     vals[2] = -(1 << 31)
-    rec = pr.decode_telemetry(enc.encode_bytes(array("i", vals)))
+    rec = td.decode_telemetry(enc.encode_bytes(array("i", vals)))
     assert rec["seq"] == 5 and rec["t_ms"] == pr.TELE_VALUE_LIMIT and rec["hand_state"] == -pr.TELE_VALUE_LIMIT
-    longest = enc.encode_bytes([pr.TELE_SEQ_MOD - 1] + [-pr.TELE_VALUE_LIMIT] * (pr.TELE_NFIELDS - 1))
+    longest = enc.encode_bytes([td.TELE_SEQ_MOD - 1] + [-pr.TELE_VALUE_LIMIT] * (pr.TELE_NFIELDS - 1))
     assert len(longest) <= pr.TELE_MAX_LINE
 
 
@@ -95,7 +95,7 @@ def _good_line():
 ])
 def test_decode_rejects(mutate, want):
     with pytest.raises(ValueError, match=re.escape(want)):
-        pr.decode_telemetry(mutate(_good_line()))
+        td.decode_telemetry(mutate(_good_line()))
 
 
 def _sealed(body):
@@ -115,23 +115,23 @@ def _sealed(body):
 ])
 def test_decode_rejects_bad_fields_with_good_crc(body, want):
     with pytest.raises(ValueError, match=want):
-        pr.decode_telemetry(_sealed(body))
+        td.decode_telemetry(_sealed(body))
 
 
 def test_decode_accepts_lower_case_crc_and_memoryview():
     line = _good_line()
     low = line[:-5] + line[-5:-1].lower() + b"\n"
-    assert pr.decode_telemetry(low) == pr.decode_telemetry(memoryview(line)) == pr.decode_telemetry(line.decode())
+    assert td.decode_telemetry(low) == td.decode_telemetry(memoryview(line)) == td.decode_telemetry(line.decode())
 
 
 @FUZZ
 @given(st.binary(max_size=300) | st.binary(max_size=60).map(lambda b: b"T," + b))
 def test_fuzz_decode_telemetry_random_bytes(data):
     try:
-        rec = pr.decode_telemetry(data)
+        rec = td.decode_telemetry(data)
     except ValueError:
         return
-    assert len(pr.telemetry_values(rec)) == pr.TELE_NFIELDS  # only a valid record gets here
+    assert len(td.telemetry_values(rec)) == pr.TELE_NFIELDS  # only a valid record gets here
 
 
 @settings(max_examples=1500, deadline=None, database=None, suppress_health_check=[HealthCheck.too_slow])
@@ -154,20 +154,20 @@ def test_fuzz_decode_telemetry_corrupted_records(vals, edits, fix_crc):
     if fix_crc and b"*" in data:
         data = _sealed(data[:data.rfind(b"*")])
     try:
-        rec = pr.decode_telemetry(data)
+        rec = td.decode_telemetry(data)
     except ValueError:
         return
     # a corrupted line that still decodes says exactly what its own text says
     fields = data.rstrip(b"\r\n").split(b"*")[0][2:].split(b",")
-    assert [int(f) for f in fields] == pr.telemetry_values(rec)
+    assert [int(f) for f in fields] == td.telemetry_values(rec)
 
 
 def test_decode_never_raises_other_than_valueerror_for_odd_types():
     for x in (None, 5, 3.5, [1, 2], object()):
         with pytest.raises(ValueError):
-            pr.decode_telemetry(x)
+            td.decode_telemetry(x)
     with pytest.raises(ValueError):
-        pr.decode_telemetry("T,\udcff")  # unencodable str
+        td.decode_telemetry("T,\udcff")  # unencodable str
 
 
 # ----------------------------------------------------------------------------------------- commands

@@ -8,7 +8,7 @@ from array import array
 
 import pytest
 
-from softhand_shared import calib, fixedpoint as fp, protocol as pr
+from softhand_shared import calib, fixedpoint as fp, protocol as pr, teledecode as td
 from vmrun import run_vm, vm_available
 
 pytestmark = [pytest.mark.vm, pytest.mark.skipif(not vm_available(), reason="MicroPython VM not installed")]
@@ -282,7 +282,7 @@ def test_vm_line_reader_and_telemetry_decode(tmp_path):
     src.write_text(json.dumps({"stream": stream.hex(), "recs": [r.hex() for r in recs + bad]}))
     code = """
 import json, binascii
-from softhand_shared import protocol as pr
+from softhand_shared import protocol as pr, teledecode as td
 d = json.loads(open(%r).read())
 rd = pr.LineReader()
 s = binascii.unhexlify(d['stream'])
@@ -293,8 +293,8 @@ while i < len(s):
     i += 37
 for h in d['recs']:
     try:
-        r = pr.decode_telemetry(binascii.unhexlify(h))
-        print('R', ','.join([str(v) for v in [r[k] for k in pr.TELE_HEAD]] + [str(f[k]) for f in r['fingers'] for k in pr.TELE_FINGER]))
+        r = td.decode_telemetry(binascii.unhexlify(h))
+        print('R', ','.join([str(v) for v in [r[k] for k in td.TELE_HEAD]] + [str(f[k]) for f in r['fingers'] for k in td.TELE_FINGER]))
     except ValueError as e:
         print('V', e)
 """ % str(src)
@@ -302,7 +302,7 @@ for h in d['recs']:
     want = ["E" if isinstance(i, pr.ProtocolError) else i.hex() for i in pr.LineReader().feed(stream)]
     for r in recs + bad:
         try:
-            want.append("R " + ",".join(str(v) for v in pr.telemetry_values(pr.decode_telemetry(r))))
+            want.append("R " + ",".join(str(v) for v in td.telemetry_values(td.decode_telemetry(r))))
         except ValueError as e:
             want.append("V %s" % e)
     assert out == want

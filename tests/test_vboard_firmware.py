@@ -8,7 +8,7 @@ import time
 
 import pytest
 
-from softhand_shared import protocol
+from softhand_shared import protocol, teledecode
 from test_vboard_common import ROOT, Probe, make_board, mp
 
 pytestmark = pytest.mark.timeout(120)
@@ -56,7 +56,7 @@ def test_firmware_protocol_on_the_same_port_then_ctrl_c(board):
         p.write(b"tele 50\n")
         p.read_until(b"OK tele", 10)
         data = p.read_for(1.0)
-        recs = [protocol.decode_telemetry(ln) for ln in data.split(b"\n") if ln.startswith(b"T,")
+        recs = [teledecode.decode_telemetry(ln) for ln in data.split(b"\n") if ln.startswith(b"T,")
                 and ln.endswith(b"\r")]
         assert len(recs) >= 10                        # CRC-checked records, one after another
         seqs = [r["seq"] for r in recs]

@@ -92,6 +92,6 @@ def telemetry_rates(flash_tpl, workdir, rates=(100, 200, 500, 1000), seconds=60.
 
 def _line_len(rec):
     """Bytes of the record's wire line, re-encoded with the shared encoder (the link keeps decoded dicts)."""
-    from softhand_shared import protocol
+    from softhand_shared import protocol, teledecode
     enc = protocol.TelemetryEncoder()
-    return enc.encode(protocol.telemetry_values(rec))
+    return enc.encode(teledecode.telemetry_values(rec))

@@ -55,8 +55,8 @@ CONTACT_SAMPLES = const(3)        # F_c above threshold on 3 consecutive steps (
 # --- watchdog (issue 5) -------------------------------------------------------------------------------
 
 # --- telemetry and serial -----------------------------------------------------------------------------
-TELE_DEFAULT_HZ = const(100)      # what `tele` is usually asked for; the board starts with telemetry OFF
-SERIAL_MAX_BYTES_PER_LOOP = const(256)
+_TELE_DEFAULT_HZ = const(100)     # what `tele` is usually asked for; the board starts with telemetry OFF
+_SERIAL_MAX_BYTES_PER_LOOP = const(256)
 CALIB_MAX_BYTES = const(4096)      # = softhand_shared.calib.MAX_FILE_BYTES (a degree-10 file is ~1 KB)
 
 

@@ -51,11 +51,11 @@ if (_M_APPROACH, _M_FORCE, _M_RELEASE, _M_SWEEP, _M_MANUAL) != (1 << APPROACH, 1
 
 # Button actions reported in EV_BUTTON
 _ACT_NONE = const(0)
-ACT_GRASP = 1
-ACT_RELEASE = 2
-ACT_PRESET = 3
-ACT_CLEAR = 4
-ACT_REFUSED = 5
+_ACT_GRASP = const(1)
+_ACT_RELEASE = const(2)
+_ACT_PRESET = const(3)
+_ACT_CLEAR = const(4)
+_ACT_REFUSED = const(5)
 ACT_NAMES = ("none", "grasp", "release", "next_preset", "clear", "refused")
 
 # Refusal codes of the command methods (commands.py words them)
@@ -286,32 +286,32 @@ class Hand:
 
     # ---- button (button.py calls these from the step) -----------------------------------------------
     def button_short(self):
-        """Short press: grasp with the active preset when idle, release when grasping. -> ACT_*"""
+        """Short press: grasp with the active preset when idle, release when grasping. -> _ACT_*"""
         if self.fault_code or not self.calib_ok:
-            act = ACT_REFUSED
+            act = _ACT_REFUSED
         elif self.grasping():
             self.release()
-            act = ACT_RELEASE
+            act = _ACT_RELEASE
         elif self.idle():
             err = self.grasp_preset(self.active_preset())
-            act = ACT_GRASP if err == R_OK else ACT_REFUSED
+            act = _ACT_GRASP if err == R_OK else _ACT_REFUSED
         else:  # sweep or manual in progress: the button stops it
             self.release()
-            act = ACT_RELEASE
+            act = _ACT_RELEASE
         self.push_ev(EV_BUTTON, 1, act, 0)
         return act
 
     def button_long(self):
-        """Long press: clear a latched fault, else next preset (only while idle). -> ACT_*"""
+        """Long press: clear a latched fault, else next preset (only while idle). -> _ACT_*"""
         if self.fault_code:
             self.clear()
-            act = ACT_CLEAR
+            act = _ACT_CLEAR
         elif self.idle():
             self.preset_idx = (self.active_preset() + 1) % NPRESETS
             self.push_ev(EV_PRESET, self.preset_idx, 0, 0)
-            act = ACT_PRESET
+            act = _ACT_PRESET
         else:
-            act = ACT_REFUSED
+            act = _ACT_REFUSED
         self.push_ev(EV_BUTTON, 2, act, 0)
         return act
 

@@ -13,7 +13,7 @@
         hand.release(wait=True)
 
 Units are the CLI's: forces in newtons (``forces_n``), ``set`` values in the firmware's integer units
-(``softhand set --list``). Records are the wire protocol's dicts (softhand_shared.protocol.decode_telemetry):
+(``softhand set --list``). Records are the wire protocol's dicts (softhand_shared.teledecode.decode_telemetry):
 ``seq``, ``t_ms``, ``hand_state``, ``fault_code``, ... and ``fingers`` (3 dicts: ``angle_cdeg``, ``fc_mN``,
 ``target_mN``, ``duty_u16`` ...). Errors are softhand.link's: BoardError (the board refused: wrong state,
 out of range), ProtocolMismatch, BoardTimeout / NotRunning, PortError, LineNoise; ValueError for bad

@@ -5,7 +5,7 @@ that blocks on a full output buffer would miss its 5 ms control deadline) and no
 lost while the caller is busy. It sorts every line:
 
 - ``OK <cmd> {json}`` / ``ERR <cmd> <code> <message>``: replies, consumed by :meth:`Board.command`;
-- ``T,...*CRC``: telemetry, decoded by ``softhand_shared.protocol.decode_telemetry`` into a record dict
+- ``T,...*CRC``: telemetry, decoded by ``softhand_shared.teledecode.decode_telemetry`` into a record dict
   and queued for :meth:`Board.records` (unbounded queue: a recording must not drop records);
 - ``EV {json}``: events, appended to :attr:`Board.events` (and queued in order with the records);
 - anything else (REPL banner, prompts, tracebacks): kept in :attr:`Board.other_lines`, and used to tell
@@ -34,7 +34,7 @@ import time
 
 import serial
 
-from softhand_shared import protocol
+from softhand_shared import protocol, teledecode
 
 SEQ_MOD = 1 << 24          # telemetry seq counts modulo 2**24 (DESIGN.md)
 MAX_LINE = 160             # host -> board line limit in bytes, without the newline (DESIGN.md)
@@ -82,7 +82,7 @@ class LineNoise(LinkError):
 def crc16_ccitt_false(data, crc=0xFFFF):
     """CRC-16/CCITT-FALSE of all of ``data`` (bytes): the wire protocol's one implementation,
     ``protocol.crc16``, for callers holding bytes rather than a buffer and a length. Used to tell a CRC
-    failure from a malformed line when ``protocol.decode_telemetry`` rejects one (both are a ValueError)."""
+    failure from a malformed line when ``teledecode.decode_telemetry`` rejects one (both are a ValueError)."""
     return protocol.crc16(data, len(data), crc)
 
 
@@ -270,7 +270,7 @@ class Board:
     def _line(self, line):
         if line.startswith("T,"):
             try:
-                rec = protocol.decode_telemetry(line)
+                rec = teledecode.decode_telemetry(line)
             except ValueError:
                 key = "crc_errors" if classify_bad_telemetry(line) == "crc" else "bad_lines"
                 self.stats[key] += 1
@@ -539,7 +539,7 @@ class Board:
 
     # -- telemetry stream ------------------------------------------------------------------------
     def records(self, timeout=2.0, duration=None, events=False):
-        """Iterate over decoded telemetry records (dicts from ``protocol.decode_telemetry``) in
+        """Iterate over decoded telemetry records (dicts from ``teledecode.decode_telemetry``) in
         arrival order, including those queued while commands ran.
 
         With ``events=True`` yields ``("T", record)`` and ``("EV", event)`` tuples instead.

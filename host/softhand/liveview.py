@@ -25,7 +25,7 @@ from rich.text import Text
 
 from softhand import hints
 from softhand.records import finger_list as _finger_list
-from softhand_shared import protocol
+from softhand_shared import protocol, teledecode
 from softhand_shared.version import FW_VERSION
 
 TREND_S = 10.0            # the F_c sparkline covers the last 10 s of board time
@@ -67,7 +67,7 @@ class MonitorModel:
         self.arrivals = collections.deque()                       # host times (s) over rate_window_s
 
     def feed(self, kind, item, now=None):
-        """One stream item: ``("T", record)`` (protocol.decode_telemetry's dict, or a recorder CSV row)
+        """One stream item: ``("T", record)`` (teledecode.decode_telemetry's dict, or a recorder CSV row)
         or ``("EV", event)``. ``now``: host time in s (default time.monotonic())."""
         if kind == "EV":
             if item.get("ev") == "fault":
@@ -396,7 +396,7 @@ def model_from_lines(lines, **kw):
     m = MonitorModel(**kw)
     for now, line in lines:
         m.stats["records"] = m.stats.get("records", 0) + 1
-        m.feed("T", protocol.decode_telemetry(line), now)
+        m.feed("T", teledecode.decode_telemetry(line), now)
     return m
 
 

@@ -50,7 +50,7 @@ import math
 import time
 
 from softhand_shared import protocol as P
-from softhand_shared.protocol import TELE_FINGER, TELE_HEAD
+from softhand_shared.teledecode import TELE_FINGER, TELE_HEAD
 
 # Standard atmosphere (ISO 2533, sea level), Pa. The board's ASDX sensors measure gauge pressure; a
 # sensor_msgs/FluidPressure is absolute, so the recording adds this constant (the lab's real air

@@ -20,7 +20,7 @@ Lines starting with ``#`` are comments (``numpy.genfromtxt(..., comments="#")`` 
 recording ended) are comment lines in arrival order. Units are those of the wire protocol and are in the
 column names (``*_cdeg``, ``*_mN``, ``*_u16``; ``*_raw`` are ADC counts, ``press_raw`` -1 = no sensor);
 ``host_time_s`` is the host's wall clock (UNIX seconds) when the record was received; the other columns
-are the wire record's fields in wire order (``softhand_shared.protocol.TELE_HEAD``, then
+are the wire record's fields in wire order (``softhand_shared.teledecode.TELE_HEAD``, then
 ``TELE_FINGER`` per finger prefixed ``f1_`` .. ``f3_``; ``preset`` -1 = targets given as numbers).
 
 Durability: rows are buffered in memory and written to the OS at least every ``flush_s`` (0.5 s at most)
@@ -35,7 +35,7 @@ import json
 import os
 import time
 
-from softhand_shared.protocol import TELE_FINGER as FINGER_FIELDS, TELE_HEAD as HAND_FIELDS
+from softhand_shared.teledecode import TELE_FINGER as FINGER_FIELDS, TELE_HEAD as HAND_FIELDS
 COLUMNS = ("host_time_s",) + HAND_FIELDS + tuple(
     "f%d_%s" % (i, f) for i in (1, 2, 3) for f in FINGER_FIELDS)
 

@@ -4,7 +4,7 @@ FINGER_FIELDS = ("state", "status", "angle_cdeg", "fm_mN", "fi_mN", "fc_mN", "ta
 
 
 def finger_list(rec):
-    """The 3 per-finger dicts of a record: its ``fingers`` (protocol.decode_telemetry) or, for a recorder
+    """The 3 per-finger dicts of a record: its ``fingers`` (teledecode.decode_telemetry) or, for a recorder
     CSV row, built from the flat ``f<i>_<field>`` columns."""
     fs = rec.get("fingers")
     if fs is not None:

@@ -87,11 +87,8 @@ USAGE = {
 }
 
 # Telemetry record layout.
-TELE_HEAD = ("seq", "t_ms", "hand_state", "fault_code", "fault_finger", "preset")
-TELE_FINGER = ("state", "status", "angle_cdeg", "fm_mN", "fi_mN", "fc_mN", "target_mN", "duty_u16",
-               "bend_raw", "force_raw", "press_raw")
+# (field names, wire order: softhand_shared.teledecode.TELE_HEAD / TELE_FINGER; host side only)
 TELE_NFIELDS = 6 + 3 * 11
-TELE_SEQ_MOD = 1 << 24
 # Indices into the vals array the board fills: head field h at TH_<h>; finger n (1..3) field f at
 # TELE_FINGER_BASE + (n - 1) * TELE_FINGER_STRIDE + TF_<f>.
 TH_SEQ = 0
@@ -126,11 +123,6 @@ _CR = const(0x0D)
 _ZERO = const(0x30)
 _VLIM = const((1 << 30) - 1)
 _HEX = b"0123456789ABCDEF"
-
-
-def tele_index(finger, field):
-    """Index in the telemetry vals array of ``field`` (a TELE_FINGER name) of finger 1..3."""
-    return TELE_FINGER_BASE + (finger - 1) * TELE_FINGER_STRIDE + TELE_FINGER.index(field)
 
 
 # ------------------------------------------------------------------------------------------ CRC-16
@@ -206,7 +198,7 @@ class TelemetryEncoder:
         """Write ``T,...*XXXX\\n`` for vals (array('i') or list of TELE_NFIELDS ints) into self.buf.
 
         Returns the record's length in bytes. vals[TH_SEQ] is taken modulo 2**24; every value is clamped to
-        +-(2**30 - 1). Values in mN, cdeg, u16 as named in TELE_HEAD / TELE_FINGER; press_raw -1 = no sensor.
+        +-(2**30 - 1). Values in mN, cdeg, u16 as named in teledecode.TELE_HEAD / TELE_FINGER; press_raw -1 = no sensor.
         An array('i') goes through the viper encoder where the port has one (_native.tele_encode, ~20x
         faster on a Cortex-M0); anything else, or a port without viper, through encode_py, the reference.
         """
@@ -278,94 +270,6 @@ class TelemetryEncoder:
         """encode() and return the record as a new bytes object (host/tests convenience; allocates)."""
         n = self.encode(vals)
         return bytes(self.buf[:n])
-
-
-def _hexval(c):
-    if 0x30 <= c <= 0x39:
-        return c - 0x30
-    if 0x41 <= c <= 0x46:
-        return c - 0x37
-    if 0x61 <= c <= 0x66:
-        return c - 0x57
-    return -1
-
-
-def _dec_field(f, k):
-    n = len(f)
-    i = 1 if n and f[0] == _MINUS else 0
-    if n - i < 1 or n - i > 10:
-        raise ValueError("telemetry: field %d is not an integer" % k)
-    v = 0
-    while i < n:
-        c = f[i] - _ZERO
-        if c < 0 or c > 9:
-            raise ValueError("telemetry: field %d is not an integer" % k)
-        v = v * 10 + c
-        i += 1
-    return -v if f[0] == _MINUS else v
-
-
-def decode_telemetry(line):
-    """Decode one telemetry record (bytes; trailing "\\r\\n" allowed) into a dict:
-
-    {"seq", "t_ms", "hand_state", "fault_code", "fault_finger", "preset", "fingers": [{TELE_FINGER: int} x 3]}.
-    Raises ValueError (and nothing else, whatever the input) for a line that is not a record, a bad or
-    missing checksum, a wrong field count or a field that is not a plain decimal integer.
-    """
-    if isinstance(line, str):
-        try:
-            line = line.encode("utf-8")
-        except Exception:
-            raise ValueError("telemetry: not encodable text")
-    elif not isinstance(line, (bytes, bytearray, memoryview)):
-        raise ValueError("telemetry: expected bytes")
-    b = bytes(line)
-    n = len(b)
-    while n and (b[n - 1] == _NL or b[n - 1] == _CR):
-        n -= 1
-    if n < 2 or b[0] != _T or b[1] != _COMMA:
-        raise ValueError("telemetry: not a record (must start with 'T,')")
-    if n > TELE_MAX_LINE:
-        raise ValueError("telemetry: record too long")
-    star = b.rfind(b"*", 0, n)
-    if star < 0 or n - star != 5:
-        raise ValueError("telemetry: missing '*' and 4-digit checksum")
-    want = 0
-    for j in range(star + 1, n):
-        h = _hexval(b[j])
-        if h < 0:
-            raise ValueError("telemetry: checksum is not hex")
-        want = (want << 4) | h
-    got = crc16(b, star)
-    if want != got:
-        raise ValueError("telemetry: checksum mismatch (record %04X, computed %04X)" % (want, got))
-    fields = b[2:star].split(b",")
-    if len(fields) != TELE_NFIELDS:
-        raise ValueError("telemetry: %d fields, expected %d" % (len(fields), TELE_NFIELDS))
-    vals = [_dec_field(fields[k], k) for k in range(TELE_NFIELDS)]
-    if not 0 <= vals[0] < TELE_SEQ_MOD:
-        raise ValueError("telemetry: seq out of range")
-    out = {}
-    for k in range(6):
-        out[TELE_HEAD[k]] = vals[k]
-    fingers = []
-    for f in range(3):
-        base = TELE_FINGER_BASE + f * TELE_FINGER_STRIDE
-        d = {}
-        for k in range(TELE_FINGER_STRIDE):
-            d[TELE_FINGER[k]] = vals[base + k]
-        fingers.append(d)
-    out["fingers"] = fingers
-    return out
-
-
-def telemetry_values(rec):
-    """Inverse of decode_telemetry: the list of TELE_NFIELDS ints in wire order (for encoders and tests)."""
-    vals = [rec[h] for h in TELE_HEAD]
-    for f in rec["fingers"]:
-        for k in TELE_FINGER:
-            vals.append(f[k])
-    return vals
 
 
 # ---------------------------------------------------------------------------------------- commands

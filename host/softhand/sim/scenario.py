@@ -145,7 +145,7 @@ class _Run:
         self.lock = threading.Lock()
 
     def reader(self, proc, ack_fd):
-        from softhand_shared import protocol
+        from softhand_shared import protocol, teledecode
         for raw in iter(proc.stdout.readline, b""):
             line = raw.decode("utf-8", "replace").rstrip("\r\n")
             if line.startswith("#SIMHOST "):
@@ -167,7 +167,7 @@ class _Run:
                 continue
             if line.startswith("T,"):
                 try:
-                    rec = protocol.decode_telemetry(raw)
+                    rec = teledecode.decode_telemetry(raw)
                 except ValueError:
                     self.tele_bad += 1
                     continue

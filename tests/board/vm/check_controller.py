@@ -2,7 +2,7 @@
 import json
 
 import rigkit
-from softhand_shared import protocol as P
+from softhand_shared import protocol as P, teledecode as TD
 
 TMP = "/tmp"
 
@@ -13,7 +13,7 @@ def check_step_fills_the_telemetry_record():
     t = r.ctl.tele
     assert len(t) == P.TELE_NFIELDS and r.ctl.steps == 20
     assert t[P.TH_HAND_STATE] == P.STATE_IDLE
-    assert t[P.tele_index(1, "bend_raw")] == r.ctl.hand.fingers[0].sense.bend_raw > 0
+    assert t[TD.tele_index(1, "bend_raw")] == r.ctl.hand.fingers[0].sense.bend_raw > 0
 
 
 def check_boot_event_names_firmware_and_calibration():

@@ -1,7 +1,7 @@
 """telemetry.py: one record per step into protocol.TELE_NFIELDS ints, in the DESIGN's layout."""
 from array import array
 
-from softhand_shared import protocol as P
+from softhand_shared import protocol as P, teledecode as TD
 from softhand_fw import telemetry
 
 
@@ -40,11 +40,11 @@ def check_layout():
     assert v[P.TH_HAND_STATE] == P.STATE_FORCE and v[P.TH_FAULT_CODE] == P.FAULT_LEAK
     assert v[P.TH_FAULT_FINGER] == 2 and v[P.TH_PRESET] == 1
     for i in range(3):
-        assert P.tele_index(i + 1, "fc_mN") == P.TELE_FINGER_BASE + i * P.TELE_FINGER_STRIDE + P.TF_FC_MN
-        assert v[P.tele_index(i + 1, "fc_mN")] == 1000 + i
-        assert v[P.tele_index(i + 1, "duty_u16")] == 20000 + i
-        assert v[P.tele_index(i + 1, "target_mN")] == 1000 * (i + 1)
-        assert v[P.tele_index(i + 1, "press_raw")] == -1
+        assert TD.tele_index(i + 1, "fc_mN") == P.TELE_FINGER_BASE + i * P.TELE_FINGER_STRIDE + P.TF_FC_MN
+        assert v[TD.tele_index(i + 1, "fc_mN")] == 1000 + i
+        assert v[TD.tele_index(i + 1, "duty_u16")] == 20000 + i
+        assert v[TD.tele_index(i + 1, "target_mN")] == 1000 * (i + 1)
+        assert v[TD.tele_index(i + 1, "press_raw")] == -1
 
 
 def check_record_round_trips_through_the_wire_format():
@@ -52,7 +52,7 @@ def check_record_round_trips_through_the_wire_format():
     telemetry.fill(v, _hand(), 5, 42)
     enc = P.TelemetryEncoder()
     n = enc.encode(v)
-    rec = P.decode_telemetry(bytes(enc.buf[:n]))
+    rec = TD.decode_telemetry(bytes(enc.buf[:n]))
     assert rec["seq"] == 5 and rec["t_ms"] == 42
     assert rec["fingers"][2]["fc_mN"] == 1002 and rec["fingers"][0]["angle_cdeg"] == 4000
 
