@@ -162,13 +162,14 @@ def test_mip_installed_compiled_package_runs(tmp_path):
     """``python -m softhand.circuitpy mip-build`` output installed by mip: the firmware starts and its
     ``hello`` reports the package's version (the check ``softhand deploy`` makes too).
 
-    The VM gets 256 KB: this tests the package, not the heap budget (tests/test_fw_heap.py and
-    tests/test_host_deploy.py do that; at the simulator's default 192 KB the firmware currently runs out
-    of memory now and then, with either installer)."""
+    The VM gets the simulator's default 512 KB: this tests the package, not the heap budget
+    (tests/test_fw_heap.py on this VM and tests/test_arm_fw.py on the 32-bit build do that). At 256 KB the
+    virtual board (simulator ~75 KB + firmware + a command's garbage on a 64-bit VM) no longer answers
+    `hello` with either installer since the auto grasp, presets and 2-DOF PI were added."""
     from softhand import deploy
     out = tmp_path / "pkg"
     flash = tmp_path / "flash"
-    board = _board(flash, heapsize="256k")
+    board = _board(flash, heapsize="512k")
     dev = board.start()
     try:
         # compiled for the board it goes to, as `softhand deploy --mpy` does: its .mpy version and arch
@@ -184,7 +185,7 @@ def test_mip_installed_compiled_package_runs(tmp_path):
         board.stop()
     for dest, _ in manifest["urls"]:
         assert _sha(flash / dest) == _sha(out / dest), dest
-    hello = _power_up_hello(flash, "256k")
+    hello = _power_up_hello(flash, "512k")
     print("mip install (compiled): %d files in %.1f s; hello %s" % (len(manifest["urls"]), took, hello))
     assert hello["fw"] == _pkg()["version"]
     assert circuitpy.check_fw_version(hello, ROOT) is None
