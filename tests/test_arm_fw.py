@@ -90,7 +90,9 @@ def _alloc_phases():
     src = test_fw_alloc.SCRIPT
     a = src.index('phase(b"grasp plastic_cup"')
     b = src.index("phase(None, 2000)", a) + len("phase(None, 2000)")
-    return "for f in plant.fingers:\n    f.obj_cdeg = 3000\n" + src[a:b].replace("clk.us", "rig.clk.us") + "\n"
+    # test_fw_alloc's SCRIPT is %-formatted there ("%%d" stands for "%d"); here it is pasted in as it is
+    return ("for f in plant.fingers:\n    f.obj_cdeg = 3000\n" + src[a:b].replace("clk.us", "rig.clk.us")
+            .replace("%%", "%") + "\n")
 
 
 ALLOC = r"""

@@ -149,10 +149,10 @@ r = rig.cmd(b"target %%d %%d %%d" %% tuple(f.est.fc_mN for f in rig.fingers))
 assert r.startswith(b"OK"), r
 rig.live(20, collect_every=0)
 states = rig.states()
-from softhand_fw import hal
+from softhand_fw import hal_machine
 import time
 ctl = rig.ctl
-ctl.clock = hal.Clock(time)       # the firmware's own clock from here: QEMU's guest time
+ctl.clock = hal_machine.Clock(time)   # the firmware's own clock from here: QEMU's guest time
 ctl.started = 0
 ctl.set_tele(100)
 class StopRun(Exception):
@@ -162,7 +162,7 @@ END = time.ticks_add(ticks(), %d)
 fingers = rig.fingers
 FIRST = [-1, None]                # the first loop step where a finger left FORCE, and the fault codes then
 AT_END = [None, None]
-class Ser(hal.Serial):
+class Ser(hal_machine.Serial):
     # called once per loop iteration (Controller.run -> poll_serial)
     def read_into(self, buf):
         if FIRST[0] < 0:
@@ -174,7 +174,7 @@ class Ser(hal.Serial):
             AT_END[0] = rig.states()      # before run()'s finally vents the hand
             AT_END[1] = [g.fault_code for g in fingers]
             raise StopRun
-        return hal.Serial.read_into(self, buf)
+        return hal_machine.Serial.read_into(self, buf)
     def writable(self):       # the qemu port's poll never reports stdout writable; its UART always takes data
         return True
 steps0 = ctl.steps
