@@ -4,7 +4,7 @@ VENV      := .venv
 PY        := $(VENV)/bin/python
 STAMP     := $(VENV)/.installed-stamp
 
-.PHONY: venv test test-unit demo bench soak clean arm
+.PHONY: venv test test-unit lint demo bench soak clean arm
 
 venv: $(STAMP)
 
@@ -14,8 +14,12 @@ $(STAMP): requirements.txt pyproject.toml
 	$(PY) -m pip install -q --disable-pip-version-check --no-deps -e .
 	@touch $(STAMP)
 
-test: $(STAMP)
+test: lint
 	$(PY) -m pytest -n 2 --dist loadgroup $(PYTEST_ARGS)
+
+# ruff (config: pyproject.toml [tool.ruff]); part of make test, so CI lints every submission
+lint: $(STAMP)
+	$(VENV)/bin/ruff check .
 
 # The edit-run loop: the tests that mirror the source (tests/board, tests/shared: each module's checks on
 # CPython and on the MicroPython VM) and the import-layer rules; no simulator, no pty: well under a minute.

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 # boot.py: runs at every reset, must return quickly. First thing: every valve pin low = valve closed =
 # finger vented (the VQ110U is normally closed and vents its outlet when off), so after a power-up, a
 # watchdog reset or machine.reset() no finger stays inflated, whatever main.py does next.

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 # boot.py for CircuitPython (copied to CIRCUITPY/boot.py by `softhand deploy --circuitpy PATH`).
 # Runs once at power-up or hard reset, before USB starts; must return quickly.
 #

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 # code.py: CircuitPython's main.py. Starts the softhand controller at power-up and after every reload,
 # unless the button is held (safe boot), exactly as board/main.py does on MicroPython.
 #

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 # main.py: start the softhand controller at power-up, unless the button is held (safe boot).
 #
 # Safe boot: hold the button while the board powers up (or resets): main.py prints a message and returns,

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 # MicroPython frozen manifest: the softhand firmware and the shared package, frozen into a board's flash.
 #
 #   make -C ports/rp2 BOARD=RPI_PICO FROZEN_MANIFEST=/abs/path/to/softhand/board/manifest.py

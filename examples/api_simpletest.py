@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """softhand Python API, simplest test: a simulated hand grasps a rigid object, streams and records
 telemetry, releases. Runs as it is (no hardware): ``python examples/api_simpletest.py [OUT.mcap]``.
 With a real board, replace ``softhand.Hand.sim(...)`` by ``softhand.Hand("/dev/ttyACM0")``.

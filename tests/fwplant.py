@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """A minimal, integer-only hand plant and fake hardware objects for the firmware's closed-loop tests.
 
 Runs on the MicroPython VM and on CPython. It is NOT the project's simulator (host/softhand/sim): just
@@ -357,8 +358,6 @@ def compile_mpy(dest):
     """CPython only: mpy-cross (for the x64 unix VM) the firmware, the shared package and this plant into ``dest`` (a folder laid
     out like a board's /lib) and return it. A board runs .mpy files: compiling the sources on the device
     needs more heap than the 128 KB the firmware must fit in (the compiler's transient peak)."""
-    import subprocess
-    import sys
     from pathlib import Path
     root = Path(__file__).resolve().parents[1]
     dest = Path(dest)

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Fault-injection harness on tests/fwplant (runs on the MicroPython VM and on CPython): test_rel_faults.py.
 
 ``run_case(case)`` -> dict: builds a Rig with a calibrated hand, brings it to the case's phase (idle,

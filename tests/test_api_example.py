@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Issue 17: the Python API's runnable example (examples/api_simpletest.py) runs as a user runs it,
 against a simulated hand it starts itself (softhand.Hand.sim), and its recording reads back."""
 import subprocess

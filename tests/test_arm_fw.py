@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """The firmware on a 32-bit ARM MicroPython (issue 13): QEMU's Cortex-M0 (ARMv6-M, the RP2040's instruction
 set) running MicroPython's qemu port with the firmware frozen in (tools/arm/build.py, ``make arm``).
 
@@ -18,7 +19,6 @@ a checkout or the tarball, default ../shared/vendor/). The build is made once pe
 build/arm/ across sessions); the group runs on one xdist worker. QEMU runs without -icount here (faster;
 no test judges time).
 """
-import json
 import sys
 from pathlib import Path
 

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """The simulator-side benchmark code RUNS (tools/bench_sim.py, bench_acc.py, bench_tele.py, bench.py):
 one calibration, one small run of every thesis protocol, 2 s of telemetry, and the report writer on
 the accuracy section. Sizes are the smallest that exercise each code path; figures are not judged here

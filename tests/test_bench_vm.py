@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """The board-side benchmark code RUNS (tools/bench_vmcost.py, tools/bench_vm/*): small sizes, no figures checked.
 
 What is checked is that each measurement produced what it claims to measure (a step count, a heap figure,

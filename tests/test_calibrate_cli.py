@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """`softhand calibrate fit|predict|flash` through softhand.cli.main, on files; predict vs the board's evaluator
 on the real MicroPython VM. Budget: ~10 s (one VM run).
 """
@@ -9,7 +10,7 @@ import pytest
 
 from softhand import calibrate, cli
 from softhand_shared import calib as calibmod
-from softhand_shared import fixedpoint, sensors
+from softhand_shared import fixedpoint
 from test_fit_recovery import CURVES, NOISE_N, bump_curve, sweep_angles
 from vmrun import run_vm
 

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """`softhand calibrate record|fit|flash|bend` through the real serial path (pyserial on a pseudo-terminal)
 against a scripted board that speaks DESIGN.md's wire protocol and sweeps a finger whose internal force is a
 known curve. The same commands against the real firmware on the simulated hand are in test_calibrate_sim.py.
@@ -7,7 +8,6 @@ import json
 import os
 import select
 import threading
-import time
 import tty
 
 import numpy as np

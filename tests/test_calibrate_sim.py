@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """The whole calibration (thesis 4.3) against the real firmware on the simulated hand, through the real serial
 path: `softhand calibrate bend`, `force`, `record`, `fit`, `flash`, `predict` via softhand.cli.main with pyserial
 on the VirtualBoard's pty, the world's jig and known loads driven through its control FIFO.

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """CircuitPython's boot.py (board/boot_circuitpy.py) and code.py (board/code.py) on the VM with tests/cpfake.
 
 boot.py drives every valve pin low and leaves CIRCUITPY read-only to code unless the drive holds a

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """The firmware on its CircuitPython backend (hal_circuitpy + tests/cpfake) under the real MicroPython VM.
 
 The closed-loop grasp runs twice, in two VM processes, against the same plant (tests/fwplant): once on

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """CircuitPython deployment on the host: ``softhand deploy --circuitpy`` and ``calibrate flash --circuitpy``.
 
 A CIRCUITPY drive is a folder with boot_out.txt (what CircuitPython writes at every start); the firmware

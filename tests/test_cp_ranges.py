@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """hal_circuitpy's tick arithmetic stays within a 32-bit port's small ints (+-2**30), operands included.
 
 The unix VM has 63-bit small ints, so a constant like 2**30 (a heap-allocated big int on a 32-bit

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """The closed-loop grasp on the simulated hand (the World of host/softhand/sim) on the CircuitPython backend.
 
 Same runner (softhand.sim.scenario.run_scenario), same World, same scenario as
@@ -9,7 +10,6 @@ digitalio/keypad/supervisor/microcontroller modules backed by the World's pins, 
 The calibration is made once the product way (S.auto_calibration) and used by both backends.
 """
 import json
-import os
 from pathlib import Path
 
 import pytest

@@ -1,8 +1,8 @@
+# SPDX-License-Identifier: MIT
 """The demo: its metrics on synthetic logs with known answers, and a reduced end-to-end run (``--quick``)
 on the virtual board (deploy with mpremote, calibrate, sweep, fit, flash, grasp, lift, rotate, release)."""
 import json
 import math
-import os
 import subprocess
 import sys
 from pathlib import Path

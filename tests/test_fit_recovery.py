@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """softhand.fit on data generated from known curves (thesis 3.3.2 / 5.3): recovery, BIC, plausibility, fixed point.
 
 The sweeps imitate the thesis's calibration (4.3): angle going 0 -> 130 deg and back, repeated, with the

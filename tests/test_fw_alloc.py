@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """The whole hand's control step allocates nothing: >= 10,000 steps under micropython.heap_lock() on the VM.
 
 The steps cover every finger state (approach, force/holding with both force controllers (ctl 0 and 1,

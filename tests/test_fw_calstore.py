@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Calibration storage: validated at boot, atomic replace, last good one kept, power cut at ANY point of a
 write leaves the old or the new calibration, never a broken one (board/softhand_fw/calstore.py)."""
 import json

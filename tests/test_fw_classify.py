@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Issue 16: the object classifier (board/softhand_fw/classify.py) on CPython and the MicroPython VM.
 
 The same script runs on both: the decision rule over a grid of cues, the per-class targets over force

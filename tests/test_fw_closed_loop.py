@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Closed-loop behaviour of the real firmware on the MicroPython VM against tests/fwplant.py.
 
 One VM run (module fixture) plays every scenario and reports figures; each test checks one claim:

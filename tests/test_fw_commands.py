@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Every host command of DESIGN "Wire protocol" against the real controller: OK replies with their JSON,
 clear ERR replies (code and message), and refused commands change nothing (the whole status, params and
 valve duties compared before and after). Runs on CPython for speed; the same script's replies are then

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Contact detection (board/softhand_fw/contact.py): the threshold on F_c, measured from the lowest F_c since
 the approach began, so an FSR still reading a load it has just shed is not contact. The same script runs on
 CPython and on the MicroPython VM (integer inputs from an integer PRNG, so both see the same samples) and

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """diagnostics.py's open-FSR rule (ADC_RAIL on the force channel in FORCE), on the MicroPython VM.
 
 An FSR at the bottom rail while the finger presses (valve open, or bent to where F_i >= 0.3 N) is an open

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """The whole controller runs in a 128 KB MicroPython heap (`micropython -X heapsize=128k`).
 
 Deployed as on a board (.mpy files in /lib, see fwplant.compile_mpy), with a few-line fake of the pins
@@ -202,7 +203,7 @@ def test_controller_heap(tmp_path, heap, commit):
     top: that part is checked in 160 KB (the 64-bit VM's objects are about twice a 32-bit board's)."""
     import fwplant
     from softhand_shared import calib
-    lib = fwplant.compile_mpy(tmp_path / "lib")
+    fwplant.compile_mpy(tmp_path / "lib")
     cal = fwplant.test_calibration()
     (tmp_path / "calib.json").write_text(calib.dumps(cal))
     new = json.loads(json.dumps(cal))

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """The firmware's machine-code kernels (softhand_shared/_native.py) against their pure-Python references, on
 the real MicroPython VM (x64 native emitter): identical outputs on every input tried.
 

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """The force controller (pi.PI: ctl 0 = thesis parameterisation, ctl 1 = two-degree-of-freedom PI) on the real MicroPython VM and on CPython.
 
 One script runs on both and prints its figures as JSON; the two outputs must be identical (integer code:

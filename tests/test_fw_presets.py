@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Issue 16: presets stored on the board's flash (board/softhand_fw/presets.py, softhand_shared/presetfile.py).
 
 A power cut at any step of a preset write leaves the old or the new file, never a broken one (the same

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Every intermediate of the control step stays within +-2**30 (a 32-bit port's small ints).
 
 The VM here has 63-bit small ints, so an overflow would pass unnoticed there. Instead the step's modules
@@ -283,7 +284,6 @@ def test_closed_loop_grasps_stay_in_range(instrumented, tmp_path, ctl, settings)
 
 def test_random_counts_fuzz_whole_step(instrumented, tmp_path):
     """Any count on any channel, any time, with extreme calibrations and gains: still within range."""
-    import fwplant
     rng = random.Random(20190601)
     instrumented.paused = 1
     cals = _extreme_calibrations()[::3]

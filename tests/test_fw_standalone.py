@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Issue 5, firmware side, on the MicroPython VM: button, LED, host attach/detach, Ctrl-C, watchdog,
 safe boot and boot.py venting. The hand here is tests/fwplant.py driven by the real main loop
 (Controller.run) with a scripted serial link, so no host process is involved.

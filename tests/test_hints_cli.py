@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """First-run guidance (issue 20) as a newcomer meets it: the ``softhand`` CLI in a subprocess against a
 VirtualBoard (the unmodified firmware on the MicroPython VM) that has no calibration, and the live monitor
 on a pseudo-terminal. Every refusal's message names the command to run next."""
@@ -8,7 +9,6 @@ import re
 import select
 import signal
 import struct
-import subprocess
 import sys
 import time
 

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Every user command through the real serial path: the ``softhand`` CLI in a subprocess, pyserial on the
 VirtualBoard's pty, the unmodified firmware on the MicroPython VM.
 
@@ -11,10 +12,7 @@ import os
 import shutil
 import subprocess
 import sys
-import tempfile
-import threading
 import time
-from pathlib import Path
 
 import pytest
 

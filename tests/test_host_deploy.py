@@ -1,9 +1,9 @@
+# SPDX-License-Identifier: MIT
 """``softhand deploy`` with the real mpremote against a VirtualBoard (fresh flash, an older firmware, --mpy).
 
 The board is the product's virtual board (softhand.sim.vboard.VirtualBoard on the MicroPython VM).
 """
 import json
-import os
 import shutil
 import subprocess
 import sys

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """One-way layers (issue 18): no import cycle among the project's modules, and the layer rules.
 
 The imports of every module under board/, shared/ and host/ are read with ``ast`` (function-level imports

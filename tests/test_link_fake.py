@@ -1,10 +1,10 @@
+# SPDX-License-Identifier: MIT
 """softhand.link against a scripted fake board on a real pseudo-terminal (pyserial opens the pty's slave).
 
 The fake writes telemetry lines built here from DESIGN.md's wire format with an independent CRC, so
 these tests also check the shared decoder against the spec. The end-to-end tests against the real
 firmware on the virtual board are in test_host_*.py.
 """
-import json
 import os
 import select
 import threading

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """TelemetryRecorder and the monitor loop: nothing received is lost on Ctrl-C, unplug, board reset or a
 full disk (issue 7, host side). Uses the fake board of test_link_fake on a real pty."""
 import errno

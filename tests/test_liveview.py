@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """softhand monitor's live view (softhand.liveview) and the next-step hints (softhand.hints), issue 20.
 
 The view is rendered to rich's recording console at a fixed size from a recorded telemetry stream: wire
@@ -6,7 +7,6 @@ softhand.link (which decodes them and counts lost records and CRC errors), plus 
 table is checked against the firmware's own refusal messages (the controller on CPython, tests/fwplant).
 """
 import io
-import json
 import os
 import re
 import tty

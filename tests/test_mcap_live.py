@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Issue 17: MCAP recordings with ROS 2 messages, `softhand convert`, and the Foxglove live view, on a
 simulated hand (softhand.Hand.sim: the firmware .mpy on the MicroPython VM, nominal calibration, a rigid
 object).

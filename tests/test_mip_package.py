@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """MicroPython packaging: package.json for ``mpremote mip install``, and the version the board reports.
 
 - package.json must list every firmware file (a module missing from it would install a firmware that

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Tests mirror the source (issue 18): every firmware module has a test file of its own name.
 
 ``board/softhand_fw/<m>.py`` is tested by ``tests/board/test_<m>.py`` (new files; their checks run on CPython
@@ -35,3 +36,15 @@ def test_mirror_test_files_run_on_the_vm_too():
     for p in (ROOT / "tests" / "board").glob("test_*.py"):
         text = p.read_text()
         assert "pytest.mark.vm" in text or "dual.tests(" in text, p.name
+
+
+def test_every_source_file_carries_the_licence_tag():
+    # LICENSE is MIT; each file says so in its first lines (after a #! line), as SPDX asks
+    missing = []
+    for top in ("board", "shared", "host", "tests", "tools", "examples"):
+        for p in (ROOT / top).rglob("*.py"):
+            if "__pycache__" in p.parts or ".egg-info" in str(p):
+                continue
+            if "SPDX-License-Identifier: MIT" not in "".join(p.read_text().splitlines(True)[:2]):
+                missing.append(str(p.relative_to(ROOT)))
+    assert missing == []

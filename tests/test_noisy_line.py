@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Issue 17: a host that survives a noisy line. Random bytes (every value but 0x03, which is Ctrl-C, and
 without a newline at the end, so the firmware's line reader keeps a partial garbage line) go into a
 virtual board's port; the next `softhand status` must succeed at the first try, and a fresh session

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Reliability: bad calibration files are refused by the host before flashing and by the board at boot.
 
 BAD_FILES (21 kinds: truncated at 4 points, wrong checksum, schema, version, NaN / float / huge

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Reliability, bad input into the firmware's command path (issue 7 "Bad input: Commands").
 
 The REAL firmware controller (softhand_fw.app.build via tests/fwplant.Rig: the integer plant and fake
@@ -19,8 +20,6 @@ for that one command.
 """
 import copy
 import json
-import math
-import random
 import sys
 
 import pytest

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Reliability: sensor and pneumatic faults are detected in bounded time, reported, and vent the hand.
 
 Two plants drive the REAL firmware on the MicroPython VM:

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Reliability: power cut while a calibration is written (issue 7 "Faults").
 
 The real firmware on the MicroPython VM stores a calibration the way a host flashes one (``calib begin``,

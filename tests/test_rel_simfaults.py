@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Reliability: the simulator's own fault injection against the real firmware (issue 7 "Faults").
 
 Headless scenarios in virtual time (softhand.sim.scenario.run_scenario: the unmodified firmware .mpy on the
@@ -25,7 +26,6 @@ injection, the code and finger are right, an ``EV fault`` arrived, and from that
 duty is 0 (except a valve stuck open, which the board cannot close: it is reported). Detection times are
 printed. The VM gets a 512 KB heap: the subject is detection, the heap budget is test_fw_heap's.
 """
-import json
 
 import pytest
 

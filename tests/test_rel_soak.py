@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Reliability soak in make test: 100 grasp/release cycles of the firmware on the VM (tools/soak.py; the
 full 10,000 cycles run with ``make soak``). Varied objects (soft/medium/rigid, contact 10..60 deg, one in
 50 without an object) and targets (presets, random per-finger forces, target changes while holding).

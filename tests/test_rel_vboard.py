@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Reliability through the serial path: the virtual board (real pty, firmware .mpy on the VM, sim plant)
 holding a plastic cup while a host sends garbage; the host's telemetry decoder (link.Board) fed garbage.
 
@@ -10,8 +11,6 @@ holding a plastic cup while a host sends garbage; the host's telemetry decoder (
    mixed with valid telemetry lines, in random chunkings, on a fake serial object: no exception, every
    valid record decoded exactly once and in order, every other T-line counted as a crc error or bad line.
 """
-import json
-import os
 import random
 import time
 
@@ -28,7 +27,6 @@ pytestmark = pytest.mark.xdist_group("rel_vboard")   # one cup board (module fix
 
 @pytest.fixture(scope="module")
 def cup_board(tmp_path_factory):
-    from softhand import calibrate
     from softhand.sim import scenario
     from softhand.sim.vboard import VirtualBoard
     from softhand_shared import calib

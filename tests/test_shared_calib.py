@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """softhand_shared.calib on CPython: CRC-32, canonical text, validation reasons, robust loading (issue 7)."""
 import binascii
 import copy

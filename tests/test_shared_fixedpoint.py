@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """softhand_shared.fixedpoint on CPython: accuracy of the integer F_i polynomial, the +-2**30 range proof,
 integer helpers. (The same code under heap_lock on the MicroPython VM: test_shared_vm.py.)"""
 import random

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """softhand_shared.protocol on CPython: CRC-16, telemetry encode/decode, command parsing, line assembly,
 and hypothesis fuzzing of the two decoders the outside world feeds (issue 7)."""
 import binascii

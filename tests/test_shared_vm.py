@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """softhand_shared on the real MicroPython VM: allocation-free hot paths under heap_lock, and byte-for-byte
 agreement with CPython (canonical text, checksums, CRCs, telemetry, command parsing, calibration reasons)."""
 import binascii

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Issue 16 on the simulated hand: `grasp auto` classifies each object kind and holds it with that class's
 targets; one button press on a freshly calibrated hand (the workflow's calibration makes `auto` the
 button's preset) does the same.

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """A simulator whose set-up fails must not leave a VM running on the host's own filesystem.
 
 (Seen during development: a truth path in a folder that did not exist made the set-up raise, the VM fell

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Free-space approaches on the simulated hand (no object): no contact may be detected and no fault raised.
 
 Calibrated as a user would (a free-space sweep of this hand, fitted by softhand.calibrate), then four

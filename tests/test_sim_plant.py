@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """The simulated hand's physics (host/softhand/sim/vm/simvm_plant.py), open loop, on CPython and on the VM.
 
 Each test drives the plant the way the valves would (duty_u16 per finger) and checks the behaviour the
@@ -6,12 +7,9 @@ Budget: ~10 s.
 """
 import importlib
 import json
-import math
 import sys
-from pathlib import Path
 
 import numpy as np
-import pytest
 
 from vmrun import SIMVM, run_vm
 
@@ -88,7 +86,6 @@ for ps, s in ((1, 1), (1, 2), (2, 1)):
 
 def test_same_seed_same_hand_on_cpython_and_vm():
     vm = [l for l in run_vm(DET_SCRIPT, path=[SIMVM], heapsize="256k", timeout=60).splitlines() if l.startswith("DET")]
-    ns = {}
     import io
     import contextlib
     buf = io.StringIO()

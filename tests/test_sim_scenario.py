@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Headless scenarios (softhand.sim.scenario.run_scenario): the runner itself, then the real firmware on the VM
 against the simulated hand, closed loop, with the thesis's protocols.
 

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """The simulated world on the real MicroPython VM: fake machine/time, virtual clock, events, resets, files.
 
 Each test puts a small main.py on a flash folder and boots it with vm/simvm_boot.py through
@@ -9,12 +10,10 @@ import resource
 import signal
 import subprocess
 import time
-from pathlib import Path
 
 import pytest
 
 from softhand.sim import vmproc, world_client
-from vmrun import SIMVM, run_vm
 
 pytestmark = [pytest.mark.vm, pytest.mark.timeout(120)]
 

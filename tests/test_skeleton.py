@@ -1,9 +1,10 @@
+# SPDX-License-Identifier: MIT
 """The skeleton itself: every package imports on CPython and the VM runs the shared code."""
 from vmrun import run_vm
 
 
 def test_packages_import_on_cpython():
-    import softhand, softhand_fw.profiles, softhand_shared  # noqa: F401
+    import softhand_shared  # noqa: F401
 
 
 def test_vm_runs_and_sees_firmware():

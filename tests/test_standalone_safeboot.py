@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Issue 5, safe boot on the simulated hand: the button held while the board powers up skips the
 controller, the valves stay vented and the REPL answers (the deployed firmware, on a VirtualBoard).
 The control case, with the button up, shows the same board starting the controller."""

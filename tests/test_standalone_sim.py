@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Issue 5 on the simulated hand: the firmware on the MicroPython VM, the button and no host at all.
 
 The scenario runner attaches nothing to the serial port until its closing `status` (``final_status``);

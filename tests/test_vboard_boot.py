@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Virtual board boot semantics: power-up / soft reset / hard reset, Ctrl-C, crashes, a program's own
 serial protocol. Driven by a plain pyserial connection (what a host program uses) and the real mpremote.
 """

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """``softhand sim`` and ``softhand sim run`` as a user runs them (subprocesses, each bounded)."""
 import json
 import os
@@ -5,7 +6,6 @@ import select
 import signal
 import subprocess
 import sys
-import time
 
 import pytest
 

@@ -1,7 +1,7 @@
+# SPDX-License-Identifier: MIT
 """Shared helpers for the virtual-board tests (no tests here): the real mpremote with a timeout, a raw
 serial probe with deadlines, and a board factory (the product VM side: vmproc + vm/simvm_boot.py).
 """
-import os
 import subprocess
 import sys
 import time

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """The repository's firmware on a VirtualBoard, deployed and driven as on a real board: the real mpremote
 copies it to a fresh flash, ``mpremote reset`` starts it, and its own serial protocol (hello, telemetry)
 runs on the same device as the REPL; Ctrl-C stops it, and mpremote still gets in while it runs.

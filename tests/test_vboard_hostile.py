@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Hostile user scripts against the virtual board (issue 19): whatever a script does to the VM's builtins,
 sys.modules, heap or console, a soft reset brings back a board whose firmware answers ``hello``.
 

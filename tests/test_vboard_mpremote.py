@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """The real mpremote (PyPI 1.29) against a VirtualBoard: every command issue 3 lists.
 
 One board for the whole module (start-up cost); every mpremote call has its own timeout.

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Output flow like a board's USB serial: no backlog for a host that connects late, nothing lost for a
 host that reads (the VM waits instead), and a VM that is never stalled by a host that went away."""
 import re

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """The supervisor itself never hangs and never spins: VMs that ignore SIGTERM, die at once, or cannot be
 started (stand-in processes via the ``launcher`` hook; no MicroPython needed)."""
 import io

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Unit checks of the virtual board's output fix-ups, fed in awkward chunkings (no VM, no pty)."""
 import os
 import random

@@ -1,4 +1,5 @@
 #!/usr/bin/env python3
+# SPDX-License-Identifier: MIT
 """`make bench`: measure the controller on the board's VM and the hand in the simulator; write BENCHMARKS.md
 and BENCHMARKS.json (every figure, the seeds, the commit).
 

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Fixed-point accuracy against float64 (tools/bench.py section 3).
 
 For a calibration fitted from a simulated free-space sweep (bench_sim.SimBench.calibrate), the sweep CSV

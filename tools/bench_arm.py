@@ -1,4 +1,5 @@
 #!/usr/bin/env python3
+# SPDX-License-Identifier: MIT
 """The firmware on a 32-bit ARM MicroPython: instructions per step and per stage, heap, overruns (issue 13).
 
     .venv/bin/python tools/bench_arm.py [--repo DIR] [--quick] [--json FILE] [--overrun-seconds S]

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Quality benchmarks on the simulated hand, with the thesis's protocols (chapter 5), for tools/bench.py.
 
 Every run is a headless scenario (softhand.sim.scenario.run_scenario): the unmodified firmware (.mpy, as
@@ -15,7 +16,6 @@ the object sits (e.g. contact angle for "several finger configurations").
 import json
 import math
 import shutil
-import tempfile
 import threading
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Telemetry throughput (tools/bench.py section 4): the virtual board in REAL time on its pseudo-terminal,
 read by the host's own link (softhand.link.Board.records, what `softhand monitor` records with).
 

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Board-side benchmarks on the real MicroPython VM: instruction counts, allocation, heap (tools/bench.py).
 
 - ``run_live(...)``: bench_vm/ctlbench.py task "live" (the simulator's plant running, a grasp held):
@@ -14,7 +15,6 @@
 Every function returns plain dicts; tools/bench.py formats them.
 """
 import json
-import os
 import re
 import shutil
 import subprocess

@@ -1,4 +1,5 @@
 #!/usr/bin/env python3
+# SPDX-License-Identifier: MIT
 """Soak test: thousands of grasp/release cycles of the real firmware on the MicroPython VM (issue 7 "Load").
 
 The firmware (.mpy, as deployed) runs against tests/fwplant (integer plant, virtual clock) in one VM process
@@ -24,7 +25,6 @@ Usage: ``python tools/soak.py [--cycles 10000] [--seed 1] [--json]``; exit 0 whe
 """
 import argparse
 import json
-import subprocess
 import sys
 import tempfile
 import time

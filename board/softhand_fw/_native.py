@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Viper (machine-code) twins of the firmware's per-finger checks and the telemetry fill, for ports with the
 native emitter (rp2, esp32: as softhand_shared._native, see DESIGN "Native code").
 

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """The controller: build it, step it, run it forever (main.py calls ``main()``).
 
 Public API (the simulator, benchmarks and the host's tests use it):

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Debounced push button polled from the control step (issue 5): short press and long press events.
 
 ``ButtonInput(hal_button)``.update(dt_ms) -> _EV_NONE, EV_SHORT or EV_LONG, allocation-free.
@@ -12,7 +13,6 @@
 """
 from softhand_shared import const
 
-from . import config
 
 # Constants of this stage only (named, with units; config.py holds the shared ones).
 _BUTTON_DEBOUNCE_MS = const(20)  # the raw level must agree for 20 ms to change the debounced state

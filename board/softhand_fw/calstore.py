@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Calibration storage on the board's flash: load + validate at boot, atomic replace with recovery.
 
 Files (``path`` is "/calib.json" on a board): ``path`` (the calibration in use), ``path + ".new"`` (a write

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Calibration store for CircuitPython: ``calib.json`` on the drive plus a copy in ``microcontroller.nvm``.
 
 CIRCUITPY is read-only to code (unless boot.py remounted it, and then the USB host cannot write it), so the

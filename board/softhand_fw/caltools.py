@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Calibration and bench commands: ``params``, ``sweep <1|2|3|all> <cycles>``, ``raw``, ``duty <finger> <u16>``
 (DESIGN "Wire protocol"). Loaded by commands.py for one of these commands and dropped after it, so a
 working hand's heap does not hold them. All of them work without a valid calibration (the thesis ran its

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Calibration upload over the wire: ``calib begin <nbytes> <crc32hex>``, ``calib data <hex>``, ``calib commit``,
 ``calib abort``, ``calib show`` (DESIGN "Wire protocol"). Loaded by commands.py only for an upload and dropped
 again after commit/abort/show, so its code does not sit in the heap of a hand that is just working.

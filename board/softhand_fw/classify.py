@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Object classification for the `auto` grasp (issue 16): what is in the hand, from the first ~400 ms of contact.
 
 ``decide(contact_cdeg, slope_cdeg_per_N) -> CLS_*`` is the decision rule (pure, integer, allocation-free);

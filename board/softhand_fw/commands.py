@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Host commands (DESIGN "Wire protocol"): one line in, one reply line out.
 
 ``Commands(ctl)``.handle(line_bytes) -> reply bytes (``OK <cmd> {json}`` or ``ERR <cmd|?> <code> <msg>``).
@@ -20,7 +21,6 @@ Runs in the main loop between control steps (it may allocate; the control step d
 | vent | every valve to 0 now (a fault stays latched) | |
 | calib begin <nbytes> <crc32hex> / data <hex> / commit / abort / show | calibration upload | busy, range, parse, calib, io |
 """
-import gc
 import json
 
 from softhand_shared import const, protocol

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Named constants of the firmware, with units in their names (DESIGN "Timing constants").
 
 Thesis numbers converted to the board's integer units: duty in duty_u16 (0..65535 = 0..100 %), force in mN,

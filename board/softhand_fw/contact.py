@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Contact detection on the estimated contact force (thesis 3.3.3 and 5.5).
 
 The thesis declares contact when F_c exceeds the finger's threshold (2 N, 0.4 N, 0.6 N for fingers 1-3,

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """The Controller: one object holding the whole hand, its I/O and the main loop (built by app.build()).
 
 See app.py for the public API. ``Controller(board, calib_path, fs, loaded)``: ``board`` a hal.Board; ``loaded`` is
@@ -5,7 +6,6 @@ See app.py for the public API. ``Controller(board, calib_path, fs, loaded)``: ``
 is imported so that the calibration schema code and the controller never have to share the heap.
 """
 import json
-from array import array
 
 from softhand_shared import const, protocol
 

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Plausibility diagnostics per finger: faults the plain limits (limits.py) cannot see (issue 7).
 
 ``check(finger, v, dt_ms)`` (``v = new()`` per finger) runs in the control step after limits.check_inputs and returns 0 or

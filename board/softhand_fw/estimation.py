@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Estimation stage: internal force F_i = h(theta) and contact force F_c = F_m - F_i (thesis 3.3, eq. 3.13).
 
 ``FingerModel``: one finger's calibrated parameters, copied out of /calib.json at boot or commit into plain

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """One finger's switching controller (thesis fig. 4.9 / 4.10), sensing to valve.
 
 ``Finger(index, sense, params)`` owns the stages of its signal path: sensing.FingerSensing (counts ->

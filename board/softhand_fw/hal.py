@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """The port boundary: which HAL backend this port uses, and the one ``Board`` built on it.
 
 The contract every backend fills in (names, signatures, units) is hal_api.py. Two backends:

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """The HAL contract: the names, signatures and units every backend provides (openbricks' ``interfaces.py``).
 
 Two backends fill it in: ``hal_machine`` (MicroPython's ``machine`` API, DESIGN "HAL") and ``hal_circuitpy``

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """CircuitPython backend of the HAL (issue 8): hal_api's contract on analogio, pwmio, digitalio, keypad.
 
 CircuitPython has no ``machine`` module; hal.backend() picks this module there (and in the MicroPython VM

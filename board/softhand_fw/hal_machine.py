@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """MicroPython backend of the HAL: the contract of hal_api.py on ``machine`` (Pin, ADC, PWM) and ``time``.
 
 Every name and signature is hal_api's (tests/board/test_hal_api.py checks it); what is particular to this

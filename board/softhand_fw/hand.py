@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """The whole hand: three fingers, presets and targets, calibration, hand state, faults and events.
 
 ``Hand(board, params)``; ``step(dt_us)`` runs every finger's control step (finger.py) and aggregates,

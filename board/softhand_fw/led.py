@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Status LED patterns (issue 5), one LED, allocation-free.
 
 A pattern is a 20-bit mask over a 2 s frame of 20 slots of 100 ms (bit k = slot k, 1 = on), repeated:
@@ -15,7 +16,6 @@ Presets count 1 = plastic_cup, 2 = paper_cup, 3 = eggshell, 4 = auto (protocol.P
 """
 from softhand_shared import const, protocol
 
-from . import config
 
 # Constants of this stage only (named, with units; config.py holds the shared ones).
 _LED_SLOT_MS = const(100)  # LED patterns are 20 slots of 100 ms (a 2 s frame); see led.py

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Limits that trip a fault: the finger (and then the hand) vents and latches FAULT until `clear`.
 
 Checked every step by ``Limits.check_inputs(finger, dt_ms)`` (before control) and
@@ -20,7 +21,6 @@ Allocation-free: counters are int attributes.
 """
 from softhand_shared import const, protocol
 
-from . import config
 
 # Constants of this stage only (named, with units; config.py holds the shared ones).
 _RAIL_MARGIN = const(64)  # counts within 64 of 0 or 65535 = at a rail

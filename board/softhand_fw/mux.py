@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """CD74HC4067 16-way analog multiplexer in front of one ADC pin (the Pico has only 3 ADC inputs).
 
 ``Mux(machine, clock, adc, sel_pins, settle_us)``: ``adc`` is the backend's AnalogIn on the SIG pin (hal.Board

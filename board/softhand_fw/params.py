@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Run-time tunable parameters (``set <key> <int>`` / ``get <key>`` / ``params``), with ranges.
 
 One ``Params`` object is shared by every finger; its attributes are plain ints read by the control step.

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Force controller: PI on the contact-force error (thesis eq. 3.15), in two parameterisations (param ``ctl``).
 
 One positional PI, sampled at the fixed control period T = config.CONTROL_PERIOD_US (r = target_mN,

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Named grasp presets stored on the board's flash (issue 16): ``/presets.txt``.
 
 The text format and its checks are softhand_shared.presetfile's (versioned, CRC-32); the file is written

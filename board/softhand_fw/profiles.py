@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Board profiles: which pin carries which logical channel.
 
 A channel is either an ``int`` (a native ADC-capable GPIO number) or ``("mux", n)``: channel ``n`` of a

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Sensing stage: ADC counts -> bend angle and measured force F_m for one finger (thesis 3.2).
 
 ``FingerSensing(bend_in, force_in, press_in, model)`` holds one finger's inputs (objects with read_u16)
@@ -14,7 +15,6 @@ Allocation-free; every intermediate within +-2**30 (see sensors.py). Where the p
 """
 from softhand_shared import const, sensors
 
-from . import config
 
 # Constants of this stage only (named, with units; config.py holds the shared ones).
 _PRESSURE_PMAX_PA = const(689476)  # ASDX 0..100 psi gauge full scale (softhand_shared._native.sense inlines it)

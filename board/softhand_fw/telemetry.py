@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Telemetry record: fills the array('i') of protocol.TELE_NFIELDS ints every control step.
 
 Layout (DESIGN "Wire protocol"): seq, t_ms, hand_state, fault_code, fault_finger, preset_idx, then per

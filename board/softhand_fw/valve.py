@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Valve driver: requested duty -> the duty_u16 actually written to the 60 Hz PWM (thesis 4.1.2).
 
 The SMC VQ110U needs ~3.5 ms to open (config.VALVE_OPEN_US) and ~2 ms to close; a pulse shorter than the

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Watchdog (issue 5): machine.WDT fed from a machine.Timer callback, never from the main loop directly.
 
 rp2 and esp32 watchdogs cannot be stopped once started, so a Ctrl-C into the REPL must not leave a WDT
@@ -16,7 +17,6 @@ use safe boot (button held at power-up) for long mpremote sessions.
 """
 from softhand_shared import const
 
-from . import config
 
 # Constants of this stage only (named, with units; config.py holds the shared ones).
 _WDT_TIMEOUT_MS = const(2000)  # rp2 allows up to 8388 ms; esp32 any

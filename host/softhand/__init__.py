@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """softhand host package: the ``softhand`` CLI, calibration fitting and the simulated hand.
 
 Python API: ``softhand.Hand(port)`` (softhand.api; ``softhand.Hand.sim()`` for a simulated hand).

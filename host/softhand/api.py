@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """The Python API for scripts and notebooks: ``softhand.Hand``.
 
 ::

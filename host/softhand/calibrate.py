@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """``softhand calibrate``: the thesis's system-calibration phase (4.3) on the host, against a board.
 
 Subcommands (exit codes as softhand.cli: 0 ok, 1 bad input / failed check, 2 usage, 3 board or link error):

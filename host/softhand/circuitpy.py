@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Install the firmware on a board: CircuitPython drive copies and the MicroPython ``mip`` package.
 
 Two ways onto a board besides ``softhand deploy`` over the REPL (issue 8):

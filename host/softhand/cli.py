@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """The ``softhand`` command line.
 
 Each command group lives in its own module and registers itself through ``add_parser(subparsers)``;

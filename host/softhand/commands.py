@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """User-facing board commands: deploy, status, grasp, release, clear, set, monitor, demo.
 
 Every command takes ``--port PORT`` (default: ``$SOFTHAND_PORT``) and ``--help``. Exit codes:
@@ -15,7 +16,6 @@ command prints what to run next, from the one table in softhand.hints.
 Forces are newtons on the command line and millinewtons on the wire; duty is shown in percent.
 ``--json`` output goes to stdout, messages and live views to stderr.
 """
-import argparse
 import contextlib
 import json
 import math

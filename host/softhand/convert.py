@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """``softhand convert IN.csv OUT.mcap``: a CSV recording as MCAP with ROS 2 messages (softhand.mcaplog).
 
 Every CSV row becomes a telemetry record on every channel (joint states, wrenches, pressures, valves,

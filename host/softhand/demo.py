@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """``softhand demo`` (``make demo``): the whole job on a virtual board, with no hardware.
 
 1. start a VirtualBoard with a fresh flash folder and a plastic cup in the world (thesis 5.8);
@@ -24,7 +25,6 @@ and shorter holds.
 """
 import json
 import math
-import os
 import shutil
 import sys
 import tempfile
@@ -340,7 +340,6 @@ def run_demo(out_dir, quick=False, speed=DEMO_SPEED, seed=1, plant_seed=7, cycle
     # first opens a valve (both logs carry the duty; truth every 5 ms = one control step)
     g = marks.get("grasp", 0) or 0
     rel = marks.get("release")
-    t_first = g / 1000.0
     off = clock_offset_ms([r for r in recs if r["t_ms"] >= g], truth)
     off = 0.0 if off is None else off
     summary["clock_offset_ms"] = round(off, 1)

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """``softhand deploy``: put the firmware on a board with the real mpremote, verify it, restart it.
 
 Layout on the board (DESIGN.md): ``/main.py``, ``/boot.py``, ``/lib/softhand_fw/*``,
@@ -21,7 +22,6 @@ Progress goes to stderr; ``--json`` prints a summary object on stdout.
 """
 import hashlib
 import json
-import os
 import re
 import subprocess
 import sys

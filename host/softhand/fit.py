@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Internal-force model fitting (thesis 3.3.2 and 5.3): pure NumPy, no board, no I/O.
 
 The FSR of a soft finger reads a force when the finger merely bends in free space: the internal force

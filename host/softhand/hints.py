@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """What to run next: the one table of hints every ``softhand`` command prints after a refusal (issue 20).
 
 A newcomer meets a few situations again and again: the board has no (or an invalid) calibration, a fault

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """The host's serial link to a softhand board (real or virtual), speaking DESIGN.md "Wire protocol".
 
 One background thread reads the port all the time, so the board's USB/pty buffer never fills (a board

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Live view: the recording's channels served over the Foxglove WebSocket protocol (``softhand monitor
 --foxglove [--ws-port 8765]``), for Foxglove or Lichtblick ("Open connection" -> Foxglove WebSocket ->
 ``ws://localhost:8765``).

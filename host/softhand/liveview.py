@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """The live view of ``softhand monitor`` on a terminal (issue 20), drawn with the ``rich`` library.
 
 - :class:`MonitorModel`: what the view shows, fed every telemetry record and event (``feed(kind, item,

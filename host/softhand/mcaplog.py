@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """MCAP recordings with ROS 2 message types (and the same channels for the live view), no ROS needed.
 
 Written with the PyPI packages ``mcap`` (container) and ``mcap-ros2-support`` (CDR encoding of ROS 2

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """PNG figures of an internal-force calibration, in the manner of the thesis's figs. 5.7-5.9.
 
 - ``bic.png``: BIC by degree per finger (fig. 5.7), the pick in red, the lowest-BIC degree circled,

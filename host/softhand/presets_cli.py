@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """``softhand presets``: list, add and remove the grasp presets stored on the board (issue 16).
 
 ``softhand presets [list]``, ``softhand presets add NAME --force F1,F2,F3`` (newtons), ``softhand presets

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Telemetry recorder: every decoded record to a CSV file, safely (MCAP: softhand.mcaplog; softhand.recording.open_recorder picks by file name).
 
 File format (one **wide row per record**, all three fingers on it, so a row is exactly one control-step
@@ -32,7 +33,6 @@ file keeps; further records raise :class:`RecorderError`.
 import datetime
 import errno
 import json
-import os
 import time
 
 from softhand_shared.teledecode import TELE_FINGER as FINGER_FIELDS, TELE_HEAD as HAND_FIELDS

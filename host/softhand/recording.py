@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """A recording by its file name: MCAP (softhand.mcaplog) or CSV (softhand.recorder).
 
 Its own module so that neither format's module imports the other (mcaplog uses recorder's file helpers).

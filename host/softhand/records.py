@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Telemetry records as the CLI and the live view read them (one place, so neither imports the other)."""
 
 FINGER_FIELDS = ("state", "status", "angle_cdeg", "fm_mN", "fi_mN", "fc_mN", "target_mN", "duty_u16")

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """The simulated world's truth log and its clock against the board's (used by the demo and by MCAP).
 
 Pure functions on files and lists; no simulator import, so recorders and the demo can both use them.

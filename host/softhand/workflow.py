@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """The calibration workflow a user runs on a new hand, as ONE library function (thesis 4.3, 5.1).
 
 ``softhand demo``, ``tools/bench.py`` and scenarios with ``"calibration": "workflow"``

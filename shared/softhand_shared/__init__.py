@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """What board and host must agree on: fixed-point format, calibration schema, wire protocol.
 
 Imported unchanged by the MicroPython firmware and the CPython host: keep it to the common subset

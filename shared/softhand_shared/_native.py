@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Viper (machine-code) versions of the shared hot loops, for MicroPython ports with the native emitter.
 
 ARMv6-M (RP2040, Cortex-M0): a constant outside 0..65535 that is not an 8-bit value shifted loads from a

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Calibration file ``/calib.json``: schema, canonical text, CRC-32 checksum, validation.
 
 Schema exactly as DESIGN.md "Calibration file": JSON, integers only (floats would not be identical on the

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Integer fixed point shared by the board's control step and the host.
 
 The internal-force model F_i = h(theta) (thesis section 3.3, eq. 3.10; fitted in section 5.3) is a monomial

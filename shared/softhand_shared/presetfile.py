@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Stored grasp presets (issue 16): the text of the board's ``/presets.txt``, for board and host alike.
 
 Format (ASCII lines ended by ``\\n``)::

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Wire protocol between host and board, exactly DESIGN.md "Wire protocol" (PROTOCOL_VERSION 1).
 
 Host -> board: one printable-ASCII line (0x20..0x7e, ended by "\\n", "\\r" ignored), at most MAX_LINE bytes,

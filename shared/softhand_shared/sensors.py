@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Integer sensing math shared by the board's control step and the host's calibration fitting.
 
 Path from ADC counts to the two per-finger measurements (thesis chapter 3.2):

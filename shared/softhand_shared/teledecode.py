@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Host side of the telemetry record (DESIGN "Wire protocol"): field names and the decoder.
 
 Never imported by the board (its heap is 128 KB): the board only encodes (protocol.TelemetryEncoder); the

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Versions the board reports in its ``hello`` reply (DESIGN "Wire protocol")."""
 from .protocol import PROTOCOL_VERSION  # noqa: F401  (re-export)
 

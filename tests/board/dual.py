@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """The same checks on CPython and on the real MicroPython VM (openbricks style), from real .py files.
 
 A module's checks live in ``tests/board/vm/check_<module>.py``: plain functions ``check_*()`` with bare

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """calstore_nvm.py: the CircuitPython calibration store: calib.json on the drive plus a copy in nvm.
 
 Tests board/softhand_fw/calstore_nvm.py: the checks of tests/board/vm/check_calstore_nvm.py, each on CPython, and all of

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """config.py: the shared named constants agree with each other and with the thesis numbers they encode.
 
 Tests board/softhand_fw/config.py: the checks of tests/board/vm/check_config.py, each on CPython, and all of

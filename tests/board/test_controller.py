@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """controller.py: the step, the telemetry record, events, the host link and the main loop's exit.
 
 Tests board/softhand_fw/controller.py: the checks of tests/board/vm/check_controller.py, each on CPython, and all of

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """finger.py: one finger's switching controller (thesis fig. 4.9/4.10): ramp, contact, PI hold, release.
 
 Tests board/softhand_fw/finger.py: the checks of tests/board/vm/check_finger.py, each on CPython, and all of

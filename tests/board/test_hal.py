@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """hal.py: the backend chooser and the one Board built on a backend from a profile.
 
 Tests board/softhand_fw/hal.py: the checks of tests/board/vm/check_hal.py, each on CPython, and all of

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Both HAL backends fill in hal_api.py's contract: the same names, with the same signatures.
 
 On CPython with ``inspect`` (the backends import their port modules only inside functions, so both

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """hal_machine.py: the MicroPython backend on machine.Pin/ADC/PWM (a fake machine) and time.
 
 Tests board/softhand_fw/hal_machine.py: the checks of tests/board/vm/check_hal_machine.py, each on CPython, and all of

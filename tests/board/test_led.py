@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """led.py: one LED's 2 s patterns for the hand's situations (issue 5).
 
 Tests board/softhand_fw/led.py: the checks of tests/board/vm/check_led.py, each on CPython, and all of

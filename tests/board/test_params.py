@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """params.py: the run-time tunables, their defaults (from config.py) and ranges.
 
 Tests board/softhand_fw/params.py: the checks of tests/board/vm/check_params.py, each on CPython, and all of

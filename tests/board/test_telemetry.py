@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """telemetry.py: one record per step into protocol.TELE_NFIELDS ints, in the DESIGN's layout.
 
 Tests board/softhand_fw/telemetry.py: the checks of tests/board/vm/check_telemetry.py, each on CPython, and all of

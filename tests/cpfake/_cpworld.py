@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """The hardware behind the fake CircuitPython modules in this folder (MicroPython VM only).
 
 The fake ``board``/``microcontroller``/``analogio``/``pwmio``/``digitalio``/``keypad``/``supervisor``/

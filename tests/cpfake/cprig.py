@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Boot the real firmware on its CircuitPython backend inside the MicroPython VM (test harness).
 
 ``boot(flash_dir, machine_obj, clock_obj)`` does what a CircuitPython board does at power-up, with the

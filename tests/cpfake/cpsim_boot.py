@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Start the simulated hand with CircuitPython's boot sequence: ``micropython cpsim_boot.py CFG.json``.
 
 The CircuitPython twin of host/softhand/sim/vm/simvm_boot.py, for the scenario runner

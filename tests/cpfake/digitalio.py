@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Fake ``digitalio``: DigitalInOut on the backend's machine.Pin."""
 import _cpworld as W
 

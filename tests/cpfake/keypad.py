@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Fake ``keypad``: Keys(pins, value_when_pressed=..., pull=...) with a debounced event queue.
 
 CircuitPython scans in the background every ``interval`` seconds (default 0.02) and queues an Event on

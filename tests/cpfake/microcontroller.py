@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Fake CircuitPython ``microcontroller``: pins, delay_us, nvm, watchdog, cpu, reset (see _cpworld)."""
 import _cpworld as W
 

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Fake ``storage``: remount("/", readonly) and getmount("/").readonly over the mounted CIRCUITPY folder.
 
 CircuitPython only allows remount in boot.py; here any time (tests call it where boot.py would).

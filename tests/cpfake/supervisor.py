@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Fake ``supervisor``: ticks_ms() wrapping at 2**29 (started near the wrap), runtime, reload."""
 import _cpworld as W
 

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Fake CircuitPython ``time``: sleep(seconds), monotonic(), monotonic_ns() on the backend's virtual clock.
 
 Deliberately no ticks_us/ticks_ms/sleep_us: CircuitPython's time has none, so firmware that used them

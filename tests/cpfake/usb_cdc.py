@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Fake ``usb_cdc``: ``console`` = a usb_cdc.Serial on the VM's stdin/stdout (non-blocking via poll).
 
 in_waiting / readinto / write / connected / timeout / write_timeout like CircuitPython's. ``data`` is

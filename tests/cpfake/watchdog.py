@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Fake ``watchdog``: WatchDogMode and WatchDogTimeout (the timer itself is microcontroller.watchdog)."""
 
 

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """softhand_shared's ``const``: written once, and MicroPython still folds every ``X = const(...)`` through it.
 
 Tests shared/softhand_shared/__init__.py. On the real VM a folded private constant (``_X = const(1)``) is

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """One version source (shared/softhand_shared/version.py): board, host, pyproject and package.json agree.
 
 Tests softhand_shared/version.py: FW_VERSION is what the firmware reports (``hello``'s ``fw``, on the

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Build MicroPython for QEMU's Cortex-M0 (``microbit``, ARMv6-M) with the softhand firmware frozen in.
 
     python tools/arm/build.py [--repo DIR] [--src PATH] [--out DIR] [--json]

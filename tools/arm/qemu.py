@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Run code on the QEMU Cortex-M0 MicroPython (tools/arm/build.py) through its raw REPL, with timeouts.
 
     with Board(info, icount_shift=0) as b:

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Benchmark driver that runs ON the MicroPython VM: ``micropython ctlbench.py CONFIG.json``.
 
 MICROPYPATH: tools/bench_vm, host/softhand/sim/vm (the simulator's fake machine/time + plant), board/, shared/.
@@ -282,7 +283,6 @@ def mem():
         encode(tele)
         if k % 50 == 0:
             gc.collect()
-            a0 = gc.mem_alloc()
             ctl.drain_events()
             a = gc.mem_alloc()
             if a > cmd_peak[0]:

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """FLOAT baseline of the firmware's control step, for the benchmarks only (never deployed).
 
 The same math and the same structure as board/softhand_fw (sensing -> estimation -> contact + PI + valve +

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """``softhand sim``: a virtual board on a pseudo-terminal; ``softhand sim run``: a headless scenario.
 
 ``softhand sim [--flash DIR] [--object KIND] [--plant-seed N] [--seed N] [--link PATH]

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Headless scenarios: the unmodified firmware on the MicroPython VM in virtual time (``softhand sim run``).
 
 ``run_scenario(scenario, flash_dir=None, timeout_s=None) -> result dict``; the formats are in DESIGN.md
@@ -145,7 +146,7 @@ class _Run:
         self.lock = threading.Lock()
 
     def reader(self, proc, ack_fd):
-        from softhand_shared import protocol, teledecode
+        from softhand_shared import teledecode
         for raw in iter(proc.stdout.readline, b""):
             line = raw.decode("utf-8", "replace").rstrip("\r\n")
             if line.startswith("#SIMHOST "):

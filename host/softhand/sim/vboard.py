@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """A virtual MicroPython board on a pseudo-terminal, driven by the real mpremote (issue 3, "The virtual board").
 
 Two pseudo-terminals:

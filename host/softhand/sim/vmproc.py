@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Start the simulated board's MicroPython VM: argv/env, config files, exit codes, a restart loop.
 
 Used by the headless scenario runner (softhand.sim.scenario) and by the pty supervisor (softhand.sim.vboard).

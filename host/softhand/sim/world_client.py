@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Send events to a running virtual board's world (pty mode): one JSON line per event into its control FIFO.
 
 ``send_event(fifo_path, {"do": "press_button", "hold_s": 0.2})``. Events (DESIGN.md "Simulator"):

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """app.py: build() picks the HAL backend once, loads the calibration through its store, builds the Board."""
 import fwplant
 import rigkit

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """button.py: debounced short and long presses from the raw button level (issue 5)."""
 import fakehw
 from softhand_fw.button import ButtonInput, EV_LONG, EV_SHORT

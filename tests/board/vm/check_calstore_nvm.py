@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """calstore_nvm.py: the CircuitPython calibration store: calib.json on the drive plus a copy in nvm."""
 import fwplant
 from softhand_shared import calib

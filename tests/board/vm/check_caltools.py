@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """caltools.py: params, sweep, raw and duty (the calibration and bench tools), with their refusals."""
 import rigkit
 from softhand_shared import protocol as P

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """calupload.py: calib begin/data/commit/abort/show over the wire, hex parsing, CRC-32 and length checks."""
 import fwplant
 import rigkit

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """config.py: the shared named constants agree with each other and with the thesis numbers they encode."""
 from softhand_fw import config
 

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """controller.py: the step, the telemetry record, events, the host link and the main loop's exit."""
 import json
 

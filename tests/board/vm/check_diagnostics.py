@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """diagnostics.py: plausibility faults the plain limits cannot see (issue 7): noise, stuck inputs, leak, valve."""
 from fakefinger import Finger
 from softhand_shared import protocol as P

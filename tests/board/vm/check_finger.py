@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """finger.py: one finger's switching controller (thesis fig. 4.9/4.10): ramp, contact, PI hold, release."""
 import rigkit
 from softhand_shared import protocol as P

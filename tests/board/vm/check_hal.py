@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """hal.py: the backend chooser and the one Board built on a backend from a profile."""
 import fwplant
 from softhand_fw import hal, hal_machine, profiles, mux

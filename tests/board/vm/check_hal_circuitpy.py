@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """hal_circuitpy.py: the CircuitPython backend's parts that need no board: ticks, sleeps, timers, serial."""
 from softhand_fw import calstore_nvm, hal_circuitpy as H
 

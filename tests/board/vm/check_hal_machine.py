@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """hal_machine.py: the MicroPython backend on machine.Pin/ADC/PWM (a fake machine) and time."""
 import fakehw
 from softhand_fw import calstore, hal_machine as H

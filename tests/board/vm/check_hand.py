@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """hand.py: three fingers, presets (F1 + F2 = F3), calibration gate, hand-wide faults and the event ring."""
 import rigkit
 from softhand_shared import protocol as P

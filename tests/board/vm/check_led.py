@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """led.py: one LED's 2 s patterns for the hand's situations (issue 5)."""
 import fakehw
 from softhand_shared import protocol as P

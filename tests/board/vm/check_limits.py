@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """limits.py: the plain limits that trip a fault (ADC rail, pressure, force ceiling, inflation time, max duty)."""
 from fakefinger import Finger
 from softhand_shared import protocol as P

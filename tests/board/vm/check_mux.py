@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """mux.py: a CD74HC4067 in front of one ADC: select lines, settle time, only changed lines written."""
 import fakehw
 from softhand_fw.mux import Mux, MuxChannel

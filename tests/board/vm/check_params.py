@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """params.py: the run-time tunables, their defaults (from config.py) and ranges."""
 from softhand_fw import config
 from softhand_fw.params import KEYS, Params

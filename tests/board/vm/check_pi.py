@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """pi.py: the PI on the contact-force error (thesis eq. 3.15) in duty_u16, with its clamps and anti-windup."""
 from softhand_fw import config
 from softhand_fw.pi import PI

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """profiles.py: each board profile names every channel a Board needs; select() picks one or refuses."""
 from softhand_fw import profiles
 

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """sensing.py: ADC counts -> bend angle and F_m for one finger (thesis 3.2, corrected eq. 3.1-3.3)."""
 import fakehw
 from softhand_fw.estimation import FingerModel

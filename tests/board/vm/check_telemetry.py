@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """telemetry.py: one record per step into protocol.TELE_NFIELDS ints, in the DESIGN's layout."""
 from array import array
 

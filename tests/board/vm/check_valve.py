@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """valve.py: requested duty -> written duty, with the VQ110U's minimum pulse and hysteresis (thesis 4.1.2)."""
 import fakehw
 from softhand_fw import config

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """watchdog.py: machine.WDT fed from a Timer only while the main loop beats, or after a clean exit."""
 import fakehw
 from softhand_fw.watchdog import Watchdog

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """A finger-shaped object with the attributes limits.py and diagnostics.py read (no control behind it)."""
 from softhand_shared import protocol as P
 

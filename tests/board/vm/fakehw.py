@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Small fakes of the HAL objects (hal_api's contract) for the module checks; CPython and MicroPython."""
 
 

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """A fwplant.Rig (plant + fake machine + virtual clock + the real controller) with a calibration on file."""
 import fwplant
 from softhand_shared import calib

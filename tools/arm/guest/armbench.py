@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Measurements that run ON the QEMU Cortex-M0 MicroPython (frozen by tools/arm/build.py; driven by
 tools/bench_arm.py and tests/test_arm_fw.py).
 

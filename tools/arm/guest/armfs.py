@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """A littlefs v2 filesystem on a RAM block device for the QEMU reference board (frozen by tools/arm/build.py).
 
 The qemu port has no flash filesystem; the firmware's calibration store needs one (write, read back,

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Fake ``machine`` for the simulated board: exactly the subset the firmware HAL uses (DESIGN "HAL",
 "MACHINE API SUBSET" in the simulator issue), backed by simvm_world. Shadows the unix port's builtin
 ``machine`` via MICROPYPATH (the builtin stays reachable as ``umachine``).

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Start a simulated board: ``micropython [-i] -X heapsize=... simvm_boot.py CFG.json`` (MICROPYPATH = vm/).
 
 Reads the JSON config (keys: DESIGN.md "Simulator"), sets up the world (simvm_world) while the host
@@ -19,7 +20,6 @@ SIM_BUDGET = 120 * 1024      # heap the simulator's set-up may use (its resident
 
 def _setup():
     import gc
-    import io
     import json
     import os
 
@@ -111,7 +111,7 @@ def _setup():
             simvm_world.COLD_PATH = d
     sys.path[:] = ["", "/lib", ".frozen"]
     sys.atexit(W.at_exit)
-    hold = None
+    hold = None  # noqa: F841  (drops the placeholder's last reference, so gc frees it)
     gc.collect()        # the set-up's garbage and the placeholder go before the firmware allocates
 
     W.sim_frames = bool(cfg.get("sim_frames"))

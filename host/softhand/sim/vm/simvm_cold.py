@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """The simulated world's cold code: set-up, snapshots, events, results (see simvm_world).
 
 Imported only while one of these runs and dropped from sys.modules afterwards, so its bytecode does not
@@ -11,7 +12,7 @@ import sys
 import simvm_params as P
 import simvm_plant
 from simvm_rng import mix_seed, Rng
-from simvm_world import CAUSES, EXIT_DONE, EXIT_POWER_CUT, HOST_MARK, NEVER, PWRON_RESET, _rt
+from simvm_world import CAUSES, NEVER, PWRON_RESET, _rt
 
 _FALLBACK_PROFILE = {      # used only when neither the flash nor the repo has softhand_fw/profiles.py
     "name": "pico", "adc_mux": {"sig": 26, "sel": (2, 3, 4, 5), "settle_us": 20},

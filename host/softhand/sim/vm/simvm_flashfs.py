@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """The virtual board's flash filesystem: a host folder mounted as "/" with every path kept inside it.
 
 A bare ``os.VfsPosix(folder)`` joins the folder and the path as given, so ``open("/../x")`` or

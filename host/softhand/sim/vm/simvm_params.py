@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Every number of the simulated hand in one place, with where it comes from.
 
 Sources: "thesis X.Y" = thesis-force-control-soft-hands.txt (section); "datasheet" = the parts named in

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Physics of the simulated three-finger pneumatic hand: valves, pneumatic filter, bending, object, sensors.
 
 Pure Python that runs unchanged on MicroPython and CPython (no numpy, no f-strings, own PRNG: simvm_rng),

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Integer PRNG shared by the plant and the world: the same seed gives the same numbers on MicroPython and CPython.
 
 xorshift32 (Marsaglia 2003) on plain ints masked to 32 bits: every intermediate stays below 2**45, a small

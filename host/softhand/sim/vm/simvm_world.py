@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """The simulated world around the firmware: virtual clock, pins of the board profile, events, resets.
 
 One ``World`` per VM process (``setup(cfg)`` once, ``world()`` everywhere else); the fake ``machine`` and

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: MIT
 """Fake ``time`` for the simulated board, backed by the virtual clock of simvm_world (DESIGN "Simulator").
 
 Virtual time advances only inside sleep_* and by 1 us per ticks_* call (so busy-waits end); ticks wrap at
