@@ -87,8 +87,8 @@ def test_grasp_refused_without_calibration_and_usage_errors(hb):
     for bad in ("0.5,0.5", "0.5,x,1", "0.5,-1,1", "nan,1,1"):
         p = cli(dev, "grasp", "--force", bad)
         assert p.returncode == 2, (bad, p.stderr)
-    p = cli(dev, "grasp", "--preset", "mug")
-    assert p.returncode == 2 and "unknown preset" in p.stderr
+    p = cli(dev, "grasp", "--preset", "mug")            # a name the board may hold (softhand presets): it decides
+    assert p.returncode == 1 and "unknown preset mug" in p.stderr and "auto" in p.stderr
     p = cli(dev, "grasp")                               # argparse: one of --preset/--force required
     assert p.returncode == 2
     p = cli(dev, "status", env={"SOFTHAND_PORT": ""})
