@@ -596,9 +596,10 @@ def run_monitor(b, duration=None, rate_hz=100, recorder=None, show=None, show_ev
             b.telemetry(0, timeout=2.0)
         except (link.LinkError, ValueError):
             pass
-    # records already received (queued in the link) belong in the recording too: drain them
+    # records already received (queued in the link) belong in the recording too: drain them, for at most
+    # 1 s: if `tele 0` went unanswered (a loaded machine) the board streams on and the drain would never end
     try:
-        for kind, item in b.records(timeout=0.2, events=True):
+        for kind, item in b.records(timeout=0.2, duration=1.0, events=True):
             if recorder and recorder.failed is None:
                 if kind == "EV":
                     recorder.event(item)
