@@ -125,7 +125,16 @@ def _run_in_pty(args, cols, seconds, env):
             if not d:
                 break
             out += d
-    _, status = os.waitpid(pid, 0)
+    t1 = time.monotonic()
+    while True:                                    # bounded: a CLI that ignored Ctrl-C must not hang the suite
+        done, status = os.waitpid(pid, os.WNOHANG)  # (and must not keep the board's port locked for the next test)
+        if done:
+            break
+        if time.monotonic() - t1 > 15:
+            os.kill(pid, signal.SIGKILL)
+            _, status = os.waitpid(pid, 0)
+            break
+        time.sleep(0.1)
     os.close(fd)
     return out.decode("utf-8", "replace"), os.waitstatus_to_exitcode(status)
 
