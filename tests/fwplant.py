@@ -1,7 +1,7 @@
 # SPDX-License-Identifier: MIT
 """A minimal, integer-only hand plant and fake hardware objects for the firmware's closed-loop tests.
 
-Runs on the MicroPython VM and on CPython. It is NOT the project's simulator (host/softhand/sim): just
+Runs on the MicroPython VM and on CPython. It is NOT the project's simulator (host/softhand_sim): just
 enough physics to close the loop, with every step allocation-free (ints only), so the firmware's
 heap_lock() test can include it.
 

@@ -18,12 +18,12 @@ import numpy as np
 import pytest
 
 from softhand import calibrate, cli, deploy, link
-from softhand.sim.vboard import VirtualBoard
+from softhand_sim.vboard import VirtualBoard
 from softhand_shared import calib as calibmod
 from vmrun import run_vm
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "host" / "softhand" / "sim" / "vm"))
+sys.path.insert(0, str(ROOT / "host" / "softhand_sim" / "vm"))
 import simvm_params  # noqa: E402  (the plant's parameters, plain Python: the test's ground truth)
 
 pytestmark = [pytest.mark.timeout(300), pytest.mark.vm]

@@ -16,7 +16,7 @@ import pytest
 
 from softhand import link
 from softhand.demo import check_flash_confined
-from softhand.sim.vboard import VirtualBoard
+from softhand_sim.vboard import VirtualBoard
 from test_host_commands import HEAP, _flash_with_firmware, cli
 
 pytestmark = [pytest.mark.timeout(180), pytest.mark.xdist_group("hints_cli")]

@@ -19,8 +19,8 @@ import pytest
 from softhand import calibrate, deploy, link
 from softhand.demo import check_flash_confined
 from softhand.recorder import read_csv
-from softhand.sim.vboard import VirtualBoard
-from softhand.sim.world_client import send_event
+from softhand_sim.vboard import VirtualBoard
+from softhand_sim.world_client import send_event
 from softhand_shared import protocol, version
 
 pytestmark = [pytest.mark.timeout(120), pytest.mark.xdist_group("host_commands")]

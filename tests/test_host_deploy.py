@@ -1,7 +1,7 @@
 # SPDX-License-Identifier: MIT
 """``softhand deploy`` with the real mpremote against a VirtualBoard (fresh flash, an older firmware, --mpy).
 
-The board is the product's virtual board (softhand.sim.vboard.VirtualBoard on the MicroPython VM).
+The board is the product's virtual board (softhand_sim.vboard.VirtualBoard on the MicroPython VM).
 """
 import json
 import shutil
@@ -14,7 +14,7 @@ import pytest
 from softhand import deploy, link
 from softhand_shared import protocol, version
 from softhand.demo import check_flash_confined
-from softhand.sim.vboard import VirtualBoard
+from softhand_sim.vboard import VirtualBoard
 
 pytestmark = pytest.mark.timeout(240)
 ROOT = Path(__file__).resolve().parents[1]

@@ -6,10 +6,10 @@ included: a lazy import still couples two modules), resolved to the project's ow
 
 - no cycle (Tarjan's strongly connected components; a cycle is printed with its modules);
 - shared/ (softhand_shared) imports nothing from board/ or host/; board/ nothing from host/;
-- the simulator package (softhand.sim, and its VM half) imports nothing of the host's calibration or
+- the simulator package (softhand_sim, and its VM half) imports nothing of the host's calibration or
   deploy code, directly or through another module.
 
-The documented exception: the simulator's VM half (host/softhand/sim/vm) provides the fake ``machine`` and
+The documented exception: the simulator's VM half (host/softhand_sim/vm) provides the fake ``machine`` and
 ``time`` modules the firmware imports on the virtual board; those two names are the port's own modules
 (on a board, and on CPython for the sim's fallback), so an ``import machine``/``import time`` is never an
 edge, in any layer. The fakes' own imports (of simvm_world) are.
@@ -22,7 +22,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-SIM_VM = ROOT / "host" / "softhand" / "sim" / "vm"
+SIM_VM = ROOT / "host" / "softhand_sim" / "vm"
 PORT_MODULES = {"machine", "time"}          # the sim's fakes of them are not edges into host/
 
 
@@ -163,6 +163,6 @@ def test_lower_layers_import_nothing_above(layer):
 
 @pytest.mark.xfail(strict=True, reason="issue 18: scenario runner still imports calibrate/deploy (next session)")
 def test_simulator_imports_no_calibration_or_deploy():
-    sim = [m for m, p in MODS.items() if m.startswith("softhand.sim") or p.parent == SIM_VM]
+    sim = [m for m, p in MODS.items() if m.startswith("softhand_sim") or p.parent == SIM_VM]
     reached = _reach(sim)
     assert sorted(w for w in reached if w in ("softhand.calibrate", "softhand.deploy")) == []

@@ -104,7 +104,7 @@ def _sha(p):
 
 
 def _board(flash, heapsize=None):
-    from softhand.sim.vboard import VirtualBoard
+    from softhand_sim.vboard import VirtualBoard
     return VirtualBoard(flash, profile="pico", object="none", heapsize=heapsize)
 
 

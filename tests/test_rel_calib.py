@@ -294,7 +294,7 @@ def test_mpremote_copy_onto_the_virtual_board(tmp_path):
     from softhand import calibrate, link
     from test_host_commands import _flash_with_firmware
     from test_vboard_common import mp
-    from softhand.sim.vboard import VirtualBoard
+    from softhand_sim.vboard import VirtualBoard
     flash = tmp_path / "flash"
     flash.mkdir()
     (tmp_path / "mpy").mkdir()

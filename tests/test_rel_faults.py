@@ -7,7 +7,7 @@ Two plants drive the REAL firmware on the MicroPython VM:
    finger 2 opened, shorted, stuck and hit by a noise burst, plus leak, valve stuck open and stuck
    closed, each injected while idle, just before a grasp, and while holding a cup (45 cases). Measured
    detection times are printed and bounded below (BOUNDS_MS).
-2. the project's simulator (host/softhand/sim, run_scenario in virtual time) with its own fault
+2. the project's simulator (host/softhand_sim, run_scenario in virtual time) with its own fault
    injection (open/short on each of the 9 channels, stuck ADC, noise burst, leak, stuck valves): see
    test_sim_faults below.
 

@@ -3,7 +3,7 @@
 targets; one button press on a freshly calibrated hand (the workflow's calibration makes `auto` the
 button's preset) does the same.
 
-The firmware runs unmodified on the MicroPython VM (softhand.sim.scenario); the hands are calibrated by the
+The firmware runs unmodified on the MicroPython VM (softhand_sim.scenario); the hands are calibrated by the
 user's workflow (scenario.auto_calibration: free-space sweep + softhand.calibrate fit). Two plant seeds per
 kind. The classifier's own unit tests (VM == CPython, heap_lock) are test_fw_classify.py.
 """
@@ -11,7 +11,7 @@ import json
 
 import pytest
 
-from softhand.sim import scenario as S
+from softhand_sim import scenario as S
 from softhand_shared import calib as calibmod
 
 pytestmark = [pytest.mark.vm, pytest.mark.xdist_group("auto_grasp_sim")]

@@ -6,7 +6,7 @@ into its -i REPL with the host's / mounted, and a deploy wrote the firmware into
 """
 import subprocess
 
-from softhand.sim import vmproc
+from softhand_sim import vmproc
 
 
 def _run(tmp_path, interactive):

@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: MIT
-"""The simulated hand's physics (host/softhand/sim/vm/simvm_plant.py), open loop, on CPython and on the VM.
+"""The simulated hand's physics (host/softhand_sim/vm/simvm_plant.py), open loop, on CPython and on the VM.
 
 Each test drives the plant the way the valves would (duty_u16 per finger) and checks the behaviour the
 thesis reports, from the plant's own readings (ADC codes turned back into volts/ohms/newtons) and its truth.

@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: MIT
-"""Headless scenarios (softhand.sim.scenario.run_scenario): the runner itself, then the real firmware on the VM
+"""Headless scenarios (softhand_sim.scenario.run_scenario): the runner itself, then the real firmware on the VM
 against the simulated hand, closed loop, with the thesis's protocols.
 
 The firmware tests use a calibration made the product way ("calibration": "auto": a free-space sweep of
@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from softhand.sim import scenario as S
+from softhand_sim import scenario as S
 
 pytestmark = [pytest.mark.vm, pytest.mark.timeout(300), pytest.mark.xdist_group("sim_scenario")]
 

@@ -2,7 +2,7 @@
 """The simulated world on the real MicroPython VM: fake machine/time, virtual clock, events, resets, files.
 
 Each test puts a small main.py on a flash folder and boots it with vm/simvm_boot.py through
-softhand.sim.vmproc, exactly as the scenario runner and the pty supervisor do. Budget: ~15 s.
+softhand_sim.vmproc, exactly as the scenario runner and the pty supervisor do. Budget: ~15 s.
 """
 import json
 import os
@@ -13,7 +13,7 @@ import time
 
 import pytest
 
-from softhand.sim import vmproc, world_client
+from softhand_sim import vmproc, world_client
 
 pytestmark = [pytest.mark.vm, pytest.mark.timeout(120)]
 

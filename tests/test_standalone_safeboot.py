@@ -7,8 +7,8 @@ import time
 import pytest
 import serial
 
-from softhand.sim import scenario
-from softhand.sim.vboard import VirtualBoard
+from softhand_sim import scenario
+from softhand_sim.vboard import VirtualBoard
 
 pytestmark = [pytest.mark.vm, pytest.mark.timeout(120)]
 

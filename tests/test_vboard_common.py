@@ -17,8 +17,8 @@ TIMINGS = []
 
 
 def make_board(flash_dir, tmp_dir=None, **kw):
-    """A VirtualBoard on ``flash_dir`` with the product VM side (softhand.sim.vmproc, vm/simvm_boot.py)."""
-    from softhand.sim.vboard import VirtualBoard
+    """A VirtualBoard on ``flash_dir`` with the product VM side (softhand_sim.vmproc, vm/simvm_boot.py)."""
+    from softhand_sim.vboard import VirtualBoard
     return VirtualBoard(flash_dir, **kw)
 
 

@@ -7,7 +7,7 @@ import time
 
 import pytest
 
-from softhand.sim.vboard import VirtualBoard
+from softhand_sim.vboard import VirtualBoard
 
 pytestmark = pytest.mark.timeout(60)
 

@@ -3,7 +3,7 @@
 import os
 import random
 
-from softhand.sim.vboard import RAW_BANNER, VirtualBoard
+from softhand_sim.vboard import RAW_BANNER, VirtualBoard
 
 
 def _board(tmp_path):

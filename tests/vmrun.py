@@ -11,7 +11,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 BOARD = ROOT / "board"
 SHARED = ROOT / "shared"
-SIMVM = ROOT / "host" / "softhand" / "sim" / "vm"
+SIMVM = ROOT / "host" / "softhand_sim" / "vm"
 MICROPYTHON = str(Path(sys.executable).with_name("micropython"))
 
 

@@ -107,7 +107,7 @@ def firmware_dirs(rev, workdir):
 def build_lib(board_dir, shared_dir, dest):
     """The deployed file set (.mpy packages, as `softhand deploy` lays out a board's flash) in ``dest``."""
     from softhand import deploy
-    from softhand.sim import scenario as S
+    from softhand_sim import scenario as S
     dest = Path(dest)
     work = Path(tempfile.mkdtemp(prefix="bench-mpy-"))
     try:
@@ -137,7 +137,7 @@ class Ctx:
 
     def simbench(self):
         if self._sb is None:
-            from softhand.sim import scenario as S
+            from softhand_sim import scenario as S
             import bench_sim
             # scenarios build their flash from these folders (vmproc reads them at call time)
             S.vmproc.REPO_BOARD = Path(self.board_dir)
@@ -158,7 +158,7 @@ class Ctx:
 def _vm_setup(ctx):
     """Calibration of plant 1 as a file, and the deployed .mpy firmware on the VM's path (as on a board)."""
     import bench_vmcost as V
-    from softhand.sim import vmproc
+    from softhand_sim import vmproc
     sb = ctx.simbench()
     sb.calibrate(1)
     cal = ctx.work / "cal1.json"

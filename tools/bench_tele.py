@@ -18,7 +18,7 @@ import time
 from pathlib import Path
 
 from softhand import link
-from softhand.sim.vboard import VirtualBoard
+from softhand_sim.vboard import VirtualBoard
 
 
 def telemetry_rates(flash_tpl, workdir, rates=(100, 200, 500, 1000), seconds=60.0, heapsize=None,

@@ -24,7 +24,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 BENCH_VM = ROOT / "tools" / "bench_vm"
-SIMVM = ROOT / "host" / "softhand" / "sim" / "vm"
+SIMVM = ROOT / "host" / "softhand_sim" / "vm"
 BOARD = ROOT / "board"
 SHARED = ROOT / "shared"
 PY = sys.executable
@@ -36,7 +36,7 @@ STAGES_FLOAT = ("sensing", "estimation", "control", "stubs", "fill", "step", "to
 
 
 REPO_BOARD_SRC = BOARD  # where the simulator's world reads profiles.py (source) from
-SIMVM_MPY = None        # the simulator's .mpy cache (softhand.sim.vmproc.mpy_cache()), if the caller sets it
+SIMVM_MPY = None        # the simulator's .mpy cache (softhand_sim.vmproc.mpy_cache()), if the caller sets it
 
 
 def micropypath():

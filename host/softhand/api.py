@@ -81,8 +81,8 @@ class Hand:
         board's flash there (default: a temporary folder, removed at close).
         """
         from softhand import deploy
-        from softhand.sim import vmproc
-        from softhand.sim.vboard import VirtualBoard
+        from softhand_sim import vmproc
+        from softhand_sim.vboard import VirtualBoard
         from softhand_shared import calib as calibmod
         tmp = Path(tempfile.mkdtemp(prefix="softhand-sim-"))
         flash = Path(flash_dir) if flash_dir else tmp / "flash"
@@ -112,7 +112,7 @@ class Hand:
 
     @property
     def virtual_board(self):
-        """The softhand.sim.vboard.VirtualBoard of a :meth:`sim` hand (else None)."""
+        """The softhand_sim.vboard.VirtualBoard of a :meth:`sim` hand (else None)."""
         return self._owned[0] if self._owned else None
 
     def close(self):

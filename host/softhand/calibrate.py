@@ -686,11 +686,11 @@ def _open_board(args):
 def world_positioner(world, kind, settle_s=0.5):
     """A ``prepare`` callback for capture_bend / capture_force that uses the simulator's world events.
 
-    world: the simulator's control path (softhand.sim.world_client.send_event). kind "bend": jig the finger
+    world: the simulator's control path (softhand_sim.world_client.send_event). kind "bend": jig the finger
     at the angle ({"do": "jig", ...}; None releases it); kind "force": rest a known force on its FSR
     ({"do": "load", ...}; None removes it). Waits ``settle_s`` after each event so the sensors settle.
     """
-    from softhand.sim.world_client import send_event
+    from softhand_sim.world_client import send_event
 
     def prep(f, v):
         if v is None:

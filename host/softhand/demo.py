@@ -33,7 +33,7 @@ from pathlib import Path
 
 from softhand.truth import clock_offset_ms, load_truth
 from softhand import link
-from softhand.sim import vmproc
+from softhand_sim import vmproc
 from softhand.calibrate import CalibrateError
 from softhand.deploy import DeployError
 from softhand.recorder import RecorderError
@@ -221,8 +221,8 @@ def run_demo(out_dir, quick=False, speed=DEMO_SPEED, seed=1, plant_seed=7, cycle
     """Run the demo (see the module doc); return the summary dict. Raises DemoError / LinkError."""
     from softhand import calibrate
     from softhand.recorder import TelemetryRecorder
-    from softhand.sim.vboard import VirtualBoard
-    from softhand.sim.world_client import send_event
+    from softhand_sim.vboard import VirtualBoard
+    from softhand_sim.world_client import send_event
 
     progress = progress or (lambda msg: None)
     if heapsize == "board":

@@ -2,7 +2,7 @@
 """The calibration workflow a user runs on a new hand, as ONE library function (thesis 4.3, 5.1).
 
 ``softhand demo``, ``tools/bench.py`` and scenarios with ``"calibration": "workflow"``
-(softhand.sim.scenario) all calibrate through here, so a figure measured by the bench is a figure of a
+(softhand_sim.scenario) all calibrate through here, so a figure measured by the bench is a figure of a
 hand calibrated the way a user calibrates it:
 
 1. deploy the firmware (``softhand deploy`` machinery: the real mpremote, .mpy) and start it;
@@ -114,7 +114,7 @@ def calibrate_virtual_hand(plant_seed, seed, out_dir, speed=1.0, cycles=SWEEP_CY
     ``plant_seed`` (noise ``seed``), at ``speed`` virtual seconds per wall second. Returns calibrate_hand's
     dict plus "deploy", "seconds", "plant_seed", "seed"."""
     from softhand import calibrate, link
-    from softhand.sim.vboard import VirtualBoard
+    from softhand_sim.vboard import VirtualBoard
     progress = progress or (lambda msg: None)
     t0 = time.monotonic()
     out = Path(out_dir).resolve()
@@ -150,7 +150,7 @@ def calibrate_virtual_hand(plant_seed, seed, out_dir, speed=1.0, cycles=SWEEP_CY
 def sim_truth(plant_seed):
     """The simulated hand's own sensor constants (simvm_params.hand), which no user sees: per finger the
     FSR's true mN per uS (the plant: G_uS = FSR_US_PER_N * part gain * F) and the flex R0 / R90."""
-    vm_dir = str(Path(__file__).resolve().parent / "sim" / "vm")
+    vm_dir = str(Path(__file__).resolve().parents[1] / "softhand_sim" / "vm")
     if vm_dir not in sys.path:
         sys.path.insert(0, vm_dir)
     import simvm_params

@@ -6,7 +6,7 @@ The fake ``board``/``microcontroller``/``analogio``/``pwmio``/``digitalio``/``ke
 CircuitPython API into calls on a *backend* with MicroPython's ``machine`` API (Pin, ADC, PWM) and a
 ``time``-like clock (ticks_us, sleep_us). :func:`install` sets it:
 
-- the simulator's World (host/softhand/sim/vm: its ``machine`` and ``time`` modules, the same simulated
+- the simulator's World (host/softhand_sim/vm: its ``machine`` and ``time`` modules, the same simulated
   hand the ``machine`` backend runs against) via :func:`use_sim`, or
 - any object pair with that API (tests/fwplant.py's FakeMachine + FakeClock).
 
@@ -137,7 +137,7 @@ def mount(folder, ro):
 
 def use_sim(vm_dir):
     """Back the fake modules by the simulator's World: import its ``machine`` and ``time`` from
-    ``vm_dir`` (host/softhand/sim/vm) under their own names, then forget them in sys.modules, so that
+    ``vm_dir`` (host/softhand_sim/vm) under their own names, then forget them in sys.modules, so that
     the firmware's own ``import machine`` finds this folder's machine.py (which refuses, as on
     CircuitPython) and ``import time`` this folder's CircuitPython-flavoured time.py."""
     saved = sys.path[:]

@@ -1,8 +1,8 @@
 # SPDX-License-Identifier: MIT
 """Start the simulated hand with CircuitPython's boot sequence: ``micropython cpsim_boot.py CFG.json``.
 
-The CircuitPython twin of host/softhand/sim/vm/simvm_boot.py, for the scenario runner
-(softhand.sim.scenario) in tests: the same World (simvm_world.setup(cfg): plant, virtual clock, events,
+The CircuitPython twin of host/softhand_sim/vm/simvm_boot.py, for the scenario runner
+(softhand_sim.scenario) in tests: the same World (simvm_world.setup(cfg): plant, virtual clock, events,
 host hand-off, result file), but the firmware sees CircuitPython: this folder's fake modules backed by the
 World's ``machine``/``time`` (_cpworld.use_sim), the flash mounted as a read-only CIRCUITPY drive, and
 /boot.py then /code.py run (CircuitPython's names), not main.py.

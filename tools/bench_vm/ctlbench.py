@@ -1,7 +1,7 @@
 # SPDX-License-Identifier: MIT
 """Benchmark driver that runs ON the MicroPython VM: ``micropython ctlbench.py CONFIG.json``.
 
-MICROPYPATH: tools/bench_vm, host/softhand/sim/vm (the simulator's fake machine/time + plant), board/, shared/.
+MICROPYPATH: tools/bench_vm, host/softhand_sim/vm (the simulator's fake machine/time + plant), board/, shared/.
 The firmware is built exactly as main.py builds it (app.build) on the simulator's fake ``machine`` (the
 "esp32s3" profile by default: native ADC, so no mux settle sleep runs inside the step and the plant can
 be frozen for instruction counting). The FLOAT baseline (float_ctl.FController) reads the same hal

@@ -5,7 +5,7 @@
 "Simulator". The runner builds a flash folder from the repo exactly as ``softhand deploy`` lays it out
 (softhand.deploy.plan_files: /main.py, /boot.py, /lib/softhand_fw, /lib/softhand_shared; .mpy by default,
 as the 128 KB heap needs), adds a calibration (a path, or "auto": a free-space sweep of this very hand in
-the sim fitted with softhand.calibrate.fit_file, thesis 4.3), starts the VM (softhand.sim.vmproc) with the
+the sim fitted with softhand.calibrate.fit_file, thesis 4.3), starts the VM (softhand_sim.vmproc) with the
 scenario's events, restarts it on resets (the world resumes from its state file) and collects what the
 board printed (replies, EV lines, telemetry decoded with softhand_shared.protocol) and what the world knows
 (true forces, the object's fate).
@@ -23,7 +23,7 @@ import threading
 import time
 from pathlib import Path
 
-from softhand.sim import vmproc
+from softhand_sim import vmproc
 
 OBJECT_KINDS = ("none", "rigid", "soft", "plastic_cup", "paper_cup", "egg")
 EVENT_KINDS = ("press_button", "lift", "rotate", "host", "fault", "stall", "place", "remove", "jig", "load",

@@ -9,7 +9,7 @@ the VM. ``--flash DIR`` is the board's flash and persists between runs; the defa
 firmware: ``softhand deploy --port DEVICE`` (or ``mpremote connect DEVICE fs cp ...``) puts it there.
 
 ``softhand sim run SCENARIO.json [--json] [--flash DIR]`` runs a scenario headless in virtual time
-through softhand.sim.scenario.run_scenario and prints a summary (or the result as JSON). Exit code 0
+through softhand_sim.scenario.run_scenario and prints a summary (or the result as JSON). Exit code 0
 when the run completed, whatever its outcome; 1 when it could not run (bad file, VM error).
 """
 import json
@@ -19,7 +19,7 @@ import threading
 from pathlib import Path
 
 try:
-    from softhand.sim.scenario import OBJECT_KINDS
+    from softhand_sim.scenario import OBJECT_KINDS
 except ImportError:   # keep the CLI usable for the board alone
     OBJECT_KINDS = ("none", "rigid", "soft", "plastic_cup", "paper_cup", "egg")
 
@@ -42,9 +42,9 @@ def add_parser(subparsers):
                    help="virtual time per real second (1.0 = real time)")
     p.add_argument("--control", metavar="PATH",
                    help="control FIFO (created if missing) for scripting the world while it runs: one JSON "
-                        "event per line, e.g. {\"do\": \"press_button\"} (softhand.sim.world_client)")
+                        "event per line, e.g. {\"do\": \"press_button\"} (softhand_sim.world_client)")
     p.add_argument("--heapsize", metavar="SIZE",
-                   help="VM heap, e.g. 256k (default: softhand.sim.vmproc's, the board budget plus the "
+                   help="VM heap, e.g. 256k (default: softhand_sim.vmproc's, the board budget plus the "
                         "simulator's share)")
     p.set_defaults(func=cmd_sim)
     sub = p.add_subparsers(dest="sim_command", metavar="SUBCOMMAND")
@@ -59,7 +59,7 @@ def add_parser(subparsers):
 
 
 def cmd_sim(args):
-    from softhand.sim.vboard import VirtualBoard, default_flash_dir
+    from softhand_sim.vboard import VirtualBoard, default_flash_dir
 
     if args.object not in OBJECT_KINDS:
         print("softhand sim: unknown object %r (one of: %s)" % (args.object, ", ".join(OBJECT_KINDS)),
@@ -131,7 +131,7 @@ def cmd_run(args):
         print("softhand sim run: cannot read %s: %s" % (args.scenario, e), file=sys.stderr)
         return 1
     try:
-        from softhand.sim.scenario import run_scenario
+        from softhand_sim.scenario import run_scenario
     except ImportError as e:
         print("softhand sim run: scenario runner not available: %s" % e, file=sys.stderr)
         return 1

@@ -25,7 +25,7 @@ differently from a board:
   (main.py runs); a VM that dies any other way is reported on stderr and restarted the same way (with a
   back-off if it keeps dying, so a broken firmware cannot spin the CPU). The raw REPL's two end marks
   (0x04 0x04) that a VM prints on its way out of a hard reset are dropped: a board resets at once.
-* traceback lines of frames in the VM side's own files (softhand/sim/vm) are dropped: on a board
+* traceback lines of frames in the VM side's own files (softhand_sim/vm) are dropped: on a board
   ``machine`` and the boot sequence are C and never show.
 * a Ctrl-C that reaches a VM still starting (no SIGINT handler yet) would be lost: it is held until
   MicroPython can raise KeyboardInterrupt, so mpremote gets in even while a board is restarting.
@@ -84,7 +84,7 @@ LOST_TAIL = b": simulated world starts fresh\r\n"
 SELECT_PERIOD_S = 0.05         # relay loop tick (bounds every wait)
 
 # Restart kinds, from the VM's exit status. 0 is what the unix REPL returns on Ctrl-D (soft reset).
-# The VM side (softhand.sim.vmproc) defines the codes for machine.reset / watchdog; read at start.
+# The VM side (softhand_sim.vmproc) defines the codes for machine.reset / watchdog; read at start.
 KIND_SOFT = "soft"
 KIND_HARD = "hard"
 KIND_WATCHDOG = "watchdog"
@@ -93,12 +93,12 @@ KIND_CRASH = "crash"
 
 
 def _exit_kinds():
-    """Map VM exit status -> restart kind. The VM side's table (softhand.sim.vmproc.EXIT_KINDS: codes
+    """Map VM exit status -> restart kind. The VM side's table (softhand_sim.vmproc.EXIT_KINDS: codes
     90.. and the -signal statuses of a VM that killed itself from its boot script under ``-i``) when
     importable; "done"/"error"/unknown statuses count as a crash here (an interactive board never ends)."""
     kinds = {0: KIND_SOFT}
     try:
-        from softhand.sim import vmproc
+        from softhand_sim import vmproc
     except ImportError:
         return kinds
     for code, kind in dict(getattr(vmproc, "EXIT_KINDS", {}) or {}).items():
@@ -152,10 +152,10 @@ class VirtualBoard:
     ``seed`` the two seeds (part-to-part spread / noise), ``speed`` the virtual-time rate (1.0 = real
     time), ``control`` an optional control path handed to the VM side, ``link`` an optional symlink
     to the device path. ``launcher(run_main, reason) -> (argv, env)`` overrides how a VM process is
-    started (default: softhand.sim.vmproc); ``reason`` is "power-up", "soft", "hard", "watchdog" or
+    started (default: softhand_sim.vmproc); ``reason`` is "power-up", "soft", "hard", "watchdog" or
     "crash"; ``exit_kinds`` maps extra VM exit statuses (negative: killed by that signal) to "soft" |
     "hard" | "watchdog"; traceback lines for frames in files under ``hide_frames_from`` folders (and
-    always the VM side's own folder, softhand/sim/vm) are dropped, since on a board ``machine`` and the
+    always the VM side's own folder, softhand_sim/vm) are dropped, since on a board ``machine`` and the
     boot sequence are C and never show in a traceback. ``log`` gets the supervisor's messages (default stderr).
 
     ``start()`` returns the device path; ``stop()`` ends the VM; usable as a context manager.
@@ -291,7 +291,7 @@ class VirtualBoard:
 
     # ----- VM processes ---------------------------------------------------------------------------
     def config(self, run_main):
-        """The VM configuration (the keys softhand.sim.vmproc's builder takes)."""
+        """The VM configuration (the keys softhand_sim.vmproc's builder takes)."""
         cfg = dict(flash_dir=str(self.flash_dir), profile=self.profile, object=self.object,
                    plant_seed=self.plant_seed, seed=self.seed, speed=self.speed, run_main=bool(run_main),
                    realtime=True, control=self.control)
@@ -301,14 +301,14 @@ class VirtualBoard:
         return cfg
 
     def _vmproc_launcher(self, run_main, reason):
-        from softhand.sim import vmproc
+        from softhand_sim import vmproc
         # reason sets the firmware's reset_cause; "power-up"/"crash" start a fresh world, the others
         # resume the plant and virtual clock from the state file the last VM left
         fresh, self._fresh_next = self._fresh_next, False
         return vmproc.build_command(interactive=True, reason=reason, fresh=fresh, **self.config(run_main))
 
     def _state_path(self):
-        from softhand.sim import vmproc
+        from softhand_sim import vmproc
         return Path(self.extra_config.get("state") or vmproc.state_dir(self.flash_dir) / "state.json")
 
     def _world_saved(self):

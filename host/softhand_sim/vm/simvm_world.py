@@ -16,7 +16,7 @@ Allocation rules (the firmware's control step may run under ``micropython.heap_l
   clock. The plant is integrated (floats, allocating) only in longer sleeps, and never while the heap is
   locked (checked with heap_lock()/heap_unlock()'s depth, which itself allocates nothing).
 
-Exits (the VM process ends; the supervisor / scenario runner restarts it, see softhand.sim.vmproc):
+Exits (the VM process ends; the supervisor / scenario runner restarts it, see softhand_sim.vmproc):
 EXIT_HARD_RESET 90 (machine.reset), EXIT_SOFT_RESET 91 (machine.soft_reset), EXIT_WATCHDOG 92 (WDT expiry),
 EXIT_DONE 93 (scenario duration reached), EXIT_POWER_CUT 94 (scenario "power_cut" event), EXIT_ERROR 95
 (bad configuration). Before exiting the world vents the valves and snapshots itself to the state file

@@ -24,7 +24,7 @@ def _setup():
     import os
 
     # the VM puts this script's folder first on sys.path: drop it so the simulator's modules come from
-    # MICROPYPATH (the .mpy cache first: no compiler memory, see softhand.sim.vmproc.mpy_cache)
+    # MICROPYPATH (the .mpy cache first: no compiler memory, see softhand_sim.vmproc.mpy_cache)
     here = sys.argv[0].rsplit("/", 1)[0] if "/" in sys.argv[0] else ""
     if sys.path and sys.path[0] == here:
         sys.path.pop(0)

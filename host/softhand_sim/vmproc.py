@@ -1,7 +1,7 @@
 # SPDX-License-Identifier: MIT
 """Start the simulated board's MicroPython VM: argv/env, config files, exit codes, a restart loop.
 
-Used by the headless scenario runner (softhand.sim.scenario) and by the pty supervisor (softhand.sim.vboard).
+Used by the headless scenario runner (softhand_sim.scenario) and by the pty supervisor (softhand_sim.vboard).
 The VM runs ``vm/simvm_boot.py CONFIG.json`` with MICROPYPATH = the vm folder; the config keys are listed
 in DESIGN.md "Simulator" and in ``make_config``.
 
@@ -32,7 +32,7 @@ import sys
 from pathlib import Path
 
 VM_DIR = Path(__file__).resolve().parent / "vm"
-ROOT = Path(__file__).resolve().parents[3]
+ROOT = Path(__file__).resolve().parents[2]
 REPO_BOARD = ROOT / "board"
 REPO_SHARED = ROOT / "shared"
 
