@@ -1,7 +1,7 @@
 # SPDX-License-Identifier: MIT
 """The closed-loop grasp on the simulated hand (the World of host/softhand_sim) on the CircuitPython backend.
 
-Same runner (softhand_sim.scenario.run_scenario), same World, same scenario as
+Same runner (softhand.scenario_runner.run_scenario), same World, same scenario as
 tests/test_sim_scenario.py's plastic-cup test on the ``machine`` backend: a button press grasps the cup
 (preset plastic_cup, thesis 5.8), it is lifted 30 cm and rotated +-90 deg, and must be held, not crushed.
 Only the board differs: tests/cpfake/cpsim_boot.py starts the VM as CircuitPython does (read-only
@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from softhand import circuitpy
-from softhand_sim import scenario as S
+from softhand import scenario_runner as S
 from softhand_sim import vmproc
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -6,8 +6,10 @@ included: a lazy import still couples two modules), resolved to the project's ow
 
 - no cycle (Tarjan's strongly connected components; a cycle is printed with its modules);
 - shared/ (softhand_shared) imports nothing from board/ or host/; board/ nothing from host/;
-- the simulator package (softhand_sim, and its VM half) imports nothing of the host's calibration or
-  deploy code, directly or through another module.
+- the simulator (host/softhand_sim, the package softhand_sim and its VM half) imports nothing of the host's
+  softhand package (calibrate, deploy, workflow, ...), directly or through another module: the sim runs
+  firmware, the host drives it; what needs both (softhand sim run, the demo, the bench, scenarios with
+  "calibration": "auto" / "workflow") sits in softhand (softhand.scenario_runner) above both.
 
 The documented exception: the simulator's VM half (host/softhand_sim/vm) provides the fake ``machine`` and
 ``time`` modules the firmware imports on the virtual board; those two names are the port's own modules
@@ -22,7 +24,8 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-SIM_VM = ROOT / "host" / "softhand_sim" / "vm"
+SIM = ROOT / "host" / "softhand_sim"
+SIM_VM = SIM / "vm"
 PORT_MODULES = {"machine", "time"}          # the sim's fakes of them are not edges into host/
 
 
@@ -42,7 +45,8 @@ def _module_name(path):
 
 
 def _layer(path):
-    return path.relative_to(ROOT).parts[0]
+    """board, shared, host, or sim (host/softhand_sim: a layer of its own between board and host)."""
+    return "sim" if SIM in path.parents else path.relative_to(ROOT).parts[0]
 
 
 def _modules():
@@ -122,11 +126,12 @@ def _cycles(graph):
     return out
 
 
-def _reach(start):
+def _reach(graph, start):
+    """Every module the modules ``start`` import, directly or through a chain of imports."""
     seen, todo = set(), list(start)
     while todo:
         m = todo.pop()
-        for w in GRAPH[m]:
+        for w in graph[m]:
             if w not in seen:
                 seen.add(w)
                 todo.append(w)
@@ -151,18 +156,52 @@ def test_no_import_cycle():
     assert _cycles(GRAPH) == []
 
 
-ALLOWED = {"shared": {"shared"}, "board": {"board", "shared"}}   # host may import all three
+# host may import all four; the sim runs the firmware (board, shared) and knows nothing of the host
+ALLOWED = {"shared": {"shared"}, "board": {"board", "shared"}, "sim": {"sim", "board", "shared"}}
+
+
+def _layer_violations(graph, layer):
+    """(module, imported module) pairs where a module of ``layer`` imports one of a layer it may not."""
+    return sorted((m, w) for m in graph if _layer(MODS[m]) == layer
+                  for w in graph[m] if _layer(MODS[w]) not in ALLOWED[layer])
 
 
 @pytest.mark.parametrize("layer", sorted(ALLOWED))
 def test_lower_layers_import_nothing_above(layer):
-    bad = sorted((m, w) for m, p in MODS.items() if _layer(p) == layer
-                 for w in GRAPH[m] if _layer(MODS[w]) not in ALLOWED[layer])
-    assert bad == []
+    assert _layer_violations(GRAPH, layer) == []
 
 
-@pytest.mark.xfail(strict=True, reason="issue 18: scenario runner still imports calibrate/deploy (next session)")
+def _sim_reaches_host(graph):
+    """Host modules (softhand.*) the simulator reaches, directly or through any chain of imports."""
+    reached = _reach(graph, [m for m in graph if _layer(MODS[m]) == "sim"])
+    return sorted(w for w in reached if _layer(MODS[w]) == "host")
+
+
+def test_the_simulator_is_a_layer_of_its_own():
+    sim = sorted(m for m, p in MODS.items() if _layer(p) == "sim")
+    assert {"softhand_sim.scenario", "softhand_sim.vboard", "softhand_sim.vmproc", "simvm_world",
+            "machine", "time"} <= set(sim)
+    assert "softhand.scenario_runner" in MODS and _layer(MODS["softhand.scenario_runner"]) == "host"
+    # the layer above both: the host's runner gives the sim its flash and its calibration
+    assert {"softhand_sim.scenario", "softhand.deploy", "softhand.calibrate"} <= GRAPH["softhand.scenario_runner"]
+
+
 def test_simulator_imports_no_calibration_or_deploy():
-    sim = [m for m, p in MODS.items() if m.startswith("softhand_sim") or p.parent == SIM_VM]
-    reached = _reach(sim)
-    assert sorted(w for w in reached if w in ("softhand.calibrate", "softhand.deploy")) == []
+    assert _sim_reaches_host(GRAPH) == []
+
+
+def test_a_lazy_sim_to_calibrate_import_is_an_edge(tmp_path):
+    f = tmp_path / "scenario.py"
+    f.write_text("def auto():\n    from softhand import calibrate\n    import softhand.deploy\n")
+    assert {"softhand.calibrate", "softhand.deploy"} <= _imports(f, "softhand_sim.scenario", MODS)
+
+
+def test_a_sim_to_calibrate_import_would_be_caught():
+    # the checks above see a re-added edge, direct or through a chain of imports
+    g = {m: set(ws) for m, ws in GRAPH.items()}
+    g["softhand_sim.scenario"].add("softhand.calibrate")
+    assert ("softhand_sim.scenario", "softhand.calibrate") in _layer_violations(g, "sim")
+    assert "softhand.calibrate" in _sim_reaches_host(g)
+    g = {m: set(ws) for m, ws in GRAPH.items()}
+    g["softhand_sim.vmproc"].add("softhand.workflow")
+    assert "softhand.deploy" in _sim_reaches_host(g)     # workflow imports deploy: reached through it

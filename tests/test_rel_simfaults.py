@@ -1,7 +1,7 @@
 # SPDX-License-Identifier: MIT
 """Reliability: the simulator's own fault injection against the real firmware (issue 7 "Faults").
 
-Headless scenarios in virtual time (softhand_sim.scenario.run_scenario: the unmodified firmware .mpy on the
+Headless scenarios in virtual time (softhand.scenario_runner.run_scenario: the unmodified firmware .mpy on the
 MicroPython VM next to the plant; faults come from the world's event list, host lines reach the
 firmware's stdin at their virtual time; telemetry at 100 Hz is decoded and kept). Three scenarios:
 
@@ -53,7 +53,7 @@ def _timeline(items, t0=1.0):
 
 
 def _run(evs, dur, calibration=None, obj="none"):
-    from softhand_sim import scenario
+    from softhand import scenario_runner as scenario
     sc = {"plant_seed": 1, "seed": 2, "object": obj, "duration_s": dur, "record_telemetry": True,
           "events": evs, "record_truth": True, "truth_period_ms": 10}
     if calibration is not None:
@@ -163,7 +163,7 @@ def test_leak_in_a_sweep_is_bounded():
 
 @pytest.fixture(scope="module")
 def sim_calibration(tmp_path_factory):
-    from softhand_sim import scenario
+    from softhand import scenario_runner as scenario
     from softhand_shared import calib
     d = tmp_path_factory.mktemp("simcal")
     obj, info = scenario.auto_calibration(scenario.load_scenario({"plant_seed": 1, "seed": 2}), d / "auto",

@@ -27,7 +27,7 @@ pytestmark = pytest.mark.xdist_group("rel_vboard")   # one cup board (module fix
 
 @pytest.fixture(scope="module")
 def cup_board(tmp_path_factory):
-    from softhand_sim import scenario
+    from softhand import scenario_runner as scenario
     from softhand_sim.vboard import VirtualBoard
     from softhand_shared import calib
     from test_host_commands import _flash_with_firmware

@@ -4,14 +4,15 @@ targets; one button press on a freshly calibrated hand (the workflow's calibrati
 button's preset) does the same.
 
 The firmware runs unmodified on the MicroPython VM (softhand_sim.scenario); the hands are calibrated by the
-user's workflow (scenario.auto_calibration: free-space sweep + softhand.calibrate fit). Two plant seeds per
+user's workflow (softhand.scenario_runner.auto_calibration: free-space sweep + softhand.calibrate fit).
+Two plant seeds per
 kind. The classifier's own unit tests (VM == CPython, heap_lock) are test_fw_classify.py.
 """
 import json
 
 import pytest
 
-from softhand_sim import scenario as S
+from softhand import scenario_runner as S
 from softhand_shared import calib as calibmod
 
 pytestmark = [pytest.mark.vm, pytest.mark.xdist_group("auto_grasp_sim")]

@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: MIT
-"""Headless scenarios (softhand_sim.scenario.run_scenario): the runner itself, then the real firmware on the VM
+"""Headless scenarios (softhand_sim.scenario, run with the host's flash and calibration by
+softhand.scenario_runner.run_scenario): the runner itself, then the real firmware on the VM
 against the simulated hand, closed loop, with the thesis's protocols.
 
 The firmware tests use a calibration made the product way ("calibration": "auto": a free-space sweep of
@@ -12,7 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from softhand_sim import scenario as S
+from softhand import scenario_runner as S
+from softhand_sim import scenario as simscenario
 
 pytestmark = [pytest.mark.vm, pytest.mark.timeout(300), pytest.mark.xdist_group("sim_scenario")]
 
@@ -50,7 +52,7 @@ def test_host_lines_reach_the_board_at_their_virtual_time(tmp_path):
     sc = {"duration_s": 2.0, "final_status": False,
           "events": [{"t": 0.5, "do": "host", "line": "first"}, {"t": 1.25, "do": "host", "line": "second"},
                      {"t": 1.25, "do": "host", "line": "third"}]}
-    r = S.run_scenario(sc, flash_dir=fl, timeout_s=60)
+    r = simscenario.run_scenario(sc, flash_dir=fl, timeout_s=60)   # the sim alone
     assert r["error"] is None, r
     got = [(h["line"], h["reply"]["data"]["line"], h["reply"]["data"]["t_us"]) for h in r["host"]]
     assert [g[0] for g in got] == ["first", "second", "third"] == [g[1] for g in got]
@@ -76,7 +78,7 @@ while True:
     fl = _flash(tmp_path, main)
     sc = {"duration_s": 1.0, "final_status": False, "object": "rigid",
           "events": [{"t": 0.6, "do": "power_cut", "off_s": 0.2}]}
-    r = S.run_scenario(sc, flash_dir=fl, timeout_s=60)
+    r = simscenario.run_scenario(sc, flash_dir=fl, timeout_s=60)   # the sim alone
     assert r["error"] is None, r
     assert [e["kind"] for e in r["exits"]] == ["hard", "power", "done"]
     boots = [l.split() for l in r["console"] if l.startswith("BOOT")]
@@ -84,6 +86,21 @@ while True:
     t = [int(b[2]) for b in boots]
     assert t[0] == 0 and 300 <= t[1] <= 310 and 800 <= t[2] <= 810   # one virtual clock across processes
     assert r["max_true_force_n"][0] > 0.5 and r["final_true_force_n"][0] == 0.0
+
+
+def test_the_sim_alone_asks_its_caller_for_flash_and_calibration(tmp_path):
+    # the simulator knows nothing of deploy or calibration (tests/test_layers.py): without the host's
+    # runner (softhand.scenario_runner) a scenario needs its own flash and its own calibration
+    with pytest.raises(S.ScenarioError, match="no flash"):
+        simscenario.run_scenario({"duration_s": 1.0}, workdir=tmp_path / "w1")
+    fl = _flash(tmp_path, "print('never runs')\n")
+    for kind in ("auto", "workflow"):
+        with pytest.raises(S.ScenarioError, match="scenario_runner"):
+            simscenario.run_scenario({"duration_s": 1.0, "calibration": kind}, flash_dir=fl,
+                                     workdir=tmp_path / ("w" + kind))
+    assert not (fl / "calib.json").exists()
+    with pytest.raises(S.ScenarioError, match="unknown calibration"):
+        S.calibrate_scenario("guess", {"plant_seed": 1, "seed": 1}, tmp_path / "w3")
 
 
 def test_scenario_validation():

@@ -7,7 +7,7 @@ import time
 import pytest
 import serial
 
-from softhand_sim import scenario
+from softhand import scenario_runner as scenario
 from softhand_sim.vboard import VirtualBoard
 
 pytestmark = [pytest.mark.vm, pytest.mark.timeout(120)]

@@ -11,7 +11,7 @@ import json
 
 import pytest
 
-from softhand_sim import scenario as S
+from softhand import scenario_runner as S
 from softhand_shared import calib as calibmod
 
 pytestmark = [pytest.mark.vm, pytest.mark.xdist_group("standalone_sim")]

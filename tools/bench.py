@@ -111,7 +111,7 @@ def build_lib(board_dir, shared_dir, dest):
     dest = Path(dest)
     work = Path(tempfile.mkdtemp(prefix="bench-mpy-"))
     try:
-        files = deploy.plan_files(Path(board_dir), Path(shared_dir), mpy_opts=deploy.mpy_options(S._vm_mpy_version()),
+        files = deploy.plan_files(Path(board_dir), Path(shared_dir), mpy_opts=deploy.mpy_options(S.vm_mpy_version()),
                                   workdir=work)
         for remote, local in files.items():
             out = dest / remote.lstrip("/")

@@ -1,7 +1,7 @@
 # SPDX-License-Identifier: MIT
 """Quality benchmarks on the simulated hand, with the thesis's protocols (chapter 5), for tools/bench.py.
 
-Every run is a headless scenario (softhand_sim.scenario.run_scenario): the unmodified firmware (.mpy, as
+Every run is a headless scenario (softhand.scenario_runner.run_scenario): the unmodified firmware (.mpy, as
 deployed) on the MicroPython VM with the simulator's plant, in virtual time. The board's own view comes
 from its telemetry (200 Hz, every control step; t_ms is the firmware's clock); the TRUE forces come from
 the world's truth log (``record_truth``, every ``TRUTH_MS``). The two clocks are aligned on the first
@@ -20,7 +20,7 @@ import threading
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-from softhand_sim import scenario as S
+from softhand import scenario_runner as S
 
 TRUTH_MS = 2
 HEAP = "512k"          # the VM heap for quality runs (plant + world + firmware; the 128 KB budget is
@@ -146,7 +146,8 @@ class SimBench:
 
     def _auto(self, plant_seed, seed):
         """The former way ("before" figures): a headless sweep fitted on NOMINAL sensor constants
-        (scenario.auto_calibration); no bend or force capture, so the FSR gain stays the nominal one."""
+        (softhand.scenario_runner.auto_calibration); no bend or force capture, so the FSR gain stays the
+        nominal one."""
         from softhand import calibrate
         obj, info = S.auto_calibration({"plant_seed": plant_seed, "seed": seed}, self.cal_dir(plant_seed),
                                        heapsize=self.heap, timeout_s=self.timeout, cycles=self.cal_cycles)

@@ -15,7 +15,7 @@ from softhand import __version__
 COMMAND_MODULES = (
     "softhand.commands",      # deploy, status, grasp, release, clear, set, monitor, demo
     "softhand.calibrate",     # calibrate bend|force|record|fit|predict|flash
-    "softhand_sim.cli",       # sim, sim run
+    "softhand.sim_cli",       # sim, sim run (the simulator: softhand_sim)
     "softhand.convert",       # convert CSV -> MCAP (issue 17)
     "softhand.presets_cli",   # presets list|add|remove (issue 16)
 )

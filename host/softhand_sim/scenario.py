@@ -1,14 +1,17 @@
 # SPDX-License-Identifier: MIT
 """Headless scenarios: the unmodified firmware on the MicroPython VM in virtual time (``softhand sim run``).
 
-``run_scenario(scenario, flash_dir=None, timeout_s=None) -> result dict``; the formats are in DESIGN.md
-"Simulator". The runner builds a flash folder from the repo exactly as ``softhand deploy`` lays it out
-(softhand.deploy.plan_files: /main.py, /boot.py, /lib/softhand_fw, /lib/softhand_shared; .mpy by default,
-as the 128 KB heap needs), adds a calibration (a path, or "auto": a free-space sweep of this very hand in
-the sim fitted with softhand.calibrate.fit_file, thesis 4.3), starts the VM (softhand_sim.vmproc) with the
-scenario's events, restarts it on resets (the world resumes from its state file) and collects what the
-board printed (replies, EV lines, telemetry decoded with softhand_shared.protocol) and what the world knows
-(true forces, the object's fate).
+``run_scenario(scenario, flash_dir=None, timeout_s=None, ..., build_flash=None, calibrate=None) -> result
+dict``; the formats are in DESIGN.md "Simulator". The runner starts the VM (softhand_sim.vmproc) on a flash
+folder with the scenario's events, restarts it on resets (the world resumes from its state file) and
+collects what the board printed (replies, EV lines, telemetry decoded with softhand_shared) and what the
+world knows (true forces, the object's fate).
+
+The simulator knows nothing of the host's deploy or calibration code (issue 18, tests/test_layers.py): the
+flash folder (``flash_dir``, or made by ``build_flash``) and the "auto"/"workflow" calibrations (made by
+``calibrate``) come from the caller. softhand.scenario_runner.run_scenario passes the host's own (the
+firmware laid out as ``softhand deploy`` does, the calibration a user runs); use that one unless the
+scenario brings its flash and its calibration.
 
 ``host`` events reach the firmware's stdin at exactly their virtual time: the world prints
 ``#SIMHOST <id>`` and blocks on an ack FIFO; the runner writes the line to the VM's stdin, then acks.
@@ -91,33 +94,11 @@ def _host_line(ev):
 
 
 # ----------------------------------------------------------------------------------------- flash
-def build_flash(dest, mpy=True, profile=None):
-    """A flash folder laid out as ``softhand deploy`` does (softhand.deploy.plan_files); returns its Path."""
-    from softhand import deploy
-    dest = Path(dest)
-    dest.mkdir(parents=True, exist_ok=True)
-    board_dir, shared_dir = vmproc.REPO_BOARD, vmproc.REPO_SHARED
-    work = Path(tempfile.mkdtemp(prefix="softhand-mpy-"))
-    try:
-        opts = None
-        if mpy:
-            opts = deploy.mpy_options(_vm_mpy_version())
-        files = deploy.plan_files(board_dir, shared_dir, mpy_opts=opts, workdir=work)
-        for remote, local in files.items():
-            out = dest / remote.lstrip("/")
-            out.parent.mkdir(parents=True, exist_ok=True)
-            shutil.copyfile(local, out)
-    finally:
-        shutil.rmtree(work, ignore_errors=True)
-    if profile:
-        (dest / "softhand_profile").write_text(profile + "\n")
-    return dest
-
-
 _MPY = None
 
 
-def _vm_mpy_version():
+def vm_mpy_version():
+    """The .mpy format version of the simulator's MicroPython VM (what a flash for it is compiled to)."""
     global _MPY
     if _MPY is None:
         p = subprocess.run([vmproc.micropython_path(), "-c", "import sys; print(sys.implementation._mpy)"],
@@ -212,12 +193,16 @@ def _parse_reply(line):
             "message": err[3] if len(err) > 3 else "", "line": line}
 
 
-def run_scenario(scenario, flash_dir=None, timeout_s=None, heapsize=None, workdir=None, keep_files=False):
+def run_scenario(scenario, flash_dir=None, timeout_s=None, heapsize=None, workdir=None, keep_files=False,
+                 build_flash=None, calibrate=None):
     """Run a scenario headless in virtual time; returns the result dict (DESIGN.md "Simulator").
 
     scenario: dict, JSON path or JSON text. flash_dir: the board's flash folder (used as is, and it keeps
-    what the firmware writes); default a fresh temporary one built from the repo. timeout_s: wall-clock
-    limit for the whole run (the VM is killed when it is exceeded; the result then has "error").
+    what the firmware writes); without it ``build_flash(dest, mpy=, profile=) -> Path`` lays out a fresh
+    temporary one. timeout_s: wall-clock limit for the whole run (the VM is killed when it is exceeded;
+    the result then has "error"). calibrate(kind, sc, workdir, heapsize=, timeout_s=) -> (calibration
+    dict, info) makes the scenario's "auto" / "workflow" calibration. softhand.scenario_runner.run_scenario
+    passes the host's build_flash and calibrate.
     """
     sc = load_scenario(scenario)
     timeout_s = float(timeout_s or sc.get("timeout_s", DEFAULT_TIMEOUT_S))
@@ -226,11 +211,14 @@ def run_scenario(scenario, flash_dir=None, timeout_s=None, heapsize=None, workdi
     tmp.mkdir(parents=True, exist_ok=True)
     try:
         if flash_dir is None:
+            if build_flash is None:
+                raise ScenarioError("no flash: pass flash_dir, or build_flash (softhand.scenario_runner lays "
+                                    "the firmware out as softhand deploy does)")
             flash = build_flash(tmp / "flash", mpy=sc.get("mpy", True), profile=sc.get("flash_profile"))
         else:
             flash = Path(flash_dir)
             flash.mkdir(parents=True, exist_ok=True)
-        cal_info = _install_calibration(sc, flash, tmp, heapsize, t_wall0 + timeout_s)
+        cal_info = _install_calibration(sc, flash, tmp, heapsize, t_wall0 + timeout_s, calibrate)
         left = timeout_s - (time.monotonic() - t_wall0)
         res = _execute(sc, flash, tmp, heapsize, left)
         res["calibration"] = cal_info
@@ -411,48 +399,25 @@ def _assemble(sc, run, world, exits, error, truth_path, t_vm, cpu_vm=0.0):
 
 
 # ----------------------------------------------------------------------------------------- calibration
-def _install_calibration(sc, flash, tmp, heapsize, deadline):
+def _install_calibration(sc, flash, tmp, heapsize, deadline, calibrate=None):
     cal = sc.get("calibration")
     if cal is None:
         return None
     if isinstance(cal, dict):
         (flash / "calib.json").write_text(json.dumps(cal))
         return {"source": "inline", "checksum": cal.get("checksum")}
-    if cal == "workflow":
-        obj, info = workflow_calibration(sc, tmp / "wfcal", heapsize=heapsize)
-        from softhand_shared import calib as calibmod
-        (flash / "calib.json").write_text(calibmod.dumps(obj))
-        return info
-    if cal == "auto":
-        obj, info = auto_calibration(sc, tmp / "autocal", heapsize=heapsize,
-                                     timeout_s=max(30.0, deadline - time.monotonic()))
+    if cal in ("workflow", "auto"):
+        if calibrate is None:
+            raise ScenarioError("calibration %r is the host's calibration: run the scenario through "
+                                "softhand.scenario_runner.run_scenario" % cal)
+        obj, info = calibrate(cal, sc, tmp / ("wfcal" if cal == "workflow" else "autocal"), heapsize=heapsize,
+                              timeout_s=max(30.0, deadline - time.monotonic()))
         from softhand_shared import calib as calibmod
         (flash / "calib.json").write_text(calibmod.dumps(obj))
         return info
     src = Path(cal)
     shutil.copyfile(src, flash / "calib.json")
     return {"source": str(src)}
-
-
-def workflow_calibration(sc, workdir, heapsize=None, speed=None, cycles=None, progress=None):
-    """Calibrate sc's hand with the user's whole workflow (softhand.workflow: deploy with mpremote, bend
-    two-point capture on the world's jig, FSR capture with the thesis's known weights, free-space sweep, fit,
-    flash) on a virtual board of the same plant_seed in REAL time (``calibration_speed``, default 1.0,
-    virtual seconds per wall second; ``calibration_cycles`` sweep cycles, default 2). Unlike "auto", the
-    FSR gain and the flex R0/R90 are then measured on this very hand. Returns (calibration dict, info)."""
-    from softhand import workflow
-    speed = float(speed or sc.get("calibration_speed", 1.0))
-    cycles = int(cycles or sc.get("calibration_cycles", workflow.SWEEP_CYCLES))
-    res = workflow.calibrate_virtual_hand(sc["plant_seed"], sc["seed"] + 1000003, workdir, speed=speed,
-                                          cycles=cycles, heapsize=heapsize, profile=sc.get("profile", "pico"),
-                                          progress=progress)
-    obj = res["calibration"]
-    sw = res["sweep"]
-    return obj, {"source": "workflow", "checksum": res["checksum"], "sensors": res["sensors"],
-                 "degrees": {k: v.get("degree") for k, v in res["fit"]["fingers"].items()},
-                 "sweep": {"records": sw["records"], "gaps": sw["gaps"], "crc_errors": sw["crc_errors"]},
-                 "seconds": res["seconds"], "speed": speed, "cycles": cycles,
-                 "fsr_gain": workflow.gain_errors(res, sc["plant_seed"])}
 
 
 def sweep_scenario(sc, cycles=2):
@@ -469,38 +434,3 @@ def sweep_scenario(sc, cycles=2):
             "duration_s": 1.5 + cycles * cyc_s * 1.15 + 2.0, "record_telemetry": True, "final_status": False,
             "events": [{"t": 0.5, "do": "host", "line": "tele 100"},
                        {"t": 1.0, "do": "host", "line": "sweep all %d" % cycles}]}
-
-
-def auto_calibration(sc, workdir, heapsize=None, timeout_s=300.0, cycles=2):
-    """Calibrate this plant_seed's hand the way a user would (thesis 4.3): record a free-space sweep in the
-    sim, write the sweep CSV (softhand.calibrate's format) and fit it with softhand.calibrate.fit_file
-    (nominal sensor constants, as an uncalibrated board reports them). Returns (calibration dict, info)."""
-    from softhand import calibrate
-    workdir = Path(workdir)
-    workdir.mkdir(parents=True, exist_ok=True)
-    swp = sweep_scenario(sc, cycles)
-    r = run_scenario(swp, timeout_s=timeout_s, heapsize=heapsize)
-    if r.get("error"):
-        raise ScenarioError("calibration sweep failed: %s" % r["error"])
-    csv = workdir / "sweep.csv"
-    rows = 0
-    with open(csv, "w") as out:
-        out.write("# softhand calibration sweep\n# board: sim plant_seed %d\n" % sc["plant_seed"])
-        out.write(",".join(calibrate.SWEEP_COLUMNS) + "\n")
-        for rec in r["telemetry"].get("list", []):
-            for f in range(3):
-                fd = rec["fingers"][f]
-                if fd["state"] != calibrate.STATE_SWEEP:
-                    continue
-                out.write("%d,%d,%d,%.2f,%.3f,%d,%d,%d,%d\n" % (
-                    rec["seq"], rec["t_ms"], f + 1, fd["angle_cdeg"] / 100.0, fd["fm_mN"] / 1000.0,
-                    fd["bend_raw"], fd["force_raw"], fd["duty_u16"], fd["press_raw"]))
-                rows += 1
-    if rows < 100:
-        raise ScenarioError("calibration sweep gave only %d samples (telemetry %s, console: %s)"
-                            % (rows, r["telemetry"]["records"], " | ".join(r["console"][-5:])))
-    summary = calibrate.fit_file(str(csv), out_json=str(workdir / "calib.json"))
-    obj = summary["calibration"]
-    return obj, {"source": "auto", "rows": rows, "checksum": obj.get("checksum"),
-                 "degrees": {k: v.get("degree") for k, v in summary["fingers"].items()},
-                 "sweep_speedup": r["timing"]["speedup"]}

@@ -9,8 +9,9 @@ the VM. ``--flash DIR`` is the board's flash and persists between runs; the defa
 firmware: ``softhand deploy --port DEVICE`` (or ``mpremote connect DEVICE fs cp ...``) puts it there.
 
 ``softhand sim run SCENARIO.json [--json] [--flash DIR]`` runs a scenario headless in virtual time
-through softhand_sim.scenario.run_scenario and prints a summary (or the result as JSON). Exit code 0
-when the run completed, whatever its outcome; 1 when it could not run (bad file, VM error).
+through softhand.scenario_runner.run_scenario (the simulator's runner with the host's flash layout and
+calibrations) and prints a summary (or the result as JSON). Exit code 0 when the run completed, whatever
+its outcome; 1 when it could not run (bad file, VM error).
 """
 import json
 import signal
@@ -131,7 +132,7 @@ def cmd_run(args):
         print("softhand sim run: cannot read %s: %s" % (args.scenario, e), file=sys.stderr)
         return 1
     try:
-        from softhand_sim.scenario import run_scenario
+        from softhand.scenario_runner import run_scenario
     except ImportError as e:
         print("softhand sim run: scenario runner not available: %s" % e, file=sys.stderr)
         return 1
