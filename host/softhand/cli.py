@@ -14,7 +14,7 @@ from softhand import __version__
 # module name -> its add_parser(subparsers) registers one or more subcommands
 COMMAND_MODULES = (
     "softhand.commands",      # deploy, status, grasp, release, clear, set, monitor, demo
-    "softhand.calibrate",     # calibrate bend|force|record|fit|predict|flash
+    "softhand.calibrate_cli", # calibrate bend|force|record|fit|predict|flash (library: softhand.calibrate)
     "softhand.sim_cli",       # sim, sim run (the simulator: softhand_sim)
     "softhand.convert",       # convert CSV -> MCAP (issue 17)
     "softhand.presets_cli",   # presets list|add|remove (issue 16)
