@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from fulldisk import FullDisk
-from softhand import commands, link
+from softhand import link, monitor
 from softhand.recorder import RecorderError, TelemetryRecorder, read_csv, COLUMNS
 from test_link_fake import FakeBoard, fake  # noqa: F401  (fixture)
 
@@ -90,10 +90,10 @@ def test_monitor_board_reset_is_noted_and_recording_continues(fake, tmp_path):
             fb.seq = 0
         import threading
         threading.Thread(target=reset_later, daemon=True).start()
-        reason, code = commands.run_monitor(b, duration=1.0, rate_hz=200, recorder=rec)
+        reason, code = monitor.run_monitor(b, duration=1.0, rate_hz=200, recorder=rec)
         rec.close(reason=reason, stats=b.stats)
         stats = dict(b.stats)
-    assert reason == "duration" and code == commands.EXIT_FAILED   # a reset makes the recording exit 1
+    assert reason == "duration" and code == monitor.EXIT_FAILED   # a reset makes the recording exit 1
     assert stats["resets"] == 1
     meta, rows, notes = read_csv(p)
     assert len(rows) == stats["records"] > 50
@@ -110,10 +110,10 @@ def test_monitor_unplug_keeps_everything(fake, tmp_path):
         rec = TelemetryRecorder(p)
         import threading
         threading.Timer(0.5, fb.unplug).start()
-        reason, code = commands.run_monitor(b, duration=5.0, rate_hz=200, recorder=rec)
+        reason, code = monitor.run_monitor(b, duration=5.0, rate_hz=200, recorder=rec)
         rec.close(reason=reason, stats=b.stats)
         n = b.stats["records"]
-    assert reason.startswith("port:") and code == commands.EXIT_BOARD
+    assert reason.startswith("port:") and code == monitor.EXIT_BOARD
     rows = read_csv(p)[1]
     assert len(rows) == n > 20
     assert [r["seq"] for r in rows] == list(range(rows[0]["seq"], rows[0]["seq"] + n))

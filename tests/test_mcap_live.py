@@ -86,7 +86,7 @@ def _check_record(row, raw, msgs, i):
 
 @pytest.mark.timeout(240)
 def test_mcap_equals_csv_during_a_grasp(hand, tmp_path):
-    from softhand.commands import recording_meta, run_monitor
+    from softhand.monitor import recording_meta, run_monitor
     from softhand.live import Tee
     b = hand.board
     meta = recording_meta(b, b.command("status"))

@@ -240,12 +240,12 @@ def teardown_module(module):
 @pytest.mark.vm
 @pytest.mark.timeout(120)
 def test_disk_full_while_recording(cup_board, tmp_path):
-    """`monitor --record` (commands.run_monitor + TelemetryRecorder) on the real board's 100 Hz telemetry
+    """`monitor --record` (softhand.monitor.run_monitor + TelemetryRecorder) on the real board's 100 Hz telemetry
     onto a 64 KB tmpfs (a real ENOSPC from the kernel; a file object raising ENOSPC after 64 KB where
     mounting is not allowed): the run stops with reason "disk: ...", the file holds only whole rows, every
     one of them a record received (consecutive seq, no gap), as many as the recorder says it kept."""
     import subprocess
-    from softhand.commands import run_monitor
+    from softhand.monitor import run_monitor
     from softhand.recorder import TelemetryRecorder, read_csv
     tiny = tmp_path / "tiny"
     tiny.mkdir()

@@ -150,7 +150,7 @@ class Hand:
 
     def status(self):
         """State, fault, calibration, versions and per-finger values: the ``softhand status --json`` dict."""
-        from softhand.commands import gather_status
+        from softhand.status import gather_status
         return gather_status(self._b(), self.timeout)
 
     def grasp(self, preset=None, forces_n=None, wait=False, wait_timeout=20.0):
@@ -171,7 +171,7 @@ class Hand:
         reply = self.command(line)
         if not wait:
             return reply
-        from softhand.commands import wait_outcome
+        from softhand.status import wait_outcome
         return wait_outcome(self._b(), wait_timeout)[0]
 
     def target(self, forces_n):
@@ -182,7 +182,7 @@ class Hand:
         """Release (vent every finger); with ``wait``, until the hand is IDLE (TimeoutError after wait_timeout s)."""
         reply = self.command("release")
         if wait:
-            from softhand.commands import state_name
+            from softhand.status import state_name
             t0 = time.monotonic()
             while state_name(self.command("status").get("state")) != "IDLE":
                 if time.monotonic() - t0 > wait_timeout:
@@ -239,7 +239,7 @@ class Hand:
     def record(self, path, duration, rate_hz=100):
         """Record every telemetry record for ``duration`` s to ``path`` (.mcap: MCAP with ROS 2 messages,
         else CSV), with the CLI's no-loss rules. Returns {"reason", "records", "gaps", ..., "rows_in_file"}."""
-        from softhand.commands import recording_meta, run_monitor
+        from softhand.monitor import recording_meta, run_monitor
         from softhand.recording import open_recorder
         b = self._b()
         try:

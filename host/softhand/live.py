@@ -89,7 +89,7 @@ def request_line(service, req):
 
 class LiveServer:
     """A Foxglove WebSocket server publishing telemetry; the recorder interface (write, event, note,
-    poll, close) so softhand.commands.run_monitor can feed it like a file.
+    poll, close) so softhand.monitor.run_monitor can feed it like a file.
 
     ``board``: a link.Board; its commands are offered as services (None: no services).
     ``host`` 127.0.0.1 by default (this machine only); ``port`` 0 picks a free one (see :attr:`port`).

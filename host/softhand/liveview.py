@@ -46,7 +46,7 @@ def _name(table, v):
 class MonitorModel:
     """The latest telemetry and what the host knows about the board, for :func:`render`.
 
-    ``calib``: {"valid", "reason", "checksum"} (commands.calibration_info); ``stats``: the link's counters
+    ``calib``: {"valid", "reason", "checksum"} (status.calibration_info); ``stats``: the link's counters
     (records, gaps = lost records, crc_errors, bad_lines, resets), read at render time; ``fault_event``:
     {"code": name, "finger", "channel"} of the fault `status` reported at the start (later faults: their
     EV), the only source of the channel (telemetry carries code and finger).
