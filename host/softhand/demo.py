@@ -218,11 +218,11 @@ def _used_statuses(rec, targets):
 
 def run_demo(out_dir, quick=False, speed=DEMO_SPEED, seed=1, plant_seed=7, cycles=None, keep_flash=False,
              heapsize=None, progress=None):
-    """Run the demo (see the module doc); return the summary dict. Raises DemoError / LinkError."""
-    from softhand import calibrate
-    from softhand.recorder import TelemetryRecorder
+    """Run the demo (see the module doc); return the summary dict. Raises DemoError / LinkError.
+
+    Steps: start the virtual board; calibrate it the user's way (_calibrate); the thesis's grasp trial
+    (_grasp_trial); stop the board; the figures of merit from the world's truth (_analyse)."""
     from softhand_sim.vboard import VirtualBoard
-    from softhand_sim.world_client import send_event
 
     progress = progress or (lambda msg: None)
     if heapsize == "board":
@@ -255,78 +255,8 @@ def run_demo(out_dir, quick=False, speed=DEMO_SPEED, seed=1, plant_seed=7, cycle
             progress("firmware %s, protocol %s, calibration %s" % (
                 info.get("fw"), info.get("proto"), "valid" if info.get("calib") else "none"))
             world = str(control)
-            settle = workflow.SETTLE_S / speed
-            # --quick: fewer averaged readings per load point (the FSR's 0.15 N noise then shows more)
-            wf = workflow.calibrate_hand(b, calibrate.world_positioner(world, "bend", settle),
-                                         calibrate.world_positioner(world, "force", settle), out, cycles=cycles,
-                                         force_samples=workflow.FORCE_SAMPLES_QUICK if quick else workflow.FORCE_SAMPLES,
-                                         plot_dir=figs_dir, progress=progress)
-            fit, got, sw = wf["fit"], wf["checksum"], wf["sweep"]
-            summary["sensors"] = wf["sensors"]
-            fingers_fit = [fit["fingers"][str(f)] for f in (1, 2, 3)]
-            summary.update(
-                degrees=[ff["degree"] for ff in fingers_fit],
-                bic_degrees=[ff["bic_degree"] for ff in fingers_fit],
-                r2=[ff["r2"] for ff in fingers_fit],
-                thresholds_n=[ff["threshold_n"] for ff in fingers_fit],
-                max_quantization_error_n=[ff["max_quantization_error_n"] for ff in fingers_fit],
-                calibration_checksum=got,
-                sweep={"records": sw["records"], "gaps": sw["gaps"], "crc_errors": sw["crc_errors"],
-                       "rows": sw["rows"]})
-
-            # -- the thesis's grasp trial (5.8): plastic cup, 0.5/0.5/1 N, lift 30 cm, rotate +-90 deg
-            send_event(world, {"do": "place", "object": {"kind": "plastic_cup"}})
-            targets = list(PLASTIC_CUP_MN)
-            rec = TelemetryRecorder(out / "grasp.csv", meta={
-                "board": info.get("board"), "firmware": info.get("fw"), "protocol": info.get("proto"),
-                "calibration": got, "object": "plastic_cup", "targets_mN": "/".join(map(str, targets))})
-            ph = _Phase(b, rec, speed)
-            marks = {}
-            outcome_detail = None
-            try:
-                b.drain()
-                b.reset_stats()
-                # 100 Hz (the thesis's feedback rate): detection times and the clock alignment are then
-                # known to 10 ms
-                b.telemetry(100)
-                ph.pump(0.3)
-                marks["grasp"] = ph.t_ms
-                progress("grasp plastic_cup (%s N)" % "/".join("%.1f" % (t / 1000.0) for t in targets))
-                b.command("grasp plastic_cup")
-                end = ph.pump(25.0, until=lambda r: all(
-                    s in (3, 4, 5, 6) for s in _used_statuses(r, targets)) or r["hand_state"] == 4)
-                if end is None or not all(s == 3 for s in _used_statuses(end, targets)):
-                    st = None if end is None else [STATUS_NAMES[s] for s in _used_statuses(end, targets)]
-                    faults = ["%s on finger %s (%s)" % (e.get("code"), e.get("finger"), e.get("channel"))
-                              for e in ph.events if e.get("ev") == "fault"]
-                    outcome_detail = "grasp did not reach HOLDING (finger status %s)%s" % (
-                        st, "; fault " + ", ".join(faults) if faults else "")
-                    progress(outcome_detail)
-                else:
-                    marks["holding"] = ph.t_ms
-                    progress("holding")
-                    hold_s = 1.0 if quick else 2.0
-                    ph.pump(hold_s)
-                    marks["lift"] = ph.t_ms
-                    progress("lift %.0f cm" % (LIFT_M * 100))
-                    send_event(world, {"do": "lift", "height_m": LIFT_M, "duration_s": 1.0})
-                    ph.pump(1.5)
-                    for deg, dur in ((ROTATE_DEG, 1.0), (-ROTATE_DEG, 2.0), (0, 1.0)):
-                        progress("rotate to %+d deg" % deg)
-                        send_event(world, {"do": "rotate", "deg": deg, "duration_s": dur})
-                        ph.pump(dur + 0.5)
-                    progress("put down")
-                    send_event(world, {"do": "lift", "height_m": 0.0, "duration_s": 1.0})
-                    ph.pump(1.3)
-                marks["release"] = ph.t_ms
-                progress("release")
-                b.command("release")
-                ph.pump(4.0, until=lambda r: r["hand_state"] == 0)
-                marks["end"] = ph.t_ms
-                b.telemetry(0)
-            finally:
-                rec.close(reason="demo", stats=b.stats)
-            link_stats = dict(b.stats)
+            fit, got = _calibrate(b, world, out, figs_dir, speed, quick, cycles, summary, progress)
+            trial = _grasp_trial(b, world, info, got, out, speed, quick, progress)
     finally:
         vb.stop()
         if keep_flash:
@@ -334,8 +264,108 @@ def run_demo(out_dir, quick=False, speed=DEMO_SPEED, seed=1, plant_seed=7, cycle
         else:
             shutil.rmtree(work, ignore_errors=True)
 
-    truth = load_truth(truth_path)
-    recs = ph.records
+    _analyse(summary, trial, load_truth(truth_path), fit, out, figs_dir, progress)
+    summary["seconds"] = round(time.monotonic() - t0, 1)
+    (out / "summary.json").write_text(json.dumps(summary, indent=1))
+    return summary
+
+
+def _calibrate(b, world, out, figs_dir, speed, quick, cycles, summary, progress):
+    """Steps 2-4: softhand.workflow.calibrate_hand on the world's jig and loads; the fit's figures go into
+    ``summary``. Returns (the fit summary, the flashed calibration's checksum)."""
+    from softhand import calibrate
+    settle = workflow.SETTLE_S / speed
+    # --quick: fewer averaged readings per load point (the FSR's 0.15 N noise then shows more)
+    wf = workflow.calibrate_hand(b, calibrate.world_positioner(world, "bend", settle),
+                                 calibrate.world_positioner(world, "force", settle), out, cycles=cycles,
+                                 force_samples=workflow.FORCE_SAMPLES_QUICK if quick else workflow.FORCE_SAMPLES,
+                                 plot_dir=figs_dir, progress=progress)
+    fit, got, sw = wf["fit"], wf["checksum"], wf["sweep"]
+    summary["sensors"] = wf["sensors"]
+    fingers_fit = [fit["fingers"][str(f)] for f in (1, 2, 3)]
+    summary.update(
+        degrees=[ff["degree"] for ff in fingers_fit],
+        bic_degrees=[ff["bic_degree"] for ff in fingers_fit],
+        r2=[ff["r2"] for ff in fingers_fit],
+        thresholds_n=[ff["threshold_n"] for ff in fingers_fit],
+        max_quantization_error_n=[ff["max_quantization_error_n"] for ff in fingers_fit],
+        calibration_checksum=got,
+        sweep={"records": sw["records"], "gaps": sw["gaps"], "crc_errors": sw["crc_errors"],
+               "rows": sw["rows"]})
+    return fit, got
+
+
+def _grasp_trial(b, world, info, got, out, speed, quick, progress):
+    """Step 5, the thesis's grasp trial (5.8): plastic cup, 0.5/0.5/1 N, lift 30 cm, rotate +-90 deg,
+    recorded to grasp.csv. Returns {"records", "targets", "marks" (board ms of each phase),
+    "outcome_detail" (why the grasp did not hold, or None), "link" (the link's counters)}."""
+    from softhand.recorder import TelemetryRecorder
+    from softhand_sim.world_client import send_event
+    send_event(world, {"do": "place", "object": {"kind": "plastic_cup"}})
+    targets = list(PLASTIC_CUP_MN)
+    rec = TelemetryRecorder(out / "grasp.csv", meta={
+        "board": info.get("board"), "firmware": info.get("fw"), "protocol": info.get("proto"),
+        "calibration": got, "object": "plastic_cup", "targets_mN": "/".join(map(str, targets))})
+    ph = _Phase(b, rec, speed)
+    marks = {}
+    outcome_detail = None
+    try:
+        b.drain()
+        b.reset_stats()
+        # 100 Hz (the thesis's feedback rate): detection times and the clock alignment are then
+        # known to 10 ms
+        b.telemetry(100)
+        ph.pump(0.3)
+        marks["grasp"] = ph.t_ms
+        progress("grasp plastic_cup (%s N)" % "/".join("%.1f" % (t / 1000.0) for t in targets))
+        b.command("grasp plastic_cup")
+        end = ph.pump(25.0, until=lambda r: all(
+            s in (3, 4, 5, 6) for s in _used_statuses(r, targets)) or r["hand_state"] == 4)
+        if end is None or not all(s == 3 for s in _used_statuses(end, targets)):
+            st = None if end is None else [STATUS_NAMES[s] for s in _used_statuses(end, targets)]
+            faults = ["%s on finger %s (%s)" % (e.get("code"), e.get("finger"), e.get("channel"))
+                      for e in ph.events if e.get("ev") == "fault"]
+            outcome_detail = "grasp did not reach HOLDING (finger status %s)%s" % (
+                st, "; fault " + ", ".join(faults) if faults else "")
+            progress(outcome_detail)
+        else:
+            marks["holding"] = ph.t_ms
+            progress("holding")
+            _lift_rotate_put_down(ph, world, quick, marks, progress)
+        marks["release"] = ph.t_ms
+        progress("release")
+        b.command("release")
+        ph.pump(4.0, until=lambda r: r["hand_state"] == 0)
+        marks["end"] = ph.t_ms
+        b.telemetry(0)
+    finally:
+        rec.close(reason="demo", stats=b.stats)
+    return {"records": ph.records, "targets": targets, "marks": marks, "outcome_detail": outcome_detail,
+            "link": dict(b.stats)}
+
+
+def _lift_rotate_put_down(ph, world, quick, marks, progress):
+    """The held cup: hold, lift 30 cm, rotate +90 / -90 / back to 0 deg about x, put it down (thesis 5.8)."""
+    from softhand_sim.world_client import send_event
+    hold_s = 1.0 if quick else 2.0
+    ph.pump(hold_s)
+    marks["lift"] = ph.t_ms
+    progress("lift %.0f cm" % (LIFT_M * 100))
+    send_event(world, {"do": "lift", "height_m": LIFT_M, "duration_s": 1.0})
+    ph.pump(1.5)
+    for deg, dur in ((ROTATE_DEG, 1.0), (-ROTATE_DEG, 2.0), (0, 1.0)):
+        progress("rotate to %+d deg" % deg)
+        send_event(world, {"do": "rotate", "deg": deg, "duration_s": dur})
+        ph.pump(dur + 0.5)
+    progress("put down")
+    send_event(world, {"do": "lift", "height_m": 0.0, "duration_s": 1.0})
+    ph.pump(1.3)
+
+
+def _analyse(summary, trial, truth, fit, out, figs_dir, progress):
+    """Step 6: align the board's clock with the world's, write grasp.mcap, measure the contact delays,
+    settling, true-force RMSE and the outcome from the world's truth, draw the figures; into ``summary``."""
+    recs, targets, marks = trial["records"], trial["targets"], trial["marks"]
     # board ticks_ms and the world's clock share a rate but not an origin: align them where the grasp
     # first opens a valve (both logs carry the duty; truth every 5 ms = one control step)
     g = marks.get("grasp", 0) or 0
@@ -343,13 +373,7 @@ def run_demo(out_dir, quick=False, speed=DEMO_SPEED, seed=1, plant_seed=7, cycle
     off = clock_offset_ms([r for r in recs if r["t_ms"] >= g], truth)
     off = 0.0 if off is None else off
     summary["clock_offset_ms"] = round(off, 1)
-    try:   # issue 17: grasp.csv and the world's truth as MCAP (ROS 2 messages) for Foxglove / ros2 bag
-        from softhand import mcaplog
-        mcaplog.convert_csv(out / "grasp.csv", out / "grasp.mcap", truth=truth, board_offset_ms=off,
-                            attachments={p.name: p.read_bytes() for p in [out / "calib.json"] if p.exists()})
-        summary["mcap"] = str(out / "grasp.mcap")
-    except (ImportError, OSError, ValueError) as e:
-        progress("grasp.mcap not written: %s" % e)
+    _write_mcap(out, truth, off, summary, progress)
 
     def w(t_ms):            # board ms -> world s
         return (t_ms - off) / 1000.0
@@ -377,8 +401,8 @@ def run_demo(out_dir, quick=False, speed=DEMO_SPEED, seed=1, plant_seed=7, cycle
         contact_delay_ms=[None if d is None else round(d, 1) for d in delays],
         settling_ms=[None if x is None else round(x, 1) for x in settle],
         rmse_true_n=[None if x is None else round(x, 4) for x in rmse],
-        outcome=outcome, outcome_detail=outcome_detail,
-        marks_ms=marks, link=link_stats, grasp_records=len(recs),
+        outcome=outcome, outcome_detail=trial["outcome_detail"],
+        marks_ms=marks, link=trial["link"], grasp_records=len(recs),
         plant_events=[e for e in _plant_events(truth)],
     )
     figs = list(fit.get("plots") or [])
@@ -387,9 +411,17 @@ def run_demo(out_dir, quick=False, speed=DEMO_SPEED, seed=1, plant_seed=7, cycle
     except Exception as e:     # a figure must not hide the result
         progress("grasp figure failed: %s" % e)
     summary["figures"] = [str(f) for f in figs]
-    summary["seconds"] = round(time.monotonic() - t0, 1)
-    (out / "summary.json").write_text(json.dumps(summary, indent=1))
-    return summary
+
+
+def _write_mcap(out, truth, off, summary, progress):
+    """grasp.csv and the world's truth as MCAP (ROS 2 messages) for Foxglove / ros2 bag (issue 17)."""
+    try:
+        from softhand import mcaplog
+        mcaplog.convert_csv(out / "grasp.csv", out / "grasp.mcap", truth=truth, board_offset_ms=off,
+                            attachments={p.name: p.read_bytes() for p in [out / "calib.json"] if p.exists()})
+        summary["mcap"] = str(out / "grasp.mcap")
+    except (ImportError, OSError, ValueError) as e:
+        progress("grasp.mcap not written: %s" % e)
 
 
 STATUS_NAMES = ("IDLE", "MOVING", "CONTACT", "HOLDING", "NO_OBJECT", "LOST", "FAULT")
