@@ -390,10 +390,9 @@ class Plant:
         return out
 
     def _substep(self, t0, h):
+        """Advance every finger ``h`` us from ``t0``: its pneumatics, then its bending (against the object
+        when there is one), then the object itself."""
         hs = h * 1e-6
-        exp = math.exp
-        T = self.period_us
-        Ps = self.supply
         obj = self.obj
         if obj is not None and obj["dropped"]:
             obj = None
@@ -405,113 +404,130 @@ class Plant:
             fac = self._factors(h)
         fingers = self.fingers
         duty = self.duty
-        if obj is not None:
-            tcs = obj["theta_c"]
-            om = obj["m"]
         for i in range(3):
             f = fingers[i]
             s = f.s
-            e_fill, e_vent, e_r, e_leak, e_slow, e_tau = fac[i]
-            pn = self.pn[i]
-            # --- valve and pneumatics (exact exponentials, operator split) ---
-            v = f.valve
-            if v == 1:
-                o = h
-            elif v == 2:
-                o = 0
-            else:
-                o = self._open_us(t0, t0 + h, duty[i], T)
-            ps = s[0]
-            if o == h:
-                ps = Ps + (ps - Ps) * e_fill
-            elif o == 0:
-                ps = ps * e_vent
-            else:                      # valve edges inside this sub-step: closed, open, closed, in order
-                pre = self._pre if v == 0 else 0
-                if pre > 0:
-                    ps = ps * exp(-pre * 1e-6 / pn[3])
-                ps = Ps + (ps - Ps) * exp(-o * 1e-6 / pn[2])
-                post = h - o - pre
-                if post > 0:
-                    ps = ps * exp(-post * 1e-6 / pn[3])
-            if e_r > 0.0:
-                vs = pn[0]
-                vc = pn[1]
-                vt = vs + vc
-                pc = s[1]
-                m = (vs * ps + vc * pc) / vt
-                d = (ps - pc) * e_r
-                ps = m + d * vc / vt
-                pc = m - d * vs / vt
-            else:
-                pc = ps
-            if f.leak:
-                pc = pc * e_leak
-                if e_r <= 0.0:
-                    ps = pc
-            s[0] = ps
-            s[1] = pc
-            s[2] += (pc - s[2]) * e_slow
+            self._pneumatics(f, self.pn[i], fac[i], duty[i], t0, h)
             # --- bending with contact (linearised torque balance, exact exponential) ---
             if f.jig is not None:
                 s[3] = f.jig
                 s[4] = 0.0
                 continue
-            prm = f.prm
-            x = pc - prm["bend_dead_kpa"]
-            free = prm["bend_deg_per_kpa"] * x / (1.0 + x / P.BEND_SAT_KPA) if x > 0.0 else 0.0
+            free = self._free_angle(f.prm, s[1])
             th = s[3]
-            fc = 0.0
             if obj is not None:
-                a = prm["finger_n_per_deg"]
-                tau = prm["bend_tau_s"]
-                op = obj["prm"]
-                k = op["k_n_per_deg"]
-                k2 = op["k2"]
-                u = om[0]
-                tc = tcs[i] + (u if i < 2 else -u)
-                dl = th - tc
-                if dl > 0.0:
-                    f0 = k * dl * (1.0 + k2 * dl)
-                    kl = k * (1.0 + 2.0 * k2 * dl)
-                    eq = (a * free - f0 + kl * th) / (a + kl)
-                    r = hs * (a + kl) / (tau * a)
-                    th = eq + (th - eq) * exp(-r) if r < 30.0 else eq
-                else:
-                    th_free = free + (th - free) * e_tau
-                    if th_free > tc:
-                        eq = (a * free + k * tc) / (a + k)
-                        r = hs * (a + k) / (tau * a)
-                        th = eq + (th - eq) * exp(-r) if r < 30.0 else eq
-                        if th < tc:
-                            th = tc
-                    else:
-                        th = th_free
-                dl = th - tc
-                if dl > 0.0:
-                    fc = k * dl * (1.0 + k2 * dl)
-                    cr = obj["crush"][i]
-                    if cr is not None and fc > cr:
-                        # the thin wall yields: permanent set so the force falls to post_yield * crush;
-                        # pushed on, the folded wall yields again at 80 % of the first crush force (a
-                        # saw-tooth plateau), and the cup stays deformed (thesis 5.8)
-                        c0 = op["crush_n"]
-                        post = op["post_yield"] * c0
-                        d_new = post / k
-                        tcs[i] += dl - d_new
-                        obj["crush"][i] = c0 * 0.8
-                        fc = post
-                        if not obj["deformed"]:
-                            obj["deformed"] = True
-                            self.events.append((t0 * 1e-6, "deformed finger %d at %.2f N" % (i + 1, cr)))
+                th, fc = self._contact(i, f.prm, obj, free, th, t0, hs, fac[i][5])
             else:
-                th = free + (th - free) * e_tau
+                th = free + (th - free) * fac[i][5]
+                fc = 0.0
             s[3] = th
             s[4] = fc
             if fc > s[8]:
                 s[8] = fc
         if obj is not None:
             self._object(t0 * 1e-6 + hs, hs)
+
+    def _pneumatics(self, f, pn, fac, duty, t0, h):
+        """Valve node and chamber of finger ``f`` over ``h`` us (exact exponentials, operator split):
+        s[0] valve-node and s[1] chamber pressure (kPa), s[2] its slow average (the vibration model)."""
+        exp = math.exp
+        e_fill, e_vent, e_r, e_leak, e_slow, _ = fac
+        s = f.s
+        Ps = self.supply
+        v = f.valve
+        if v == 1:
+            o = h
+        elif v == 2:
+            o = 0
+        else:
+            o = self._open_us(t0, t0 + h, duty, self.period_us)
+        ps = s[0]
+        if o == h:
+            ps = Ps + (ps - Ps) * e_fill
+        elif o == 0:
+            ps = ps * e_vent
+        else:                      # valve edges inside this sub-step: closed, open, closed, in order
+            pre = self._pre if v == 0 else 0
+            if pre > 0:
+                ps = ps * exp(-pre * 1e-6 / pn[3])
+            ps = Ps + (ps - Ps) * exp(-o * 1e-6 / pn[2])
+            post = h - o - pre
+            if post > 0:
+                ps = ps * exp(-post * 1e-6 / pn[3])
+        if e_r > 0.0:
+            vs = pn[0]
+            vc = pn[1]
+            vt = vs + vc
+            pc = s[1]
+            m = (vs * ps + vc * pc) / vt
+            d = (ps - pc) * e_r
+            ps = m + d * vc / vt
+            pc = m - d * vs / vt
+        else:
+            pc = ps
+        if f.leak:
+            pc = pc * e_leak
+            if e_r <= 0.0:
+                ps = pc
+        s[0] = ps
+        s[1] = pc
+        s[2] += (pc - s[2]) * e_slow
+
+    def _free_angle(self, prm, pc):
+        """The finger's free (no contact) equilibrium angle in degrees at chamber pressure ``pc`` kPa."""
+        x = pc - prm["bend_dead_kpa"]
+        return prm["bend_deg_per_kpa"] * x / (1.0 + x / P.BEND_SAT_KPA) if x > 0.0 else 0.0
+
+    def _contact(self, i, prm, obj, free, th, t0, hs, e_tau):
+        """Finger ``i``'s angle after ``hs`` s against the object (contact force k d (1 + k2 d) against the
+        finger's stiffness), and its contact force in N: (angle_deg, force_n)."""
+        exp = math.exp
+        a = prm["finger_n_per_deg"]
+        tau = prm["bend_tau_s"]
+        op = obj["prm"]
+        k = op["k_n_per_deg"]
+        k2 = op["k2"]
+        u = obj["m"][0]
+        tc = obj["theta_c"][i] + (u if i < 2 else -u)
+        dl = th - tc
+        if dl > 0.0:
+            f0 = k * dl * (1.0 + k2 * dl)
+            kl = k * (1.0 + 2.0 * k2 * dl)
+            eq = (a * free - f0 + kl * th) / (a + kl)
+            r = hs * (a + kl) / (tau * a)
+            th = eq + (th - eq) * exp(-r) if r < 30.0 else eq
+        else:
+            th_free = free + (th - free) * e_tau
+            if th_free > tc:
+                eq = (a * free + k * tc) / (a + k)
+                r = hs * (a + k) / (tau * a)
+                th = eq + (th - eq) * exp(-r) if r < 30.0 else eq
+                if th < tc:
+                    th = tc
+            else:
+                th = th_free
+        fc = 0.0
+        dl = th - tc
+        if dl > 0.0:
+            fc = k * dl * (1.0 + k2 * dl)
+            cr = obj["crush"][i]
+            if cr is not None and fc > cr:
+                fc = self._yield(i, obj, op, k, dl, cr, t0)
+        return th, fc
+
+    def _yield(self, i, obj, op, k, dl, cr, t0):
+        """The thin wall yields under finger ``i``: permanent set so the force falls to post_yield * crush;
+        pushed on, the folded wall yields again at 80 % of the first crush force (a saw-tooth plateau), and
+        the cup stays deformed (thesis 5.8). Returns the contact force after the yield (N)."""
+        c0 = op["crush_n"]
+        post = op["post_yield"] * c0
+        d_new = post / k
+        obj["theta_c"][i] += dl - d_new
+        obj["crush"][i] = c0 * 0.8
+        if not obj["deformed"]:
+            obj["deformed"] = True
+            self.events.append((t0 * 1e-6, "deformed finger %d at %.2f N" % (i + 1, cr)))
+        return post
 
     def _object(self, t, hs):
         obj = self.obj
