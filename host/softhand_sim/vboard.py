@@ -706,125 +706,167 @@ class VirtualBoard:
         return True
 
     def _relay_loop(self):
+        """The supervisor thread: the deadlines due, then one poll of the VM's console (B) and the host's
+        port (A), then the bytes each way. Ends when stop() sets _stop."""
         while not self._stop.is_set():
             now = time.monotonic()
-            if self._restart_at is not None and now >= self._restart_at:
-                run_main, kind = self._restart_args
-                self._restart_at = None
-                self._respawn(run_main=run_main, reason=kind)
-            if self._phase == "to_raw" and now > self._phase_deadline:
-                self._say("restarted VM did not reach its raw REPL in %.0f s" % RAW_RESTART_TIMEOUT_S)
-                self._emit(bytes(self._hold))
-                self._hold = bytearray()
-                self._sent_ctrl_a = False
-                self._phase = "run"
-            if self._reset_req is not None and now > self._reset_req[0] and self._proc is not None:
-                raw = self._reset_req[1] == "raw"
-                self._restart_lost("the VM did not finish its soft reset in %.0f s" % SOFT_RESET_DEADLINE_S,
-                                   soft=True, raw=raw)
+            if self._run_timers(now):
                 continue
-            if self._carry and now - self._carry_at > 2 * SELECT_PERIOD_S:
-                self._flush_carry()      # output went quiet in the middle of a line: let it out
-            if self._eot and now - self._eot_at > EOT_HOLD_S:
-                self._emit(self._eot)
-                self._eot = b""
-            connected = self._host_connected()
-            if connected != self.host_connected:
-                self.host_connected = connected
-                self._out_progress_at = now
-            if not connected:
-                # no host: output goes nowhere, as a board's USB serial drops it with no host attached
-                self._out.clear()
-            elif len(self._out) > OUT_HIGH_BYTES and now - self._out_progress_at > OUT_STALL_S:
-                # a host that keeps the port open but does not read: drop the oldest, keep the VM going
-                del self._out[:len(self._out) - OUT_HIGH_BYTES]
-                self._out_progress_at = now
-            poll = select.poll()
-            poll.register(self._wake_r, select.POLLIN)
-            if connected:
-                poll.register(self._ma, select.POLLIN | (select.POLLOUT if self._out else 0))
-            if self._mb is not None:
-                ev = 0
-                if len(self._out) <= OUT_HIGH_BYTES:      # else back-pressure: the VM waits, as on USB
-                    ev |= select.POLLIN
-                if self._in and self._phase == "run" and not self._in_held(now):
-                    ev |= select.POLLOUT
-                poll.register(self._mb, ev)
-            try:
-                ready = dict(poll.poll(int(SELECT_PERIOD_S * 1000)))
-            except (OSError, ValueError):
-                if self._stop.is_set():
-                    return
-                raise
+            connected = self._track_host(now)
+            ready = self._poll(connected, now)
+            if ready is None:
+                return
             if self._wake_r in ready:
                 try:
                     os.read(self._wake_r, 512)
                 except OSError:
                     pass
             evb = ready.get(self._mb, 0) if self._mb is not None else 0
-            if evb & (select.POLLIN | select.POLLHUP | select.POLLERR):
-                try:
-                    data = os.read(self._mb, 65536)
-                except BlockingIOError:
-                    data = None
-                except OSError as e:
-                    if e.errno != errno.EIO:
-                        raise
-                    data = b""
-                if data:
-                    self._vm_output(data)
-                elif data == b"":
-                    self._vm_exited()
-                    continue
-            elif self._mb is not None and self._proc is not None and self._proc.poll() is not None:
-                # exited but the console still reads as open (a leaked fd): treat as exited
-                self._vm_exited()
+            if self._read_vm(evb):
                 continue
             eva = ready.get(self._ma, 0)
-            if eva & select.POLLIN:
-                try:
-                    data = os.read(self._ma, 65536)
-                except (BlockingIOError, InterruptedError):
-                    data = b""
-                except OSError as e:
-                    if e.errno != errno.EIO:
-                        raise
-                    data = b""
-                if data:
-                    data = self._scan_host(data, now)
-                    if data is None:
-                        continue
-                if data:
-                    scan = self._in_tail + data
-                    if _MOUNT_CALL in scan:
-                        # mpremote mount: its file protocol runs binary through stdout from now on
-                        self._binary_out = True
-                    self._in_tail = scan[-len(_MOUNT_CALL):]
-                    self._in += data
-                    if len(self._in) > IN_LIMIT_BYTES:
-                        del self._in[:len(self._in) - IN_LIMIT_BYTES]
+            if eva & select.POLLIN and self._read_host(now):
+                continue
             if evb & select.POLLOUT and self._in and self._mb is not None:
-                chunk = self._in
-                i = chunk.find(b"\x03")
-                if i >= 0 and self._isig():
-                    # one Ctrl-C per write, spaced (see _in_held)
-                    chunk = chunk[:i + 1] if i == 0 else chunk[:i]
-                try:
-                    n = os.write(self._mb, chunk)
-                    if chunk[n - 1:n] == b"\x03":
-                        self._ctrl_c_at = now
-                    del self._in[:n]
-                except (BlockingIOError, InterruptedError):
-                    pass
-                except OSError:
-                    pass  # VM going away; its exit is handled on the read side
+                self._send_to_vm(now)
             if eva & select.POLLOUT and self._out:
-                try:
-                    n = os.write(self._ma, self._out)
-                    del self._out[:n]
-                    self._out_progress_at = now
-                except (BlockingIOError, InterruptedError):
-                    pass
-                except OSError as e:
-                    if e.errno != errno.EIO:
-                        raise
+                self._send_to_host(now)
+
+    def _run_timers(self, now):
+        """What is due at ``now``: a scheduled restart, the raw-REPL and soft-reset deadlines, held output.
+        True when a lost soft reset restarted the VM (the loop then starts over)."""
+        if self._restart_at is not None and now >= self._restart_at:
+            run_main, kind = self._restart_args
+            self._restart_at = None
+            self._respawn(run_main=run_main, reason=kind)
+        if self._phase == "to_raw" and now > self._phase_deadline:
+            self._say("restarted VM did not reach its raw REPL in %.0f s" % RAW_RESTART_TIMEOUT_S)
+            self._emit(bytes(self._hold))
+            self._hold = bytearray()
+            self._sent_ctrl_a = False
+            self._phase = "run"
+        if self._reset_req is not None and now > self._reset_req[0] and self._proc is not None:
+            raw = self._reset_req[1] == "raw"
+            self._restart_lost("the VM did not finish its soft reset in %.0f s" % SOFT_RESET_DEADLINE_S,
+                               soft=True, raw=raw)
+            return True
+        if self._carry and now - self._carry_at > 2 * SELECT_PERIOD_S:
+            self._flush_carry()      # output went quiet in the middle of a line: let it out
+        if self._eot and now - self._eot_at > EOT_HOLD_S:
+            self._emit(self._eot)
+            self._eot = b""
+        return False
+
+    def _track_host(self, now):
+        """Whether a host has port A open; the output queue follows (dropped with no host or a host that
+        does not read). Returns the connected flag."""
+        connected = self._host_connected()
+        if connected != self.host_connected:
+            self.host_connected = connected
+            self._out_progress_at = now
+        if not connected:
+            # no host: output goes nowhere, as a board's USB serial drops it with no host attached
+            self._out.clear()
+        elif len(self._out) > OUT_HIGH_BYTES and now - self._out_progress_at > OUT_STALL_S:
+            # a host that keeps the port open but does not read: drop the oldest, keep the VM going
+            del self._out[:len(self._out) - OUT_HIGH_BYTES]
+            self._out_progress_at = now
+        return connected
+
+    def _poll(self, connected, now):
+        """One poll (at most SELECT_PERIOD_S) of the wake pipe, port A and the VM's console: {fd: events},
+        or None when the ptys went away because stop() closed them."""
+        poll = select.poll()
+        poll.register(self._wake_r, select.POLLIN)
+        if connected:
+            poll.register(self._ma, select.POLLIN | (select.POLLOUT if self._out else 0))
+        if self._mb is not None:
+            ev = 0
+            if len(self._out) <= OUT_HIGH_BYTES:      # else back-pressure: the VM waits, as on USB
+                ev |= select.POLLIN
+            if self._in and self._phase == "run" and not self._in_held(now):
+                ev |= select.POLLOUT
+            poll.register(self._mb, ev)
+        try:
+            return dict(poll.poll(int(SELECT_PERIOD_S * 1000)))
+        except (OSError, ValueError):
+            if self._stop.is_set():
+                return None
+            raise
+
+    def _read_vm(self, evb):
+        """The VM's console output (poll events ``evb``) into _vm_output; True when the VM exited."""
+        if evb & (select.POLLIN | select.POLLHUP | select.POLLERR):
+            try:
+                data = os.read(self._mb, 65536)
+            except BlockingIOError:
+                data = None
+            except OSError as e:
+                if e.errno != errno.EIO:
+                    raise
+                data = b""
+            if data:
+                self._vm_output(data)
+            elif data == b"":
+                self._vm_exited()
+                return True
+        elif self._mb is not None and self._proc is not None and self._proc.poll() is not None:
+            # exited but the console still reads as open (a leaked fd): treat as exited
+            self._vm_exited()
+            return True
+        return False
+
+    def _read_host(self, now):
+        """The host's bytes from port A, through _scan_host (Ctrl-C, resets, raw REPL), into the VM's input
+        queue. True when _scan_host took the bytes to restart the VM (the loop then starts over)."""
+        try:
+            data = os.read(self._ma, 65536)
+        except (BlockingIOError, InterruptedError):
+            data = b""
+        except OSError as e:
+            if e.errno != errno.EIO:
+                raise
+            data = b""
+        if data:
+            data = self._scan_host(data, now)
+            if data is None:
+                return True
+        if data:
+            scan = self._in_tail + data
+            if _MOUNT_CALL in scan:
+                # mpremote mount: its file protocol runs binary through stdout from now on
+                self._binary_out = True
+            self._in_tail = scan[-len(_MOUNT_CALL):]
+            self._in += data
+            if len(self._in) > IN_LIMIT_BYTES:
+                del self._in[:len(self._in) - IN_LIMIT_BYTES]
+        return False
+
+    def _send_to_vm(self, now):
+        """Queued host bytes to the VM's console: one Ctrl-C per write, spaced (see _in_held)."""
+        chunk = self._in
+        i = chunk.find(b"\x03")
+        if i >= 0 and self._isig():
+            # one Ctrl-C per write, spaced (see _in_held)
+            chunk = chunk[:i + 1] if i == 0 else chunk[:i]
+        try:
+            n = os.write(self._mb, chunk)
+            if chunk[n - 1:n] == b"\x03":
+                self._ctrl_c_at = now
+            del self._in[:n]
+        except (BlockingIOError, InterruptedError):
+            pass
+        except OSError:
+            pass  # VM going away; its exit is handled on the read side
+
+    def _send_to_host(self, now):
+        """Queued VM output to the host's port A."""
+        try:
+            n = os.write(self._ma, self._out)
+            del self._out[:n]
+            self._out_progress_at = now
+        except (BlockingIOError, InterruptedError):
+            pass
+        except OSError as e:
+            if e.errno != errno.EIO:
+                raise
