@@ -4,7 +4,7 @@
 The same script runs on both: the decision rule over a grid of cues, the per-class targets over force
 ceilings, and classify.update fed by stand-in fingers through a contact; the outputs must be identical
 line for line, and on the VM update() and targets() run under micropython.heap_lock().
-The simulated-hand scenarios (one per object kind) are in test_sim_auto_grasp.py.
+The simulated-hand scenarios (one per object kind) are in tests/system/test_auto_grasp.py.
 """
 import subprocess
 import sys

@@ -3,7 +3,7 @@
 VirtualBoard's pty, the unmodified firmware on the MicroPython VM.
 
 One board for the module (xdist group): the firmware is placed on its flash directly (deploy itself is
-tested in test_host_deploy), the tests run in file order: uncalibrated checks, a quick calibration (world
+tested in tests/host/test_deploy.py), the tests run in file order: uncalibrated checks, a quick calibration (world
 jig/load + a one-cycle sweep + fit + flash), grasp/monitor/set/release, the REPL case, a board reset
 (watchdog) mid-recording, and last an unplug mid-recording.
 """
@@ -25,7 +25,7 @@ from softhand_shared import protocol, version
 
 pytestmark = [pytest.mark.timeout(120), pytest.mark.xdist_group("host_commands")]
 # The subject here is the commands over the serial link, not the firmware's heap budget (the firmware's
-# tests and test_host_deploy's .mpy deploy check that): the VM gets room, as in test_calibrate_sim.
+# tests and tests/host/test_deploy.py's .mpy deploy check that): the VM gets room, as in test_calibrate_sim.
 HEAP = os.environ.get("SOFTHAND_TEST_HEAP", "512k")
 
 
@@ -52,7 +52,7 @@ def hb(tmp_path_factory):
 def _flash_with_firmware(flash, work):
     """The firmware as .mpy on a flash folder, laid out as deploy puts it (DESIGN "On a board's flash")."""
     board_dir, shared_dir = deploy.firmware_sources()
-    opts = deploy.mpy_options(2822)          # the VM's sys.implementation._mpy (test_host_deploy checks it)
+    opts = deploy.mpy_options(2822)          # the VM's sys.implementation._mpy (tests/host/test_deploy.py checks it)
     for remote, local in deploy.plan_files(board_dir, shared_dir, opts, work).items():
         dest = flash / remote.lstrip("/")
         dest.parent.mkdir(parents=True, exist_ok=True)

@@ -5,6 +5,10 @@
 and on the MicroPython VM) or, until the flat files move into the mirror tree, ``tests/test_fw_<m>.py`` (``_native.py``:
 ``tests/test_fw_native.py``).
 The package's ``__init__.py`` (one helper, ``forget``) is tested in tests/board/test_app.py.
+
+The host and the simulator mirror the same way where their tests have moved: ``tests/host/test_<m>[_<aspect>].py``
+tests ``host/softhand/<m>.py``, ``tests/sim/test_<m>[_<aspect>].py`` tests ``host/softhand_sim/<m>.py`` (or its
+``vm/<m>.py``); whole-hand scenarios (firmware + simulated hand + host) are in ``tests/system/``.
 """
 from pathlib import Path
 
@@ -48,3 +52,21 @@ def test_every_source_file_carries_the_licence_tag():
             if "SPDX-License-Identifier: MIT" not in "".join(p.read_text().splitlines(True)[:2]):
                 missing.append(str(p.relative_to(ROOT)))
     assert missing == []
+
+
+def _stems(folder):
+    return {p.stem for p in folder.rglob("*.py") if "__pycache__" not in p.parts}
+
+
+def test_host_and_sim_test_files_name_their_module():
+    for folder, mods in (("host", _stems(ROOT / "host" / "softhand")), ("sim", _stems(ROOT / "host" / "softhand_sim"))):
+        files = sorted((ROOT / "tests" / folder).glob("test_*.py"))
+        assert files, folder
+        orphans = [p.name for p in files if not any(p.stem[5:] == m or p.stem[5:].startswith(m + "_") for m in mods)]
+        assert orphans == [], folder
+
+
+def test_test_file_names_are_unique():
+    # pytest imports test files by their base name (no __init__.py in tests/): two of a name would clash
+    names = [p.name for p in (ROOT / "tests").rglob("test_*.py")]
+    assert sorted({n for n in names if names.count(n) > 1}) == []

@@ -151,7 +151,7 @@ def fault_text(name, finger=None, channel=None, calib_reason=None):
 
 
 def markdown_table():
-    """The README's hints table (generated from HINTS; tests/test_liveview.py checks the README has it)."""
+    """The README's hints table (generated from HINTS; tests/host/test_liveview.py checks the README has it)."""
     rows = ["| situation | why | next, on a board | next, on `softhand sim` |", "|---|---|---|---|"]
     for key, (situation, why, _, sim) in HINTS.items():
         def cell(simulated):

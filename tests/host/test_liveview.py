@@ -21,7 +21,7 @@ from softhand_shared import protocol, teledecode
 
 pytestmark = pytest.mark.timeout(60)
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 DROP = {100, 101, 350}          # records never sent: lost
 DAMAGE = {200, 500}             # records sent with a wrong CRC: counted as CRC errors and lost
 

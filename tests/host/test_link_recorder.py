@@ -17,7 +17,7 @@ from softhand.recorder import RecorderError, TelemetryRecorder, read_csv, COLUMN
 from test_link_fake import FakeBoard, fake  # noqa: F401  (fixture)
 
 pytestmark = pytest.mark.timeout(60)
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def _sigint_default():

@@ -2,7 +2,7 @@
 """The closed-loop grasp on the simulated hand (the World of host/softhand_sim) on the CircuitPython backend.
 
 Same runner (softhand.scenario_runner.run_scenario), same World, same scenario as
-tests/test_sim_scenario.py's plastic-cup test on the ``machine`` backend: a button press grasps the cup
+tests/sim/test_scenario.py's plastic-cup test on the ``machine`` backend: a button press grasps the cup
 (preset plastic_cup, thesis 5.8), it is lifted 30 cm and rotated +-90 deg, and must be held, not crushed.
 Only the board differs: tests/cpfake/cpsim_boot.py starts the VM as CircuitPython does (read-only
 CIRCUITPY drive laid out by ``softhand deploy --circuitpy``, boot.py then code.py, fake analogio/pwmio/
@@ -18,7 +18,7 @@ from softhand import circuitpy
 from softhand import scenario_runner as S
 from softhand_sim import vmproc
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 CPFAKE = ROOT / "tests" / "cpfake"
 PLANT_SEED = 3
 # Heaps: this test compares backends, it does not measure memory (tests/test_fw_heap.py does). The

@@ -22,7 +22,7 @@ from softhand_sim.vboard import VirtualBoard
 from softhand_shared import calib as calibmod
 from vmrun import run_vm
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "host" / "softhand_sim" / "vm"))
 import simvm_params  # noqa: E402  (the plant's parameters, plain Python: the test's ground truth)
 

@@ -263,7 +263,7 @@ def test_record_on_a_port_that_does_not_exist(tmp_path, capsys):
 
 
 def test_record_interrupted_vents_and_keeps_the_partial_file(board, tmp_path, capsys, monkeypatch):
-    from softhand import calibrate as cal
+    from softhand import calibrate_cli as cal     # the CLI looks progress_bar up in its own module
     seen = []
 
     def impatient(stream=None, width=30):

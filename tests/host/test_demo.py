@@ -11,7 +11,7 @@ import pytest
 
 from softhand import demo
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def _rec(t_ms, statuses, duty=(0, 0, 0)):

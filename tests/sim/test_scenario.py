@@ -110,7 +110,7 @@ def test_scenario_validation():
         S.load_scenario({"events": [{"t": 1, "do": "explode"}]})
     with pytest.raises(S.ScenarioError):
         S.load_scenario({"events": [{"t": 1, "do": "host"}]})
-    for p in sorted((Path(__file__).resolve().parents[1] / "examples" / "scenarios").glob("*.json")):
+    for p in sorted((Path(__file__).resolve().parents[2] / "examples" / "scenarios").glob("*.json")):
         S.load_scenario(p)
 
 

@@ -17,7 +17,7 @@ from softhand.demo import check_flash_confined
 from softhand_sim.vboard import VirtualBoard
 
 pytestmark = pytest.mark.timeout(240)
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 # Firmware shipped as .py source is compiled by the board at import time, which needs more heap than the
 # board's budget (a real Pico has ~190 KB free, the simulator's VM 192 KB shared with its own world);
 # tests deploying source give the VM room (as test_vboard_firmware does), the .mpy test runs at the budget.
