@@ -6,7 +6,7 @@ button's preset) does the same.
 The firmware runs unmodified on the MicroPython VM (softhand_sim.scenario); the hands are calibrated by the
 user's workflow (softhand.scenario_runner.auto_calibration: free-space sweep + softhand.calibrate fit).
 Two plant seeds per
-kind. The classifier's own unit tests (VM == CPython, heap_lock) are test_fw_classify.py.
+kind. The classifier's own unit tests (VM == CPython, heap_lock) are tests/board/test_classify.py.
 """
 import json
 
