@@ -1,15 +1,9 @@
 # SPDX-License-Identifier: MIT
 """User-facing board commands: deploy, status, grasp, release, clear, set, monitor, demo (the CLI layer).
 
-Every command takes ``--port PORT`` (default: ``$SOFTHAND_PORT``) and ``--help``. Exit codes
-(softhand.exitcodes):
-
-- 0: done (for ``grasp --wait``: the hand is holding the object);
-- 1: the board refused the request (``ERR`` reply: wrong state, out of range, bad calibration...) or the
-  outcome was a failure (no object, fault, wait timed out, recording stopped by a full disk or a board reset);
-- 2: usage error (bad options or values; nothing was sent);
-- 3: board or protocol error (no port, port failed/unplugged, no answer, board at the REPL without the
-  firmware running, protocol version mismatch, deploy failed).
+Every command takes ``--port PORT`` (default: ``$SOFTHAND_PORT``) and ``--help``. Exit codes: 0 done,
+1 refused or a failed outcome, 2 usage error (nothing was sent), 3 board or protocol error; what each
+covers is in softhand.exitcodes.
 
 After a refusal or an error a newcomer meets (no calibration, fault latched, board at the REPL...) the
 command prints what to run next, from the one table in softhand.hints.
