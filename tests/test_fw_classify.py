@@ -24,15 +24,16 @@ except ImportError:
     lock = unlock = lambda: None
 
 out = []
-for ang in (0, 1500, 2500, 3999, 4000, 4001, 5500, 9000):
-    for slope in (0, 50, 199, 200, 201, 600, 1500, 100000):
+for ang in (0, 1500, 2399, 2400, 2500, 3999, 4000, 4001, 5500, 9000):
+    for slope in (0, 50, 299, 300, 301, 399, 400, 401, 600, 1500, 100000):
         out.append("decide %d %d %d" % (ang, slope, C.decide(ang, slope)))
 
 tg = array("i", [0, 0, 0])
 for cls in range(5):
     for ceil in (100, 1000, 2222, 5000, 50000):
-        C.targets(cls, ceil, tg)
-        out.append("targets %d %d %d %d %d" % (cls, ceil, tg[0], tg[1], tg[2]))
+        for ang in (2200, 2600, 5500):
+            C.targets(cls, ceil, tg, ang)
+            out.append("targets %d %d %d %d %d %d" % (cls, ceil, ang, tg[0], tg[1], tg[2]))
 
 
 class Est:
@@ -82,8 +83,8 @@ def feed(contact, slope_mdeg, rise_mN, n_touch, no_object_at):
     return "feed %d %d %d %d %d -> %d at %d ms slope %d angle %d rise %d again %d" % (
         contact, slope_mdeg, rise_mN, n_touch, no_object_at, res, t, o[C.O_SLOPE], o[C.O_CONTACT], o[C.O_RISE], again)
 
-for args in ((5200, 20, 400, 3, 99999), (5200, 1500, 300, 3, 99999), (2300, 700, 400, 3, 99999),
-             (2000, 400, 500, 3, 99999), (2600, 40, 500, 3, 99999), (2300, 700, 100, 3, 99999),
+for args in ((5200, 20, 400, 3, 99999), (5200, 1500, 300, 3, 99999), (2600, 700, 400, 3, 99999),
+             (2200, 250, 500, 3, 99999), (2800, 40, 500, 3, 99999), (2300, 700, 100, 3, 99999),
              (2300, 700, 400, 1, 99999), (0, 0, 0, 0, 1500), (3000, 50, 400, 0, 99999)):
     out.append(feed(*args))
 print("\n".join(out))
@@ -109,28 +110,33 @@ def _lines(out, word):
 def test_decision_rule_on_the_documented_thresholds(cp_out):
     from softhand_fw import classify as C
     for ang, slope, cls in ([int(x) for x in l] for l in _lines(cp_out, "decide")):
-        if slope < C._STIFF_CDEG_PER_N:
-            want = C._CLS_RIGID
-        elif ang > C._BIG_CONTACT_CDEG:
-            want = C._CLS_SOFT
+        if ang > C._BIG_CONTACT_CDEG:
+            want = C._CLS_RIGID if slope < C._STIFF_BIG_CDEG_PER_N else C._CLS_SOFT
+        elif ang < C._THIN_CUP_CDEG:
+            want = C._CLS_CRUSHABLE               # the thin (paper) cup: whatever its slope
         else:
-            want = C._CLS_CRUSHABLE
+            want = C._CLS_RIGID if slope < C._STIFF_SMALL_CDEG_PER_N else C._CLS_CRUSHABLE
         assert cls == want, (ang, slope, cls)
 
 
 def test_targets_balanced_within_the_class_guard_and_the_ceiling(cp_out):
     from softhand_fw import classify as C
     rows = [[int(x) for x in l] for l in _lines(cp_out, "targets")]
-    assert len(rows) == 25
-    for cls, ceil, t1, t2, t3 in rows:
-        assert t1 + t2 == t3 and t1 == t2, (cls, ceil, t1, t2, t3)
-        assert max(t1, t2, t3) <= C.CLASS_F3_MN[cls] and t3 <= ceil * 9 // 10
-    by = {(r[0], r[1]): r[2:] for r in rows}
-    assert by[(C._CLS_RIGID, 5000)] == [2000, 2000, 4000]
-    assert by[(C._CLS_SOFT, 5000)] == [1000, 1000, 2000]
-    assert by[(C._CLS_CRUSHABLE, 5000)] == [500, 500, 1000]
-    assert by[(C._CLS_UNKNOWN, 5000)] == [500, 500, 1000]      # unknown keeps the probe's (lowest) level
-    assert by[(C._CLS_RIGID, 2222)] == [999, 999, 1998]       # a lower ceiling scales rigid down
+    assert len(rows) == 75
+    for cls, ceil, ang, t1, t2, t3 in rows:
+        assert t1 + t2 == t3 and t1 == t2, (cls, ceil, ang, t1, t2, t3)
+        assert t3 <= C.class_f3(cls, ang) <= max(C.CLASS_F3_MN) and t3 <= ceil * 9 // 10
+    by = {(r[0], r[1], r[2]): r[3:] for r in rows}
+    assert by[(C._CLS_RIGID, 5000, 5500)] == [2000, 2000, 4000]      # a can
+    assert by[(C._CLS_RIGID, 5000, 2600)] == [600, 600, 1200]        # an egg-sized rigid object
+    assert by[(C._CLS_SOFT, 5000, 5500)] == [1000, 1000, 2000]
+    assert by[(C._CLS_CRUSHABLE, 5000, 2600)] == [400, 400, 800]     # plastic-cup-like
+    assert by[(C._CLS_CRUSHABLE, 5000, 2200)] == [900, 900, 1800]    # the thin paper-cup-like wall
+    assert by[(C._CLS_UNKNOWN, 5000, 2600)] == [400, 400, 800]       # unknown keeps the probe's (lowest) level
+    assert by[(C.CLS_NONE, 5000, 2600)] == [0, 0, 0]
+    assert by[(C._CLS_RIGID, 2222, 5500)] == [999, 999, 1998]       # a lower ceiling scales rigid down
+    from softhand_shared import protocol
+    assert tuple(protocol.PRESETS["auto"]) == C.PROBE_MN            # the approach runs at the probe level
 
 
 def test_classifier_from_stand_in_fingers(cp_out):
@@ -139,9 +145,9 @@ def test_classifier_from_stand_in_fingers(cp_out):
     got = {k: int(v[6]) for k, v in res.items()}
     assert got[("5200", "20", "400", "3", "99999")] == C._CLS_RIGID            # can
     assert got[("5200", "1500", "300", "3", "99999")] == C._CLS_SOFT           # hat
-    assert got[("2300", "700", "400", "3", "99999")] == C._CLS_CRUSHABLE       # plastic cup
-    assert got[("2000", "400", "500", "3", "99999")] == C._CLS_CRUSHABLE       # paper cup
-    assert got[("2600", "40", "500", "3", "99999")] == C._CLS_RIGID            # egg
+    assert got[("2600", "700", "400", "3", "99999")] == C._CLS_CRUSHABLE       # plastic cup
+    assert got[("2200", "250", "500", "3", "99999")] == C._CLS_CRUSHABLE       # paper cup, slope like an egg's
+    assert got[("2800", "40", "500", "3", "99999")] == C._CLS_RIGID            # egg
     assert got[("2300", "700", "100", "3", "99999")] == C._CLS_UNKNOWN         # force never rose: unknown
     assert got[("0", "0", "0", "0", "1500")] == C.CLS_NONE                    # empty hand
     assert got[("3000", "50", "400", "0", "99999")] == C.CLS_PENDING          # nothing touched yet

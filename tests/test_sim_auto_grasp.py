@@ -18,7 +18,10 @@ pytestmark = [pytest.mark.vm, pytest.mark.xdist_group("auto_grasp_sim")]
 
 PLANT_SEEDS = (2, 5)
 WANT = {"rigid": "rigid", "egg": "rigid", "soft": "soft", "plastic_cup": "crushable", "paper_cup": "crushable"}
-TARGETS = {"rigid": [2000, 2000, 4000], "soft": [1000, 1000, 2000], "crushable": [500, 500, 1000]}
+# per kind: the class's targets for that object's size (classify.class_f3: egg-sized rigid 1.2 N, the thin
+# paper cup 1.8 N, the plastic cup the probe's 0.8 N)
+TARGETS = {"rigid": [2000, 2000, 4000], "egg": [600, 600, 1200], "soft": [1000, 1000, 2000],
+           "plastic_cup": [400, 400, 800], "paper_cup": [900, 900, 1800]}
 
 
 @pytest.fixture(scope="module")
@@ -54,15 +57,15 @@ def test_grasp_auto_classifies_and_holds(calibs, kind, ps):
     st = r["board"]["final_status"]
     want = WANT[kind]
     assert len(ev) == 1, ev
-    assert ev[0]["class"] == want and ev[0]["targets"] == TARGETS[want], (kind, ev)
-    assert st["object"]["class"] == want and st["targets"] == TARGETS[want], (st["object"], st["targets"])
+    assert ev[0]["class"] == want and ev[0]["targets"] == TARGETS[kind], (kind, ev)
+    assert st["object"]["class"] == want and st["targets"] == TARGETS[kind], (st["object"], st["targets"])
     assert st["object"]["slope_cdeg_per_N"] == ev[0]["slope_cdeg_per_N"]
     assert st["preset"] == "auto" and st["state"] == "FORCE", st["state"]
     assert r["outcome"] == "held" and not r["object"]["deformed"], (r["outcome"], r["object"])
     assert not r["faults"], r["faults"]
     # the class's crush guard (classify.CLASS_F3_MN: no finger of the class is asked for more than F3): no
     # grasp ends above it (10 % for noise); on the way the PI's overshoot after contact stays within 25 %
-    guard = TARGETS[want][2] / 1000.0
+    guard = TARGETS[kind][2] / 1000.0
     assert max(r["final_true_force_n"]) <= guard * 1.1, r["final_true_force_n"]
     assert max(r["max_true_force_n"]) <= guard * 1.25, r["max_true_force_n"]
     print("\n%s seed %d: class %s slope %d cdeg/N contact %d cdeg targets %s, max true force %s N"

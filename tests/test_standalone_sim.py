@@ -42,7 +42,7 @@ def _between(truth, t0, t1):
 
 
 def test_press_grasps_holds_30s_through_lift_and_rotation_then_press_releases(calib):
-    """Bouncy short press -> auto grasp (the workflow's preset; a cup: crushable, 0.5/0.5/1 N) -> 30 s hold ->
+    """Bouncy short press -> auto grasp (the workflow's preset; a cup: crushable, 0.4/0.4/0.8 N) -> 30 s hold ->
     lift 30 cm, +-90 deg -> press -> released."""
     r = _run(calib, object={"kind": "plastic_cup"}, duration_s=52.0, events=[
         {"t": 1.0, "do": "press_button", "hold_s": 0.15, "bounce": True},
@@ -57,17 +57,18 @@ def test_press_grasps_holds_30s_through_lift_and_rotation_then_press_releases(ca
     # one action per bouncy press: the valves never fall back to 0 during the hold (a doubled press
     # would have released right after the grasp)
     assert all(min(q["duty_u16"]) > 0 for q in hold), min(min(q["duty_u16"]) for q in hold)
-    # classified crushable: the cup level (0.5/0.5/1.0 N) held, over the 30 s hold before the lift
+    # classified crushable: the plastic cup's level (0.4/0.4/0.8 N) held, over the 30 s hold before the lift
     st = r["board"]["final_status"]
     assert st["preset"] == "auto" and st["object"]["class"] == "crushable", st["object"]
     still = _between(tr, 10.0, 35.0)
     means = [sum(q["force_n"][i] for q in still) / len(still) for i in range(3)]
-    assert means == pytest.approx([0.5, 0.5, 1.0], abs=0.25), means
+    assert st["targets"] == [400, 400, 800], st["targets"]
+    assert means == pytest.approx([0.4, 0.4, 0.8], abs=0.25), means
     after = _between(tr, 47.0, 52.0)
     assert all(max(q["duty_u16"]) == 0 for q in after)            # released: every valve vented
     assert r["outcome"] == "released", (r["outcome"], r["object"])
     assert not r["object"]["deformed"] and not r["object"]["dropped"]
-    print("\nheld 0.5/0.5/1.0 N preset: mean true force over the 30 s hold %s N; max %s N; outcome %s"
+    print("\nheld 0.4/0.4/0.8 N (auto, crushable): mean true force over the 30 s hold %s N; max %s N; outcome %s"
           % ([round(m, 3) for m in means], r["max_true_force_n"], r["outcome"]))
 
 

@@ -4,17 +4,19 @@
 ``decide(contact_cdeg, slope_cdeg_per_N) -> CLS_*`` is the decision rule (pure, integer, allocation-free);
 ``update(o, fingers, no_object) -> CLS_PENDING or a class`` feeds it from the fingers during an `auto`
 grasp (``o = new()`` or hand.py's ``obj``: one array('i'), O_CLASS, O_SLOPE (cdeg/N), O_CONTACT (cdeg),
-O_RISE (mN); O_CLASS = CLS_PENDING before each grasp), and ``targets(cls, ceiling_mN, out)`` fills the
-class's targets (mN, F1 = F2 = F3 / 2).
+O_RISE (mN); O_CLASS = CLS_PENDING before each grasp), and ``targets(cls, ceiling_mN, out, contact_cdeg)``
+fills the class's targets for an object of that size (mN, F1 = F2 = F3 / 2; ``class_f3`` the F3).
 Classes (index into protocol.OBJECT_CLASS_NAMES): 0 none, 1 unknown, 2 rigid, 3 soft, 4 crushable; -1 = not
 decided. The module costs ~2 KB of heap on the 64-bit VM: hand.py has it loaded (by the main loop, outside
 the step) only while an auto grasp is being classified, and dropped after (the 128 KB budget,
 tests/test_fw_heap.py).
 
-The cues (both measured by the board during the probe grasp at the lowest cup level, 0.5/0.5/1 N):
+The cues (both measured by the board during the probe grasp at the lowest level, 0.4/0.4/0.8 N):
 
 - contact angle: the mean finger angle at contact (finger.c_angle, thesis 5.5: the can is touched late, at
-  ~40 % duty, the plastic cup lets the finger reach only ~30 deg). A proxy for the object's size.
+  ~40 % duty, the plastic cup lets the finger reach only ~30 deg). A proxy for the object's size, and the
+  cue that tells the two cups apart (the paper cup's stiffer wall is touched ~3 deg earlier; their slopes
+  overlap).
 - stiffness cue (thesis 5.6): finger 3's angle change per N of contact force over _WINDOW_MS after its
   contact. Finger 3 is used because it pushes twice the force of fingers 1/2 (F1 + F2 = F3), so its F_c
   keeps rising after contact (by ~0.4 N at the probe level) while fingers 1/2 often touch at or above
@@ -24,9 +26,11 @@ The cues (both measured by the board during the probe grasp at the lowest cup le
   The force's rise per % duty was looked at and is not used: during the window the PI is already
   backing the duty off while F_c still rises (inflation lag), so its sign is not the object's.
 
-Simulated hands (8 plant seeds, probe at 0.5/0.5/1 N, see the issue 16 report): contact angle rigid can
-~50-58 deg, woolly hat ~50-58 deg, cups ~18-29 deg, egg ~22-31 deg; slope can / egg < 100 cdeg/N,
-paper cup ~350-450, plastic cup ~700-850, hat > 1300.
+What fails without it (issue 16 report, 8 workflow-calibrated hands, lift 30 cm, rotate +-90 deg): at
+0.5/0.5/1 N the paper cup slips out at the rotation (grip mu * 2 N ~0.6 N < load ~0.8 N); the can is
+classified right (24/24) but is dropped at the rotation at ANY target the 5 N guard allows (the plant's can
+needs ~13 N in total rotated 90 deg); held 7/7 when only lifted. The simulator gives no signal before a slip:
+the slip does not move the fingers or change their force until the object is gone, so no grip boost.
 """
 from array import array
 
@@ -45,36 +49,61 @@ _WAIT_MAX_MS = const(1500)     # no usable cue this long after finger 3's contac
 _MIN_RISE_MN = const(150)      # finger 3's F_c must have risen this much since contact for a slope
 _FORCE = const(2)              # protocol.STATE_FORCE
 
-# Decision thresholds
-_BIG_CONTACT_CDEG = const(4000)   # contact above 40 deg: a narrow object (can, hat; cups/eggs touch < 32 deg)
-_STIFF_CDEG_PER_N = const(200)    # slope below 2 deg/N = rigid: can / egg < 100, the stiffest cup ~350
+# Decision thresholds (issue 16 report: the cues of 24 auto grasps per kind on 8 workflow-calibrated hands,
+# probe 0.4/0.4/0.8 N: can slope 8-254 cdeg/N, contact 53-56 deg; hat 503-4775, 52-58 deg; egg 4-250,
+# 26.8-29.6 deg; plastic cup 156-1930, 24.2-27 deg; paper cup 277-993, 20.9-23.6 deg)
+_BIG_CONTACT_CDEG = const(4000)   # contact above 40 deg: a narrow object (can, hat); cups and eggs touch < 30
+_STIFF_BIG_CDEG_PER_N = const(400)    # narrow objects: rigid below (can < 260, hat > 500)
+_STIFF_SMALL_CDEG_PER_N = const(300)  # wide objects: rigid below (egg < 260; one plastic cup instance ~156)
+_THIN_CUP_CDEG = const(2400)      # a wide object touched below 24 deg: the paper cup's stiffer thin wall is
+                                  # touched earliest (20.9-23.6 deg at the board; plastic cups >= 24.2, eggs
+                                  # >= 26.8); its slope is not used (it overlaps the egg's)
 
 # Targets per class: F3 in mN (F1 = F2 = F3 / 2, thesis 5.8's two-side rule), which is also the class's
 # crush guard (no finger of that class is asked for more). The hand's own guard (params ceiling_mN, the
 # FORCE_CEILING fault, default 5 N) caps F3 at 90 % of it.
-# - unknown: the probe's, 0.5/0.5/1 N: the lowest level that held cups (thesis table 5.1)
-# - rigid 2/2/4 N: a 300 g can (mu 0.45) lifted loads ~3.2 N: 8 N in total gives 3.6 N of grip; about the
-#   most the simulated hand makes on a can (4.5 N on finger 3 saturates the valve: LEAK fault)
+# - unknown: the probe's, 0.4/0.4/0.8 N: the lowest level (a plastic cup held 21/21 with lift and rotation)
+# - rigid, narrow (can, bottle) 2/2/4 N: a 300 g can (mu 0.45) lifted loads ~3.2 N: 8 N in total gives 3.6 N
+#   of grip (held 7/7 lifted); about the most the simulated hand makes on a can (4.5 N on finger 3 saturates
+#   the valve: LEAK fault). Rotated by 90 deg the simulated can needs ~13 N in total, beyond the 5 N guard:
+#   dropped at 2.25/2.25/4.5 N too (issue 16 report)
+# - rigid, wide (egg) 0.6/0.6/1.2 N: an egg never breaks (thesis 5.8) and a 6 g one holds at any level; kept
+#   low because a plastic cup read as rigid (one instance in 24) must survive it
 # - soft 1/1/2 N: an 80 g hat, mu 0.9: 4 N in total holds it with a wide margin
-# - crushable 0.5/0.5/1 N: the plastic cup's best level (table 5.1, 9/10 intact); the cue does not tell
-#   paper from plastic cups (their slopes overlap at 400 ms), and the paper cup's level crushes plastic
-CLASS_F3_MN = (0, 1000, 4000, 2000, 1000)
-PROBE_MN = (500, 500, 1000)
+# - crushable, plastic-cup-like 0.4/0.4/0.8 N: the probe level (0.5/0.5/1 N deformed 3 plastic cups in 21)
+# - crushable, thin (paper-cup-like) 0.9/0.9/1.8 N: the fewest drops + crushes over the simulated paper cup's
+#   spread (friction 0.30 +- 0.04, crush 2.45 +- 0.4 N, lever 6.5 +- 1.2); 0.5/0.5/1 N dropped 17 of 21, and
+#   no level keeps more than ~80 % intact (1.6 N 11/16, 1.8 N 11/16, 2.0 N 12/16 on 4 hands)
+CLASS_F3_MN = (0, 800, 4000, 2000, 1800)
+_RIGID_WIDE_F3_MN = const(1200)
+_PLASTIC_F3_MN = const(800)
+PROBE_MN = (400, 400, 800)
 
 
 def decide(contact_cdeg, slope_cdeg_per_N):
     """The decision rule: mean contact angle (cdeg) and finger 3's slope (cdeg per N) -> class."""
-    if slope_cdeg_per_N < _STIFF_CDEG_PER_N:
-        return _CLS_RIGID
     if contact_cdeg > _BIG_CONTACT_CDEG:
-        return _CLS_SOFT
-    return _CLS_CRUSHABLE
+        return _CLS_RIGID if slope_cdeg_per_N < _STIFF_BIG_CDEG_PER_N else _CLS_SOFT
+    if contact_cdeg < _THIN_CUP_CDEG:
+        return _CLS_CRUSHABLE
+    return _CLS_RIGID if slope_cdeg_per_N < _STIFF_SMALL_CDEG_PER_N else _CLS_CRUSHABLE
 
 
-def targets(cls, ceiling_mN, out):
-    """Fill ``out`` (3 ints, mN) with the class's targets: F3 = CLASS_F3_MN[cls] capped at 90 % of the hand's
-    force ceiling ``ceiling_mN``, F1 = F2 = F3 / 2 exactly."""
-    f3 = CLASS_F3_MN[cls] if 0 <= cls < 5 else 0
+def class_f3(cls, contact_cdeg):
+    """The class's F3 target (mN) for an object touched at ``contact_cdeg`` (its crush guard)."""
+    if cls < 0 or cls > 4:
+        return 0
+    if cls == _CLS_RIGID and contact_cdeg <= _BIG_CONTACT_CDEG:
+        return _RIGID_WIDE_F3_MN
+    if cls == _CLS_CRUSHABLE and contact_cdeg >= _THIN_CUP_CDEG:   # not the thin cup
+        return _PLASTIC_F3_MN
+    return CLASS_F3_MN[cls]
+
+
+def targets(cls, ceiling_mN, out, contact_cdeg=0):
+    """Fill ``out`` (3 ints, mN) with the class's targets for an object touched at ``contact_cdeg``:
+    F3 = class_f3 capped at 90 % of the hand's force ceiling ``ceiling_mN``, F1 = F2 = F3 / 2 exactly."""
+    f3 = class_f3(cls, contact_cdeg)
     lim = ceiling_mN * 9 // 10
     f1 = (f3 if f3 < lim else lim) // 2
     out[0] = f1

@@ -385,7 +385,7 @@ class Hand:
         self.auto = 0
         if c != cm.CLS_NONE:
             tg = self.targets
-            cm.targets(c, self.params.ceiling_mN, tg)
+            cm.targets(c, self.params.ceiling_mN, tg, o[2])
             for i in range(3):
                 f = self.fingers[i]
                 if f.state == APPROACH or f.state == FORCE:

@@ -60,7 +60,7 @@ FAULT_NAMES = ("NONE", "MAX_DUTY", "INFLATION_TIME", "FORCE_CEILING", "PRESSURE"
 # the other presets keep their telemetry index.
 PRESET_NAMES = ("plastic_cup", "paper_cup", "eggshell", "auto")
 PRESETS = {"plastic_cup": (500, 500, 1000), "paper_cup": (1000, 1000, 2000), "eggshell": (1000, 1000, 2000),
-           "auto": (500, 500, 1000)}
+           "auto": (400, 400, 800)}
 PRESET_AUTO = 3
 # The auto grasp's object classes (status "object", EV "object"; board softhand_fw/classify.py)
 OBJECT_CLASS_NAMES = ("none", "unknown", "rigid", "soft", "crushable")
