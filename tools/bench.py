@@ -12,7 +12,8 @@ user's workflow, softhand.workflow, FSR gain against the simulator's truth), cos
 counts per stage, fixed point vs a float baseline, bytes allocated per step), memory (heap after boot and
 peak during a grasp vs 128 KB), accuracy (fixed point vs float64 for those calibrations), telemetry
 (highest loss-free record rate through the virtual board and the host link while the hand holds an
-object), sim (thesis chapter 5 protocols with true and estimated forces, on 8 hands, per method).
+object), sim (thesis chapter 5 protocols with true and estimated forces, on 8 hands, per method), auto (one
+button press with `auto` on six objects with lift and rotation, and the classifier's confusion table).
 
 Seeds: the hands are plant seeds 1..--hands; every object and noise seed of every attempt is drawn from
 --seed (bench_sim.SeedPlan), printed in the report; a rerun with another --seed gives new instances.
@@ -708,7 +709,10 @@ TARGETS = (("alloc", "allocation 0 bytes per control step"),
            ("settling", "settling within 300 ms"),
            ("rmse", "true-force RMSE while holding <= 0.1 N"),
            ("grasps", "10/10 grasps, neither drop nor deformation, at the thesis's best force, both cups"),
-           ("arm_step", "step + telemetry line <= 120,000 ARMv6-M instructions (issue 13)"))
+           ("arm_step", "step + telemetry line <= 120,000 ARMv6-M instructions (issue 13)"),
+           ("auto_grasp", "one button press with auto: can, hat, egg, plastic cup 10/10, paper cup >= 9/10, air none (issue 16)"),
+           ("auto_classify", "auto classification >= 95 % correct over >= 100 grasps (issue 16)"),
+           ("auto_guard", "no auto grasp ends above its crush guard (issue 16)"))
 
 def section_arm(ctx):
     """The 32-bit ARM reference (tools/bench_arm.py, QEMU Cortex-M0): its own figures and markdown."""
@@ -726,6 +730,12 @@ def section_arm(ctx):
     return md
 
 
+def section_auto(ctx):
+    """Issue 16: the auto-grasp and confusion tables (tools/bench_auto.py)."""
+    import bench_auto
+    return bench_auto.section(ctx)
+
+
 # The report's sections in order: (name, function(ctx) -> markdown text). A new section is one line here
 # (e.g. ("arm", bench_arm.section) after importing tools/bench_arm.py); the function may put raw figures in
 # ctx.results[name] (they go to BENCHMARKS.json) and target verdicts in ctx.results["targets"][key] =
@@ -738,6 +748,7 @@ SECTIONS = [
     ("telemetry", section_telemetry),
     ("sim", section_sim),
     ("arm", section_arm),
+    ("auto", section_auto),
 ]
 
 
