@@ -24,7 +24,7 @@ except ImportError:
     lock = unlock = lambda: None
 
 out = []
-for ang in (0, 1500, 2399, 2400, 2500, 3999, 4000, 4001, 5500, 9000):
+for ang in (0, 1500, 2399, 2400, 2500, 2649, 2650, 3999, 4000, 4001, 5500, 9000):
     for slope in (0, 50, 299, 300, 301, 399, 400, 401, 600, 1500, 100000):
         out.append("decide %d %d %d" % (ang, slope, C.decide(ang, slope)))
 
@@ -84,7 +84,8 @@ def feed(contact, slope_mdeg, rise_mN, n_touch, no_object_at):
         contact, slope_mdeg, rise_mN, n_touch, no_object_at, res, t, o[C.O_SLOPE], o[C.O_CONTACT], o[C.O_RISE], again)
 
 for args in ((5200, 20, 400, 3, 99999), (5200, 1500, 300, 3, 99999), (2600, 700, 400, 3, 99999),
-             (2200, 250, 500, 3, 99999), (2800, 40, 500, 3, 99999), (2300, 700, 100, 3, 99999),
+             (2200, 250, 500, 3, 99999), (2800, 40, 500, 3, 99999), (2500, 40, 500, 3, 99999),
+             (2300, 700, 100, 3, 99999),
              (2300, 700, 400, 1, 99999), (0, 0, 0, 0, 1500), (3000, 50, 400, 0, 99999)):
     out.append(feed(*args))
 print("\n".join(out))
@@ -112,8 +113,8 @@ def test_decision_rule_on_the_documented_thresholds(cp_out):
     for ang, slope, cls in ([int(x) for x in l] for l in _lines(cp_out, "decide")):
         if ang > C._BIG_CONTACT_CDEG:
             want = C._CLS_RIGID if slope < C._STIFF_BIG_CDEG_PER_N else C._CLS_SOFT
-        elif ang < C._THIN_CUP_CDEG:
-            want = C._CLS_CRUSHABLE               # the thin (paper) cup: whatever its slope
+        elif ang < C._EGG_MIN_CDEG:
+            want = C._CLS_CRUSHABLE               # cups (the thin paper one first): whatever the slope
         else:
             want = C._CLS_RIGID if slope < C._STIFF_SMALL_CDEG_PER_N else C._CLS_CRUSHABLE
         assert cls == want, (ang, slope, cls)
@@ -148,6 +149,7 @@ def test_classifier_from_stand_in_fingers(cp_out):
     assert got[("2600", "700", "400", "3", "99999")] == C._CLS_CRUSHABLE       # plastic cup
     assert got[("2200", "250", "500", "3", "99999")] == C._CLS_CRUSHABLE       # paper cup, slope like an egg's
     assert got[("2800", "40", "500", "3", "99999")] == C._CLS_RIGID            # egg
+    assert got[("2500", "40", "500", "3", "99999")] == C._CLS_CRUSHABLE        # a cup read stiff: not an egg
     assert got[("2300", "700", "100", "3", "99999")] == C._CLS_UNKNOWN         # force never rose: unknown
     assert got[("0", "0", "0", "0", "1500")] == C.CLS_NONE                    # empty hand
     assert got[("3000", "50", "400", "0", "99999")] == C.CLS_PENDING          # nothing touched yet

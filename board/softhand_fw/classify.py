@@ -58,6 +58,8 @@ _STIFF_SMALL_CDEG_PER_N = const(300)  # wide objects: rigid below (egg < 260; on
 _THIN_CUP_CDEG = const(2400)      # a wide object touched below 24 deg: the paper cup's stiffer thin wall is
                                   # touched earliest (20.9-23.6 deg at the board; plastic cups >= 24.2, eggs
                                   # >= 26.8); its slope is not used (it overlaps the egg's)
+_EGG_MIN_CDEG = const(2650)       # a wide rigid object is egg-sized: eggs touch at 26.8-29.6 deg; a plastic cup
+                                  # read stiff (slope 233, rise only 0.2 N) touched at 24.8 deg
 
 # Targets per class: F3 in mN (F1 = F2 = F3 / 2, thesis 5.8's two-side rule), which is also the class's
 # crush guard (no finger of that class is asked for more). The hand's own guard (params ceiling_mN, the
@@ -84,7 +86,7 @@ def decide(contact_cdeg, slope_cdeg_per_N):
     """The decision rule: mean contact angle (cdeg) and finger 3's slope (cdeg per N) -> class."""
     if contact_cdeg > _BIG_CONTACT_CDEG:
         return _CLS_RIGID if slope_cdeg_per_N < _STIFF_BIG_CDEG_PER_N else _CLS_SOFT
-    if contact_cdeg < _THIN_CUP_CDEG:
+    if contact_cdeg < _EGG_MIN_CDEG:      # below 24 deg the thin cup, then plastic cups, whatever the slope
         return _CLS_CRUSHABLE
     return _CLS_RIGID if slope_cdeg_per_N < _STIFF_SMALL_CDEG_PER_N else _CLS_CRUSHABLE
 
