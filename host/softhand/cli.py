@@ -18,6 +18,7 @@ COMMAND_MODULES = (
     "softhand.sim.cli",       # sim, sim run
     "softhand.convert",       # convert CSV -> MCAP (issue 17)
     "softhand.presets_cli",   # presets list|add|remove (issue 16)
+    "softhand.learn",         # learn NAME (issue 16)
 )
 
 
