@@ -24,7 +24,7 @@ except ImportError:
     lock = unlock = lambda: None
 
 out = []
-for ang in (0, 1500, 2399, 2400, 2500, 2649, 2650, 3999, 4000, 4001, 5500, 9000):
+for ang in (0, 1500, 2399, 2400, 2500, 2549, 2550, 3999, 4000, 4001, 5500, 9000):
     for slope in (0, 50, 299, 300, 301, 399, 400, 401, 600, 1500, 100000):
         out.append("decide %d %d %d" % (ang, slope, C.decide(ang, slope)))
 

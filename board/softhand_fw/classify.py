@@ -58,8 +58,9 @@ _STIFF_SMALL_CDEG_PER_N = const(300)  # wide objects: rigid below (egg < 260; on
 _THIN_CUP_CDEG = const(2400)      # a wide object touched below 24 deg: the paper cup's stiffer thin wall is
                                   # touched earliest (20.9-23.6 deg at the board; plastic cups >= 24.2, eggs
                                   # >= 26.8); its slope is not used (it overlaps the egg's)
-_EGG_MIN_CDEG = const(2650)       # a wide rigid object is egg-sized: eggs touch at 26.8-29.6 deg; a plastic cup
-                                  # read stiff (slope 233, rise only 0.2 N) touched at 24.8 deg
+_EGG_MIN_CDEG = const(2550)       # a wide rigid object is egg-sized: eggs touch at 26.8-29.6 deg (26.1 on a hand
+                                  # calibrated on nominal constants); a plastic cup read stiff (slope 233, rise
+                                  # only 0.2 N) touched at 24.8 deg
 
 # Targets per class: F3 in mN (F1 = F2 = F3 / 2, thesis 5.8's two-side rule), which is also the class's
 # crush guard (no finger of that class is asked for more). The hand's own guard (params ceiling_mN, the
