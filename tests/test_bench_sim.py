@@ -113,3 +113,22 @@ def test_report_writer_and_telemetry(tmp_path):
     # measured while the hand holds the can, with the firmware's own dropped records counted
     assert all(r["all_holding"] and r["longest_record_bytes"] > 100 and r["fw_tele_dropped"] is not None
                for r in rows)
+
+
+def test_auto_section_quick(sb):
+    """Issue 16's bench section (tools/bench_auto.py) at --quick size on the fixture's calibrated hand: one
+    button press per object kind plus the can lifted only; the tables and the three target rows come out."""
+    import types
+
+    import bench_auto
+    ctx = types.SimpleNamespace(quick=True, args=types.SimpleNamespace(jobs=2), results={"targets": {}},
+                                simbench=lambda: sb, plant_seeds=lambda: [1])
+    md = bench_auto.section(ctx)
+    rows = ctx.results["auto"]
+    assert len(rows) == len(bench_auto.KINDS) + 1
+    none = [g for g in rows if g["kind"] == "none"][0]
+    assert none["class"] == "none" and none["outcome"] == "no_object"
+    assert all(g["class"] != "no event" for g in rows)          # every press gave its EV object line
+    assert set(ctx.results["targets"]) == {"auto_grasp", "auto_classify", "auto_guard"}
+    assert "confusion table" in md and "| egg (want rigid) |" in md
+    print(md)

@@ -244,7 +244,7 @@ def _has_env_port():
 
 def add_parser(sub):
     p = sub.add_parser("learn", help="find the lowest force that holds the object in the hand; store it as a preset",
-                       description=__doc__.split("\n\n")[0],
+                       description=__doc__.split("\n\n")[0].replace("``", ""),
                        epilog="exit 0: found (stored when a board is given); 1: no level held or refused; "
                               "2: usage; 3: board error")
     _common(p)
