@@ -11,15 +11,16 @@ except ImportError:
     lock = unlock = lambda: None
 
 out = []
-for ang in (0, 1500, 2500, 3999, 4000, 4001, 5500, 9000):
-    for slope in (0, 50, 199, 200, 201, 600, 1500, 100000):
+for ang in (0, 1500, 2399, 2400, 2500, 2549, 2550, 3999, 4000, 4001, 5500, 9000):
+    for slope in (0, 50, 299, 300, 301, 399, 400, 401, 600, 1500, 100000):
         out.append("decide %d %d %d" % (ang, slope, C.decide(ang, slope)))
 
 tg = array("i", [0, 0, 0])
 for cls in range(5):
     for ceil in (100, 1000, 2222, 5000, 50000):
-        C.targets(cls, ceil, tg)
-        out.append("targets %d %d %d %d %d" % (cls, ceil, tg[0], tg[1], tg[2]))
+        for ang in (2200, 2600, 5500):
+            C.targets(cls, ceil, tg, ang)
+            out.append("targets %d %d %d %d %d %d" % (cls, ceil, ang, tg[0], tg[1], tg[2]))
 
 
 class Est:
@@ -69,8 +70,9 @@ def feed(contact, slope_mdeg, rise_mN, n_touch, no_object_at):
     return "feed %d %d %d %d %d -> %d at %d ms slope %d angle %d rise %d again %d" % (
         contact, slope_mdeg, rise_mN, n_touch, no_object_at, res, t, o[C.O_SLOPE], o[C.O_CONTACT], o[C.O_RISE], again)
 
-for args in ((5200, 20, 400, 3, 99999), (5200, 1500, 300, 3, 99999), (2300, 700, 400, 3, 99999),
-             (2000, 400, 500, 3, 99999), (2600, 40, 500, 3, 99999), (2300, 700, 100, 3, 99999),
+for args in ((5200, 20, 400, 3, 99999), (5200, 1500, 300, 3, 99999), (2600, 700, 400, 3, 99999),
+             (2200, 250, 500, 3, 99999), (2800, 40, 500, 3, 99999), (2500, 40, 500, 3, 99999),
+             (2300, 700, 100, 3, 99999),
              (2300, 700, 400, 1, 99999), (0, 0, 0, 0, 1500), (3000, 50, 400, 0, 99999)):
     out.append(feed(*args))
 print("\n".join(out))
