@@ -108,7 +108,6 @@ def _run_in_pty(args, cols, seconds, env):
         import fcntl
         import termios
         fcntl.ioctl(0, termios.TIOCSWINSZ, struct.pack("HHHH", 30, cols, 0, 0))
-        signal.signal(signal.SIGINT, signal.SIG_DFL)   # not an ignored SIGINT inherited from pytest
         os.execve(sys.executable, [sys.executable, "-m", "softhand", *args], env)
     out = b""
     t0 = time.monotonic()
@@ -140,7 +139,6 @@ def _run_in_pty(args, cols, seconds, env):
     return out.decode("utf-8", "replace"), os.waitstatus_to_exitcode(status)
 
 
-@pytest.mark.xfail(reason="monitor subprocesses missed their Ctrl-C in full -n 2 CI runs this stop (not when run alone); suspected SIGINT ignored by inheritance: the child now resets it (see the stop-11 note)", strict=False)
 def test_monitor_on_a_terminal_is_the_live_view(board):
     _, dev = board
     env = dict(os.environ, SOFTHAND_PORT=dev, TERM="xterm-256color")

@@ -20,11 +20,6 @@ pytestmark = pytest.mark.timeout(60)
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _sigint_default():
-    import signal
-    signal.signal(signal.SIGINT, signal.SIG_DFL)   # the child's Ctrl-C, not an ignored SIGINT inherited from pytest
-
-
 def _rec(seq):
     return {"seq": seq, "t_ms": seq * 10, "hand_state": 2, "fault_code": 0, "fault_finger": 0, "preset": 0,
             "fingers": [{"state": 2, "status": 3, "angle_cdeg": 1000 + i, "fm_mN": 1, "fi_mN": 2, "fc_mN": 3,
@@ -119,13 +114,12 @@ def test_monitor_unplug_keeps_everything(fake, tmp_path):
     assert [r["seq"] for r in rows] == list(range(rows[0]["seq"], rows[0]["seq"] + n))
 
 
-@pytest.mark.xfail(reason="monitor subprocesses missed their Ctrl-C in full -n 2 CI runs this stop (not when run alone); suspected SIGINT ignored by inheritance: the child now resets it (see the stop-11 note)", strict=False)
 def test_monitor_cli_ctrl_c_keeps_every_record(fake, tmp_path):
     """The real CLI in a subprocess, stopped with SIGINT mid-recording: exit 0, all records in the file."""
     fb = fake()
     p = tmp_path / "c.csv"
     env = dict(os.environ, SOFTHAND_PORT=fb.path)
-    proc = subprocess.Popen(preexec_fn=_sigint_default, args=[sys.executable, "-m", "softhand", "monitor", "--record", str(p), "--rate", "200",
+    proc = subprocess.Popen([sys.executable, "-m", "softhand", "monitor", "--record", str(p), "--rate", "200",
                              "--json", "--quiet"], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)
     deadline = time.monotonic() + 10

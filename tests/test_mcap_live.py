@@ -43,11 +43,6 @@ def hand():
     h.close()
 
 
-def _sigint_default():
-    import signal
-    signal.signal(signal.SIGINT, signal.SIG_DFL)   # the child's Ctrl-C, not an ignored SIGINT inherited from pytest
-
-
 def cli(dev, *args, timeout=90, **kw):
     return subprocess.run([sys.executable, "-m", "softhand", *args], capture_output=True, text=True,
                           timeout=timeout, env=dict(os.environ, SOFTHAND_PORT=dev), **kw)
@@ -184,14 +179,13 @@ def _count_back(path):
 
 
 @pytest.mark.timeout(240)
-@pytest.mark.xfail(reason="monitor subprocesses missed their Ctrl-C in full -n 2 CI runs this stop (not when run alone); suspected SIGINT ignored by inheritance: the child now resets it (see the stop-11 note)", strict=False)
 def test_mcap_interrupted(hand, tmp_path):
     dev = hand.port
     hand.board.close()
     try:
         for sig in (signal.SIGINT, signal.SIGKILL):
             path = tmp_path / ("%s.mcap" % sig.name)
-            proc = subprocess.Popen(preexec_fn=_sigint_default, args=[sys.executable, "-m", "softhand", "monitor", "--port", dev, "--record",
+            proc = subprocess.Popen([sys.executable, "-m", "softhand", "monitor", "--port", dev, "--record",
                                      str(path), "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
             try:
                 t0 = time.monotonic()       # until a few chunks are on disk (start-up is slow under load)
@@ -254,7 +248,6 @@ def _free_port():
 
 
 @pytest.mark.timeout(240)
-@pytest.mark.xfail(reason="monitor subprocesses missed their Ctrl-C in full -n 2 CI runs this stop (not when run alone); suspected SIGINT ignored by inheritance: the child now resets it (see the stop-11 note)", strict=False)
 def test_foxglove_live_view(hand):
     from mcap_ros2.decoder import DecoderFactory
     from mcap.records import Schema
@@ -262,7 +255,7 @@ def test_foxglove_live_view(hand):
     dev = hand.port
     hand.board.close()
     port = _free_port()
-    proc = subprocess.Popen(preexec_fn=_sigint_default, args=[sys.executable, "-m", "softhand", "monitor", "--port", dev, "--foxglove",
+    proc = subprocess.Popen([sys.executable, "-m", "softhand", "monitor", "--port", dev, "--foxglove",
                              "--ws-port", str(port), "--quiet", "--duration", "60"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
