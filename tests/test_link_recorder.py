@@ -72,6 +72,34 @@ def test_disk_full_keeps_whole_rows_and_says_so(tmp_path):
     assert p.read_bytes().endswith(b"\n")
 
 
+class _CtrlC(BaseException):
+    """Stands in for KeyboardInterrupt (also not an Exception) without stopping pytest."""
+
+
+def test_close_cut_short_then_called_again_writes_one_end_line(tmp_path, monkeypatch):
+    """A Ctrl-C while close() writes the end line, then close() again (a finally): one end line, not two."""
+    from softhand import recorder as recmod
+    p = tmp_path / "r.csv"
+    r = TelemetryRecorder(p, flush_s=0.0)
+    for s in range(3):
+        r.write(_rec(s))
+    real = recmod.write_all
+
+    def interrupted_after_the_end_line(f, data):
+        n = real(f, data)
+        if b"# end " in bytes(data):
+            raise _CtrlC
+        return n
+    monkeypatch.setattr(recmod, "write_all", interrupted_after_the_end_line)
+    with pytest.raises(_CtrlC):
+        r.close(reason="ctrl-c")
+    monkeypatch.setattr(recmod, "write_all", real)
+    r.close(reason="again")
+    _, rows, notes = read_csv(p)
+    assert len(rows) == 3 and [n for n in notes if n.startswith("end ")] == [notes[-1]]
+    assert "reason=ctrl-c" in notes[-1]
+
+
 def test_monitor_board_reset_is_noted_and_recording_continues(fake, tmp_path):
     fb = fake(tele_hz=200)
     p = tmp_path / "m.csv"

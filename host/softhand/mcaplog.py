@@ -454,27 +454,31 @@ class McapRecorder:
         twice; never raises for a disk that is already full (the error stays in :attr:`failed`)."""
         if self.closed:
             return
-        if self.failed is None:
-            end = {"records": str(self.rows), "end": "%.6f" % time.time()}
-            for k, v in (stats or {}).items():
-                if k != "records":
-                    end[k] = str(v)
-            if reason:
-                end["reason"] = _meta_str(reason)
-            try:
-                self.flush()
-                self._guard(self._w.add_metadata, "softhand.end", end)
-                self._guard(self._w.finish)
-            except Exception:      # RecorderError: failed is set, the file keeps rows_on_disk records
-                pass
-            else:
-                self.rows_on_disk = self.rows
-        try:
-            self._f.close()
-        except OSError as e:
-            if self.failed is None:
-                self.failed = e
+        # closed before the tail: a close cut short (a second Ctrl-C) and called again from a finally must
+        # not write a second softhand.end and summary
         self.closed = True
+        try:
+            if self.failed is None:
+                end = {"records": str(self.rows), "end": "%.6f" % time.time()}
+                for k, v in (stats or {}).items():
+                    if k != "records":
+                        end[k] = str(v)
+                if reason:
+                    end["reason"] = _meta_str(reason)
+                try:
+                    self.flush()
+                    self._guard(self._w.add_metadata, "softhand.end", end)
+                    self._guard(self._w.finish)
+                except Exception:      # RecorderError: failed is set, the file keeps rows_on_disk records
+                    pass
+                else:
+                    self.rows_on_disk = self.rows
+        finally:
+            try:
+                self._f.close()
+            except OSError as e:
+                if self.failed is None:
+                    self.failed = e
 
 
 def _meta_str(v):

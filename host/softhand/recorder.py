@@ -162,24 +162,28 @@ class TelemetryRecorder:
         disk that is already full (the error stays in :attr:`failed`)."""
         if self.closed:
             return
-        if self.failed is None:
-            parts = ["end %.6f" % time.time(), "records=%d" % self.rows]
-            for k, v in (stats or {}).items():
-                if k != "records":
-                    parts.append("%s=%s" % (k, v))
-            if reason:
-                parts.append("reason=" + _one_line(reason))
-            self._pending.append((("# " + " ".join(parts) + "\n").encode(), False))
-            try:
-                self.flush()
-            except RecorderError:
-                pass
-        try:
-            self._f.close()
-        except OSError as e:
-            if self.failed is None:
-                self.failed = e
+        # closed before the end line: a close cut short (a second Ctrl-C) and called again from a finally
+        # must not write a second end line
         self.closed = True
+        try:
+            if self.failed is None:
+                parts = ["end %.6f" % time.time(), "records=%d" % self.rows]
+                for k, v in (stats or {}).items():
+                    if k != "records":
+                        parts.append("%s=%s" % (k, v))
+                if reason:
+                    parts.append("reason=" + _one_line(reason))
+                self._pending.append((("# " + " ".join(parts) + "\n").encode(), False))
+                try:
+                    self.flush()
+                except RecorderError:
+                    pass
+        finally:
+            try:
+                self._f.close()
+            except OSError as e:
+                if self.failed is None:
+                    self.failed = e
 
 
 def write_all(f, data):
