@@ -36,7 +36,8 @@ bench: $(STAMP)
 soak: $(STAMP)
 	$(PY) tools/soak.py --cycles 10000
 
-# issue 13: MicroPython for QEMU's Cortex-M0 (ARMv6-M) with the firmware frozen in (build/arm/, cached);
+# issue 13: MicroPython for QEMU's Cortex-M0 (ARMv6-M) with the firmware frozen in (cached in
+# $SOFTHAND_ARM_CACHE or ~/.cache/softhand/arm, shared by every clone);
 # MICROPY_SRC=checkout-or-tarball overrides ../shared/vendor/. tools/bench_arm.py measures on it.
 arm:
 	python3 tools/arm/build.py

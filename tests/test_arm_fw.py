@@ -15,8 +15,8 @@ raises MemoryError. That makes the lock test also the 32-bit range test, with no
 
 Skips (with the reason) when arm-none-eabi-gcc, qemu-system-arm or the MicroPython source is missing
 (Debian: apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm; MICROPY_SRC points at
-a checkout or the tarball, default ../shared/vendor/). The build is made once per session (cached in
-build/arm/ across sessions); the group runs on one xdist worker. QEMU runs without -icount here (faster;
+a checkout or the tarball, default ../shared/vendor/). The build is made once per session (cached outside
+the checkout, tools/arm/build.py default_out(), so a fresh clone re-freezes and links only); the group runs on one xdist worker. QEMU runs without -icount here (faster;
 no test judges time).
 """
 import sys

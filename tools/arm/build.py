@@ -10,7 +10,7 @@ and tools/bench_arm.py (``arm_build.build()``).
   ``py/`` and ``ports/qemu/``) or a source tarball (``micropython/...`` inside); default
   ``<repo>/../shared/vendor/micropython-1.29-preview-src.tar.gz`` (or ``<repo>/../../shared/vendor/...``
   for a worktree one folder deeper). A tarball is extracted once under
-  ``build/arm/src-<hash>/``, where mpy-cross is built once.
+  ``<cache>/src-<hash>/``, where mpy-cross is built once.
 - Firmware tree: ``--repo`` (default: this checkout) supplies ``board/`` and ``shared/``; its
   ``board/manifest.py`` freezes them (a tree without one gets the same two ``package()`` lines). The build's
   own manifest adds the test helpers: tests/fwplant.py and tools/arm/guest/*.py from THIS checkout, so a
@@ -19,10 +19,12 @@ and tools/bench_arm.py (``arm_build.build()``).
   -DMICROPY_EMIT_INLINE_THUMB=1``; the rp2 port has it), ``MPY_CROSS_FLAGS=-march=armv6m`` (the board file
   asks for armv7m, whose frozen viper code hard-faults on an M0), littlefs v2 (``MICROPY_VFS_LFS2=1``, the
   rp2 port's filesystem; tools/arm/usermod gives it the clock it needs), default heap (140 KB).
-- Cache: the output folder ``build/arm/fw-<key>/`` is keyed on a SHA-256 of the source's identity, the
-  flags and the bytes of every frozen file, so it is rebuilt only when one of them changes; object files
-  are shared per source + flags (``build/arm/obj-<hash>/``), so a firmware change costs a re-freeze and a
-  link. A file lock serialises concurrent builds (two pytest workers).
+- Cache: ``default_out()`` ($SOFTHAND_ARM_CACHE, else ~/.cache/softhand/arm: outside the checkout, so a
+  fresh clone on the same machine builds MicroPython only once). The output folder ``fw-<key>/`` is keyed
+  on a SHA-256 of the source's identity, the flags and the bytes of every frozen file, so it is rebuilt
+  only when one of them changes; object files are shared per source + flags (``obj-<hash>/``, the same for
+  every clone), so a firmware change or a new clone costs a re-freeze and a link. A file lock serialises
+  concurrent builds (two pytest workers, two clones).
 Standard library only (runs before the venv exists).
 """
 import argparse
@@ -46,8 +48,10 @@ BUILD_VERSION = "1"          # bump when this script changes what it builds
 BOARD = "MICROBIT"
 CFLAGS_EXTRA = "-DMICROPY_EMIT_THUMB=1 -DMICROPY_EMIT_INLINE_THUMB=1"
 MPY_CROSS_FLAGS = "-march=armv6m"
+# USER_C_MODULES= is added by build(): a copy of tools/arm/usermod in the cache, named by its content, so the
+# make command (and the object files) are the same for every clone
 MAKE_VARS = ["BOARD=" + BOARD, "CFLAGS_EXTRA=" + CFLAGS_EXTRA, "MPY_CROSS_FLAGS=" + MPY_CROSS_FLAGS,
-             "MICROPY_VFS_LFS2=1", "USER_C_MODULES=" + str(HERE / "usermod")]
+             "MICROPY_VFS_LFS2=1"]
 TOOLS = ("arm-none-eabi-gcc", "qemu-system-arm", "make")
 
 
@@ -58,6 +62,32 @@ class BuildError(RuntimeError):
 def source_path(src=None):
     s = src or os.environ.get("MICROPY_SRC") or str(DEFAULT_SRC)
     return Path(s).expanduser().resolve()
+
+
+def default_out():
+    """The build cache: $SOFTHAND_ARM_CACHE, else the user's cache folder ($XDG_CACHE_HOME or ~/.cache, as the
+    simulator's .mpy cache), not the checkout: a fresh clone (CI's case) reuses the MicroPython tree, mpy-cross
+    and the object files and only re-freezes its firmware and links."""
+    env = os.environ.get("SOFTHAND_ARM_CACHE")
+    if env:
+        return Path(env).expanduser()
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "softhand" / "arm"
+
+
+def _usermod_files():
+    return [p for p in sorted((HERE / "usermod").rglob("*")) if p.is_file()]
+
+
+def _usermod_copy(out, key):
+    """tools/arm/usermod copied to ``out/usermod-<key>`` (its content's hash): the same path for every clone."""
+    dest = out / ("usermod-" + key)
+    if not (dest / ".done").exists():
+        if dest.exists():
+            shutil.rmtree(dest)
+        shutil.copytree(HERE / "usermod", dest)
+        (dest / ".done").write_text("")
+    return dest
 
 
 def missing(src=None):
@@ -155,9 +185,8 @@ def cache_keys(repo, src_id):
     h = hashlib.sha256()
     for part in (BUILD_VERSION, src_id, " ".join(MAKE_VARS)):
         h.update(part.encode() + b"\0")
-    for um in sorted((HERE / "usermod").rglob("*")):
-        if um.is_file():
-            h.update(um.read_bytes() + b"\0")
+    for um in _usermod_files():
+        h.update(str(um.relative_to(HERE)).encode() + b"\0" + um.read_bytes() + b"\0")
     flags_key = h.hexdigest()[:16]
     h.update(text.encode())
     for f in files:
@@ -173,7 +202,7 @@ def build(repo=None, src=None, out=None, jobs=2, quiet=True):
     repo = Path(repo or ROOT).resolve()
     if not (repo / "board" / "softhand_fw").is_dir():
         raise BuildError("%s has no board/softhand_fw" % repo)
-    out = Path(out or ROOT / "build" / "arm").resolve()
+    out = Path(out or default_out()).resolve()
     out.mkdir(parents=True, exist_ok=True)
     src = source_path(src)
     with open(out / ".lock", "w") as lk:
@@ -196,8 +225,9 @@ def build(repo=None, src=None, out=None, jobs=2, quiet=True):
         tmp.mkdir()
         (tmp / "manifest.py").write_text(text)
         obj = out / ("obj-" + flags_key)
+        make_vars = MAKE_VARS + ["USER_C_MODULES=" + str(_usermod_copy(out, flags_key))]
         _run(["make", "-C", tree / "ports" / "qemu", "-j%d" % jobs, "BUILD=" + str(obj),
-              "FROZEN_MANIFEST=" + str(tmp / "manifest.py")] + MAKE_VARS, log)
+              "FROZEN_MANIFEST=" + str(tmp / "manifest.py")] + make_vars, log)
         shutil.copy2(obj / "firmware.elf", tmp / "firmware.elf")
         syms = {}
         nm = subprocess.run(["arm-none-eabi-nm", str(tmp / "firmware.elf")], capture_output=True, text=True,
@@ -207,7 +237,7 @@ def build(repo=None, src=None, out=None, jobs=2, quiet=True):
             if len(parts) == 3 and parts[2] in ("_ebss", "_estack"):
                 syms[parts[2]] = int(parts[0], 16)
         info = {"key": key, "elf": str(fw / "firmware.elf"), "src": str(src), "src_id": src_id,
-                "repo": str(repo), "make_vars": MAKE_VARS, "ebss": syms.get("_ebss"),
+                "repo": str(repo), "make_vars": make_vars, "ebss": syms.get("_ebss"),
                 "estack": syms.get("_estack"), "heap_bytes": 143360, "stack_bytes": 10240}
         (tmp / "info.json").write_text(json.dumps(info, indent=1))
         if fw.exists():
@@ -222,7 +252,7 @@ def main(argv=None):
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--repo", help="firmware checkout to freeze (board/ + shared/; default this one)")
     ap.add_argument("--src", help="MicroPython checkout or tarball (default $MICROPY_SRC or %s)" % DEFAULT_SRC)
-    ap.add_argument("--out", help="build folder (default build/arm)")
+    ap.add_argument("--out", help="build folder (default $SOFTHAND_ARM_CACHE or ~/.cache/softhand/arm)")
     ap.add_argument("-j", "--jobs", type=int, default=2)
     ap.add_argument("--json", action="store_true", help="print the build record as JSON")
     a = ap.parse_args(argv)
