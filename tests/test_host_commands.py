@@ -10,6 +10,7 @@ jig/load + a one-cycle sweep + fit + flash), grasp/monitor/set/release, the REPL
 import json
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import time
@@ -191,17 +192,51 @@ def test_board_at_repl_is_reported_and_soft_reset_brings_it_back(hb):
     assert json.loads(p.stdout)["firmware"] == version.FW_VERSION
 
 
+def _wait_rows(path, proc, done, timeout=60.0):
+    """Poll the recording ``path`` (flushed every 0.25 s) until ``done(rows, notes)``; fails after ``timeout`` s
+    or when ``proc`` ended."""
+    t0 = time.monotonic()
+    while True:
+        assert proc.poll() is None, proc.communicate()[1][-2000:]
+        try:
+            _, rows, notes = read_csv(path)
+        except (OSError, ValueError):       # not created yet, or a line being written
+            rows, notes = [], []
+        if rows and done(rows, notes):
+            return
+        assert time.monotonic() - t0 < timeout, "recording %s: %d rows, notes %s" % (path, len(rows), notes[-3:])
+        time.sleep(0.2)
+
+
+def _after_drop(rows):
+    """Rows after the first place where seq runs backwards (a board reset), 0 if none."""
+    for i in range(1, len(rows)):
+        if rows[i]["seq"] < rows[i - 1]["seq"]:
+            return len(rows) - i
+    return 0
+
+
 def test_monitor_survives_a_board_reset(hb):
     """A watchdog reset mid-recording (the world stalls the main loop for 3 s > WDT 2 s): the recording
     keeps every record, notes the reset, telemetry is re-enabled and the command exits 1 saying so."""
     vb, dev, world, tmp = hb
     rec = tmp / "reset.csv"
-    proc = subprocess.Popen([sys.executable, "-m", "softhand", "monitor", "--duration", "9", "--record", str(rec),
+    proc = subprocess.Popen([sys.executable, "-m", "softhand", "monitor", "--record", str(rec),
                              "--quiet", "--json"], env=dict(os.environ, SOFTHAND_PORT=dev),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(2.0)
-    send_event(world, {"do": "stall", "s": 3.0})
-    out, err = proc.communicate(timeout=40)
+    try:
+        # the stall when the file holds 60 records, Ctrl-C when 40 more came after the reset: by the
+        # recording, not by the clock (a loaded machine starts the monitor and reboots the VM slowly);
+        # the deadlines only bound a hang
+        _wait_rows(rec, proc, lambda rows, notes: len(rows) >= 60)
+        send_event(world, {"do": "stall", "s": 3.0})
+        _wait_rows(rec, proc, lambda rows, notes: any("board reset" in n for n in notes) and _after_drop(rows) >= 40)
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=40)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
     summary = json.loads(out.strip().splitlines()[-1])
     assert proc.returncode == 1, err
     assert summary["resets"] == 1 and "board resets" in err
