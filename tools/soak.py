@@ -200,8 +200,9 @@ def run(cycles=10000, seed=1, sample=None, heap="256k", timeout=None, workdir=No
     return res
 
 
-def verdict(res, heap_tol=1024):
-    """List of failed checks (empty = pass)."""
+def verdict(res, heap_tol=1024, timing=True):
+    """List of failed checks (empty = pass). ``timing=False`` leaves out the wall-clock step-time checks
+    (make test: a test judges no speed; the soak and the bench do)."""
     s = res["stats"]
     bad = []
     mem = res["mem_free"]
@@ -218,9 +219,9 @@ def verdict(res, heap_tol=1024):
     n = sum(h)
     below_1ms = h[0] + h[1] + h[2]
     below_5ms = below_1ms + h[3] + h[4]
-    if below_1ms * 2 < n:
+    if timing and below_1ms * 2 < n:
         bad.append("median control step >= 1000 us (histogram %s)" % h)
-    if below_5ms * 10 < n * 9:
+    if timing and below_5ms * 10 < n * 9:
         bad.append("more than 10 %% of the control steps over 5000 us (histogram %s)" % h)
     if s["stuck"]:
         bad.append("%d stuck grasps/releases" % s["stuck"])
