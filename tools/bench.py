@@ -104,6 +104,36 @@ def firmware_dirs(rev, workdir):
     return dest / "board", dest / "shared"
 
 
+_ADAPT_CODE = r"""
+import json, sys
+sys.path.insert(0, sys.argv[1])
+from softhand_shared import calib, protocol
+obj = json.loads(sys.stdin.read())
+note = None
+if obj.get("preset") not in protocol.PRESET_NAMES:
+    note = "button preset %r (unknown to this firmware) -> %r" % (obj.get("preset"), protocol.PRESET_NAMES[0])
+    obj = calib.seal(dict(obj, preset=protocol.PRESET_NAMES[0]))
+calib.validate(obj)
+print(json.dumps({"cal": obj, "note": note}))
+"""
+
+
+def calibration_adapter(shared_dir):
+    """For --firmware-rev: cal -> (cal, note). Today's workflow names a button preset an older firmware may
+    not know (issue 16's `auto`), and that firmware then refuses every grasp; the calibration is checked by
+    the older firmware's own calib module (a subprocess with its shared/ first on the path), and an unknown
+    button preset becomes that firmware's first one and the calibration is resealed. Sensor constants,
+    polynomials and thresholds stay as measured; anything else the older firmware refuses stops the run."""
+    def adapt(cal):
+        p = subprocess.run([sys.executable, "-c", _ADAPT_CODE, str(shared_dir)], input=json.dumps(cal),
+                           capture_output=True, text=True, timeout=60)
+        if p.returncode != 0:
+            raise RuntimeError("the calibration is not valid for the firmware in %s: %s" % (shared_dir, p.stderr[-600:]))
+        out = json.loads(p.stdout)
+        return out["cal"], out["note"]
+    return adapt
+
+
 def build_lib(board_dir, shared_dir, dest):
     """The deployed file set (.mpy packages, as `softhand deploy` lays out a board's flash) in ``dest``."""
     from softhand import deploy
@@ -146,6 +176,8 @@ class Ctx:
                                           cal_cycles=1 if self.quick else 2, cal_quick=self.quick,
                                           master_seed=self.seed, cal_jobs=self.args.cal_jobs,
                                           cal_kind=self.args.calibration)
+            if self.args.firmware_rev:
+                self._sb.cal_adapt = calibration_adapter(self.shared_dir)
         return self._sb
 
     def plant_seeds(self):
@@ -160,9 +192,8 @@ def _vm_setup(ctx):
     import bench_vmcost as V
     from softhand.sim import vmproc
     sb = ctx.simbench()
-    sb.calibrate(1)
     cal = ctx.work / "cal1.json"
-    cal.write_text(json.dumps(sb.cals[1]))
+    cal.write_text(json.dumps(sb.firmware_calibration(1)))
     lib = ctx.work / "vmflash"
     if not lib.exists():
         build_lib(ctx.board_dir, ctx.shared_dir, lib)
@@ -475,6 +506,11 @@ def section_sim(ctx):
            "here.\n" % (sb.heap, B.TRUTH_MS, seeds, plan.master,
                         "; ".join("**%s** = %s" % (m, ", ".join("`set %s %d`" % kv for kv in sets) or "firmware defaults")
                                   for m, sets in methods))]
+    for ps in seeds:
+        sb.firmware_calibration(ps)
+    if sb.cal_notes:
+        out.append("Firmware %s gets each calibration checked by its own calib module; changed for it: %s.\n" % (
+            ctx.args.firmware_rev, "; ".join("hand %d: %s" % kv for kv in sorted(sb.cal_notes.items()))))
     res = {m: {} for m in mnames}
     tg = ctx.results["targets"]
 

@@ -97,6 +97,11 @@ class SimBench:
         self.flash_tpl = S.build_flash(self.dir / "flash_tpl", mpy=True)
         self.cals = {}
         self.cal_info = {}
+        # cal -> (cal, note): what the firmware under test gets (bench.py --firmware-rev: an older firmware);
+        # the notes per plant seed go in the report
+        self.cal_adapt = None
+        self._fw_cals = {}
+        self.cal_notes = {}
         self.lock = threading.Lock()
         self._cal_locks = {}
         self.n = 0
@@ -159,6 +164,18 @@ class SimBench:
                 "fit": {"fingers": {k: {"degree": v} for k, v in info["degrees"].items()}},
                 "nominal": {"fsr_mN_per_uS_q8": [f["fsr"]["mN_per_uS_q8"] for f in nom]}}
 
+    def firmware_calibration(self, plant_seed):
+        """This hand's calibration as the firmware under test gets it (``cal_adapt``, else unchanged)."""
+        cal = self.calibrate(plant_seed)
+        if self.cal_adapt is None:
+            return cal
+        with self.lock:
+            if plant_seed not in self._fw_cals:
+                self._fw_cals[plant_seed], note = self.cal_adapt(cal)
+                if note:
+                    self.cal_notes[plant_seed] = note
+            return self._fw_cals[plant_seed]
+
     def cal_dir(self, plant_seed):
         return self.dir / ("cal%d" % plant_seed)
 
@@ -170,7 +187,7 @@ class SimBench:
         (key, value) firmware parameters set at 0.25 s (after boot, before the protocol's commands); a
         `set` the firmware refuses (unknown key, out of range) raises RuntimeError."""
         sc = dict(sc)
-        sc["calibration"] = self.calibrate(sc["plant_seed"])
+        sc["calibration"] = self.firmware_calibration(sc["plant_seed"])
         sets = ["set %s %d" % kv for kv in (method or [])]
         if sets:
             sc["events"] = [{"t": 0.25, "do": "host", "line": ln} for ln in sets] + list(sc.get("events", []))
