@@ -74,7 +74,9 @@ def test_without_resync_the_first_command_is_lost(board):
     _noise(board, rng, 50)
     with link.Board.open(board, resync=False) as b:
         with pytest.raises(link.BoardTimeout):
-            b.hello(timeout=2.0)      # "<garbage>hello" is one refused line: hello gets no answer
+            # "<garbage>hello" is one refused line: hello gets no answer; 5 s, so the refusal (the stray reply
+            # checked next) is in even when a loaded machine answers slowly
+            b.hello(timeout=5.0)
         assert b.stats["stray_replies"] >= 1
         print("\nwithout resync: hello unanswered; stray reply kept: %r" % list(b.other_lines)[-1])
         assert list(b.other_lines)[-1].startswith("ERR ? parse ")
