@@ -16,14 +16,14 @@ sys.path.insert(0, str(ROOT / "tools"))
 import bench_sim as B  # noqa: E402
 
 # one worker runs them all (make test uses --dist loadgroup): the calibration fixture is made once
+# (with test_sim_freespace, the same group)
 pytestmark = [pytest.mark.vm, pytest.mark.timeout(300), pytest.mark.xdist_group("bench_sim")]
 
 
 @pytest.fixture(scope="module")
-def sb(tmp_path_factory):
-    s = B.SimBench(tmp_path_factory.mktemp("simbench"), timeout_s=240, cal_cycles=1, cal_quick=True)
-    s.calibrate(1)
-    return s
+def sb(simbench_plant1):
+    # conftest's: plant 1 calibrated once by the workflow, shared with test_sim_freespace (same xdist group)
+    return simbench_plant1
 
 
 def _num(v):

@@ -21,11 +21,12 @@ sys.path.insert(0, str(ROOT / "tools"))
 
 import bench_sim as B  # noqa: E402
 
-pytestmark = [pytest.mark.vm, pytest.mark.timeout(400)]
+# the calibration (conftest simbench_plant1: SimBench's defaults, 2 sweep cycles) is shared with test_bench_sim
+pytestmark = [pytest.mark.vm, pytest.mark.timeout(400), pytest.mark.xdist_group("bench_sim")]
 
 
-def test_free_space_approaches_detect_nothing(tmp_path):
-    sb = B.SimBench(tmp_path / "sb", timeout_s=300)
+def test_free_space_approaches_detect_nothing(simbench_plant1):
+    sb = simbench_plant1
     fs = B.free_space(sb, [(1, 101)], 4)[0]
     quick = B.free_space(sb, [(1, 101)], 4, period=11.0)[0]
     cd = B.contact_detection(sb, [(1, 2)], dur=12.0)
