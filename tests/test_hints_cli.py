@@ -101,8 +101,9 @@ def test_plain_monitor_prints_lines_and_the_hint(board):
     assert "softhand demo" in p.stderr and "done: " in p.stderr
 
 
-def _run_in_pty(args, cols, seconds, env):
-    """Run the CLI on a pseudo-terminal ``cols`` wide for ``seconds``, then Ctrl-C; -> (output, exit code)."""
+def _run_in_pty(args, cols, seconds, env, until=None):
+    """Run the CLI on a pseudo-terminal ``cols`` wide for ``seconds`` and until ``until(output so far)``
+    (a loaded machine starts the CLI slowly: at most 90 s more), then Ctrl-C; -> (output, exit code)."""
     pid, fd = pty.fork()
     if pid == 0:                                   # child: the pty's size, then the CLI
         import fcntl
@@ -111,11 +112,12 @@ def _run_in_pty(args, cols, seconds, env):
         os.execve(sys.executable, [sys.executable, "-m", "softhand", *args], env)
     out = b""
     t0 = time.monotonic()
-    sent = False
-    while time.monotonic() - t0 < seconds + 30:
-        if not sent and time.monotonic() - t0 > seconds:
+    t_sent = None
+    while t_sent is None or time.monotonic() - t_sent < 30:
+        waited = time.monotonic() - t0
+        if t_sent is None and waited > seconds and (until is None or until(out) or waited > seconds + 90):
             os.kill(pid, signal.SIGINT)
-            sent = True
+            t_sent = time.monotonic()
         r, _, _ = select.select([fd], [], [], 0.1)
         if r:
             try:
@@ -142,7 +144,8 @@ def _run_in_pty(args, cols, seconds, env):
 def test_monitor_on_a_terminal_is_the_live_view(board):
     _, dev = board
     env = dict(os.environ, SOFTHAND_PORT=dev, TERM="xterm-256color")
-    out, rc = _run_in_pty(["monitor"], 100, 4.0, env)
+    # Ctrl-C after 4 s and once the view was drawn twice (its record counter line), however slow the start
+    out, rc = _run_in_pty(["monitor"], 100, 4.0, env, until=lambda out: out.count(b"records ") >= 2)
     assert rc == 0, out[-2000:]
     assert "\x1b[1A" in out and "\x1b[2K" in out                         # redrawn in place
     plain = re.sub(r"\x1b\[[0-9;?]*[A-Za-z]", "", out)
