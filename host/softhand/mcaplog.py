@@ -474,11 +474,8 @@ class McapRecorder:
                 else:
                     self.rows_on_disk = self.rows
         finally:
-            try:
-                self._f.close()
-            except OSError as e:
-                if self.failed is None:
-                    self.failed = e
+            from softhand.recorder import close_file
+            close_file(self)
 
 
 def _meta_str(v):

@@ -179,11 +179,16 @@ class TelemetryRecorder:
                 except RecorderError:
                     pass
         finally:
-            try:
-                self._f.close()
-            except OSError as e:
-                if self.failed is None:
-                    self.failed = e
+            close_file(self)
+
+
+def close_file(rec):
+    """Close a recorder's file ``rec._f``; an OSError on close becomes ``rec.failed`` unless one is there."""
+    try:
+        rec._f.close()
+    except OSError as e:
+        if rec.failed is None:
+            rec.failed = e
 
 
 def write_all(f, data):
