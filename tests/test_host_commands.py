@@ -280,9 +280,14 @@ def test_monitor_unplugged_keeps_every_record(hb):
     proc = subprocess.Popen([sys.executable, "-m", "softhand", "monitor", "--record", str(rec), "--quiet",
                              "--json"], env=dict(os.environ, SOFTHAND_PORT=dev),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(2.0)
-    vb.stop()
-    out, err = proc.communicate(timeout=30)
+    try:
+        _wait_rows(rec, proc, lambda rows, notes: len(rows) >= 60)     # not a fixed sleep: a slow start
+        vb.stop()
+        out, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
     summary = json.loads(out.strip().splitlines()[-1])
     assert proc.returncode == 3 and summary["reason"].startswith(("port", "no telemetry")), err
     meta, rows, notes = read_csv(rec)

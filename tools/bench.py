@@ -803,8 +803,13 @@ def compare_note(old_path, ctx, mnames):
     om = old.get("meta", {})
     same = om.get("master_seed") == ctx.seed and om.get("plant_seeds") == ctx.plant_seeds()
     # a JSON of the bench before issue 12 (--json) holds the results at its top level, without "meta"
-    before = {r[0]: (r[1], r[2]) for r in _target_rows(old.get("results", old).get("targets", {}),
-                                                       list(om.get("methods", {}) or mnames))}
+    old_methods = list(om.get("methods", {}) or mnames)
+    before = {r[0]: (r[1], r[2]) for r in _target_rows(old.get("results", old).get("targets", {}), old_methods)}
+    if len(old_methods) == 1:
+        # one method before (e.g. --firmware-rev 491830b --methods kp=6554: that firmware's thesis PI): its
+        # figures stand beside every method of this run
+        for r in _target_rows(old.get("results", old).get("targets", {}), old_methods):
+            before.setdefault(r[0].rsplit(" [", 1)[0], (r[1], r[2]))
     rows = []
     for label, fig, v in _target_rows(ctx.results["targets"], mnames):
         # an earlier run without methods has the thesis method's figures under the bare label
@@ -812,8 +817,9 @@ def compare_note(old_path, ctx, mnames):
         rows.append((label, "%s (%s)" % b if b[1] else b[0], "%s (%s)" % (fig, v)))
     return "\n".join([
         "## Before / after\n",
-        "Before: %s (commit %s, calibration %s, master seed %s, hands %s). After: this run. %s\n" % (
-            old_path, om.get("commit"), om.get("calibration", "?"), om.get("master_seed"), om.get("plant_seeds"),
+        "Before: %s (commit %s, calibration %s, methods %s, master seed %s, hands %s). After: this run. %s\n" % (
+            old_path, om.get("commit"), om.get("calibration", "?"), ", ".join(old_methods), om.get("master_seed"),
+            om.get("plant_seeds"),
             "Same seeds and hands." if same else "**Different seeds or hands: not like for like.**"),
         table(("target", "before", "after"), rows), ""])
 
