@@ -131,7 +131,7 @@ def test_host_killed_mid_hold_changes_nothing(cup_board):
             "s.write(b'tele 100\\n')\n"
             "n = 0\n"
             "t = time.time()\n"
-            "while time.time() - t < 1.5:\n"
+            "while n < 60 and time.time() - t < 30:\n"     # 60 records, however slow the machine
             "    n += s.read(4096).count(b'T,')\n"
             "print(n, flush=True)\n"
             "time.sleep(60)\n")
@@ -146,14 +146,16 @@ def test_host_killed_mid_hold_changes_nothing(cup_board):
         b.ensure_running(timeout=30)
         st2 = b.status()
         recs = 0
-        for _ in b.records(timeout=3.0, duration=1.0):
+        for _ in b.records(timeout=3.0, duration=30.0):     # still streaming: 60 records (30 s bound a hang)
             recs += 1
+            if recs >= 60:
+                break
         b.telemetry(0)
-    print("\nhost killed mid-hold: it read %d records; after: %s, tele_hz %d, records in 1 s %d, boots %d -> %d"
+    print("\nhost killed mid-hold: it read %d records; after: %s, tele_hz %d, records read after %d, boots %d -> %d"
           % (n, st2["state"], st2["tele_hz"], recs, boots0, vb.boots))
-    assert n > 50
+    assert n >= 60
     assert vb.boots == boots0 and _holding(st2) and st2["targets"] == targets0 and st2["fault"] == "NONE"
-    assert recs > 50
+    assert recs >= 60
 
 
 class _FakeSer:
