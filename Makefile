@@ -29,8 +29,9 @@ test-unit: $(STAMP)
 demo: $(STAMP)
 	$(VENV)/bin/softhand demo --out demo-out
 
+# BENCH_ARGS: more tools/bench.py options, e.g. BENCH_ARGS="--compare before.json"
 bench: $(STAMP)
-	$(PY) tools/bench.py --out BENCHMARKS.md
+	$(PY) tools/bench.py --out BENCHMARKS.md $(BENCH_ARGS)
 
 # issue 7: 10,000 grasp/release cycles of the firmware on the VM (heap, step time, stuck states); ~1 h
 soak: $(STAMP)
