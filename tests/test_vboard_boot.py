@@ -73,7 +73,9 @@ def clear_log(board):
     (board.flash_dir / "log.txt").write_text("")
 
 
-def wait_log(board, expect, timeout=10.0):
+def wait_log(board, expect, timeout=60.0):
+    # returns as soon as the log is ``expect``: the timeout only bounds a hang (a VM restart on a loaded
+    # machine took more than 10 s in a full run)
     deadline = time.monotonic() + timeout
     while log_lines(board) != expect and time.monotonic() < deadline:
         time.sleep(0.05)
