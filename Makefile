@@ -29,14 +29,16 @@ test-unit: $(STAMP)
 demo: $(STAMP)
 	$(VENV)/bin/softhand demo --out demo-out
 
+# BENCH_ARGS: more tools/bench.py options, e.g. BENCH_ARGS="--compare before.json"
 bench: $(STAMP)
-	$(PY) tools/bench.py --out BENCHMARKS.md
+	$(PY) tools/bench.py --out BENCHMARKS.md $(BENCH_ARGS)
 
 # issue 7: 10,000 grasp/release cycles of the firmware on the VM (heap, step time, stuck states); ~1 h
 soak: $(STAMP)
 	$(PY) tools/soak.py --cycles 10000
 
-# issue 13: MicroPython for QEMU's Cortex-M0 (ARMv6-M) with the firmware frozen in (build/arm/, cached);
+# issue 13: MicroPython for QEMU's Cortex-M0 (ARMv6-M) with the firmware frozen in (cached in
+# $SOFTHAND_ARM_CACHE or ~/.cache/softhand/arm, shared by every clone);
 # MICROPY_SRC=checkout-or-tarball overrides ../shared/vendor/. tools/bench_arm.py measures on it.
 arm:
 	python3 tools/arm/build.py

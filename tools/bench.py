@@ -105,6 +105,36 @@ def firmware_dirs(rev, workdir):
     return dest / "board", dest / "shared"
 
 
+_ADAPT_CODE = r"""
+import json, sys
+sys.path.insert(0, sys.argv[1])
+from softhand_shared import calib, protocol
+obj = json.loads(sys.stdin.read())
+note = None
+if obj.get("preset") not in protocol.PRESET_NAMES:
+    note = "button preset %r (unknown to this firmware) -> %r" % (obj.get("preset"), protocol.PRESET_NAMES[0])
+    obj = calib.seal(dict(obj, preset=protocol.PRESET_NAMES[0]))
+calib.validate(obj)
+print(json.dumps({"cal": obj, "note": note}))
+"""
+
+
+def calibration_adapter(shared_dir):
+    """For --firmware-rev: cal -> (cal, note). Today's workflow names a button preset an older firmware may
+    not know (issue 16's `auto`), and that firmware then refuses every grasp; the calibration is checked by
+    the older firmware's own calib module (a subprocess with its shared/ first on the path), and an unknown
+    button preset becomes that firmware's first one and the calibration is resealed. Sensor constants,
+    polynomials and thresholds stay as measured; anything else the older firmware refuses stops the run."""
+    def adapt(cal):
+        p = subprocess.run([sys.executable, "-c", _ADAPT_CODE, str(shared_dir)], input=json.dumps(cal),
+                           capture_output=True, text=True, timeout=60)
+        if p.returncode != 0:
+            raise RuntimeError("the calibration is not valid for the firmware in %s: %s" % (shared_dir, p.stderr[-600:]))
+        out = json.loads(p.stdout)
+        return out["cal"], out["note"]
+    return adapt
+
+
 def build_lib(board_dir, shared_dir, dest):
     """The deployed file set (.mpy packages, as `softhand deploy` lays out a board's flash) in ``dest``."""
     from softhand import deploy
@@ -147,6 +177,8 @@ class Ctx:
                                           cal_cycles=1 if self.quick else 2, cal_quick=self.quick,
                                           master_seed=self.seed, cal_jobs=self.args.cal_jobs,
                                           cal_kind=self.args.calibration)
+            if self.args.firmware_rev:
+                self._sb.cal_adapt = calibration_adapter(self.shared_dir)
         return self._sb
 
     def plant_seeds(self):
@@ -161,9 +193,8 @@ def _vm_setup(ctx):
     import bench_vmcost as V
     from softhand_sim import vmproc
     sb = ctx.simbench()
-    sb.calibrate(1)
     cal = ctx.work / "cal1.json"
-    cal.write_text(json.dumps(sb.cals[1]))
+    cal.write_text(json.dumps(sb.firmware_calibration(1)))
     lib = ctx.work / "vmflash"
     if not lib.exists():
         build_lib(ctx.board_dir, ctx.shared_dir, lib)
@@ -476,6 +507,11 @@ def section_sim(ctx):
            "here.\n" % (sb.heap, B.TRUTH_MS, seeds, plan.master,
                         "; ".join("**%s** = %s" % (m, ", ".join("`set %s %d`" % kv for kv in sets) or "firmware defaults")
                                   for m, sets in methods))]
+    for ps in seeds:
+        sb.firmware_calibration(ps)
+    if sb.cal_notes:
+        out.append("Firmware %s gets each calibration checked by its own calib module; changed for it: %s.\n" % (
+            ctx.args.firmware_rev, "; ".join("hand %d: %s" % kv for kv in sorted(sb.cal_notes.items()))))
     res = {m: {} for m in mnames}
     tg = ctx.results["targets"]
 
@@ -778,8 +814,13 @@ def compare_note(old_path, ctx, mnames):
     om = old.get("meta", {})
     same = om.get("master_seed") == ctx.seed and om.get("plant_seeds") == ctx.plant_seeds()
     # a JSON of the bench before issue 12 (--json) holds the results at its top level, without "meta"
-    before = {r[0]: (r[1], r[2]) for r in _target_rows(old.get("results", old).get("targets", {}),
-                                                       list(om.get("methods", {}) or mnames))}
+    old_methods = list(om.get("methods", {}) or mnames)
+    before = {r[0]: (r[1], r[2]) for r in _target_rows(old.get("results", old).get("targets", {}), old_methods)}
+    if len(old_methods) == 1:
+        # one method before (e.g. --firmware-rev 491830b --methods kp=6554: that firmware's thesis PI): its
+        # figures stand beside every method of this run
+        for r in _target_rows(old.get("results", old).get("targets", {}), old_methods):
+            before.setdefault(r[0].rsplit(" [", 1)[0], (r[1], r[2]))
     rows = []
     for label, fig, v in _target_rows(ctx.results["targets"], mnames):
         # an earlier run without methods has the thesis method's figures under the bare label
@@ -787,8 +828,9 @@ def compare_note(old_path, ctx, mnames):
         rows.append((label, "%s (%s)" % b if b[1] else b[0], "%s (%s)" % (fig, v)))
     return "\n".join([
         "## Before / after\n",
-        "Before: %s (commit %s, calibration %s, master seed %s, hands %s). After: this run. %s\n" % (
-            old_path, om.get("commit"), om.get("calibration", "?"), om.get("master_seed"), om.get("plant_seeds"),
+        "Before: %s (commit %s, calibration %s, methods %s, master seed %s, hands %s). After: this run. %s\n" % (
+            old_path, om.get("commit"), om.get("calibration", "?"), ", ".join(old_methods), om.get("master_seed"),
+            om.get("plant_seeds"),
             "Same seeds and hands." if same else "**Different seeds or hands: not like for like.**"),
         table(("target", "before", "after"), rows), ""])
 
