@@ -221,6 +221,52 @@ def test_estimation_every_angle_extreme_models(instrumented):
     _assert_clean(instrumented)
 
 
+def test_fsr_correction_and_band_detector_at_the_v2_limits(instrumented):
+    """Issue 14: the "est" block at calib.validate()'s corners (creep, hysteresis, tau, bands, CUSUM), F_m
+    jumping between 0 and 100 N, step lengths 1..50 ms, a load time near the clock's cap: within range."""
+    from softhand_shared import calib
+    est = sys.modules["softhand_fw.estimation"]
+    con = sys.modules["softhand_fw.contact"]
+    s = sys.modules["softhand_shared.sensors"]
+    corners = []
+    for creep in (0, calib.CREEP_Q16_MAX):
+        for hyst in (0, calib.HYST_Q12_MAX):
+            for tau in (calib.HYST_TAU_MS_MIN, calib.HYST_TAU_MS_MAX):
+                corners.append({"creep_q16": creep, "hyst_q12": hyst, "hyst_tau_ms": tau,
+                                "band_cdeg": [s.ANGLE_MIN_CDEG + 1, 0, s.ANGLE_MAX_CDEG - 1],
+                                "band_mN": [calib.THRESHOLD_MN_MIN, calib.THRESHOLD_MN_MAX, 300, 50],
+                                "cusum_k_mN": calib.CUSUM_K_MN_MAX if tau > 1000 else 0,
+                                "cusum_h_mNs": calib.CUSUM_H_MNS_MAX if hyst else 1})
+    for ec in corners:
+        instrumented.paused = 1
+        cal = _calib_with(*_extreme_calibrations()[0])
+        body = {k: v for k, v in cal.items() if k != "checksum"}
+        for f in body["fingers"]:
+            f["est"] = dict(ec)
+        body["version"] = 2
+        cal = calib.seal(body)
+        assert calib.validate(cal) is None, calib.validate(cal)
+        fc = cal["fingers"][0]
+        instrumented.paused = 0
+        m = est.FingerModel()
+        m.apply(fc, 47000)
+        m.select(1)
+        e = est.Estimator(m)
+        d = con.ContactDetector()
+        for i in range(400):
+            fm = (0, s.FORCE_MAX_MN, 150, 250)[i % 4] if i < 200 else s.FORCE_MAX_MN
+            a = (s.ANGLE_MIN_CDEG, s.ANGLE_MAX_CDEG, 0)[i % 3]
+            if i == 300:
+                e.fst[s.FC_TLOAD] = (1 << 29) - 60
+            e.update(a, fm)
+            e.correct((1, 5, 50)[i % 3])
+            assert -200000 <= e.fc_mN <= 200000
+            d.update_bands(e.fc_mN, e.angle_cdeg, m, (1, 5, 50)[i % 3])
+            if d.contact:
+                d.reset()
+    _assert_clean(instrumented)
+
+
 def _calib_with(coefs, degree, center, half):
     from softhand_shared import calib
     c = calib.example_calibration()

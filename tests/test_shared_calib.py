@@ -99,7 +99,7 @@ def _mutated(path, value, reseal=True, delete=False):
 
 F = "fingers"
 CASES = [
-    (("version",), 3, "version 3 not supported (board supports 1)"),
+    (("version",), 3, "version 3 not supported (board supports 1, 2)"),
     (("version",), "1", "version must be an integer"),
     (("schema",), "other", "schema is 'other', expected softhand-calib"),
     ((F, 1, "internal", "degree"), 12, "finger 2: internal.degree 12 above 10"),
@@ -257,7 +257,7 @@ def test_every_range_constant_is_consistent():
     assert calib.HALF_CDEG_MAX <= fp.HALF_LIMIT
     assert calib.DEGREE_MAX == fp.MAX_DEGREE == 10 and calib.DEGREE_MIN == 1
     assert (calib.THRESHOLD_MN_MIN, calib.THRESHOLD_MN_MAX) == (50, 5000)
-    assert calib.SCHEMA == "softhand-calib" and calib.VERSION == 1
+    assert calib.SCHEMA == "softhand-calib" and calib.VERSION == 2
     # a degree-10 calibration with the widest coefficients still fits the file-size limit
     ex = calib.example_calibration()
     for f in ex["fingers"]:
@@ -267,3 +267,95 @@ def test_every_range_constant_is_consistent():
     sealed = calib.seal(ex)
     assert calib.validate(sealed) is None
     assert len(calib.dumps(sealed)) < calib.MAX_FILE_BYTES // 2
+
+
+# ---------------------------------------------------------------------------- version 2 (issue 14)
+def _v1():
+    obj = copy.deepcopy(calib.example_calibration())
+    obj["version"] = 1
+    return calib.seal(obj)
+
+
+def _v2_est():
+    obj = copy.deepcopy(calib.example_calibration())
+    for f in obj["fingers"]:
+        f["est"] = {"creep_q16": 1300, "hyst_q12": 410, "hyst_tau_ms": 3000,
+                    "internal": copy.deepcopy(f["internal"]),
+                    "band_cdeg": [2000, 4000, 6000], "band_mN": [200, 250, 300, 400],
+                    "cusum_k_mN": 150, "cusum_h_mNs": 9}
+        f["ctl"] = {}
+    return calib.seal(obj)
+
+
+def test_version_1_still_valid_and_migrates_to_2():
+    v1 = _v1()
+    assert calib.validate(v1) is None
+    v2 = calib.migrate(v1)
+    assert v2["version"] == 2 and calib.validate(v2) is None
+    assert [f["internal"] for f in v2["fingers"]] == [f["internal"] for f in v1["fingers"]]
+    assert all("est" not in f for f in v2["fingers"])
+    bad = copy.deepcopy(v1)
+    bad["fingers"][0]["bend"]["r0_ohm"] = 1
+    with pytest.raises(ValueError, match="r0_ohm"):
+        calib.migrate(bad)
+
+
+def test_version_1_refuses_the_v2_blocks():
+    obj = copy.deepcopy(_v2_est())
+    obj["version"] = 1
+    assert "unknown field" in calib.validate(calib.seal(obj))
+
+
+V2_CASES = [
+    ("creep_q16", calib.CREEP_Q16_MAX + 1, "est.creep_q16 9831 above 9830"),
+    ("creep_q16", -1, "est.creep_q16 -1 below 0"),
+    ("hyst_q12", calib.HYST_Q12_MAX + 1, "est.hyst_q12 2049 above 2048"),
+    ("hyst_tau_ms", 50, "est.hyst_tau_ms 50 below 100"),
+    ("hyst_tau_ms", 1.5, "est.hyst_tau_ms must be an integer"),
+    ("band_mN", [200, 250], "band_mN needs len(band_cdeg) + 1"),
+    ("band_mN", [200, 250, 10, 400], "band_mN[2] 10 outside 50..5000"),
+    ("band_cdeg", [2000, 2000, 6000], "band_cdeg must be increasing"),
+    ("cusum_k_mN", 5000, "est.cusum_k_mN 5000 above 2000"),
+    ("cusum_h_mNs", 0, "est.cusum_h_mNs 0 below 1"),
+    ("bogus", 1, "unknown field 'bogus'"),
+]
+
+
+def test_version_2_valid():
+    assert calib.validate(_v2_est()) is None
+    obj, reason = calib.loads(calib.dumps(_v2_est()))
+    assert reason is None and obj["fingers"][2]["est"]["hyst_q12"] == 410
+
+
+@pytest.mark.parametrize("key,value,want", V2_CASES, ids=[c[2][:30] for c in V2_CASES])
+def test_version_2_ranges(key, value, want):
+    obj = copy.deepcopy(_v2_est())
+    obj["fingers"][1]["est"][key] = value
+    reason = calib.validate(calib.seal(obj) if not isinstance(value, float) else obj, require_checksum=False)
+    assert reason is not None and want in reason, reason
+    assert reason.startswith("finger 2: est.")
+
+
+def test_version_2_missing_and_ctl_reserved():
+    obj = copy.deepcopy(_v2_est())
+    del obj["fingers"][0]["est"]["hyst_q12"]
+    assert "finger 1: est.hyst_q12 missing" in calib.validate(obj, require_checksum=False)
+    obj = copy.deepcopy(_v2_est())
+    obj["fingers"][0]["ctl"] = {"kp": 1}
+    assert "unknown field 'kp'" in calib.validate(obj, require_checksum=False)
+    obj = copy.deepcopy(_v2_est())
+    obj["fingers"][0]["est"]["internal"]["coef_q6"] = [fp.COEF_LIMIT // 2] * 5
+    assert "est.internal.coef_q6 could leave the small-int range" in calib.validate(obj, require_checksum=False)
+
+
+def test_est_limits_keep_the_correction_in_range():
+    """The corners of the "est" ranges: sensors.fsr_correct's products stay inside +-2**30 (F_m 100 N, the
+    largest creep factor after 2**29 ms under load, the largest hysteresis, the longest step)."""
+    from softhand_shared import sensors
+    lam = sensors.log10_1p_q12((1 << 29) - 1)
+    cf_max = 4096 + ((calib.CREEP_Q16_MAX * lam) >> 16)
+    assert calib.CREEP_Q16_MAX * lam < 2 ** 30
+    assert sensors.FORCE_MAX_MN * (cf_max - 4096) < 2 ** 30
+    assert (sensors.FORCE_MAX_MN << 4) * 50 < 2 ** 30
+    assert sensors.FORCE_MAX_MN * calib.HYST_Q12_MAX < 2 ** 30
+    assert (cf_max - 4096) * ((sensors.FORCE_MAX_MN << 4) >> 4) < 2 ** 30

@@ -38,6 +38,8 @@ GAIN_MAX = const(20000)           # largest settable kp_u16_per_N (a product wit
 KI_MAX = const(10000)             # largest settable ki_u16_per_Ns (see pi.py for the range argument)
 # ctl = 1 (pi.py set_2dof, issue 15): two-degree-of-freedom PI; defaults chosen on the simulated hand (DESIGN)
 CTL_DEFAULT = const(1)            # param ctl: 0 = thesis PI, 1 = two-degree-of-freedom PI
+EST_DEFAULT = const(1)            # param est: 0 = thesis F_c = F_m - F_i, 1 = creep/hysteresis inverse (issue 14)
+DET_DEFAULT = const(1)            # param det: 0 = thesis threshold, 1 = angle bands + CUSUM (issue 14)
 KP2_U16_PER_N = const(6554)       # 10 % duty per N (the thesis's Kp)
 TI2_MS = const(120)               # integral time, ms (thesis Ki per 10 ms sample would be 67 ms: DESIGN)
 SP2_PCT = const(50)               # setpoint weight b of the P term, %

@@ -191,7 +191,12 @@ class Finger:
         s = self.sense
         s.read()
         e = self.est
+        est = self.params.est
+        if self.model.sel != est:
+            self.model.select(est)       # thesis or corrected F_i (issue 14)
         e.update(s.angle_cdeg, s.fm_mN)
+        if est:
+            e.correct(dt_ms)             # FSR creep/hysteresis inverse (estimation.py)
         st = self.state
         if st != FAULT:
             code = diagnostics.screen(self, dt_ms)    # limits + diagnostics: a fault, -1 hold, 0 go on
@@ -246,7 +251,11 @@ class Finger:
     def _approach(self, dt_ms):
         p = self.params
         e = self.est
-        if self.det.update(e.fc_mN, self.threshold_mN(), self.target_mN, dt_ms):
+        d = self.det
+        if (d.update_bands(e.fc_mN, e.angle_cdeg, self.model, dt_ms) if p.det and self.model.nbands
+                else d.update(e.fc_mN, self.threshold_mN(), self.target_mN, dt_ms)):   # issue 14: det 1
+            if not d.fired:
+                d.fired = 1                   # contact.FIRED_THRESHOLD: the thesis detector
             if self.params.pi_bumpless:
                 self.pi.reset_bumpless(self.req_u16, self.target_mN, e.fc_mN)
             else:

@@ -61,6 +61,14 @@ G_N_PER_KG = 9.80665
 # correlated over ~20 ms: 20 readings (~0.2 s) left the fitted gain up to 15 % off on the simulated hand,
 # worse than the nominal constant's +-6 % part spread; 100 (~1 s per point) keep it within ~5 % (issue 12).
 FORCE_SAMPLES = 100
+# issue 14: the FSR's history (creep, unloading hysteresis) is identified from a timed hold: the unloaded FSR
+# rests FORCE_REST_S (it forgets a bend or an earlier load: the simulator's strip remembers ~3 s), then
+# weight 1 for FORCE_STEP_S, weights 1 + 2 for FORCE_HOLD_S (creep, logarithmic in the time under load),
+# back to weight 1 for FORCE_UNLOAD_S (the hysteresis fades), then removed; `raw` is read throughout.
+FORCE_REST_S = 6.0
+FORCE_STEP_S = 2.0
+FORCE_HOLD_S = 8.0
+FORCE_UNLOAD_S = 5.0
 HEX_CHUNK = 128                      # `calib data <hex>`: at most 128 hex characters (64 bytes) per line
 
 
@@ -277,11 +285,22 @@ def nominal_calibration(board_name="nominal"):
     return calibmod.seal(obj)
 
 
-def build_calibration(base, fits, board_name=None, created=None):
+def build_calibration(base, fits, board_name=None, created=None, est_fits=None):
     """A sealed calibration: ``base`` (a valid calibration dict) with the internal model and threshold of
-    every finger in ``fits`` ({finger int: FingerFit}) replaced. Raises CalibrateError if it fails validation."""
+    every finger in ``fits`` ({finger int: FingerFit}) replaced. ``est_fits`` ({finger: (FingerFit of the
+    creep/hysteresis-corrected sweep, its angles)}, issue 14) fills the finger's "est" block: that F_i, the
+    per-angle-band thresholds from its residuals and the CUSUM constants. Raises CalibrateError if it fails
+    validation."""
     obj = json.loads(json.dumps(base))
     obj.pop("checksum", None)
+    for fin, (ff, ang) in (est_fits or {}).items():
+        est = obj["fingers"][fin - 1].setdefault("est", {"creep_q16": 0, "hyst_q12": 0, "hyst_tau_ms": 1000})
+        est["internal"] = ff.internal_section()
+        edges, th = fitlib.band_thresholds(ff, ang)
+        est["band_cdeg"] = edges
+        est["band_mN"] = [min(max(t, calibmod.THRESHOLD_MN_MIN), calibmod.THRESHOLD_MN_MAX) for t in th]
+        est["cusum_k_mN"], est["cusum_h_mNs"] = fitlib.cusum_constants(ff)
+        obj["version"] = calibmod.VERSION
     obj["created"] = _text_field(created or _now_iso())
     if board_name:
         obj["board"] = _text_field(board_name)
@@ -329,20 +348,30 @@ def fit_file(csv_path, sensors_calib=None, out_json=None, plot_dir=None, degrees
     else:
         data = {fin: (cols["angle_deg"], cols["force_n"]) for fin, cols in sweep.rows.items()}
 
-    fits, excluded = {}, {}
+    fits, excluded, est_fits = {}, {}, {}
     for fin in sorted(data):
         a, y = data[fin]
+        est = base["fingers"][fin - 1].get("est")
+        yc = None
+        if est and "t_ms" in sweep.columns:
+            # issue 14: the board removes the FSR's creep and hysteresis before subtracting F_i (est 1), so
+            # that F_i is fitted on the sweep corrected by the same integer code, in recording order
+            yc = fitlib.correct_fm(sweep.rows[fin]["t_ms"], y, est)
         if "t_ms" in sweep.columns:
             # F_i(theta) is quasi-static: drop the samples of a finger collapsing at the vent (fit.quasi_static_mask)
             keep, limit = fitlib.quasi_static_mask(sweep.rows[fin]["t_ms"], a)
             excluded[fin] = {"samples": int((~keep).sum()), "limit_deg_s": round(limit, 1)}
             a, y = a[keep], y[keep]
             data[fin] = (a, y)
+            if yc is not None:
+                yc = yc[keep]
         try:
             fits[fin] = fitlib.fit_internal_force(a, y, degrees=degrees)
+            if yc is not None:
+                est_fits[fin] = (fitlib.fit_internal_force(a, yc, degrees=degrees), a)
         except fitlib.FitError as e:
             raise CalibrateError("%s: finger %d: %s" % (csv_path, fin, e))
-    sealed = build_calibration(base, fits, board_name=sweep.meta.get("board"))
+    sealed = build_calibration(base, fits, board_name=sweep.meta.get("board"), est_fits=est_fits)
     plots = []
     if plot_dir:
         from softhand import plots as plotlib
@@ -616,17 +645,32 @@ def capture_bend(board, fingers, prepare, divider_ohm, samples=5):
     return out
 
 
-def capture_force(board, fingers, prepare, divider_ohm, weights_g=THESIS_WEIGHTS_G, samples=FORCE_SAMPLES):
-    """Zero-load and known-load FSR captures: {finger: (mN_per_uS_q8, offset_uS, points)}.
+def capture_force(board, fingers, prepare, divider_ohm, weights_g=THESIS_WEIGHTS_G, samples=FORCE_SAMPLES,
+                  hold_s=FORCE_HOLD_S, rest_s=FORCE_REST_S, progress=None):
+    """Zero-load and known-load FSR captures: {finger: (mN_per_uS_q8, offset_uS, points, est)}.
 
     prepare(finger, force_n) loads the FSR with ``force_n`` (0 = unloaded; None = done). The line
     F = (G - offset) * gain is fitted by least squares through the zero-load point (thesis 5.1.3 checked the
     FSR with one and two 108.2 g batteries); points = [(force_n, G_uS), ...]. An FSR is noisy (the thesis
     read 108.2 g as 107.65 g mean, 15.97 g std: 15 %), hence the default of FORCE_SAMPLES `raw` readings per point;
     it also remembers recent loads (hysteresis), so let it settle after bending or loading it.
+
+    ``hold_s`` > 0 (issue 14; needs two weights, the second the heavier): the timed history instead (see
+    FORCE_REST_S): the FSR rests ``rest_s`` unloaded, then weight 1, weight 2 held ``hold_s`` seconds, weight 1
+    again, removed; softhand.fit.fit_fsr_history fits the gain at zero time under load, the creep per decade
+    and the unloading hysteresis with its memory; est = the calibration's "est" block. Else est is None.
     """
+    progress = progress or (lambda msg: None)
     out = {}
+    hist = len(weights_g) >= 2 and hold_s and hold_s > 0 and weights_g[1] > weights_g[0]
     for f in fingers:
+        if hist:
+            out[f] = _capture_history(board, f, prepare, divider_ohm, weights_g, samples, hold_s, rest_s)
+            h = out[f][4]
+            progress("finger %d: %.2f mN/uS, creep %.1f %%/decade, hysteresis %.1f %% (tau %.1f s)"
+                     % (f, out[f][0] / 256.0, 100 * h["creep_per_decade"], 100 * h["hyst"], h["tau_s"]))
+            out[f] = out[f][:4]
+            continue
         pts = []
         for w in (0.0,) + tuple(weights_g):
             fn = w * 1e-3 * G_N_PER_KG
@@ -641,8 +685,47 @@ def capture_force(board, fingers, prepare, divider_ohm, weights_g=THESIS_WEIGHTS
             raise CalibrateError("finger %d: the FSR's conductance did not rise under load (%.1f -> %s uS)"
                                  % (f, g0, ", ".join("%.1f" % p[1] for p in pts[1:])))
         gain = float(np.dot(fm, dg) / np.dot(dg, dg))          # mN per uS, least squares through the origin
-        out[f] = (int(round(gain * 256)), int(round(g0)), pts)
+        out[f] = (int(round(gain * 256)), int(round(g0)), pts, None)
     return out
+
+
+def _sample_for(board, f, divider_ohm, seconds, t0, load_n, rows):
+    """`raw` readings of finger f for ``seconds``: rows += (t since t0, load, G_uS)."""
+    end = time.monotonic() + seconds
+    while True:
+        g = sensors.conductance_nS(raw_counts(board, f)[1], divider_ohm) / 1000.0
+        now = time.monotonic()
+        rows.append((now - t0, load_n, g))
+        if now >= end:
+            return
+
+
+def _capture_history(board, f, prepare, divider_ohm, weights_g, samples, hold_s, rest_s):
+    w1 = weights_g[0] * 1e-3 * G_N_PER_KG
+    w2 = weights_g[1] * 1e-3 * G_N_PER_KG
+    prepare(f, 0.0)
+    time.sleep(rest_s)
+    counts = [raw_counts(board, f)[1] for _ in range(samples)]
+    g0 = sensors.conductance_nS(int(round(sum(counts) / len(counts))), divider_ohm) / 1000.0
+    rows = []
+    t0 = time.monotonic()
+    prepare(f, w1)              # the time under load starts here (prepare waits its settle time)
+    _sample_for(board, f, divider_ohm, FORCE_STEP_S, t0, w1, rows)
+    prepare(f, w2)
+    _sample_for(board, f, divider_ohm, hold_s, t0, w2, rows)
+    prepare(f, w1)
+    _sample_for(board, f, divider_ohm, FORCE_UNLOAD_S, t0, w1, rows)
+    prepare(f, None)
+    t = np.array([0.0] + [r[0] for r in rows])
+    ld = np.array([w1] + [r[1] for r in rows])
+    gg = np.array([g0] + [r[2] for r in rows])
+    try:
+        h = fitlib.fit_fsr_history(t[1:], ld[1:], gg[1:], g0)
+    except fitlib.FitError as e:
+        raise CalibrateError("finger %d: %s" % (f, e))
+    gain = 1000.0 / h["uS_per_N"]
+    pts = [(0.0, g0)] + [(w, float(np.mean(gg[1:][ld[1:] == w]))) for w in (w1, w2)]
+    return (int(round(gain * 256)), int(round(g0)), pts, fitlib.est_section(h), h)
 
 
 def update_sensors(base, bend=None, fsr=None):
@@ -654,6 +737,9 @@ def update_sensors(base, bend=None, fsr=None):
         obj["fingers"][f - 1]["bend"] = {"r0_ohm": int(r0), "r90_ohm": int(r90)}
     for f, v in (fsr or {}).items():
         obj["fingers"][f - 1]["fsr"] = {"mN_per_uS_q8": int(v[0]), "offset_uS": int(v[1])}
+        if len(v) > 3 and v[3]:
+            obj["fingers"][f - 1]["est"] = dict(v[3])     # creep / hysteresis (issue 14)
+            obj["version"] = calibmod.VERSION
     sealed = calibmod.seal(obj)
     reason = calibmod.validate(sealed)
     if reason:

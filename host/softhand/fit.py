@@ -430,3 +430,107 @@ def fit_internal_force(angle_deg, force_n, degrees=DEGREES):
         residual_min_n=float(res.min()), residual_max_n=float(res.max()), residual_sigma_n=sig,
         threshold_n=thr, coef_q6=q6, max_quantization_error_n=round(qerr / 1000.0, 6),
         noise_n=noise, tolerance_n=tol, residuals_n=res)
+
+
+# ------------------------------------------------------------------ FSR history: gain, creep, hysteresis (issue 14)
+HYST_TAUS_S = (0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 9.0)   # grid of the unloading hysteresis' memory
+
+
+def fsr_history_regressors(t_s, load_n, tau_s):
+    """Per sample the plant-shaped model's three regressors for G - G0 = k (W + c W log10(1 + t) + h (E - W)):
+    W the known load, t the time under load (from its first sample), E the load envelope (max of the loads so
+    far, each decaying with tau_s). Returns an (n, 3) array."""
+    t = np.asarray(t_s, dtype=float)
+    w = np.asarray(load_n, dtype=float)
+    lam = np.log10(1.0 + (t - t[0]))
+    env = np.empty_like(w)
+    e = 0.0
+    for i in range(len(w)):
+        if i:
+            e *= math.exp(-(t[i] - t[i - 1]) / tau_s)
+        e = max(e, w[i])
+        env[i] = e
+    return np.column_stack([w, w * lam, env - w])
+
+
+def fit_fsr_history(t_s, load_n, g_us, g0_us, taus_s=HYST_TAUS_S):
+    """Fit the FSR's conductance G (uS) under a known load history (t_s seconds, load_n newtons; the load on
+    from the first sample): G - G0 = k W (1 + c log10(1 + t)) + k h (E - W), least squares in (k, k c, k h)
+    for every tau on the grid; the best tau wins. Returns {"uS_per_N", "creep_per_decade", "hyst", "tau_s",
+    "rms_uS"}. Creep and hysteresis are clipped at 0 (a negative one is noise). FitError if G does not rise."""
+    g = np.asarray(g_us, dtype=float) - g0_us
+    best = None
+    for tau in taus_s:
+        x = fsr_history_regressors(t_s, load_n, tau)
+        sol, *_ = np.linalg.lstsq(x, g, rcond=None)
+        r = g - x @ sol
+        rss = float(r @ r)
+        if best is None or rss < best[0]:
+            best = (rss, tau, sol)
+    rss, tau, (k, kc, kh) = best
+    if not k > 0.0:
+        raise FitError("the FSR's conductance did not rise under load (gain %.3g uS/N)" % k)
+    return {"uS_per_N": float(k), "creep_per_decade": max(0.0, float(kc / k)), "hyst": max(0.0, float(kh / k)),
+            "tau_s": float(tau), "rms_uS": math.sqrt(rss / max(1, len(g)))}
+
+
+def est_section(hist):
+    """The calibration's per-finger "est" block (integers, calib.py ranges) from fit_fsr_history's result."""
+    from softhand_shared import calib as calibmod
+    return {"creep_q16": int(min(calibmod.CREEP_Q16_MAX, round(hist["creep_per_decade"] * 65536))),
+            "hyst_q12": int(min(calibmod.HYST_Q12_MAX, round(hist["hyst"] * 4096))),
+            "hyst_tau_ms": int(min(calibmod.HYST_TAU_MS_MAX, max(calibmod.HYST_TAU_MS_MIN, round(hist["tau_s"] * 1000))))}
+
+
+def correct_fm(t_ms, fm_n, est):
+    """The board's FSR creep/hysteresis inverse (softhand_shared.sensors.fsr_correct, the same integer code)
+    run over a recorded F_m series (t_ms, newtons); returns the corrected series in newtons."""
+    from array import array
+    from softhand_shared import sensors
+    k = array("i", [0] * sensors.FC_K_N)
+    k[sensors.FC_CREEP] = est["creep_q16"]
+    k[sensors.FC_HYST] = est["hyst_q12"]
+    k[sensors.FC_TAU] = est["hyst_tau_ms"]
+    st = array("i", [0] * sensors.FC_S_N)
+    out = np.empty(len(fm_n))
+    last = None
+    for i, (t, f) in enumerate(zip(np.asarray(t_ms, dtype=float), np.asarray(fm_n, dtype=float))):
+        dt = 5 if last is None else int(min(50, max(1, round(t - last))))
+        last = t
+        fm = int(min(100000, max(0, round(f * 1000.0))))
+        out[i] = sensors.fsr_correct(st, k, fm, dt) / 1000.0
+    return out
+
+
+BAND_EDGES_DEG = (20.0, 40.0, 60.0, 80.0, 100.0)    # per-angle-band thresholds: these band edges (6 bands)
+BAND_SIGMAS = 4.0
+
+
+def band_thresholds(ff, angle_deg, edges_deg=BAND_EDGES_DEG, sigmas=BAND_SIGMAS, min_n=THRESHOLD_BAND_MIN):
+    """Per-angle-band contact thresholds from a FingerFit's residuals (thesis fig. 5.9 chose one per finger
+    from them): max(floor, sigmas * std, 99.5th percentile of |residual|) in every band of ``edges_deg``; a
+    band with fewer than min_n samples takes the finger's single threshold. Returns (edges_cdeg, thresholds_mN)."""
+    a = np.asarray(angle_deg, dtype=float)
+    res = ff.residuals_n
+    k = np.searchsorted(np.asarray(edges_deg), a, side="right")
+    out = []
+    for b in range(len(edges_deg) + 1):
+        r = res[k == b]
+        if len(r) < min_n:
+            out.append(ff.threshold_n)
+            continue
+        thr = max(THRESHOLD_FLOOR_N * 0.5, sigmas * float(np.std(r)), float(np.percentile(np.abs(r), THRESHOLD_PERCENTILE)))
+        out.append(math.ceil(thr * 100.0 - 1e-9) / 100.0)
+    return [int(round(e * 100)) for e in edges_deg], [int(round(t * 1000)) for t in out]
+
+
+CUSUM_K_FRACTION = 0.5      # CUSUM drift allowance k = this fraction of the band's threshold ...
+CUSUM_H_S = 0.06            # ... decision level h = k * this many seconds: x = 1.5 k held 2 * 60 ms fires
+
+
+def cusum_constants(ff):
+    """(cusum_k_mN, cusum_h_mNs) for contact.py's CUSUM from a FingerFit: k = CUSUM_K_FRACTION of the finger's
+    single (thesis-rule) threshold on the corrected residuals, h = k * CUSUM_H_S."""
+    k = max(1, int(round(CUSUM_K_FRACTION * ff.threshold_n * 1000)))
+    h = max(1, int(round(k * CUSUM_H_S)))
+    return k, h

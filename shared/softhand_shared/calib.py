@@ -18,7 +18,8 @@ from . import fixedpoint
 from .protocol import PRESET_NAMES
 
 SCHEMA = "softhand-calib"
-VERSION = 1
+VERSION = 2                     # written by the host; the board reads VERSIONS
+VERSIONS = (1, 2)               # 1: no "est"/"ctl" blocks (the thesis estimator); migrate() makes a 2
 
 # Accepted ranges (inclusive). Wide enough for every part the thesis and the datasheets mention
 # (plant-parameters.md), narrow enough that the firmware's integer sensing stays inside +-2**30.
@@ -43,8 +44,29 @@ COEF_Q6_LIMIT = fixedpoint.COEF_LIMIT   # |coef_q6| <= this, and poly_range_ok o
 TEXT_MAX = 64                   # "board", "created": printable ASCII, at most this many characters
 MAX_FILE_BYTES = 4096           # a degree-10 calibration is about 1 KB
 
+# Version 2, optional per-finger block "est" (issue 14: the FSR's creep and unloading hysteresis, inverted
+# on the board before F_i is subtracted; the F_i fitted on the corrected sweep; contact detection bands).
+# Evaluated on the board as (softhand_shared.sensors.fsr_correct): creep factor 1 + creep_q16 / 2**16 *
+# log10(1 + t_load_s), log10 in q12 <= 5 * 4096 over 27 h; hysteresis h = hyst_q12 / 2**12 of the
+# envelope, forgotten with time constant hyst_tau_ms. Every product of these with an F_m <= 100000 mN stays
+# inside +-2**30 at the limits below (tests/test_shared_calib.py checks the corners).
+CREEP_Q16_MAX = 9830            # 15 % per decade (datasheet: < 5 %; the simulator's parts 1-3 %)
+HYST_Q12_MAX = 2048             # 50 % of the envelope (datasheet: ~10 %)
+HYST_TAU_MS_MIN = 100
+HYST_TAU_MS_MAX = 60000
+BANDS_MAX = 8                   # per-angle-band contact thresholds: at most this many bands
+CUSUM_K_MN_MAX = 2000           # CUSUM drift allowance, mN
+CUSUM_H_MNS_MAX = 2000          # CUSUM decision level, mN s (sum of (F_c - k) * dt / 1000)
+EST_FIELDS = ("creep_q16", "hyst_q12", "hyst_tau_ms", "internal", "band_cdeg", "band_mN", "cusum_k_mN",
+              "cusum_h_mNs")
+EST_REQUIRED = ("creep_q16", "hyst_q12", "hyst_tau_ms")
+# Version 2, optional per-finger block "ctl": reserved for the force controller's identified gains (issue
+# 15 adds its fields here; none are defined yet, so an empty object is the only valid one).
+CTL_FIELDS = ()
+
 TOP_FIELDS = ("schema", "version", "board", "created", "preset", "divider_ohm", "fingers", "checksum")
 FINGER_FIELDS = ("finger", "bend", "fsr", "internal", "threshold_mN")
+FINGER_FIELDS_V2 = FINGER_FIELDS + ("est", "ctl")
 BEND_FIELDS = ("r0_ohm", "r90_ohm")
 FSR_FIELDS = ("mN_per_uS_q8", "offset_uS")
 INTERNAL_FIELDS = ("degree", "center_cdeg", "half_cdeg", "coef_q6")
@@ -294,24 +316,7 @@ def _get_text(d, key):
     return v
 
 
-def _check_finger(f, n):
-    where = "finger %d: " % n
-    if type(f) is not dict:
-        raise _Bad("fingers[%d] must be an object, not %s" % (n - 1, _typename(f)))
-    _no_extra(f, FINGER_FIELDS, where)
-    num = f.get("finger")
-    if type(num) is not int or num != n:
-        raise _Bad("fingers[%d].finger is %s, expected %d (fingers 1, 2, 3 in order)" % (n - 1, _show(num), n))
-    bend = _get_dict(f, "bend", BEND_FIELDS, where)
-    r0 = _get_int(bend, "r0_ohm", R_OHM_MIN, R_OHM_MAX, where + "bend.")
-    r90 = _get_int(bend, "r90_ohm", R_OHM_MIN, R_OHM_MAX, where + "bend.")
-    if r90 - r0 < BEND_SPAN_OHM_MIN:
-        raise _Bad("%sbend.r90_ohm %d must exceed bend.r0_ohm %d by at least %d" % (where, r90, r0, BEND_SPAN_OHM_MIN))
-    fsr = _get_dict(f, "fsr", FSR_FIELDS, where)
-    _get_int(fsr, "mN_per_uS_q8", FSR_GAIN_Q8_MIN, FSR_GAIN_Q8_MAX, where + "fsr.")
-    _get_int(fsr, "offset_uS", FSR_OFFSET_US_MIN, FSR_OFFSET_US_MAX, where + "fsr.")
-    internal = _get_dict(f, "internal", INTERNAL_FIELDS, where)
-    w = where + "internal."
+def _check_internal(internal, w):
     degree = _get_int(internal, "degree", DEGREE_MIN, DEGREE_MAX, w)
     _get_int(internal, "center_cdeg", CENTER_CDEG_MIN, CENTER_CDEG_MAX, w)
     _get_int(internal, "half_cdeg", HALF_CDEG_MIN, HALF_CDEG_MAX, w)
@@ -331,7 +336,73 @@ def _check_finger(f, n):
     if not fixedpoint.poly_range_ok(coefs, degree):
         raise _Bad("%scoef_q6 could leave the small-int range +-2**30 in evaluation (bound %s)"
                    % (w, _show(fixedpoint.poly_bound_q6(coefs, degree))))
+
+
+def _int_list(v, key, lo, hi, w):
+    for i in range(len(v)):
+        c = v[i]
+        if type(c) is not int:
+            raise _Bad("%s%s[%d] must be an integer, not %s" % (w, key, i, _show(c) if type(c) is float else _typename(c)))
+        if c > hi or c < lo:
+            raise _Bad("%s%s[%d] %s outside %d..%d" % (w, key, i, _show(c), lo, hi))
+
+
+def _check_est(est, w):
+    for k in EST_REQUIRED:
+        if k not in est:
+            raise _Bad("%s%s missing" % (w, k))
+    _get_int(est, "creep_q16", 0, CREEP_Q16_MAX, w)
+    _get_int(est, "hyst_q12", 0, HYST_Q12_MAX, w)
+    _get_int(est, "hyst_tau_ms", HYST_TAU_MS_MIN, HYST_TAU_MS_MAX, w)
+    if "internal" in est:
+        v = est["internal"]
+        if type(v) is not dict:
+            raise _Bad("%sinternal must be an object, not %s" % (w, _typename(v)))
+        _no_extra(v, INTERNAL_FIELDS, w + "internal.")
+        _check_internal(v, w + "internal.")
+    if ("band_cdeg" in est) != ("band_mN" in est):
+        raise _Bad("%sband_cdeg and band_mN go together" % w)
+    if "band_cdeg" in est:
+        edges = est["band_cdeg"]
+        th = est["band_mN"]
+        if type(edges) is not list or type(th) is not list:
+            raise _Bad("%sband_cdeg and band_mN must be lists" % w)
+        if len(th) != len(edges) + 1 or len(th) > BANDS_MAX:
+            raise _Bad("%sband_mN needs len(band_cdeg) + 1 thresholds, at most %d (got %d and %d)"
+                       % (w, BANDS_MAX, len(edges), len(th)))
+        _int_list(edges, "band_cdeg", CENTER_CDEG_MIN, CENTER_CDEG_MAX, w)
+        _int_list(th, "band_mN", THRESHOLD_MN_MIN, THRESHOLD_MN_MAX, w)
+        for i in range(1, len(edges)):
+            if edges[i] <= edges[i - 1]:
+                raise _Bad("%sband_cdeg must be increasing" % w)
+    if "cusum_k_mN" in est:
+        _get_int(est, "cusum_k_mN", 0, CUSUM_K_MN_MAX, w)
+    if "cusum_h_mNs" in est:
+        _get_int(est, "cusum_h_mNs", 1, CUSUM_H_MNS_MAX, w)
+
+
+def _check_finger(f, n, ver=VERSION):
+    where = "finger %d: " % n
+    if type(f) is not dict:
+        raise _Bad("fingers[%d] must be an object, not %s" % (n - 1, _typename(f)))
+    _no_extra(f, FINGER_FIELDS_V2 if ver >= 2 else FINGER_FIELDS, where)
+    num = f.get("finger")
+    if type(num) is not int or num != n:
+        raise _Bad("fingers[%d].finger is %s, expected %d (fingers 1, 2, 3 in order)" % (n - 1, _show(num), n))
+    bend = _get_dict(f, "bend", BEND_FIELDS, where)
+    r0 = _get_int(bend, "r0_ohm", R_OHM_MIN, R_OHM_MAX, where + "bend.")
+    r90 = _get_int(bend, "r90_ohm", R_OHM_MIN, R_OHM_MAX, where + "bend.")
+    if r90 - r0 < BEND_SPAN_OHM_MIN:
+        raise _Bad("%sbend.r90_ohm %d must exceed bend.r0_ohm %d by at least %d" % (where, r90, r0, BEND_SPAN_OHM_MIN))
+    fsr = _get_dict(f, "fsr", FSR_FIELDS, where)
+    _get_int(fsr, "mN_per_uS_q8", FSR_GAIN_Q8_MIN, FSR_GAIN_Q8_MAX, where + "fsr.")
+    _get_int(fsr, "offset_uS", FSR_OFFSET_US_MIN, FSR_OFFSET_US_MAX, where + "fsr.")
+    _check_internal(_get_dict(f, "internal", INTERNAL_FIELDS, where), where + "internal.")
     _get_int(f, "threshold_mN", THRESHOLD_MN_MIN, THRESHOLD_MN_MAX, where)
+    if "est" in f:
+        _check_est(_get_dict(f, "est", EST_FIELDS, where), where + "est.")
+    if "ctl" in f:
+        _get_dict(f, "ctl", CTL_FIELDS, where)
 
 
 def _check(obj, require_checksum):
@@ -342,8 +413,8 @@ def _check(obj, require_checksum):
     ver = obj.get("version")
     if type(ver) is not int:
         raise _Bad("version must be an integer, not %s" % _typename(ver))
-    if ver != VERSION:
-        raise _Bad("version %s not supported (board supports %d)" % (_show(ver), VERSION))
+    if ver not in VERSIONS:
+        raise _Bad("version %s not supported (board supports %s)" % (_show(ver), ", ".join(str(v) for v in VERSIONS)))
     _no_extra(obj, TOP_FIELDS, "")
     _get_text(obj, "board")
     _get_text(obj, "created")
@@ -357,7 +428,7 @@ def _check(obj, require_checksum):
     if type(fingers) is not list or len(fingers) != NFINGERS:
         raise _Bad("fingers must be a list of %d finger objects" % NFINGERS)
     for i in range(NFINGERS):
-        _check_finger(fingers[i], i + 1)
+        _check_finger(fingers[i], i + 1, ver)
     if "checksum" not in obj:
         if require_checksum:
             raise _Bad("checksum missing")
@@ -409,6 +480,18 @@ def loads(text):
     if reason is not None:
         return None, reason
     return obj, None
+
+
+def migrate(obj):
+    """A sealed version-2 copy of a valid version-1 (or 2) calibration: the same numbers, no "est" block, so the
+    board runs exactly today's thesis estimator on it until `softhand calibrate` adds the block. ValueError
+    with the reason if ``obj`` is not a valid calibration. Host side (allocates)."""
+    reason = validate(obj)
+    if reason:
+        raise ValueError(reason)
+    out = json.loads(canonical(obj))
+    out["version"] = VERSION
+    return seal(out)
 
 
 def dumps(obj):

@@ -36,6 +36,9 @@ STATUS_NO_OBJECT = 4
 STATUS_LOST = 5
 STATUS_FAULT = 6
 STATUS_NAMES = ("IDLE", "MOVING", "CONTACT", "HOLDING", "NO_OBJECT", "LOST", "FAULT")
+# Which contact detector declared contact (board/softhand_fw/contact.py FIRED_*; `status` "detector", the
+# state event's "det"): none yet, the thesis threshold (det 0), the angle band's threshold or the CUSUM (det 1).
+DETECTOR_NAMES = ("none", "threshold", "band", "cusum")
 
 FAULT_NONE = 0
 FAULT_MAX_DUTY = 1

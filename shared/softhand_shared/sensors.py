@@ -212,3 +212,98 @@ def finger_values(bend_counts, force_counts, finger_calib, divider_ohm):
         r0, r90, g, off = b["r0_ohm"], b["r90_ohm"], f["mN_per_uS_q8"], f["offset_uS"]
     return (bend_angle_cdeg(bend_counts, divider_ohm, r0, r90),
             force_mN(force_counts, divider_ohm, g, off))
+
+
+# ------------------------------------------------------------------ FSR creep and hysteresis inverse (issue 14)
+# The strip FSR's reading depends on its load history (Interlink datasheet; plant-parameters.md): it creeps
+# up with the time under load, logarithmically (drift "per decade of time": creep factor 1 + c log10(1 + t_s)),
+# and on unloading it reads a fraction h of the recent peak too high (the envelope of the load, forgotten
+# with a time constant tau). ``fsr_correct`` inverts both on F_m, before F_i is subtracted (thesis eq. 3.13
+# F_c = F_m - F_i(theta) then holds for the true load). The same integer code runs on the board (estimation.py,
+# every control step) and on the host (fit.py corrects the calibration sweep with it before fitting F_i).
+#
+# FC_K (array('i'), len FC_K_N): creep_q16 (c * 2**16, 0..9830), hyst_q12 (h * 2**12, 0..2048), tau_ms
+# (100..60000): calib.py's "est" block and its ranges. FC_S (array('i'), len FC_S_N): the state.
+# Ranges: F_m 0..100000 mN; env / slow in q4 (<= 1.6e6); creep factor q12 4096..7168; every product below
+# stays under 2**30 (F_m * 3072, q4 * dt_ms <= 50, (q4 >> 4) * 2048).
+FC_CREEP = const(0)
+FC_HYST = const(1)
+FC_TAU = const(2)
+FC_K_N = const(3)
+FC_ENV = const(0)        # envelope of the creep-free slow F_m, mN q4
+FC_SLOW = const(1)       # F_m through a 40 ms first-order filter, mN q4 (noise out of the envelope)
+FC_TLOAD = const(2)      # ms under load (above the turn-on force)
+FC_CF = const(3)         # creep factor, q12 (4096 = 1)
+FC_TICK = const(4)       # ms since the creep factor was last recomputed
+FC_PRIMED = const(5)
+FC_S_N = const(6)
+_FC_SLOW_MS = const(40)
+_FC_ON_Q4 = const(3200)      # 200 mN (datasheet turn-on ~0.2 N): the creep clock runs above it
+_FC_TICK_MS = const(100)     # the log10 is re-evaluated this often (it changes slowly)
+_FC_TMAX_MS = const(1 << 29)
+_LOG2_1000_Q12 = const(40831)  # log2_q12(1000): log10_1p_q12(0) = 0 (log2(1000) * 4096 = 40820)
+
+
+def log2_q12(x):
+    """log2(x) * 4096 for 1 <= x < 2**30 (error < 0.01 bit). Integer only, allocation-free."""
+    k = 12
+    while x >= 8192:
+        x >>= 1
+        k += 1
+    while x < 4096:
+        x <<= 1
+        k -= 1
+    f = x - 4096                       # mantissa - 1, q12; log2(1 + f) ~ f + 0.3466 f (1 - f)
+    return (k << 12) + f + ((((f * (4096 - f)) >> 12) * 1420) >> 12)
+
+
+def log10_1p_q12(t_ms):
+    """log10(1 + t_ms / 1000) * 4096 for 0 <= t_ms < 2**29."""
+    return ((log2_q12(1000 + t_ms) - _LOG2_1000_Q12) * 1233) >> 12     # 1233 / 4096 = log10(2)
+
+
+def fsr_correct(st, k, fm_mN, dt_ms):
+    """F_m (mN, 0..100000) with the FSR's creep and unloading hysteresis removed: the estimated true load, mN.
+
+    st: FC_S state (all zero = unprimed), k: FC_K coefficients, dt_ms: time since the last call (1..50).
+    With creep_q16 = hyst_q12 = 0 it returns fm_mN unchanged. Allocation-free."""
+    if not st[FC_PRIMED]:
+        st[FC_SLOW] = fm_mN << 4
+        st[FC_ENV] = fm_mN << 4
+        st[FC_TLOAD] = 0
+        st[FC_CF] = 4096
+        st[FC_TICK] = 0
+        st[FC_PRIMED] = 1
+    s = st[FC_SLOW]
+    s += (((fm_mN << 4) - s) * dt_ms) // _FC_SLOW_MS
+    st[FC_SLOW] = s
+    cf = st[FC_CF]
+    if s > _FC_ON_Q4:
+        t = st[FC_TLOAD] + dt_ms
+        if t > _FC_TMAX_MS:
+            t = _FC_TMAX_MS
+        st[FC_TLOAD] = t
+        tick = st[FC_TICK] + dt_ms
+        if tick >= _FC_TICK_MS:
+            tick = 0
+            cf = 4096 + ((k[FC_CREEP] * log10_1p_q12(t)) >> 16)
+            st[FC_CF] = cf
+        st[FC_TICK] = tick
+    elif cf != 4096 or st[FC_TLOAD]:
+        st[FC_TLOAD] = 0
+        st[FC_TICK] = 0
+        cf = 4096
+        st[FC_CF] = cf
+    dc = cf - 4096
+    fh = fm_mN - (fm_mN * dc) // cf                      # creep removed (fm / cf)
+    sh = s - ((((s >> 4) * dc) // cf) << 4)
+    env = st[FC_ENV]
+    env -= (env * dt_ms) // k[FC_TAU]
+    if sh > env:
+        env = sh
+    st[FC_ENV] = env
+    h = k[FC_HYST]
+    if h:
+        # reading = L + h (E - L)  =>  L = reading - h / (1 - h) * (E - reading); E from the slow signal
+        fh -= (((env - sh) >> 4) * h) // (4096 - h)
+    return fh

@@ -23,6 +23,13 @@ TELE_FINGER = ("state", "status", "angle_cdeg", "fm_mN", "fi_mN", "fc_mN", "targ
 TELE_SEQ_MOD = 1 << 24
 
 
+def fsr_correction_mN(finger):
+    """What the board's FSR creep/hysteresis inverse (param est 1, issue 14) removed from F_m, mN, from one
+    decoded finger dict: F_m - F_i - F_c (0 with est 0). The record carries it implicitly, so its layout
+    (and every older decoder) stays as it was."""
+    return finger["fm_mN"] - finger["fi_mN"] - finger["fc_mN"]
+
+
 def tele_index(finger, field):
     """Index in the telemetry vals array of ``field`` (a TELE_FINGER name) of finger 1..3."""
     return TELE_FINGER_BASE + (finger - 1) * TELE_FINGER_STRIDE + TELE_FINGER.index(field)

@@ -58,3 +58,82 @@ def check_internal_force_model_is_subtracted():
     assert abs(e.fc_mN - 2000) <= 3, e.fc_mN
     _settle(e, 13000, 3000)               # at centre + half, F_i = c0 + c1 = 2000 mN
     assert abs(e.fi_mN - 2000) <= 2, e.fi_mN
+
+
+# ---- issue 14: the FSR's creep and unloading hysteresis, inverted before F_i (calibration version 2)
+_FC = {"bend": {"r0_ohm": 30000, "r90_ohm": 70000}, "fsr": {"mN_per_uS_q8": 3200, "offset_uS": 0},
+       "internal": {"degree": 1, "center_cdeg": 6000, "half_cdeg": 7000, "coef_q6": [64000, 64000]},
+       "threshold_mN": 300}
+
+
+def _est_finger(creep=0.03, hyst=0.1, tau_ms=3000):
+    import json
+    fc = json.loads(json.dumps(_FC))
+    fc["est"] = {"creep_q16": int(creep * 65536), "hyst_q12": int(hyst * 4096), "hyst_tau_ms": tau_ms,
+                 "internal": {"degree": 1, "center_cdeg": 6000, "half_cdeg": 7000, "coef_q6": [32000, 32000]}}
+    return fc
+
+
+def _plant_reading(history, creep, hyst, tau_s, dt_s=0.005):
+    """The datasheet-shaped FSR (the simulator's model, simvm_plant.sense): envelope of the load decaying with
+    tau, reading = load + h (env - load), times 1 + creep log10(1 + time under load). Yields (load, reading)."""
+    import math
+    env = 0.0
+    t_load = 0.0
+    for load, seconds in history:
+        for _ in range(int(seconds / dt_s)):
+            env = max(env * math.exp(-dt_s / tau_s), load)
+            r = load + hyst * (env - load)
+            if load > 0.2:
+                t_load += dt_s
+                r *= 1.0 + creep * math.log10(1.0 + t_load)
+            else:
+                t_load = 0.0
+            yield load, r
+
+
+def check_version_1_model_runs_the_thesis_estimate():
+    m = FingerModel()
+    m.apply(_FC, 47000)
+    assert not m.has_est and m.nbands == 0
+    e = Estimator(m)
+    m.select(1)
+    for _ in range(400):
+        e.update(6000, 3000)
+        e.correct(5)
+    assert e.fmc_mN == e.fm_mN and abs(e.fc_mN - 2000) <= 3, (e.fmc_mN, e.fm_mN, e.fc_mN)
+
+
+def check_select_swaps_the_internal_force_model():
+    m = FingerModel()
+    m.apply(_est_finger(), 47000)
+    e = Estimator(m)
+    m.select(0)
+    _settle(e, 6000, 3000)
+    assert abs(e.fi_mN - 1000) <= 2, e.fi_mN       # thesis F_i: c0 = 1000 mN
+    m.select(1)
+    _settle(e, 6000, 3000)
+    assert abs(e.fi_mN - 500) <= 2, e.fi_mN        # the corrected sweep's F_i: c0 = 500 mN
+    m.select(0)
+    _settle(e, 6000, 3000)
+    assert abs(e.fi_mN - 1000) <= 2, e.fi_mN
+
+
+def check_creep_and_hysteresis_are_inverted():
+    creep, hyst, tau = 0.03, 0.1, 3.0
+    m = FingerModel()
+    m.apply(_est_finger(creep, hyst, int(tau * 1000)), 47000)
+    m.select(1)
+    e = Estimator(m)
+    hist = ((0.0, 1.0), (4.0, 20.0), (2.0, 4.0))       # rest, 4 N for 20 s, then 2 N (unloading)
+    worst_raw = worst_fix = 0.0
+    n = 0
+    for load, reading in _plant_reading(hist, creep, hyst, tau):
+        e.update(6000, int(reading * 1000))
+        e.correct(5)
+        n += 1
+        if n * 5 > 3000 and abs(load - 4.0) < 1e-9 or n * 5 > 21500 + 1500:   # settled parts of both holds
+            worst_raw = max(worst_raw, abs(e.fm_mN - load * 1000))
+            worst_fix = max(worst_fix, abs(e.fmc_mN - load * 1000))
+    assert worst_raw > 100, worst_raw                   # the effect is there ...
+    assert worst_fix < 25, (worst_fix, worst_raw)       # ... and removed to within 25 mN
