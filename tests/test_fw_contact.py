@@ -88,3 +88,71 @@ def test_contact_base_on_vm_and_cpython():
     assert k > 400 and base > 0, vm
     rise = (k - 400) * 20
     assert 300 - 60 <= rise - (vm["offset_at_400"] - base) <= 300 + 80, (rise, base, vm)
+
+
+SCRIPT_BANDS = r"""
+import json
+from softhand_fw.contact import ContactDetector
+from softhand_fw.estimation import FingerModel
+try:
+    import micropython
+    lock, unlock = micropython.heap_lock, micropython.heap_unlock
+except (ImportError, AttributeError):
+    lock = unlock = lambda: None
+m = FingerModel()
+m.apply({"bend": {"r0_ohm": 30000, "r90_ohm": 70000}, "fsr": {"mN_per_uS_q8": 3200, "offset_uS": 0},
+         "internal": {"degree": 1, "center_cdeg": 6000, "half_cdeg": 7000, "coef_q6": [0, 0]},
+         "threshold_mN": 500,
+         "est": {"creep_q16": 0, "hyst_q12": 0, "hyst_tau_ms": 1000, "band_cdeg": [3000, 6000],
+                 "band_mN": [200, 400, 600], "cusum_k_mN": 100, "cusum_h_mNs": 5}}, 47000)
+seed = [777]
+def noise():
+    seed[0] = (seed[0] * 1103515245 + 12345) & 0x7FFFFFFF
+    return (seed[0] >> 16) % 81 - 40
+
+def run(fc, angle):
+    d = ContactDetector()
+    k = 0
+    hit = -1
+    lock()
+    try:
+        while k < len(fc):
+            if d.update_bands(fc[k], angle[k], m, 5):
+                hit = k
+                break
+            k += 1
+    finally:
+        unlock()
+    return hit, d.fired
+
+out = {"nbands": m.nbands}
+quiet = [noise() for _ in range(2000)]
+out["free"] = run(quiet, [j * 6 for j in range(2000)])              # 0..120 deg, noise only: no contact
+for a in (1000, 4500, 9000):                                         # a step to 450 mN in each band
+    s = [noise() for _ in range(100)] + [450 + noise() for _ in range(100)]
+    out["step%d" % a] = run(s, [a] * 200)
+s = [noise() for _ in range(100)] + [180 + noise() // 4 for _ in range(400)]   # 180 mN held in the 600 mN band
+out["cusum"] = run(s, [9000] * 500)
+print("RESULT " + json.dumps(out))
+"""
+
+
+@pytest.mark.vm
+def test_band_thresholds_and_cusum_on_vm_and_cpython():
+    """det 1 (issue 14): the angle band picks the threshold; the CUSUM catches a sustained force below it."""
+    vm = _parse(run_vm(SCRIPT_BANDS, timeout=60))
+    env = {"PYTHONPATH": "%s:%s" % (BOARD, SHARED)}
+    p = subprocess.run([sys.executable, "-c", SCRIPT_BANDS], capture_output=True, text=True, timeout=60, cwd=ROOT,
+                       env=dict(__import__("os").environ, **env))
+    assert p.returncode == 0, p.stderr
+    cp = _parse(p.stdout)
+    print("\nVM %s\nCPython %s" % (vm, cp))
+    assert vm == cp
+    assert vm["nbands"] == 3
+    assert vm["free"] == [-1, 0], vm
+    # 450 mN: above the 200 and 400 mN bands' thresholds at once (3 samples), not the 600 mN band's
+    assert vm["step1000"] == [102, 2] and vm["step4500"] == [102, 2], vm
+    k, fired = vm["step9000"]
+    assert fired == 3 and 101 <= k <= 104, vm         # the CUSUM, not the 600 mN band: (450 - 100) * 5 ms per step
+    k, fired = vm["cusum"]
+    assert fired == 3 and 100 < k < 200, vm           # 80 mN/step over k: 5000 / (80 * 5) ~ 13 steps

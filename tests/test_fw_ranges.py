@@ -259,7 +259,7 @@ def test_fsr_correction_and_band_detector_at_the_v2_limits(instrumented):
             if i == 300:
                 e.fst[s.FC_TLOAD] = (1 << 29) - 60
             e.update(a, fm)
-            e.correct((1, 5, 50)[i % 3])
+            e.correct((1, 5, 50)[i % 3], i & 1)
             assert -200000 <= e.fc_mN <= 200000
             d.update_bands(e.fc_mN, e.angle_cdeg, m, (1, 5, 50)[i % 3])
             if d.contact:

@@ -26,6 +26,7 @@ from . import config
 _IIR_SHIFT = const(2)  # first-order low-pass, alpha = 1/4 per step: time constant ~17 ms
 _DEFAULT_THRESHOLD_MN = const(400)  # used only if a calibration gives none (thesis finger 2: 0.4 N)
 _BANDS_MAX = const(8)  # calib.BANDS_MAX
+_HOLD_SHIFT = const(3)  # est 1 in FORCE: F_c low-pass alpha 1/8 per step (~37 ms at 200 Hz)
 
 F_LIMIT_MN = 100000  # F_i is clamped to +-100 N: a model asking for more is wrong, and F_c stays small-int
 
@@ -197,18 +198,29 @@ class Estimator:
         self.fc_mN = 0
         self.fst = config.int_array(sensors.FC_S_N)   # sensors.fsr_correct state
         self.fmc_mN = 0       # F_m with creep and hysteresis removed (est 1), else = fm_mN
+        self.fcq = 0          # F_c in q4 through the hold low-pass (correct())
 
     def reset(self):
         self.st[_ST_PRIMED] = 0
         self.fst[sensors.FC_PRIMED] = 0
 
-    def correct(self, dt_ms):
+    def correct(self, dt_ms, hold):
         """est 1 (issue 14): after update(), remove the FSR's creep and unloading hysteresis from the filtered
         F_m (sensors.fsr_correct, the model's kfc) and take F_c = corrected F_m - F_i (the model's corrected
-        F_i, FingerModel.select(1)). Allocation-free."""
+        F_i, FingerModel.select(1)). ``hold`` (the finger is in FORCE): F_c through one more first-order
+        low-pass (alpha 1/8 per step, ~37 ms at 200 Hz): the FSR's noise (~0.15 N, correlated over ~20 ms)
+        would otherwise reach the held force's estimate at ~0.1 N rms; before contact the detector gets the
+        fast estimate. Allocation-free."""
         fmc = sensors.fsr_correct(self.fst, self.model.kfc, self.fm_mN, dt_ms)
         self.fmc_mN = fmc
-        self.fc_mN = fmc - self.fi_mN
+        fc = fmc - self.fi_mN
+        if hold:
+            q = self.fcq
+            q += ((fc << 4) - q) >> _HOLD_SHIFT
+        else:
+            q = fc << 4
+        self.fcq = q
+        self.fc_mN = q >> 4
 
     def update_py(self, angle_cdeg, fm_mN):
         """update() in Python: the reference (softhand_shared._native.estimate is its machine-code twin)."""

@@ -196,7 +196,7 @@ class Finger:
             self.model.select(est)       # thesis or corrected F_i (issue 14)
         e.update(s.angle_cdeg, s.fm_mN)
         if est:
-            e.correct(dt_ms)             # FSR creep/hysteresis inverse (estimation.py)
+            e.correct(dt_ms, self.state == FORCE)   # FSR creep/hysteresis inverse (estimation.py)
         st = self.state
         if st != FAULT:
             code = diagnostics.screen(self, dt_ms)    # limits + diagnostics: a fault, -1 hold, 0 go on

@@ -63,12 +63,16 @@ G_N_PER_KG = 9.80665
 FORCE_SAMPLES = 100
 # issue 14: the FSR's history (creep, unloading hysteresis) is identified from a timed hold: the unloaded FSR
 # rests FORCE_REST_S (it forgets a bend or an earlier load: the simulator's strip remembers ~3 s), then
-# weight 1 for FORCE_STEP_S, weights 1 + 2 for FORCE_HOLD_S (creep, logarithmic in the time under load),
-# back to weight 1 for FORCE_UNLOAD_S (the hysteresis fades), then removed; `raw` is read throughout.
+# weight 1 for FORCE_STEP_S, weight 2 for FORCE_HOLD_S (creep, logarithmic in the time under load), back to
+# weight 1 for FORCE_UNLOAD_S (the hysteresis fades), then removed; `raw` is read throughout.
 FORCE_REST_S = 6.0
-FORCE_STEP_S = 2.0
-FORCE_HOLD_S = 8.0
-FORCE_UNLOAD_S = 5.0
+FORCE_STEP_S = 1.0
+FORCE_HOLD_S = 20.0
+FORCE_UNLOAD_S = 8.0
+# The timed hold's two weights: one and four of the thesis's 108.2 g batteries. The FSR's noise is capped near
+# 0.15 N (thesis 5.1.3: the two-battery reading was no noisier), so a heavier weight shows creep and
+# hysteresis with a better signal to noise ratio; 4.2 N is also the top of the thesis's force range (5.4).
+HISTORY_WEIGHTS_G = (108.2, 432.8)
 HEX_CHUNK = 128                      # `calib data <hex>`: at most 128 hex characters (64 bytes) per line
 
 
@@ -646,31 +650,34 @@ def capture_bend(board, fingers, prepare, divider_ohm, samples=5):
 
 
 def capture_force(board, fingers, prepare, divider_ohm, weights_g=THESIS_WEIGHTS_G, samples=FORCE_SAMPLES,
-                  hold_s=FORCE_HOLD_S, rest_s=FORCE_REST_S, progress=None):
+                  hold_s=0.0, rest_s=FORCE_REST_S, progress=None):
     """Zero-load and known-load FSR captures: {finger: (mN_per_uS_q8, offset_uS, points, est)}.
 
     prepare(finger, force_n) loads the FSR with ``force_n`` (0 = unloaded; None = done). The line
     F = (G - offset) * gain is fitted by least squares through the zero-load point (thesis 5.1.3 checked the
     FSR with one and two 108.2 g batteries); points = [(force_n, G_uS), ...]. An FSR is noisy (the thesis
     read 108.2 g as 107.65 g mean, 15.97 g std: 15 %), hence the default of FORCE_SAMPLES `raw` readings per point;
-    it also remembers recent loads (hysteresis), so let it settle after bending or loading it.
+    it also remembers recent loads (hysteresis), so let it settle after bending or loading it. est is None.
 
-    ``hold_s`` > 0 (issue 14; needs two weights, the second the heavier): the timed history instead (see
-    FORCE_REST_S): the FSR rests ``rest_s`` unloaded, then weight 1, weight 2 held ``hold_s`` seconds, weight 1
-    again, removed; softhand.fit.fit_fsr_history fits the gain at zero time under load, the creep per decade
-    and the unloading hysteresis with its memory; est = the calibration's "est" block. Else est is None.
+    ``hold_s`` > 0 (issue 14; two weights, the second the heavier): the timed history instead, every finger
+    at once (see FORCE_REST_S): the FSRs rest ``rest_s`` unloaded, then weight 1, weight 2 held ``hold_s``
+    seconds, weight 1 again, removed; softhand.fit.fit_fsr_history fits per finger the gain at zero time
+    under load, the creep per decade and the unloading hysteresis with its memory; est = the calibration's
+    "est" block; a fifth item is fit_fsr_history's summary (gain, creep, hysteresis, tau, samples).
     """
     progress = progress or (lambda msg: None)
-    out = {}
-    hist = len(weights_g) >= 2 and hold_s and hold_s > 0 and weights_g[1] > weights_g[0]
-    for f in fingers:
-        if hist:
-            out[f] = _capture_history(board, f, prepare, divider_ohm, weights_g, samples, hold_s, rest_s)
-            h = out[f][4]
+    if hold_s and hold_s > 0:
+        if len(weights_g) < 2 or not weights_g[1] > weights_g[0]:
+            raise CalibrateError("the timed hold needs two weights, the second the heavier")
+        out, hist = _capture_history(board, fingers, prepare, divider_ohm, weights_g, samples, hold_s, rest_s)
+        for f in fingers:
+            h = hist[f]
             progress("finger %d: %.2f mN/uS, creep %.1f %%/decade, hysteresis %.1f %% (tau %.1f s)"
                      % (f, out[f][0] / 256.0, 100 * h["creep_per_decade"], 100 * h["hyst"], h["tau_s"]))
-            out[f] = out[f][:4]
-            continue
+            out[f] = out[f] + (h,)
+        return out
+    out = {}
+    for f in fingers:
         pts = []
         for w in (0.0,) + tuple(weights_g):
             fn = w * 1e-3 * G_N_PER_KG
@@ -689,43 +696,66 @@ def capture_force(board, fingers, prepare, divider_ohm, weights_g=THESIS_WEIGHTS
     return out
 
 
-def _sample_for(board, f, divider_ohm, seconds, t0, load_n, rows):
-    """`raw` readings of finger f for ``seconds``: rows += (t since t0, load, G_uS)."""
-    end = time.monotonic() + seconds
-    while True:
-        g = sensors.conductance_nS(raw_counts(board, f)[1], divider_ohm) / 1000.0
-        now = time.monotonic()
-        rows.append((now - t0, load_n, g))
-        if now >= end:
-            return
+
+def _raw_all(board):
+    """(force_raw per finger 1..3) of one `raw` reply."""
+    rep = board.command("raw")
+    fl = rep.get("force")
+    if isinstance(fl, list) and len(fl) >= 3:
+        return [int(v) for v in fl[:3]]
+    return [raw_counts(board, f)[1] for f in (1, 2, 3)]
 
 
-def _capture_history(board, f, prepare, divider_ohm, weights_g, samples, hold_s, rest_s):
+def _capture_history(board, fingers, prepare, divider_ohm, weights_g, samples, hold_s, rest_s):
     w1 = weights_g[0] * 1e-3 * G_N_PER_KG
     w2 = weights_g[1] * 1e-3 * G_N_PER_KG
-    prepare(f, 0.0)
+    for f in fingers:
+        prepare(f, 0.0)
     time.sleep(rest_s)
-    counts = [raw_counts(board, f)[1] for _ in range(samples)]
-    g0 = sensors.conductance_nS(int(round(sum(counts) / len(counts))), divider_ohm) / 1000.0
-    rows = []
-    t0 = time.monotonic()
-    prepare(f, w1)              # the time under load starts here (prepare waits its settle time)
-    _sample_for(board, f, divider_ohm, FORCE_STEP_S, t0, w1, rows)
-    prepare(f, w2)
-    _sample_for(board, f, divider_ohm, hold_s, t0, w2, rows)
-    prepare(f, w1)
-    _sample_for(board, f, divider_ohm, FORCE_UNLOAD_S, t0, w1, rows)
-    prepare(f, None)
-    t = np.array([0.0] + [r[0] for r in rows])
-    ld = np.array([w1] + [r[1] for r in rows])
-    gg = np.array([g0] + [r[2] for r in rows])
-    try:
-        h = fitlib.fit_fsr_history(t[1:], ld[1:], gg[1:], g0)
-    except fitlib.FitError as e:
-        raise CalibrateError("finger %d: %s" % (f, e))
-    gain = 1000.0 / h["uS_per_N"]
-    pts = [(0.0, g0)] + [(w, float(np.mean(gg[1:][ld[1:] == w]))) for w in (w1, w2)]
-    return (int(round(gain * 256)), int(round(g0)), pts, fitlib.est_section(h), h)
+    acc = [[], [], []]
+    for _ in range(samples):
+        c = _raw_all(board)
+        for i in range(3):
+            acc[i].append(c[i])
+    g0 = {f: sensors.conductance_nS(int(round(sum(acc[f - 1]) / samples)), divider_ohm) / 1000.0 for f in fingers}
+    events = {f: [] for f in fingers}     # (host time the load went on, load N)
+    rows = []                             # (host time, [G_uS x 3])
+
+    def load(w):
+        for f in fingers:
+            events[f].append((time.monotonic(), w))
+            prepare(f, w)
+
+    def sample(seconds):
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            c = _raw_all(board)
+            rows.append((time.monotonic(), [sensors.conductance_nS(v, divider_ohm) / 1000.0 for v in c]))
+
+    load(w1)
+    sample(FORCE_STEP_S)
+    load(w2)
+    sample(hold_s)
+    load(w1)
+    sample(FORCE_UNLOAD_S)
+    for f in fingers:
+        prepare(f, None)
+    out, hist = {}, {}
+    for f in fingers:
+        ev = events[f]
+        t0 = ev[0][0]
+        t = np.array([r[0] - t0 for r in rows])
+        g = np.array([r[1][f - 1] for r in rows])
+        ld = np.array([[w for (te, w) in ev if te <= r[0]][-1] for r in rows])
+        keep = t > 0.0
+        try:
+            h = fitlib.fit_fsr_history(t[keep], ld[keep], g[keep], g0[f])
+        except fitlib.FitError as e:
+            raise CalibrateError("finger %d: %s" % (f, e))
+        pts = [(0.0, g0[f])] + [(w, float(np.mean(g[keep][ld[keep] == w]))) for w in (w1, w2)]
+        out[f] = (int(round(1000.0 / h["uS_per_N"] * 256)), int(round(g0[f])), pts, fitlib.est_section(h))
+        hist[f] = dict(h, samples=int(keep.sum()))
+    return out, hist
 
 
 def update_sensors(base, bend=None, fsr=None):
@@ -862,16 +892,22 @@ def cmd_force(args):
     board = _open_board(args)
     try:
         base = _base_for(args, board)
-        got = capture_force(board, fingers, _prepare_fn(args, "force"), base["divider_ohm"], weights, args.samples)
+        if args.hold_s and not args.weight_g:
+            weights = list(HISTORY_WEIGHTS_G)
+        got = capture_force(board, fingers, _prepare_fn(args, "force"), base["divider_ohm"], weights, args.samples,
+                            hold_s=args.hold_s, rest_s=args.rest_s)
         new = update_sensors(base, fsr=got)
         write_atomic(args.output, calibmod.dumps(new))
         cs = flash_calibration(board, new) if args.flash else None
     finally:
         board.close()
     res = {"fsr": {str(f): {"mN_per_uS_q8": v[0], "offset_uS": v[1],
-                            "points": [[round(p[0], 4), round(p[1], 3)] for p in v[2]]} for f, v in got.items()},
+                            "points": [[round(p[0], 4), round(p[1], 3)] for p in v[2]],
+                            "est": v[3], "history": v[4] if len(v) > 4 else None} for f, v in got.items()},
            "output": args.output, "checksum": new["checksum"], "flashed": cs}
-    _emit(args, res, "\n".join("finger %d: %.2f mN/uS, offset %d uS" % (f, v[0] / 256.0, v[1]) for f, v in got.items())
+    _emit(args, res, "\n".join("finger %d: %.2f mN/uS, offset %d uS%s" % (
+        f, v[0] / 256.0, v[1], "" if not v[3] else ", creep %.2f %%/decade, hysteresis %.1f %% (tau %.1f s)" % (
+            100 * v[4]["creep_per_decade"], 100 * v[4]["hyst"], v[4]["tau_s"])) for f, v in got.items())
           + "\nwrote %s (%s)%s" % (args.output, new["checksum"], ", flashed" if cs else ""))
     return 0
 
@@ -1003,6 +1039,12 @@ def add_parser(subparsers):
                    "on the FSR instead of asking you")
     q.add_argument("--settle", type=float, default=1.0,
                    help="seconds to wait after loading: the FSR's hysteresis fades (default 1.0)")
+    q.add_argument("--hold-s", type=float, default=FORCE_HOLD_S,
+                   help="timed hold of the heavier weight, s (default %(default)s; default weights then 108.2 g "
+                        "and 432.8 g): identifies creep and unloading hysteresis (calibration version 2); "
+                        "0 = the thesis's three points only")
+    q.add_argument("--rest-s", type=float, default=FORCE_REST_S,
+                   help="unloaded rest before the timed hold, s (default %(default)s)")
     q.set_defaults(func=_run(cmd_force))
 
     q = sub.add_parser("record", help="record the free-space calibration sweep to CSV")

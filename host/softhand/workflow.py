@@ -7,8 +7,10 @@ hand calibrated the way a user calibrates it:
 
 1. deploy the firmware (``softhand deploy`` machinery: the real mpremote, .mpy) and start it;
 2. bend two-point capture: the finger held flat and at 90 degrees (thesis eq. 3.3, fig. 3.2);
-3. force capture with known weights: no load, the thesis's 108.2 g battery once and twice (thesis 5.1.3),
-   fitted to the FSR's conductance-force line (F_m = (G - offset) * gain);
+3. force capture with known weights (issue 14): the FSRs rest unloaded, then one 108.2 g battery (the thesis's,
+   5.1.3), four of them held 20 s, one again; fitted per finger to the FSR's conductance-force line
+   (F_m = (G - offset) * gain) with its creep (logarithmic in the time under load) and unloading hysteresis
+   (softhand.fit.fit_fsr_history), written as calibration version 2's "est" block;
 4. flash those sensor constants, then the free-space sweep of every finger (+2 % duty every 200 ms,
    thesis 4.3) recorded over the host link;
 5. fit per finger (BIC over degrees 1-10 with the plausibility check, thesis 3.3.2 / eq. 3.12) with the
@@ -30,6 +32,8 @@ SWEEP_CYCLES = 2            # the demo's (and a user's) default; --quick runs 1
 FORCE_SAMPLES = None        # `raw` readings per load point: None = softhand.calibrate.FORCE_SAMPLES (a user's default)
 FORCE_SAMPLES_QUICK = 20    # --quick (tests): fewer, the gain is then noisier
 SETTLE_S = 0.3              # virtual seconds the sensors settle after a jig / load event
+FORCE_HOLD_S_QUICK = 6.0    # --quick: a shorter timed FSR hold (creep and hysteresis less well identified)
+FORCE_REST_S_QUICK = 3.0
 
 
 class WorkflowError(Exception):
@@ -73,7 +77,7 @@ def prepare_board(dev, flash_dir=None, profile="pico", progress=None):
 
 
 def calibrate_hand(board, prepare_bend, prepare_force, out_dir, cycles=SWEEP_CYCLES, force_samples=FORCE_SAMPLES,
-                   board_name="virtual pico", plot_dir=None, progress=None):
+                   board_name="virtual pico", plot_dir=None, progress=None, hold_s=None, rest_s=None):
     """Steps 2-5 on an open, running ``softhand.link.Board``; writes sweep.csv and calib.json in out_dir.
 
     Returns {"calibration": the flashed calibration dict, "checksum": the board's, "sensors": per finger
@@ -82,15 +86,24 @@ def calibrate_hand(board, prepare_bend, prepare_force, out_dir, cycles=SWEEP_CYC
     """
     from softhand import calibrate
     progress = progress or (lambda msg: None)
+    hold_s = calibrate.FORCE_HOLD_S if hold_s is None else hold_s
+    rest_s = calibrate.FORCE_REST_S if rest_s is None else rest_s
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     base = calibrate.nominal_calibration(board_name)
     div = base["divider_ohm"]
     progress("calibrating bend sensors (jig at 0 and 90 deg)")
     bend = calibrate.capture_bend(board, [1, 2, 3], prepare_bend, div)
-    progress("calibrating FSRs (no load, 108.2 g, 216.4 g)")
-    fsr = calibrate.capture_force(board, [1, 2, 3], prepare_force, div,
-                                  samples=force_samples or calibrate.FORCE_SAMPLES)
+    if hold_s:
+        progress("calibrating FSRs: rest, %g g, %g g held %g s, %g g (gain, creep, hysteresis)"
+                 % (calibrate.HISTORY_WEIGHTS_G + (hold_s, calibrate.HISTORY_WEIGHTS_G[0])))
+        fsr = calibrate.capture_force(board, [1, 2, 3], prepare_force, div, weights_g=calibrate.HISTORY_WEIGHTS_G,
+                                      samples=force_samples or calibrate.FORCE_SAMPLES, hold_s=hold_s,
+                                      rest_s=rest_s, progress=progress)
+    else:
+        progress("calibrating FSRs (no load, 108.2 g, 216.4 g)")
+        fsr = calibrate.capture_force(board, [1, 2, 3], prepare_force, div,
+                                      samples=force_samples or calibrate.FORCE_SAMPLES)
     sensors_cal = calibrate.update_sensors(base, bend=bend, fsr=fsr)
     calibrate.flash_calibration(board, sensors_cal)
     sensors = {str(f): {"r0_ohm": int(bend[f][0]), "r90_ohm": int(bend[f][1]),
@@ -134,7 +147,8 @@ def calibrate_virtual_hand(plant_seed, seed, out_dir, speed=1.0, cycles=SWEEP_CY
             res = calibrate_hand(b, calibrate.world_positioner(world, "bend", SETTLE_S / speed),
                                  calibrate.world_positioner(world, "force", SETTLE_S / speed), out,
                                  cycles=cycles, force_samples=FORCE_SAMPLES_QUICK if quick else FORCE_SAMPLES,
-                                 progress=progress)
+                                 progress=progress, hold_s=FORCE_HOLD_S_QUICK if quick else None,
+                                 rest_s=FORCE_REST_S_QUICK if quick else None)
     finally:
         vb.stop()
         log.close()

@@ -100,7 +100,7 @@ def check_version_1_model_runs_the_thesis_estimate():
     m.select(1)
     for _ in range(400):
         e.update(6000, 3000)
-        e.correct(5)
+        e.correct(5, 0)
     assert e.fmc_mN == e.fm_mN and abs(e.fc_mN - 2000) <= 3, (e.fmc_mN, e.fm_mN, e.fc_mN)
 
 
@@ -130,7 +130,7 @@ def check_creep_and_hysteresis_are_inverted():
     n = 0
     for load, reading in _plant_reading(hist, creep, hyst, tau):
         e.update(6000, int(reading * 1000))
-        e.correct(5)
+        e.correct(5, 0)
         n += 1
         if n * 5 > 3000 and abs(load - 4.0) < 1e-9 or n * 5 > 21500 + 1500:   # settled parts of both holds
             worst_raw = max(worst_raw, abs(e.fm_mN - load * 1000))
