@@ -112,20 +112,21 @@ def noise():
 
 def run(fc, angle):
     d = ContactDetector()
+    m.x.reset(m)
     k = 0
     hit = -1
     lock()
     try:
         while k < len(fc):
-            if d.update_bands(fc[k], angle[k], m, 5):
+            if m.x.bands(d, fc[k], angle[k], m, 1000, 5):
                 hit = k
                 break
             k += 1
     finally:
         unlock()
-    return hit, d.fired
+    return hit, m.ext[15]          # estx.X_FIRED
 
-out = {"nbands": m.nbands}
+out = {"nbands": m.ext[11]}          # estx.X_NBANDS
 quiet = [noise() for _ in range(2000)]
 out["free"] = run(quiet, [j * 6 for j in range(2000)])              # 0..120 deg, noise only: no contact
 for a in (1000, 4500, 9000):                                         # a step to 450 mN in each band

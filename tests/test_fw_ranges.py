@@ -30,8 +30,11 @@ LIMIT = 1 << 30
 STEP_MODULES = [
     ("softhand_shared.fixedpoint", ROOT / "shared/softhand_shared/fixedpoint.py"),
     ("softhand_shared.sensors", ROOT / "shared/softhand_shared/sensors.py"),
+    ("softhand_shared.fsrmodel", ROOT / "shared/softhand_shared/fsrmodel.py"),
     ("softhand_fw.config", ROOT / "board/softhand_fw/config.py"),
     ("softhand_fw.estimation", ROOT / "board/softhand_fw/estimation.py"),
+    ("softhand_fw.estx", ROOT / "board/softhand_fw/estx.py"),
+    ("softhand_fw.estx_load", ROOT / "board/softhand_fw/estx_load.py"),
     ("softhand_fw.sensing", ROOT / "board/softhand_fw/sensing.py"),
     ("softhand_fw.contact", ROOT / "board/softhand_fw/contact.py"),
     ("softhand_fw.diagnostics", ROOT / "board/softhand_fw/diagnostics.py"),
@@ -250,18 +253,20 @@ def test_fsr_correction_and_band_detector_at_the_v2_limits(instrumented):
         instrumented.paused = 0
         m = est.FingerModel()
         m.apply(fc, 47000)
-        m.select(1)
+        assert m.x is not None
+        m.x.select(m, 1)
         e = est.Estimator(m)
         d = con.ContactDetector()
+        fsm = sys.modules["softhand_shared.fsrmodel"]
         for i in range(400):
             fm = (0, s.FORCE_MAX_MN, 150, 250)[i % 4] if i < 200 else s.FORCE_MAX_MN
             a = (s.ANGLE_MIN_CDEG, s.ANGLE_MAX_CDEG, 0)[i % 3]
             if i == 300:
-                e.fst[s.FC_TLOAD] = (1 << 29) - 60
+                m.ext[fsm.TLOAD] = (1 << 29) - 60
             e.update(a, fm)
-            e.correct((1, 5, 50)[i % 3], i & 1)
+            m.x.correct(e, (1, 5, 50)[i % 3], i & 1)
             assert -200000 <= e.fc_mN <= 200000
-            d.update_bands(e.fc_mN, e.angle_cdeg, m, (1, 5, 50)[i % 3])
+            m.x.bands(d, e.fc_mN, e.angle_cdeg, m, 1000, (1, 5, 50)[i % 3])
             if d.contact:
                 d.reset()
     _assert_clean(instrumented)

@@ -349,10 +349,10 @@ def test_version_2_missing_and_ctl_reserved():
 
 
 def test_est_limits_keep_the_correction_in_range():
-    """The corners of the "est" ranges: sensors.fsr_correct's products stay inside +-2**30 (F_m 100 N, the
+    """The corners of the "est" ranges: fsrmodel.fsr_correct's products stay inside +-2**30 (F_m 100 N, the
     largest creep factor after 2**29 ms under load, the largest hysteresis, the longest step)."""
-    from softhand_shared import sensors
-    lam = sensors.log10_1p_q12((1 << 29) - 1)
+    from softhand_shared import fsrmodel, sensors
+    lam = ((fsrmodel.log2_q12(1000 + (1 << 29) - 1) - fsrmodel.log2_q12(1000)) * 1233) >> 12   # fsr_correct's log10
     cf_max = 4096 + ((calib.CREEP_Q16_MAX * lam) >> 16)
     assert calib.CREEP_Q16_MAX * lam < 2 ** 30
     assert sensors.FORCE_MAX_MN * (cf_max - 4096) < 2 ** 30

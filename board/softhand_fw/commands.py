@@ -89,9 +89,8 @@ class Commands:
                 "angle_cdeg": e.angle_cdeg, "fm_mN": e.fm_mN, "fi_mN": e.fi_mN, "fc_mN": e.fc_mN,
                 "target_mN": f.target_mN, "duty_u16": f.valve.out_u16, "threshold_mN": f.threshold_mN(),
                 "stiffness": STIFF_NAMES[f.stiffness], "stiff_cdeg_per_N": f.stiff_slope,
-                "fault": P.FAULT_NAMES[f.fault_code],
-                # issue 14: what the FSR correction removed (F_m - F_i - F_c, mN) and which detector fired
-                "fsr_corr_mN": e.fm_mN - e.fi_mN - e.fc_mN, "detector": P.DETECTOR_NAMES[f.det.fired]}
+                "fault": P.FAULT_NAMES[f.fault_code], "detector": P.DETECTOR_NAMES[
+                    (f.model.ext[15] or 1) if f.model.ext is not None and f.det.contact else f.det.contact]}
 
     # ---- commands ---------------------------------------------------------------------------------
     def dispatch(self, name, args):

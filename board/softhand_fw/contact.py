@@ -27,12 +27,6 @@ from . import config
 # Constants of this stage only (named, with units; config.py holds the shared ones).
 _LOST_MS = const(200)  # F_c below half the contact level this long while holding = LOST
 _NO_BASE = const(1 << 29)  # base_mN before the first sample (any F_c is lower)
-_BANDS_MAX = const(8)  # calib.BANDS_MAX (estimation.FingerModel.bands: edges, then thresholds)
-_CUSUM_CAP = const(1 << 28)  # mN ms
-FIRED_NONE = const(0)
-FIRED_THRESHOLD = const(1)  # the thesis threshold (det 0, or no bands in the calibration)
-FIRED_BAND = const(2)  # the angle band's threshold
-FIRED_CUSUM = const(3)  # the CUSUM
 
 try:
     from ._native import contact_update as _update
@@ -51,45 +45,6 @@ class ContactDetector:
         self.contact = 0
         self.low_ms = 0
         self.lost = 0
-        self.cusum = 0
-        self.fired = 0      # which detector declared contact: FIRED_* (status / telemetry)
-
-    def update_bands(self, fc_mN, angle_cdeg, model, dt_ms):
-        """det 1 (issue 14), before contact: the same base-relative F_c x as update(), then two channels:
-        (1) x above the threshold of the angle band the finger is in (model.bands, from the corrected fit's
-        residuals) for n_samples steps; (2) a one-sided CUSUM S = max(0, S + (x - k) dt) above h (model.cusum_*:
-        k half the finger's threshold, h = k * 60 ms), which fires on a sustained rise below the threshold.
-        Returns 1 once contact is established (then update() runs the LOST logic). Allocation-free."""
-        if fc_mN < self.base_mN:
-            self.base_mN = fc_mN
-        x = fc_mN
-        if self.base_mN > 0:
-            x = fc_mN - self.base_mN
-        b = model.bands
-        n = model.nbands - 1
-        i = 0
-        while i < n and angle_cdeg >= b[i]:
-            i += 1
-        if x > b[_BANDS_MAX + i]:
-            if self.above < self.n_samples:
-                self.above += 1
-        else:
-            self.above = 0
-        s = self.cusum + (x - model.cusum_k_mN) * dt_ms
-        if s < 0:
-            s = 0
-        elif s > _CUSUM_CAP:
-            s = _CUSUM_CAP
-        self.cusum = s
-        if self.above >= self.n_samples:
-            self.fired = FIRED_BAND
-        elif s > model.cusum_h_mNs * 1000:
-            self.fired = FIRED_CUSUM
-        else:
-            return 0
-        self.contact = 1
-        self.low_ms = 0
-        return 1
 
     def update_py(self, fc_mN, threshold_mN, target_mN, dt_ms):
         """Feed one step's F_c (mN); returns 1 once contact is established (stays 1 until reset()).

@@ -124,10 +124,7 @@ class Controller:
         b = ev[j + 2]
         c = ev[j + 3]
         if k == EV_STATE:
-            d = {"ev": "state", "finger": a, "state": P.STATE_NAMES[b], "status": P.STATUS_NAMES[c]}
-            if c == P.STATUS_CONTACT:      # issue 14: which detector declared the contact
-                d["det"] = P.DETECTOR_NAMES[self.hand.fingers[a - 1].det.fired]
-            return d
+            return {"ev": "state", "finger": a, "state": P.STATE_NAMES[b], "status": P.STATUS_NAMES[c]}
         if k == EV_FAULT:
             return {"ev": "fault", "finger": a, "code": P.FAULT_NAMES[b], "channel": CH_NAMES[c]}
         if k == EV_SWEEP:

@@ -25,8 +25,7 @@ from . import config
 # Constants of this stage only (named, with units; config.py holds the shared ones).
 _IIR_SHIFT = const(2)  # first-order low-pass, alpha = 1/4 per step: time constant ~17 ms
 _DEFAULT_THRESHOLD_MN = const(400)  # used only if a calibration gives none (thesis finger 2: 0.4 N)
-_BANDS_MAX = const(8)  # calib.BANDS_MAX
-_HOLD_SHIFT = const(3)  # est 1 in FORCE: F_c low-pass alpha 1/8 per step (~37 ms at 200 Hz)
+_FST_PRIMED = const(8)  # softhand_shared.fsrmodel.PRIMED (not imported: it loads only with estx)
 
 F_LIMIT_MN = 100000  # F_i is clamped to +-100 N: a model asking for more is wrong, and F_c stays small-int
 
@@ -70,19 +69,14 @@ class FingerModel:
     """One finger's calibrated parameters: ``par`` (array('i'), _P_*: divider, bend r0/r90, FSR gain/offset,
     valid, degree, center, half), ``coefs_q6`` (array('i')) and ``threshold_mN``.
 
-    Issue 14 (calibration version 2, "est" block): ``kfc`` (sensors.FC_K: creep, hysteresis, tau) and the
-    F_i fitted on the corrected sweep. Both F_i models are kept (``_poly``: degree, center, half and 11
-    coefficients of the thesis fit, then the same of the corrected one); ``select(est)`` copies one into
-    ``par``/``coefs_q6``, where the step's kernel reads it. ``bands``: per-angle-band contact thresholds
-    (edges cdeg, then thresholds mN; ``nbands`` 0 = none) and ``cusum_k_mN`` / ``cusum_h_mNs`` for
-    contact.py's detector."""
+    Issue 14: with a calibration that has the "est" block (version 2) ``x`` is the module softhand_fw.estx
+    (the FSR creep/hysteresis inverse, the corrected F_i, the angle-band + CUSUM detector) and ``ext`` its
+    array (layout estx.X_*); without one both are None, nothing of it is loaded (RAM: a 128 KB heap) and
+    the finger runs the thesis method whatever the params est/det say."""
 
     def __init__(self):
         self.coefs_q6 = config.int_array(fixedpoint.MAX_DEGREE + 1)
         self.par = config.int_array(_P_N)
-        self.kfc = config.int_array(sensors.FC_K_N)
-        self._poly = config.int_array(2 * (fixedpoint.MAX_DEGREE + 4))
-        self.bands = config.int_array(2 * _BANDS_MAX)
         self.set_nominal()
 
     def set_nominal(self):
@@ -99,57 +93,7 @@ class FingerModel:
         for i in range(len(self.coefs_q6)):
             self.coefs_q6[i] = 0
         self.threshold_mN = _DEFAULT_THRESHOLD_MN
-        pq = self._poly
-        pq[0] = 1
-        pq[1] = 0
-        pq[2] = 9000
-        for i in range(fixedpoint.MAX_DEGREE + 1):
-            pq[3 + i] = 0
-        self._set_est(None)
-
-    def _set_est(self, est):
-        """The "est" block (or None: identity correction, the thesis F_i and detector)."""
-        est = est or {}
-        k = self.kfc
-        k[sensors.FC_CREEP] = est.get("creep_q16", 0)
-        k[sensors.FC_HYST] = est.get("hyst_q12", 0)
-        k[sensors.FC_TAU] = est.get("hyst_tau_ms", 1000)
-        self.has_est = 1 if est else 0
-        q = self._poly
-        n = fixedpoint.MAX_DEGREE + 4
-        for i in range(n):
-            q[n + i] = q[i]          # no corrected F_i: the thesis one
-        qi = est.get("internal")
-        if qi:
-            q[n] = qi["degree"]
-            q[n + 1] = qi["center_cdeg"]
-            q[n + 2] = qi["half_cdeg"]
-            for i in range(fixedpoint.MAX_DEGREE + 1):
-                q[n + 3 + i] = qi["coef_q6"][i] if i < len(qi["coef_q6"]) else 0
-        edges = est.get("band_cdeg", ())
-        th = est.get("band_mN", ())
-        self.nbands = len(th)
-        b = self.bands
-        for i in range(len(th)):
-            b[i] = edges[i] if i < len(edges) else fixedpoint.SMALL_INT_LIMIT - 1
-            b[_BANDS_MAX + i] = th[i]
-        self.cusum_k_mN = est.get("cusum_k_mN", 0)
-        self.cusum_h_mNs = est.get("cusum_h_mNs", 0)
-        self.sel = -1
-
-    def select(self, est):
-        """Put the thesis (est 0) or the corrected (est 1) F_i model where the step reads it."""
-        if self.sel == est:
-            return
-        q = self._poly
-        o = (fixedpoint.MAX_DEGREE + 4) if est else 0
-        p = self.par
-        p[_P_DEGREE] = q[o]
-        p[_P_CENTER] = q[o + 1]
-        p[_P_HALF] = q[o + 2]
-        for i in range(fixedpoint.MAX_DEGREE + 1):
-            self.coefs_q6[i] = q[o + 3 + i]
-        self.sel = est
+        self.x = self.ext = None
 
     def apply(self, fc, divider_ohm):
         """Copy one validated calibration finger dict (DESIGN "Calibration file") into the model."""
@@ -170,13 +114,12 @@ class FingerModel:
         for i, c in enumerate(q["coef_q6"]):
             self.coefs_q6[i] = c
         self.threshold_mN = fc.get("threshold_mN", _DEFAULT_THRESHOLD_MN)
-        pq = self._poly
-        pq[0] = q["degree"]
-        pq[1] = q["center_cdeg"]
-        pq[2] = q["half_cdeg"]
-        for i in range(fixedpoint.MAX_DEGREE + 1):
-            pq[3 + i] = self.coefs_q6[i]
-        self._set_est(fc.get("est"))
+        self.x = self.ext = None
+        if fc.get("est"):
+            from . import estx, estx_load, forget     # issue 14: only a calibration with "est" loads them
+            estx_load.apply(self, fc["est"])
+            forget("softhand_fw.estx_load")
+            self.x = estx
         p[_P_VALID] = 1
 
 
@@ -196,31 +139,11 @@ class Estimator:
         self.fm_mN = 0
         self.fi_mN = 0
         self.fc_mN = 0
-        self.fst = config.int_array(sensors.FC_S_N)   # sensors.fsr_correct state
-        self.fmc_mN = 0       # F_m with creep and hysteresis removed (est 1), else = fm_mN
-        self.fcq = 0          # F_c in q4 through the hold low-pass (correct())
 
     def reset(self):
         self.st[_ST_PRIMED] = 0
-        self.fst[sensors.FC_PRIMED] = 0
-
-    def correct(self, dt_ms, hold):
-        """est 1 (issue 14): after update(), remove the FSR's creep and unloading hysteresis from the filtered
-        F_m (sensors.fsr_correct, the model's kfc) and take F_c = corrected F_m - F_i (the model's corrected
-        F_i, FingerModel.select(1)). ``hold`` (the finger is in FORCE): F_c through one more first-order
-        low-pass (alpha 1/8 per step, ~37 ms at 200 Hz): the FSR's noise (~0.15 N, correlated over ~20 ms)
-        would otherwise reach the held force's estimate at ~0.1 N rms; before contact the detector gets the
-        fast estimate. Allocation-free."""
-        fmc = sensors.fsr_correct(self.fst, self.model.kfc, self.fm_mN, dt_ms)
-        self.fmc_mN = fmc
-        fc = fmc - self.fi_mN
-        if hold:
-            q = self.fcq
-            q += ((fc << 4) - q) >> _HOLD_SHIFT
-        else:
-            q = fc << 4
-        self.fcq = q
-        self.fc_mN = q >> 4
+        if self.model.ext is not None:
+            self.model.ext[_FST_PRIMED] = 0     # estx: the FSR correction starts again too
 
     def update_py(self, angle_cdeg, fm_mN):
         """update() in Python: the reference (softhand_shared._native.estimate is its machine-code twin)."""

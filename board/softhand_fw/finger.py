@@ -105,6 +105,8 @@ class Finger:
     def approach(self, target_mN):
         self.target_mN = target_mN
         self.det.reset()
+        if self.model.x is not None:
+            self.model.x.reset(self.model)
         self.det.n_samples = self.params.contact_samples
         self.limits.reset()
         self.ctl_params()
@@ -191,12 +193,14 @@ class Finger:
         s = self.sense
         s.read()
         e = self.est
-        est = self.params.est
-        if self.model.sel != est:
-            self.model.select(est)       # thesis or corrected F_i (issue 14)
+        x = self.model.x                 # issue 14: softhand_fw.estx with a v2 calibration, else None
+        est = 0
+        if x is not None:
+            est = self.params.est
+            x.select(self.model, est)    # thesis (0) or corrected (1) F_i
         e.update(s.angle_cdeg, s.fm_mN)
         if est:
-            e.correct(dt_ms, self.state == FORCE)   # FSR creep/hysteresis inverse (estimation.py)
+            x.correct(e, dt_ms, self.state == FORCE)   # FSR creep/hysteresis inverse
         st = self.state
         if st != FAULT:
             code = diagnostics.screen(self, dt_ms)    # limits + diagnostics: a fault, -1 hold, 0 go on
@@ -251,11 +255,9 @@ class Finger:
     def _approach(self, dt_ms):
         p = self.params
         e = self.est
-        d = self.det
-        if (d.update_bands(e.fc_mN, e.angle_cdeg, self.model, dt_ms) if p.det and self.model.nbands
-                else d.update(e.fc_mN, self.threshold_mN(), self.target_mN, dt_ms)):   # issue 14: det 1
-            if not d.fired:
-                d.fired = 1                   # contact.FIRED_THRESHOLD: the thesis detector
+        m = self.model
+        if (m.x.bands(self.det, e.fc_mN, e.angle_cdeg, m, self.target_mN, dt_ms) if p.det and m.x is not None
+                else self.det.update(e.fc_mN, self.threshold_mN(), self.target_mN, dt_ms)):  # det 1: estx
             if self.params.pi_bumpless:
                 self.pi.reset_bumpless(self.req_u16, self.target_mN, e.fc_mN)
             else:

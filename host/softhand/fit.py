@@ -483,22 +483,18 @@ def est_section(hist):
 
 
 def correct_fm(t_ms, fm_n, est):
-    """The board's FSR creep/hysteresis inverse (softhand_shared.sensors.fsr_correct, the same integer code)
+    """The board's FSR creep/hysteresis inverse (softhand_shared.fsrmodel.fsr_correct, the same integer code)
     run over a recorded F_m series (t_ms, newtons); returns the corrected series in newtons."""
     from array import array
-    from softhand_shared import sensors
-    k = array("i", [0] * sensors.FC_K_N)
-    k[sensors.FC_CREEP] = est["creep_q16"]
-    k[sensors.FC_HYST] = est["hyst_q12"]
-    k[sensors.FC_TAU] = est["hyst_tau_ms"]
-    st = array("i", [0] * sensors.FC_S_N)
+    from softhand_shared import fsrmodel
+    st = array("i", [est["creep_q16"], est["hyst_q12"], est["hyst_tau_ms"]] + [0] * (fsrmodel.N - 3))
     out = np.empty(len(fm_n))
     last = None
     for i, (t, f) in enumerate(zip(np.asarray(t_ms, dtype=float), np.asarray(fm_n, dtype=float))):
         dt = 5 if last is None else int(min(50, max(1, round(t - last))))
         last = t
         fm = int(min(100000, max(0, round(f * 1000.0))))
-        out[i] = sensors.fsr_correct(st, k, fm, dt) / 1000.0
+        out[i] = fsrmodel.fsr_correct(st, fm, dt) / 1000.0
     return out
 
 
@@ -508,7 +504,8 @@ BAND_SIGMAS = 4.0
 
 def band_thresholds(ff, angle_deg, edges_deg=BAND_EDGES_DEG, sigmas=BAND_SIGMAS, min_n=THRESHOLD_BAND_MIN):
     """Per-angle-band contact thresholds from a FingerFit's residuals (thesis fig. 5.9 chose one per finger
-    from them): max(floor, sigmas * std, 99.5th percentile of |residual|) in every band of ``edges_deg``; a
+    from them): max(THRESHOLD_FLOOR_N, sigmas * std, 99.5th percentile of |residual|) in every band of
+    ``edges_deg`` (a floor of half that let 8 false detections through in 102 free-space approaches); a
     band with fewer than min_n samples takes the finger's single threshold. Returns (edges_cdeg, thresholds_mN)."""
     a = np.asarray(angle_deg, dtype=float)
     res = ff.residuals_n
@@ -519,13 +516,14 @@ def band_thresholds(ff, angle_deg, edges_deg=BAND_EDGES_DEG, sigmas=BAND_SIGMAS,
         if len(r) < min_n:
             out.append(ff.threshold_n)
             continue
-        thr = max(THRESHOLD_FLOOR_N * 0.5, sigmas * float(np.std(r)), float(np.percentile(np.abs(r), THRESHOLD_PERCENTILE)))
+        thr = max(THRESHOLD_FLOOR_N, sigmas * float(np.std(r)), float(np.percentile(np.abs(r), THRESHOLD_PERCENTILE)))
         out.append(math.ceil(thr * 100.0 - 1e-9) / 100.0)
     return [int(round(e * 100)) for e in edges_deg], [int(round(t * 1000)) for t in out]
 
 
-CUSUM_K_FRACTION = 0.5      # CUSUM drift allowance k = this fraction of the band's threshold ...
-CUSUM_H_S = 0.06            # ... decision level h = k * this many seconds: x = 1.5 k held 2 * 60 ms fires
+CUSUM_K_FRACTION = 0.75     # CUSUM drift allowance k = this fraction of the finger's threshold ...
+CUSUM_H_S = 0.06            # ... decision level h = k * this many seconds: x = 2 k held 60 ms fires
+# (k = 0.5 threshold: with the band floor at 0.15 N, 8 false detections in 102 free-space approaches)
 
 
 def cusum_constants(ff):

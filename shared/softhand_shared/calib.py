@@ -46,7 +46,7 @@ MAX_FILE_BYTES = 4096           # a degree-10 calibration is about 1 KB
 
 # Version 2, optional per-finger block "est" (issue 14: the FSR's creep and unloading hysteresis, inverted
 # on the board before F_i is subtracted; the F_i fitted on the corrected sweep; contact detection bands).
-# Evaluated on the board as (softhand_shared.sensors.fsr_correct): creep factor 1 + creep_q16 / 2**16 *
+# Evaluated on the board as (softhand_shared.fsrmodel.fsr_correct): creep factor 1 + creep_q16 / 2**16 *
 # log10(1 + t_load_s), log10 in q12 <= 5 * 4096 over 27 h; hysteresis h = hyst_q12 / 2**12 of the
 # envelope, forgotten with time constant hyst_tau_ms. Every product of these with an F_m <= 100000 mN stays
 # inside +-2**30 at the limits below (tests/test_shared_calib.py checks the corners).

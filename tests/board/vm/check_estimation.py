@@ -95,26 +95,37 @@ def _plant_reading(history, creep, hyst, tau_s, dt_s=0.005):
 def check_version_1_model_runs_the_thesis_estimate():
     m = FingerModel()
     m.apply(_FC, 47000)
-    assert not m.has_est and m.nbands == 0
+    assert m.x is None and m.ext is None
     e = Estimator(m)
-    m.select(1)
+    _settle(e, 6000, 3000)
+    assert abs(e.fc_mN - 2000) <= 3, e.fc_mN
+
+
+def check_identity_coefficients_change_nothing():
+    import json
+    fc = json.loads(json.dumps(_FC))
+    fc["est"] = {"creep_q16": 0, "hyst_q12": 0, "hyst_tau_ms": 3000}
+    m = FingerModel()
+    m.apply(fc, 47000)
+    e = Estimator(m)
+    m.x.select(m, 1)
     for _ in range(400):
         e.update(6000, 3000)
-        e.correct(5, 0)
-    assert e.fmc_mN == e.fm_mN and abs(e.fc_mN - 2000) <= 3, (e.fmc_mN, e.fm_mN, e.fc_mN)
+        m.x.correct(e, 5, 0)
+    assert m.ext[16] == e.fm_mN and abs(e.fc_mN - 2000) <= 3, (m.ext[16], e.fm_mN, e.fc_mN)   # estx.X_FMC
 
 
 def check_select_swaps_the_internal_force_model():
     m = FingerModel()
     m.apply(_est_finger(), 47000)
     e = Estimator(m)
-    m.select(0)
+    assert m.ext[10] == 0                          # estx.X_SEL: the thesis F_i in use
     _settle(e, 6000, 3000)
     assert abs(e.fi_mN - 1000) <= 2, e.fi_mN       # thesis F_i: c0 = 1000 mN
-    m.select(1)
+    m.x.select(m, 1)
     _settle(e, 6000, 3000)
     assert abs(e.fi_mN - 500) <= 2, e.fi_mN        # the corrected sweep's F_i: c0 = 500 mN
-    m.select(0)
+    m.x.select(m, 0)
     _settle(e, 6000, 3000)
     assert abs(e.fi_mN - 1000) <= 2, e.fi_mN
 
@@ -123,17 +134,17 @@ def check_creep_and_hysteresis_are_inverted():
     creep, hyst, tau = 0.03, 0.1, 3.0
     m = FingerModel()
     m.apply(_est_finger(creep, hyst, int(tau * 1000)), 47000)
-    m.select(1)
+    m.x.select(m, 1)
     e = Estimator(m)
     hist = ((0.0, 1.0), (4.0, 20.0), (2.0, 4.0))       # rest, 4 N for 20 s, then 2 N (unloading)
     worst_raw = worst_fix = 0.0
     n = 0
     for load, reading in _plant_reading(hist, creep, hyst, tau):
         e.update(6000, int(reading * 1000))
-        e.correct(5, 0)
+        m.x.correct(e, 5, 0)
         n += 1
         if n * 5 > 3000 and abs(load - 4.0) < 1e-9 or n * 5 > 21500 + 1500:   # settled parts of both holds
             worst_raw = max(worst_raw, abs(e.fm_mN - load * 1000))
-            worst_fix = max(worst_fix, abs(e.fmc_mN - load * 1000))
+            worst_fix = max(worst_fix, abs(m.ext[16] - load * 1000))
     assert worst_raw > 100, worst_raw                   # the effect is there ...
     assert worst_fix < 25, (worst_fix, worst_raw)       # ... and removed to within 25 mN

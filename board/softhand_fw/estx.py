@@ -1,0 +1,102 @@
+# SPDX-License-Identifier: MIT
+"""Issue 14, loaded only with a calibration that has the "est" block (estimation.FingerModel.apply).
+
+- ``correct``: the FSR's creep and unloading hysteresis removed from the filtered F_m
+  (softhand_shared.fsrmodel.fsr_correct) before F_i is subtracted (thesis eq. 3.13), F_i being the one fitted
+  on the equally corrected calibration sweep; while the finger holds (FORCE) F_c through one more first-order
+  low-pass (alpha 1/8 per step, ~37 ms at 200 Hz): the FSR's noise (~0.15 N, correlated over ~20 ms) would
+  otherwise put ~0.14 N rms on the held estimate. Param est (1; 0 = the thesis's F_m - F_i).
+- ``bands``: contact detection with the threshold of the angle band the finger is in (from the corrected
+  fit's residuals; thesis fig. 5.9 took one per finger) plus a one-sided CUSUM on the base-relative F_c.
+  Param det (1; 0 = the thesis threshold).
+- ``select``: swaps the thesis and the corrected F_i into the arrays the step's kernel reads.
+
+Everything lives in ONE array('i') per finger, FingerModel.ext (a 128 KB heap: no new attributes), filled by
+estx_load.apply at boot or `calib commit`: X_* below. Allocation-free.
+"""
+from softhand_shared import const, fixedpoint, fsrmodel
+
+# FingerModel.ext layout: [0:9] fsrmodel.fsr_correct's coefficients and state, then
+X_FCQ = const(9)        # F_c through the hold low-pass, mN q4
+X_SEL = const(10)       # which F_i is in par/coefs_q6: 0 thesis, 1 corrected
+X_NBANDS = const(11)    # angle bands (0 = none: det 1 falls back to the thesis threshold)
+X_CUSUM_K = const(12)   # CUSUM drift allowance k, mN
+X_CUSUM_H = const(13)   # CUSUM decision level h, mN s
+X_CUSUM = const(14)     # CUSUM sum, mN ms
+X_FIRED = const(15)     # protocol.DETECTOR_NAMES index of the detector that fired
+X_FMC = const(16)       # corrected F_m, mN
+X_POLY = const(17)      # the F_i model NOT in use: degree, center, half, 11 coefficients
+X_EDGES = const(31)     # band upper edges, cdeg (8)
+X_TH = const(39)        # band thresholds, mN (8)
+X_N = const(47)
+_P_DEGREE = const(6)    # estimation._P_DEGREE .. _P_HALF
+_HOLD_SHIFT = const(3)  # FORCE: F_c low-pass alpha 1/8 per step (~37 ms at 200 Hz)
+_CUSUM_CAP = const(1 << 28)  # mN ms
+
+
+def select(m, est):
+    """Put the thesis (est 0) or the corrected (est 1) F_i where the step's kernel reads it (a swap)."""
+    x = m.ext
+    if x[X_SEL] == est:
+        return
+    p = m.par
+    c = m.coefs_q6
+    for i in range(3):
+        v = p[_P_DEGREE + i]
+        p[_P_DEGREE + i] = x[X_POLY + i]
+        x[X_POLY + i] = v
+    for i in range(fixedpoint.MAX_DEGREE + 1):
+        v = c[i]
+        c[i] = x[X_POLY + 3 + i]
+        x[X_POLY + 3 + i] = v
+    x[X_SEL] = est
+
+
+def correct(e, dt_ms, hold):
+    """After Estimator.update(): F_m corrected (ext[X_FMC]), F_c = corrected F_m - F_i, low-passed in FORCE."""
+    x = e.model.ext
+    fmc = fsrmodel.fsr_correct(x, e.fm_mN, dt_ms)
+    x[X_FMC] = fmc
+    fc = fmc - e.fi_mN
+    if hold:
+        q = x[X_FCQ]
+        q += ((fc << 4) - q) >> _HOLD_SHIFT
+    else:
+        q = fc << 4
+    x[X_FCQ] = q
+    e.fc_mN = q >> 4
+
+
+def bands(d, fc_mN, angle_cdeg, m, target_mN, dt_ms):
+    """det 1, before contact, for contact.ContactDetector ``d``: (1) d.update() with the threshold of the
+    angle band the finger is in; (2) a one-sided CUSUM S = max(0, S + (x - k) dt) above h on the same
+    base-relative F_c x (from the calibration: k 3/4 of the finger's threshold, h = k * 60 ms): it fires on
+    a sustained rise below the threshold. Returns 1 once contact is established (ext[X_FIRED] says which: 2 band, 3 CUSUM)."""
+    b = m.ext
+    n = b[X_NBANDS] + X_EDGES - 1
+    i = X_EDGES
+    while i < n and angle_cdeg >= b[i]:
+        i += 1
+    if d.update(fc_mN, b[i + 8], target_mN, dt_ms):
+        b[X_FIRED] = 2
+        return 1
+    base = d.base_mN
+    s = b[X_CUSUM] + ((fc_mN - base if base > 0 else fc_mN) - b[X_CUSUM_K]) * dt_ms
+    if s < 0:
+        s = 0
+    elif s > _CUSUM_CAP:
+        s = _CUSUM_CAP
+    b[X_CUSUM] = s
+    if s > b[X_CUSUM_H] * 1000:
+        b[X_FIRED] = 3
+        d.contact = 1
+        d.low_ms = 0
+        return 1
+    return 0
+
+
+def reset(m):
+    """A new approach: the CUSUM and the detector report start again."""
+    x = m.ext
+    x[X_CUSUM] = 0
+    x[X_FIRED] = 0
