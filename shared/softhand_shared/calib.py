@@ -217,9 +217,24 @@ def _body(obj):
     return b
 
 
+class _CrcSink:
+    """An ``out`` for _canon that folds every piece into a running CRC-32 instead of keeping it: the board
+    checks a calibration's checksum without holding its whole canonical text as a list of small strings
+    (for a 1.6 KB version-2 file that list needed ~24 KB more heap than the board can spare at boot)."""
+
+    def __init__(self):
+        self.hi = 0xFFFF
+        self.lo = 0xFFFF
+
+    def append(self, piece):
+        self.hi, self.lo = _crc32_parts(piece, self.hi, self.lo)
+
+
 def checksum(obj):
     """8 lower-case hex digits: CRC-32 of canonical(obj without "checksum"). ValueError on non-canonical."""
-    return crc32_hex(canonical(_body(obj)))
+    sink = _CrcSink()
+    _canon(_body(obj), sink, "top level")
+    return "%04x%04x" % (sink.hi ^ 0xFFFF, sink.lo ^ 0xFFFF)
 
 
 def seal(obj):
