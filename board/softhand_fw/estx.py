@@ -3,9 +3,11 @@
 
 - ``correct``: the FSR's creep and unloading hysteresis removed from the filtered F_m
   (softhand_shared.fsrmodel.fsr_correct) before F_i is subtracted (thesis eq. 3.13), F_i being the one fitted
-  on the equally corrected calibration sweep; while the finger holds (FORCE) F_c through one more first-order
-  low-pass (alpha 1/8 per step, ~37 ms at 200 Hz): the FSR's noise (~0.15 N, correlated over ~20 ms) would
-  otherwise put ~0.14 N rms on the held estimate. Param est (1; 0 = the thesis's F_m - F_i).
+  on the equally corrected calibration sweep; while the finger HOLDS (status HOLDING: at its target for
+  a while) F_c through one more first-order low-pass (alpha 1/8 per step, ~37 ms at 200 Hz): the FSR's
+  noise (~0.15 N, correlated over ~20 ms) would otherwise put ~0.14 N rms on the held estimate. Not while
+  the force moves: in the loop its lag let a stiff rig's PI overshoot a 4 N target into the 5 N ceiling.
+  Param est (1; 0 = the thesis's F_m - F_i).
 - ``bands``: contact detection with the threshold of the angle band the finger is in (from the corrected
   fit's residuals; thesis fig. 5.9 took one per finger) plus a one-sided CUSUM on the base-relative F_c.
   Param det (1; 0 = the thesis threshold).
@@ -30,7 +32,7 @@ X_EDGES = const(31)     # band upper edges, cdeg (8)
 X_TH = const(39)        # band thresholds, mN (8)
 X_N = const(47)
 _P_DEGREE = const(6)    # estimation._P_DEGREE .. _P_HALF
-_HOLD_SHIFT = const(3)  # FORCE: F_c low-pass alpha 1/8 per step (~37 ms at 200 Hz)
+_HOLD_SHIFT = const(3)  # HOLDING: F_c low-pass alpha 1/8 per step (~37 ms at 200 Hz)
 _CUSUM_CAP = const(1 << 28)  # mN ms
 
 
@@ -53,7 +55,7 @@ def select(m, est):
 
 
 def correct(e, dt_ms, hold):
-    """After Estimator.update(): F_m corrected (ext[X_FMC]), F_c = corrected F_m - F_i, low-passed in FORCE."""
+    """After Estimator.update(): F_m corrected (ext[X_FMC]), F_c = corrected F_m - F_i, low-passed if ``hold``."""
     x = e.model.ext
     fmc = fsrmodel.fsr_correct(x, e.fm_mN, dt_ms)
     x[X_FMC] = fmc

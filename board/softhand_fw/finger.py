@@ -200,7 +200,7 @@ class Finger:
             x.select(self.model, est)    # thesis (0) or corrected (1) F_i
         e.update(s.angle_cdeg, s.fm_mN)
         if est:
-            x.correct(e, dt_ms, self.state == FORCE)   # FSR creep/hysteresis inverse
+            x.correct(e, dt_ms, self.status == protocol.STATUS_HOLDING)   # FSR creep/hysteresis inverse
         st = self.state
         if st != FAULT:
             code = diagnostics.screen(self, dt_ms)    # limits + diagnostics: a fault, -1 hold, 0 go on
