@@ -71,7 +71,7 @@ def bad_files():
     flip = b"0" if good[i:i + 1] != b"0" else b"1"
     out.append(("wrong_checksum", good[:i] + flip + good[i + 1:]))
     out.append(("wrong_schema", _reseal(lambda b: b.update(schema="softhand-calibration"))))
-    out.append(("wrong_version", _reseal(lambda b: b.update(version=2))))
+    out.append(("wrong_version", _reseal(lambda b: b.update(version=3))))   # the board reads 1 and 2
     out.append(("nan_coefficient", _textual(good, '"coef_q6":[%d,' % c0, '"coef_q6":[NaN,')))
     out.append(("inf_coefficient", _textual(good, '"coef_q6":[%d,' % c0, '"coef_q6":[Infinity,')))
     out.append(("float_coefficient", _textual(good, '"coef_q6":[%d,' % c0, '"coef_q6":[%d.5,' % c0)))

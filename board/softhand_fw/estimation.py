@@ -142,8 +142,9 @@ class Estimator:
 
     def reset(self):
         self.st[_ST_PRIMED] = 0
-        if self.model.ext is not None:
-            self.model.ext[_FST_PRIMED] = 0     # estx: the FSR correction starts again too
+        x = getattr(self.model, "ext", None)   # (test doubles of the model may lack it)
+        if x is not None:
+            x[_FST_PRIMED] = 0     # estx: the FSR correction starts again too
 
     def update_py(self, angle_cdeg, fm_mN):
         """update() in Python: the reference (softhand_shared._native.estimate is its machine-code twin)."""
