@@ -97,10 +97,11 @@ def test_band_thresholds_follow_the_residuals():
     ff = fit.fit_internal_force(a, y)
     edges, th = fit.band_thresholds(ff, a)
     assert edges == [2000, 4000, 6000, 8000, 10000] and len(th) == 6
-    assert th[0] == th[1] == int(fit.THRESHOLD_FLOOR_N * 1000)      # the floor where the sensor is quiet
-    assert all(t > 400 for t in th[3:]), th                          # ~4 sigma where it is not
+    floor = round(fit.BAND_MARGIN * fit.THRESHOLD_FLOOR_N * 1000)
+    assert th[0] == th[1] == floor                                   # the floor where the sensor is quiet
+    assert all(t > 1.3 * 400 for t in th[3:]), th                    # ~4 sigma where it is not
     k, h = fit.cusum_constants(ff)
-    assert k == round(fit.CUSUM_K_FRACTION * ff.threshold_n * 1000) and h == round(k * fit.CUSUM_H_S)
+    assert k == round(fit.CUSUM_K_FRACTION * fit.BAND_MARGIN * ff.threshold_n * 1000) and h == round(k * fit.CUSUM_H_S)
     est = {"creep_q16": 0, "hyst_q12": 0, "hyst_tau_ms": 1000, "band_cdeg": edges, "band_mN": th,
            "cusum_k_mN": k, "cusum_h_mNs": h}
     obj = calib.example_calibration()

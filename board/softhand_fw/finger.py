@@ -197,7 +197,8 @@ class Finger:
         est = 0
         if x is not None:
             est = self.params.est
-            x.select(self.model, est)    # thesis (0) or corrected (1) F_i
+            if est != self.model.ext[10]:     # estx.X_SEL: thesis (0) or corrected (1) F_i in use
+                x.select(self.model, est)
         e.update(s.angle_cdeg, s.fm_mN)
         if est:
             x.correct(e, dt_ms, self.status == protocol.STATUS_HOLDING)   # FSR creep/hysteresis inverse

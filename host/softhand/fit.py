@@ -500,6 +500,10 @@ def correct_fm(t_ms, fm_n, est):
 
 BAND_EDGES_DEG = (20.0, 40.0, 60.0, 80.0, 100.0)    # per-angle-band thresholds: these band edges (6 bands)
 BAND_SIGMAS = 4.0
+# The sweep ramps straight back down; an approach holds at full closure for 1 s and re-grasps 0.5-2 s after
+# venting, and there F_c wandered 0.4-0.56 N (12 false detections in 102 free-space approaches with the plain
+# rule; the thesis's single threshold had 5): every band threshold and the CUSUM get this margin.
+BAND_MARGIN = 1.3
 
 
 def band_thresholds(ff, angle_deg, edges_deg=BAND_EDGES_DEG, sigmas=BAND_SIGMAS, min_n=THRESHOLD_BAND_MIN):
@@ -514,9 +518,10 @@ def band_thresholds(ff, angle_deg, edges_deg=BAND_EDGES_DEG, sigmas=BAND_SIGMAS,
     for b in range(len(edges_deg) + 1):
         r = res[k == b]
         if len(r) < min_n:
-            out.append(ff.threshold_n)
+            out.append(math.ceil(BAND_MARGIN * ff.threshold_n * 100.0 - 1e-9) / 100.0)
             continue
-        thr = max(THRESHOLD_FLOOR_N, sigmas * float(np.std(r)), float(np.percentile(np.abs(r), THRESHOLD_PERCENTILE)))
+        thr = BAND_MARGIN * max(THRESHOLD_FLOOR_N, sigmas * float(np.std(r)),
+                                float(np.percentile(np.abs(r), THRESHOLD_PERCENTILE)))
         out.append(math.ceil(thr * 100.0 - 1e-9) / 100.0)
     return [int(round(e * 100)) for e in edges_deg], [int(round(t * 1000)) for t in out]
 
@@ -529,6 +534,6 @@ CUSUM_H_S = 0.06            # ... decision level h = k * this many seconds: x = 
 def cusum_constants(ff):
     """(cusum_k_mN, cusum_h_mNs) for contact.py's CUSUM from a FingerFit: k = CUSUM_K_FRACTION of the finger's
     single (thesis-rule) threshold on the corrected residuals, h = k * CUSUM_H_S."""
-    k = max(1, int(round(CUSUM_K_FRACTION * ff.threshold_n * 1000)))
+    k = max(1, int(round(CUSUM_K_FRACTION * BAND_MARGIN * ff.threshold_n * 1000)))
     h = max(1, int(round(k * CUSUM_H_S)))
     return k, h
