@@ -82,7 +82,8 @@ def test_method_parameters_are_applied_and_an_unknown_key_fails_loudly(sb):
         sb.run(B._base(1, 5, {"kind": "none"}, 1.0, []), method=[("no_such_param", 1)])
     with pytest.raises(ValueError):
         B.parse_methods("thesis,ctl")
-    assert B.parse_methods("thesis,ctl=1+est=2") == [("thesis", [("ctl", 0)]), ("ctl=1+est=2", [("ctl", 1), ("est", 2)])]
+    assert B.parse_methods("thesis,ctl=1+est=2") == [("thesis", B.METHODS["thesis"]), ("ctl=1+est=2", [("ctl", 1), ("est", 2)])]
+    assert dict(B.METHODS["thesis"]) == {"ctl": 0, "est": 0, "det": 0}     # all thesis (issue 14)
 
 
 def test_seed_plan_is_reproducible_and_changes_with_the_master_seed():

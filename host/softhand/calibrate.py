@@ -352,7 +352,7 @@ def fit_file(csv_path, sensors_calib=None, out_json=None, plot_dir=None, degrees
     else:
         data = {fin: (cols["angle_deg"], cols["force_n"]) for fin, cols in sweep.rows.items()}
 
-    fits, excluded, est_fits = {}, {}, {}
+    fits, excluded, est_fits, corrected = {}, {}, {}, {}
     for fin in sorted(data):
         a, y = data[fin]
         est = base["fingers"][fin - 1].get("est")
@@ -371,10 +371,16 @@ def fit_file(csv_path, sensors_calib=None, out_json=None, plot_dir=None, degrees
                 yc = yc[keep]
         try:
             fits[fin] = fitlib.fit_internal_force(a, y, degrees=degrees)
-            if yc is not None:
-                est_fits[fin] = (fitlib.fit_internal_force(a, yc, degrees=degrees), a)
         except fitlib.FitError as e:
             raise CalibrateError("%s: finger %d: %s" % (csv_path, fin, e))
+        if yc is not None:
+            corrected[fin] = (a, yc)
+    # the corrected fits after every thesis fit (tools/bench_acc.py captures the thesis fits in finger order)
+    for fin, (a, yc) in corrected.items():
+        try:
+            est_fits[fin] = (fitlib.fit_internal_force(a, yc, degrees=degrees), a)
+        except fitlib.FitError as e:
+            raise CalibrateError("%s: finger %d (corrected for creep/hysteresis): %s" % (csv_path, fin, e))
     sealed = build_calibration(base, fits, board_name=sweep.meta.get("board"), est_fits=est_fits)
     plots = []
     if plot_dir:
