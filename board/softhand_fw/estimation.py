@@ -25,6 +25,7 @@ from . import config
 # Constants of this stage only (named, with units; config.py holds the shared ones).
 _IIR_SHIFT = const(2)  # first-order low-pass, alpha = 1/4 per step: time constant ~17 ms
 _DEFAULT_THRESHOLD_MN = const(400)  # used only if a calibration gives none (thesis finger 2: 0.4 N)
+_FST_PRIMED = const(8)  # softhand_shared.fsrmodel.PRIMED (not imported: it loads only with estx)
 
 F_LIMIT_MN = 100000  # F_i is clamped to +-100 N: a model asking for more is wrong, and F_c stays small-int
 
@@ -66,7 +67,12 @@ _ST_N = const(7)
 
 class FingerModel:
     """One finger's calibrated parameters: ``par`` (array('i'), _P_*: divider, bend r0/r90, FSR gain/offset,
-    valid, degree, center, half), ``coefs_q6`` (array('i')) and ``threshold_mN``."""
+    valid, degree, center, half), ``coefs_q6`` (array('i')) and ``threshold_mN``.
+
+    Issue 14: with a calibration that has the "est" block (version 2) ``x`` is the module softhand_fw.estx
+    (the FSR creep/hysteresis inverse, the corrected F_i, the angle-band + CUSUM detector) and ``ext`` its
+    array (layout estx.X_*); without one both are None, nothing of it is loaded (RAM: a 128 KB heap) and
+    the finger runs the thesis method whatever the params est/det say."""
 
     def __init__(self):
         self.coefs_q6 = config.int_array(fixedpoint.MAX_DEGREE + 1)
@@ -87,6 +93,7 @@ class FingerModel:
         for i in range(len(self.coefs_q6)):
             self.coefs_q6[i] = 0
         self.threshold_mN = _DEFAULT_THRESHOLD_MN
+        self.x = self.ext = None
 
     def apply(self, fc, divider_ohm):
         """Copy one validated calibration finger dict (DESIGN "Calibration file") into the model."""
@@ -107,6 +114,12 @@ class FingerModel:
         for i, c in enumerate(q["coef_q6"]):
             self.coefs_q6[i] = c
         self.threshold_mN = fc.get("threshold_mN", _DEFAULT_THRESHOLD_MN)
+        self.x = self.ext = None
+        if fc.get("est"):
+            from . import estx, estx_load, forget     # issue 14: only a calibration with "est" loads them
+            estx_load.apply(self, fc["est"])
+            forget("softhand_fw.estx_load")
+            self.x = estx
         p[_P_VALID] = 1
 
 
@@ -129,6 +142,9 @@ class Estimator:
 
     def reset(self):
         self.st[_ST_PRIMED] = 0
+        x = getattr(self.model, "ext", None)   # (test doubles of the model may lack it)
+        if x is not None:
+            x[_FST_PRIMED] = 0     # estx: the FSR correction starts again too
 
     def update_py(self, angle_cdeg, fm_mN):
         """update() in Python: the reference (softhand_shared._native.estimate is its machine-code twin)."""

@@ -9,7 +9,7 @@ import json
 import os
 import sys
 
-from softhand.calibrate import (FORCE_SAMPLES, G_N_PER_KG, THESIS_WEIGHTS_G, CalibrateError, _calib_in_force,
+from softhand.calibrate import (FORCE_HOLD_S, FORCE_REST_S, FORCE_SAMPLES, HISTORY_WEIGHTS_G, G_N_PER_KG, THESIS_WEIGHTS_G, CalibrateError, _calib_in_force,
                                 capture_bend, capture_force, fit_file, flash_calibration, load_calibration,
                                 nominal_calibration, parse_angles, predict, progress_bar, record_sweep,
                                 update_sensors, world_positioner, write_atomic)
@@ -108,16 +108,22 @@ def cmd_force(args):
     board = _open_board(args)
     try:
         base = _base_for(args, board)
-        got = capture_force(board, fingers, _prepare_fn(args, "force"), base["divider_ohm"], weights, args.samples)
+        if args.hold_s and not args.weight_g:
+            weights = list(HISTORY_WEIGHTS_G)
+        got = capture_force(board, fingers, _prepare_fn(args, "force"), base["divider_ohm"], weights, args.samples,
+                            hold_s=args.hold_s, rest_s=args.rest_s)
         new = update_sensors(base, fsr=got)
         write_atomic(args.output, calibmod.dumps(new))
         cs = flash_calibration(board, new) if args.flash else None
     finally:
         board.close()
     res = {"fsr": {str(f): {"mN_per_uS_q8": v[0], "offset_uS": v[1],
-                            "points": [[round(p[0], 4), round(p[1], 3)] for p in v[2]]} for f, v in got.items()},
+                            "points": [[round(p[0], 4), round(p[1], 3)] for p in v[2]],
+                            "est": v[3], "history": v[4] if len(v) > 4 else None} for f, v in got.items()},
            "output": args.output, "checksum": new["checksum"], "flashed": cs}
-    _emit(args, res, "\n".join("finger %d: %.2f mN/uS, offset %d uS" % (f, v[0] / 256.0, v[1]) for f, v in got.items())
+    _emit(args, res, "\n".join("finger %d: %.2f mN/uS, offset %d uS%s" % (
+        f, v[0] / 256.0, v[1], "" if not v[3] else ", creep %.2f %%/decade, hysteresis %.1f %% (tau %.1f s)" % (
+            100 * v[4]["creep_per_decade"], 100 * v[4]["hyst"], v[4]["tau_s"])) for f, v in got.items())
           + "\nwrote %s (%s)%s" % (args.output, new["checksum"], ", flashed" if cs else ""))
     return 0
 
@@ -249,6 +255,12 @@ def add_parser(subparsers):
                    "on the FSR instead of asking you")
     q.add_argument("--settle", type=float, default=1.0,
                    help="seconds to wait after loading: the FSR's hysteresis fades (default 1.0)")
+    q.add_argument("--hold-s", type=float, default=FORCE_HOLD_S,
+                   help="timed hold of the heavier weight, s (default %(default)s; default weights then 108.2 g "
+                        "and 432.8 g): identifies creep and unloading hysteresis (calibration version 2); "
+                        "0 = the thesis's three points only")
+    q.add_argument("--rest-s", type=float, default=FORCE_REST_S,
+                   help="unloaded rest before the timed hold, s (default %(default)s)")
     q.set_defaults(func=_run(cmd_force))
 
     q = sub.add_parser("record", help="record the free-space calibration sweep to CSV")

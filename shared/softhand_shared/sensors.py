@@ -212,3 +212,4 @@ def finger_values(bend_counts, force_counts, finger_calib, divider_ohm):
         r0, r90, g, off = b["r0_ohm"], b["r90_ohm"], f["mN_per_uS_q8"], f["offset_uS"]
     return (bend_angle_cdeg(bend_counts, divider_ohm, r0, r90),
             force_mN(force_counts, divider_ohm, g, off))
+

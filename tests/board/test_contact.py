@@ -14,6 +14,7 @@ from vmrun import BOARD, ROOT, SHARED, run_vm
 
 SCRIPT_PATH = Path(__file__).resolve().parent / "vm" / "cases_contact.py"   # the VM script, a real file
 SCRIPT = SCRIPT_PATH.read_text()
+SCRIPT_BANDS = (SCRIPT_PATH.parent / "cases_contact_bands.py").read_text()
 
 
 def _parse(text):
@@ -44,3 +45,24 @@ def test_contact_base_on_vm_and_cpython():
     assert k > 400 and base > 0, vm
     rise = (k - 400) * 20
     assert 300 - 60 <= rise - (vm["offset_at_400"] - base) <= 300 + 80, (rise, base, vm)
+
+
+@pytest.mark.vm
+def test_band_thresholds_and_cusum_on_vm_and_cpython():
+    """det 1 (issue 14): the angle band picks the threshold; the CUSUM catches a sustained force below it."""
+    vm = _parse(run_vm(SCRIPT_BANDS, timeout=60))
+    env = {"PYTHONPATH": "%s:%s" % (BOARD, SHARED)}
+    p = subprocess.run([sys.executable, "-c", SCRIPT_BANDS], capture_output=True, text=True, timeout=60, cwd=ROOT,
+                       env=dict(__import__("os").environ, **env))
+    assert p.returncode == 0, p.stderr
+    cp = _parse(p.stdout)
+    print("\nVM %s\nCPython %s" % (vm, cp))
+    assert vm == cp
+    assert vm["nbands"] == 3
+    assert vm["free"] == [-1, 0], vm
+    # 450 mN: above the 200 and 400 mN bands' thresholds at once (3 samples), not the 600 mN band's
+    assert vm["step1000"] == [102, 2] and vm["step4500"] == [102, 2], vm
+    k, fired = vm["step9000"]
+    assert fired == 3 and 101 <= k <= 104, vm         # the CUSUM, not the 600 mN band: (450 - 100) * 5 ms per step
+    k, fired = vm["cusum"]
+    assert fired == 3 and 100 < k < 200, vm           # 80 mN/step over k: 5000 / (80 * 5) ~ 13 steps
