@@ -152,7 +152,11 @@ def test_grasp_wait_holds_cup_then_monitor_and_release(hb):
     assert "records" in p.stderr and "0 gaps" in p.stderr and "0 crc errors" in p.stderr
     meta, rows, notes = read_csv(rec)
     assert meta["firmware"] == version.FW_VERSION and meta["calibration"] == s["calibration"]["checksum"]
-    assert 120 <= len(rows) <= 170                             # 1.5 s at 100 Hz
+    # --rate 100: one record per 10 ms of BOARD time (t_ms). How many arrive in 1.5 s of wall time depends
+    # on the virtual board keeping real time (under load it falls behind: 108 rows once): not judged here
+    assert 20 <= len(rows) <= 170, len(rows)
+    span_ms = rows[-1]["t_ms"] - rows[0]["t_ms"]
+    assert 9 * (len(rows) - 1) <= span_ms <= 11 * (len(rows) - 1), (span_ms, len(rows))
     seqs = [x["seq"] for x in rows]
     assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))
     assert all(x["f1_status"] == protocol.STATUS_HOLDING for x in rows)

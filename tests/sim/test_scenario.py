@@ -119,6 +119,12 @@ def test_scenario_validation():
 def calib(tmp_path_factory):
     d = tmp_path_factory.mktemp("autocal")
     obj, info = S.auto_calibration({"plant_seed": PLANT_SEED, "seed": 1}, d, timeout_s=240, heapsize=FW_HEAP)
+    # The button runs the thesis preset here, not the default "auto": this hand's bend sensor is on nominal
+    # constants (no `calibrate bend`), and auto's paper/plastic split by contact angle needs a calibrated
+    # bend (a plastic cup read 22.0 deg on plant 3 and took the paper level, 1.8 N). Auto is tested on
+    # workflow-calibrated hands (tests/system/test_auto_grasp.py, the bench's auto section).
+    from softhand_shared import calib as calibmod
+    obj = calibmod.seal(dict(obj, preset="plastic_cup"))
     p = d / "calib.json"
     from softhand_shared import calib as calibmod
     p.write_text(calibmod.dumps(obj))

@@ -61,6 +61,12 @@ def _cp_launcher(mp):
 def calib_path(tmp_path_factory):
     d = tmp_path_factory.mktemp("cpsim_cal")
     obj, _ = S.auto_calibration({"plant_seed": PLANT_SEED, "seed": 1}, d, timeout_s=240, heapsize=MACHINE_HEAP)
+    # The button runs the thesis preset here, not the default "auto": this hand's bend sensor is on nominal
+    # constants (no `calibrate bend`), and auto's paper/plastic split by contact angle needs a calibrated
+    # bend (a plastic cup read 22.0 deg on plant 3 and took the paper level, 1.8 N). Auto is tested on
+    # workflow-calibrated hands (tests/system/test_auto_grasp.py, the bench's auto section).
+    from softhand_shared import calib as calibmod
+    obj = calibmod.seal(dict(obj, preset="plastic_cup"))
     from softhand_shared import calib as calibmod
     p = d / "calib.json"
     p.write_text(calibmod.dumps(obj))
