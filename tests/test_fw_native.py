@@ -236,18 +236,24 @@ _fwn.KEEP_REFERENCES = True        # keep the Python references to compare (the 
 import fwplant
 from softhand_fw import sensing, estimation, diagnostics, limits, telemetry, valve, contact, _native
 from softhand_shared import _native as shn
+from softhand_fw import pi, finger, hand, controller, led, _native_ctl as nc
 NAT = (shn.sense, shn.estimate, _native.diag_check, _native.limits_inputs, _native.tele_fill, _native.screen,
-       _native.valve_set, _native.contact_update)
+       _native.valve_set, _native.contact_update, nc.pi_update, nc.finger_update, nc.hand_step,
+       nc.ctl_step, nc.led_update)
 REF = (sensing.FingerSensing.read_py, estimation.Estimator.update_py, diagnostics.check_py,
        limits.Limits.check_inputs_py, telemetry.fill_py, diagnostics.screen_py, valve.ValveDriver.set_py,
-       contact.ContactDetector.update_py)
+       contact.ContactDetector.update_py, pi.PI.update_py, finger.Finger.update_py, hand.Hand.step_py,
+       controller.Controller.step_py, led.LedDriver.update_py)
 CUR = (sensing.FingerSensing.read, estimation.Estimator.update, diagnostics.check, limits.Limits.check_inputs,
-       telemetry.fill, diagnostics.screen, valve.ValveDriver.set, contact.ContactDetector.update)
+       telemetry.fill, diagnostics.screen, valve.ValveDriver.set, contact.ContactDetector.update, pi.PI.update,
+       finger.Finger.update, hand.Hand.step, controller.Controller.step, led.LedDriver.update)
 print(sensing.IMPL, estimation.IMPL, all([a is b for a, b in zip(CUR, NAT)]))
 
 def use(k):
     sensing.FingerSensing.read, estimation.Estimator.update, diagnostics.check, limits.Limits.check_inputs, \
-        telemetry.fill, diagnostics.screen, valve.ValveDriver.set, contact.ContactDetector.update = k
+        telemetry.fill, diagnostics.screen, valve.ValveDriver.set, contact.ContactDetector.update, \
+        pi.PI.update, finger.Finger.update, hand.Hand.step, controller.Controller.step, \
+        led.LedDriver.update = k
 
 class Rng:
     def __init__(self, s):
@@ -265,11 +271,16 @@ class Rng:
 def state(r):
     c = r.ctl
     h = c.hand
-    out = [list(c.tele), r.duties(), h.state, h.fault_code, h.fault_channel]
+    out = [list(c.tele), r.duties(), h.state, h.fault_code, h.fault_channel, h.fault_finger, list(h.ev), h.ev_head,
+           h.ev_tail, c.t_ms, c.t_rem_us, c.last_us, c.tele_acc, c.tele_due, c.steps,
+           c.led.mask if c.led else None]
     for f in h.fingers:
+        p = f.pi
         out += [list(f.diag), list(f.est.st), f.limits.rail_ms, f.limits.rail_ch, f.limits.press_n,
                 f.limits.ceil_n, f.limits.inflate_ms, f.limits.channel, f.req_u16, f.sense.press_Pa,
-                f.sense.angle_cdeg, f.sense.fm_mN]
+                f.sense.angle_cdeg, f.sense.fm_mN, f.state, f.status, f.t_ms, f.ramp_ms, f.at_max_ms, f.hold_ms,
+                f.stiffness, f.stiff_slope, f.c_angle, f.c_fc, f.new_fault, f.fault_code, f.fault_channel,
+                f.sweep_phase, f.cycles, p.i_q10, p.u, p.e, p.ef, p.qn, p.quiet, p.r, p.kp_now, p.ki_now]
     return out
 
 steps = 0
@@ -277,11 +288,15 @@ diff = 0
 first = None
 seen = {}
 records = 0
-for cal, prof, fuzz, seed in %(runs)r:
+for cal, prof, fuzz, seed, ctl, bl in %(runs)r:
     use(NAT)
     a = fwplant.Rig(cal, prof)
     use(REF)
     b = fwplant.Rig(cal, prof)
+    for r in (a, b):          # the PI's parameterisation (0 thesis, 1 two-degree-of-freedom) and start
+        assert r.cmd("set ctl %%d" %% ctl).startswith("OK")
+        assert r.cmd("set pi_bumpless %%d" %% bl).startswith("OK")
+        assert r.cmd("tele 70").startswith("OK")     # the record decimation runs too
     rng = Rng(seed)
     for r in (a, b):
         for f in r.plant.fingers:
@@ -348,14 +363,15 @@ def test_vm_whole_step_native_identical_to_reference(tmp_path):
     lib = fwplant.compile_mpy(tmp_path / "lib")
     cal = tmp_path / "calib.json"
     cal.write_text(calib.dumps(fwplant.test_calibration()))
-    runs = [[str(cal), "esp32s3", 0, 1], [str(cal), "pico", 0, 2], [str(cal), "pico", 1, 3],
-            [str(cal), "esp32s3", 1, 4], [str(tmp_path / "missing.json"), "pico", 1, 5]]
+    runs = [[str(cal), "esp32s3", 0, 1, 1, 0], [str(cal), "pico", 0, 2, 0, 0], [str(cal), "pico", 1, 3, 1, 1],
+            [str(cal), "esp32s3", 1, 4, 0, 1], [str(tmp_path / "missing.json"), "pico", 1, 5, 1, 0],
+            [str(cal), "esp32s3", 0, 6, 0, 0]]
     out = run_vm(_STEP_CODE % {"runs": runs, "nsteps": 3600}, path=[lib], heapsize="2m",
                  timeout=280).rstrip("\n").split("\n")
     assert out[0] == "viper viper True"
     steps, diff, records, seen = out[1].split(" ", 3)
     print(out[1:])
-    assert int(steps) == 5 * 3600 and int(records) == int(steps)
+    assert int(steps) == 6 * 3600 and int(records) == int(steps)
     assert int(diff) == 0, out[2]
     seen = eval(seen)
     assert {1, 2, 4, 5, 6} <= set(seen)                 # approach, force, fault, sweep and manual were run
@@ -390,6 +406,22 @@ def test_kernel_constants_match_the_stages():
                  "NOISE", "CALIB"):
         assert k["_FAULT_" + name] == getattr(pr, "FAULT_" + name)
     assert len([n for n in k if n in consts("diagnostics.py")]) > 30
+    kc = consts("_native_ctl.py")
+    for mod in ("pi.py", "finger.py", "led.py", "controller.py", "_native.py"):
+        for name, v in consts(mod).items():
+            if name in kc:
+                assert kc[name] == v, (mod, name)
+    assert len([n for n in kc if n in consts("pi.py") or n in consts("finger.py")]) >= 12
+    for name in ("IDLE", "APPROACH", "FORCE", "RELEASE", "FAULT", "SWEEP", "MANUAL"):
+        assert kc["_" + name] == getattr(pr, "STATE_" + name)
+    for name in ("CONTACT", "HOLDING", "NO_OBJECT", "LOST"):
+        assert kc["_STATUS_" + name] == getattr(pr, "STATUS_" + name)
+    assert kc["_FAULT_MAX_DUTY"] == pr.FAULT_MAX_DUTY
+    assert kc["_HOLD_TOL_MN"] == config.HOLD_TOL_MN and kc["_CONTROL_PERIOD_US"] == config.CONTROL_PERIOD_US
+    from softhand_fw import hand, button, led
+    assert (kc["_EV_STATE"], kc["_EV_SWEEP"], kc["_EV_STIFF"]) == (hand.EV_STATE, hand.EV_SWEEP, hand.EV_STIFF)
+    assert (kc["_EV_SHORT"], kc["_EV_LONG"]) == (button.EV_SHORT, button.EV_LONG)
+    assert led.PAT_PRESET == (0x1, 0x5, 0x15, 0x55)
 
 
 def _armv6m_immediate_ok(v):
@@ -415,7 +447,8 @@ def test_viper_literals_load_on_armv6m():
     root = Path(__file__).resolve().parents[1]
     bad = []
     n = 0
-    for path in (root / "shared/softhand_shared/_native.py", root / "board/softhand_fw/_native.py"):
+    for path in (root / "shared/softhand_shared/_native.py", root / "board/softhand_fw/_native.py",
+                 root / "board/softhand_fw/_native_ctl.py"):
         tree = ast.parse(path.read_text())
         consts = {}
         for node in tree.body:

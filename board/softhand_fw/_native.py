@@ -379,3 +379,4 @@ def contact_update(det, fc_mN: int, threshold_mN: int, target_mN: int, dt_ms: in
         if above >= ns:
             det.lost = 0
     return contact
+

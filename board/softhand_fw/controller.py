@@ -23,6 +23,11 @@ _MAX_DT_US = const(20000)  # a step after a stall counts at most this much time 
 
 P = protocol
 
+try:
+    from ._native_ctl import ctl_step as _step
+except (ImportError, AttributeError, SyntaxError, NotImplementedError, ValueError, MemoryError):
+    _step = None  # no native emitter (CircuitPython, CPython): Controller.step_py
+
 
 class Controller:
     def __init__(self, board, calib_path, fs, loaded):
@@ -58,7 +63,9 @@ class Controller:
         self.inbuf = bytearray(64)
 
     # ---- the control step (allocation-free) ---------------------------------------------------------
-    def step(self, now_us):
+    def step_py(self, now_us):
+        """One control step of the whole hand at ``now_us`` (ticks_us). The reference; ``step`` is
+        softhand_fw._native_ctl.ctl_step, its machine-code twin, where the port has viper (tests/test_fw_native.py)."""
         if self.started:
             dt = self.clock.ticks_diff(now_us, self.last_us)
             if dt < 0:
@@ -93,6 +100,8 @@ class Controller:
                     self.tele_acc = 0
                 self.tele_due = 1
         self.steps += 1
+
+    step = _step if _step is not None else step_py
 
     # ---- outside the step ---------------------------------------------------------------------------
     def set_tele(self, hz):
@@ -247,3 +256,7 @@ class Controller:
                 self.wd.exited()
 
 
+if _step is not None:
+    from ._native import KEEP_REFERENCES
+    if not KEEP_REFERENCES:
+        del Controller.step_py               # the kernel runs instead: free the reference's bytecode

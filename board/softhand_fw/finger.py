@@ -59,6 +59,11 @@ _STIFF_RIGID = const(1)
 _STIFF_SOFT = const(2)
 STIFF_NAMES = ("unknown", "rigid", "soft")
 
+try:
+    from ._native_ctl import finger_update as _update
+except (ImportError, AttributeError, SyntaxError, NotImplementedError, ValueError, MemoryError):
+    _update = None  # no native emitter (CircuitPython, CPython): Finger.update_py
+
 
 class Finger:
     def __init__(self, index, sense, hal_valve, params):
@@ -185,8 +190,10 @@ class Finger:
         return t if t > 0 else self.model.threshold_mN
 
     # ---- the control step ---------------------------------------------------------------------------
-    def update(self, dt_us):
-        """One control step: sense, estimate, check limits, run the state machine, write the valve."""
+    def update_py(self, dt_us):
+        """One control step: sense, estimate, check limits, run the state machine, write the valve.
+        The reference; ``update`` is softhand_fw._native_ctl.finger_update, its machine-code twin (with the
+        approach, force and ramp steps inlined), where the port has viper (tests/test_fw_native.py)."""
         dt_ms = dt_us // 1000
         s = self.sense
         s.read()
@@ -229,6 +236,8 @@ class Finger:
                 self.fault(code, self.limits.channel)
                 return
         self.valve.set(req)
+
+    update = _update if _update is not None else update_py
 
     def hold_tol_mN(self):
         """The 'at target' band in mN: max(HOLD_TOL_MN, target / 10) (HOLDING status, leak check)."""
@@ -341,3 +350,9 @@ class Finger:
                     self.changed = 1
                 else:
                     self.sweep_phase = 0
+
+
+if _update is not None:
+    from ._native import KEEP_REFERENCES
+    if not KEEP_REFERENCES:
+        del Finger.update_py               # the kernel runs instead: free the reference's bytecode

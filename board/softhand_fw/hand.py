@@ -39,6 +39,11 @@ from .estimation import FingerModel
 from .finger import Finger, APPROACH, FORCE, RELEASE, FAULT, SWEEP, MANUAL, IDLE
 from .sensing import FingerSensing
 
+try:
+    from ._native_ctl import hand_step as _step
+except (ImportError, AttributeError, SyntaxError, NotImplementedError, ValueError, MemoryError):
+    _step = None  # no native emitter (CircuitPython, CPython): Hand.step_py
+
 EV_STATE = 1
 EV_FAULT = 2
 EV_SWEEP = 3
@@ -352,7 +357,9 @@ class Hand:
         return act
 
     # ---- the control step -------------------------------------------------------------------------
-    def step(self, dt_us):
+    def step_py(self, dt_us):
+        """The reference; ``step`` is softhand_fw._native_ctl.hand_step, its machine-code twin, where the port has
+        viper (tests/test_fw_native.py)."""
         fs = self.fingers
         for i in range(3):
             f = fs[i]
@@ -376,6 +383,8 @@ class Hand:
             self._auto_step()
         self.state = self._aggregate()
 
+    step = _step if _step is not None else step_py
+
     def _auto_step(self):
         o = self.obj
         cm = self.clsmod
@@ -393,6 +402,7 @@ class Hand:
         self.push_ev(EV_OBJECT, c, o[1], o[2])
 
     def _aggregate(self):
+        # (softhand_fw._native_ctl.hand_step inlines this rule)
         # priority: FAULT, SWEEP, MANUAL, APPROACH (until every used finger touched), FORCE, RELEASE, IDLE;
         # one bit per finger state present (protocol.STATE_* values 0..6), so no call per state
         if self.fault_code:
@@ -410,3 +420,9 @@ class Hand:
         if m & _M_RELEASE:
             return RELEASE
         return IDLE
+
+
+if _step is not None:
+    from ._native import KEEP_REFERENCES
+    if not KEEP_REFERENCES:
+        del Hand.step_py               # the kernel runs instead: free the reference's bytecode

@@ -58,6 +58,11 @@ _QUIET_EXIT_STEPS = const(8)    # ... for 8 steps (40 ms)
 
 _Q = 10
 
+try:
+    from ._native_ctl import pi_update as _update
+except (ImportError, AttributeError, SyntaxError, NotImplementedError, ValueError, MemoryError):
+    _update = None  # no native emitter (CircuitPython, CPython): PI.update_py
+
 
 class PI:
     def __init__(self, u_max=config.MAX_CLOSURE_U16):
@@ -157,8 +162,10 @@ class PI:
         self.ef = target_mN - fc_mN
         self._set_i((u0 - (self.kp * self._ep(fc_mN)) // 1000) << _Q)
 
-    def update(self, target_mN, fc_mN):
-        """One step: returns the duty_u16 command 0..u_max."""
+    def update_py(self, target_mN, fc_mN):
+        """One step: returns the duty_u16 command 0..u_max. The reference; ``update`` is
+        softhand_fw._native_ctl.pi_update, its machine-code twin, where the port has viper
+        (tests/test_fw_native.py proves them identical)."""
         e = target_mN - fc_mN
         if e > _ERR_MAX_MN:
             e = _ERR_MAX_MN
@@ -201,3 +208,11 @@ class PI:
             u = self.u_max
         self.u = u
         return u
+
+    update = _update if _update is not None else update_py
+
+
+if _update is not None:
+    from ._native import KEEP_REFERENCES
+    if not KEEP_REFERENCES:
+        del PI.update_py               # the kernel runs instead: free the reference's bytecode
