@@ -478,3 +478,30 @@ def test_viper_literals_load_on_armv6m():
     assert not bad, bad
     assert not _armv6m_immediate_ok(0x3FFFFFFF) and not _armv6m_immediate_ok(100000)   # the checker bites
     assert _armv6m_immediate_ok(1 << 28) and _armv6m_immediate_ok(65535) and _armv6m_immediate_ok(-1)
+
+
+def test_viper_no_long_jumps_on_armv6m(tmp_path):
+    """No viper function of the _native modules needs a jump beyond 2 KB on ARMv6-M: MicroPython's Thumb
+    emitter (py/asmthumb.c asm_thumb_b_label) then loads the offset with ``ldr r1, [pc, #0]; add pc, r1``
+    from a word it aligns as if the code were 4-byte aligned, and frozen code is 2-byte aligned: a jump to
+    garbage (found as a HardFault of a frozen 4 KB finger_update on the qemu Cortex-M0 build). The kernels
+    are split into functions small enough; this compiles them for armv6m and looks for that sequence."""
+    import subprocess
+    import sys
+    from pathlib import Path
+    root = Path(__file__).resolve().parents[1]
+    cross = str(Path(sys.executable).with_name("mpy-cross"))
+    seq = b"\x00\x49\x8f\x44"          # ldr r1, [pc, #0]; add pc, r1 (little-endian halfwords)
+    found = {}
+    for path in (root / "shared/softhand_shared/_native.py", root / "board/softhand_fw/_native.py",
+                 root / "board/softhand_fw/_native_ctl.py"):
+        out = tmp_path / (path.parent.name + ".mpy")
+        subprocess.run([cross, "-march=armv6m", "-o", str(out), str(path)], check=True, timeout=60)
+        found[path.name + ":" + path.parent.name] = out.read_bytes().count(seq)
+    assert list(found.values()) == [0, 0, 0], found
+    # the check bites: one long forward jump
+    big = tmp_path / "big.py"
+    big.write_text("import micropython\n@micropython.viper\ndef f(x: int) -> int:\n    if x:\n" +
+                   "".join("        x = (x * %d) ^ (x >> 3)\n" % (k + 3) for k in range(300)) + "    return x\n")
+    subprocess.run([cross, "-march=armv6m", "-o", str(tmp_path / "big.mpy"), str(big)], check=True, timeout=60)
+    assert (tmp_path / "big.mpy").read_bytes().count(seq) >= 1

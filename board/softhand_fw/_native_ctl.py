@@ -117,9 +117,118 @@ def pi_update(pi, target_mN: int, fc_mN: int) -> int:
 
 
 @micropython.viper
+def _force(f, fc: int, th: int, dt_ms: int):
+    """Finger._force: contact watch, PI, HOLDING / LOST status, stiffness cue (finger_update's FORCE part;
+    a function of its own: ARMv6-M jumps stay within 2 KB, see finger_update)."""
+    e = f.est
+    target = int(f.target_mN)
+    det = f.det
+    det.update(fc, th, target, dt_ms)
+    f.req_u16 = pi_update(f.pi, target, fc)
+    sts = int(f.status)
+    if int(det.lost):
+        if sts != _STATUS_LOST:
+            f.status = _STATUS_LOST
+            f.hold_ms = 0
+            f.changed = 1
+    else:
+        err = target - fc              # = pi.e: the clamped error
+        if err > _ERR_MAX_MN:
+            err = _ERR_MAX_MN
+        elif err < 0 - _ERR_MAX_MN:
+            err = 0 - _ERR_MAX_MN
+        if err < 0:
+            err = 0 - err
+        tol = target // 10             # Finger.hold_tol_mN
+        if tol <= _HOLD_TOL_MN:
+            tol = _HOLD_TOL_MN
+        if err <= tol:
+            hold = int(f.hold_ms)
+            if hold < _HOLD_MS:
+                hold += dt_ms
+                f.hold_ms = hold
+            if hold >= _HOLD_MS and sts != _STATUS_HOLDING:
+                f.status = _STATUS_HOLDING
+                f.changed = 1
+        else:
+            f.hold_ms = 0
+            if sts == _STATUS_LOST:
+                f.status = _STATUS_CONTACT
+                f.changed = 1
+    if int(f.stiffness) == 0:
+        df = fc - int(f.c_fc)
+        if df >= _STIFF_DF_MN:
+            da = int(e.angle_cdeg) - int(f.c_angle)
+            if da < 0:
+                da = 0 - da
+            slope = (da * 1000) // df
+            f.stiff_slope = slope
+            f.stiffness = _STIFF_RIGID if slope < _STIFF_RIGID_CDEG_PER_N else _STIFF_SOFT
+            f.changed = 1
+
+
+@micropython.viper
+def _closed(f, st: int, dt_ms: int):
+    """Finger._approach / _force dispatch with threshold_mN and _ramp inlined (finger_update's APPROACH
+    and FORCE part)."""
+    p = f.params
+    idx = int(f.index)
+    if idx == 0:
+        th = int(p.th1_mN)
+    elif idx == 1:
+        th = int(p.th2_mN)
+    else:
+        th = int(p.th3_mN)
+    if th <= 0:
+        th = int(f.model.threshold_mN)
+    e = f.est
+    fc = int(e.fc_mN)
+    if st == _FORCE:
+        _force(f, fc, th, dt_ms)
+        return
+    target = int(f.target_mN)
+    if int(f.det.update(fc, th, target, dt_ms)):
+        req = int(f.req_u16)
+        if int(p.pi_bumpless):
+            f.pi.reset_bumpless(req, target, fc)
+        else:
+            f.pi.reset(req)
+        f.c_angle = e.angle_cdeg
+        f.c_fc = fc
+        f.hold_ms = 0
+        f.state = _FORCE
+        f.status = _STATUS_CONTACT
+        f.t_ms = 0
+        f.changed = 1
+        _force(f, fc, th, dt_ms)
+        return
+    top = int(p.max_closure_u16)
+    req = int(f.req_u16)
+    ramp = int(f.ramp_ms) + dt_ms
+    per = int(p.ramp_period_ms)
+    if ramp >= per:
+        ramp -= per
+        d = req + int(p.ramp_step_u16)
+        req = d if d < top else top
+        f.req_u16 = req
+    f.ramp_ms = ramp
+    if req >= top:
+        t = int(f.at_max_ms) + dt_ms
+        f.at_max_ms = t
+        if t >= _NO_OBJECT_MS:
+            f.req_u16 = 0
+            f.state = _RELEASE
+            f.status = _STATUS_NO_OBJECT
+            f.t_ms = 0
+            f.changed = 1
+
+
+@micropython.viper
 def finger_update(f, dt_us: int):
     """finger.Finger.update_py (the reference, with _approach, _ramp, _force, threshold_mN, hold_tol_mN and
-    limits.check_output inlined) in machine code: one finger's control step. Sensing, estimation and contact
+    limits.check_output inlined) in machine code: one finger's step, in three functions (_closed, _force):
+    on ARMv6-M a jump beyond 2 KB loads its offset from a literal word, which frozen code (2-byte aligned)
+    misreads (a HardFault; tests/test_fw_native.py checks there is none). Sensing, estimation and contact
     run through their objects' methods (kernels where the port has them); the sweep, a fault and the PI's
     start call the finger's and the PI's own Python methods."""
     dt_ms = dt_us // 1000
@@ -138,100 +247,8 @@ def finger_update(f, dt_us: int):
             valve_set(f.valve, int(f.req_u16))
             return
     f.t_ms = int(f.t_ms) + dt_ms
-    p = f.params
-    force = 0
     if st == _APPROACH or st == _FORCE:
-        idx = int(f.index)
-        if idx == 0:
-            th = int(p.th1_mN)
-        elif idx == 1:
-            th = int(p.th2_mN)
-        else:
-            th = int(p.th3_mN)
-        if th <= 0:
-            th = int(f.model.threshold_mN)
-        fc = int(e.fc_mN)
-        target = int(f.target_mN)
-        if st == _FORCE:
-            force = 1
-        elif int(f.det.update(fc, th, target, dt_ms)):
-            req = int(f.req_u16)
-            if int(p.pi_bumpless):
-                f.pi.reset_bumpless(req, target, fc)
-            else:
-                f.pi.reset(req)
-            f.c_angle = e.angle_cdeg
-            f.c_fc = fc
-            f.hold_ms = 0
-            f.state = _FORCE
-            f.status = _STATUS_CONTACT
-            f.t_ms = 0
-            f.changed = 1
-            force = 1
-        else:
-            top = int(p.max_closure_u16)
-            req = int(f.req_u16)
-            ramp = int(f.ramp_ms) + dt_ms
-            per = int(p.ramp_period_ms)
-            if ramp >= per:
-                ramp -= per
-                d = req + int(p.ramp_step_u16)
-                req = d if d < top else top
-                f.req_u16 = req
-            f.ramp_ms = ramp
-            if req >= top:
-                t = int(f.at_max_ms) + dt_ms
-                f.at_max_ms = t
-                if t >= _NO_OBJECT_MS:
-                    f.req_u16 = 0
-                    f.state = _RELEASE
-                    f.status = _STATUS_NO_OBJECT
-                    f.t_ms = 0
-                    f.changed = 1
-        if force:
-            det = f.det
-            det.update(fc, th, target, dt_ms)
-            f.req_u16 = pi_update(f.pi, target, fc)
-            sts = int(f.status)
-            if int(det.lost):
-                if sts != _STATUS_LOST:
-                    f.status = _STATUS_LOST
-                    f.hold_ms = 0
-                    f.changed = 1
-            else:
-                err = target - fc              # = pi.e: the clamped error
-                if err > _ERR_MAX_MN:
-                    err = _ERR_MAX_MN
-                elif err < 0 - _ERR_MAX_MN:
-                    err = 0 - _ERR_MAX_MN
-                if err < 0:
-                    err = 0 - err
-                tol = target // 10
-                if tol <= _HOLD_TOL_MN:
-                    tol = _HOLD_TOL_MN
-                if err <= tol:
-                    hold = int(f.hold_ms)
-                    if hold < _HOLD_MS:
-                        hold += dt_ms
-                        f.hold_ms = hold
-                    if hold >= _HOLD_MS and sts != _STATUS_HOLDING:
-                        f.status = _STATUS_HOLDING
-                        f.changed = 1
-                else:
-                    f.hold_ms = 0
-                    if sts == _STATUS_LOST:
-                        f.status = _STATUS_CONTACT
-                        f.changed = 1
-            if int(f.stiffness) == 0:
-                df = fc - int(f.c_fc)
-                if df >= _STIFF_DF_MN:
-                    da = int(e.angle_cdeg) - int(f.c_angle)
-                    if da < 0:
-                        da = 0 - da
-                    slope = (da * 1000) // df
-                    f.stiff_slope = slope
-                    f.stiffness = _STIFF_RIGID if slope < _STIFF_RIGID_CDEG_PER_N else _STIFF_SOFT
-                    f.changed = 1
+        _closed(f, st, dt_ms)
     elif st == _RELEASE:
         f.req_u16 = 0
         if int(f.t_ms) >= _RELEASE_MS:
@@ -245,13 +262,12 @@ def finger_update(f, dt_us: int):
         f.req_u16 = 0
     req = int(f.req_u16)
     if int(f.state) != _FAULT:
-        if req > int(p.max_duty_u16):           # limits.Limits.check_output
+        if req > int(f.params.max_duty_u16):           # limits.Limits.check_output
             f.limits.channel = _CH_VALVE
             f.new_fault = _FAULT_MAX_DUTY
             f.fault(_FAULT_MAX_DUTY, _CH_VALVE)
             return
     valve_set(f.valve, req)
-
 
 # hand.py (EV_* kinds) and controller.py
 _EV_STATE = const(1)

@@ -5,7 +5,14 @@ from softhand_shared import protocol as P
 from softhand_fw.led import LedDriver, PAT_PRESET, pattern_for
 
 
+class F:
+    def __init__(self, status):
+        self.status = status
+
+
 class H:
+    """A hand's LED-relevant fields (the native LedDriver.update reads the fields, pattern_for the queries)."""
+
     def __init__(self, state=P.STATE_IDLE, fault=0, calib_ok=1, lost=0, no_object=0, preset=0):
         self.state = state
         self.fault_code = fault
@@ -13,6 +20,10 @@ class H:
         self._lost = lost
         self._no = no_object
         self._p = preset
+        st = P.STATUS_LOST if lost else (P.STATUS_NO_OBJECT if no_object else P.STATUS_CONTACT)
+        self.fingers = (F(P.STATUS_CONTACT), F(st), F(P.STATUS_IDLE))
+        self.preset_idx = preset
+        self.last_preset = 0
 
     def lost(self):
         return self._lost
@@ -48,3 +59,20 @@ def check_driver_plays_the_mask_in_100_ms_slots():
     assert hw.levels == want
     d.update(h, 2000)                         # the frame repeats
     assert hw.levels[-1] == 1
+
+
+
+def check_driver_mask_is_pattern_for():
+    # LedDriver.update (softhand_fw._native_ctl.led_update where the port has viper) shows pattern_for's mask
+    d = LedDriver(fakehw.Led())
+    n = 0
+    for state in range(7):
+        for fault in (0, P.FAULT_LEAK):
+            for calib_ok in (0, 1):
+                for lost, no in ((0, 0), (1, 0), (0, 1)):
+                    for preset in range(6):
+                        h = H(state, fault, calib_ok, lost, no, preset)
+                        d.update(h, 1234)
+                        assert d.mask == pattern_for(h), (state, fault, calib_ok, lost, no, preset)
+                        n += 1
+    assert n == 7 * 2 * 2 * 3 * 6
