@@ -24,6 +24,7 @@ def finger(duty, fi):
     f.est.fi_mN = fi
     f.pi.e = 0; f.pi.u = duty; f.pi.u_max = 58982
     f.hold_tol_mN = lambda: 100
+    f.target_mN = 0                      # the native check inlines hold_tol_mN from it
     return f
 out = {}
 for name, duty, fi in (("vented_at_rest", 0, 5), ("valve_open", 20000, 150), ("vented_but_bent", 0, 800)):

@@ -74,6 +74,7 @@ _CH = const(21)
 
 _VALVE_HYST_U16 = const(1376)
 _LOST_MS = const(200)
+_HOLD_TOL_MN = const(100)
 
 _RAIL_MARGIN = const(64)
 _RAIL_MS = const(50)
@@ -168,7 +169,9 @@ def diag_check(f, v, dt_ms: int) -> int:
         else:
             a[_FOPEN] = 0
         pi = f.pi
-        tol = int(f.hold_tol_mN())
+        tol = int(f.target_mN) // 10    # finger.Finger.hold_tol_mN (config.HOLD_TOL_MN) inlined
+        if tol <= _HOLD_TOL_MN:
+            tol = _HOLD_TOL_MN
         e = int(pi.e)
         u = int(pi.u)
         if e > tol:
