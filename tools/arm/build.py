@@ -22,7 +22,7 @@ and tools/bench_arm.py (``arm_build.build()``).
 - Cache: the output folder ``build/arm/fw-<key>/`` is keyed on a SHA-256 of the source's identity, the
   flags and the bytes of every frozen file, so it is rebuilt only when one of them changes; object files
   are shared per source + flags (``build/arm/obj-<hash>/``), so a firmware change costs a re-freeze and a
-  link. A file lock serialises concurrent builds (two pytest workers).
+  link (the frozen .mpy files are always rebuilt: make would keep a newer one from another tree). A file lock serialises concurrent builds (two pytest workers).
 Standard library only (runs before the venv exists).
 """
 import argparse
@@ -42,7 +42,7 @@ TARBALL = "micropython-1.29-preview-src.tar.gz"
 # CI: a clone with shared/ beside it (../shared/vendor); a git worktree one level deeper finds it one up
 _CANDIDATES = [ROOT.parent / "shared" / "vendor" / TARBALL, ROOT.parents[1] / "shared" / "vendor" / TARBALL]
 DEFAULT_SRC = next((c for c in _CANDIDATES if c.exists()), _CANDIDATES[0])
-BUILD_VERSION = "1"          # bump when this script changes what it builds
+BUILD_VERSION = "2"          # bump when this script changes what it builds
 BOARD = "MICROBIT"
 CFLAGS_EXTRA = "-DMICROPY_EMIT_THUMB=1 -DMICROPY_EMIT_INLINE_THUMB=1"
 MPY_CROSS_FLAGS = "-march=armv6m"
@@ -196,6 +196,13 @@ def build(repo=None, src=None, out=None, jobs=2, quiet=True):
         tmp.mkdir()
         (tmp / "manifest.py").write_text(text)
         obj = out / ("obj-" + flags_key)
+        # the frozen .mpy files are rebuilt only when a source is NEWER than them: another tree's older file
+        # of the same name (a before/after comparison, a git archive) would silently keep this one's
+        for stale in (obj / "frozen_mpy", obj / "frozen_content.c"):
+            if stale.is_dir():
+                shutil.rmtree(stale)
+            elif stale.exists():
+                stale.unlink()
         _run(["make", "-C", tree / "ports" / "qemu", "-j%d" % jobs, "BUILD=" + str(obj),
               "FROZEN_MANIFEST=" + str(tmp / "manifest.py")] + MAKE_VARS, log)
         shutil.copy2(obj / "firmware.elf", tmp / "firmware.elf")
