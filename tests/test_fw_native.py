@@ -236,24 +236,23 @@ _fwn.KEEP_REFERENCES = True        # keep the Python references to compare (the 
 import fwplant
 from softhand_fw import sensing, estimation, diagnostics, limits, telemetry, valve, contact, _native
 from softhand_shared import _native as shn
-from softhand_fw import pi, finger, hand, controller, led, _native_ctl as nc
+from softhand_fw import pi, finger, hand, controller, _native_ctl as nc
 NAT = (shn.sense, shn.estimate, _native.diag_check, _native.limits_inputs, _native.tele_fill, _native.screen,
        _native.valve_set, _native.contact_update, nc.pi_update, nc.finger_update, nc.hand_step,
-       nc.ctl_step, nc.led_update)
+       nc.ctl_step)
 REF = (sensing.FingerSensing.read_py, estimation.Estimator.update_py, diagnostics.check_py,
        limits.Limits.check_inputs_py, telemetry.fill_py, diagnostics.screen_py, valve.ValveDriver.set_py,
        contact.ContactDetector.update_py, pi.PI.update_py, finger.Finger.update_py, hand.Hand.step_py,
-       controller.Controller.step_py, led.LedDriver.update_py)
+       controller.Controller.step_py)
 CUR = (sensing.FingerSensing.read, estimation.Estimator.update, diagnostics.check, limits.Limits.check_inputs,
        telemetry.fill, diagnostics.screen, valve.ValveDriver.set, contact.ContactDetector.update, pi.PI.update,
-       finger.Finger.update, hand.Hand.step, controller.Controller.step, led.LedDriver.update)
+       finger.Finger.update, hand.Hand.step, controller.Controller.step)
 print(sensing.IMPL, estimation.IMPL, all([a is b for a, b in zip(CUR, NAT)]))
 
 def use(k):
     sensing.FingerSensing.read, estimation.Estimator.update, diagnostics.check, limits.Limits.check_inputs, \
         telemetry.fill, diagnostics.screen, valve.ValveDriver.set, contact.ContactDetector.update, \
-        pi.PI.update, finger.Finger.update, hand.Hand.step, controller.Controller.step, \
-        led.LedDriver.update = k
+        pi.PI.update, finger.Finger.update, hand.Hand.step, controller.Controller.step = k
 
 class Rng:
     def __init__(self, s):
@@ -407,7 +406,7 @@ def test_kernel_constants_match_the_stages():
         assert k["_FAULT_" + name] == getattr(pr, "FAULT_" + name)
     assert len([n for n in k if n in consts("diagnostics.py")]) > 30
     kc = consts("_native_ctl.py")
-    for mod in ("pi.py", "finger.py", "led.py", "controller.py", "_native.py"):
+    for mod in ("pi.py", "finger.py", "controller.py", "_native.py"):
         for name, v in consts(mod).items():
             if name in kc:
                 assert kc[name] == v, (mod, name)
@@ -418,10 +417,9 @@ def test_kernel_constants_match_the_stages():
         assert kc["_STATUS_" + name] == getattr(pr, "STATUS_" + name)
     assert kc["_FAULT_MAX_DUTY"] == pr.FAULT_MAX_DUTY
     assert kc["_HOLD_TOL_MN"] == config.HOLD_TOL_MN and kc["_CONTROL_PERIOD_US"] == config.CONTROL_PERIOD_US
-    from softhand_fw import hand, button, led
+    from softhand_fw import hand, button
     assert (kc["_EV_STATE"], kc["_EV_SWEEP"], kc["_EV_STIFF"]) == (hand.EV_STATE, hand.EV_SWEEP, hand.EV_STIFF)
     assert (kc["_EV_SHORT"], kc["_EV_LONG"]) == (button.EV_SHORT, button.EV_LONG)
-    assert led.PAT_PRESET == (0x1, 0x5, 0x15, 0x55)
 
 
 def _armv6m_immediate_ok(v):

@@ -1,11 +1,11 @@
 # SPDX-License-Identifier: MIT
 """Viper (machine-code) twins of the control step above the per-stage kernels of _native.py: the PI update,
-one finger's step (state machine, approach ramp, force loop), the hand's step, the controller's step and the
-LED, for ports with the native emitter (as _native.py; DESIGN "Native code").
+one finger's step (state machine, approach ramp, force loop), the hand's step and the controller's step, for
+ports with the native emitter (as _native.py; DESIGN "Native code").
 
 A module of its own so that a stage which needs only _native.py's small kernels (contact.py, limits.py,
-valve.py) does not load these. Imported only through ``try`` (pi.py, finger.py, hand.py, controller.py,
-led.py): without viper the Python references run. tests/test_fw_native.py runs whole control steps with every
+valve.py) does not load these. Imported only through ``try`` (pi.py, finger.py, hand.py, controller.py):
+without viper the Python references run. tests/test_fw_native.py runs whole control steps with every
 kernel and with every reference side by side and compares all outputs. Same operations on the same values
 as the references (every intermediate within their +-2**30); constants outside 0..65535 that are not an 8-bit
 value shifted are formed at run time (ARMv6-M literal words: _native.py's docstring). Allocation-free.
@@ -375,54 +375,3 @@ def ctl_step(c, now_us: int):
         c.tele_acc = acc
     c.steps = int(c.steps) + 1
 
-
-# led.py
-_LED_SLOT_MS = const(100)
-_PAT_NO_OBJECT = const(0x7C1F)
-_PAT_FAULT = const(0x155)
-_PAT_STORED = const(0x1F)
-
-
-@micropython.viper
-def led_update(ld, hand, t_ms: int):
-    """led.LedDriver.update_py (the reference, with led.pattern_for and the hand's lost / no_object /
-    active_preset queries inlined) in machine code."""
-    st = int(hand.state)
-    fs = hand.fingers
-    one = 1
-    if int(hand.fault_code) or (int(hand.calib_ok) == 0 and st == _IDLE):
-        m = _PAT_FAULT
-    elif st == _FORCE:
-        m = (one << 20) - one               # _PAT_HOLDING 0xFFFFF, formed at run time (module docstring)
-        i = 0
-        while i < 3:
-            if int(fs[i].status) == _STATUS_LOST:
-                m = _PAT_NO_OBJECT
-            i += 1
-    elif st == _APPROACH or st == _SWEEP or st == _MANUAL:
-        m = 5
-        m = (m << 16) | 0x5555              # _PAT_MOVING 0x55555
-    else:
-        m = -1
-        i = 0
-        while i < 3:
-            if int(fs[i].status) == _STATUS_NO_OBJECT:
-                m = _PAT_NO_OBJECT
-            i += 1
-        if m < 0:
-            i = int(hand.preset_idx)
-            if i < 0:
-                i = int(hand.last_preset)
-            if i == 0:
-                m = 0x1                     # led.PAT_PRESET
-            elif i == 1:
-                m = 0x5
-            elif i == 2:
-                m = 0x15
-            elif i < 4:
-                m = 0x55
-            else:
-                m = _PAT_STORED
-    ld.mask = m
-    slot = (t_ms // _LED_SLOT_MS) % 20
-    ld.hw.set((m >> slot) & 1)

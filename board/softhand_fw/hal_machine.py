@@ -39,7 +39,6 @@ class AnalogIn:
             self.adc = machine.ADC(pin, atten=machine.ADC.ATTN_11DB)
         else:
             self.adc = machine.ADC(pin)
-        self.read_u16 = self.adc.read_u16   # bound: the step calls the port's C method, no Python layer
 
     def read_u16(self):
         return self.adc.read_u16()

@@ -43,23 +43,13 @@ def pattern_for(hand):
     return PAT_PRESET[i] if i < 4 else _PAT_STORED
 
 
-try:
-    from ._native_ctl import led_update as _update
-except (ImportError, AttributeError, SyntaxError, NotImplementedError, ValueError, MemoryError):
-    _update = None  # no native emitter (CircuitPython, CPython): LedDriver.update_py
-
-
 class LedDriver:
     def __init__(self, hal_led):
         self.hw = hal_led
         self.mask = 0
 
-    def update_py(self, hand, t_ms):
-        """The reference; ``update`` is softhand_fw._native_ctl.led_update, its machine-code twin, where the port
-        has viper (tests/test_fw_native.py)."""
+    def update(self, hand, t_ms):
         m = pattern_for(hand)
         self.mask = m
         slot = (t_ms // _LED_SLOT_MS) % 20
         self.hw.set((m >> slot) & 1)
-
-    update = _update if _update is not None else update_py

@@ -151,8 +151,6 @@ class Rig:
                     continue
                 v = a.adc.read_u16()
                 a.adc = FrozenADC(v)
-                if "read_u16" in a.__dict__:         # hal_machine.AnalogIn binds adc.read_u16
-                    a.read_u16 = a.adc.read_u16
                 codes.append(v)
         return codes
 
