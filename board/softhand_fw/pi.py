@@ -165,7 +165,7 @@ class PI:
     def update_py(self, target_mN, fc_mN):
         """One step: returns the duty_u16 command 0..u_max. The reference; ``update`` is
         softhand_fw._native_ctl.pi_update, its machine-code twin, where the port has viper
-        (tests/test_fw_native.py proves them identical)."""
+        (tests/test_fw_native_ctl.py proves them identical)."""
         e = target_mN - fc_mN
         if e > _ERR_MAX_MN:
             e = _ERR_MAX_MN
