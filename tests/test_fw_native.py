@@ -236,7 +236,7 @@ _fwn.KEEP_REFERENCES = True        # keep the Python references to compare (the 
 import fwplant
 from softhand_fw import sensing, estimation, diagnostics, limits, telemetry, valve, contact, _native
 from softhand_shared import _native as shn
-from softhand_fw import pi, finger, hand, controller, _native_ctl as nc
+from softhand_fw import pi, finger, hand, controller, led, _native_ctl as nc
 NAT = (shn.sense, shn.estimate, _native.diag_check, _native.limits_inputs, _native.tele_fill, _native.screen,
        _native.valve_set, _native.contact_update, nc.pi_update, nc.finger_update, nc.hand_step,
        nc.ctl_step)
@@ -278,12 +278,13 @@ def state(r):
         out += [list(f.diag), list(f.est.st), f.limits.rail_ms, f.limits.rail_ch, f.limits.press_n,
                 f.limits.ceil_n, f.limits.inflate_ms, f.limits.channel, f.req_u16, f.sense.press_Pa,
                 f.sense.angle_cdeg, f.sense.fm_mN, f.state, f.status, f.t_ms, f.ramp_ms, f.at_max_ms, f.hold_ms,
-                f.stiffness, f.stiff_slope, f.c_angle, f.c_fc, f.new_fault, f.fault_code, f.fault_channel,
+                f.stiffness, f.stiff_slope, f.c_angle, f.c_fc, f.fault_code, f.fault_channel,
                 f.sweep_phase, f.cycles, p.i_q10, p.u, p.e, p.ef, p.qn, p.quiet, p.r, p.kp_now, p.ki_now]
     return out
 
 steps = 0
 diff = 0
+ledbad = 0
 first = None
 seen = {}
 records = 0
@@ -341,11 +342,14 @@ for cal, prof, fuzz, seed, ctl, bl in %(runs)r:
             diff += 1
             if first is None:
                 first = (cal, prof, seed, k, la, lb)
+        if a.ctl.led and a.ctl.led.mask != led.pattern_for(a.ctl.hand):
+            ledbad += 1       # the step updates the LED only at a new slot or event: it must still be current
         for f in a.ctl.hand.fingers:
             seen[f.state] = 1
         seen[100 + a.ctl.hand.fault_code] = 1
 print(steps, diff, records, sorted(seen))
 print(first)
+print("ledbad", ledbad)
 """
 
 
@@ -356,7 +360,8 @@ def test_vm_whole_step_native_identical_to_reference(tmp_path):
     the telemetry record (and its encoded line), the duties, the diagnostic and filter state and the limit
     counters are identical. Grasps, target changes, sweeps, manual duty and release on both board profiles
     (pico with pressure sensors), with and without calibration, with and without glitch fuzzing (rails,
-    jumps, stuck inputs: the faults fire)."""
+    jumps, stuck inputs: the faults fire). After every step the LED shows pattern_for(hand) (the step updates it only
+    at a new 100 ms slot or a new event)."""
     import fwplant
     from softhand_shared import calib
     lib = fwplant.compile_mpy(tmp_path / "lib")
@@ -375,6 +380,7 @@ def test_vm_whole_step_native_identical_to_reference(tmp_path):
     seen = eval(seen)
     assert {1, 2, 4, 5, 6} <= set(seen)                 # approach, force, fault, sweep and manual were run
     assert len([s for s in seen if s > 100]) >= 2          # and at least two different faults latched
+    assert out[3] == "ledbad 0"                            # the LED, updated only when it can change, is current
 
 
 def test_kernel_constants_match_the_stages():
@@ -406,7 +412,7 @@ def test_kernel_constants_match_the_stages():
         assert k["_FAULT_" + name] == getattr(pr, "FAULT_" + name)
     assert len([n for n in k if n in consts("diagnostics.py")]) > 30
     kc = consts("_native_ctl.py")
-    for mod in ("pi.py", "finger.py", "controller.py", "_native.py"):
+    for mod in ("pi.py", "finger.py", "controller.py", "_native.py", "led.py"):
         for name, v in consts(mod).items():
             if name in kc:
                 assert kc[name] == v, (mod, name)
@@ -417,6 +423,7 @@ def test_kernel_constants_match_the_stages():
         assert kc["_STATUS_" + name] == getattr(pr, "STATUS_" + name)
     assert kc["_FAULT_MAX_DUTY"] == pr.FAULT_MAX_DUTY
     assert kc["_HOLD_TOL_MN"] == config.HOLD_TOL_MN and kc["_CONTROL_PERIOD_US"] == config.CONTROL_PERIOD_US
+    assert kc["_LED_SLOT_MS"] == consts("led.py")["_LED_SLOT_MS"] == consts("controller.py")["_LED_SLOT_MS"]
     from softhand_fw import hand, button
     assert (kc["_EV_STATE"], kc["_EV_SWEEP"], kc["_EV_STIFF"]) == (hand.EV_STATE, hand.EV_SWEEP, hand.EV_STIFF)
     assert (kc["_EV_SHORT"], kc["_EV_LONG"]) == (button.EV_SHORT, button.EV_LONG)

@@ -179,9 +179,9 @@ def _closed(f, st: int, dt_ms: int):
         th = int(p.th2_mN)
     else:
         th = int(p.th3_mN)
-    if th <= 0:
-        th = int(f.model.threshold_mN)
     e = f.est
+    if th <= 0:
+        th = int(e.model.threshold_mN)
     fc = int(e.fc_mN)
     if st == _FORCE:
         _force(f, fc, th, dt_ms)
@@ -224,7 +224,7 @@ def _closed(f, st: int, dt_ms: int):
 
 
 @micropython.viper
-def finger_update(f, dt_us: int):
+def finger_update(f, dt_us: int) -> int:
     """finger.Finger.update_py (the reference, with _approach, _ramp, _force, threshold_mN, hold_tol_mN and
     limits.check_output inlined) in machine code: one finger's step, in three functions (_closed, _force):
     on ARMv6-M a jump beyond 2 KB loads its offset from a literal word, which frozen code (2-byte aligned)
@@ -240,12 +240,11 @@ def finger_update(f, dt_us: int):
     if st != _FAULT:
         code = int(screen(f, dt_ms))
         if code > 0:
-            f.new_fault = code
             f.fault(code, f.limits.channel)
-            return
+            return code
         if code:
             valve_set(f.valve, int(f.req_u16))
-            return
+            return 0
     f.t_ms = int(f.t_ms) + dt_ms
     if st == _APPROACH or st == _FORCE:
         _closed(f, st, dt_ms)
@@ -264,10 +263,10 @@ def finger_update(f, dt_us: int):
     if int(f.state) != _FAULT:
         if req > int(f.params.max_duty_u16):           # limits.Limits.check_output
             f.limits.channel = _CH_VALVE
-            f.new_fault = _FAULT_MAX_DUTY
             f.fault(_FAULT_MAX_DUTY, _CH_VALVE)
-            return
+            return _FAULT_MAX_DUTY
     valve_set(f.valve, req)
+    return 0
 
 # hand.py (EV_* kinds) and controller.py
 _EV_STATE = const(1)
@@ -277,6 +276,7 @@ _EV_SHORT = const(1)
 _EV_LONG = const(2)
 _MAX_DT_US = const(20000)
 _CONTROL_PERIOD_US = const(5000)
+_LED_SLOT_MS = const(100)
 
 
 @micropython.viper
@@ -287,10 +287,8 @@ def hand_step(h, dt_us: int):
     i = 0
     while i < 3:
         f = fs[i]
-        finger_update(f, dt_us)
-        code = int(f.new_fault)
+        code = int(finger_update(f, dt_us))
         if code:
-            f.new_fault = 0
             h.fault_all(code, i + 1, f.fault_channel)
         i += 1
     i = 0
@@ -360,7 +358,12 @@ def ctl_step(c, now_us: int):
     hand_step(h, dt)
     led = c.led
     if led:
-        led.update(h, t_ms)
+        slot = t_ms // _LED_SLOT_MS     # Controller.step_py: only when it can change (a new slot, an event)
+        evh = int(h.ev_head)
+        if slot != int(led.slot) or evh != int(led.ev):
+            led.slot = slot
+            led.ev = evh
+            led.update(h, t_ms)
     tele_fill(c.tele, h, int(c.seq), t_ms)
     hz = int(c.tele_hz)
     if hz:

@@ -20,6 +20,7 @@ from .finger import STIFF_NAMES
 
 # Constants of this stage only (named, with units; config.py holds the shared ones).
 _MAX_DT_US = const(20000)  # a step after a stall counts at most this much time (timers stay sane)
+_LED_SLOT_MS = const(100)  # = led.py's slot: the LED output can change only this often (or with an event)
 
 P = protocol
 
@@ -89,7 +90,16 @@ class Controller:
                 h.button_long()
         h.step(dt)
         if self.led is not None:
-            self.led.update(h, self.t_ms)
+            # the LED can only change at a new 100 ms slot or with the pattern; the pattern follows the
+            # fingers' states and statuses and the faults, each of which queues an event in the step, so an
+            # update on either shows every change at once (a preset or calibration changed by a command
+            # shows within a slot) and costs nothing on the other 19 steps of a slot
+            led = self.led
+            slot = self.t_ms // _LED_SLOT_MS
+            if slot != led.slot or h.ev_head != led.ev:
+                led.slot = slot
+                led.ev = h.ev_head
+                led.update(h, self.t_ms)
         telemetry.fill(self.tele, h, self.seq, self.t_ms)
         if self.tele_hz:
             # decimate the 200 Hz step to tele_hz records per second (at most one per step)

@@ -4,7 +4,8 @@
 ``Finger(index, sense, params)`` owns the stages of its signal path: sensing.FingerSensing (counts ->
 angle, F_m), estimation.Estimator (F_i, F_c), contact.ContactDetector, pi.PI, valve.ValveDriver and
 limits.Limits. ``update(dt_us)`` runs one allocation-free control step and leaves the results in int
-attributes (state, status, target_mN, duty via .valve.out_u16, ...). ``hand.Hand`` commands it with
+attributes (state, status, target_mN, duty via .valve.out_u16, ...); it returns the fault code when the step
+tripped one (hand.py then vents the whole hand), else 0. ``hand.Hand`` commands it with
 approach(target), set_target(), release(), sweep(cycles), manual(duty), fault(code, ch), clear().
 
 States (protocol.STATE_*) and what the valve does:
@@ -70,8 +71,7 @@ class Finger:
         self.index = index            # 0..2 (finger number - 1)
         self.params = params
         self.sense = sense
-        self.model = sense.model
-        self.est = Estimator(sense.model)
+        self.est = Estimator(sense.model)    # est.model: the finger's calibration (threshold_mN)
         self.det = ContactDetector()
         self.pi = PI(params.max_closure_u16)   # force controller; ctl_params() sets its gains
         self.valve = ValveDriver(hal_valve)
@@ -91,13 +91,14 @@ class Finger:
         self.manual_u16 = 0
         self.fault_code = 0
         self.fault_channel = 0
-        self.new_fault = 0            # set by the step when this finger trips; hand.py takes it
         self.stiffness = _STIFF_UNKNOWN
         self.stiff_slope = 0
         self.stiff_reported = 0
         self.c_angle = 0              # angle and F_c at the moment of contact
         self.c_fc = 0
         self.changed = 0              # state or status changed this step (for EV events)
+        # 29 attributes: MicroPython's instance map holds exactly 29 before it grows to 37 (+128 bytes per
+        # finger on a 64-bit VM); tests/test_fw_heap.py runs at the edge of its 128 KB
         self.ctl_params()
 
     # ---- commands (from hand.py; may run outside the step) -----------------------------------------
@@ -175,7 +176,6 @@ class Finger:
     def clear(self):
         self.fault_code = 0
         self.fault_channel = 0
-        self.new_fault = 0
         self.limits.reset()
         self.req_u16 = 0
         self._enter(IDLE, protocol.STATUS_IDLE)
@@ -187,11 +187,12 @@ class Finger:
     def threshold_mN(self):
         p = self.params
         t = p.th1_mN if self.index == 0 else (p.th2_mN if self.index == 1 else p.th3_mN)
-        return t if t > 0 else self.model.threshold_mN
+        return t if t > 0 else self.est.model.threshold_mN
 
     # ---- the control step ---------------------------------------------------------------------------
     def update_py(self, dt_us):
-        """One control step: sense, estimate, check limits, run the state machine, write the valve.
+        """One control step: sense, estimate, check limits, run the state machine, write the valve; -> the
+        fault code if this step tripped one (the finger is then in FAULT), else 0.
         The reference; ``update`` is softhand_fw._native_ctl.finger_update, its machine-code twin (with the
         approach, force and ramp steps inlined), where the port has viper (tests/test_fw_native.py)."""
         dt_ms = dt_us // 1000
@@ -203,15 +204,14 @@ class Finger:
         if st != FAULT:
             code = diagnostics.screen(self, dt_ms)    # limits + diagnostics: a fault, -1 hold, 0 go on
             if code > 0:
-                self.new_fault = code
                 self.fault(code, self.limits.channel)
-                return
+                return code               # a new fault: hand.py vents the whole hand
             if code:
                 # an input at a rail: a glitch or a broken divider (ADC_RAIL within RAIL_MS). Until that is
                 # decided, do not act on it: an open flex divider reads as 360 deg, F_i jumps by newtons and
                 # the PI would squeeze for those 50 ms (it crushed a held cup in the simulator). Hold the valve.
                 self.valve.set(self.req_u16)
-                return
+                return 0
         self.t_ms += dt_ms
         if st == APPROACH:
             self._approach(dt_ms)
@@ -232,10 +232,10 @@ class Finger:
         if self.state != FAULT:
             code = self.limits.check_output(self, req)
             if code:
-                self.new_fault = code
                 self.fault(code, self.limits.channel)
-                return
+                return code
         self.valve.set(req)
+        return 0
 
     update = _update if _update is not None else update_py
 

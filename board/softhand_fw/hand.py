@@ -363,10 +363,8 @@ class Hand:
         fs = self.fingers
         for i in range(3):
             f = fs[i]
-            f.update(dt_us)
-            if f.new_fault:
-                code = f.new_fault
-                f.new_fault = 0
+            code = f.update(dt_us)
+            if code:
                 self.fault_all(code, i + 1, f.fault_channel)
         for i in range(3):
             f = fs[i]

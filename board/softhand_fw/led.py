@@ -47,6 +47,8 @@ class LedDriver:
     def __init__(self, hal_led):
         self.hw = hal_led
         self.mask = 0
+        self.slot = -1      # t_ms // _LED_SLOT_MS and hand.ev_head at the last update (Controller.step)
+        self.ev = 0
 
     def update(self, hand, t_ms):
         m = pattern_for(hand)
