@@ -277,6 +277,7 @@ _EV_LONG = const(2)
 _MAX_DT_US = const(20000)
 _CONTROL_PERIOD_US = const(5000)
 _LED_SLOT_MS = const(100)
+_NONE = None                    # None as an object (ctl_step's "is not None")
 
 
 @micropython.viper
@@ -349,7 +350,8 @@ def ctl_step(c, now_us: int):
     dt_ms = dt // 1000
     h = c.hand
     b = c.button
-    if b:                               # "is not None" (an input object is true)
+    if b is not _NONE:                  # viper: "is None" only against an object (an instance's truth
+                                        # costs ~800 ARMv6-M instructions: a __bool__ / __len__ lookup)
         ev = int(b.update(dt_ms))
         if ev == _EV_SHORT:
             h.button_short()
@@ -357,7 +359,7 @@ def ctl_step(c, now_us: int):
             h.button_long()
     hand_step(h, dt)
     led = c.led
-    if led:
+    if led is not _NONE:
         slot = t_ms // _LED_SLOT_MS     # Controller.step_py: only when it can change (a new slot, an event)
         evh = int(h.ev_head)
         if slot != int(led.slot) or evh != int(led.ev):
