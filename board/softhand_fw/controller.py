@@ -20,8 +20,14 @@ from .finger import STIFF_NAMES
 
 # Constants of this stage only (named, with units; config.py holds the shared ones).
 _MAX_DT_US = const(20000)  # a step after a stall counts at most this much time (timers stay sane)
+_LED_SLOT_MS = const(100)  # = led.py's slot: the LED output can change only this often (or with an event)
 
 P = protocol
+
+try:
+    from ._native_ctl import ctl_step as _step
+except (ImportError, AttributeError, SyntaxError, NotImplementedError, ValueError, MemoryError):
+    _step = None  # no native emitter (CircuitPython, CPython): Controller.step_py
 
 
 class Controller:
@@ -58,7 +64,9 @@ class Controller:
         self.inbuf = bytearray(64)
 
     # ---- the control step (allocation-free) ---------------------------------------------------------
-    def step(self, now_us):
+    def step_py(self, now_us):
+        """One control step of the whole hand at ``now_us`` (ticks_us). The reference; ``step`` is
+        softhand_fw._native_ctl.ctl_step, its machine-code twin, where the port has viper (tests/test_fw_native.py)."""
         if self.started:
             dt = self.clock.ticks_diff(now_us, self.last_us)
             if dt < 0:
@@ -82,7 +90,16 @@ class Controller:
                 h.button_long()
         h.step(dt)
         if self.led is not None:
-            self.led.update(h, self.t_ms)
+            # the LED can only change at a new 100 ms slot or with the pattern; the pattern follows the
+            # fingers' states and statuses and the faults, each of which queues an event in the step, so an
+            # update on either shows every change at once (a preset or calibration changed by a command
+            # shows within a slot) and costs nothing on the other 19 steps of a slot
+            led = self.led
+            slot = self.t_ms // _LED_SLOT_MS
+            if slot != led.slot or h.ev_head != led.ev:
+                led.slot = slot
+                led.ev = h.ev_head
+                led.update(h, self.t_ms)
         telemetry.fill(self.tele, h, self.seq, self.t_ms)
         if self.tele_hz:
             # decimate the 200 Hz step to tele_hz records per second (at most one per step)
@@ -93,6 +110,8 @@ class Controller:
                     self.tele_acc = 0
                 self.tele_due = 1
         self.steps += 1
+
+    step = _step if _step is not None else step_py
 
     # ---- outside the step ---------------------------------------------------------------------------
     def set_tele(self, hz):
@@ -247,3 +266,7 @@ class Controller:
                 self.wd.exited()
 
 
+if _step is not None:
+    from ._native import KEEP_REFERENCES
+    if not KEEP_REFERENCES:
+        del Controller.step_py               # the kernel runs instead: free the reference's bytecode
