@@ -1,6 +1,6 @@
 # SPDX-License-Identifier: MIT
 """estx.py (issue 14): the F_i swap, the FSR correction in the step and the band + CUSUM detector."""
-from softhand_fw import estx
+from softhand_fw import estx, estx_load
 from softhand_fw.contact import ContactDetector
 from softhand_fw.estimation import Estimator, FingerModel
 
@@ -20,7 +20,7 @@ def _model():
 
 def check_select_swaps_and_swaps_back():
     m = _model()
-    assert m.x is estx and m.ext[estx.X_SEL] == 0
+    assert m.x is estx and m.ext[estx_load.X_SEL] == 0
     thesis = (list(m.par), list(m.coefs_q6))
     estx.select(m, 1)
     assert (m.par[6], m.par[7], m.par[8]) == (2, 5000, 8000) and m.coefs_q6[2] == 640
@@ -37,7 +37,7 @@ def check_correct_with_identity_coefficients_is_fm_minus_fi():
     for _ in range(200):
         e.update(5000, 2000)
         estx.correct(e, 5, 0)
-    assert e.fc_mN == m.ext[estx.X_FMC] - e.fi_mN and abs(e.fc_mN - 1900) <= 3, (e.fc_mN, e.fi_mN)
+    assert e.fc_mN == m.ext[estx_load.X_FMC] - e.fi_mN and abs(e.fc_mN - 1900) <= 3, (e.fc_mN, e.fi_mN)
 
 
 def check_hold_low_pass_only_when_holding():
@@ -67,7 +67,7 @@ def check_band_threshold_follows_the_angle():
             hit = estx.bands(d, fc if k else -50, angle, m, 1000, 5) or hit
         assert hit == want, (angle, fc, hit)
         if want:
-            assert m.ext[estx.X_FIRED] == 2
+            assert m.ext[estx_load.X_FIRED] == 2
 
 
 def check_cusum_fires_below_the_threshold():
@@ -79,6 +79,6 @@ def check_cusum_fires_below_the_threshold():
     while not hit and n < 400:
         hit = estx.bands(d, 400, 5000, m, 1000, 5)     # 400 mN, under the 800 mN band: (400-100)*5 per step
         n += 1
-    assert hit and m.ext[estx.X_FIRED] == 3 and n == 34, n          # 50 mN s = 50000 mN ms
+    assert hit and m.ext[estx_load.X_FIRED] == 3 and n == 34, n          # 50 mN s = 50000 mN ms
     estx.reset(m)
-    assert m.ext[estx.X_CUSUM] == 0 and m.ext[estx.X_FIRED] == 0
+    assert m.ext[estx_load.X_CUSUM] == 0 and m.ext[estx_load.X_FIRED] == 0

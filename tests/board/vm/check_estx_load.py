@@ -1,6 +1,6 @@
 # SPDX-License-Identifier: MIT
 """estx_load.py (issue 14): a calibration's "est" block into FingerModel.ext (layout estx.X_*)."""
-from softhand_fw import estx as X
+from softhand_fw import estx, estx_load as X
 from softhand_fw.estimation import FingerModel
 
 _BASE = {"bend": {"r0_ohm": 30000, "r90_ohm": 70000}, "fsr": {"mN_per_uS_q8": 3200, "offset_uS": 0},
@@ -43,3 +43,13 @@ def check_a_v1_finger_drops_a_previous_block():
     m = _with({"creep_q16": 0, "hyst_q12": 0, "hyst_tau_ms": 1000})
     m.apply(_BASE, 47000)
     assert m.x is None and m.ext is None
+
+
+def check_layout_matches_estx():
+    # estx keeps the layout as private consts (no heap per name on MicroPython, where they are gone at run
+    # time); on CPython they are module attributes: the two copies must be the same numbers
+    names = [n for n in dir(X) if n.startswith("X_")]
+    assert len(names) == 12, names
+    if hasattr(estx, "_X_N"):
+        for n in names:
+            assert getattr(estx, "_" + n) == getattr(X, n), n
