@@ -415,7 +415,8 @@ def test_viper_literals_load_on_armv6m():
     root = Path(__file__).resolve().parents[1]
     bad = []
     n = 0
-    for path in (root / "shared/softhand_shared/_native.py", root / "board/softhand_fw/_native.py"):
+    for path in (root / "shared/softhand_shared/_native.py", root / "board/softhand_fw/_native.py",
+                 root / "board/softhand_fw/_native_est.py"):
         tree = ast.parse(path.read_text())
         consts = {}
         for node in tree.body:

@@ -55,8 +55,10 @@ def select(m, est):
     x[_X_SEL] = est
 
 
-def correct(e, dt_ms, hold):
-    """After Estimator.update(): F_m corrected (ext[_X_FMC]), F_c = corrected F_m - F_i, low-passed if ``hold``."""
+def correct_py(e, dt_ms, hold):
+    """After Estimator.update(): F_m corrected (ext[_X_FMC]), F_c = corrected F_m - F_i, low-passed if ``hold``.
+    The reference: ``correct`` is softhand_fw._native_est.correct, its machine-code twin, where the port has
+    viper, else this."""
     x = e.model.ext
     fmc = fsrmodel.fsr_correct(x, e.fm_mN, dt_ms)
     x[_X_FMC] = fmc
@@ -68,6 +70,14 @@ def correct(e, dt_ms, hold):
         q = fc << 4
     x[_X_FCQ] = q
     e.fc_mN = q >> 4
+
+
+try:
+    from ._native_est import correct
+    IMPL = "viper"
+except (ImportError, AttributeError, SyntaxError, NotImplementedError, ValueError, MemoryError):
+    correct = correct_py   # no native emitter (CircuitPython, CPython)
+    IMPL = "python"
 
 
 def bands(d, fc_mN, angle_cdeg, m, target_mN, dt_ms):

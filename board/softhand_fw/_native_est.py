@@ -1,0 +1,118 @@
+# SPDX-License-Identifier: MIT
+"""Viper (machine-code) twins of issue 14's per-sample work (softhand_fw.estx), for ports with the native
+emitter (rp2, esp32), as softhand_fw._native for the thesis path.
+
+- ``fsr_correct(st, fm_mN, dt_ms)``: softhand_shared.fsrmodel.fsr_correct (the reference, ONE implementation
+  shared with the host's fit) in machine code, on the same array ``st`` (layout fsrmodel._FC_*);
+- ``correct(e, dt_ms, hold)``: estx.correct_py (the reference) in machine code.
+
+Imported only through ``try`` by estx.py: a port without viper refuses this module at compile time and
+the references run (CircuitPython, CPython). tests/board/vm/check__native_est.py proves each kernel
+bit-identical to its reference over many random inputs on the MicroPython VM. Same operations on the same
+values as the references, so every intermediate stays within their +-2**30 (tests/test_fw_ranges.py). Constants
+outside 0..65535 are formed at run time (ARMv6-M frozen code: softhand_shared/_native.py's docstring);
+viper's ``//`` is floor division, as Python's. Allocation-free.
+"""
+import micropython
+from micropython import const
+
+# = softhand_shared.fsrmodel._FC_* and estx._X_* (viper needs compile-time ints; check__native_est.py
+# checks they match)
+_FC_CREEP = const(0)
+_FC_HYST = const(1)
+_FC_TAU = const(2)
+_FC_ENV = const(3)
+_FC_SLOW = const(4)
+_FC_TLOAD = const(5)
+_FC_CF = const(6)
+_FC_TICK = const(7)
+_FC_PRIMED = const(8)
+_FC_SLOW_MS = const(40)
+_FC_ON_Q4 = const(3200)
+_FC_TICK_MS = const(100)
+_LOG2_1000_Q12 = const(40831)
+_X_FCQ = const(9)
+_X_FMC = const(16)
+_HOLD_SHIFT = const(3)
+
+
+@micropython.viper
+def log2_q12(x: int) -> int:
+    """fsrmodel.log2_q12 in machine code (1 <= x < 2**30)."""
+    k = 12
+    while x >= 8192:
+        x = x >> 1
+        k += 1
+    while x < 4096:
+        x = x << 1
+        k -= 1
+    f = x - 4096
+    return (k << 12) + f + ((((f * (4096 - f)) >> 12) * 1420) >> 12)
+
+
+@micropython.viper
+def fsr_correct(st, fm_mN: int, dt_ms: int) -> int:
+    """fsrmodel.fsr_correct in machine code: F_m (mN) with the FSR's creep and unloading hysteresis removed."""
+    a = ptr32(st)
+    sb = 1
+    sb = sb << 31                       # sign bit: a 64-bit port loads int32 items zero-extended
+    if int(a[_FC_PRIMED]) == 0:
+        a[_FC_SLOW] = fm_mN << 4
+        a[_FC_ENV] = fm_mN << 4
+        a[_FC_TLOAD] = 0
+        a[_FC_CF] = 4096
+        a[_FC_TICK] = 0
+        a[_FC_PRIMED] = 1
+    s = (int(a[_FC_SLOW]) ^ sb) - sb
+    s += (((fm_mN << 4) - s) * dt_ms) // _FC_SLOW_MS
+    a[_FC_SLOW] = s
+    cf = int(a[_FC_CF])                 # 4096..7616, like the other coefficients and counters: >= 0
+    if s > _FC_ON_Q4:
+        tmax = 1
+        tmax = tmax << 29               # fsrmodel._FC_TMAX_MS
+        t = int(a[_FC_TLOAD]) + dt_ms
+        if t > tmax:
+            t = tmax
+        a[_FC_TLOAD] = t
+        tick = int(a[_FC_TICK]) + dt_ms
+        if tick >= _FC_TICK_MS:
+            tick = 0
+            cf = 4096 + ((int(a[_FC_CREEP]) * (((int(log2_q12(1000 + t)) - _LOG2_1000_Q12) * 1233) >> 12)) >> 16)
+            a[_FC_CF] = cf
+        a[_FC_TICK] = tick
+    elif cf != 4096 or int(a[_FC_TLOAD]) != 0:
+        a[_FC_TLOAD] = 0
+        a[_FC_TICK] = 0
+        cf = 4096
+        a[_FC_CF] = cf
+    dc = cf - 4096
+    fh = fm_mN - (fm_mN * dc) // cf
+    sh = s - ((((s >> 4) * dc) // cf) << 4)
+    env = (int(a[_FC_ENV]) ^ sb) - sb
+    env -= (env * dt_ms) // int(a[_FC_TAU])
+    if sh > env:
+        env = sh
+    a[_FC_ENV] = env
+    h = int(a[_FC_HYST])
+    if h != 0:
+        fh -= (((env - sh) >> 4) * h) // (4096 - h)
+    return fh
+
+
+@micropython.viper
+def correct(e, dt_ms: int, hold: int):
+    """estx.correct_py in machine code: ext[X_FMC] the corrected F_m, e.fc_mN = it - F_i, low-passed if ``hold``."""
+    x = e.model.ext
+    a = ptr32(x)
+    fmc = int(fsr_correct(x, int(e.fm_mN), dt_ms))
+    a[_X_FMC] = fmc
+    fc = fmc - int(e.fi_mN)
+    if hold:
+        sb = 1
+        sb = sb << 31
+        q = (int(a[_X_FCQ]) ^ sb) - sb
+        q += ((fc << 4) - q) >> _HOLD_SHIFT
+    else:
+        q = fc << 4
+    a[_X_FCQ] = q
+    e.fc_mN = q >> 4
