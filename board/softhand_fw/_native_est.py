@@ -4,7 +4,8 @@ emitter (rp2, esp32), as softhand_fw._native for the thesis path.
 
 - ``fsr_correct(st, fm_mN, dt_ms)``: softhand_shared.fsrmodel.fsr_correct (the reference, ONE implementation
   shared with the host's fit) in machine code, on the same array ``st`` (layout fsrmodel._FC_*);
-- ``correct(e, dt_ms, hold)``: estx.correct_py (the reference) in machine code.
+- ``correct(e, dt_ms, hold)``: estx.correct_py (the reference) in machine code;
+- ``bands(d, fc_mN, angle_cdeg, m, target_mN, dt_ms)``: estx.bands_py (the reference) in machine code.
 
 Imported only through ``try`` by estx.py: a port without viper refuses this module at compile time and
 the references run (CircuitPython, CPython). tests/board/vm/check__native_est.py proves each kernel
@@ -34,6 +35,12 @@ _LOG2_1000_Q12 = const(40831)
 _X_FCQ = const(9)
 _X_FMC = const(16)
 _HOLD_SHIFT = const(3)
+_X_NBANDS = const(11)
+_X_CUSUM_K = const(12)
+_X_CUSUM_H = const(13)
+_X_CUSUM = const(14)
+_X_FIRED = const(15)
+_X_EDGES = const(31)
 
 
 @micropython.viper
@@ -116,3 +123,34 @@ def correct(e, dt_ms: int, hold: int):
         q = fc << 4
     a[_X_FCQ] = q
     e.fc_mN = q >> 4
+
+
+@micropython.viper
+def bands(d, fc_mN: int, angle_cdeg: int, m, target_mN: int, dt_ms: int) -> int:
+    """estx.bands_py in machine code: the band's threshold into d.update(), then the CUSUM; -> 1 at contact."""
+    b = ptr32(m.ext)
+    sb = 1
+    sb = sb << 31
+    n = int(b[_X_NBANDS]) + _X_EDGES - 1
+    i = _X_EDGES
+    while i < n and angle_cdeg >= (int(b[i]) ^ sb) - sb:
+        i += 1
+    if int(d.update(fc_mN, (int(b[i + 8]) ^ sb) - sb, target_mN, dt_ms)):
+        b[_X_FIRED] = 2
+        return 1
+    base = int(d.base_mN)
+    x = fc_mN - base if base > 0 else fc_mN
+    s = ((int(b[_X_CUSUM]) ^ sb) - sb) + (x - ((int(b[_X_CUSUM_K]) ^ sb) - sb)) * dt_ms
+    cap = 1
+    cap = cap << 28                     # estx._CUSUM_CAP
+    if s < 0:
+        s = 0
+    elif s > cap:
+        s = cap
+    b[_X_CUSUM] = s
+    if s > ((int(b[_X_CUSUM_H]) ^ sb) - sb) * 1000:
+        b[_X_FIRED] = 3
+        d.contact = 1
+        d.low_ms = 0
+        return 1
+    return 0

@@ -73,18 +73,20 @@ def correct_py(e, dt_ms, hold):
 
 
 try:
-    from ._native_est import correct
+    from . import _native_est as _k
     IMPL = "viper"
 except (ImportError, AttributeError, SyntaxError, NotImplementedError, ValueError, MemoryError):
-    correct = correct_py   # no native emitter (CircuitPython, CPython)
+    _k = None              # no native emitter (CircuitPython, CPython): the references run
     IMPL = "python"
+correct = _k.correct if _k is not None else correct_py
 
 
-def bands(d, fc_mN, angle_cdeg, m, target_mN, dt_ms):
+def bands_py(d, fc_mN, angle_cdeg, m, target_mN, dt_ms):
     """det 1, before contact, for contact.ContactDetector ``d``: (1) d.update() with the threshold of the
     angle band the finger is in; (2) a one-sided CUSUM S = max(0, S + (x - k) dt) above h on the same
     base-relative F_c x (from the calibration: k 3/4 of the finger's threshold, h = k * 60 ms): it fires on
-    a sustained rise below the threshold. Returns 1 once contact is established (ext[_X_FIRED] says which: 2 band, 3 CUSUM)."""
+    a sustained rise below the threshold. Returns 1 once contact is established (ext[_X_FIRED] says which: 2 band, 3 CUSUM).
+    The reference: ``bands`` is softhand_fw._native_est.bands, its machine-code twin, where the port has viper."""
     b = m.ext
     n = b[_X_NBANDS] + _X_EDGES - 1
     i = _X_EDGES
@@ -106,6 +108,9 @@ def bands(d, fc_mN, angle_cdeg, m, target_mN, dt_ms):
         d.low_ms = 0
         return 1
     return 0
+
+
+bands = _k.bands if _k is not None else bands_py
 
 
 def reset(m):

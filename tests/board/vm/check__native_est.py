@@ -1,6 +1,6 @@
 # SPDX-License-Identifier: MIT
 """_native_est.py (issue 14): the viper kernels against their references (fsrmodel.fsr_correct,
-estx.correct_py), bit-identical over many random inputs. On the VM the kernels are machine code; on CPython
+estx.correct_py, estx.bands_py), bit-identical over many random inputs. On the VM the kernels are machine code; on CPython
 (no viper) the module must refuse to import, and estx runs the reference."""
 import sys
 
@@ -27,14 +27,14 @@ def _kernels():
 
 def check_viper_only_where_the_port_has_it():
     if VIPER:
-        assert estx.IMPL == "viper" and estx.correct is _kernels().correct
+        assert estx.IMPL == "viper" and estx.correct is _kernels().correct and estx.bands is _kernels().bands
     else:
         try:
             _kernels()
             raise AssertionError("_native_est imported without viper")
         except ImportError:
             pass
-        assert estx.IMPL == "python" and estx.correct is estx.correct_py
+        assert estx.IMPL == "python" and estx.correct is estx.correct_py and estx.bands is estx.bands_py
 
 
 def check_log2_identical():
@@ -164,4 +164,58 @@ def check_constants_match_the_references():
             assert x[n] == v, (n, v, x.get(n))
         else:
             assert f[n] == v, (n, v, f.get(n))
-    assert len(k) == 16
+    assert len(k) == 22
+
+
+def _det_state(d):
+    return (d.base_mN, d.above, d.contact, d.low_ms, d.lost)
+
+
+def check_bands_identical():
+    if not VIPER:
+        return
+    from array import array
+    from softhand_fw.contact import ContactDetector
+    k = _kernels()
+    r = _Rng(2024)
+    fired = [0, 0, 0, 0]
+    for trial in range(120):
+        ms = []
+        for _ in range(2):
+            m = _M()
+            m.ext = array("i", [0] * L.X_N)
+            ms.append(m)
+        nb = 1 + r.below(8)
+        edge = r.below(3000)
+        for i in range(nb):
+            th = 100 + r.below(900)
+            for m in ms:
+                m.ext[L.X_EDGES + i] = edge if i < nb - 1 else 0x3FFFFFFF
+                m.ext[L.X_TH + i] = th
+            edge += 1 + r.below(3000)
+        kk, hh = r.below(600), (0, 1 << 20, 1 + r.below(60))[r.below(3)]
+        for m in ms:
+            m.ext[L.X_NBANDS] = nb
+            m.ext[L.X_CUSUM_K] = kk
+            m.ext[L.X_CUSUM_H] = hh
+        ds = [ContactDetector(), ContactDetector()]
+        fc = r.below(400) - 200
+        ang = r.below(12000)
+        target = 500 + r.below(5000)
+        for step in range(200):
+            fc += r.below(81) - 30
+            ang += r.below(101) - 50
+            if r.below(50) == 0:
+                fc = r.below(3000) - 500
+            dt = 1 + r.below(50)
+            want = estx.bands_py(ds[0], fc, ang, ms[0], target, dt)
+            got = k.bands(ds[1], fc, ang, ms[1], target, dt)
+            assert got == want, (trial, step, got, want)
+            assert list(ms[0].ext) == list(ms[1].ext) and _det_state(ds[0]) == _det_state(ds[1]), (trial, step, list(ms[0].ext), list(ms[1].ext), _det_state(ds[0]), _det_state(ds[1]))
+            if want:
+                fired[ms[0].ext[L.X_FIRED]] += 1
+                for d in ds:
+                    d.reset()
+                for m in ms:
+                    estx.reset(m)
+    assert fired[2] > 20 and fired[3] > 20, fired      # both detectors exercised
