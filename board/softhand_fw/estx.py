@@ -17,7 +17,17 @@ Everything lives in ONE array('i') per finger, FingerModel.ext (a 128 KB heap: n
 estx_load.apply at boot or `calib commit`: _X_* below (private: no global per name in the heap;
 estx_load.X_* is the same layout, public, tests/board/vm/check_estx_load.py proves them equal). Allocation-free.
 """
-from softhand_shared import const, fixedpoint, fsrmodel
+from softhand_shared import const, fixedpoint
+
+try:
+    from . import _native_est as _k      # the kernels: correct and bands in machine code
+    from ._native import KEEP_REFERENCES
+except (ImportError, AttributeError, SyntaxError, NotImplementedError, ValueError, MemoryError):
+    _k = None              # no native emitter (CircuitPython, CPython): the references run
+    KEEP_REFERENCES = True
+IMPL = "python" if _k is None else "viper"
+if KEEP_REFERENCES:
+    from softhand_shared import fsrmodel  # correct_py's (not loaded beside the kernels: 128 KB heap)
 
 # FingerModel.ext layout: [0:9] fsrmodel.fsr_correct's coefficients and state, then
 _X_FCQ = const(9)        # F_c through the hold low-pass, mN q4
@@ -72,12 +82,6 @@ def correct_py(e, dt_ms, hold):
     e.fc_mN = q >> 4
 
 
-try:
-    from . import _native_est as _k
-    IMPL = "viper"
-except (ImportError, AttributeError, SyntaxError, NotImplementedError, ValueError, MemoryError):
-    _k = None              # no native emitter (CircuitPython, CPython): the references run
-    IMPL = "python"
 correct = _k.correct if _k is not None else correct_py
 
 
@@ -111,6 +115,8 @@ def bands_py(d, fc_mN, angle_cdeg, m, target_mN, dt_ms):
 
 
 bands = _k.bands if _k is not None else bands_py
+if not KEEP_REFERENCES:
+    del correct_py, bands_py   # the kernels run instead: free the references' bytecode (as estimation.py)
 
 
 def reset(m):

@@ -4,6 +4,11 @@ estx.correct_py, estx.bands_py), bit-identical over many random inputs. On the V
 (no viper) the module must refuse to import, and estx runs the reference."""
 import sys
 
+try:
+    from softhand_fw import _native
+    _native.KEEP_REFERENCES = True    # before estx is imported: keep its references to compare with
+except ImportError:
+    pass
 from softhand_fw import estx, estx_load as L
 from softhand_shared import fsrmodel
 
