@@ -50,6 +50,16 @@ def cal():
     return bench_arm.calib_text()
 
 
+@pytest.fixture(scope="session")
+def cal_v2():
+    """A version-2 calibration shaped like the workflow's (test_fw_heap.v2_calibration): estx and the
+    _native_est kernels run in the step (issue 14)."""
+    import json
+    from softhand_shared import calib
+    from test_fw_heap import v2_calibration
+    return calib.dumps(v2_calibration(json.loads(bench_arm.calib_text())))
+
+
 def run(info, cal, code, timeout):
     out = qemu.run(info, bench_arm.prelude(info, cal) + code, timeout=timeout, icount_shift=None)
     return bench_arm._arm_json(out)
@@ -173,9 +183,10 @@ print("ARM " + json.dumps({"locked_steps": n, "states": rig.states()}))
 
 
 @pytest.mark.timeout(900)
-def test_whole_step_fuzz_stays_small_int(arm_fw, cal):
+@pytest.mark.parametrize("version", [1, 2])
+def test_whole_step_fuzz_stays_small_int(arm_fw, cal, cal_v2, version):
     """Any count on any channel with the largest gains and limits: no allocation, so no value past +-2**30."""
-    r = run(arm_fw, cal, FUZZ, 800)
+    r = run(arm_fw, cal if version == 1 else cal_v2, FUZZ, 800)
     print("ARM fuzz:", r)
     assert r["locked_steps"] == 3000
 
