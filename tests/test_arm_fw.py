@@ -134,8 +134,9 @@ print("ARM " + json.dumps({"locked_steps": locked, "states": [k for k in range(8
 
 
 @pytest.mark.timeout(1200)
-def test_10000_steps_allocate_nothing_on_32bit(arm_fw, cal):
-    r = run(arm_fw, cal, ALLOC.replace("%s", _alloc_phases()), 1100)
+@pytest.mark.parametrize("version", [1, 2])
+def test_10000_steps_allocate_nothing_on_32bit(arm_fw, cal, cal_v2, version):
+    r = run(arm_fw, cal if version == 1 else cal_v2, ALLOC.replace("%s", _alloc_phases()), 1100)
     print("ARM heap_lock run:", r)
     assert r["locked_steps"] >= 10000 and r["steps"] >= 10000
     assert {0, 1, 2, 3, 4, 5, 6} <= set(r["states"])

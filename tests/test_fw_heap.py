@@ -198,7 +198,8 @@ def _chunked(code):
 
 def v2_calibration(cal):
     """``cal`` as version 2 with an "est" block per finger shaped like the workflow's (tools/bench.py's
-    calibrated hands): creep, hysteresis, a degree-6 corrected F_i, 6 angle bands, CUSUM."""
+    calibrated hands): creep, hysteresis, a degree-6 corrected F_i (the finger's own F_i, zero-padded: the
+    hand's plant stays right), 6 angle bands, CUSUM."""
     from softhand_shared import calib
     c = json.loads(json.dumps(cal))
     c.pop("checksum")
@@ -207,7 +208,7 @@ def v2_calibration(cal):
         q = f["internal"]
         f["est"] = {"creep_q16": 938 + 250 * i, "hyst_q12": 404 + 150 * i, "hyst_tau_ms": 3000,
                     "internal": {"degree": 6, "center_cdeg": q["center_cdeg"], "half_cdeg": q["half_cdeg"],
-                                 "coef_q6": [41867, 161599, 132500, -5821, 57686, 27680, -53177 + i]},
+                                 "coef_q6": (q["coef_q6"] + [0] * 7)[:7]},
                     "band_cdeg": [2000, 4000, 6000, 8000, 10000], "band_mN": [150, 150, 150, 320, 370, 460],
                     "cusum_k_mN": 230, "cusum_h_mNs": 14}
     return calib.seal(c)
