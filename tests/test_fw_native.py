@@ -453,7 +453,8 @@ def test_viper_literals_load_on_armv6m():
     bad = []
     n = 0
     for path in (root / "shared/softhand_shared/_native.py", root / "board/softhand_fw/_native.py",
-                 root / "board/softhand_fw/_native_ctl.py"):
+                 root / "board/softhand_fw/_native_ctl.py",
+                 root / "board/softhand_fw/_native_est.py"):
         tree = ast.parse(path.read_text())
         consts = {}
         for node in tree.body:
