@@ -187,7 +187,13 @@ def _closed(f, st: int, dt_ms: int):
         _force(f, fc, th, dt_ms)
         return
     target = int(f.target_mN)
-    if int(f.det.update(fc, th, target, dt_ms)):
+    m = e.model
+    x = m.x
+    if int(p.det) and x is not _NONE:    # det 1 (issue 14): estx's angle bands + CUSUM
+        hit = int(x.bands(f.det, fc, e.angle_cdeg, m, target, dt_ms))
+    else:
+        hit = int(f.det.update(fc, th, target, dt_ms))
+    if hit:
         req = int(f.req_u16)
         if int(p.pi_bumpless):
             f.pi.reset_bumpless(req, target, fc)
@@ -235,7 +241,16 @@ def finger_update(f, dt_us: int) -> int:
     s = f.sense
     s.read()
     e = f.est
+    m = e.model
+    x = m.x                              # issue 14: softhand_fw.estx with a v2 calibration, else None
+    est = 0
+    if x is not _NONE:
+        est = int(f.params.est)
+        if est != int(m.ext[10]):        # estx.X_SEL: thesis (0) or corrected (1) F_i in use
+            x.select(m, est)
     e.update(s.angle_cdeg, s.fm_mN)
+    if est:
+        x.correct(e, dt_ms, int(f.status) == _STATUS_HOLDING)   # FSR creep/hysteresis inverse
     st = int(f.state)
     if st != _FAULT:
         code = int(screen(f, dt_ms))

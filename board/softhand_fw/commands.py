@@ -90,7 +90,7 @@ class Commands:
                 "target_mN": f.target_mN, "duty_u16": f.valve.out_u16, "threshold_mN": f.threshold_mN(),
                 "stiffness": STIFF_NAMES[f.stiffness], "stiff_cdeg_per_N": f.stiff_slope,
                 "fault": P.FAULT_NAMES[f.fault_code], "detector": P.DETECTOR_NAMES[
-                    (f.model.ext[15] or 1) if f.model.ext is not None and f.det.contact else f.det.contact]}
+                    (f.est.model.ext[15] or 1) if f.est.model.ext is not None and f.det.contact else f.det.contact]}
 
     # ---- commands ---------------------------------------------------------------------------------
     def dispatch(self, name, args):

@@ -111,8 +111,8 @@ class Finger:
     def approach(self, target_mN):
         self.target_mN = target_mN
         self.det.reset()
-        if self.model.x is not None:
-            self.model.x.reset(self.model)
+        if self.est.model.x is not None:
+            self.est.model.x.reset(self.est.model)
         self.det.n_samples = self.params.contact_samples
         self.limits.reset()
         self.ctl_params()
@@ -201,12 +201,12 @@ class Finger:
         s = self.sense
         s.read()
         e = self.est
-        x = self.model.x                 # issue 14: softhand_fw.estx with a v2 calibration, else None
+        x = self.est.model.x                 # issue 14: softhand_fw.estx with a v2 calibration, else None
         est = 0
         if x is not None:
             est = self.params.est
-            if est != self.model.ext[10]:     # estx.X_SEL: thesis (0) or corrected (1) F_i in use
-                x.select(self.model, est)
+            if est != self.est.model.ext[10]:     # estx.X_SEL: thesis (0) or corrected (1) F_i in use
+                x.select(self.est.model, est)
         e.update(s.angle_cdeg, s.fm_mN)
         if est:
             x.correct(e, dt_ms, self.status == protocol.STATUS_HOLDING)   # FSR creep/hysteresis inverse
@@ -265,7 +265,7 @@ class Finger:
     def _approach(self, dt_ms):
         p = self.params
         e = self.est
-        m = self.model
+        m = self.est.model
         if (m.x.bands(self.det, e.fc_mN, e.angle_cdeg, m, self.target_mN, dt_ms) if p.det and m.x is not None
                 else self.det.update(e.fc_mN, self.threshold_mN(), self.target_mN, dt_ms)):  # det 1: estx
             if self.params.pi_bumpless:
