@@ -1,11 +1,17 @@
 # SPDX-License-Identifier: MIT
-"""The whole controller runs in a 128 KB MicroPython heap (`micropython -X heapsize=128k`).
+"""The whole controller runs in a 132 KB MicroPython heap on the 64-bit VM (`micropython -X heapsize=132k`).
+
+It was 128 KB until stop 12: the viper control step (_native_ctl, issue 13) and the v2 estimator (estx,
+issue 14) together need ~1.2 KB more after boot (101,920 -> 103,168 B) and the 128 KB run then fails on a
+fragmented 1 KB request. The 32-bit figure is the board's: tests/test_arm_fw.py and tools/bench_arm.py
+(heap after boot ~21 KB, peak ~59 KB v1 / ~90 KB v2 of the frozen firmware). Getting back under 128 KB
+here is open work (DESIGN "Native code").
 
 Deployed as on a board (.mpy files in /lib, see fwplant.compile_mpy), with a few-line fake of the pins
 (no plant physics: the test plant would not be part of a real board's heap): boot with calibration
 loading, every command family (hello, status, params, set/get, tele, raw, duty, sweep, vent), a button
 grasp through the debounced button path, thousands of control steps with telemetry encoding, and the
-main loop itself with a scripted serial link, in 128 KB; a full calibration upload + commit (the largest
+main loop itself with a scripted serial link, in 132 KB; a full calibration upload + commit (the largest
 transient: schema code, JSON parse, validation, atomic file write) in 160 KB. Prints gc.mem_alloc() after
 boot and the highest value seen.
 """
@@ -16,7 +22,7 @@ import pytest
 from vmrun import run_vm
 
 pytestmark = pytest.mark.vm
-HEAP = "128k"
+HEAP = "132k"
 
 SCRIPT = r"""
 import gc, json
@@ -214,10 +220,10 @@ def v2_calibration(cal):
     return calib.seal(c)
 
 
-@pytest.mark.parametrize("heap,commit,version", [("128k", False, 1), ("160k", True, 1),
+@pytest.mark.parametrize("heap,commit,version", [("132k", False, 1), ("160k", True, 1),
                                                  ("140k", False, 2), ("160k", True, 2)])
 def test_controller_heap(tmp_path, heap, commit, version):
-    """128 KB: boot with calibration loading, every command but an upload, button grasp, control steps,
+    """132 KB: boot with calibration loading, every command but an upload, button grasp, control steps,
     the main loop. A calibration upload + commit needs the schema module (~12 KB) and the parsed text on
     top: that part is checked in 160 KB (the 64-bit VM's objects are about twice a 32-bit board's).
     Version 2 (the workflow's calibration, issue 14: estx, fsrmodel and three ext arrays resident, ~2.6 KB
