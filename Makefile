@@ -17,9 +17,10 @@ $(STAMP): requirements.txt pyproject.toml
 test: lint
 	$(PY) -m pytest -n 2 --dist loadgroup $(PYTEST_ARGS)
 
-# ruff (config: pyproject.toml [tool.ruff]); part of make test, so CI lints every submission
+# ruff check + ruff format --check (config: pyproject.toml [tool.ruff]); part of make test, so CI lints every submission
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
 
 # The edit-run loop: the tests that mirror the source (tests/board, tests/shared: each module's checks on
 # CPython and on the MicroPython VM) and the import-layer rules; no simulator, no pty: well under a minute.

@@ -30,6 +30,7 @@ def simbench_plant1(tmp_path_factory):
     if tools not in sys.path:
         sys.path.insert(0, tools)
     import bench_sim
+
     sb = bench_sim.SimBench(tmp_path_factory.mktemp("simbench1"), timeout_s=300)
     sb.calibrate(1)
     return sb

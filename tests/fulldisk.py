@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: MIT
 """A file that fails like a full disk, for recorder tests where no tmpfs can be mounted."""
+
 import errno
 import os
 

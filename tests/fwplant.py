@@ -17,16 +17,17 @@ heap_lock() test can include it.
 - FakeMachine(plant, profile): Pin, ADC, PWM, WDT, Timer (callbacks fired by FakeClock.sleep_us).
 - FakeClock: virtual ticks_us/ticks_ms (wrap 2**30), sleep_us advances the plant.
 """
+
 from softhand_shared import fixedpoint
 
 SUPPLY_PA = 80000
 TAU_P_US = 150000
 TAU_B_US = 80000
-KF = 150                  # finger bending stiffness, mN per deg of blocked bending
+KF = 150  # finger bending stiffness, mN per deg of blocked bending
 PWM_PERIOD_US = 16667
-RIGID_K = 5000            # mN per deg: a spray can
-SOFT_K = 20               # mN per deg: a woolly hat
-SUB_US = 1000             # plant integration step
+RIGID_K = 5000  # mN per deg: a spray can
+SOFT_K = 20  # mN per deg: a woolly hat
+SUB_US = 1000  # plant integration step
 
 
 class FingerPlant:
@@ -43,11 +44,11 @@ class FingerPlant:
         self.div = divider_ohm
         self.duty = 0
         self.p_Pa = 0
-        self.free_cdeg = 0     # unobstructed angle
+        self.free_cdeg = 0  # unobstructed angle
         self.angle_cdeg = 0
         self.fc_mN = 0
         self.fi_mN = 0
-        self.obj_cdeg = -1     # -1: free space
+        self.obj_cdeg = -1  # -1: free space
         self.obj_k = RIGID_K
         self.max_fc_mN = 0
         self.bend_override = -1
@@ -103,10 +104,10 @@ class Plant:
     def __init__(self, calib_obj):
         self.fingers = [FingerPlant(calib_obj["fingers"][i], calib_obj["divider_ohm"]) for i in range(3)]
         self.rng = 12345
-        self.button_level = 1     # pin level: 1 released (pull-up), 0 pressed
+        self.button_level = 1  # pin level: 1 released (pull-up), 0 pressed
         self.now_us = 0
         self.acc_us = 0
-        self.schedule = []        # [(t_us, level), ...] button edges, sorted
+        self.schedule = []  # [(t_us, level), ...] button edges, sorted
         self.sched_i = 0
 
     def noise(self, amp):
@@ -259,8 +260,8 @@ class FakeMachine:
         self.wdt_expired = 0
         self.button_pin = profile["button"]
         self.valve_pins = list(profile["valves"])
-        self.chan = {}   # native pin id -> (kind, finger)
-        self.mux_chan = [None] * 16   # mux channel -> (kind, finger)
+        self.chan = {}  # native pin id -> (kind, finger)
+        self.mux_chan = [None] * 16  # mux channel -> (kind, finger)
         for kind in ("bend", "force", "pressure"):
             chans = profile.get(kind)
             if chans:
@@ -289,6 +290,7 @@ class FakeMachine:
         self.ADC = ADC
         self.PWM = PWM
         if with_wdt:
+
             class WDT(_WDT):
                 def __init__(self, id=0, timeout=5000):
                     _WDT.__init__(self, m, timeout)
@@ -346,6 +348,7 @@ class FakeMachine:
 def test_calibration(thresholds=(300, 300, 300), preset="plastic_cup"):
     """A valid sealed calibration for the plant: the example calibration with lower thresholds."""
     from softhand_shared import calib
+
     c = calib.example_calibration()
     body = {k: v for k, v in c.items() if k != "checksum"}
     for i in range(3):
@@ -359,6 +362,7 @@ def compile_mpy(dest):
     out like a board's /lib) and return it. A board runs .mpy files: compiling the sources on the device
     needs more heap than the 128 KB the firmware must fit in (the compiler's transient peak)."""
     from pathlib import Path
+
     root = Path(__file__).resolve().parents[1]
     dest = Path(dest)
     jobs = [(root / "tests" / "fwplant.py", dest / "fwplant.mpy")]
@@ -376,10 +380,12 @@ def mpy_cross(src, out):
     import subprocess
     import sys
     from pathlib import Path
+
     cross = str(Path(sys.executable).with_name("mpy-cross"))
     name = Path(src).parent.name + "/" + Path(src).name
-    subprocess.run([cross, "-march=x64", "-s", name, "-o", str(out), str(src)], check=True, timeout=60,
-                   capture_output=True)
+    subprocess.run(
+        [cross, "-march=x64", "-s", name, "-o", str(out), str(src)], check=True, timeout=60, capture_output=True
+    )
 
 
 class Rig:
@@ -393,6 +399,7 @@ class Rig:
     def __init__(self, calib_path, profile="pico", calib_obj=None, with_wdt=False):
         import json
         from softhand_fw import app, profiles
+
         if calib_obj is None:
             try:
                 with open(calib_path) as f:
@@ -424,6 +431,7 @@ class Rig:
 
     def events(self):
         import json
+
         return [json.loads(e[3:]) for e in self.ctl.drain_events()]
 
     def duties(self):
@@ -443,6 +451,14 @@ class Rig:
 
 
 # Plant sensor parameters when the board has no (valid) calibration: the thesis-like example values.
-PLANT_DEFAULT = {"divider_ohm": 47000, "fingers": [
-    {"bend": {"r0_ohm": 30000, "r90_ohm": 70000}, "fsr": {"mN_per_uS_q8": 3200, "offset_uS": 0},
-     "internal": {"degree": 1, "center_cdeg": 6000, "half_cdeg": 7000, "coef_q6": [64000, 64000]}}] * 3}
+PLANT_DEFAULT = {
+    "divider_ohm": 47000,
+    "fingers": [
+        {
+            "bend": {"r0_ohm": 30000, "r90_ohm": 70000},
+            "fsr": {"mN_per_uS_q8": 3200, "offset_uS": 0},
+            "internal": {"degree": 1, "center_cdeg": 6000, "half_cdeg": 7000, "coef_q6": [64000, 64000]},
+        }
+    ]
+    * 3,
+}

@@ -9,9 +9,10 @@ written at the end, the plant's peak chamber pressure and contact force after in
 Fault kinds: open/short/stuck (bend, force, press channel of one finger), noise (a 0.5 s burst of
 +-NOISE_LSB16 counts on a channel), leak, stuck_open, stuck_closed (one finger's valve).
 """
+
 import fwplant
 
-NOISE_LSB16 = 20000          # 16-bit counts: the sim's 300-LSB 12-bit burst is ~4800 counts rms
+NOISE_LSB16 = 20000  # 16-bit counts: the sim's 300-LSB 12-bit burst is ~4800 counts rms
 
 
 class FaultPlant:
@@ -32,7 +33,7 @@ class FaultPlant:
             fp.duty = 0
         self.orig(dt_us)
         fp.duty = d
-        if self.kind == "leak":       # chamber vents through a hole: time constant 50 ms (as the sim's leak)
+        if self.kind == "leak":  # chamber vents through a hole: time constant 50 ms (as the sim's leak)
             fp.p_Pa -= fp.p_Pa * dt_us // 50000
 
 
@@ -72,12 +73,13 @@ def run_case(case, cal_path):
                 c += r.plant.noise(NOISE_LSB16)
                 c = 0 if c < 0 else (65535 if c > 65535 else c)
             return c
+
         m.read_channel = noisy
         _track_kind(m)
         noise[0] = 1
     elif kind != "none":
         FaultPlant(pf, kind)
-    if phase == "grasp":      # the fault is there when a grasp starts (t counts from the grasp command)
+    if phase == "grasp":  # the fault is there when a grasp starts (t counts from the grasp command)
         assert r.cmd("grasp plastic_cup").startswith("OK")
     t = 0
     det = -1
@@ -97,14 +99,24 @@ def run_case(case, cal_path):
                 peak_fc = f.fc_mN
         if det < 0 and h.fault_code:
             det = t
-            limit = t         # 500 ms more after the trip
+            limit = t  # 500 ms more after the trip
     evs = [e for e in r.events() if e.get("ev") == "fault"]
     from softhand_shared import protocol as P
     from softhand_fw.limits import CH_NAMES
-    return {"case": case, "detect_ms": det, "code": P.FAULT_NAMES[h.fault_code], "finger": h.fault_finger,
-            "channel": CH_NAMES[h.fault_channel], "events": evs, "duties": r.duties(),
-            "states": [f.state for f in h.fingers], "peak_kPa": peak_p // 1000, "peak_fc_mN": peak_fc,
-            "status": r.cmd("status")[:9]}
+
+    return {
+        "case": case,
+        "detect_ms": det,
+        "code": P.FAULT_NAMES[h.fault_code],
+        "finger": h.fault_finger,
+        "channel": CH_NAMES[h.fault_channel],
+        "events": evs,
+        "duties": r.duties(),
+        "states": [f.state for f in h.fingers],
+        "peak_kPa": peak_p // 1000,
+        "peak_fc_mN": peak_fc,
+        "status": r.cmd("status")[:9],
+    }
 
 
 def _track_kind(m):
@@ -124,4 +136,5 @@ def _track_kind(m):
         else:
             m.last_kind = m.chan.get(pin_id)
         return orig(pin_id)
+
     m.read_channel = rd

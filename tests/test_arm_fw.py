@@ -19,6 +19,7 @@ a checkout or the tarball, default ../shared/vendor/). The build is made once pe
 the checkout, tools/arm/build.py default_out(), so a fresh clone re-freezes and links only); the group runs on one xdist worker. QEMU runs without -icount here (faster;
 no test judges time).
 """
+
 import sys
 from pathlib import Path
 
@@ -57,6 +58,7 @@ def cal_v2():
     import json
     from softhand_shared import calib
     from test_fw_heap import v2_calibration
+
     return calib.dumps(v2_calibration(json.loads(bench_arm.calib_text())))
 
 
@@ -68,7 +70,10 @@ def run(info, cal, code, timeout):
 @pytest.mark.timeout(300)
 def test_small_int_end_is_a_heap_int(arm_fw, cal):
     """The detector itself: on this build 2**30 - 1 is a small int, 2**30 allocates (MemoryError locked)."""
-    r = run(arm_fw, cal, r"""
+    r = run(
+        arm_fw,
+        cal,
+        r"""
 import sys
 res = {}
 a = 1 << 29
@@ -87,22 +92,33 @@ res["past_max"] = under_lock(lambda: a + a)
 res["past_min"] = under_lock(lambda: -a - a - 1)
 res["maxsize"] = sys.maxsize
 print("ARM " + json.dumps(res))
-""", 120)
+""",
+        120,
+    )
     print("ARM small ints:", r)
-    assert r == {"max_small": "ok", "min_small": "ok", "past_max": "MemoryError", "past_min": "MemoryError",
-                 "maxsize": 2**31 - 1}
+    assert r == {
+        "max_small": "ok",
+        "min_small": "ok",
+        "past_max": "MemoryError",
+        "past_min": "MemoryError",
+        "maxsize": 2**31 - 1,
+    }
 
 
 def _alloc_phases():
     """test_fw_alloc's scenario (its phases, object changes, fault and button schedule), shared so the
     two VMs run the same one; here phase() locks the firmware only (see armbench.locked_steps)."""
     import test_fw_alloc
+
     src = test_fw_alloc.SCRIPT
     a = src.index('phase(b"grasp plastic_cup"')
     b = src.index("phase(None, 2000)", a) + len("phase(None, 2000)")
     # test_fw_alloc's SCRIPT is %-formatted there ("%%d" stands for "%d"); here it is pasted in as it is
-    return ("for f in plant.fingers:\n    f.obj_cdeg = 3000\n" + src[a:b].replace("clk.us", "rig.clk.us")
-            .replace("%%", "%") + "\n")
+    return (
+        "for f in plant.fingers:\n    f.obj_cdeg = 3000\n"
+        + src[a:b].replace("clk.us", "rig.clk.us").replace("%%", "%")
+        + "\n"
+    )
 
 
 ALLOC = r"""
@@ -141,8 +157,8 @@ def test_10000_steps_allocate_nothing_on_32bit(arm_fw, cal, cal_v2, version):
     assert r["locked_steps"] >= 10000 and r["steps"] >= 10000
     assert {0, 1, 2, 3, 4, 5, 6} <= set(r["states"])
     assert {1, 2, 3, 4, 6} <= set(r["statuses"])
-    assert r["presses"] == 2          # the bouncy press counted once, plus the long press
-    assert r["preset"] == 1           # long press advanced plastic_cup -> paper_cup
+    assert r["presses"] == 2  # the bouncy press counted once, plus the long press
+    assert r["preset"] == 1  # long press advanced plastic_cup -> paper_cup
 
 
 FUZZ = r"""
@@ -195,8 +211,10 @@ def test_whole_step_fuzz_stays_small_int(arm_fw, cal, cal_v2, version):
 @pytest.mark.timeout(600)
 def test_heap_after_boot_and_peak_with_calibration_commit(arm_fw, cal):
     r = bench_arm.run_mem(arm_fw, cal, warm=400, timeout=500, icount_shift=None)
-    print("ARM heap (bytes above the test plant): boot %d, peak %d at %s, before upload %d, free %d" % (
-        r["boot_bytes"], r["peak_bytes"], r["peak_what"], r["peak_run_bytes"], r["free_bytes"]))
+    print(
+        "ARM heap (bytes above the test plant): boot %d, peak %d at %s, before upload %d, free %d"
+        % (r["boot_bytes"], r["peak_bytes"], r["peak_what"], r["peak_run_bytes"], r["free_bytes"])
+    )
     assert r["commit"].startswith("OK calib"), r
     assert r["calib_source"] == "main"
     assert {"calib.json", "calib.json.bak", "calib.json.good"} <= set(r["files"])
@@ -228,10 +246,10 @@ def test_closed_loop_grasp_on_32bit(arm_fw, cal):
     r = run(arm_fw, cal, GRASP, 500)
     print("ARM grasp:", r)
     assert r["reply"] == "OK"
-    assert r["states"] == [2, 2, 2]                    # FORCE: contact detected on every finger
-    assert r["statuses"][:2] == [3, 3]                 # HOLDING
+    assert r["states"] == [2, 2, 2]  # FORCE: contact detected on every finger
+    assert r["statuses"][:2] == [3, 3]  # HOLDING
     for tgt, fc in zip(r["targets"], r["true_fc"]):
-        assert abs(fc - tgt) <= 0.2 * tgt, r           # the plant's true force near the target
+        assert abs(fc - tgt) <= 0.2 * tgt, r  # the plant's true force near the target
     assert r["after_release"] == [0, 0, 0] and r["duties"] == [0, 0, 0]
 
 
@@ -250,9 +268,15 @@ def test_board_manifest_freezes_every_firmware_module(arm_fw):
         import manifestfile
     finally:
         sys.path.pop(0)
-    m = manifestfile.ManifestFile(manifestfile.MODE_FREEZE, {"MPY_DIR": arm_fw["mp_tree"],
-                                                            "PORT_DIR": arm_fw["mp_tree"] + "/ports/qemu",
-                                                            "BOARD_DIR": "", "MPY_LIB_DIR": ""})
+    m = manifestfile.ManifestFile(
+        manifestfile.MODE_FREEZE,
+        {
+            "MPY_DIR": arm_fw["mp_tree"],
+            "PORT_DIR": arm_fw["mp_tree"] + "/ports/qemu",
+            "BOARD_DIR": "",
+            "MPY_LIB_DIR": "",
+        },
+    )
     m.execute(str(ROOT / "board" / "manifest.py"))
     frozen = {r.target_path for r in m.files()}
     want = {"softhand_fw/" + p.name for p in (ROOT / "board" / "softhand_fw").glob("*.py")}
@@ -264,6 +288,7 @@ def test_board_manifest_freezes_every_firmware_module(arm_fw):
 def test_build_cache_key_follows_frozen_sources(arm_fw, tmp_path):
     """Same sources -> same build (reused); one changed frozen byte -> a different key (a rebuild)."""
     import shutil
+
     assert arm_build.build()["key"] == arm_fw["key"]
     src_id = arm_fw["src_id"]
     for d in ("board", "shared"):
@@ -272,7 +297,7 @@ def test_build_cache_key_follows_frozen_sources(arm_fw, tmp_path):
     p = tmp_path / "board" / "softhand_fw" / "pi.py"
     p.write_text(p.read_text() + "\n# changed\n")
     k1 = arm_build.cache_keys(tmp_path, src_id)
-    assert k1[0] == k0[0] and k1[1] != k0[1]        # same objects, new firmware
+    assert k1[0] == k0[0] and k1[1] != k0[1]  # same objects, new firmware
 
 
 @pytest.mark.timeout(600)
@@ -281,7 +306,7 @@ def test_bench_arm_runs_at_quick_size(arm_fw):
     fig, md = bench_arm.measure(quick=True, overrun_seconds=1.0, log=print)
     print(md)
     c = fig["cost"]
-    assert 2 * 1000 > c["instr_per_tick"] > 500          # QEMU's clock: measured, not assumed
+    assert 2 * 1000 > c["instr_per_tick"] > 500  # QEMU's clock: measured, not assumed
     ins = c["instr"]
     assert 0 < ins["sensing"] and 0 < ins["estimation"] and 0 < ins["control"] and 0 < ins["encode"]
     assert ins["step"] < ins["total"]

@@ -4,6 +4,7 @@ one calibration, one small run of every thesis protocol, 2 s of telemetry, and t
 the accuracy section. Sizes are the smallest that exercise each code path; figures are not judged here
 (BENCHMARKS.md does that), only that each measurement produced the quantity it reports.
 """
+
 import math
 import sys
 from pathlib import Path
@@ -32,6 +33,7 @@ def _num(v):
 
 def test_calibration_and_accuracy(sb):
     import bench_acc
+
     ci = sb.cal_info[1]
     assert ci["source"] == "workflow" and ci["rows"] > 100
     # the hand's own FSR gain was measured (not the nominal constant) and compared with the plant's truth
@@ -48,7 +50,7 @@ def test_calibration_and_accuracy(sb):
 def test_contact_and_free_space(sb):
     cd = B.contact_detection(sb, [(1, 2)], dur=8.0)
     assert [r["finger"] for r in cd] == [1, 2, 3]
-    assert any(r["detect_s"] is not None for r in cd)        # the can is in reach: contact is seen
+    assert any(r["detect_s"] is not None for r in cd)  # the can is in reach: contact is seen
     fs = B.free_space(sb, [(1, 101)], 1, method=[])
     assert fs[0]["attempts"] == 1 and len(fs[0]["false"]) == 3
     assert fs[0]["virtual_s"] >= 12.0
@@ -82,8 +84,11 @@ def test_method_parameters_are_applied_and_an_unknown_key_fails_loudly(sb):
         sb.run(B._base(1, 5, {"kind": "none"}, 1.0, []), method=[("no_such_param", 1)])
     with pytest.raises(ValueError):
         B.parse_methods("thesis,ctl")
-    assert B.parse_methods("thesis,ctl=1+est=2") == [("thesis", B.METHODS["thesis"]), ("ctl=1+est=2", [("ctl", 1), ("est", 2)])]
-    assert dict(B.METHODS["thesis"]) == {"ctl": 0, "est": 0, "det": 0}     # all thesis (issue 14)
+    assert B.parse_methods("thesis,ctl=1+est=2") == [
+        ("thesis", B.METHODS["thesis"]),
+        ("ctl=1+est=2", [("ctl", 1), ("est", 2)]),
+    ]
+    assert dict(B.METHODS["thesis"]) == {"ctl": 0, "est": 0, "det": 0}  # all thesis (issue 14)
 
 
 def test_seed_plan_is_reproducible_and_changes_with_the_master_seed():
@@ -96,24 +101,43 @@ def test_seed_plan_is_reproducible_and_changes_with_the_master_seed():
 
 def test_report_writer_and_telemetry(tmp_path):
     import bench
+
     out = tmp_path / "B.md"
     js = tmp_path / "B.json"
     # --calibration auto (the headless nominal-constant sweep): the workflow itself is the sb fixture's, and
     # this keeps a second real-time calibration out of the test suite's time
-    assert bench.main(["--quick", "--only", "telemetry", "--tele-seconds", "1", "--out", str(out), "--json", str(js),
-                       "--calibration", "auto", "--workdir", str(tmp_path / "w")]) == 0
+    assert (
+        bench.main(
+            [
+                "--quick",
+                "--only",
+                "telemetry",
+                "--tele-seconds",
+                "1",
+                "--out",
+                str(out),
+                "--json",
+                str(js),
+                "--calibration",
+                "auto",
+                "--workdir",
+                str(tmp_path / "w"),
+            ]
+        )
+        == 0
+    )
     text = out.read_text()
     assert "## 4. Telemetry throughput" in text and "## Targets" in text and "Quick mode" in text
-    assert "not measured" in text          # sections not run are marked so in the targets table
+    assert "not measured" in text  # sections not run are marked so in the targets table
     import json
+
     data = json.loads(js.read_text())
     assert data["meta"]["master_seed"] == 1 and data["meta"]["commit"] and data["meta"]["plant_seeds"] == [1]
     assert data["meta"]["calibration"] == "auto"
     rows = data["results"]["telemetry"]["rows"]
     assert [r["requested_hz"] for r in rows] == [100, 1000] and all(r["records"] > 0 for r in rows)
     # measured while the hand holds the can, with the firmware's own dropped records counted
-    assert all(r["all_holding"] and r["longest_record_bytes"] > 100 and r["fw_tele_dropped"] is not None
-               for r in rows)
+    assert all(r["all_holding"] and r["longest_record_bytes"] > 100 and r["fw_tele_dropped"] is not None for r in rows)
 
 
 def test_auto_section_quick(sb):
@@ -122,14 +146,20 @@ def test_auto_section_quick(sb):
     import types
 
     import bench_auto
-    ctx = types.SimpleNamespace(quick=True, args=types.SimpleNamespace(jobs=2), results={"targets": {}},
-                                simbench=lambda: sb, plant_seeds=lambda: [1])
+
+    ctx = types.SimpleNamespace(
+        quick=True,
+        args=types.SimpleNamespace(jobs=2),
+        results={"targets": {}},
+        simbench=lambda: sb,
+        plant_seeds=lambda: [1],
+    )
     md = bench_auto.section(ctx)
     rows = ctx.results["auto"]
     assert len(rows) == len(bench_auto.KINDS) + 1
     none = [g for g in rows if g["kind"] == "none"][0]
     assert none["class"] == "none" and none["outcome"] == "no_object"
-    assert all(g["class"] != "no event" for g in rows)          # every press gave its EV object line
+    assert all(g["class"] != "no event" for g in rows)  # every press gave its EV object line
     assert set(ctx.results["targets"]) == {"auto_grasp", "auto_classify", "auto_guard"}
     assert "confusion table" in md and "| egg (want rigid) |" in md
     print(md)

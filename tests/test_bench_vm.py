@@ -5,6 +5,7 @@ What is checked is that each measurement produced what it claims to measure (a s
 a positive instruction difference), not how good the figures are: BENCHMARKS.md judges those.
 The calibration is the test suite's own (fwplant.test_calibration); the plant is the simulator's.
 """
+
 import json
 import sys
 from pathlib import Path
@@ -23,6 +24,7 @@ pytestmark = [pytest.mark.vm, pytest.mark.timeout(240)]
 def cal(tmp_path_factory):
     import fwplant
     from softhand_shared import calib
+
     p = tmp_path_factory.mktemp("benchcal") / "calib.json"
     p.write_text(calib.dumps(fwplant.test_calibration()))
     return p
@@ -33,7 +35,7 @@ def test_live_alloc_both_implementations(cal, tmp_path):
     fx, fl = live["fixed"], live["float"]
     assert fx["steps"] == fl["steps"] == 40
     assert fx["heap_locked_steps"] + (1 if fx["heap_lock_error"] else 0) >= 1
-    assert fl["heap_locked_steps"] == 0                  # the float baseline is never run locked
+    assert fl["heap_locked_steps"] == 0  # the float baseline is never run locked
     # the instrument sees allocation when there is some: floats are heap objects on MicroPython
     assert fl["bytes_total"] > 0
     assert len(fx["codes"]) == 10 and all(isinstance(c, int) for c in fx["codes"])
@@ -51,8 +53,9 @@ def test_cost_task_runs_every_stage_plain_vm(cal, tmp_path):
 
 def test_callgrind_difference(cal, tmp_path):
     live = {"codes": [2000, 1960, 1960, 3600, 3700, 3700, 600, 690, 740, 0], "ns": 12345}
-    cg = V.callgrind_costs(cal, live, tmp_path / "cg", n=20, jobs=2, timeout=200,
-                           stages_fixed=("empty", "total"), stages_float=())
+    cg = V.callgrind_costs(
+        cal, live, tmp_path / "cg", n=20, jobs=2, timeout=200, stages_fixed=("empty", "total"), stages_float=()
+    )
     assert cg["n"] == 20
     # the empty loop costs a few instructions per iteration; its difference is within run-to-run noise
     # (a few thousand instructions: the step reads the clock), so it is only bounded here
@@ -60,7 +63,9 @@ def test_callgrind_difference(cal, tmp_path):
     assert abs(cg["empty_per_iter"]) < 0.02 * cg["fixed"]["total"]
     assert cg["fixed"]["total"] > 50000
     assert set(cg["states"]) == {"fixed/empty", "fixed/total"}
-    assert len(cg["states"]["fixed/total"]) == 3    # (these synthetic codes end in FAULT; make bench's live codes in FORCE)
+    assert (
+        len(cg["states"]["fixed/total"]) == 3
+    )  # (these synthetic codes end in FAULT; make bench's live codes in FORCE)
 
 
 def test_mem_task(cal, tmp_path):

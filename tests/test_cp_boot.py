@@ -5,6 +5,7 @@ boot.py drives every valve pin low and leaves CIRCUITPY read-only to code unless
 ``softhand_rw`` flag file, then remounts it writable for code. code.py starts the controller, except
 when the button is held at start (safe boot: nothing driven, the REPL free).
 """
+
 import json
 from pathlib import Path
 
@@ -68,8 +69,12 @@ def _drive(tmp_path, flag=False):
 
 
 def _run(d, button=1):
-    out = run_vm(SCRIPT % {"flash": str(d), "cpfake": str(CPFAKE), "button": button},
-                 path=[CPFAKE, ROOT / "tests"], heapsize="1m", timeout=60)
+    out = run_vm(
+        SCRIPT % {"flash": str(d), "cpfake": str(CPFAKE), "button": button},
+        path=[CPFAKE, ROOT / "tests"],
+        heapsize="1m",
+        timeout=60,
+    )
     return json.loads(out.strip().splitlines()[-1])
 
 

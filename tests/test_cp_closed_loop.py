@@ -9,6 +9,7 @@ The CircuitPython run also crosses supervisor.ticks_ms()'s 2**29 wrap, stores a 
 the protocol in nvm while the drive is read-only, takes over a newer calib.json from the host, gets a
 button press through keypad and feeds microcontroller.watchdog from the polled Timer.
 """
+
 import json
 from pathlib import Path
 
@@ -52,15 +53,20 @@ def scenario(r, R):
     R["states_after_release"] = [f.state for f in r.ctl.hand.fingers]
 """
 
-MACHINE_RUN = SCENARIO + r"""
+MACHINE_RUN = (
+    SCENARIO
+    + r"""
 import json, fwplant
 R = {"backend": "machine"}
 r = fwplant.Rig(%(cal)r)
 scenario(r, R)
 print(json.dumps(R))
 """
+)
 
-CP_RUN = SCENARIO + r"""
+CP_RUN = (
+    SCENARIO
+    + r"""
 import json, os, fwplant, cprig, _cpworld as W
 from softhand_fw import profiles as _p
 PROF = _p.PROFILES["pico"]
@@ -218,6 +224,7 @@ E["mux"] = r7.ctl.board.mux is not None
 R["esp32s3"] = E
 print(json.dumps(R))
 """
+)
 
 
 def _last_json(out):
@@ -227,6 +234,7 @@ def _last_json(out):
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
     import fwplant
+
     d = tmp_path_factory.mktemp("cp")
     cal = fwplant.test_calibration()
     good = calib.dumps(cal)
@@ -235,19 +243,30 @@ def runs(tmp_path_factory):
     drive.mkdir()
     (drive / "boot_out.txt").write_text("Adafruit CircuitPython (fake) on a Raspberry Pi Pico\n")
     circuitpy.deploy_circuitpy(drive, profile="pico", calib=cal)
-    m = _last_json(run_vm(MACHINE_RUN % {"cal": str(d / "calib.json")}, path=[ROOT / "tests"],
-                          heapsize="512k", timeout=120))
-    c = _last_json(run_vm(CP_RUN % {"flash": str(drive), "cpfake": str(CPFAKE)},
-                          path=[CPFAKE, ROOT / "tests"], heapsize="1m", timeout=120))
+    m = _last_json(
+        run_vm(MACHINE_RUN % {"cal": str(d / "calib.json")}, path=[ROOT / "tests"], heapsize="512k", timeout=120)
+    )
+    c = _last_json(
+        run_vm(
+            CP_RUN % {"flash": str(drive), "cpfake": str(CPFAKE)},
+            path=[CPFAKE, ROOT / "tests"],
+            heapsize="1m",
+            timeout=120,
+        )
+    )
     print(json.dumps({"machine": m, "circuitpy": c}, indent=1))
     return m, c
 
 
 def test_circuitpython_backend_is_the_one_running(runs):
     _, c = runs
-    assert c["classes"] == ["Board@softhand_fw.hal", "Clock@softhand_fw.hal_circuitpy",
-                            "Valve@softhand_fw.hal_circuitpy", "Button@softhand_fw.hal_circuitpy"]
-    assert c["pwm"] == [[60, 10], [60, 11], [60, 12]]      # pwmio.PWMOut at 60 Hz on the profile's pins
+    assert c["classes"] == [
+        "Board@softhand_fw.hal",
+        "Clock@softhand_fw.hal_circuitpy",
+        "Valve@softhand_fw.hal_circuitpy",
+        "Button@softhand_fw.hal_circuitpy",
+    ]
+    assert c["pwm"] == [[60, 10], [60, 11], [60, 12]]  # pwmio.PWMOut at 60 Hz on the profile's pins
     assert c["calib_source"] == "file"
 
 
@@ -256,7 +275,7 @@ def test_closed_loop_grasp_holds_the_preset(runs, backend):
     r = runs[backend]
     assert r["grasp"].startswith("OK grasp")
     assert r["fault"] == 0
-    assert r["states"] == [2, 2, 2] and r["statuses"] == [3, 3, 3]      # FORCE, HOLDING
+    assert r["states"] == [2, 2, 2] and r["statuses"] == [3, 3, 3]  # FORCE, HOLDING
     for i, target in enumerate((500, 500, 1000)):
         assert abs(r["fc_mN"][i] - target) < 150, (i, r["fc_mN"])
         assert r["rmse_mN"][i] < 150, r["rmse_mN"]
@@ -346,17 +365,17 @@ def test_control_step_allocates_nothing(runs):
     _, c = runs
     assert c["locked_grasp"].startswith("OK grasp")
     assert c["locked"]["memerr"] == 0 and c["locked"]["steps"] == 2400, c["locked"]
-    assert c["locked"]["states"] == [2, 2, 2], c["locked"]          # it got as far as holding
+    assert c["locked"]["states"] == [2, 2, 2], c["locked"]  # it got as far as holding
 
 
 def test_calibration_store_on_a_read_only_drive(runs):
     _, c = runs
-    assert c["readonly"] == 30                                   # EROFS, as CircuitPython says
+    assert c["readonly"] == 30  # EROFS, as CircuitPython says
     assert c["cal_begin"].startswith("OK calib") and c["cal_commit"].startswith("OK calib"), c["cal_commit"]
     assert c["file_unchanged"]
     assert c["after_reset"] == ["nvm", "sent over serial"]
     assert c["after_host_write"] == ["file", "copied by the host"]
-    assert c["next_boot"] == ["nvm", "copied by the host"]        # taken over into nvm, not re-imported
+    assert c["next_boot"] == ["nvm", "copied by the host"]  # taken over into nvm, not re-imported
     assert c["after_nvm_loss"] == ["file", "copied by the host"]
     assert c["rw_commit"] == "OK calib " and c["rw_file"] == "written by the board"
     assert c["rw_next_boot"] == ["nvm", "written by the board"]
@@ -372,5 +391,5 @@ def test_watchdog_fed_while_alive_and_not_when_stalled(runs):
     _, c = runs
     mode, timeout_s, fed, expired = c["wdt_alive"]
     assert mode == "RESET" and timeout_s == 2.0 and fed and not expired
-    assert c["wdt_memerr"] == 0          # timer poll + feed inside the step allocate nothing
+    assert c["wdt_memerr"] == 0  # timer poll + feed inside the step allocate nothing
     assert c["wdt_stalled"] == [True, True]

@@ -6,6 +6,7 @@ must land in CircuitPython's layout (code.py, boot.py, lib/...) byte for byte, s
 an unchanged firmware must not be rewritten (each write restarts the board and wears its flash), and a
 calibration the shared validator refuses must never reach the drive.
 """
+
 import json
 import subprocess
 import sys
@@ -28,8 +29,9 @@ def _drive(tmp_path):
 
 
 def _softhand(*args, timeout=60):
-    return subprocess.run([sys.executable, "-m", "softhand", *args], capture_output=True, text=True,
-                          timeout=timeout, cwd=ROOT)
+    return subprocess.run(
+        [sys.executable, "-m", "softhand", *args], capture_output=True, text=True, timeout=timeout, cwd=ROOT
+    )
 
 
 def test_deploy_lays_out_circuitpython_files(tmp_path):
@@ -38,7 +40,10 @@ def test_deploy_lays_out_circuitpython_files(tmp_path):
     assert (d / "code.py").read_bytes() == (ROOT / "board" / "code.py").read_bytes()
     assert (d / "boot.py").read_bytes() == (ROOT / "board" / "boot_circuitpy.py").read_bytes()
     assert (d / "softhand_profile").read_text() == "pico\n"
-    for pkg, src in (("softhand_fw", ROOT / "board" / "softhand_fw"), ("softhand_shared", ROOT / "shared" / "softhand_shared")):
+    for pkg, src in (
+        ("softhand_fw", ROOT / "board" / "softhand_fw"),
+        ("softhand_shared", ROOT / "shared" / "softhand_shared"),
+    ):
         names = sorted(p.name for p in src.glob("*.py"))
         assert names, pkg
         assert sorted(p.name for p in (d / "lib" / pkg).iterdir()) == names
@@ -55,10 +60,10 @@ def test_deploy_lays_out_circuitpython_files(tmp_path):
 def test_redeploy_writes_only_changes_and_removes_stale(tmp_path):
     d = _drive(tmp_path)
     circuitpy.deploy_circuitpy(d)
-    assert circuitpy.deploy_circuitpy(d) == []          # nothing changed: nothing rewritten
+    assert circuitpy.deploy_circuitpy(d) == []  # nothing changed: nothing rewritten
     stale = d / "lib" / "softhand_fw" / "old_module.py"
     stale.write_text("x = 1\n")
-    shadow = d / "lib" / "softhand_fw" / "app.mpy"        # a .mpy twin would be imported instead
+    shadow = d / "lib" / "softhand_fw" / "app.mpy"  # a .mpy twin would be imported instead
     shadow.write_bytes(b"M\x06")
     (d / "lib" / "softhand_fw" / "pi.py").write_text("# damaged\n")
     written = circuitpy.deploy_circuitpy(d)
@@ -89,7 +94,7 @@ def test_boot_out_checks_version_and_chip(tmp_path):
     (d / "boot_out.txt").write_text("Adafruit CircuitPython 6.3.0 on 2021-06-01; Raspberry Pi Pico with rp2040\n")
     with pytest.raises(circuitpy.DeployError, match="7.0 or newer"):
         circuitpy.deploy_circuitpy(d)
-    assert circuitpy.deploy_circuitpy(d, force=True)          # --force copies anyway
+    assert circuitpy.deploy_circuitpy(d, force=True)  # --force copies anyway
 
 
 def test_flash_calibration_valid_and_invalid(tmp_path):

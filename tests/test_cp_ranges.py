@@ -7,6 +7,7 @@ recompiled on CPython with every binary/unary operation, augmented assignment an
 through a check of its integer operands and result, then Clock is driven across supervisor.ticks_ms()'s
 2**29 wrap and MicroPython's 2**30 tick period, with sleeps and a polled timer.
 """
+
 import ast
 import operator
 from pathlib import Path
@@ -15,10 +16,20 @@ ROOT = Path(__file__).resolve().parents[1]
 SRC = ROOT / "board" / "softhand_fw" / "hal_circuitpy.py"
 LIMIT = 1 << 30
 
-_OPS = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul, ast.FloorDiv: operator.floordiv,
-        ast.Mod: operator.mod, ast.LShift: operator.lshift, ast.RShift: operator.rshift,
-        ast.BitAnd: operator.and_, ast.BitOr: operator.or_, ast.BitXor: operator.xor, ast.Div: operator.truediv,
-        ast.Pow: operator.pow}
+_OPS = {
+    ast.Add: operator.add,
+    ast.Sub: operator.sub,
+    ast.Mult: operator.mul,
+    ast.FloorDiv: operator.floordiv,
+    ast.Mod: operator.mod,
+    ast.LShift: operator.lshift,
+    ast.RShift: operator.rshift,
+    ast.BitAnd: operator.and_,
+    ast.BitOr: operator.or_,
+    ast.BitXor: operator.xor,
+    ast.Div: operator.truediv,
+    ast.Pow: operator.pow,
+}
 _BY_NAME = {k.__name__: f for k, f in _OPS.items()}
 
 
@@ -46,13 +57,20 @@ class Checker:
 
 class _Instrument(ast.NodeTransformer):
     def _call(self, name, args, node):
-        return ast.copy_location(ast.Call(func=ast.Attribute(value=ast.Name("_CHK", ast.Load()), attr=name,
-                                                             ctx=ast.Load()), args=args, keywords=[]), node)
+        return ast.copy_location(
+            ast.Call(
+                func=ast.Attribute(value=ast.Name("_CHK", ast.Load()), attr=name, ctx=ast.Load()),
+                args=args,
+                keywords=[],
+            ),
+            node,
+        )
 
     def visit_BinOp(self, node):
         self.generic_visit(node)
-        return self._call("bin", [ast.Constant(type(node.op).__name__), node.left, node.right,
-                                  ast.Constant(node.lineno)], node)
+        return self._call(
+            "bin", [ast.Constant(type(node.op).__name__), node.left, node.right, ast.Constant(node.lineno)], node
+        )
 
     def visit_UnaryOp(self, node):
         self.generic_visit(node)
@@ -69,8 +87,9 @@ class _Instrument(ast.NodeTransformer):
     def visit_AugAssign(self, node):
         self.generic_visit(node)
         load = ast.parse(ast.unparse(node.target), mode="eval").body
-        value = self._call("bin", [ast.Constant(type(node.op).__name__), load, node.value,
-                                   ast.Constant(node.lineno)], node)
+        value = self._call(
+            "bin", [ast.Constant(type(node.op).__name__), load, node.value, ast.Constant(node.lineno)], node
+        )
         return ast.copy_location(ast.Assign(targets=[node.target], value=value), node)
 
 
@@ -110,7 +129,7 @@ class _Time:
 
 def test_tick_arithmetic_never_leaves_small_ints():
     ns, chk = _load()
-    assert chk.bad == [], chk.bad        # module level (constants) included
+    assert chk.bad == [], chk.bad  # module level (constants) included
     Clock, Timer = ns["Clock"], ns["Timer"]
     for start in (0, (1 << 29) - 40, (1 << 29) + 17, (1 << 30) - 25, 3 * (1 << 29) - 3):
         sup = _Sup(start)
@@ -119,7 +138,7 @@ def test_tick_arithmetic_never_leaves_small_ints():
         Timer(c, 200, lambda t: fired.append(c.ticks_ms()))
         prev = c.ticks_us()
         for i in range(3000):
-            c.sleep_us(20)                 # mux settle
+            c.sleep_us(20)  # mux settle
             c.sleep_us(4000 + (i % 7) * 300)
             c.sleep_ms(i % 3)
             now = c.ticks_us()
@@ -131,7 +150,7 @@ def test_tick_arithmetic_never_leaves_small_ints():
             assert c.ticks_diff(now, c.ticks_add(now, (1 << 29) - 1)) == -((1 << 29) - 1)
             prev = now
         assert len(fired) >= 60
-        sup.ms += (1 << 29) - 1000          # a long way on: ticks still consistent, still small
+        sup.ms += (1 << 29) - 1000  # a long way on: ticks still consistent, still small
         c.ticks_ms()
     assert chk.n > 100000
     assert chk.bad == [], chk.bad[:10]

@@ -8,6 +8,7 @@ ADC with attenuation), and include the telemetry encoding. Any allocation raises
 lock and fails the test. The heap here is 256 KB because the test plant (fwplant, ~16 KB) shares it; the
 128 KB figure for the controller alone is test_fw_heap.py's.
 """
+
 import json
 
 import pytest
@@ -107,6 +108,7 @@ print(json.dumps({"locked_steps": locked, "boot_alloc": boot - m0, "boot_total":
 @pytest.fixture(scope="module")
 def mpy_lib(tmp_path_factory):
     import fwplant
+
     return fwplant.compile_mpy(tmp_path_factory.mktemp("lib"))
 
 
@@ -114,14 +116,19 @@ def mpy_lib(tmp_path_factory):
 def test_control_step_allocates_nothing(tmp_path, profile, mpy_lib):
     import fwplant
     from softhand_shared import calib
+
     (tmp_path / "calib.json").write_text(calib.dumps(fwplant.test_calibration()))
-    out = run_vm(SCRIPT % {"path": str(tmp_path / "calib.json"), "profile": profile},
-                 path=[mpy_lib], heapsize="256k", timeout=120)
+    out = run_vm(
+        SCRIPT % {"path": str(tmp_path / "calib.json"), "profile": profile},
+        path=[mpy_lib],
+        heapsize="256k",
+        timeout=120,
+    )
     r = json.loads(out.strip().splitlines()[-1])
     print("VM figures (%s): %s" % (profile, r))
     assert r["locked_steps"] >= 10000
     # every finger state but FAULT-while-locked was visited with the heap locked
     assert {0, 1, 2, 3, 4, 5, 6} <= set(r["states"])
     assert {1, 2, 3, 4, 6} <= set(r["statuses"])
-    assert r["presses"] == 2          # the bouncy press counted once, plus the long press
-    assert r["preset"] == 1           # long press advanced plastic_cup -> paper_cup
+    assert r["presses"] == 2  # the bouncy press counted once, plus the long press
+    assert r["preset"] == 1  # long press advanced plastic_cup -> paper_cup

@@ -1,6 +1,7 @@
 # SPDX-License-Identifier: MIT
 """Calibration storage: validated at boot, atomic replace, last good one kept, power cut at ANY point of a
 write leaves the old or the new calibration, never a broken one (board/softhand_fw/calstore.py)."""
+
 import json
 import os
 
@@ -65,6 +66,7 @@ class CuttingFS:
                 f.write(data[h:])
                 f.flush()
                 return len(data)
+
         return W()
 
 
@@ -114,12 +116,12 @@ def test_power_cut_at_every_step_leaves_old_or_new(tmp_path, old_new, with_bak):
         if done:
             assert obj["checksum"] == b["checksum"]
             assert json.loads((d / "calib.json.bak").read_text())["checksum"] == a["checksum"]  # previous kept
-            assert (d / "calib.json.good").read_bytes() == b_text                                  # last good
+            assert (d / "calib.json.good").read_bytes() == b_text  # last good
             break
         # whatever the cut left in .good, the boot made it the calibration in use
         assert (d / "calib.json.good").read_bytes() == (d / "calib.json").read_bytes(), cut
         cut += 1
-    assert outcomes == {"old", "new"} and cut >= 5         # both outcomes occur; every step was cut once
+    assert outcomes == {"old", "new"} and cut >= 5  # both outcomes occur; every step was cut once
 
 
 def test_invalid_text_changes_nothing(tmp_path, old_new):
@@ -166,12 +168,12 @@ def test_last_good_copy(tmp_path, old_new):
     assert reason is None
     assert (tmp_path / "calib.json.good").read_bytes() == b_text
     assert (tmp_path / "calib.json.bak").read_bytes() == a_text
-    for bad in (b_text[:len(b_text) // 2], b_text.replace(b'"paper_cup"', b'"paper_cuq"'), b"", b"\xff" * 300):
+    for bad in (b_text[: len(b_text) // 2], b_text.replace(b'"paper_cup"', b'"paper_cuq"'), b"", b"\xff" * 300):
         path.write_bytes(bad)
         obj, reason, src = calstore.load(str(path))
         assert obj["checksum"] == b["checksum"] and src == "good", (bad[:30], src)
         assert reason.startswith(str(path)) and reason.endswith("using %s.good" % path), reason
-        assert path.read_bytes() == bad                      # left for inspection
+        assert path.read_bytes() == bad  # left for inspection
         assert (tmp_path / "calib.json.good").read_bytes() == b_text
     # .good torn too: the previous calibration (.bak)
     (tmp_path / "calib.json.good").write_bytes(b_text[:-10])
@@ -212,7 +214,7 @@ def test_store_and_load_on_the_vm(tmp_path, old_new):
     """The same rules with MicroPython's own os (rename, remove, stat), confined to a folder."""
     a, a_text, b, b_text = old_new
     (tmp_path / "calib.json").write_bytes(a_text)
-    code = r'''
+    code = r"""
 import os
 from softhand_fw import calstore
 NEW = %r
@@ -221,7 +223,7 @@ print("STORE", reason is None)
 open("%s/calib.json.new", "wb").write(b"half a file")   # a cut write left over
 obj, reason, src = calstore.load("%s/calib.json")
 print("LOAD", obj["checksum"], src, "calib.json.new" in os.listdir("%s"))
-''' % (b_text, tmp_path, tmp_path, tmp_path, tmp_path)
+""" % (b_text, tmp_path, tmp_path, tmp_path, tmp_path)
     out = run_vm(code, heapsize="512k", timeout=60)
     assert "STORE True" in out
     assert ("LOAD %s main False" % b["checksum"]) in out

@@ -7,6 +7,7 @@ from a single wild sample), force settles at target, a target change while holdi
 vents, every limit trips its own fault (and vents the whole hand, latched until clear), stiffness cue
 rigid vs soft, and an invalid or missing calibration blocks closed-loop actuation (sweep still works).
 """
+
 import json
 
 import pytest
@@ -199,16 +200,20 @@ print(json.dumps(R))
 def res(tmp_path_factory):
     import fwplant
     from softhand_shared import calib
+
     d = tmp_path_factory.mktemp("cl")
     lib = fwplant.compile_mpy(d / "lib")
     good = calib.dumps(fwplant.test_calibration())
     (d / "calib.json").write_text(good)
     bad = json.loads(good)
-    bad["fingers"][0]["threshold_mN"] += 1        # content changed, checksum not: corrupt
+    bad["fingers"][0]["threshold_mN"] += 1  # content changed, checksum not: corrupt
     (d / "bad.json").write_text(json.dumps(bad))
-    out = run_vm(SCRIPT % {"cal": str(d / "calib.json"), "bad": str(d / "bad.json"),
-                           "missing": str(d / "missing.json")},
-                 path=[lib], heapsize="512k", timeout=200)
+    out = run_vm(
+        SCRIPT % {"cal": str(d / "calib.json"), "bad": str(d / "bad.json"), "missing": str(d / "missing.json")},
+        path=[lib],
+        heapsize="512k",
+        timeout=200,
+    )
     r = json.loads(out.strip().splitlines()[-1])
     print(json.dumps(r, indent=1))
     return r
@@ -217,35 +222,38 @@ def res(tmp_path_factory):
 def test_contact_detected_on_rigid_object(res):
     r = res["rigid"]
     assert res["grasp_reply"].startswith("OK grasp")
-    assert r["states"] == [2, 2, 2]                          # every finger switched to FORCE
+    assert r["states"] == [2, 2, 2]  # every finger switched to FORCE
     for i in range(3):
         assert r["touch_ms"][i] > 0 and r["detect_ms"][i] > 0
         # detection after the true contact force crossed the threshold: well under 100 ms
         assert 0 <= r["detect_ms"][i] - r["cross_ms"][i] < 60, r
         # from first touch (the thesis's measure, ~400 ms there at a 2 N threshold)
         assert r["detect_ms"][i] - r["touch_ms"][i] < 400, r
-    print("detection delay after threshold crossing (ms):",
-          [r["detect_ms"][i] - r["cross_ms"][i] for i in range(3)],
-          "after first touch (ms):", [r["detect_ms"][i] - r["touch_ms"][i] for i in range(3)])
+    print(
+        "detection delay after threshold crossing (ms):",
+        [r["detect_ms"][i] - r["cross_ms"][i] for i in range(3)],
+        "after first touch (ms):",
+        [r["detect_ms"][i] - r["touch_ms"][i] for i in range(3)],
+    )
 
 
 def test_no_contact_in_free_space(res):
     r = res["free"]
-    assert r["force_seen"] == 0                              # never switched to FORCE
-    assert r["max_fc_est"] < 300                             # estimate stays below every threshold
-    assert r["statuses"] == [4, 4, 4]                        # NO_OBJECT
+    assert r["force_seen"] == 0  # never switched to FORCE
+    assert r["max_fc_est"] < 300  # estimate stays below every threshold
+    assert r["statuses"] == [4, 4, 4]  # NO_OBJECT
     assert r["states"] == [0, 0, 0] and r["duties"] == [0, 0, 0]
     assert r["max_true_fc"] == [0, 0, 0]
 
 
 def test_force_settles_at_target(res):
     r = res["rigid"]
-    assert r["statuses"] == [3, 3, 3]                        # HOLDING
+    assert r["statuses"] == [3, 3, 3]  # HOLDING
     for i in range(3):
-        assert r["rmse"][i] < 60, r                          # over the last 3 s, true force vs target
+        assert r["rmse"][i] < 60, r  # over the last 3 s, true force vs target
         assert r["maxerr"][i] < 150, r
-        assert r["esterr"][i] < 150, r                       # estimate vs truth
-    assert r["max_true_fc"][0] < 1000 and r["max_true_fc"][2] < 1600   # no crushing overshoot
+        assert r["esterr"][i] < 150, r  # estimate vs truth
+    assert r["max_true_fc"][0] < 1000 and r["max_true_fc"][2] < 1600  # no crushing overshoot
 
 
 def test_target_change_while_holding(res):
@@ -265,15 +273,25 @@ def test_release_vents(res):
     assert max(r["p_Pa"]) < 5000 and r["fc"] == [0, 0, 0]
 
 
-@pytest.mark.parametrize("name,code,channel", [
-    ("max_duty", 1, 4), ("inflation", 2, 4), ("pressure", 4, 3), ("ceiling", 3, 2),
-    ("rail_bend", 5, 1), ("rail_force", 5, 2), ("rail_pressure", 5, 3), ("rail_while_holding", 5, 1)])
+@pytest.mark.parametrize(
+    "name,code,channel",
+    [
+        ("max_duty", 1, 4),
+        ("inflation", 2, 4),
+        ("pressure", 4, 3),
+        ("ceiling", 3, 2),
+        ("rail_bend", 5, 1),
+        ("rail_force", 5, 2),
+        ("rail_pressure", 5, 3),
+        ("rail_while_holding", 5, 1),
+    ],
+)
 def test_limit_trips_its_fault(res, name, code, channel):
     r = res["fault_" + name]
     assert r["code"] == code, r
     assert r["channel"] == channel, r
-    assert r["hand_state"] == 4 and r["states"] == [4, 4, 4], r   # the whole hand faults ...
-    assert r["duties"] == [0, 0, 0], r                              # ... and vents
+    assert r["hand_state"] == 4 and r["states"] == [4, 4, 4], r  # the whole hand faults ...
+    assert r["duties"] == [0, 0, 0], r  # ... and vents
     assert r["tele_fault"] == code
     assert r["latched"] == code and r["duties_latched"] == [0, 0, 0]  # latched after the cause is gone
     assert r["grasp_while_fault"].startswith("ERR grasp state")
@@ -286,7 +304,7 @@ def test_rail_fault_names_finger(res):
     assert res["fault_rail_bend"]["finger"] == 2
     assert res["fault_rail_force"]["finger"] == 3
     assert res["fault_rail_pressure"]["finger"] == 1
-    assert res["fault_rail_bend"]["after_ms"] >= 50            # 50 ms debounce of the rail check
+    assert res["fault_rail_bend"]["after_ms"] >= 50  # 50 ms debounce of the rail check
 
 
 def test_stiffness_cue(res):
@@ -306,8 +324,8 @@ def test_invalid_calibration_blocks_actuation(res, name):
     assert ("checksum" in hello["calib_reason"]) if name == "bad" else ("missing" in hello["calib_reason"])
     assert r["grasp"].startswith("ERR grasp calib")
     assert r["target"].startswith("ERR target calib")
-    assert r["max_duty_after_press"] == 0                    # the button does nothing ...
+    assert r["max_duty_after_press"] == 0  # the button does nothing ...
     assert r["button_events"] and r["button_events"][0]["action"] == "refused"
-    assert r["tele_fault"] == 6 and r["led_mask"] == 0x155   # ... but show the fault
-    assert r["sweep"].startswith("OK sweep")                  # the calibration sweep needs no model
+    assert r["tele_fault"] == 6 and r["led_mask"] == 0x155  # ... but show the fault
+    assert r["sweep"].startswith("OK sweep")  # the calibration sweep needs no model
     assert max(r["sweep_duty"]) > 0

@@ -4,6 +4,7 @@
 An FSR at the bottom rail while the finger presses (valve open, or bent to where F_i >= 0.3 N) is an open
 divider: fault within FSR_OPEN_MS. A vented finger at rest in FORCE (a PI output still below the valve's
 minimum pulse, nothing touching) has an unloaded FSR that reads the bottom rail as well: no fault."""
+
 import json
 
 import pytest

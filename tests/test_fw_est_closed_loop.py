@@ -3,6 +3,7 @@
 "est" block: creep, hysteresis, corrected F_i, angle bands, CUSUM): the grasp holds its targets without a
 fault, the thesis method is one `set est 0` / `set det 0` away (switched while holding), `status` names the
 detector that fired, and a version-1 calibration loads none of it."""
+
 import copy
 import json
 
@@ -57,22 +58,35 @@ def _v2(cal):
     c.pop("checksum")
     c["version"] = 2
     for f in c["fingers"]:
-        f["est"] = {"creep_q16": 1300, "hyst_q12": 410, "hyst_tau_ms": 3000, "internal": copy.deepcopy(f["internal"]),
-                    "band_cdeg": [2000, 4000, 6000], "band_mN": [300, 300, 300, 350],
-                    "cusum_k_mN": 225, "cusum_h_mNs": 14}
+        f["est"] = {
+            "creep_q16": 1300,
+            "hyst_q12": 410,
+            "hyst_tau_ms": 3000,
+            "internal": copy.deepcopy(f["internal"]),
+            "band_cdeg": [2000, 4000, 6000],
+            "band_mN": [300, 300, 300, 350],
+            "cusum_k_mN": 225,
+            "cusum_h_mNs": 14,
+        }
     return c
 
 
 def test_v2_calibration_closed_loop(tmp_path):
     import sys
+
     sys.path.insert(0, str(ROOT / "tests"))
     import fwplant
     from softhand_shared import calib
+
     v1 = fwplant.test_calibration()
     (tmp_path / "v1.json").write_text(calib.dumps(v1))
     (tmp_path / "v2.json").write_text(calib.dumps(calib.seal(_v2(v1))))
-    out = run_vm(SCRIPT % {"v1": str(tmp_path / "v1.json"), "v2": str(tmp_path / "v2.json")},
-                 path=[ROOT / "tests"], heapsize="512k", timeout=250)
+    out = run_vm(
+        SCRIPT % {"v1": str(tmp_path / "v1.json"), "v2": str(tmp_path / "v2.json")},
+        path=[ROOT / "tests"],
+        heapsize="512k",
+        timeout=250,
+    )
     r = json.loads(out.split("RESULT ", 1)[1])
     print(r)
     assert r["estx"] and not r["v1_estx"]

@@ -15,6 +15,7 @@ main loop itself with a scripted serial link, in 132 KB; a full calibration uplo
 transient: schema code, JSON parse, validation, atomic file write) in 160 KB. Prints gc.mem_alloc() after
 boot and the highest value seen.
 """
+
 import json
 
 import pytest
@@ -194,10 +195,11 @@ while True:
 
 def _chunked(code):
     import ast
+
     lines = code.splitlines(True)
     out = []
     for node in ast.parse(code).body:
-        out.extend(lines[node.lineno - 1:node.end_lineno])
+        out.extend(lines[node.lineno - 1 : node.end_lineno])
         out.append("#--\n")
     return "".join(out)
 
@@ -207,21 +209,33 @@ def v2_calibration(cal):
     calibrated hands): creep, hysteresis, a degree-6 corrected F_i (the finger's own F_i, zero-padded: the
     hand's plant stays right), 6 angle bands, CUSUM."""
     from softhand_shared import calib
+
     c = json.loads(json.dumps(cal))
     c.pop("checksum")
     c["version"] = 2
     for i, f in enumerate(c["fingers"]):
         q = f["internal"]
-        f["est"] = {"creep_q16": 938 + 250 * i, "hyst_q12": 404 + 150 * i, "hyst_tau_ms": 3000,
-                    "internal": {"degree": 6, "center_cdeg": q["center_cdeg"], "half_cdeg": q["half_cdeg"],
-                                 "coef_q6": (q["coef_q6"] + [0] * 7)[:7]},
-                    "band_cdeg": [2000, 4000, 6000, 8000, 10000], "band_mN": [150, 150, 150, 320, 370, 460],
-                    "cusum_k_mN": 230, "cusum_h_mNs": 14}
+        f["est"] = {
+            "creep_q16": 938 + 250 * i,
+            "hyst_q12": 404 + 150 * i,
+            "hyst_tau_ms": 3000,
+            "internal": {
+                "degree": 6,
+                "center_cdeg": q["center_cdeg"],
+                "half_cdeg": q["half_cdeg"],
+                "coef_q6": (q["coef_q6"] + [0] * 7)[:7],
+            },
+            "band_cdeg": [2000, 4000, 6000, 8000, 10000],
+            "band_mN": [150, 150, 150, 320, 370, 460],
+            "cusum_k_mN": 230,
+            "cusum_h_mNs": 14,
+        }
     return calib.seal(c)
 
 
-@pytest.mark.parametrize("heap,commit,version", [("132k", False, 1), ("160k", True, 1),
-                                                 ("140k", False, 2), ("160k", True, 2)])
+@pytest.mark.parametrize(
+    "heap,commit,version", [("132k", False, 1), ("160k", True, 1), ("140k", False, 2), ("160k", True, 2)]
+)
 def test_controller_heap(tmp_path, heap, commit, version):
     """132 KB: boot with calibration loading, every command but an upload, button grasp, control steps,
     the main loop. A calibration upload + commit needs the schema module (~12 KB) and the parsed text on
@@ -231,9 +245,10 @@ def test_controller_heap(tmp_path, heap, commit, version):
     firmware is cut further -- the budget it needs is printed, not hidden."""
     import fwplant
     from softhand_shared import calib
+
     fwplant.compile_mpy(tmp_path / "lib")
     cal = fwplant.test_calibration()
-    if version == 2:                    # what the workflow calibration writes (issue 14): estx is loaded
+    if version == 2:  # what the workflow calibration writes (issue 14): estx is loaded
         cal = v2_calibration(cal)
     (tmp_path / "calib.json").write_text(calib.dumps(cal))
     new = json.loads(json.dumps(cal))
@@ -242,28 +257,32 @@ def test_controller_heap(tmp_path, heap, commit, version):
     new = calib.seal({k: v for k, v in new.items() if k != "checksum"})
     text = calib.dumps(new).encode()
     hx = text.hex()
-    (tmp_path / "new.hex").write_text("%d\n" % len(text) + "".join(hx[k:k + 128] + "\n" for k in range(0, len(hx), 128)))
+    (tmp_path / "new.hex").write_text(
+        "%d\n" % len(text) + "".join(hx[k : k + 128] + "\n" for k in range(0, len(hx), 128))
+    )
     # Paths as short as a board's ("/calib.json"), relative to the VM's working folder: the test's own
     # strings (a pytest tmp path is ~90 characters, longer under xdist) must not eat into the budget --
     # with them, whether `status` fitted depended on the temp folder's name (CI failed once on it).
-    code = ("CAL = %r\nNEWCAL_HEX = %r\nCRC = %r\nCOMMIT = %r\n"
-            % ("calib.json", "new.hex", calib.crc32_hex(text), commit)) + SCRIPT
+    code = (
+        "CAL = %r\nNEWCAL_HEX = %r\nCRC = %r\nCOMMIT = %r\n" % ("calib.json", "new.hex", calib.crc32_hex(text), commit)
+    ) + SCRIPT
     # The scenario is fed to the VM one top-level statement at a time (compiled, run, dropped), so the
     # heap holds the firmware and a few fake pin classes, not the whole test script's code.
     (tmp_path / "heapscn.py").write_text(_chunked(code))
     # MICROPYPATH only "lib" (every module is compiled there): the checkout's own path, which differs per
     # machine, then takes no heap either
-    out = run_vm(DRIVER % "heapscn.py", heapsize=heap, timeout=120, cwd=tmp_path,
-                 env={"MICROPYPATH": "lib:.frozen"})
+    out = run_vm(DRIVER % "heapscn.py", heapsize=heap, timeout=120, cwd=tmp_path, env={"MICROPYPATH": "lib:.frozen"})
     r = json.loads(out.strip().splitlines()[-1])
-    print("v%d calibration, %s heap: gc.mem_alloc() after boot %d B (of which the test's fakes %d B), highest seen %d B, "
-          "trace %s" % (version, heap, r["boot"], r["start"], r["peak"], r["trace"]))
+    print(
+        "v%d calibration, %s heap: gc.mem_alloc() after boot %d B (of which the test's fakes %d B), highest seen %d B, "
+        "trace %s" % (version, heap, r["boot"], r["start"], r["peak"], r["trace"])
+    )
     ok = ["OK "] * 13
     assert r["replies"][:13] == ok, r["replies"]
     assert r["replies"][13].startswith("ERR ? unknown") and r["replies"][14].startswith("ERR grasp arity")
-    assert r["state_after_press"] == 1                                  # button grasp started (APPROACH)
-    assert r["kbi"] == 1 and r["duties_end"] == [0, 0, 0]              # Ctrl-C vents, propagates
-    assert r["lines_out"] > 150                                         # telemetry ran in the loop
+    assert r["state_after_press"] == 1  # button grasp started (APPROACH)
+    assert r["kbi"] == 1 and r["duties_end"] == [0, 0, 0]  # Ctrl-C vents, propagates
+    assert r["lines_out"] > 150  # telemetry ran in the loop
     if commit:
         assert all(x == "OK " for x in r["replies"][15:]), [x for x in r["replies"][15:] if x != "OK "]
         assert r["commit"].startswith("OK calib")

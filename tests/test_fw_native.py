@@ -13,6 +13,7 @@ set softhand_fw._native.KEEP_REFERENCES first. The references are what CPython a
 (every intermediate within +-2**30); the kernels do the same operations on the same values, so with
 identical results their intermediates stay in that range too, and 32-bit and 64-bit words agree.
 """
+
 import json
 import random
 
@@ -21,8 +22,11 @@ import pytest
 from softhand_shared import calib, fixedpoint as fp
 from vmrun import run_vm, vm_available
 
-pytestmark = [pytest.mark.vm, pytest.mark.timeout(300),
-              pytest.mark.skipif(not vm_available(), reason="MicroPython VM not installed")]
+pytestmark = [
+    pytest.mark.vm,
+    pytest.mark.timeout(300),
+    pytest.mark.skipif(not vm_available(), reason="MicroPython VM not installed"),
+]
 
 
 def _sense_params():
@@ -94,6 +98,7 @@ print(n, bad, tot)
 
 def test_vm_sensing_kernel_identical(tmp_path):
     from softhand_fw import sensing
+
     rnd = random.Random(23)
     rand = []
     for _ in range(20000):
@@ -101,11 +106,21 @@ def test_vm_sensing_kernel_identical(tmp_path):
         r90 = rnd.randint(calib.R_OHM_MIN, calib.R_OHM_MAX)
         if r90 == r0:
             r90 += 1
-        par = [rnd.randint(calib.DIVIDER_OHM_MIN, calib.DIVIDER_OHM_MAX), r0, r90,
-               rnd.randint(calib.FSR_GAIN_Q8_MIN, calib.FSR_GAIN_Q8_MAX),
-               rnd.randint(calib.FSR_OFFSET_US_MIN, calib.FSR_OFFSET_US_MAX)]
-        rand.append([par, rnd.choice([0, 1, 65534, 65535, rnd.randint(0, 65535)]), rnd.randint(0, 65535),
-                     rnd.choice([-1, rnd.randint(0, 65535)])])
+        par = [
+            rnd.randint(calib.DIVIDER_OHM_MIN, calib.DIVIDER_OHM_MAX),
+            r0,
+            r90,
+            rnd.randint(calib.FSR_GAIN_Q8_MIN, calib.FSR_GAIN_Q8_MAX),
+            rnd.randint(calib.FSR_OFFSET_US_MIN, calib.FSR_OFFSET_US_MAX),
+        ]
+        rand.append(
+            [
+                par,
+                rnd.choice([0, 1, 65534, 65535, rnd.randint(0, 65535)]),
+                rnd.randint(0, 65535),
+                rnd.choice([-1, rnd.randint(0, 65535)]),
+            ]
+        )
     full = _sense_params()
     src = tmp_path / "sense.json"
     src.write_text(json.dumps({"full": full, "rand": rand}))
@@ -123,6 +138,7 @@ def test_vm_sensing_kernel_identical(tmp_path):
 
     class M:
         pass
+
     m = M()
     s = sensing.FingerSensing(In(), In(), In(), m)
     want = 0
@@ -132,15 +148,17 @@ def test_vm_sensing_kernel_identical(tmp_path):
         s.bend_in.v, s.force_in.v, s.press_in.v = c, f, max(p, 0)
         s.read_py()
         return s.angle_cdeg * 7 + s.fm_mN + (s.press_Pa if p >= 0 else 0)
+
     for par in full:
         for c in range(0, 65536, 1 if par[0] == 47000 else 7):
             if c % 97 == 0:
                 want += ref(par, c, 65535 - c, -1)
     for par, c, f, p in rand:
         want += ref(par, c, f, p)
-    assert tot == want                               # and the VM's results are CPython's
+    assert tot == want  # and the VM's results are CPython's
     from softhand_shared import sensors
-    assert sensors.R_MAX_OHM == 1 << 28               # the constants the kernel inlines
+
+    assert sensors.R_MAX_OHM == 1 << 28  # the constants the kernel inlines
     assert sensing._PRESSURE_PMAX_PA == 689476
 
 
@@ -182,6 +200,7 @@ print(n, bad)
 
 def test_vm_estimation_kernel_identical(tmp_path):
     from softhand_fw import estimation
+
     rnd = random.Random(29)
     cases = []
     while len(cases) < 200:
@@ -198,9 +217,14 @@ def test_vm_estimation_kernel_identical(tmp_path):
         for k in range(60):
             if k in (20, 40):
                 seq.append([None, None])
-            seq.append([rnd.randint(-18000, 36000) if rnd.random() < 0.3 else
-                        rnd.randint(center - 2 * half, center + 2 * half) // 1,
-                        rnd.choice([0, 100000, rnd.randint(0, 100000), rnd.randint(0, 3000)])])
+            seq.append(
+                [
+                    rnd.randint(-18000, 36000)
+                    if rnd.random() < 0.3
+                    else rnd.randint(center - 2 * half, center + 2 * half) // 1,
+                    rnd.choice([0, 100000, rnd.randint(0, 100000), rnd.randint(0, 3000)]),
+                ]
+            )
         for s in seq:
             if s[0] is not None:
                 s[0] = max(-18000, min(36000, s[0]))
@@ -214,6 +238,7 @@ def test_vm_estimation_kernel_identical(tmp_path):
 
     class M:
         pass
+
     m = M()
     e = estimation.Estimator(m)
     want = []
@@ -227,7 +252,7 @@ def test_vm_estimation_kernel_identical(tmp_path):
                 continue
             e.update_py(ang, fm)
             want.append("%d %d %d %d" % (e.angle_cdeg, e.fm_mN, e.fi_mN, e.fc_mN))
-    assert out[1:-1] == want                            # the VM's values are CPython's
+    assert out[1:-1] == want  # the VM's values are CPython's
 
 
 _STEP_CODE = r"""
@@ -364,23 +389,32 @@ def test_vm_whole_step_native_identical_to_reference(tmp_path):
     at a new 100 ms slot or a new event)."""
     import fwplant
     from softhand_shared import calib
+
     lib = fwplant.compile_mpy(tmp_path / "lib")
     cal = tmp_path / "calib.json"
     cal.write_text(calib.dumps(fwplant.test_calibration()))
-    runs = [[str(cal), "esp32s3", 0, 1, 1, 0], [str(cal), "pico", 0, 2, 0, 0], [str(cal), "pico", 1, 3, 1, 1],
-            [str(cal), "esp32s3", 1, 4, 0, 1], [str(tmp_path / "missing.json"), "pico", 1, 5, 1, 0],
-            [str(cal), "esp32s3", 0, 6, 0, 0]]
-    out = run_vm(_STEP_CODE % {"runs": runs, "nsteps": 3600}, path=[lib], heapsize="2m",
-                 timeout=280).rstrip("\n").split("\n")
+    runs = [
+        [str(cal), "esp32s3", 0, 1, 1, 0],
+        [str(cal), "pico", 0, 2, 0, 0],
+        [str(cal), "pico", 1, 3, 1, 1],
+        [str(cal), "esp32s3", 1, 4, 0, 1],
+        [str(tmp_path / "missing.json"), "pico", 1, 5, 1, 0],
+        [str(cal), "esp32s3", 0, 6, 0, 0],
+    ]
+    out = (
+        run_vm(_STEP_CODE % {"runs": runs, "nsteps": 3600}, path=[lib], heapsize="2m", timeout=280)
+        .rstrip("\n")
+        .split("\n")
+    )
     assert out[0] == "viper viper True"
     steps, diff, records, seen = out[1].split(" ", 3)
     print(out[1:])
     assert int(steps) == 6 * 3600 and int(records) == int(steps)
     assert int(diff) == 0, out[2]
     seen = eval(seen)
-    assert {1, 2, 4, 5, 6} <= set(seen)                 # approach, force, fault, sweep and manual were run
-    assert len([s for s in seen if s > 100]) >= 2          # and at least two different faults latched
-    assert out[3] == "ledbad 0"                            # the LED, updated only when it can change, is current
+    assert {1, 2, 4, 5, 6} <= set(seen)  # approach, force, fault, sweep and manual were run
+    assert len([s for s in seen if s > 100]) >= 2  # and at least two different faults latched
+    assert out[3] == "ledbad 0"  # the LED, updated only when it can change, is current
 
 
 def test_kernel_constants_match_the_stages():
@@ -388,15 +422,21 @@ def test_kernel_constants_match_the_stages():
     import ast
     from pathlib import Path
     from softhand_shared import protocol as pr
+
     root = Path(__file__).resolve().parents[1] / "board" / "softhand_fw"
 
     def consts(name):
         out = {}
         for node in ast.parse((root / name).read_text()).body:
-            if isinstance(node, ast.Assign) and isinstance(node.value, ast.Call) and \
-                    getattr(node.value.func, "id", "") == "const" and isinstance(node.targets[0], ast.Name):
+            if (
+                isinstance(node, ast.Assign)
+                and isinstance(node.value, ast.Call)
+                and getattr(node.value.func, "id", "") == "const"
+                and isinstance(node.targets[0], ast.Name)
+            ):
                 out[node.targets[0].id] = eval(compile(ast.Expression(node.value.args[0]), "c", "eval"), {})
         return out
+
     k = consts("_native.py")
     for mod in ("diagnostics.py", "limits.py", "valve.py", "contact.py"):
         for name, v in consts(mod).items():
@@ -404,11 +444,21 @@ def test_kernel_constants_match_the_stages():
                 assert k[name] == v, (mod, name)
     assert k["_HI"] == 65535 - k["_RAIL_MARGIN"]
     from softhand_fw import config
+
     assert k["_VALVE_MIN_DUTY_U16"] == config.VALVE_MIN_DUTY_U16
     for name in ("APPROACH", "FORCE", "SWEEP", "MANUAL"):
         assert k["_" + name] == getattr(pr, "STATE_" + name)
-    for name in ("INFLATION_TIME", "FORCE_CEILING", "PRESSURE", "ADC_RAIL", "LEAK", "STUCK_VALVE", "SENSOR_STUCK",
-                 "NOISE", "CALIB"):
+    for name in (
+        "INFLATION_TIME",
+        "FORCE_CEILING",
+        "PRESSURE",
+        "ADC_RAIL",
+        "LEAK",
+        "STUCK_VALVE",
+        "SENSOR_STUCK",
+        "NOISE",
+        "CALIB",
+    ):
         assert k["_FAULT_" + name] == getattr(pr, "FAULT_" + name)
     assert len([n for n in k if n in consts("diagnostics.py")]) > 30
     kc = consts("_native_ctl.py")
@@ -425,6 +475,7 @@ def test_kernel_constants_match_the_stages():
     assert kc["_HOLD_TOL_MN"] == config.HOLD_TOL_MN and kc["_CONTROL_PERIOD_US"] == config.CONTROL_PERIOD_US
     assert kc["_LED_SLOT_MS"] == consts("led.py")["_LED_SLOT_MS"] == consts("controller.py")["_LED_SLOT_MS"]
     from softhand_fw import hand, button
+
     assert (kc["_EV_STATE"], kc["_EV_SWEEP"], kc["_EV_STIFF"]) == (hand.EV_STATE, hand.EV_SWEEP, hand.EV_STIFF)
     assert (kc["_EV_SHORT"], kc["_EV_LONG"]) == (button.EV_SHORT, button.EV_LONG)
 
@@ -449,21 +500,30 @@ def test_viper_literals_load_on_armv6m():
     a frozen tele_encode read 0x3FFFFFFF as -8191."""
     import ast
     from pathlib import Path
+
     root = Path(__file__).resolve().parents[1]
     bad = []
     n = 0
-    for path in (root / "shared/softhand_shared/_native.py", root / "board/softhand_fw/_native.py",
-                 root / "board/softhand_fw/_native_ctl.py",
-                 root / "board/softhand_fw/_native_est.py"):
+    for path in (
+        root / "shared/softhand_shared/_native.py",
+        root / "board/softhand_fw/_native.py",
+        root / "board/softhand_fw/_native_ctl.py",
+        root / "board/softhand_fw/_native_est.py",
+    ):
         tree = ast.parse(path.read_text())
         consts = {}
         for node in tree.body:
-            if isinstance(node, ast.Assign) and isinstance(node.value, ast.Call) and \
-                    getattr(node.value.func, "id", "") == "const":
+            if (
+                isinstance(node, ast.Assign)
+                and isinstance(node.value, ast.Call)
+                and getattr(node.value.func, "id", "") == "const"
+            ):
                 consts[node.targets[0].id] = ast.literal_eval(node.value.args[0])
         for fn in tree.body:
-            if not (isinstance(fn, ast.FunctionDef) and any(
-                    isinstance(d, ast.Attribute) and d.attr == "viper" for d in fn.decorator_list)):
+            if not (
+                isinstance(fn, ast.FunctionDef)
+                and any(isinstance(d, ast.Attribute) and d.attr == "viper" for d in fn.decorator_list)
+            ):
                 continue
             for node in ast.walk(fn):
                 v = None
@@ -472,7 +532,7 @@ def test_viper_literals_load_on_armv6m():
                 elif isinstance(node, ast.Name) and node.id in consts:
                     v = consts[node.id]
                 elif isinstance(node, (ast.BinOp, ast.UnaryOp)):
-                    try:        # a literal expression the compiler folds (names of const() values included)
+                    try:  # a literal expression the compiler folds (names of const() values included)
                         v = eval(compile(ast.Expression(node), "x", "eval"), {}, dict(consts))
                     except Exception:
                         v = None
@@ -482,7 +542,7 @@ def test_viper_literals_load_on_armv6m():
                         bad.append("%s:%d %s = %d" % (path.name, node.lineno, ast.unparse(node), v))
     assert n > 100
     assert not bad, bad
-    assert not _armv6m_immediate_ok(0x3FFFFFFF) and not _armv6m_immediate_ok(100000)   # the checker bites
+    assert not _armv6m_immediate_ok(0x3FFFFFFF) and not _armv6m_immediate_ok(100000)  # the checker bites
     assert _armv6m_immediate_ok(1 << 28) and _armv6m_immediate_ok(65535) and _armv6m_immediate_ok(-1)
 
 
@@ -495,19 +555,26 @@ def test_viper_no_long_jumps_on_armv6m(tmp_path):
     import subprocess
     import sys
     from pathlib import Path
+
     root = Path(__file__).resolve().parents[1]
     cross = str(Path(sys.executable).with_name("mpy-cross"))
-    seq = b"\x00\x49\x8f\x44"          # ldr r1, [pc, #0]; add pc, r1 (little-endian halfwords)
+    seq = b"\x00\x49\x8f\x44"  # ldr r1, [pc, #0]; add pc, r1 (little-endian halfwords)
     found = {}
-    for path in (root / "shared/softhand_shared/_native.py", root / "board/softhand_fw/_native.py",
-                 root / "board/softhand_fw/_native_ctl.py"):
+    for path in (
+        root / "shared/softhand_shared/_native.py",
+        root / "board/softhand_fw/_native.py",
+        root / "board/softhand_fw/_native_ctl.py",
+    ):
         out = tmp_path / (path.parent.name + ".mpy")
         subprocess.run([cross, "-march=armv6m", "-o", str(out), str(path)], check=True, timeout=60)
         found[path.name + ":" + path.parent.name] = out.read_bytes().count(seq)
     assert list(found.values()) == [0, 0, 0], found
     # the check bites: one long forward jump
     big = tmp_path / "big.py"
-    big.write_text("import micropython\n@micropython.viper\ndef f(x: int) -> int:\n    if x:\n" +
-                   "".join("        x = (x * %d) ^ (x >> 3)\n" % (k + 3) for k in range(300)) + "    return x\n")
+    big.write_text(
+        "import micropython\n@micropython.viper\ndef f(x: int) -> int:\n    if x:\n"
+        + "".join("        x = (x * %d) ^ (x >> 3)\n" % (k + 3) for k in range(300))
+        + "    return x\n"
+    )
     subprocess.run([cross, "-march=armv6m", "-o", str(tmp_path / "big.mpy"), str(big)], check=True, timeout=60)
     assert (tmp_path / "big.mpy").read_bytes().count(seq) >= 1

@@ -9,12 +9,16 @@ the real MicroPython VM (x64 native emitter).
 - the finger, hand, controller and LED kernels run inside whole control steps in
   tests/test_fw_native.py::test_vm_whole_step_native_identical_to_reference (both sides, all fields).
 """
+
 import pytest
 
 from vmrun import run_vm, vm_available
 
-pytestmark = [pytest.mark.vm, pytest.mark.timeout(300),
-              pytest.mark.skipif(not vm_available(), reason="MicroPython VM not installed")]
+pytestmark = [
+    pytest.mark.vm,
+    pytest.mark.timeout(300),
+    pytest.mark.skipif(not vm_available(), reason="MicroPython VM not installed"),
+]
 
 _PI_CODE = r"""
 from softhand_fw import _native as _fwn
@@ -99,11 +103,14 @@ print(first)
 
 
 def test_vm_pi_kernel_identical_to_reference():
-    out = run_vm(_PI_CODE % {"seed": 20261218, "runs": 400, "nsteps": 300}, heapsize="2m",
-                 timeout=280).rstrip("\n").split("\n")
-    assert out[0] == "True"                     # the kernel is what PI.update runs on this port
+    out = (
+        run_vm(_PI_CODE % {"seed": 20261218, "runs": 400, "nsteps": 300}, heapsize="2m", timeout=280)
+        .rstrip("\n")
+        .split("\n")
+    )
+    assert out[0] == "True"  # the kernel is what PI.update runs on this port
     steps, diff, quiet, sat = (int(x) for x in out[1].split())
     print(out)
     assert steps == 400 * 300
     assert diff == 0, out[2]
-    assert quiet > 200 and sat > 1000           # the quiet phase and saturation were exercised
+    assert quiet > 200 and sat > 1000  # the quiet phase and saturation were exercised

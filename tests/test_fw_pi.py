@@ -18,6 +18,7 @@ can: 0.35 mN per duty_u16) and then the whole firmware through tests/fwplant.py 
 - firmware: `set ctl` is range-checked and listed by `params`; a grasp of a rigid object settles with ctl 1;
   switching ctl while holding does not jump the duty.
 """
+
 import json
 import subprocess
 import sys
@@ -248,6 +249,7 @@ print(json.dumps(R))
 def _cal(tmp_path):
     import fwplant
     from softhand_shared import calib
+
     p = tmp_path / "calib.json"
     p.write_text(calib.dumps(fwplant.test_calibration()))
     return str(p)
@@ -259,8 +261,9 @@ def figures(tmp_path_factory):
     code = SCRIPT % {"cal": _cal(d)}
     vm = run_vm(code, path=[ROOT / "tests"], heapsize="1m", timeout=300)
     env = {"PYTHONPATH": ":".join(str(ROOT / x) for x in ("tests", "board", "shared"))}
-    cp = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300,
-                        env=env, cwd=str(ROOT))
+    cp = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=300, env=env, cwd=str(ROOT)
+    )
     assert cp.returncode == 0, cp.stderr
     r_vm = json.loads(vm.strip().splitlines()[-1])
     r_cp = json.loads(cp.stdout.strip().splitlines()[-1])
@@ -293,16 +296,16 @@ def test_pi2_step_settles_and_thesis_pi_does_not(figures):
 
 def test_pi2_anti_windup(figures):
     r = figures[0]
-    assert r["aw_u"] == 58982                       # saturated at max closure
+    assert r["aw_u"] == 58982  # saturated at max closure
     # the integrator stopped where P + I reached the ceiling (within one step): it did not run away behind it
     assert r["aw_i"] + r["aw_p"] <= 58982 + r["aw_step"] + 1, r
-    assert r["aw_leave_sat_steps"] <= 4             # leaves saturation as soon as the force passes the target
+    assert r["aw_leave_sat_steps"] <= 4  # leaves saturation as soon as the force passes the target
     assert r["aw_settle_steps"] <= 150, r
 
 
 def test_pi2_bumpless(figures):
     r = figures[0]
-    assert r["bl_first_u"] - 31000 == r["bl_first_step"]     # no P kick: the duty reached + one integral step
+    assert r["bl_first_u"] - 31000 == r["bl_first_step"]  # no P kick: the duty reached + one integral step
     assert abs(r["bl_gain_change_du"]) <= r["bl_ki_step"] + 60, r
     assert r["quiet_switches"] >= 1 and r["quiet_final"] == 1
     # a quiet switch moves the output by about one noisy P-term difference, never by a full P kick

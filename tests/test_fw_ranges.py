@@ -15,6 +15,7 @@ assignments) wrapped in a range check (AST instrumentation), and then driven wit
 
 A value outside [-2**30, 2**30) anywhere fails the test with its module and line.
 """
+
 import ast
 import random
 import sys
@@ -79,8 +80,11 @@ class _Instrument(ast.NodeTransformer):
         self.mod = modname
 
     def _wrap(self, node, expr):
-        call = ast.Call(func=ast.Name(id="__chk__", ctx=ast.Load()),
-                        args=[expr, ast.Constant("%s:%d" % (self.mod, node.lineno))], keywords=[])
+        call = ast.Call(
+            func=ast.Name(id="__chk__", ctx=ast.Load()),
+            args=[expr, ast.Constant("%s:%d" % (self.mod, node.lineno))],
+            keywords=[],
+        )
         return ast.copy_location(call, node)
 
     def visit_BinOp(self, node):
@@ -110,6 +114,7 @@ def instrumented():
     saved = {k: m for k, m in sys.modules.items() if k.startswith(("softhand_fw", "softhand_shared"))}
     import softhand_fw
     import softhand_shared
+
     pkg_attrs = {p: dict(vars(p)) for p in (softhand_fw, softhand_shared)}
     try:
         for name, path in STEP_MODULES:
@@ -142,14 +147,16 @@ def instrumented():
 def _assert_clean(v):
     assert v.checks > 0
     assert not v.items, "values outside +-2**30: %s" % v.items
-    print("checked %d intermediates, largest |value| %d (%.3f of 2**30) at %s"
-          % (v.checks, v.max_abs, v.max_abs / LIMIT, v.max_where))
+    print(
+        "checked %d intermediates, largest |value| %d (%.3f of 2**30) at %s"
+        % (v.checks, v.max_abs, v.max_abs / LIMIT, v.max_where)
+    )
 
 
 def test_instrumentation_catches_an_overflow(instrumented):
     """The checker itself: a product that leaves the range is reported (so a clean run means something)."""
     s = sys.modules["softhand_shared.sensors"]
-    s.mul_div(1 << 20, 1 << 15, 1)   # q * k = 2**35 is refused by mul_div's own guard -> no violation
+    s.mul_div(1 << 20, 1 << 15, 1)  # q * k = 2**35 is refused by mul_div's own guard -> no violation
     assert not instrumented.items
     instrumented.check((1 << 30) * 2, "probe")
     assert instrumented.items
@@ -157,6 +164,7 @@ def test_instrumentation_catches_an_overflow(instrumented):
 
 def test_sensing_every_count_every_calibration_corner(instrumented):
     from softhand_shared import calib
+
     s = sys.modules["softhand_shared.sensors"]
     dividers = (calib.DIVIDER_OHM_MIN, 47000, calib.DIVIDER_OHM_MAX)
     rmin, rmax, span = calib.R_OHM_MIN, calib.R_OHM_MAX, calib.BEND_SPAN_OHM_MIN
@@ -187,6 +195,7 @@ def test_sensing_every_count_every_calibration_corner(instrumented):
 def _extreme_calibrations():
     """Calibrations validate() accepts, at its limits: largest coefficients, both signs, both domain ends."""
     from softhand_shared import calib, fixedpoint
+
     out = []
     for degree in (1, 4, 10):
         # largest equal |c| that still passes poly_range_ok
@@ -195,17 +204,21 @@ def _extreme_calibrations():
             c = c * 15 // 16
         for signs in (1, -1, "alt"):
             coefs = [c if (signs == 1 or (signs == "alt" and k % 2 == 0)) else -c for k in range(degree + 1)]
-            for center, half in ((calib.CENTER_CDEG_MIN, calib.HALF_CDEG_MIN), (calib.CENTER_CDEG_MAX, calib.HALF_CDEG_MAX),
-                                 (6000, 7000)):
+            for center, half in (
+                (calib.CENTER_CDEG_MIN, calib.HALF_CDEG_MIN),
+                (calib.CENTER_CDEG_MAX, calib.HALF_CDEG_MAX),
+                (6000, 7000),
+            ):
                 out.append((coefs, degree, center, half))
     return out
 
 
 def test_estimation_every_angle_extreme_models(instrumented):
     from softhand_shared import calib
+
     est = sys.modules["softhand_fw.estimation"]
     s = sys.modules["softhand_shared.sensors"]
-    instrumented.paused = 1   # validate()'s own bound computation is host-side code (it may use big ints)
+    instrumented.paused = 1  # validate()'s own bound computation is host-side code (it may use big ints)
     cals = _extreme_calibrations()
     assert all(calib.validate(_calib_with(cf, d, c, h)) is None for cf, d, c, h in cals)
     instrumented.paused = 0
@@ -219,7 +232,7 @@ def test_estimation_every_angle_extreme_models(instrumented):
         e = est.Estimator(m)
         for a in angles:
             for fm in (0, s.FORCE_MAX_MN):
-                e.update(a, fm)   # jumps between extremes exercise the filters' full range
+                e.update(a, fm)  # jumps between extremes exercise the filters' full range
                 assert -200000 <= e.fc_mN <= 200000
     _assert_clean(instrumented)
 
@@ -228,6 +241,7 @@ def test_fsr_correction_and_band_detector_at_the_v2_limits(instrumented):
     """Issue 14: the "est" block at calib.validate()'s corners (creep, hysteresis, tau, bands, CUSUM), F_m
     jumping between 0 and 100 N, step lengths 1..50 ms, a load time near the clock's cap: within range."""
     from softhand_shared import calib
+
     est = sys.modules["softhand_fw.estimation"]
     con = sys.modules["softhand_fw.contact"]
     s = sys.modules["softhand_shared.sensors"]
@@ -235,11 +249,17 @@ def test_fsr_correction_and_band_detector_at_the_v2_limits(instrumented):
     for creep in (0, calib.CREEP_Q16_MAX):
         for hyst in (0, calib.HYST_Q12_MAX):
             for tau in (calib.HYST_TAU_MS_MIN, calib.HYST_TAU_MS_MAX):
-                corners.append({"creep_q16": creep, "hyst_q12": hyst, "hyst_tau_ms": tau,
-                                "band_cdeg": [s.ANGLE_MIN_CDEG + 1, 0, s.ANGLE_MAX_CDEG - 1],
-                                "band_mN": [calib.THRESHOLD_MN_MIN, calib.THRESHOLD_MN_MAX, 300, 50],
-                                "cusum_k_mN": calib.CUSUM_K_MN_MAX if tau > 1000 else 0,
-                                "cusum_h_mNs": calib.CUSUM_H_MNS_MAX if hyst else 1})
+                corners.append(
+                    {
+                        "creep_q16": creep,
+                        "hyst_q12": hyst,
+                        "hyst_tau_ms": tau,
+                        "band_cdeg": [s.ANGLE_MIN_CDEG + 1, 0, s.ANGLE_MAX_CDEG - 1],
+                        "band_mN": [calib.THRESHOLD_MN_MIN, calib.THRESHOLD_MN_MAX, 300, 50],
+                        "cusum_k_mN": calib.CUSUM_K_MN_MAX if tau > 1000 else 0,
+                        "cusum_h_mNs": calib.CUSUM_H_MNS_MAX if hyst else 1,
+                    }
+                )
     for ec in corners:
         instrumented.paused = 1
         cal = _calib_with(*_extreme_calibrations()[0])
@@ -274,6 +294,7 @@ def test_fsr_correction_and_band_detector_at_the_v2_limits(instrumented):
 
 def _calib_with(coefs, degree, center, half):
     from softhand_shared import calib
+
     c = calib.example_calibration()
     body = {k: v for k, v in c.items() if k != "checksum"}
     for f in body["fingers"]:
@@ -286,6 +307,7 @@ def _rig(v, tmp_path, calib_obj, profile="pico"):
     sys.path.insert(0, str(ROOT / "tests"))
     import fwplant
     from softhand_shared import calib
+
     v.paused = 1
     p = tmp_path / "calib.json"
     p.write_text(calib.dumps(calib_obj))
@@ -307,6 +329,7 @@ CTL_EXTREMES = [
 @pytest.mark.parametrize("ctl,settings", CTL_EXTREMES)
 def test_closed_loop_grasps_stay_in_range(instrumented, tmp_path, ctl, settings):
     import fwplant
+
     r = _rig(instrumented, tmp_path, fwplant.test_calibration())
     for f in r.plant.fingers:
         f.obj_cdeg = 3000
@@ -318,9 +341,9 @@ def test_closed_loop_grasps_stay_in_range(instrumented, tmp_path, ctl, settings)
     r.run_ms(8000)
     assert r.cmd("target 100 100 200").startswith("OK")
     r.run_ms(3000)
-    assert r.cmd("set ctl %d" % (1 - ctl)).startswith("OK")     # controller switch while holding
+    assert r.cmd("set ctl %d" % (1 - ctl)).startswith("OK")  # controller switch while holding
     r.run_ms(500)
-    assert r.cmd("target 19999 19999 19999").startswith("OK")   # error far beyond the output's reach
+    assert r.cmd("target 19999 19999 19999").startswith("OK")  # error far beyond the output's reach
     r.run_ms(1500)
     r.cmd("release")
     r.run_ms(1500)

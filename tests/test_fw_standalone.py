@@ -3,6 +3,7 @@
 safe boot and boot.py venting. The hand here is tests/fwplant.py driven by the real main loop
 (Controller.run) with a scripted serial link, so no host process is involved.
 """
+
 import json
 
 import pytest
@@ -191,6 +192,7 @@ print(json.dumps(R))
 def res(tmp_path_factory):
     import fwplant
     from softhand_shared import calib
+
     d = tmp_path_factory.mktemp("sa")
     lib = fwplant.compile_mpy(d / "lib")
     (d / "calib.json").write_text(calib.dumps(fwplant.test_calibration()))
@@ -207,17 +209,17 @@ def _at(log, t_ms):
 
 def test_press_grasps_cup_holds_and_press_releases(res):
     a = res["A"]
-    assert a["presses"] == 2                                   # two bouncy presses, counted once each
+    assert a["presses"] == 2  # two bouncy presses, counted once each
     t, hand, states, fc, led, wdt = _at(a["log"], 11000)
-    assert states == [2, 2, 2] and hand == 2                   # grasped with the preset ...
+    assert states == [2, 2, 2] and hand == 2  # grasped with the preset ...
     assert abs(fc[0] - 500) < 120 and abs(fc[2] - 1000) < 150  # ... plastic cup 0.5/0.5/1.0 N
-    t, hand, states, fc, led, wdt = _at(a["log"], 39000)       # 30 s later, host gone since 15 s
-    assert states == [2, 2, 2] and min(fc) > 400              # still held
-    assert led == 0xFFFFF                                      # LED: holding = solid on
-    t, hand, states, fc, led, wdt = _at(a["log"], 42000)       # second press at 40 s: released
+    t, hand, states, fc, led, wdt = _at(a["log"], 39000)  # 30 s later, host gone since 15 s
+    assert states == [2, 2, 2] and min(fc) > 400  # still held
+    assert led == 0xFFFFF  # LED: holding = solid on
+    t, hand, states, fc, led, wdt = _at(a["log"], 42000)  # second press at 40 s: released
     assert states == [0, 0, 0] or states == [3, 3, 3]
     assert a["duties_end"] == [0, 0, 0]
-    assert max(a["max_fc"]) < 1600                             # never crushed
+    assert max(a["max_fc"]) < 1600  # never crushed
     buttons = [json.loads(o[3:]) for o in a["out"] if o.startswith("EV ") and '"button"' in o]
     # the release press came after the host vanished: its EV line was dropped, not waited for
     assert [(b["press"], b["action"]) for b in buttons] == [("short", "grasp")]
@@ -225,17 +227,18 @@ def test_press_grasps_cup_holds_and_press_releases(res):
 
 def test_host_attaches_reads_telemetry_and_vanishes(res):
     from softhand_shared import teledecode as TD
+
     a = res["A"]
     recs = [TD.decode_telemetry(o) for o in a["out"] if o.startswith("T,")]
-    assert recs and a["tele"] > 250                            # ~100 Hz from 12 s to 15 s
+    assert recs and a["tele"] > 250  # ~100 Hz from 12 s to 15 s
     assert all(r["hand_state"] == 2 for r in recs)
     assert [r["seq"] for r in recs[:3]] == [0, 1, 2]
     replies = [o for o in a["out"] if o.startswith(("OK", "ERR"))]
     assert replies[0].startswith("OK tele") and replies[1].startswith("OK status")
-    assert replies[2].startswith("OK target")                  # commands accepted while holding
-    assert a["tele_dropped"] > 0                               # the vanished host's records were dropped ...
+    assert replies[2].startswith("OK target")  # commands accepted while holding
+    assert a["tele_dropped"] > 0  # the vanished host's records were dropped ...
     t, hand, states, fc, led, wdt = _at(a["log"], 30000)
-    assert states == [2, 2, 2] and abs(fc[2] - 1200) < 200     # ... and the cup stays held, new target
+    assert states == [2, 2, 2] and abs(fc[2] - 1200) < 200  # ... and the cup stays held, new target
     assert wdt == 0 and a["wdt_expired"] == 0
 
 
@@ -243,7 +246,7 @@ def test_ctrl_c_vents_and_watchdog_keeps_quiet(res):
     a = res["A"]
     assert a["kbi"] == 1 and a["duties_end"] == [0, 0, 0]
     assert a["clean"] == 1 and a["feeds"] > 100
-    assert a["wdt_after_ctrl_c"] == 0                          # REPL stays: no reset after a clean exit
+    assert a["wdt_after_ctrl_c"] == 0  # REPL stays: no reset after a clean exit
 
 
 def test_long_press_cycles_presets_next_grasp_uses_it(res):
@@ -303,8 +306,8 @@ def test_boot_vents_and_safe_boot_skips_controller(held):
     out = run_vm(code, timeout=30)
     line = [l for l in out.splitlines() if l.startswith("RESULT")][0]
     vented, called = line[7:].rsplit(" ", 1)
-    assert vented.strip() == "[10, 11, 12]"                    # pico valve pins driven low by boot.py
+    assert vented.strip() == "[10, 11, 12]"  # pico valve pins driven low by boot.py
     if held:
-        assert "safe boot" in out and called == "0"           # controller not started, REPL free
+        assert "safe boot" in out and called == "0"  # controller not started, REPL free
     else:
         assert "safe boot" not in out and called == "1"

@@ -2,6 +2,7 @@
 """First-run guidance (issue 20) as a newcomer meets it: the ``softhand`` CLI in a subprocess against a
 VirtualBoard (the unmodified firmware on the MicroPython VM) that has no calibration, and the live monitor
 on a pseudo-terminal. Every refusal's message names the command to run next."""
+
 import json
 import os
 import pty
@@ -36,7 +37,7 @@ def board(tmp_path_factory):
     with link.Board.open(dev) as b:
         try:
             b.ensure_running(timeout=30)
-        except link.LinkError:                 # a VM starting on a loaded machine: one more soft reset
+        except link.LinkError:  # a VM starting on a loaded machine: one more soft reset
             b.ensure_running(timeout=60, force_reset=True)
     yield vb, dev
     vb.stop()
@@ -85,12 +86,12 @@ def test_latched_fault_names_clear_and_clear_clears_it(board):
             b.command("set max_inflate_ms %d" % old)
     p = cli(dev, "status")
     assert "fault: INFLATION_TIME (" in p.stdout and "on finger 1" in p.stdout, p.stdout
-    assert "softhand clear" in p.stdout and "softhand demo" in p.stdout          # both steps
+    assert "softhand clear" in p.stdout and "softhand demo" in p.stdout  # both steps
     p = cli(dev, "release", "--wait")
     assert p.returncode == 1 and "fault INFLATION_TIME is latched" in p.stderr and "softhand clear" in p.stderr
     p = cli(dev, "clear", "--json")
     assert p.returncode == 0 and json.loads(p.stdout)["cleared"] == "INFLATION_TIME", p.stderr
-    assert json.loads(cli(dev, "status", "--json").stdout)["fault"]["name"] == "CALIB"   # no calibration still
+    assert json.loads(cli(dev, "status", "--json").stdout)["fault"]["name"] == "CALIB"  # no calibration still
 
 
 def test_plain_monitor_prints_lines_and_the_hint(board):
@@ -105,9 +106,10 @@ def _run_in_pty(args, cols, seconds, env, until=None):
     """Run the CLI on a pseudo-terminal ``cols`` wide for ``seconds`` and until ``until(output so far)``
     (a loaded machine starts the CLI slowly: at most 90 s more), then Ctrl-C; -> (output, exit code)."""
     pid, fd = pty.fork()
-    if pid == 0:                                   # child: the pty's size, then the CLI
+    if pid == 0:  # child: the pty's size, then the CLI
         import fcntl
         import termios
+
         fcntl.ioctl(0, termios.TIOCSWINSZ, struct.pack("HHHH", 30, cols, 0, 0))
         os.execve(sys.executable, [sys.executable, "-m", "softhand", *args], env)
     out = b""
@@ -128,7 +130,7 @@ def _run_in_pty(args, cols, seconds, env, until=None):
                 break
             out += d
     t1 = time.monotonic()
-    while True:                                    # bounded: a CLI that ignored Ctrl-C must not hang the suite
+    while True:  # bounded: a CLI that ignored Ctrl-C must not hang the suite
         done, status = os.waitpid(pid, os.WNOHANG)  # (and must not keep the board's port locked for the next test)
         if done:
             break
@@ -147,13 +149,13 @@ def test_monitor_on_a_terminal_is_the_live_view(board):
     # Ctrl-C after 4 s and once the view was drawn twice (its record counter line), however slow the start
     out, rc = _run_in_pty(["monitor"], 100, 4.0, env, until=lambda out: out.count(b"records ") >= 2)
     assert rc == 0, out[-2000:]
-    assert "\x1b[1A" in out and "\x1b[2K" in out                         # redrawn in place
+    assert "\x1b[1A" in out and "\x1b[2K" in out  # redrawn in place
     plain = re.sub(r"\x1b\[[0-9;?]*[A-Za-z]", "", out)
     assert "softhand monitor %s" % dev in plain and "simulated" in plain
     assert "fault: CALIB (no valid calibration: /calib.json missing)" in plain
     assert "next: softhand demo" in plain and "stopped by Ctrl-C:" in plain
     assert re.search(r"rate \d+\.\d/s \(asked 100\)", plain)
-    view = plain[plain.index("softhand monitor /dev"):]
+    view = plain[plain.index("softhand monitor /dev") :]
     for line in view.splitlines():
         assert len(line.rstrip("\r")) <= 100, line
 
@@ -161,7 +163,7 @@ def test_monitor_on_a_terminal_is_the_live_view(board):
 def test_board_at_the_repl_names_soft_reset(board):
     _, dev = board
     with link.Board.open(dev) as b:
-        b.interrupt()                                  # deliberately: Ctrl-C stops main.py
+        b.interrupt()  # deliberately: Ctrl-C stops main.py
         time.sleep(1.0)
     p = cli(dev, "grasp", "--preset", "plastic_cup")
     assert p.returncode == 3 and "REPL" in p.stderr and "softhand grasp --soft-reset" in p.stderr

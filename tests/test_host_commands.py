@@ -7,6 +7,7 @@ tested in tests/host/test_deploy.py), the tests run in file order: uncalibrated 
 jig/load + a one-cycle sweep + fit + flash), grasp/monitor/set/release, the REPL case, a board reset
 (watchdog) mid-recording, and last an unplug mid-recording.
 """
+
 import json
 import os
 import shutil
@@ -40,11 +41,10 @@ def hb(tmp_path_factory):
     work.mkdir()
     _flash_with_firmware(flash, work)
     control = tmp / "world.fifo"
-    vb = VirtualBoard(flash, object="none", plant_seed=3, seed=5, control=str(control),
-                      heapsize=HEAP)
+    vb = VirtualBoard(flash, object="none", plant_seed=3, seed=5, control=str(control), heapsize=HEAP)
     dev = vb.start()
-    check_flash_confined(dev, flash)         # calibration writes /calib.json through the board
-    with link.Board.open(dev) as b:          # wait until main.py answers
+    check_flash_confined(dev, flash)  # calibration writes /calib.json through the board
+    with link.Board.open(dev) as b:  # wait until main.py answers
         b.ensure_running(timeout=30)
     yield vb, dev, str(control), tmp
     vb.stop()
@@ -53,7 +53,7 @@ def hb(tmp_path_factory):
 def _flash_with_firmware(flash, work):
     """The firmware as .mpy on a flash folder, laid out as deploy puts it (DESIGN "On a board's flash")."""
     board_dir, shared_dir = deploy.firmware_sources()
-    opts = deploy.mpy_options(2822)          # the VM's sys.implementation._mpy (tests/host/test_deploy.py checks it)
+    opts = deploy.mpy_options(2822)  # the VM's sys.implementation._mpy (tests/host/test_deploy.py checks it)
     for remote, local in deploy.plan_files(board_dir, shared_dir, opts, work).items():
         dest = flash / remote.lstrip("/")
         dest.parent.mkdir(parents=True, exist_ok=True)
@@ -63,8 +63,9 @@ def _flash_with_firmware(flash, work):
 def cli(dev, *args, timeout=60, env=None):
     e = dict(os.environ, SOFTHAND_PORT=dev)
     e.update(env or {})
-    return subprocess.run([sys.executable, "-m", "softhand", *args], capture_output=True, text=True,
-                          timeout=timeout, env=e)
+    return subprocess.run(
+        [sys.executable, "-m", "softhand", *args], capture_output=True, text=True, timeout=timeout, env=e
+    )
 
 
 def test_status_uncalibrated(hb):
@@ -88,9 +89,9 @@ def test_grasp_refused_without_calibration_and_usage_errors(hb):
     for bad in ("0.5,0.5", "0.5,x,1", "0.5,-1,1", "nan,1,1"):
         p = cli(dev, "grasp", "--force", bad)
         assert p.returncode == 2, (bad, p.stderr)
-    p = cli(dev, "grasp", "--preset", "mug")            # a name the board may hold (softhand presets): it decides
+    p = cli(dev, "grasp", "--preset", "mug")  # a name the board may hold (softhand presets): it decides
     assert p.returncode == 1 and "unknown preset mug" in p.stderr and "auto" in p.stderr
-    p = cli(dev, "grasp")                               # argparse: one of --preset/--force required
+    p = cli(dev, "grasp")  # argparse: one of --preset/--force required
     assert p.returncode == 2
     p = cli(dev, "status", env={"SOFTHAND_PORT": ""})
     assert p.returncode == 2 and "SOFTHAND_PORT" in p.stderr
@@ -104,10 +105,10 @@ def test_set_list_set_and_refusals(hb):
     assert p.returncode == 0 and "kp" in p.stdout and "ki" in p.stdout
     p = cli(dev, "set", "kp", "6554", "--json")
     assert p.returncode == 0 and json.loads(p.stdout) == {"kp": 6554}
-    assert cli(dev, "set", "kp", "99999999").returncode == 1       # board: range
+    assert cli(dev, "set", "kp", "99999999").returncode == 1  # board: range
     assert cli(dev, "set", "no_such_key", "1").returncode == 1
-    assert cli(dev, "set", "kp", "abc").returncode == 2            # host: not an integer, nothing sent
-    assert cli(dev, "set", "caf\u00e9", "1").returncode == 2      # host: not printable ASCII, nothing sent
+    assert cli(dev, "set", "kp", "abc").returncode == 2  # host: not an integer, nothing sent
+    assert cli(dev, "set", "caf\u00e9", "1").returncode == 2  # host: not printable ASCII, nothing sent
     p = cli(dev, "set", "--list", "--json")
     assert json.loads(p.stdout)["kp"][0] == 6554
 
@@ -119,8 +120,9 @@ def test_calibrate_quickly(hb):
         b.hello()
         base = calibrate.nominal_calibration("test")
         bend = calibrate.capture_bend(b, [1, 2, 3], calibrate.world_positioner(world, "bend", 0.2), base["divider_ohm"])
-        fsr = calibrate.capture_force(b, [1, 2, 3], calibrate.world_positioner(world, "force", 0.2), base["divider_ohm"],
-                                      samples=8)
+        fsr = calibrate.capture_force(
+            b, [1, 2, 3], calibrate.world_positioner(world, "force", 0.2), base["divider_ohm"], samples=8
+        )
         sens = calibrate.update_sensors(base, bend=bend, fsr=fsr)
         calibrate.flash_calibration(b, sens)
         csv = tmp / "sweep.csv"
@@ -173,7 +175,7 @@ def test_grasp_wait_reports_no_object(hb):
     its edge value, and a one-cycle calibration then reads the free bend at 90 % duty as contact."""
     vb, dev, world, tmp = hb
     assert cli(dev, "set", "max_closure", "52428").returncode == 0
-    assert cli(dev, "set", "ramp_ms", "50").returncode == 0        # 4x the thesis ramp: a shorter test
+    assert cli(dev, "set", "ramp_ms", "50").returncode == 0  # 4x the thesis ramp: a shorter test
     try:
         p = cli(dev, "grasp", "--force", "0.5,0.5,1.0", "--wait", "--json", "--wait-timeout", "40", timeout=60)
         assert p.returncode == 1 and json.loads(p.stdout)["outcome"] == "no_object", p.stderr
@@ -187,7 +189,7 @@ def test_grasp_wait_reports_no_object(hb):
 def test_board_at_repl_is_reported_and_soft_reset_brings_it_back(hb):
     vb, dev, _, _ = hb
     with link.Board.open(dev) as b:
-        b.interrupt()                                # deliberately: Ctrl-C stops main.py
+        b.interrupt()  # deliberately: Ctrl-C stops main.py
         time.sleep(1.0)
     p = cli(dev, "status")
     assert p.returncode == 3 and "REPL" in p.stderr and "softhand deploy" in p.stderr
@@ -204,7 +206,7 @@ def _wait_rows(path, proc, done, timeout=60.0):
         assert proc.poll() is None, proc.communicate()[1][-2000:]
         try:
             _, rows, notes = read_csv(path)
-        except (OSError, ValueError):       # not created yet, or a line being written
+        except (OSError, ValueError):  # not created yet, or a line being written
             rows, notes = [], []
         if rows and done(rows, notes):
             return
@@ -225,9 +227,13 @@ def test_monitor_survives_a_board_reset(hb):
     keeps every record, notes the reset, telemetry is re-enabled and the command exits 1 saying so."""
     vb, dev, world, tmp = hb
     rec = tmp / "reset.csv"
-    proc = subprocess.Popen([sys.executable, "-m", "softhand", "monitor", "--record", str(rec),
-                             "--quiet", "--json"], env=dict(os.environ, SOFTHAND_PORT=dev),
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "softhand", "monitor", "--record", str(rec), "--quiet", "--json"],
+        env=dict(os.environ, SOFTHAND_PORT=dev),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         # the stall when the file holds 60 records, Ctrl-C when 40 more came after the reset: by the
         # recording, not by the clock (a loaded machine starts the monitor and reboots the VM slowly);
@@ -250,9 +256,11 @@ def test_monitor_survives_a_board_reset(hb):
     seqs = [x["seq"] for x in rows]
     drops = [i + 1 for i, (a, b) in enumerate(zip(seqs, seqs[1:])) if b < a]
     assert len(drops) == 1
-    before, after = seqs[:drops[0]], seqs[drops[0]:]
+    before, after = seqs[: drops[0]], seqs[drops[0] :]
     assert len(before) >= 50 and len(after) >= 30, (len(before), len(after))
-    assert before == list(range(before[0], before[0] + len(before))) and after == list(range(after[0], after[0] + len(after)))
+    assert before == list(range(before[0], before[0] + len(before))) and after == list(
+        range(after[0], after[0] + len(after))
+    )
 
 
 def test_commands_against_softhand_sim_process(tmp_path):
@@ -260,9 +268,12 @@ def test_commands_against_softhand_sim_process(tmp_path):
     flash = tmp_path / "flash"
     (tmp_path / "mpy").mkdir()
     _flash_with_firmware(flash, tmp_path / "mpy")
-    sim = subprocess.Popen([sys.executable, "-m", "softhand", "sim", "--flash", str(flash), "--object", "rigid",
-                            "--heapsize", HEAP],
-                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    sim = subprocess.Popen(
+        [sys.executable, "-m", "softhand", "sim", "--flash", str(flash), "--object", "rigid", "--heapsize", HEAP],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         dev = sim.stdout.readline().strip()
         assert dev.startswith("/dev/"), sim.stderr.read() if sim.poll() is not None else dev
@@ -281,11 +292,15 @@ def test_monitor_unplugged_keeps_every_record(hb):
     """Last: the board goes away (its pty closes) mid-recording: exit 3, every record received kept."""
     vb, dev, world, tmp = hb
     rec = tmp / "unplug.csv"
-    proc = subprocess.Popen([sys.executable, "-m", "softhand", "monitor", "--record", str(rec), "--quiet",
-                             "--json"], env=dict(os.environ, SOFTHAND_PORT=dev),
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "softhand", "monitor", "--record", str(rec), "--quiet", "--json"],
+        env=dict(os.environ, SOFTHAND_PORT=dev),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
-        _wait_rows(rec, proc, lambda rows, notes: len(rows) >= 60)     # not a fixed sleep: a slow start
+        _wait_rows(rec, proc, lambda rows, notes: len(rows) >= 60)  # not a fixed sleep: a slow start
         vb.stop()
         out, err = proc.communicate(timeout=30)
     finally:

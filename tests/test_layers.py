@@ -17,6 +17,7 @@ The documented exception: the simulator's VM half (host/softhand_sim/vm) provide
 edge, in any layer. The fakes' own imports (of simvm_world) are.
 Names imported by string (``__import__``, importlib) are not seen; the project has none in board/shared.
 """
+
 import ast
 import sys
 from pathlib import Path
@@ -26,7 +27,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 SIM = ROOT / "host" / "softhand_sim"
 SIM_VM = SIM / "vm"
-PORT_MODULES = {"machine", "time"}          # the sim's fakes of them are not edges into host/
+PORT_MODULES = {"machine", "time"}  # the sim's fakes of them are not edges into host/
 
 
 def _module_name(path):
@@ -68,13 +69,13 @@ def _imports(path, name, mods):
         if isinstance(n, ast.Import):
             for a in n.names:
                 parts = a.name.split(".")
-                for i in range(len(parts), 0, -1):      # import a.b.c also imports a.b and a
+                for i in range(len(parts), 0, -1):  # import a.b.c also imports a.b and a
                     if ".".join(parts[:i]) in mods:
                         out.add(".".join(parts[:i]))
         elif isinstance(n, ast.ImportFrom):
             if n.level:
                 b = pkg.split(".") if pkg else []
-                b = b[:len(b) - (n.level - 1)] if n.level > 1 else b
+                b = b[: len(b) - (n.level - 1)] if n.level > 1 else b
                 base = ".".join(b + ([n.module] if n.module else []))
             else:
                 base = n.module
@@ -83,7 +84,7 @@ def _imports(path, name, mods):
             for a in n.names:
                 if base and base + "." + a.name in mods:
                     out.add(base + "." + a.name)
-    out -= PORT_MODULES       # the port's machine/time (on the virtual board: the sim's fakes of them)
+    out -= PORT_MODULES  # the port's machine/time (on the virtual board: the sim's fakes of them)
     out.discard(name)
     # a module's own enclosing packages are imported before it whatever it says (`from softhand import x`
     # inside softhand.commands names the package it lives in): not an edge, or every package __init__ that
@@ -142,9 +143,9 @@ def test_the_walk_sees_the_layers():
     # guards the walker itself: known edges of each kind are found (a function-level one included)
     assert "softhand_fw.hal" in GRAPH["softhand_fw.app"]
     assert "softhand_shared.protocol" in GRAPH["softhand_fw.commands"]
-    assert "softhand_fw.caltools" in GRAPH["softhand_fw.commands"]      # imported inside dispatch()
+    assert "softhand_fw.caltools" in GRAPH["softhand_fw.commands"]  # imported inside dispatch()
     assert "softhand.link" in GRAPH["softhand.deploy"]
-    assert "machine" not in GRAPH["softhand_fw.hal_machine"]            # the port exception
+    assert "machine" not in GRAPH["softhand_fw.hal_machine"]  # the port exception
     assert len([m for m in MODS if m.startswith("softhand_fw.")]) >= 20
 
 
@@ -162,8 +163,9 @@ ALLOWED = {"shared": {"shared"}, "board": {"board", "shared"}, "sim": {"sim", "b
 
 def _layer_violations(graph, layer):
     """(module, imported module) pairs where a module of ``layer`` imports one of a layer it may not."""
-    return sorted((m, w) for m in graph if _layer(MODS[m]) == layer
-                  for w in graph[m] if _layer(MODS[w]) not in ALLOWED[layer])
+    return sorted(
+        (m, w) for m in graph if _layer(MODS[m]) == layer for w in graph[m] if _layer(MODS[w]) not in ALLOWED[layer]
+    )
 
 
 @pytest.mark.parametrize("layer", sorted(ALLOWED))
@@ -179,8 +181,14 @@ def _sim_reaches_host(graph):
 
 def test_the_simulator_is_a_layer_of_its_own():
     sim = sorted(m for m, p in MODS.items() if _layer(p) == "sim")
-    assert {"softhand_sim.scenario", "softhand_sim.vboard", "softhand_sim.vmproc", "simvm_world",
-            "machine", "time"} <= set(sim)
+    assert {
+        "softhand_sim.scenario",
+        "softhand_sim.vboard",
+        "softhand_sim.vmproc",
+        "simvm_world",
+        "machine",
+        "time",
+    } <= set(sim)
     assert "softhand.scenario_runner" in MODS and _layer(MODS["softhand.scenario_runner"]) == "host"
     # the layer above both: the host's runner gives the sim its flash and its calibration
     assert {"softhand_sim.scenario", "softhand.deploy", "softhand.calibrate"} <= GRAPH["softhand.scenario_runner"]
@@ -204,4 +212,4 @@ def test_a_sim_to_calibrate_import_would_be_caught():
     assert "softhand.calibrate" in _sim_reaches_host(g)
     g = {m: set(ws) for m, ws in GRAPH.items()}
     g["softhand_sim.vmproc"].add("softhand.workflow")
-    assert "softhand.deploy" in _sim_reaches_host(g)     # workflow imports deploy: reached through it
+    assert "softhand.deploy" in _sim_reaches_host(g)  # workflow imports deploy: reached through it

@@ -8,6 +8,7 @@
   its place, byte for byte, and (with the simulator's VM side) the firmware then runs and answers
   ``hello`` with the package's version.
 """
+
 import hashlib
 import json
 import shutil
@@ -34,7 +35,7 @@ def _expected_dests():
     """Every destination the firmware needs, from the source tree (independently of circuitpy.py)."""
     want = {"main.py", "boot.py"}
     for p in (ROOT / "board" / "softhand_fw").glob("*.py"):
-        if p.name not in ("hal_circuitpy.py", "calstore_nvm.py"):       # CircuitPython only
+        if p.name not in ("hal_circuitpy.py", "calstore_nvm.py"):  # CircuitPython only
             want.add("lib/softhand_fw/" + p.name)
     for p in (ROOT / "shared" / "softhand_shared").glob("*.py"):
         want.add("lib/softhand_shared/" + p.name)
@@ -49,9 +50,10 @@ def test_package_json_lists_exactly_the_firmware():
     extra = set(dests) - _expected_dests()
     assert not missing and not extra, (
         "package.json is stale (missing %s, extra %s): run  .venv/bin/python -m softhand.circuitpy package-json"
-        % (sorted(missing), sorted(extra)))
+        % (sorted(missing), sorted(extra))
+    )
     for dest, src in pkg["urls"]:
-        assert not src.startswith(("/", "http")), src     # relative: resolved against package.json's folder
+        assert not src.startswith(("/", "http")), src  # relative: resolved against package.json's folder
         assert (ROOT / src).is_file(), src
         assert Path(dest).name == Path(src).name
     assert pkg.get("deps") == []
@@ -60,6 +62,7 @@ def test_package_json_lists_exactly_the_firmware():
 
 def test_package_version_is_fw_version():
     from softhand_shared.version import FW_VERSION
+
     assert _pkg()["version"] == FW_VERSION
     assert circuitpy.fw_version(ROOT) == FW_VERSION
 
@@ -77,7 +80,7 @@ def test_board_reports_package_version_in_hello():
     )
     out = run_vm(code, path=[ROOT / "tests"], heapsize="512k", timeout=60).strip().splitlines()[-1]
     assert out.startswith("OK hello "), out
-    hello = json.loads(out[len("OK hello "):])
+    hello = json.loads(out[len("OK hello ") :])
     assert hello["fw"] == _pkg()["version"]
     assert circuitpy.check_fw_version(hello, ROOT) is None
 
@@ -105,13 +108,18 @@ def _sha(p):
 
 def _board(flash, heapsize=None):
     from softhand_sim.vboard import VirtualBoard
+
     return VirtualBoard(flash, profile="pico", object="none", heapsize=heapsize)
 
 
 def _mip(dev, pkg_json, timeout=120):
     t0 = time.monotonic()
-    p = subprocess.run([MPREMOTE, "connect", dev, "mip", "install", "--target", "/", str(pkg_json)],
-                       capture_output=True, text=True, timeout=timeout)
+    p = subprocess.run(
+        [MPREMOTE, "connect", dev, "mip", "install", "--target", "/", str(pkg_json)],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
     assert p.returncode == 0, p.stdout + p.stderr
     assert "Done" in p.stdout
     return time.monotonic() - t0
@@ -122,6 +130,7 @@ def _power_up_hello(flash, heapsize, timeout=60.0):
     ``hello`` until the firmware answers. A power cycle, not Ctrl-D from whatever REPL mip left: this
     tests what got installed, not the REPL hand-over."""
     from softhand import link
+
     board = _board(flash, heapsize)
     dev = board.start()
     try:
@@ -130,7 +139,7 @@ def _power_up_hello(flash, heapsize, timeout=60.0):
             while True:
                 try:
                     return b.hello(timeout=2.0)
-                except link.BoardTimeout:       # still starting (compiling, on a loaded machine)
+                except link.BoardTimeout:  # still starting (compiling, on a loaded machine)
                     if time.monotonic() > deadline:
                         raise
     finally:
@@ -168,14 +177,19 @@ def test_mip_installed_compiled_package_runs(tmp_path):
     virtual board (simulator ~75 KB + firmware + a command's garbage on a 64-bit VM) no longer answers
     `hello` with either installer since the auto grasp, presets and 2-DOF PI were added."""
     from softhand import deploy
+
     out = tmp_path / "pkg"
     flash = tmp_path / "flash"
     board = _board(flash, heapsize="512k")
     dev = board.start()
     try:
         # compiled for the board it goes to, as `softhand deploy --mpy` does: its .mpy version and arch
-        p = subprocess.run([MPREMOTE, "connect", dev, "eval", "__import__('sys').implementation._mpy"],
-                           capture_output=True, text=True, timeout=60)
+        p = subprocess.run(
+            [MPREMOTE, "connect", dev, "eval", "__import__('sys').implementation._mpy"],
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
         assert p.returncode == 0, p.stderr
         opts = deploy.mpy_options(int(p.stdout.strip()))
         manifest = circuitpy.build_mip_package(out, march=opts["march"], bytecode=opts.get("bytecode"))

@@ -10,6 +10,7 @@ The host and the simulator mirror the same way where their tests have moved: ``t
 tests ``host/softhand/<m>.py``, ``tests/sim/test_<m>[_<aspect>].py`` tests ``host/softhand_sim/<m>.py`` (or its
 ``vm/<m>.py``); whole-hand scenarios (firmware + simulated hand + host) are in ``tests/system/``.
 """
+
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -18,8 +19,15 @@ FW = ROOT / "board" / "softhand_fw"
 
 def _test_files(m):
     # a private module (_native.py, the viper kernels) may be tested by tests/test_fw_native.py
-    return [p for p in (ROOT / "tests" / "board" / ("test_%s.py" % m), ROOT / "tests" / ("test_fw_%s.py" % m),
-                        ROOT / "tests" / ("test_fw_%s.py" % m.lstrip("_"))) if p.exists()]
+    return [
+        p
+        for p in (
+            ROOT / "tests" / "board" / ("test_%s.py" % m),
+            ROOT / "tests" / ("test_fw_%s.py" % m),
+            ROOT / "tests" / ("test_fw_%s.py" % m.lstrip("_")),
+        )
+        if p.exists()
+    ]
 
 
 def test_every_firmware_module_has_its_test_file():

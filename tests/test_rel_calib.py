@@ -17,6 +17,7 @@ allows so that the targeted check is the one that refuses:
 3. the same hand copy with the real ``mpremote cp`` onto the virtual board, then a soft reset, and the board
    asked over its serial port.
 """
+
 import json
 import os
 import pty
@@ -35,6 +36,7 @@ pytestmark = pytest.mark.timeout(200)
 
 def _good(th=(300, 300, 300), preset="plastic_cup"):
     import fwplant
+
     return fwplant.test_calibration(thresholds=th, preset=preset)
 
 
@@ -65,27 +67,29 @@ def bad_files():
     c0 = _good()["fingers"][0]["internal"]["coef_q6"][0]
     out = []
     for frac in (0.25, 0.5, 0.9):
-        out.append(("truncated_%d%%" % int(frac * 100), good[:int(len(good) * frac)]))
+        out.append(("truncated_%d%%" % int(frac * 100), good[: int(len(good) * frac)]))
     out.append(("truncated_last_brace", good.rstrip(b"\n")[:-1]))
     i = good.index(b'"checksum":"') + 12
-    flip = b"0" if good[i:i + 1] != b"0" else b"1"
-    out.append(("wrong_checksum", good[:i] + flip + good[i + 1:]))
+    flip = b"0" if good[i : i + 1] != b"0" else b"1"
+    out.append(("wrong_checksum", good[:i] + flip + good[i + 1 :]))
     out.append(("wrong_schema", _reseal(lambda b: b.update(schema="softhand-calibration"))))
-    out.append(("wrong_version", _reseal(lambda b: b.update(version=3))))   # the board reads 1 and 2
+    out.append(("wrong_version", _reseal(lambda b: b.update(version=3))))  # the board reads 1 and 2
     out.append(("nan_coefficient", _textual(good, '"coef_q6":[%d,' % c0, '"coef_q6":[NaN,')))
     out.append(("inf_coefficient", _textual(good, '"coef_q6":[%d,' % c0, '"coef_q6":[Infinity,')))
     out.append(("float_coefficient", _textual(good, '"coef_q6":[%d,' % c0, '"coef_q6":[%d.5,' % c0)))
-    out.append(("huge_coefficient", _reseal(lambda b: b["fingers"][0]["internal"]["coef_q6"].__setitem__(0, 2 ** 40))))
+    out.append(("huge_coefficient", _reseal(lambda b: b["fingers"][0]["internal"]["coef_q6"].__setitem__(0, 2**40))))
 
     def deg11(b):
         b["fingers"][1]["internal"]["degree"] = 11
         b["fingers"][1]["internal"]["coef_q6"] = [1000] * 12
+
     out.append(("degree_above_max", _reseal(deg11)))
 
     def overflow(b):
         # every |c| below the per-coefficient limit (2**29), but Horner's sum would pass 2**30
         b["fingers"][2]["internal"]["degree"] = 10
-        b["fingers"][2]["internal"]["coef_q6"] = [2 ** 27] * 11
+        b["fingers"][2]["internal"]["coef_q6"] = [2**27] * 11
+
     out.append(("evaluation_leaves_small_int", _reseal(overflow)))
     out.append(("threshold_too_low", _reseal(lambda b: b["fingers"][0].update(threshold_mN=10))))
     out.append(("threshold_too_high", _reseal(lambda b: b["fingers"][1].update(threshold_mN=100000))))
@@ -94,6 +98,7 @@ def bad_files():
 
     def span(b):
         b["fingers"][0]["bend"]["r90_ohm"] = b["fingers"][0]["bend"]["r0_ohm"]
+
     out.append(("bend_span_zero", _reseal(span)))
     out.append(("unknown_field", _reseal(lambda b: b.update(threshhold_mN=400))))
     out.append(("missing_field", _reseal(lambda b: b.pop("divider_ohm"))))
@@ -120,17 +125,36 @@ def test_every_bad_file_is_refused_by_the_shared_validator():
 # ------------------------------------------------------------------------------------------- host
 def _flash_cli(path, dev):
     e = dict(os.environ, SOFTHAND_PORT=dev)
-    return subprocess.run([sys.executable, "-m", "softhand", "calibrate", "flash", "--port", dev, str(path)],
-                          capture_output=True, text=True, timeout=60, env=e)
+    return subprocess.run(
+        [sys.executable, "-m", "softhand", "calibrate", "flash", "--port", dev, str(path)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        env=e,
+    )
 
 
 REASON = {  # a word the refusal must contain: the targeted check is the one that refused
-    "truncated": "JSON", "wrong_checksum": "checksum", "wrong_schema": "schema", "wrong_version": "version",
-    "nan_coefficient": "coef_q6", "inf_coefficient": "coef_q6", "float_coefficient": "integer",
-    "huge_coefficient": "beyond", "degree_above_max": "degree", "evaluation_leaves_small_int": "small-int",
-    "threshold_too_low": "threshold_mN", "threshold_too_high": "threshold_mN", "divider_out_of_range": "divider",
-    "domain_half_too_small": "half_cdeg", "bend_span_zero": "r90_ohm", "unknown_field": "unknown field",
-    "missing_field": "missing", "two_fingers": "fingers", "over_4096_bytes": "too large", "not_json": "UTF-8",
+    "truncated": "JSON",
+    "wrong_checksum": "checksum",
+    "wrong_schema": "schema",
+    "wrong_version": "version",
+    "nan_coefficient": "coef_q6",
+    "inf_coefficient": "coef_q6",
+    "float_coefficient": "integer",
+    "huge_coefficient": "beyond",
+    "degree_above_max": "degree",
+    "evaluation_leaves_small_int": "small-int",
+    "threshold_too_low": "threshold_mN",
+    "threshold_too_high": "threshold_mN",
+    "divider_out_of_range": "divider",
+    "domain_half_too_small": "half_cdeg",
+    "bend_span_zero": "r90_ohm",
+    "unknown_field": "unknown field",
+    "missing_field": "missing",
+    "two_fingers": "fingers",
+    "over_4096_bytes": "too large",
+    "not_json": "UTF-8",
     "empty": "empty",
 }
 
@@ -143,6 +167,7 @@ def test_host_refuses_before_flashing(tmp_path, capsys):
     """Each bad file (24): `softhand calibrate flash --port PTY FILE` (the CLI's main, in-process; two of
     them also as a real subprocess) exits 1 with the reason on stderr, and the port receives no byte."""
     from softhand import cli
+
     master, slave = pty.openpty()
     dev = os.ttyname(slave)
     os.set_blocking(master, False)
@@ -258,14 +283,19 @@ def test_board_refuses_hand_copied_files(tmp_path):
     /calib.json was refused. With no good one left: ERR calib for grasp and target, valves 0, telemetry
     fault CALIB, status says calib false with the reason."""
     import fwplant
+
     lib = fwplant.compile_mpy(tmp_path / "lib")
     d = tmp_path / "flash"
     d.mkdir()
     a = _good()
     b = _good((350, 350, 350), "paper_cup")
     bad = [(n, list(x)) for n, x in bad_files()]
-    out = run_vm(BOARD_SCRIPT % {"dir": str(d), "a": calib.dumps(a), "b": calib.dumps(b), "bad": bad},
-                 path=[lib], heapsize="1m", timeout=150)
+    out = run_vm(
+        BOARD_SCRIPT % {"dir": str(d), "a": calib.dumps(a), "b": calib.dumps(b), "bad": bad},
+        path=[lib],
+        heapsize="1m",
+        timeout=150,
+    )
     res = json.loads(out.split("RESULT ", 1)[1])
     assert len(res) == len(bad)
     for r in res:
@@ -280,8 +310,10 @@ def test_board_refuses_hand_copied_files(tmp_path):
         assert r["b_grasp"].startswith("ERR grasp calib ") and r["b_target"].startswith("ERR target"), r
         assert r["b_duties"] == [0, 0, 0] and r["b_tele_fault"] == 6 and r["b_status_calib"] is False, r
         print("  %-28s board: %s" % (r["name"], r["b_reason"][:110]))
-    print("board refused %d hand-copied bad files; each time it kept the last good calibration (.good), "
-          "also after a first-ever commit" % len(res))
+    print(
+        "board refused %d hand-copied bad files; each time it kept the last good calibration (.good), "
+        "also after a first-ever commit" % len(res)
+    )
 
 
 # ------------------------------------------------------------------------------------------- mpremote
@@ -295,6 +327,7 @@ def test_mpremote_copy_onto_the_virtual_board(tmp_path):
     from test_host_commands import _flash_with_firmware
     from test_vboard_common import mp
     from softhand_sim.vboard import VirtualBoard
+
     flash = tmp_path / "flash"
     flash.mkdir()
     (tmp_path / "mpy").mkdir()
@@ -308,7 +341,7 @@ def test_mpremote_copy_onto_the_virtual_board(tmp_path):
     try:
         with link.Board.open(dev) as bd:
             bd.ensure_running(timeout=30)
-            assert calibrate.flash_calibration(bd, b) == b["checksum"]      # .bak = A, calib.json = B
+            assert calibrate.flash_calibration(bd, b) == b["checksum"]  # .bak = A, calib.json = B
         kinds = dict(bad_files())
         for name in ("truncated_50%", "nan_coefficient", "huge_coefficient"):
             p = tmp_path / (name + ".json")
@@ -318,18 +351,26 @@ def test_mpremote_copy_onto_the_virtual_board(tmp_path):
                 bd.ensure_running(timeout=30)
                 st = bd.status()
                 show = bd.command("calib show")
-            print("  mpremote cp %-20s -> calib %s source %s checksum %s" % (
-                name, st["calib"], st["calib_source"], show["checksum"]))
+            print(
+                "  mpremote cp %-20s -> calib %s source %s checksum %s"
+                % (name, st["calib"], st["calib_source"], show["checksum"])
+            )
             assert st["calib"] is True and st["calib_source"] == "good", st
             assert st["calib_reason"].endswith("using /calib.json.good"), st
             assert show["checksum"] == b["checksum"], show
             # what `softhand status` prints for it (exactly the CLI's code path, on this port)
-            proc = subprocess.run([sys.executable, "-m", "softhand", "status", "--port", dev],
-                                  capture_output=True, text=True, timeout=60)
+            proc = subprocess.run(
+                [sys.executable, "-m", "softhand", "status", "--port", dev], capture_output=True, text=True, timeout=60
+            )
             line = [x for x in proc.stdout.splitlines() if x.startswith("calibration:")]
             print("    softhand status: " + line[0] if line else proc.stdout + proc.stderr)
-            assert proc.returncode == 0 and line and "valid" in line[0] and "WARNING" in line[0] \
-                and "using /calib.json.good" in line[0], (proc.returncode, proc.stdout, proc.stderr)
+            assert (
+                proc.returncode == 0
+                and line
+                and "valid" in line[0]
+                and "WARNING" in line[0]
+                and "using /calib.json.good" in line[0]
+            ), (proc.returncode, proc.stdout, proc.stderr)
             assert (flash / "calib.json").read_bytes() == kinds[name]
     finally:
         vb.stop()

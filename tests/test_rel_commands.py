@@ -18,6 +18,7 @@ Only one documented exception to "nothing changes": a ``calib commit`` that is r
 upload (the host must start again with ``calib begin``), so the upload buffer is left out of the snapshot
 for that one command.
 """
+
 import copy
 import json
 import sys
@@ -29,8 +30,12 @@ from softhand_shared import protocol as P
 
 from vmrun import run_vm
 
-FUZZ = settings(max_examples=1500, deadline=None, database=None,
-                suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+FUZZ = settings(
+    max_examples=1500,
+    deadline=None,
+    database=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
+)
 COUNTS = {}
 
 
@@ -38,10 +43,21 @@ COUNTS = {}
 def _snapshot(rig):
     """Everything an invalid command must not change (CPython and VM agree on this code)."""
     from softhand_fw.params import KEYS
+
     c = rig.ctl
     h = c.hand
-    s = [h.state, h.fault_code, h.fault_finger, h.fault_channel, h.preset_idx, h.last_preset,
-         list(h.targets), h.calib_ok, h.calib_checksum, c.tele_hz]
+    s = [
+        h.state,
+        h.fault_code,
+        h.fault_finger,
+        h.fault_channel,
+        h.preset_idx,
+        h.last_preset,
+        list(h.targets),
+        h.calib_ok,
+        h.calib_checksum,
+        c.tele_hz,
+    ]
     for f in h.fingers:
         s += [f.state, f.status, f.target_mN, f.req_u16, f.valve.out_u16, f.manual_u16, f.cycles, f.fault_code]
     p = c.params
@@ -52,7 +68,7 @@ def _snapshot(rig):
 
 def _upload(rig):
     u = rig.ctl.cmds
-    if u is None:           # commands.py not loaded yet (lazy: loaded at the first host line)
+    if u is None:  # commands.py not loaded yet (lazy: loaded at the first host line)
         return [True, 0, ""]
     return [u.up is None, u.up_n, u.up_crc]
 
@@ -60,6 +76,7 @@ def _upload(rig):
 def _make_rigs(tmp):
     import fwplant
     from softhand_shared import calib
+
     path = str(tmp / "calib.json")
     with open(path, "w") as f:
         f.write(calib.dumps(fwplant.test_calibration()))
@@ -75,7 +92,7 @@ def _make_rigs(tmp):
         f.obj_cdeg = 3000
     fault.cmd("grasp plastic_cup")
     fault.run_ms(3000)
-    fault.plant.fingers[1].bend_override = 0      # open bend divider on finger 2 -> ADC_RAIL
+    fault.plant.fingers[1].bend_override = 0  # open bend divider on finger 2 -> ADC_RAIL
     fault.run_ms(200)
     assert fault.ctl.hand.fault_code == P.FAULT_ADC_RAIL
     for r in (idle, hold, fault):
@@ -156,14 +173,42 @@ def _report():
 
 # ------------------------------------------------------------------------------------------- strategies
 NAMES = sorted(P.COMMANDS)
-BAD_NUMS = ["nan", "NaN", "inf", "-inf", "Infinity", "1e3", "1.5", "0x10", "+5", "1_000", "--1", "-", "",
-            "5 ", "\u00b5", "99999999999", "12345678901", str(2 ** 31), str(-2 ** 31), str(10 ** 30), "0.0",
-            "1,5", "abc", "\x00", "\t1"]
-INTS = st.integers(-2 ** 40, 2 ** 40).map(str)
-TOKEN = st.one_of(st.sampled_from(BAD_NUMS), INTS, st.text(st.characters(min_codepoint=33, max_codepoint=126),
-                                                           min_size=1, max_size=12),
-                  st.sampled_from(list(P.PRESET_NAMES) + ["all", "begin", "data", "commit", "abort", "show",
-                                                          "kp", "ceiling", "tele"]))
+BAD_NUMS = [
+    "nan",
+    "NaN",
+    "inf",
+    "-inf",
+    "Infinity",
+    "1e3",
+    "1.5",
+    "0x10",
+    "+5",
+    "1_000",
+    "--1",
+    "-",
+    "",
+    "5 ",
+    "\u00b5",
+    "99999999999",
+    "12345678901",
+    str(2**31),
+    str(-(2**31)),
+    str(10**30),
+    "0.0",
+    "1,5",
+    "abc",
+    "\x00",
+    "\t1",
+]
+INTS = st.integers(-(2**40), 2**40).map(str)
+TOKEN = st.one_of(
+    st.sampled_from(BAD_NUMS),
+    INTS,
+    st.text(st.characters(min_codepoint=33, max_codepoint=126), min_size=1, max_size=12),
+    st.sampled_from(
+        list(P.PRESET_NAMES) + ["all", "begin", "data", "commit", "abort", "show", "kp", "ceiling", "tele"]
+    ),
+)
 
 
 def _enc(s):
@@ -190,6 +235,7 @@ def _work_for(state):
         if state not in _WORKS:
             _WORKS[state] = _Work(rigs[state])
         return _WORKS[state]
+
     return get
 
 
@@ -198,8 +244,11 @@ _WORK = {s: _work_for(s) for s in ("idle", "hold", "fault")}
 
 # ------------------------------------------------------------------------------------------- 2. structured
 @FUZZ
-@given(name=st.one_of(st.sampled_from(NAMES), st.text(min_size=1, max_size=10)),
-       args=st.lists(TOKEN, max_size=5), state=st.sampled_from(["idle", "hold", "fault"]))
+@given(
+    name=st.one_of(st.sampled_from(NAMES), st.text(min_size=1, max_size=10)),
+    args=st.lists(TOKEN, max_size=5),
+    state=st.sampled_from(["idle", "hold", "fault"]),
+)
 def test_structured_garbage(rigs, name, args, state):
     """1500 known/unknown command names with 0..5 arguments drawn from numbers in and far out of range,
     non-numbers (NaN, inf, 1e3, 0x10, +5, 1.5, text, NUL, tab), presets and sub-commands. Valid ones may
@@ -210,8 +259,12 @@ def test_structured_garbage(rigs, name, args, state):
     _feed(w, _enc(line), must_fail=False)
 
 
-@settings(max_examples=600, deadline=None, database=None,
-          suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@settings(
+    max_examples=600,
+    deadline=None,
+    database=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
+)
 @given(name=st.sampled_from(NAMES), extra=st.integers(1, 4), state=st.sampled_from(["idle", "hold", "fault"]))
 def test_wrong_arity(rigs, name, extra, state):
     """600 commands with too many (or, for grasp, 2) arguments: ERR arity, nothing changes."""
@@ -224,14 +277,27 @@ def test_wrong_arity(rigs, name, extra, state):
     _feed(_WORK[state](rigs), _enc(" ".join([name] + args)), expect=(P.ERR_ARITY,))
 
 
-@settings(max_examples=800, deadline=None, database=None,
-          suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
-@given(which=st.sampled_from(["grasp", "target"]),
-       vals=st.lists(st.one_of(st.integers(-2 ** 31, -1), st.integers(5000, 2 ** 31),
-                               st.sampled_from([-1, 5000, 5001, 50000, 999999999, 10 ** 10, -10 ** 10])),
-                     min_size=1, max_size=3),
-       good=st.lists(st.integers(1, 4999), min_size=3, max_size=3), pos=st.permutations([0, 1, 2]),
-       state=st.sampled_from(["idle", "hold"]))
+@settings(
+    max_examples=800,
+    deadline=None,
+    database=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
+)
+@given(
+    which=st.sampled_from(["grasp", "target"]),
+    vals=st.lists(
+        st.one_of(
+            st.integers(-(2**31), -1),
+            st.integers(5000, 2**31),
+            st.sampled_from([-1, 5000, 5001, 50000, 999999999, 10**10, -(10**10)]),
+        ),
+        min_size=1,
+        max_size=3,
+    ),
+    good=st.lists(st.integers(1, 4999), min_size=3, max_size=3),
+    pos=st.permutations([0, 1, 2]),
+    state=st.sampled_from(["idle", "hold"]),
+)
 def test_out_of_range_targets(rigs, which, vals, good, pos, state):
     """800 grasp/target commands with 1..3 forces negative or at/above the 5000 mN force ceiling (up to
     +-2**31 and beyond 10 digits): ERR range (or parse for > 10 digits), no actuation change.
@@ -247,8 +313,15 @@ def test_out_of_range_targets(rigs, which, vals, good, pos, state):
 
 WRONG_STATE = {
     "idle": ["target 500 500 1000", "calib commit", "calib data 00"],
-    "hold": ["grasp plastic_cup", "grasp 100 100 200", "sweep all 1", "sweep 2 3", "duty 1 20000",
-             "duty 3 0", "calib data 00"],
+    "hold": [
+        "grasp plastic_cup",
+        "grasp 100 100 200",
+        "sweep all 1",
+        "sweep 2 3",
+        "duty 1 20000",
+        "duty 3 0",
+        "calib data 00",
+    ],
     "fault": ["grasp plastic_cup", "target 500 500 1000", "sweep 1 1", "duty 1 20000", "grasp 1 1 2"],
 }
 
@@ -281,7 +354,7 @@ class FakeSerial:
 
     def read_into(self, buf):
         n = min(len(buf), len(self.data) - self.i)
-        buf[:n] = self.data[self.i:self.i + n]
+        buf[:n] = self.data[self.i : self.i + n]
         self.i += n
         return n
 
@@ -290,13 +363,25 @@ class FakeSerial:
         return True
 
 
-@settings(max_examples=800, deadline=None, database=None,
-          suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
-@given(chunks=st.lists(st.one_of(st.binary(max_size=300), st.just(b"\n"), st.just(b"\r\n"),
-                                 st.binary(min_size=161, max_size=600).map(lambda b: b.replace(b"\n", b"x")),
-                                 st.sampled_from([b"gra", b"sp plas", b"tic_cup", b"target 1", b"tele 10"])),
-                       max_size=8),
-       state=st.sampled_from(["idle", "hold", "fault"]))
+@settings(
+    max_examples=800,
+    deadline=None,
+    database=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
+)
+@given(
+    chunks=st.lists(
+        st.one_of(
+            st.binary(max_size=300),
+            st.just(b"\n"),
+            st.just(b"\r\n"),
+            st.binary(min_size=161, max_size=600).map(lambda b: b.replace(b"\n", b"x")),
+            st.sampled_from([b"gra", b"sp plas", b"tic_cup", b"target 1", b"tele 10"]),
+        ),
+        max_size=8,
+    ),
+    state=st.sampled_from(["idle", "hold", "fault"]),
+)
 def test_serial_byte_stream(rigs, chunks, state):
     """800 random byte streams (random bytes, overlong lines > 160 bytes, truncated command fragments,
     bare CR/LF) through Controller.poll_serial, the main loop's input path, with control steps in between.
@@ -404,9 +489,11 @@ def test_fuzz_on_the_vm(tmp_path):
     targets) into handle_line of the firmware on the MicroPython VM while it holds an object; the same
     checks; then it still holds after 1 s more."""
     import fwplant
+
     lib = fwplant.compile_mpy(tmp_path / "lib")
-    out = run_vm(VM_SCRIPT % {"path": str(tmp_path / "calib.json"), "seed": 7, "n": 600},
-                 path=[lib], heapsize="1m", timeout=180)
+    out = run_vm(
+        VM_SCRIPT % {"path": str(tmp_path / "calib.json"), "seed": 7, "n": 600}, path=[lib], heapsize="1m", timeout=180
+    )
     res = json.loads(out.split("RESULT ", 1)[1])
     print("VM fuzz:", res)
     assert res["counts"] == {"lines": 600, "err": 600, "ok": 0, "bytes_lines": 200}

@@ -17,6 +17,7 @@ valve cannot be vented by the board; it is reported and the others are vented. C
 see by design (a stuck input while nothing moves, a leak or a closed valve while the valve is shut) are
 listed in NOT_DETECTABLE and must not cause any actuation.
 """
+
 import json
 
 import pytest
@@ -30,34 +31,57 @@ pytestmark = [pytest.mark.vm, pytest.mark.timeout(240), pytest.mark.xdist_group(
 # open valve in a ramp (FSR: 45 deg of bend without FSR response, ~6 s into a grasp: an FSR that
 # fails before a grasp lets the finger squeeze until then, 4.7 N on the test plant); leak: 3 s saturated or 20 s out of reach, or 1.5 s of 33 % duty without pressure.
 EXPECT = {
-    ("idle", "open", "bend"): ("ADC_RAIL", 60), ("idle", "short", "bend"): ("ADC_RAIL", 60),
-    ("idle", "noise", "bend"): ("NOISE", 300), ("idle", "short", "force"): ("ADC_RAIL", 60),
-    ("idle", "noise", "force"): ("NOISE", 400), ("idle", "open", "press"): ("ADC_RAIL", 60),
-    ("idle", "short", "press"): ("PRESSURE|ADC_RAIL", 60), ("idle", "noise", "press"): ("NOISE", 300),
+    ("idle", "open", "bend"): ("ADC_RAIL", 60),
+    ("idle", "short", "bend"): ("ADC_RAIL", 60),
+    ("idle", "noise", "bend"): ("NOISE", 300),
+    ("idle", "short", "force"): ("ADC_RAIL", 60),
+    ("idle", "noise", "force"): ("NOISE", 400),
+    ("idle", "open", "press"): ("ADC_RAIL", 60),
+    ("idle", "short", "press"): ("PRESSURE|ADC_RAIL", 60),
+    ("idle", "noise", "press"): ("NOISE", 300),
     ("idle", "stuck_open", ""): ("STUCK_VALVE", 600),
-    ("grasp", "open", "bend"): ("ADC_RAIL", 60), ("grasp", "short", "bend"): ("ADC_RAIL", 60),
-    ("grasp", "noise", "bend"): ("NOISE", 300), ("grasp", "open", "force"): ("SENSOR_STUCK", 6500),
-    ("grasp", "short", "force"): ("ADC_RAIL|FORCE_CEILING", 60), ("grasp", "stuck", "force"): ("SENSOR_STUCK", 6500),
-    ("grasp", "noise", "force"): ("NOISE|FORCE_CEILING", 400), ("grasp", "open", "press"): ("ADC_RAIL", 60),
-    ("grasp", "short", "press"): ("PRESSURE|ADC_RAIL", 60), ("grasp", "noise", "press"): ("NOISE", 300),
-    ("grasp", "leak", ""): ("LEAK", 6000), ("grasp", "stuck_open", ""): ("FORCE_CEILING|STUCK_VALVE", 600),
+    ("grasp", "open", "bend"): ("ADC_RAIL", 60),
+    ("grasp", "short", "bend"): ("ADC_RAIL", 60),
+    ("grasp", "noise", "bend"): ("NOISE", 300),
+    ("grasp", "open", "force"): ("SENSOR_STUCK", 6500),
+    ("grasp", "short", "force"): ("ADC_RAIL|FORCE_CEILING", 60),
+    ("grasp", "stuck", "force"): ("SENSOR_STUCK", 6500),
+    ("grasp", "noise", "force"): ("NOISE|FORCE_CEILING", 400),
+    ("grasp", "open", "press"): ("ADC_RAIL", 60),
+    ("grasp", "short", "press"): ("PRESSURE|ADC_RAIL", 60),
+    ("grasp", "noise", "press"): ("NOISE", 300),
+    ("grasp", "leak", ""): ("LEAK", 6000),
+    ("grasp", "stuck_open", ""): ("FORCE_CEILING|STUCK_VALVE", 600),
     ("grasp", "stuck_closed", ""): ("STUCK_VALVE", 5000),
-    ("hold", "open", "bend"): ("ADC_RAIL", 60), ("hold", "short", "bend"): ("ADC_RAIL", 60),
-    ("hold", "noise", "bend"): ("NOISE", 300), ("hold", "open", "force"): ("ADC_RAIL", 150),
-    ("hold", "short", "force"): ("ADC_RAIL|FORCE_CEILING", 60), ("hold", "noise", "force"): ("NOISE|FORCE_CEILING", 400),
-    ("hold", "open", "press"): ("ADC_RAIL", 60), ("hold", "short", "press"): ("PRESSURE|ADC_RAIL", 60),
-    ("hold", "noise", "press"): ("NOISE", 300), ("hold", "leak", ""): ("LEAK", 3100),  # 3 s at the ceiling; ctl 1
+    ("hold", "open", "bend"): ("ADC_RAIL", 60),
+    ("hold", "short", "bend"): ("ADC_RAIL", 60),
+    ("hold", "noise", "bend"): ("NOISE", 300),
+    ("hold", "open", "force"): ("ADC_RAIL", 150),
+    ("hold", "short", "force"): ("ADC_RAIL|FORCE_CEILING", 60),
+    ("hold", "noise", "force"): ("NOISE|FORCE_CEILING", 400),
+    ("hold", "open", "press"): ("ADC_RAIL", 60),
+    ("hold", "short", "press"): ("PRESSURE|ADC_RAIL", 60),
+    ("hold", "noise", "press"): ("NOISE", 300),
+    ("hold", "leak", ""): ("LEAK", 3100),  # 3 s at the ceiling; ctl 1
     # leaves its quiet hold phase and reaches the ceiling a few tens of ms after the error exceeds the band
-    ("hold", "stuck_open", ""): ("FORCE_CEILING|STUCK_VALVE", 600), ("hold", "stuck_closed", ""): ("STUCK_VALVE", 3000),
+    ("hold", "stuck_open", ""): ("FORCE_CEILING|STUCK_VALVE", 600),
+    ("hold", "stuck_closed", ""): ("STUCK_VALVE", 3000),
 }
 # not detectable by design: nothing is actuated, so nothing contradicts the reading (or it is harmless)
 NOT_DETECTABLE = {
-    ("idle", "stuck", "bend"), ("idle", "stuck", "force"), ("idle", "stuck", "press"), ("idle", "open", "force"),
-    ("idle", "leak", ""), ("idle", "stuck_closed", ""),
+    ("idle", "stuck", "bend"),
+    ("idle", "stuck", "force"),
+    ("idle", "stuck", "press"),
+    ("idle", "open", "force"),
+    ("idle", "leak", ""),
+    ("idle", "stuck_closed", ""),
     # a stuck bend input when the object is touched before 1.5 s of open valve: the estimate is then off
     # by F_i's change, the grasp still ends on the force target; a stuck pressure input: pressure only
     # feeds limits; a stuck FSR while holding still: nothing moves, nothing to contradict it
-    ("grasp", "stuck", "bend"), ("grasp", "stuck", "press"), ("hold", "stuck", "bend"), ("hold", "stuck", "force"),
+    ("grasp", "stuck", "bend"),
+    ("grasp", "stuck", "press"),
+    ("hold", "stuck", "bend"),
+    ("hold", "stuck", "force"),
     ("hold", "stuck", "press"),
 }
 
@@ -82,18 +106,32 @@ for ph in ("idle", "grasp", "hold"):
 @pytest.fixture(scope="module")
 def vm_cases(tmp_path_factory):
     import fwplant
+
     d = tmp_path_factory.mktemp("relfaults")
     lib = fwplant.compile_mpy(d / "lib")
     from pathlib import Path
+
     fwplant.mpy_cross(Path(__file__).with_name("relfaults.py"), lib / "relfaults.mpy")
     out = run_vm(SCRIPT % {"cal": str(d / "calib.json")}, path=[lib], heapsize="1m", timeout=200)
     cases = [json.loads(l[5:]) for l in out.splitlines() if l.startswith("CASE ")]
     print("\nfault injection on the VM (finger 2; ms from the fault's onset):")
     for r in cases:
         c = r["case"]
-        print("  %-6s %-12s %-6s -> %6s ms  %-14s finger %d channel %-9s duties %s  peak %d kPa %d mN" % (
-            c["phase"], c["kind"], c.get("channel", ""), r["detect_ms"], r["code"], r["finger"], r["channel"],
-            r["duties"], r["peak_kPa"], r["peak_fc_mN"]))
+        print(
+            "  %-6s %-12s %-6s -> %6s ms  %-14s finger %d channel %-9s duties %s  peak %d kPa %d mN"
+            % (
+                c["phase"],
+                c["kind"],
+                c.get("channel", ""),
+                r["detect_ms"],
+                r["code"],
+                r["finger"],
+                r["channel"],
+                r["duties"],
+                r["peak_kPa"],
+                r["peak_fc_mN"],
+            )
+        )
     return cases
 
 

@@ -20,6 +20,7 @@ commit point and the two operations before it (where recovery has to finish the 
 place, refresh /calib.json.good), the last operation (.good written) and one cut mid-write (the partial
 .new is removed), and boots once more.
 """
+
 import json
 import os
 import subprocess
@@ -120,8 +121,14 @@ def _env(lib):
 
 def _vm(lib, d, kill, mode, new):
     code = HARNESS % {"dir": str(d), "kill": kill, "mode": mode, "new": str(new)}
-    p = subprocess.run([MICROPYTHON, "-X", "heapsize=256k", "-c", code], capture_output=True, text=True,
-                       timeout=60, env=_env(lib), cwd=str(ROOT))
+    p = subprocess.run(
+        [MICROPYTHON, "-X", "heapsize=256k", "-c", code],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        env=_env(lib),
+        cwd=str(ROOT),
+    )
     out = {"rc": p.returncode, "killed": None, "boot": None, "commit": None, "err": p.stderr[-800:]}
     for line in p.stdout.splitlines():
         if line.startswith("KILLPOINT "):
@@ -137,6 +144,7 @@ def _vm(lib, d, kill, mode, new):
 def env(tmp_path_factory):
     import fwplant
     from softhand_shared import calib
+
     base = tmp_path_factory.mktemp("powercut")
     lib = fwplant.compile_mpy(base / "lib")
     old = fwplant.test_calibration(thresholds=(300, 300, 300))
@@ -161,7 +169,7 @@ def _allowed(env, situation):
     return ok
 
 
-MID = set()      # (kill point, situation) whose boot recovery is cut too (mid-write and the last three)
+MID = set()  # (kill point, situation) whose boot recovery is cut too (mid-write and the last three)
 
 
 def _one(env, situation, k):
@@ -179,7 +187,7 @@ def _one(env, situation, k):
     assert got["checksum"] in _allowed(env, situation), ("broken calibration after a cut", k, r["killed"], got)
     assert bool(got["ok"]) == (got["checksum"] != ""), got
     assert boots[1]["checksum"] == got["checksum"], ("recovery not stable", boots)
-    if got["ok"]:   # the boot left the last-good copy equal to the calibration in use, whatever the cut tore
+    if got["ok"]:  # the boot left the last-good copy equal to the calibration in use, whatever the cut tore
         assert (d / "calib.json.good").read_bytes() == (d / "calib.json").read_bytes(), (k, r["killed"])
     # kill the recovery itself at each of its file operations (only where a second boot did work)
     rec = []
@@ -195,9 +203,14 @@ def _one(env, situation, k):
             b = _vm(env["lib"], d2, 0, "boot", None)
             assert b["boot"]["checksum"] in _allowed(env, situation), ("recovery cut broke it", k, j, b)
             rec.append(j)
-    return {"k": k, "at": r["killed"], "files": files, "result": got["source"] or "none",
-            "checksum": "new" if got["checksum"] == env["new"] else ("old" if got["checksum"] else "none"),
-            "recovery_cuts": len(rec)}
+    return {
+        "k": k,
+        "at": r["killed"],
+        "files": files,
+        "result": got["source"] or "none",
+        "checksum": "new" if got["checksum"] == env["new"] else ("old" if got["checksum"] else "none"),
+        "recovery_cuts": len(rec),
+    }
 
 
 @pytest.mark.parametrize("situation", ["replace", "first"])
@@ -226,8 +239,10 @@ def test_power_cut_at_every_file_operation(env, situation):
     for r in res:
         seen[r["checksum"]] = seen.get(r["checksum"], 0) + 1
     n_rec = sum(r["recovery_cuts"] for r in res)
-    print("\npower cut (%s): %d kill points in the store, %d more inside boot recovery; after restart: %s"
-          % (situation, len(res), n_rec, json.dumps(seen, sort_keys=True)))
+    print(
+        "\npower cut (%s): %d kill points in the store, %d more inside boot recovery; after restart: %s"
+        % (situation, len(res), n_rec, json.dumps(seen, sort_keys=True))
+    )
     for r in res:
         print("  cut at %-40s -> %s (%s), files then %s" % (r["at"], r["checksum"], r["result"], r["files"]))
     assert len(res) == n_ops

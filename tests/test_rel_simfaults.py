@@ -54,8 +54,17 @@ def _timeline(items, t0=1.0):
 
 def _run(evs, dur, calibration=None, obj="none"):
     from softhand import scenario_runner as scenario
-    sc = {"plant_seed": 1, "seed": 2, "object": obj, "duration_s": dur, "record_telemetry": True,
-          "events": evs, "record_truth": True, "truth_period_ms": 10}
+
+    sc = {
+        "plant_seed": 1,
+        "seed": 2,
+        "object": obj,
+        "duration_s": dur,
+        "record_telemetry": True,
+        "events": evs,
+        "record_truth": True,
+        "truth_period_ms": 10,
+    }
     if calibration is not None:
         sc["calibration"] = calibration
     r = scenario.run_scenario(sc, timeout_s=240, heapsize=HEAP)
@@ -75,7 +84,7 @@ def _check(r, exp, title):
         t0 = x["t"] * 1000 + off_ms
         t1 = x["end"] * 1000 + off_ms - 300
         recs = [q for q in tl if t0 <= q["t_ms"] < t1]
-        hit = [q for q in recs if q["fault_code"] not in (0, 6)]   # 6 = CALIB shown while uncalibrated
+        hit = [q for q in recs if q["fault_code"] not in (0, 6)]  # 6 = CALIB shown while uncalibrated
         if not hit and "|HOLDS" in code:
             # a leak the PI can make up for: still holding at target at the window's end, duty bounded
             tail = recs[-100:]
@@ -91,19 +100,22 @@ def _check(r, exp, title):
         assert hit, ("%s: not detected" % x["label"], [(q["t_ms"], q["fault_code"]) for q in recs[::20]])
         q = hit[0]
         from softhand_shared import protocol as P
+
         got = P.FAULT_NAMES[q["fault_code"]]
         dt = q["t_ms"] - t0
         rows.append((x["label"], got, q["fault_finger"], dt))
         assert got in code.split("|"), (x["label"], got, code)
         assert finger in (0, q["fault_finger"]), (x["label"], q["fault_finger"], finger)
-        assert dt <= bound_ms + 15, ("%s detected after %d ms (bound %d)" % (x["label"], dt, bound_ms))
+        assert dt <= bound_ms + 15, "%s detected after %d ms (bound %d)" % (x["label"], dt, bound_ms)
         for later in hit[1:]:
             if later["t_ms"] > q["t_ms"] + 20 and vent:
                 d = [f["duty_u16"] for f in later["fingers"]]
                 assert d == [0, 0, 0], ("%s: not vented" % x["label"], later["t_ms"], d)
     assert len(faults) >= len([x for x in rows if x[3] >= 0]), (len(faults), rows)
-    print("\n%s (%d faults, %d EV fault events, ms from injection to the first faulted record):"
-          % (title, len(exp), len(faults)))
+    print(
+        "\n%s (%d faults, %d EV fault events, ms from injection to the first faulted record):"
+        % (title, len(exp), len(faults))
+    )
     for label, got, fi, dt in rows:
         print("  %-28s -> %-14s finger %d after %4d ms" % (label, got, fi, dt))
     return rows
@@ -116,17 +128,29 @@ def test_rails_noise_and_stuck_open_at_idle():
         kind = ch.rstrip("123")
         for what in ("open", "short"):
             if kind == "force" and what == "open":
-                continue          # an open FSR reads as an unloaded one at idle: found at the next actuation
+                continue  # an open FSR reads as an unloaded one at idle: found at the next actuation
             code = "PRESSURE|ADC_RAIL" if (kind == "pressure" and what == "short") else "ADC_RAIL"
-            items.append(("%s %s" % (what, ch), [(0.0, {"do": "fault", "kind": what, "channel": ch})],
-                          1.0, (code, fi, 80, True)))
-    for ch in ("bend2", "pressure1"):     # FSR noise: under load only (test_faults_while_holding_a_cup)
+            items.append(
+                ("%s %s" % (what, ch), [(0.0, {"do": "fault", "kind": what, "channel": ch})], 1.0, (code, fi, 80, True))
+            )
+    for ch in ("bend2", "pressure1"):  # FSR noise: under load only (test_faults_while_holding_a_cup)
         fi = int(ch[-1])
-        items.append(("noise burst %s" % ch, [(0.0, {"do": "fault", "kind": "noise", "channel": ch,
-                                                        "duration_s": 0.5, "lsb": 300})],
-                      1.5, ("NOISE", fi, 400, True)))
-    items.append(("valve stuck open f2", [(0.0, {"do": "fault", "kind": "stuck_open", "finger": 2})],
-                  2.0, ("STUCK_VALVE", 2, 800, False)))
+        items.append(
+            (
+                "noise burst %s" % ch,
+                [(0.0, {"do": "fault", "kind": "noise", "channel": ch, "duration_s": 0.5, "lsb": 300})],
+                1.5,
+                ("NOISE", fi, 400, True),
+            )
+        )
+    items.append(
+        (
+            "valve stuck open f2",
+            [(0.0, {"do": "fault", "kind": "stuck_open", "finger": 2})],
+            2.0,
+            ("STUCK_VALVE", 2, 800, False),
+        )
+    )
     evs, exp, end = _timeline(items)
     r = _run(evs, end + 0.5)
     _check(r, exp, "idle faults in the simulator")
@@ -135,14 +159,30 @@ def test_rails_noise_and_stuck_open_at_idle():
 def test_stuck_inputs_leak_and_closed_valve_in_a_sweep():
     sweep = lambda f: {"do": "host", "line": "sweep %d 1" % f}  # noqa: E731
     items = [
-        ("stuck ADC bend1", [(0.0, {"do": "fault", "kind": "stuck_adc", "channel": "bend1", "duration_s": 30}),
-                             (0.1, sweep(1))], 7.0, ("SENSOR_STUCK|STUCK_VALVE", 1, 5500, True)),
-        ("stuck ADC force2", [(0.0, {"do": "fault", "kind": "stuck_adc", "channel": "force2", "duration_s": 30}),
-                              (0.1, sweep(2))], 9.0, ("SENSOR_STUCK", 2, 8000, True)),
-        ("open FSR force3", [(0.0, {"do": "fault", "kind": "open", "channel": "force3"}), (0.1, sweep(3))],
-         9.0, ("SENSOR_STUCK", 3, 8000, True)),
-        ("valve stuck closed f2", [(0.0, {"do": "fault", "kind": "stuck_closed", "finger": 2}), (0.1, sweep(2))],
-         8.0, ("STUCK_VALVE", 2, 6500, True)),
+        (
+            "stuck ADC bend1",
+            [(0.0, {"do": "fault", "kind": "stuck_adc", "channel": "bend1", "duration_s": 30}), (0.1, sweep(1))],
+            7.0,
+            ("SENSOR_STUCK|STUCK_VALVE", 1, 5500, True),
+        ),
+        (
+            "stuck ADC force2",
+            [(0.0, {"do": "fault", "kind": "stuck_adc", "channel": "force2", "duration_s": 30}), (0.1, sweep(2))],
+            9.0,
+            ("SENSOR_STUCK", 2, 8000, True),
+        ),
+        (
+            "open FSR force3",
+            [(0.0, {"do": "fault", "kind": "open", "channel": "force3"}), (0.1, sweep(3))],
+            9.0,
+            ("SENSOR_STUCK", 3, 8000, True),
+        ),
+        (
+            "valve stuck closed f2",
+            [(0.0, {"do": "fault", "kind": "stuck_closed", "finger": 2}), (0.1, sweep(2))],
+            8.0,
+            ("STUCK_VALVE", 2, 6500, True),
+        ),
     ]
     evs, exp, end = _timeline(items)
     r = _run(evs, end + 0.5)
@@ -151,9 +191,12 @@ def test_stuck_inputs_leak_and_closed_valve_in_a_sweep():
 
 def test_leak_in_a_sweep_is_bounded():
     """A leak during the open-loop sweep: the ramp stops at its 90 % top and ramps back to 0 (no fault)."""
-    evs = [{"t": 0.3, "do": "host", "line": "tele 100"}, {"t": 1.0, "do": "fault", "kind": "leak", "finger": 1},
-           {"t": 1.1, "do": "host", "line": "sweep 1 1"}]
-    r = _run(evs, 22.0)      # thesis 4.3 sweep: 9 s up to 90 %, 9 s back down
+    evs = [
+        {"t": 0.3, "do": "host", "line": "tele 100"},
+        {"t": 1.0, "do": "fault", "kind": "leak", "finger": 1},
+        {"t": 1.1, "do": "host", "line": "sweep 1 1"},
+    ]
+    r = _run(evs, 22.0)  # thesis 4.3 sweep: 9 s up to 90 %, 9 s back down
     tl = r["telemetry"]["list"]
     duties = [q["fingers"][0]["duty_u16"] for q in tl]
     assert max(duties) <= 58982 and duties[-1] == 0, (max(duties), duties[-1])
@@ -165,9 +208,11 @@ def test_leak_in_a_sweep_is_bounded():
 def sim_calibration(tmp_path_factory):
     from softhand import scenario_runner as scenario
     from softhand_shared import calib
+
     d = tmp_path_factory.mktemp("simcal")
-    obj, info = scenario.auto_calibration(scenario.load_scenario({"plant_seed": 1, "seed": 2}), d / "auto",
-                                          heapsize=HEAP, timeout_s=200)
+    obj, info = scenario.auto_calibration(
+        scenario.load_scenario({"plant_seed": 1, "seed": 2}), d / "auto", heapsize=HEAP, timeout_s=200
+    )
     p = d / "calib.json"
     p.write_text(calib.dumps(obj))
     return str(p)
@@ -178,21 +223,38 @@ def test_faults_while_holding_a_cup(sim_calibration):
     grasp = {"do": "host", "line": "grasp plastic_cup"}
     items = []
     for label, ev, win, want in (
-            ("open bend divider bend1", {"do": "fault", "kind": "open", "channel": "bend1"}, 2.0,
-             ("ADC_RAIL", 1, 120, True)),
-            ("open FSR force1", {"do": "fault", "kind": "open", "channel": "force1"}, 2.0, ("ADC_RAIL", 1, 200, True)),
-            ("noise burst force2", {"do": "fault", "kind": "noise", "channel": "force2", "duration_s": 0.5,
-                                    "lsb": 300}, 2.0, ("NOISE|FORCE_CEILING", 2, 400, True)),
-            ("leak f3", {"do": "fault", "kind": "leak", "finger": 3}, 24.0, ("LEAK|STUCK_VALVE|HOLDS", 3, 21000, True)),
-            # the finger deflates off the cup: its unloaded FSR (> 10 MOhm) then reads at the bottom rail,
-            # which is exactly what an open FSR divider reads, so ADC_RAIL is a right answer too
-            ("valve stuck closed f1", {"do": "fault", "kind": "stuck_closed", "finger": 1}, 24.0,
-             ("STUCK_VALVE|LEAK|ADC_RAIL", 1, 21000, True)),
-            ("valve stuck open f2", {"do": "fault", "kind": "stuck_open", "finger": 2}, 4.0,
-             # the surge crushes the cup: F_m jumps up and back, so NOISE may be the first trip (misnamed)
-             ("STUCK_VALVE|FORCE_CEILING|PRESSURE|NOISE", 2, 3500, False))):
+        (
+            "open bend divider bend1",
+            {"do": "fault", "kind": "open", "channel": "bend1"},
+            2.0,
+            ("ADC_RAIL", 1, 120, True),
+        ),
+        ("open FSR force1", {"do": "fault", "kind": "open", "channel": "force1"}, 2.0, ("ADC_RAIL", 1, 200, True)),
+        (
+            "noise burst force2",
+            {"do": "fault", "kind": "noise", "channel": "force2", "duration_s": 0.5, "lsb": 300},
+            2.0,
+            ("NOISE|FORCE_CEILING", 2, 400, True),
+        ),
+        ("leak f3", {"do": "fault", "kind": "leak", "finger": 3}, 24.0, ("LEAK|STUCK_VALVE|HOLDS", 3, 21000, True)),
+        # the finger deflates off the cup: its unloaded FSR (> 10 MOhm) then reads at the bottom rail,
+        # which is exactly what an open FSR divider reads, so ADC_RAIL is a right answer too
+        (
+            "valve stuck closed f1",
+            {"do": "fault", "kind": "stuck_closed", "finger": 1},
+            24.0,
+            ("STUCK_VALVE|LEAK|ADC_RAIL", 1, 21000, True),
+        ),
+        (
+            "valve stuck open f2",
+            {"do": "fault", "kind": "stuck_open", "finger": 2},
+            4.0,
+            # the surge crushes the cup: F_m jumps up and back, so NOISE may be the first trip (misnamed)
+            ("STUCK_VALVE|FORCE_CEILING|PRESSURE|NOISE", 2, 3500, False),
+        ),
+    ):
         # grasp, hold ~8 s, then the fault
-        items.append((label, [(-6.0, grasp), (0.0, ev)], win, want))     # grasp, hold ~1.5 s, then the fault
+        items.append((label, [(-6.0, grasp), (0.0, ev)], win, want))  # grasp, hold ~1.5 s, then the fault
     evs, exp, end = _timeline_with_lead(items, lead=6.5)
     r = _run(evs, end + 0.5, calibration=sim_calibration, obj="plastic_cup")
     _check(r, exp, "faults while holding a plastic cup in the simulator")
@@ -206,7 +268,7 @@ def test_faults_while_holding_a_cup(sim_calibration):
         for i in range(3):
             b = max(f[i] for f in before)
             a = max(f[i] for f in after)
-            assert a <= 1.15 * b + 0.05, ("%s: finger %d squeezed %.2f -> %.2f N" % (x["label"], i + 1, b, a))
+            assert a <= 1.15 * b + 0.05, "%s: finger %d squeezed %.2f -> %.2f N" % (x["label"], i + 1, b, a)
     print("  true force did not rise after the input faults (open bend, open FSR, FSR noise)")
 
 
@@ -218,8 +280,8 @@ def _timeline_with_lead(items, lead):
     exp = []
     t = 1.0
     for label, sub, win, want, ld in out:
-        ti = t + ld                      # the fault's time
-        evs.append({"t": round(t, 3), "do": "place", "object": {"kind": "plastic_cup"}})   # a fresh cup
+        ti = t + ld  # the fault's time
+        evs.append({"t": round(t, 3), "do": "place", "object": {"kind": "plastic_cup"}})  # a fresh cup
         for off, ev in sub:
             e = dict(ev)
             e["t"] = round(ti + off, 3)
@@ -228,5 +290,5 @@ def _timeline_with_lead(items, lead):
         evs.append({"t": round(t + win - 0.3, 3), "do": "fault", "kind": "clear"})
         evs.append({"t": round(t + win - 0.2, 3), "do": "host", "line": "clear"})
         evs.append({"t": round(t + win - 0.15, 3), "do": "host", "line": "release"})
-        t += win + 1.5                   # the cup is released and the fingers vent before the next grasp
+        t += win + 1.5  # the cup is released and the fingers vent before the next grasp
     return evs, exp, t

@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: MIT
 """softhand_shared.calib on CPython: CRC-32, canonical text, validation reasons, robust loading (issue 7)."""
+
 import binascii
 import copy
 import json
@@ -12,6 +13,7 @@ from softhand_shared import calib, fixedpoint as fp
 
 def test_crc32_matches_binascii():
     import random
+
     rnd = random.Random(7)
     for n in list(range(0, 40)) + [255, 256, 1000, 4096]:
         data = bytes(rnd.getrandbits(8) for _ in range(n))
@@ -34,7 +36,8 @@ def test_crc32_property(data, start):
 _json = st.recursive(
     st.none() | st.booleans() | st.integers(-(1 << 70), 1 << 70) | st.text(max_size=12),
     lambda kids: st.lists(kids, max_size=5) | st.dictionaries(st.text(max_size=8), kids, max_size=6),
-    max_leaves=30)
+    max_leaves=30,
+)
 
 
 @settings(max_examples=400, deadline=None, database=None)
@@ -47,7 +50,7 @@ def test_canonical_equals_sorted_compact_json_dumps(obj):
 
 
 def test_canonical_key_order_independent():
-    a = {"b": 1, "a": [1, {"z": None, "y": True}], "é": "x", "\U0001F600": 2}
+    a = {"b": 1, "a": [1, {"z": None, "y": True}], "é": "x", "\U0001f600": 2}
     b = dict(reversed(list(a.items())))
     assert calib.canonical(a) == calib.canonical(b)
     assert calib.canonical(a) == '{"a":[1,{"y":true,"z":null}],"b":1,"\\u00e9":"x","\\ud83d\\ude00":2}'
@@ -62,8 +65,11 @@ def test_canonical_rejects_non_json_integers(bad):
 def test_example_is_valid_and_round_trips():
     ex = calib.example_calibration()
     assert calib.validate(ex) is None
-    assert ex["checksum"] == calib.checksum(ex) == calib.crc32_hex(calib.canonical({k: v for k, v in ex.items()
-                                                                                   if k != "checksum"}))
+    assert (
+        ex["checksum"]
+        == calib.checksum(ex)
+        == calib.crc32_hex(calib.canonical({k: v for k, v in ex.items() if k != "checksum"}))
+    )
     text = calib.dumps(ex)
     obj, reason = calib.loads(text)
     assert reason is None and obj == ex
@@ -75,8 +81,10 @@ def test_example_is_valid_and_round_trips():
     # and the example's F_i curves look like the thesis's: rising with the bend, a few N by 120 deg
     for f in ex["fingers"]:
         it = f["internal"]
-        fi = [fp.eval_poly_mN(it["coef_q6"], it["degree"], a, it["center_cdeg"], it["half_cdeg"])
-              for a in range(0, 12001, 500)]
+        fi = [
+            fp.eval_poly_mN(it["coef_q6"], it["degree"], a, it["center_cdeg"], it["half_cdeg"])
+            for a in range(0, 12001, 500)
+        ]
         assert fi == sorted(fi) and 0 <= fi[0] < 1000 and 2000 < fi[-1] < 8000
 
 
@@ -109,8 +117,12 @@ CASES = [
     ((F, 2, "internal", "coef_q6", 1), float("nan"), "finger 3: internal.coef_q6[1] must be an integer, not nan"),
     ((F, 2, "internal", "coef_q6", 1), True, "finger 3: internal.coef_q6[1] must be an integer, not a boolean"),
     ((F, 2, "internal", "coef_q6", 4), fp.COEF_LIMIT + 1, "finger 3: internal.coef_q6[4] 536870913 beyond +-"),
-    ((F, 2, "internal", "coef_q6", 0), -(10 ** 40), "internal.coef_q6[0] a huge number beyond"),
-    ((F, 0, "internal", "coef_q6"), [fp.COEF_LIMIT // 2] * 5, "finger 1: internal.coef_q6 could leave the small-int range"),
+    ((F, 2, "internal", "coef_q6", 0), -(10**40), "internal.coef_q6[0] a huge number beyond"),
+    (
+        (F, 0, "internal", "coef_q6"),
+        [fp.COEF_LIMIT // 2] * 5,
+        "finger 1: internal.coef_q6 could leave the small-int range",
+    ),
     ((F, 0, "internal", "coef_q6"), "1,2,3", "finger 1: internal.coef_q6 must be a list, not a string"),
     ((F, 0, "internal", "half_cdeg"), 50, "finger 1: internal.half_cdeg 50 below 100"),
     ((F, 0, "internal", "center_cdeg"), 99999, "finger 1: internal.center_cdeg 99999 above 36000"),
@@ -143,8 +155,16 @@ def test_validate_reasons(path, value, want):
     assert "\n" not in reason and len(reason) < 200
 
 
-@pytest.mark.parametrize("path", [("fingers", 0, "internal", "coef_q6"), ("fingers", 2, "threshold_mN"),
-                                  ("divider_ohm",), ("board",), ("fingers", 1, "fsr", "offset_uS")])
+@pytest.mark.parametrize(
+    "path",
+    [
+        ("fingers", 0, "internal", "coef_q6"),
+        ("fingers", 2, "threshold_mN"),
+        ("divider_ohm",),
+        ("board",),
+        ("fingers", 1, "fsr", "offset_uS"),
+    ],
+)
 def test_validate_missing_field(path):
     reason = calib.validate(_mutated(path, None, delete=True))
     assert reason is not None and reason.endswith(path[-1] + " missing")
@@ -177,18 +197,21 @@ def test_loads_truncated_everywhere():
     assert calib.loads(text[:-1])[1] is None
 
 
-@pytest.mark.parametrize("text,want", [
-    ("", "file is empty"),
-    ("   \n", "file is empty"),
-    ("{", "not valid JSON"),
-    ("[" * 50000, "file too large"),
-    ("[" * 3000 + "]" * 3000, "file too large"),
-    ("[" * 2000, "not valid JSON"),
-    (b"\xff\xfe{}", "not UTF-8 text"),
-    ("1" * 4000, "calibration must be a JSON object, not an integer"),
-    ("NaN", "calibration must be a JSON object, not a float"),
-    ("null", "calibration must be a JSON object, not null"),
-])
+@pytest.mark.parametrize(
+    "text,want",
+    [
+        ("", "file is empty"),
+        ("   \n", "file is empty"),
+        ("{", "not valid JSON"),
+        ("[" * 50000, "file too large"),
+        ("[" * 3000 + "]" * 3000, "file too large"),
+        ("[" * 2000, "not valid JSON"),
+        (b"\xff\xfe{}", "not UTF-8 text"),
+        ("1" * 4000, "calibration must be a JSON object, not an integer"),
+        ("NaN", "calibration must be a JSON object, not a float"),
+        ("null", "calibration must be a JSON object, not null"),
+    ],
+)
 def test_loads_garbage(text, want):
     obj, reason = calib.loads(text)
     assert obj is None and want in reason, reason
@@ -198,9 +221,13 @@ def test_loads_nan_and_huge_coefficients_in_text():
     text = calib.dumps(calib.example_calibration())
     ex = calib.example_calibration()
     c0 = ex["fingers"][1]["internal"]["coef_q6"][0]
-    for repl, want in (("NaN", "must be an integer, not nan"), ("Infinity", "must be an integer, not inf"),
-                       ("1e400", "must be an integer, not inf"), ("1" + "0" * 30, "a huge number beyond"),
-                       ("-0.0", "must be an integer, not -0.0")):
+    for repl, want in (
+        ("NaN", "must be an integer, not nan"),
+        ("Infinity", "must be an integer, not inf"),
+        ("1e400", "must be an integer, not inf"),
+        ("1" + "0" * 30, "a huge number beyond"),
+        ("-0.0", "must be an integer, not -0.0"),
+    ):
         bad = text.replace("[%d," % c0, "[%s," % repl, 1)
         assert bad != text
         obj, reason = calib.loads(bad)
@@ -208,11 +235,20 @@ def test_loads_nan_and_huge_coefficients_in_text():
 
 
 @settings(max_examples=600, deadline=None, database=None)
-@given(st.recursive(
-    st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=10),
-    lambda kids: st.lists(kids, max_size=4) | st.dictionaries(
-        st.sampled_from(calib.TOP_FIELDS + calib.FINGER_FIELDS + calib.INTERNAL_FIELDS + ("x",)), kids, max_size=6),
-    max_leaves=25))
+@given(
+    st.recursive(
+        st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=10),
+        lambda kids: (
+            st.lists(kids, max_size=4)
+            | st.dictionaries(
+                st.sampled_from(calib.TOP_FIELDS + calib.FINGER_FIELDS + calib.INTERNAL_FIELDS + ("x",)),
+                kids,
+                max_size=6,
+            )
+        ),
+        max_leaves=25,
+    )
+)
 def test_validate_never_raises(obj):
     r = calib.validate(obj)
     assert isinstance(r, str) and "\n" not in r
@@ -230,8 +266,14 @@ def test_validate_mutated_example_never_raises(data):
             break
         k = data.draw(st.sampled_from(keys))
         if not isinstance(d[k], (dict, list)) or data.draw(st.booleans()):
-            d[k] = data.draw(st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=5)
-                             | st.lists(st.integers(), max_size=12))
+            d[k] = data.draw(
+                st.none()
+                | st.booleans()
+                | st.integers()
+                | st.floats()
+                | st.text(max_size=5)
+                | st.lists(st.integers(), max_size=12)
+            )
             break
         d = d[k]
     r = calib.validate(calib.seal(obj) if data.draw(st.booleans()) and _sealable(obj) else obj)
@@ -279,10 +321,16 @@ def _v1():
 def _v2_est():
     obj = copy.deepcopy(calib.example_calibration())
     for f in obj["fingers"]:
-        f["est"] = {"creep_q16": 1300, "hyst_q12": 410, "hyst_tau_ms": 3000,
-                    "internal": copy.deepcopy(f["internal"]),
-                    "band_cdeg": [2000, 4000, 6000], "band_mN": [200, 250, 300, 400],
-                    "cusum_k_mN": 150, "cusum_h_mNs": 9}
+        f["est"] = {
+            "creep_q16": 1300,
+            "hyst_q12": 410,
+            "hyst_tau_ms": 3000,
+            "internal": copy.deepcopy(f["internal"]),
+            "band_cdeg": [2000, 4000, 6000],
+            "band_mN": [200, 250, 300, 400],
+            "cusum_k_mN": 150,
+            "cusum_h_mNs": 9,
+        }
         f["ctl"] = {}
     return calib.seal(obj)
 
@@ -352,10 +400,11 @@ def test_est_limits_keep_the_correction_in_range():
     """The corners of the "est" ranges: fsrmodel.fsr_correct's products stay inside +-2**30 (F_m 100 N, the
     largest creep factor after 2**29 ms under load, the largest hysteresis, the longest step)."""
     from softhand_shared import fsrmodel, sensors
-    lam = ((fsrmodel.log2_q12(1000 + (1 << 29) - 1) - fsrmodel.log2_q12(1000)) * 1233) >> 12   # fsr_correct's log10
+
+    lam = ((fsrmodel.log2_q12(1000 + (1 << 29) - 1) - fsrmodel.log2_q12(1000)) * 1233) >> 12  # fsr_correct's log10
     cf_max = 4096 + ((calib.CREEP_Q16_MAX * lam) >> 16)
-    assert calib.CREEP_Q16_MAX * lam < 2 ** 30
-    assert sensors.FORCE_MAX_MN * (cf_max - 4096) < 2 ** 30
-    assert (sensors.FORCE_MAX_MN << 4) * 50 < 2 ** 30
-    assert sensors.FORCE_MAX_MN * calib.HYST_Q12_MAX < 2 ** 30
-    assert (cf_max - 4096) * ((sensors.FORCE_MAX_MN << 4) >> 4) < 2 ** 30
+    assert calib.CREEP_Q16_MAX * lam < 2**30
+    assert sensors.FORCE_MAX_MN * (cf_max - 4096) < 2**30
+    assert (sensors.FORCE_MAX_MN << 4) * 50 < 2**30
+    assert sensors.FORCE_MAX_MN * calib.HYST_Q12_MAX < 2**30
+    assert (cf_max - 4096) * ((sensors.FORCE_MAX_MN << 4) >> 4) < 2**30

@@ -1,6 +1,7 @@
 # SPDX-License-Identifier: MIT
 """softhand_shared.fixedpoint on CPython: accuracy of the integer F_i polynomial, the +-2**30 range proof,
 integer helpers. (The same code under heap_lock on the MicroPython VM: test_shared_vm.py.)"""
+
 import random
 from fractions import Fraction
 
@@ -93,8 +94,10 @@ def test_eval_matches_float64_within_1mN_all_degrees(capsys):
             got = np.array([fp.eval_poly_mN(q, deg, int(a), center, half) for a in angles], float)
             worst[deg] = max(worst.get(deg, 0.0), float(np.max(np.abs(got - ref))))
     with capsys.disabled():
-        print("\nworst |eval_poly_mN - float64| in mN by degree:",
-              " ".join("%d:%.3f" % (d, worst[d]) for d in sorted(worst)))
+        print(
+            "\nworst |eval_poly_mN - float64| in mN by degree:",
+            " ".join("%d:%.3f" % (d, worst[d]) for d in sorted(worst)),
+        )
     assert max(worst.values()) <= 1.0
     # the bound the docstring states: 0.5 (final rounding) + degree/128 (Horner rounding)
     for d, e in worst.items():
@@ -102,9 +105,16 @@ def test_eval_matches_float64_within_1mN_all_degrees(capsys):
 
 
 @settings(max_examples=300, deadline=None, database=None)
-@given(st.integers(1, fp.MAX_DEGREE).flatmap(
-    lambda deg: st.tuples(st.just(deg), st.lists(st.integers(-(1 << 24), 1 << 24), min_size=deg + 1, max_size=deg + 1))),
-    st.integers(calib.HALF_CDEG_MIN, calib.HALF_CDEG_MAX), st.integers(-20000, 20000), st.integers(-40000, 60000))
+@given(
+    st.integers(1, fp.MAX_DEGREE).flatmap(
+        lambda deg: st.tuples(
+            st.just(deg), st.lists(st.integers(-(1 << 24), 1 << 24), min_size=deg + 1, max_size=deg + 1)
+        )
+    ),
+    st.integers(calib.HALF_CDEG_MIN, calib.HALF_CDEG_MAX),
+    st.integers(-20000, 20000),
+    st.integers(-40000, 60000),
+)
 def test_eval_exact_rational_bound(dq, half, center, angle):
     """Against the exact rational value (no float at all): error <= 0.5 + degree/128 mN, any coefficients."""
     deg, q = dq
@@ -127,6 +137,7 @@ def test_eval_holds_edge_value_outside_domain():
 
 def test_eval_accepts_array_and_longer_buffer():
     from array import array
+
     q = fp.quantize_coefs([700, -400, 90])
     buf = array("i", q + [12345] * (fp.MAX_DEGREE + 1 - len(q)))  # firmware keeps an 11-slot array
     for a in range(-5000, 12000, 97):
@@ -144,6 +155,7 @@ def test_quantize_coefs():
 # ----------------------------------------------------------------------------- small-int range proof
 class _Tracked(int):
     """An int whose arithmetic records the largest |result|: runs the REAL eval_poly_mN instrumented."""
+
     peak = 0
 
 
@@ -156,11 +168,26 @@ def _tracked_op(name):
             return r
         _Tracked.peak = max(_Tracked.peak, abs(r))
         return _Tracked(r)
+
     return f
 
 
-for _n in ("__add__", "__radd__", "__sub__", "__rsub__", "__mul__", "__rmul__", "__floordiv__",
-           "__rfloordiv__", "__mod__", "__rshift__", "__lshift__", "__and__", "__neg__", "__abs__"):
+for _n in (
+    "__add__",
+    "__radd__",
+    "__sub__",
+    "__rsub__",
+    "__mul__",
+    "__rmul__",
+    "__floordiv__",
+    "__rfloordiv__",
+    "__mod__",
+    "__rshift__",
+    "__lshift__",
+    "__and__",
+    "__neg__",
+    "__abs__",
+):
     setattr(_Tracked, _n, _tracked_op(_n))
 
 
@@ -178,6 +205,7 @@ def _peak_numpy(q, half, center=0):
         nonlocal peak
         peak = max(peak, int(np.abs(v).max()))
         return v
+
     for c in reversed(q[:-1]):
         qq = tr(acc // half)
         qd = tr(qq * d)
@@ -199,9 +227,13 @@ def _boundary_sets():
     for deg in (1, 4, 10):
         for signs in ("same", "alternating", "random"):
             rnd = random.Random(deg * 7 + len(signs))
-            sg = [1] * (deg + 1) if signs == "same" else \
-                [(-1) ** k for k in range(deg + 1)] if signs == "alternating" else \
-                [rnd.choice((-1, 1)) for _ in range(deg + 1)]
+            sg = (
+                [1] * (deg + 1)
+                if signs == "same"
+                else [(-1) ** k for k in range(deg + 1)]
+                if signs == "alternating"
+                else [rnd.choice((-1, 1)) for _ in range(deg + 1)]
+            )
             # largest common magnitude m accepted (binary search on poly_range_ok itself)
             lo, hi = 0, lim
             while lo < hi:
@@ -243,8 +275,10 @@ def test_small_int_range_proof_adversarial(half, capsys):
         if q_over is not None:
             assert not fp.poly_range_ok(q_over, deg)
     with capsys.disabled():
-        print("\nhalf=%d: max |intermediate| over adversarial accepted sets = %d = 2**30 - %d"
-              % (half, worst, LIMIT - worst))
+        print(
+            "\nhalf=%d: max |intermediate| over adversarial accepted sets = %d = 2**30 - %d"
+            % (half, worst, LIMIT - worst)
+        )
     # the proof is not vacuous: the accepted worst case comes close to the limit
     assert worst > LIMIT * 0.99
 
@@ -262,9 +296,9 @@ def test_range_proof_catches_real_overflow():
 def test_poly_range_ok_rejects_malformed():
     ok = fp.quantize_coefs([100, 200, 300])
     assert fp.poly_range_ok(ok, 2)
-    assert not fp.poly_range_ok(ok, 3)          # length mismatch
+    assert not fp.poly_range_ok(ok, 3)  # length mismatch
     assert not fp.poly_range_ok(ok + [0] * 9, 11)  # degree above MAX_DEGREE
-    assert not fp.poly_range_ok([5], 0)         # degree below 1
+    assert not fp.poly_range_ok([5], 0)  # degree below 1
     assert not fp.poly_range_ok([1, 2.0, 3], 2)  # float
     assert not fp.poly_range_ok([1, True, 3], 2)  # bool is not an int here
     assert not fp.poly_range_ok([1, fp.COEF_LIMIT + 1], 1)
@@ -274,9 +308,13 @@ def test_poly_range_ok_rejects_malformed():
 
 
 @settings(max_examples=150, deadline=None, database=None)
-@given(st.integers(1, fp.MAX_DEGREE).flatmap(lambda deg: st.lists(
-    st.integers(-(1 << 20), 1 << 20), min_size=deg + 1, max_size=deg + 1)),
-    st.integers(calib.HALF_CDEG_MIN, calib.HALF_CDEG_MAX), st.floats(0.5, 1.0))
+@given(
+    st.integers(1, fp.MAX_DEGREE).flatmap(
+        lambda deg: st.lists(st.integers(-(1 << 20), 1 << 20), min_size=deg + 1, max_size=deg + 1)
+    ),
+    st.integers(calib.HALF_CDEG_MIN, calib.HALF_CDEG_MAX),
+    st.floats(0.5, 1.0),
+)
 def test_small_int_range_random_accepted_sets(shape, half, fill):
     """Random coefficient shapes scaled to a fraction `fill` of what poly_range_ok still accepts: every
     intermediate over every integer angle of the domain stays inside +-2**30."""

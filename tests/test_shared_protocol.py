@@ -1,6 +1,7 @@
 # SPDX-License-Identifier: MIT
 """softhand_shared.protocol on CPython: CRC-16, telemetry encode/decode, command parsing, line assembly,
 and hypothesis fuzzing of the two decoders the outside world feeds (issue 7)."""
+
 import binascii
 import re
 from array import array
@@ -47,7 +48,8 @@ def test_crc16_check_value():
 # ---------------------------------------------------------------------------------------- telemetry
 _val = st.integers(-(1 << 30) + 1, (1 << 30) - 1)
 _vals = st.lists(_val, min_size=pr.TELE_NFIELDS, max_size=pr.TELE_NFIELDS).map(
-    lambda v: [v[0] % td.TELE_SEQ_MOD] + v[1:])
+    lambda v: [v[0] % td.TELE_SEQ_MOD] + v[1:]
+)
 
 
 @settings(max_examples=800, deadline=None, database=None)
@@ -85,15 +87,18 @@ def _good_line():
     return pr.TelemetryEncoder().encode_bytes(vals)
 
 
-@pytest.mark.parametrize("mutate,want", [
-    (lambda l: l.replace(b"T,", b"X,", 1), "not a record"),
-    (lambda l: l[:-6] + b"\n", "missing '*'"),
-    (lambda l: l[:-2] + b"G\n", "not hex"),
-    (lambda l: l.replace(b",5,", b",6,", 1), "checksum mismatch"),
-    (lambda l: l[:-6] + b"*00\n", "missing '*'"),
-    (lambda l: b"", "not a record"),
-    (lambda l: b"T,", "missing '*'"),
-])
+@pytest.mark.parametrize(
+    "mutate,want",
+    [
+        (lambda l: l.replace(b"T,", b"X,", 1), "not a record"),
+        (lambda l: l[:-6] + b"\n", "missing '*'"),
+        (lambda l: l[:-2] + b"G\n", "not hex"),
+        (lambda l: l.replace(b",5,", b",6,", 1), "checksum mismatch"),
+        (lambda l: l[:-6] + b"*00\n", "missing '*'"),
+        (lambda l: b"", "not a record"),
+        (lambda l: b"T,", "missing '*'"),
+    ],
+)
 def test_decode_rejects(mutate, want):
     with pytest.raises(ValueError, match=re.escape(want)):
         td.decode_telemetry(mutate(_good_line()))
@@ -103,17 +108,20 @@ def _sealed(body):
     return b"%s*%04X\n" % (body, binascii.crc_hqx(body, 0xFFFF))
 
 
-@pytest.mark.parametrize("body,want", [
-    (b"T," + b",".join(b"1" for _ in range(38)), "38 fields"),
-    (b"T," + b",".join(b"1" for _ in range(40)), "40 fields"),
-    (b"T," + b",".join([b"1"] * 38 + [b"+1"]), "field 38 is not an integer"),
-    (b"T," + b",".join([b"1"] * 38 + [b"1.5"]), "field 38 is not an integer"),
-    (b"T," + b",".join([b"1"] * 38 + [b""]), "field 38 is not an integer"),
-    (b"T," + b",".join([b"1"] * 38 + [b"-"]), "field 38 is not an integer"),
-    (b"T," + b",".join([b"1"] * 38 + [b"12345678901"]), "field 38 is not an integer"),
-    (b"T," + b",".join([b"-1"] + [b"1"] * 38), "seq out of range"),
-    (b"T," + b",".join([b"16777216"] + [b"1"] * 38), "seq out of range"),
-])
+@pytest.mark.parametrize(
+    "body,want",
+    [
+        (b"T," + b",".join(b"1" for _ in range(38)), "38 fields"),
+        (b"T," + b",".join(b"1" for _ in range(40)), "40 fields"),
+        (b"T," + b",".join([b"1"] * 38 + [b"+1"]), "field 38 is not an integer"),
+        (b"T," + b",".join([b"1"] * 38 + [b"1.5"]), "field 38 is not an integer"),
+        (b"T," + b",".join([b"1"] * 38 + [b""]), "field 38 is not an integer"),
+        (b"T," + b",".join([b"1"] * 38 + [b"-"]), "field 38 is not an integer"),
+        (b"T," + b",".join([b"1"] * 38 + [b"12345678901"]), "field 38 is not an integer"),
+        (b"T," + b",".join([b"-1"] + [b"1"] * 38), "seq out of range"),
+        (b"T," + b",".join([b"16777216"] + [b"1"] * 38), "seq out of range"),
+    ],
+)
 def test_decode_rejects_bad_fields_with_good_crc(body, want):
     with pytest.raises(ValueError, match=want):
         td.decode_telemetry(_sealed(body))
@@ -136,8 +144,7 @@ def test_fuzz_decode_telemetry_random_bytes(data):
 
 
 @settings(max_examples=1500, deadline=None, database=None, suppress_health_check=[HealthCheck.too_slow])
-@given(_vals, st.lists(st.tuples(st.integers(0, 600), st.integers(0, 255)), min_size=1, max_size=4),
-       st.booleans())
+@given(_vals, st.lists(st.tuples(st.integers(0, 600), st.integers(0, 255)), min_size=1, max_size=4), st.booleans())
 def test_fuzz_decode_telemetry_corrupted_records(vals, edits, fix_crc):
     """Valid records with bytes replaced/inserted/deleted (a noisy serial line), optionally re-checksummed
     so the field parser itself is fuzzed: ValueError or a correct decode, nothing else."""
@@ -153,7 +160,7 @@ def test_fuzz_decode_telemetry_corrupted_records(vals, edits, fix_crc):
             del line[pos]
     data = bytes(line)
     if fix_crc and b"*" in data:
-        data = _sealed(data[:data.rfind(b"*")])
+        data = _sealed(data[: data.rfind(b"*")])
     try:
         rec = td.decode_telemetry(data)
     except ValueError:
@@ -172,48 +179,54 @@ def test_decode_never_raises_other_than_valueerror_for_odd_types():
 
 
 # ----------------------------------------------------------------------------------------- commands
-@pytest.mark.parametrize("line,name,args", [
-    (b"hello\n", "hello", []),
-    (b"hello\r\n", "hello", []),
-    (b"  status  ", "status", []),
-    (b"grasp plastic_cup", "grasp", ["plastic_cup"]),
-    (b"grasp 500 500 1000\n", "grasp", ["500", "500", "1000"]),
-    (b"target 1 2 3", "target", ["1", "2", "3"]),
-    (b"tele 100", "tele", ["100"]),
-    (b"sweep all 3", "sweep", ["all", "3"]),
-    (b"calib begin 1024 0a1b2c3d", "calib", ["begin", "1024", "0a1b2c3d"]),
-    (b"calib data " + b"ab" * 64, "calib", ["data", "ab" * 64]),
-    (b"calib commit", "calib", ["commit"]),
-    ("duty 2 30000", "duty", ["2", "30000"]),
-    (b"set kp_u16_per_N 6554", "set", ["kp_u16_per_N", "6554"]),
-])
+@pytest.mark.parametrize(
+    "line,name,args",
+    [
+        (b"hello\n", "hello", []),
+        (b"hello\r\n", "hello", []),
+        (b"  status  ", "status", []),
+        (b"grasp plastic_cup", "grasp", ["plastic_cup"]),
+        (b"grasp 500 500 1000\n", "grasp", ["500", "500", "1000"]),
+        (b"target 1 2 3", "target", ["1", "2", "3"]),
+        (b"tele 100", "tele", ["100"]),
+        (b"sweep all 3", "sweep", ["all", "3"]),
+        (b"calib begin 1024 0a1b2c3d", "calib", ["begin", "1024", "0a1b2c3d"]),
+        (b"calib data " + b"ab" * 64, "calib", ["data", "ab" * 64]),
+        (b"calib commit", "calib", ["commit"]),
+        ("duty 2 30000", "duty", ["2", "30000"]),
+        (b"set kp_u16_per_N 6554", "set", ["kp_u16_per_N", "6554"]),
+    ],
+)
 def test_parse_command_ok(line, name, args):
     assert pr.parse_command(line) == (name, args)
 
 
-@pytest.mark.parametrize("line,code,cmd,msg", [
-    (b"", "parse", "?", "empty line"),
-    (b"\n", "parse", "?", "empty line"),
-    (b"   ", "parse", "?", "empty line"),
-    (b"hel\x00lo", "parse", "?", "byte 0x00 at column 4"),
-    (b"hello\x03", "parse", "?", "byte 0x03"),
-    (b"grasp\tplastic_cup", "parse", "?", "byte 0x09"),
-    (b"tele \xff", "parse", "?", "byte 0xff at column 6"),
-    (b"hello\nstatus", "parse", "?", "byte 0x0a at column 6"),
-    (b"status " + b"x" * 160, "parse", "?", "line too long (167 bytes, at most 160)"),
-    (b"grasp  500 500 1000", "parse", "?", "single spaces"),
-    (b"frobnicate", "unknown", "?", "unknown command 'frobnicate'"),
-    (b"HELLO", "unknown", "?", "unknown command 'HELLO'"),
-    (b"hello 1", "arity", "hello", "1 arguments; usage: hello"),
-    (b"grasp", "arity", "grasp", "usage: grasp <preset>"),
-    (b"grasp 1 2", "arity", "grasp", "2 arguments"),
-    (b"grasp 1 2 3 4", "arity", "grasp", "4 arguments"),
-    (b"target 1 2", "arity", "target", "usage: target"),
-    (b"calib", "arity", "calib", "usage: calib begin"),
-    (b"calib flash", "unknown", "calib", "unknown calib sub-command 'flash'"),
-    (b"calib begin 12", "arity", "calib", "calib begin takes 2 arguments, got 1"),
-    (b"calib commit now", "arity", "calib", "calib commit takes 0 arguments, got 1"),
-])
+@pytest.mark.parametrize(
+    "line,code,cmd,msg",
+    [
+        (b"", "parse", "?", "empty line"),
+        (b"\n", "parse", "?", "empty line"),
+        (b"   ", "parse", "?", "empty line"),
+        (b"hel\x00lo", "parse", "?", "byte 0x00 at column 4"),
+        (b"hello\x03", "parse", "?", "byte 0x03"),
+        (b"grasp\tplastic_cup", "parse", "?", "byte 0x09"),
+        (b"tele \xff", "parse", "?", "byte 0xff at column 6"),
+        (b"hello\nstatus", "parse", "?", "byte 0x0a at column 6"),
+        (b"status " + b"x" * 160, "parse", "?", "line too long (167 bytes, at most 160)"),
+        (b"grasp  500 500 1000", "parse", "?", "single spaces"),
+        (b"frobnicate", "unknown", "?", "unknown command 'frobnicate'"),
+        (b"HELLO", "unknown", "?", "unknown command 'HELLO'"),
+        (b"hello 1", "arity", "hello", "1 arguments; usage: hello"),
+        (b"grasp", "arity", "grasp", "usage: grasp <preset>"),
+        (b"grasp 1 2", "arity", "grasp", "2 arguments"),
+        (b"grasp 1 2 3 4", "arity", "grasp", "4 arguments"),
+        (b"target 1 2", "arity", "target", "usage: target"),
+        (b"calib", "arity", "calib", "usage: calib begin"),
+        (b"calib flash", "unknown", "calib", "unknown calib sub-command 'flash'"),
+        (b"calib begin 12", "arity", "calib", "calib begin takes 2 arguments, got 1"),
+        (b"calib commit now", "arity", "calib", "calib commit takes 0 arguments, got 1"),
+    ],
+)
 def test_parse_command_errors(line, code, cmd, msg):
     with pytest.raises(pr.ProtocolError) as ei:
         pr.parse_command(line)
@@ -230,20 +243,48 @@ def test_line_of_exactly_max_line_is_accepted():
         pr.parse_command(pad + b"1")
 
 
-@pytest.mark.parametrize("tok,lo,hi,want", [
-    ("0", 0, 10, 0), ("-0", 0, 10, 0), ("007", 0, 10, 7), ("-5", -10, 10, -5), ("5000", 0, 5000, 5000),
-    ("1073741823", 0, (1 << 30) - 1, (1 << 30) - 1), ("-1073741823", -(1 << 30) + 1, 0, -(1 << 30) + 1),
-])
+@pytest.mark.parametrize(
+    "tok,lo,hi,want",
+    [
+        ("0", 0, 10, 0),
+        ("-0", 0, 10, 0),
+        ("007", 0, 10, 7),
+        ("-5", -10, 10, -5),
+        ("5000", 0, 5000, 5000),
+        ("1073741823", 0, (1 << 30) - 1, (1 << 30) - 1),
+        ("-1073741823", -(1 << 30) + 1, 0, -(1 << 30) + 1),
+    ],
+)
 def test_parse_int_ok(tok, lo, hi, want):
     assert pr.parse_int(tok, lo, hi, "x") == want
 
 
-@pytest.mark.parametrize("tok,code", [
-    ("nan", "parse"), ("NaN", "parse"), ("inf", "parse"), ("-inf", "parse"), ("1e3", "parse"), ("+5", "parse"),
-    ("+-", "parse"), ("-", "parse"), ("", "parse"), ("0x10", "parse"), ("1_000", "parse"), (" 5", "parse"),
-    ("5 ", "parse"), ("1.0", "parse"), ("٣", "parse"), ("12345678901", "parse"), ("--1", "parse"),
-    ("5001", "range"), ("-1", "range"), ("9999999999", "range"), ("1073741824", "range"),
-])
+@pytest.mark.parametrize(
+    "tok,code",
+    [
+        ("nan", "parse"),
+        ("NaN", "parse"),
+        ("inf", "parse"),
+        ("-inf", "parse"),
+        ("1e3", "parse"),
+        ("+5", "parse"),
+        ("+-", "parse"),
+        ("-", "parse"),
+        ("", "parse"),
+        ("0x10", "parse"),
+        ("1_000", "parse"),
+        (" 5", "parse"),
+        ("5 ", "parse"),
+        ("1.0", "parse"),
+        ("٣", "parse"),
+        ("12345678901", "parse"),
+        ("--1", "parse"),
+        ("5001", "range"),
+        ("-1", "range"),
+        ("9999999999", "range"),
+        ("1073741824", "range"),
+    ],
+)
 def test_parse_int_refuses(tok, code):
     with pytest.raises(pr.ProtocolError) as ei:
         pr.parse_int(tok, 0, 5000, "f2_mN")
@@ -251,8 +292,11 @@ def test_parse_int_refuses(tok, code):
 
 
 @settings(max_examples=1500, deadline=None, database=None)
-@given(st.text(max_size=14) | st.integers(-(10 ** 11), 10 ** 11).map(str) | st.binary(max_size=12),
-       st.integers(-(1 << 30) + 1, 0), st.integers(0, (1 << 30) - 1))
+@given(
+    st.text(max_size=14) | st.integers(-(10**11), 10**11).map(str) | st.binary(max_size=12),
+    st.integers(-(1 << 30) + 1, 0),
+    st.integers(0, (1 << 30) - 1),
+)
 def test_parse_int_grammar(tok, lo, hi):
     """Accepted exactly when the token is -?[0-9]{1,10} (ASCII) and its value is in [lo, hi]."""
     s = tok.decode("latin-1") if isinstance(tok, bytes) else tok
@@ -272,8 +316,15 @@ _tokens = st.sampled_from(["1", "-1", "500", "nan", "all", "plastic_cup", "1e3",
 
 
 @FUZZ
-@given(st.binary(max_size=200) | st.builds(lambda w, t, sep: (w + sep + sep.join(t)).encode("utf-8", "surrogatepass"),
-                                         _cmd_words, st.lists(_tokens, max_size=5), st.sampled_from([" ", "  ", "\r", "\t"])))
+@given(
+    st.binary(max_size=200)
+    | st.builds(
+        lambda w, t, sep: (w + sep + sep.join(t)).encode("utf-8", "surrogatepass"),
+        _cmd_words,
+        st.lists(_tokens, max_size=5),
+        st.sampled_from([" ", "  ", "\r", "\t"]),
+    )
+)
 def test_fuzz_parse_command(data):
     try:
         name, args = pr.parse_command(data)
@@ -338,14 +389,16 @@ def test_line_reader_overlong_reported_once_then_recovers():
 @given(st.binary(max_size=600), st.lists(st.integers(1, 50), max_size=30))
 def test_line_reader_chunking_does_not_matter(data, cuts):
     """Any split of the byte stream gives the same lines as splitting the whole stream at once."""
+
     def norm(items):
         return [("ERR" if isinstance(i, pr.ProtocolError) else i) for i in items]
+
     whole = norm(pr.LineReader().feed(data))
     r = pr.LineReader()
     got = []
     pos = 0
     for c in cuts:
-        got += norm(r.feed(data[pos:pos + c]))
+        got += norm(r.feed(data[pos : pos + c]))
         pos += c
     got += norm(r.feed(data[pos:]))
     assert got == whole

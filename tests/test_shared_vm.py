@@ -1,6 +1,7 @@
 # SPDX-License-Identifier: MIT
 """softhand_shared on the real MicroPython VM: allocation-free hot paths under heap_lock, and byte-for-byte
 agreement with CPython (canonical text, checksums, CRCs, telemetry, command parsing, calibration reasons)."""
+
 import binascii
 import copy
 import json
@@ -83,10 +84,10 @@ print(bytes(enc.buf[:n]).decode())
 """ % (_EDGE10, _REAL4, calib.HALF_CDEG_MAX)
     out = run_vm(code, timeout=60).split("\n")
     control, failed, s, n, c, grew = out[0].split()
-    assert control == "alloc-detected"          # the check can fail
+    assert control == "alloc-detected"  # the check can fail
     assert failed == "None", "allocation in the hot path at iteration %s" % failed
     assert int(grew) == 0
-    assert int(s) == _hot_loop_expected()       # same integers as CPython
+    assert int(s) == _hot_loop_expected()  # same integers as CPython
     # the last record is byte-identical to CPython's encoder with the same values
     vals = array("i", [(k * 2654435761) % 2000001 - 1000000 for k in range(pr.TELE_NFIELDS)])
     vals[0], vals[9] = 9999, 9999 * 7 - 25000
@@ -108,16 +109,33 @@ for h in %r:
 """ % [b.hex() for b in blobs]
     out = run_vm(code, timeout=60).rstrip("\n").split("\n")
     assert out[0] == "viper"
-    want = ["%d %d %d" % (binascii.crc_hqx(b, 0xFFFF), binascii.crc_hqx(b, 0xFFFF),
-                          binascii.crc_hqx(b[:len(b) // 2], 0x1D0F)) for b in blobs]
+    want = [
+        "%d %d %d"
+        % (binascii.crc_hqx(b, 0xFFFF), binascii.crc_hqx(b, 0xFFFF), binascii.crc_hqx(b[: len(b) // 2], 0x1D0F))
+        for b in blobs
+    ]
     assert out[1:] == want
 
 
 def _json_objects():
     rnd = random.Random(42)
     objs = [calib.example_calibration()]
-    words = ["a", "B", "z9", "key_with_underscore", "\u00e9t\u00e9", "\u65e5\u672c", "\"q\"", "back\\slash",
-             "tab\tnl\n", "\x00\x1f\x7f", "\U0001F600", "", "T", "t"]
+    words = [
+        "a",
+        "B",
+        "z9",
+        "key_with_underscore",
+        "\u00e9t\u00e9",
+        "\u65e5\u672c",
+        '"q"',
+        "back\\slash",
+        "tab\tnl\n",
+        "\x00\x1f\x7f",
+        "\U0001f600",
+        "",
+        "T",
+        "t",
+    ]
 
     def val(depth):
         r = rnd.random()
@@ -126,6 +144,7 @@ def _json_objects():
         if r < 0.7:
             return [val(depth + 1) for _ in range(rnd.randint(0, 4))]
         return {rnd.choice(words) + str(rnd.randint(0, 30)): val(depth + 1) for _ in range(rnd.randint(0, 8))}
+
     for _ in range(60):
         objs.append({"k%02d" % rnd.randint(0, 99): val(0) for _ in range(rnd.randint(1, 20))})
     return objs
@@ -165,11 +184,18 @@ def test_vm_calibration_reasons_identical(tmp_path):
     good = calib.dumps(calib.example_calibration())
     texts = [good[:n] for n in range(0, len(good), 3)] + [good]
     ex = calib.example_calibration()
-    for path, value in [(("version",), 3), (("fingers", 1, "internal", "degree"), 12),
-                        (("fingers", 0, "internal", "coef_q6"), [fp.COEF_LIMIT // 2] * 5),
-                        (("fingers", 2, "threshold_mN"), 9000), (("fingers", 0, "bend", "r90_ohm"), 100),
-                        (("fingers", 1, "internal", "coef_q6", 2), True), (("divider_ohm",), "47k"),
-                        (("fingers", 0, "finger"), 3), (("extra",), 1), (("fingers", 2, "internal", "coef_q6", 0), 2.5)]:
+    for path, value in [
+        (("version",), 3),
+        (("fingers", 1, "internal", "degree"), 12),
+        (("fingers", 0, "internal", "coef_q6"), [fp.COEF_LIMIT // 2] * 5),
+        (("fingers", 2, "threshold_mN"), 9000),
+        (("fingers", 0, "bend", "r90_ohm"), 100),
+        (("fingers", 1, "internal", "coef_q6", 2), True),
+        (("divider_ohm",), "47k"),
+        (("fingers", 0, "finger"), 3),
+        (("extra",), 1),
+        (("fingers", 2, "internal", "coef_q6", 0), 2.5),
+    ]:
         o = copy.deepcopy(ex)
         d = o
         for k in path[:-1]:
@@ -181,7 +207,7 @@ def test_vm_calibration_reasons_identical(tmp_path):
             pass
         texts.append(json.dumps(o))
     texts.append(json.dumps(dict(ex, checksum="deadbeef")))
-    texts += ["", "[]", "{}", "null", "1" * 50, "[" * 500, "{\"schema\": \"softhand-calib\", \"version\": 2}"]
+    texts += ["", "[]", "{}", "null", "1" * 50, "[" * 500, '{"schema": "softhand-calib", "version": 2}']
     src = tmp_path / "texts.json"
     src.write_text(json.dumps(texts))
     code = """
@@ -211,8 +237,25 @@ for t in json.loads(open(%r).read()):
 def _random_lines(n, seed):
     rnd = random.Random(seed)
     words = sorted(pr.COMMANDS) + ["calib begin", "calib data", "calib commit", "calib bogus", "nope"]
-    toks = ["0", "-1", "500", "5000", "5001", "nan", "inf", "1e3", "+5", "0x10", "12345678901", "all", "plastic_cup",
-            "-", "'", '"', "\\"]
+    toks = [
+        "0",
+        "-1",
+        "500",
+        "5000",
+        "5001",
+        "nan",
+        "inf",
+        "1e3",
+        "+5",
+        "0x10",
+        "12345678901",
+        "all",
+        "plastic_cup",
+        "-",
+        "'",
+        '"',
+        "\\",
+    ]
     lines = []
     for i in range(n):
         r = rnd.random()
@@ -255,14 +298,18 @@ def test_vm_parse_command_random_bytes_fuzz(tmp_path):
     lines = _random_lines(2000, 7)
     src = tmp_path / "lines.txt"
     src.write_text("\n".join(l.hex() for l in lines))
-    code = _PARSE_CODE + """
+    code = (
+        _PARSE_CODE
+        + """
 n_err = 0
 for h in open(%r).read().split('\\n'):
     d = describe(binascii.unhexlify(h))
     n_err += d.startswith('ERR')
     print(d)
 print('errors', n_err)
-""" % str(src)
+"""
+        % str(src)
+    )
     out = run_vm(code, heapsize="8m", timeout=60).rstrip("\n").split("\n")
     ns = {}
     exec(_PARSE_CODE, ns)
@@ -274,10 +321,16 @@ print('errors', n_err)
 
 def test_vm_line_reader_and_telemetry_decode(tmp_path):
     rnd = random.Random(3)
-    stream = b"".join(rnd.choice([b"hello\n", b"status\r\n", b"x" * 300 + b"\n", bytes(rnd.getrandbits(8)
-                                  for _ in range(20)), b"\n"]) for _ in range(200))
-    recs = [pr.TelemetryEncoder().encode_bytes([rnd.randrange(1 << 24)] + [rnd.randint(-(1 << 30) + 1, (1 << 30) - 1)
-                                                                         for _ in range(38)]) for _ in range(50)]
+    stream = b"".join(
+        rnd.choice([b"hello\n", b"status\r\n", b"x" * 300 + b"\n", bytes(rnd.getrandbits(8) for _ in range(20)), b"\n"])
+        for _ in range(200)
+    )
+    recs = [
+        pr.TelemetryEncoder().encode_bytes(
+            [rnd.randrange(1 << 24)] + [rnd.randint(-(1 << 30) + 1, (1 << 30) - 1) for _ in range(38)]
+        )
+        for _ in range(50)
+    ]
     bad = [r[:-3] + b"0\n" for r in recs[:10]] + [r.replace(b",", b";", 1) for r in recs[:10]]
     src = tmp_path / "s.json"
     src.write_text(json.dumps({"stream": stream.hex(), "recs": [r.hex() for r in recs + bad]}))
@@ -344,13 +397,53 @@ def _tele_records(n, seed):
     """Telemetry value sets for the encoder: every digit-count edge, the clamps, the seq wrap, int32 extremes,
     then random ones (mostly in the firmware's ranges, some anywhere in int32)."""
     rnd = random.Random(seed)
-    edges = [0, 1, -1, 9, 10, -10, 99, 100, 999, 1000, 9999, 10000, -10000, 99999, 100000, 10 ** 6 - 1, 10 ** 6,
-             10 ** 7, 10 ** 8 - 1, 10 ** 8, 10 ** 9 - 1, 10 ** 9, -(10 ** 9), (1 << 30) - 1, 1 << 30, -(1 << 30) + 1,
-             -(1 << 30), (1 << 31) - 1, -(1 << 31), 0xFFFFFF, 1 << 24, 65535, -18000, 36000, 123456789]
+    edges = [
+        0,
+        1,
+        -1,
+        9,
+        10,
+        -10,
+        99,
+        100,
+        999,
+        1000,
+        9999,
+        10000,
+        -10000,
+        99999,
+        100000,
+        10**6 - 1,
+        10**6,
+        10**7,
+        10**8 - 1,
+        10**8,
+        10**9 - 1,
+        10**9,
+        -(10**9),
+        (1 << 30) - 1,
+        1 << 30,
+        -(1 << 30) + 1,
+        -(1 << 30),
+        (1 << 31) - 1,
+        -(1 << 31),
+        0xFFFFFF,
+        1 << 24,
+        65535,
+        -18000,
+        36000,
+        123456789,
+    ]
     recs = [[edges[(k + j) % len(edges)] for j in range(pr.TELE_NFIELDS)] for k in range(len(edges))]
     while len(recs) < n:
-        recs.append([rnd.randint(-(1 << 31), (1 << 31) - 1) if rnd.random() < 0.2 else
-                     rnd.randint(-10 ** rnd.randint(0, 6), 10 ** rnd.randint(0, 6)) for _ in range(pr.TELE_NFIELDS)])
+        recs.append(
+            [
+                rnd.randint(-(1 << 31), (1 << 31) - 1)
+                if rnd.random() < 0.2
+                else rnd.randint(-(10 ** rnd.randint(0, 6)), 10 ** rnd.randint(0, 6))
+                for _ in range(pr.TELE_NFIELDS)
+            ]
+        )
     return recs
 
 

@@ -11,6 +11,7 @@ second run re-grasps only ~0.5 s after the fingers vented (period 11 s), when th
 0.5 N. Checked when this was written: with fit.py's change undone the first run fails (thresholds 0.3 N: 2
 false contacts, a LEAK fault); with contact.py's undone the second one fails (2 false contacts on finger 1).
 make bench runs 100 approaches on 4 hands."""
+
 import sys
 from pathlib import Path
 
@@ -31,14 +32,25 @@ def test_free_space_approaches_detect_nothing(simbench_plant1):
     quick = B.free_space(sb, [(1, 101)], 4, period=11.0)[0]
     cd = B.contact_detection(sb, [(1, 2)], dur=12.0)
     th = [f["threshold_mN"] for f in sb.cals[1]["fingers"]]
-    print("\nthresholds %s mN; free space: %d approaches, false contacts per finger %s, NO_OBJECT %s, faults %s;"
-          " rigid can: delays %s ms" % (th, fs["attempts"], fs["false"], fs["no_object"], fs["faults"],
-                                        [None if r["delay_ms"] is None else round(r["delay_ms"]) for r in cd]))
+    print(
+        "\nthresholds %s mN; free space: %d approaches, false contacts per finger %s, NO_OBJECT %s, faults %s;"
+        " rigid can: delays %s ms"
+        % (
+            th,
+            fs["attempts"],
+            fs["false"],
+            fs["no_object"],
+            fs["faults"],
+            [None if r["delay_ms"] is None else round(r["delay_ms"]) for r in cd],
+        )
+    )
     assert fs["attempts"] == 4
     assert fs["false"] == [0, 0, 0] and fs["faults"] == {}
     assert fs["no_object"] == [4, 4, 4]
-    print("quick re-grasps: false contacts %s, NO_OBJECT %s, faults %s" % (quick["false"], quick["no_object"],
-                                                                          quick["faults"]))
+    print(
+        "quick re-grasps: false contacts %s, NO_OBJECT %s, faults %s"
+        % (quick["false"], quick["no_object"], quick["faults"])
+    )
     assert quick["attempts"] == 4 and quick["false"] == [0, 0, 0] and quick["faults"] == {}
     # the thresholds did not make contact undetectable: the rigid can is found by every finger
     assert all(r["delay_ms"] is not None and r["delay_ms"] < 800 for r in cd), cd

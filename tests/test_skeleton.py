@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: MIT
 """The skeleton itself: every package imports on CPython and the VM runs the shared code."""
+
 from vmrun import run_vm
 
 

@@ -2,6 +2,7 @@
 """Shared helpers for the virtual-board tests (no tests here): the real mpremote with a timeout, a raw
 serial probe with deadlines, and a board factory (the product VM side: vmproc + vm/simvm_boot.py).
 """
+
 import subprocess
 import sys
 import time
@@ -19,18 +20,19 @@ TIMINGS = []
 def make_board(flash_dir, tmp_dir=None, **kw):
     """A VirtualBoard on ``flash_dir`` with the product VM side (softhand_sim.vmproc, vm/simvm_boot.py)."""
     from softhand_sim.vboard import VirtualBoard
+
     return VirtualBoard(flash_dir, **kw)
 
 
 def mp(dev, *args, timeout=30, check=True, cwd=None):
     """Run the real mpremote against ``dev``; returns CompletedProcess (text). Always bounded."""
     t0 = time.monotonic()
-    p = subprocess.run([MPREMOTE, "connect", dev, *args], capture_output=True, text=True,
-                       timeout=timeout, cwd=cwd)
+    p = subprocess.run([MPREMOTE, "connect", dev, *args], capture_output=True, text=True, timeout=timeout, cwd=cwd)
     TIMINGS.append((" ".join(args), time.monotonic() - t0))
     if check and p.returncode != 0:
-        raise AssertionError("mpremote %s -> %d\nstdout: %s\nstderr: %s"
-                             % (" ".join(args), p.returncode, p.stdout, p.stderr))
+        raise AssertionError(
+            "mpremote %s -> %d\nstdout: %s\nstderr: %s" % (" ".join(args), p.returncode, p.stdout, p.stderr)
+        )
     return p
 
 
@@ -39,6 +41,7 @@ class Probe:
 
     def __init__(self, dev):
         import serial
+
         self.s = serial.Serial(dev, 115200, timeout=0.05)
         self.buf = b""
 

@@ -3,6 +3,7 @@
 
 The firmware and shared packages are put on MICROPYPATH exactly as they sit on a board's /lib.
 """
+
 import os
 import subprocess
 import sys

@@ -17,17 +17,18 @@ to get the float64 polynomial before quantisation. Then, per finger:
 The integer code is the shared package, identical on CPython and the board's MicroPython (the shared VM
 tests check eval_poly_mN's VM/CPython identity), so this runs on CPython.
 """
+
 import numpy as np
 
 from softhand import calibrate, fit as fitlib
 from softhand_shared import fixedpoint, sensors
 
-FC_MAX_N = 5.0          # the firmware's contact-force ceiling (config.FORCE_CEILING_MN)
+FC_MAX_N = 5.0  # the firmware's contact-force ceiling (config.FORCE_CEILING_MN)
 
 
 def _r_float(c, re):
     c = np.asarray(c, dtype=float)
-    return re * (65535.0 - c) / c        # corrected thesis eq. 3.2
+    return re * (65535.0 - c) / c  # corrected thesis eq. 3.2
 
 
 def finger_accuracy(fc, divider_ohm, fitted):
@@ -63,12 +64,19 @@ def finger_accuracy(fc, divider_ohm, fitted):
     fm_fix = np.array([sensors.force_mN(int(c), divider_ohm, gain, off) for c in selm], dtype=float)
     e_m = fm_fix - fm_f[fm_f <= FC_MAX_N * 1000.0]
     worst_c = max(e_m.max() - e_i.min(), e_i.max() - e_m.min())
-    return {"degree": deg, "range_deg": (lo / 100.0, hi / 100.0), "n_cdeg": len(cd),
-            "fi_worst_mN": float(np.abs(e_fi).max()), "fi_arith_worst_mN": float(np.abs(fixed - f64_q6).max()),
-            "bend_counts": int(len(sel)), "fsr_counts": int(len(selm)),
-            "fi_counts_worst_mN": float(np.abs(e_i).max()), "fm_worst_mN": float(np.abs(e_m).max()),
-            "fm_worst_at_mN": float(fm_f[fm_f <= FC_MAX_N * 1000.0][int(np.abs(e_m).argmax())]),
-            "fc_worst_mN": float(worst_c)}
+    return {
+        "degree": deg,
+        "range_deg": (lo / 100.0, hi / 100.0),
+        "n_cdeg": len(cd),
+        "fi_worst_mN": float(np.abs(e_fi).max()),
+        "fi_arith_worst_mN": float(np.abs(fixed - f64_q6).max()),
+        "bend_counts": int(len(sel)),
+        "fsr_counts": int(len(selm)),
+        "fi_counts_worst_mN": float(np.abs(e_i).max()),
+        "fm_worst_mN": float(np.abs(e_m).max()),
+        "fm_worst_at_mN": float(fm_f[fm_f <= FC_MAX_N * 1000.0][int(np.abs(e_m).argmax())]),
+        "fc_worst_mN": float(worst_c),
+    }
 
 
 def calibration_accuracy(cal, sweep_csv):
@@ -84,6 +92,7 @@ def calibration_accuracy(cal, sweep_csv):
         r = orig(*a, **k)
         captured.append(r)
         return r
+
     calibrate.fitlib.fit_internal_force = capture
     try:
         summary = calibrate.fit_file(str(sweep_csv))

@@ -39,6 +39,7 @@ Every figure is measured in this run; the calibration is fwplant.test_calibratio
 calibration with 300 mN thresholds) unless ``--calib``. ``measure()`` returns (figures dict, markdown) for
 tools/bench.py.
 """
+
 import argparse
 import json
 import sys
@@ -66,6 +67,7 @@ def calib_text(path=None):
         return Path(path).read_text()
     import fwplant
     from softhand_shared import calib
+
     return calib.dumps(fwplant.test_calibration())
 
 
@@ -79,10 +81,12 @@ def ramdisk_addr(info):
 
 def prelude(info, cal):
     """Guest code: littlefs on the RAM disk, the calibration written to /calib.json."""
-    return ("import armfs, armbench, gc, json, micropython\n"
-            "armfs.mount(%d, %d)\n"
-            "with open('/calib.json', 'w') as _f:\n    _f.write(%r)\n"
-            "del _f\n" % (ramdisk_addr(info), RAMDISK_BYTES, cal))
+    return (
+        "import armfs, armbench, gc, json, micropython\n"
+        "armfs.mount(%d, %d)\n"
+        "with open('/calib.json', 'w') as _f:\n    _f.write(%r)\n"
+        "del _f\n" % (ramdisk_addr(info), RAMDISK_BYTES, cal)
+    )
 
 
 GRASP = r"""  # (objs, targets x3, warm steps)
@@ -95,7 +99,9 @@ assert r.startswith(b"OK"), r
 rig.live(%d, collect_every=0)
 """
 
-COST = GRASP + r"""
+COST = (
+    GRASP
+    + r"""
 K = armbench.instr_per_tick()
 states = rig.states()
 codes = rig.freeze()
@@ -104,6 +110,7 @@ loops = armbench.emitter_loops(%d)
 print("ARM " + json.dumps({"instr_per_tick": K, "loops": loops, "states": states, "codes": codes, "ticks": st, "n": %d,
                            "states_end": rig.states(), "fc_mN": [f.est.fc_mN for f in rig.fingers]}))
 """
+)
 
 MEM = r"""
 rig = armbench.Rig("/calib.json", "esp32s3", False)
@@ -141,7 +148,9 @@ print("ARM " + json.dumps({"boot_bytes": boot, "peak_run_bytes": peak_run, "peak
                            "commit": commit_reply, "calib_source": rig.ctl.hand.calib_source}))
 """
 
-RUN = GRASP + r"""
+RUN = (
+    GRASP
+    + r"""
 codes = rig.freeze()              # the plant stops: the test plant is not 32-bit-cheap (~100k instructions
 rig.live(20, collect_every=0)     # per simulated ms here), a board's ADC read is C
 # hold exactly what the frozen codes read, so the PI does not wind up against a force that cannot change
@@ -190,6 +199,7 @@ print("ARM " + json.dumps({"steps": ctl.steps - steps0, "overruns": ctl.overruns
                            "states_end": AT_END[0], "faults": AT_END[1], "left_force_at_step": FIRST[0],
                            "faults_then": FIRST[1]}))
 """
+)
 
 
 def _arm_json(out):
@@ -201,8 +211,10 @@ def _arm_json(out):
 
 # the hand when measured: fingers 1 and 2 on an object at 30 deg, finger 3's object at 60 deg so it is still
 # approaching when they hold (the issue's case), or all three holding (a state frozen codes keep for long)
-SCENARIOS = {"2 FORCE + 1 APPROACH": ((3000, 3000, 6000), 700, ("empty", "step", "encode", "total")),
-             "3 FORCE (holding)": ((3000, 3000, 3000), 900, None)}
+SCENARIOS = {
+    "2 FORCE + 1 APPROACH": ((3000, 3000, 6000), 700, ("empty", "step", "encode", "total")),
+    "3 FORCE (holding)": ((3000, 3000, 3000), 900, None),
+}
 
 
 def run_cost(info, cal, n=200, scenario="3 FORCE (holding)", timeout=600):
@@ -218,6 +230,7 @@ def run_cost(info, cal, n=200, scenario="3 FORCE (holding)", timeout=600):
         if minus:
             v -= t[minus] - e
         return v * k / r["n"]
+
     ins = {st: per(st) for st in t if st not in ("empty", "control", "stubs")}
     if "control" in t:
         ins["control"] = per("control", "stubs")
@@ -230,6 +243,7 @@ def run_cost(info, cal, n=200, scenario="3 FORCE (holding)", timeout=600):
 
 def run_mem(info, cal, warm=600, timeout=600, icount_shift=0):
     import zlib
+
     text = cal.encode()
     crc = "%08x" % (zlib.crc32(text) & 0xFFFFFFFF)
     code = prelude(info, cal) + MEM % (TARGETS_MN + (warm, text, crc))
@@ -243,6 +257,7 @@ def run_overruns(info, cal, seconds=60.0, timeout=1200):
 
     def progress(d):
         lines[0] += d.count(b"\n")
+
     t0 = time.monotonic()
     with qemu.Board(info, icount_shift=OVERRUN_SHIFT) as b:
         out = b.exec(code, timeout=timeout, progress=progress)
@@ -257,6 +272,7 @@ def run_overruns(info, cal, seconds=60.0, timeout=1200):
 
 def state_names(states):
     from softhand_shared import protocol as P
+
     names = {getattr(P, k): k[6:] for k in dir(P) if k.startswith("STATE_")}
     return [names.get(s, str(s)) for s in states]
 
@@ -266,8 +282,13 @@ def measure(repo=None, quick=False, overrun_seconds=None, calib=None, log=print)
     t0 = time.monotonic()
     info = arm_build.build(repo)
     cal = calib_text(calib)
-    fig = {"build_key": info["key"], "repo": info["repo"], "cpi": CPI, "f_hz": F_HZ,
-           "build_s": round(time.monotonic() - t0, 1)}
+    fig = {
+        "build_key": info["key"],
+        "repo": info["repo"],
+        "cpi": CPI,
+        "f_hz": F_HZ,
+        "build_s": round(time.monotonic() - t0, 1),
+    }
     log("ARM: cost (icount shift=0)...")
     fig["cost"] = run_cost(info, cal, n=50 if quick else 200)
     fig["cost_issue"] = run_cost(info, cal, n=20 if quick else 40, scenario="2 FORCE + 1 APPROACH")
@@ -287,58 +308,122 @@ def _us(instr):
 def markdown(fig):
     c = fig["cost"]
     ins = c["instr"]
-    L = ["## 32-bit ARM reference (QEMU Cortex-M0, ARMv6-M)", "",
-         "MicroPython qemu port (BOARD=MICROBIT, native emitter on, firmware frozen; build %s), "
-         "`-icount shift=0`: %.1f instructions per ticks_us unit, measured with an asm_thumb loop. "
-         "Hand state when measured: %s (ADC codes frozen there; %s after the stages). RP2040 time at 125 MHz with CPI %.1f; the "
-         "5 ms period has %s cycles." % (fig["build_key"], c["instr_per_tick"], ", ".join(state_names(c["states"])),
-                                         ", ".join(state_names(c["states_end"])), CPI, "{:,}".format(F_HZ * PERIOD_US // 1000000)), "",
-         "| stage | ARMv6-M instructions | RP2040 us (CPI %.1f) | share of 5 ms |" % CPI, "|---|---:|---:|---:|"]
-    rows = [("adc", "fake ADC reads (6, Python here; C on a board)"), ("sensing", "sensing (3 fingers, incl. ADC)"),
-            ("estimation", "estimation (3 fingers)"), ("control", "control (contact, PI, valves, button, LED, record)"),
-            ("fill", "telemetry record fill (part of step)"), ("step", "**whole-hand step**"),
-            ("encode", "telemetry line encoding"), ("total", "**step + telemetry line**")]
+    L = [
+        "## 32-bit ARM reference (QEMU Cortex-M0, ARMv6-M)",
+        "",
+        "MicroPython qemu port (BOARD=MICROBIT, native emitter on, firmware frozen; build %s), "
+        "`-icount shift=0`: %.1f instructions per ticks_us unit, measured with an asm_thumb loop. "
+        "Hand state when measured: %s (ADC codes frozen there; %s after the stages). RP2040 time at 125 MHz with CPI %.1f; the "
+        "5 ms period has %s cycles."
+        % (
+            fig["build_key"],
+            c["instr_per_tick"],
+            ", ".join(state_names(c["states"])),
+            ", ".join(state_names(c["states_end"])),
+            CPI,
+            "{:,}".format(F_HZ * PERIOD_US // 1000000),
+        ),
+        "",
+        "| stage | ARMv6-M instructions | RP2040 us (CPI %.1f) | share of 5 ms |" % CPI,
+        "|---|---:|---:|---:|",
+    ]
+    rows = [
+        ("adc", "fake ADC reads (6, Python here; C on a board)"),
+        ("sensing", "sensing (3 fingers, incl. ADC)"),
+        ("estimation", "estimation (3 fingers)"),
+        ("control", "control (contact, PI, valves, button, LED, record)"),
+        ("fill", "telemetry record fill (part of step)"),
+        ("step", "**whole-hand step**"),
+        ("encode", "telemetry line encoding"),
+        ("total", "**step + telemetry line**"),
+    ]
     for k, label in rows:
         v = ins[k]
-        L.append("| %s | %s | %.0f | %.1f %% |" % (label, "{:,}".format(int(round(v))), _us(v),
-                                                   100 * _us(v) / PERIOD_US))
+        L.append(
+            "| %s | %s | %.0f | %.1f %% |" % (label, "{:,}".format(int(round(v))), _us(v), 100 * _us(v) / PERIOD_US)
+        )
     li = c["loop_instr"]
-    L += ["", "Integer loop `x = (x + i * 3) & 0xFFFF`: %.0f instructions per iteration as bytecode, %.0f as "
-          "frozen viper (%.0fx)." % (li["bytecode"], li["viper"], li["bytecode"] / li["viper"])]
+    L += [
+        "",
+        "Integer loop `x = (x + i * 3) & 0xFFFF`: %.0f instructions per iteration as bytecode, %.0f as "
+        "frozen viper (%.0fx)." % (li["bytecode"], li["viper"], li["bytecode"] / li["viper"]),
+    ]
     ci = fig.get("cost_issue")
     if ci:
-        L += ["", "%s (the issue's case: %s -> %s over the %d measured steps): step **%s**, telemetry line %s, "
-              "step + line **%s** instructions (%.0f us at CPI %.1f)." % (
-                  ci["scenario"], ", ".join(state_names(ci["states"])), ", ".join(state_names(ci["states_end"])),
-                  ci["n"], "{:,}".format(int(round(ci["instr"]["step"]))), "{:,}".format(int(round(ci["instr"]["encode"]))),
-                  "{:,}".format(int(round(ci["instr"]["total"]))), _us(ci["instr"]["total"]), CPI)]
+        L += [
+            "",
+            "%s (the issue's case: %s -> %s over the %d measured steps): step **%s**, telemetry line %s, "
+            "step + line **%s** instructions (%.0f us at CPI %.1f)."
+            % (
+                ci["scenario"],
+                ", ".join(state_names(ci["states"])),
+                ", ".join(state_names(ci["states_end"])),
+                ci["n"],
+                "{:,}".format(int(round(ci["instr"]["step"]))),
+                "{:,}".format(int(round(ci["instr"]["encode"]))),
+                "{:,}".format(int(round(ci["instr"]["total"]))),
+                _us(ci["instr"]["total"]),
+                CPI,
+            ),
+        ]
     target = 120000
-    L += ["", "Target (issue 13): step + telemetry <= %s instructions: %s (%s)." % (
-        "{:,}".format(target), "met" if ins["total"] <= target else "**MISSED**",
-        "{:,}".format(int(round(ins["total"]))))]
+    L += [
+        "",
+        "Target (issue 13): step + telemetry <= %s instructions: %s (%s)."
+        % (
+            "{:,}".format(target),
+            "met" if ins["total"] <= target else "**MISSED**",
+            "{:,}".format(int(round(ins["total"]))),
+        ),
+    ]
     m = fig.get("memory")
     if m:
-        L += ["", "Heap (gc.mem_alloc above the test plant's %s bytes; %s bytes free at the end): after boot "
-              "**%s** bytes, peak **%s** bytes (at `%s`; %s before the calibration upload). Calibration "
-              "commit: `%s`, files %s." % (
-                  "{:,}".format(m["rig_bytes"]), "{:,}".format(m["free_bytes"]), "{:,}".format(m["boot_bytes"]),
-                  "{:,}".format(m["peak_bytes"]), m["peak_what"], "{:,}".format(m["peak_run_bytes"]),
-                  m["commit"], ", ".join(m["files"]))]
+        L += [
+            "",
+            "Heap (gc.mem_alloc above the test plant's %s bytes; %s bytes free at the end): after boot "
+            "**%s** bytes, peak **%s** bytes (at `%s`; %s before the calibration upload). Calibration "
+            "commit: `%s`, files %s."
+            % (
+                "{:,}".format(m["rig_bytes"]),
+                "{:,}".format(m["free_bytes"]),
+                "{:,}".format(m["boot_bytes"]),
+                "{:,}".format(m["peak_bytes"]),
+                m["peak_what"],
+                "{:,}".format(m["peak_run_bytes"]),
+                m["commit"],
+                ", ".join(m["files"]),
+            ),
+        ]
     o = fig.get("overruns")
     if o:
-        L += ["", "Main loop (`Controller.run`, 200 Hz, telemetry 100 Hz) for %.0f s of firmware time at "
-              "`-icount shift=%d` (RP2040 at 125 MHz with CPI 1.28): **%s overruns** in %s steps (%s were due), "
-              "longest step %s us, %s telemetry records sent (%s dropped); hand %s at the start, %s at the end "
-              "(fault codes %s); %.0f s of host time." % (
-                  o["seconds"], o["icount_shift"], "{:,}".format(o["overruns"]), "{:,}".format(o["steps"]),
-                  "{:,}".format(int(o["seconds"] * 1e6 // PERIOD_US)),
-                  "{:,}".format(o["max_step_us"]), "{:,}".format(o["seq"]), "{:,}".format(o["tele_dropped"]),
-                  ", ".join(state_names(o["states"])), ", ".join(state_names(o["states_end"])),
-                  o.get("faults"), o["host_s"]),
-              "ADC codes frozen in the holding state, targets set to the forces they read; %s." % (
-                  "the hand held in FORCE throughout" if o["left_force_at_step"] < 0 else
-                  "a finger left FORCE at loop step %d (fault codes %s), so later steps cost less" % (
-                      o["left_force_at_step"], o["faults_then"]))]
+        L += [
+            "",
+            "Main loop (`Controller.run`, 200 Hz, telemetry 100 Hz) for %.0f s of firmware time at "
+            "`-icount shift=%d` (RP2040 at 125 MHz with CPI 1.28): **%s overruns** in %s steps (%s were due), "
+            "longest step %s us, %s telemetry records sent (%s dropped); hand %s at the start, %s at the end "
+            "(fault codes %s); %.0f s of host time."
+            % (
+                o["seconds"],
+                o["icount_shift"],
+                "{:,}".format(o["overruns"]),
+                "{:,}".format(o["steps"]),
+                "{:,}".format(int(o["seconds"] * 1e6 // PERIOD_US)),
+                "{:,}".format(o["max_step_us"]),
+                "{:,}".format(o["seq"]),
+                "{:,}".format(o["tele_dropped"]),
+                ", ".join(state_names(o["states"])),
+                ", ".join(state_names(o["states_end"])),
+                o.get("faults"),
+                o["host_s"],
+            ),
+            "ADC codes frozen in the holding state, targets set to the forces they read; %s."
+            % (
+                "the hand held in FORCE throughout"
+                if o["left_force_at_step"] < 0
+                else "a finger left FORCE at loop step %d (fault codes %s), so later steps cost less"
+                % (o["left_force_at_step"], o["faults_then"])
+            ),
+        ]
     return "\n".join(L) + "\n"
 
 

@@ -6,6 +6,7 @@ The same protocols as tools/bench.py's section "sim" (tools/bench_sim.py), on wo
 
 Usage: python tools/bench_est.py [--hands 3] [--methods thesis,new] [--free 34] [--seed 1] [--json out.json]
 """
+
 import argparse
 import json
 import math
@@ -45,8 +46,10 @@ def main(argv=None):
     sb.calibrate_all(seeds)
     print("calibrated %d hands in %.0f s" % (len(seeds), time.monotonic() - t0), flush=True)
     for ps in seeds:
-        print("  hand %d FSR gain errors %%: %s" % (ps, ", ".join(
-            "%.1f" % g["calibrated_err_pct"] for g in sb.cal_info[ps]["fsr_gain"])))
+        print(
+            "  hand %d FSR gain errors %%: %s"
+            % (ps, ", ".join("%.1f" % g["calibrated_err_pct"] for g in sb.cal_info[ps]["fsr_gain"]))
+        )
     plan = sb.plan
     res = {}
     for m, sets in methods:
@@ -56,20 +59,39 @@ def main(argv=None):
             res[m]["contact"] = cd
             mean, worst, where = _stats(cd, "delay_ms")
             miss = sum(1 for r in cd if r["delay_ms"] is None)
-            print("5a %-8s detection delay mean %s ms, worst %s ms (%s), never detected %d of %d" % (
-                m, "%.0f" % mean if mean is not None else "-", "%.0f" % worst if worst is not None else "-",
-                where, miss, len(cd)), flush=True)
+            print(
+                "5a %-8s detection delay mean %s ms, worst %s ms (%s), never detected %d of %d"
+                % (
+                    m,
+                    "%.0f" % mean if mean is not None else "-",
+                    "%.0f" % worst if worst is not None else "-",
+                    where,
+                    miss,
+                    len(cd),
+                ),
+                flush=True,
+            )
         if "5b" in only:
             per = args.free or -(-100 // len(seeds))
             fs = B.free_space(sb, list(zip(seeds, plan.draw("free", len(seeds)))), per, method=sets)
             res[m]["free"] = fs
-            print("5b %-8s false detections %d in %d approaches (per hand %s)" % (
-                m, sum(sum(c["false"]) for c in fs), sum(c["attempts"] for c in fs),
-                ", ".join("%d:%s" % (c["plant_seed"], c["false"]) for c in fs)), flush=True)
+            print(
+                "5b %-8s false detections %d in %d approaches (per hand %s)"
+                % (
+                    m,
+                    sum(sum(c["false"]) for c in fs),
+                    sum(c["attempts"] for c in fs),
+                    ", ".join("%d:%s" % (c["plant_seed"], c["false"]) for c in fs),
+                ),
+                flush=True,
+            )
         if "5c" in only:
             angles, targets = (35.0, 55.0, 75.0), (2000, 4000)
-            combos = [(ps, angles[(k * len(targets) + j) % len(angles)], t) for k, ps in enumerate(seeds)
-                      for j, t in enumerate(targets)]
+            combos = [
+                (ps, angles[(k * len(targets) + j) % len(angles)], t)
+                for k, ps in enumerate(seeds)
+                for j, t in enumerate(targets)
+            ]
             jobs = [(ps, s, a, t) for (ps, a, t), s in zip(combos, plan.draw("estimation", len(combos)))]
             ee = B.estimation_error(sb, jobs, hold_s=6.0, method=sets)
             res[m]["estimation"] = ee
@@ -77,15 +99,21 @@ def main(argv=None):
                 sub = [r for r in ee if r["target_n"] == t / 1000.0]
                 mm, mw, mwh = _stats(sub, "mean_err_n")
                 rm, rw, rwh = _stats(sub, "rms_err_n")
-                print("5c %-8s %.0f N: mean err mean %+.3f worst %+.3f N (%s); RMS mean %.3f worst %.3f N (%s)" % (
-                    m, t / 1000.0, mm, mw, mwh, rm, rw, rwh), flush=True)
+                print(
+                    "5c %-8s %.0f N: mean err mean %+.3f worst %+.3f N (%s); RMS mean %.3f worst %.3f N (%s)"
+                    % (m, t / 1000.0, mm, mw, mwh, rm, rw, rwh),
+                    flush=True,
+                )
             for r in ee:
-                print("   %s hand %d %2.0f deg %.0f N f%d: mean err %+.3f rms %.3f" % (
-                    m, r["plant_seed"], r["angle_deg"], r["target_n"], r["finger"], r["mean_err_n"], r["rms_err_n"]))
+                print(
+                    "   %s hand %d %2.0f deg %.0f N f%d: mean err %+.3f rms %.3f"
+                    % (m, r["plant_seed"], r["angle_deg"], r["target_n"], r["finger"], r["mean_err_n"], r["rms_err_n"])
+                )
     print("total %.0f s" % (time.monotonic() - t0))
     if args.json:
-        Path(args.json).write_text(json.dumps({"methods": methods, "hands": seeds, "seed": args.seed, "results": res},
-                                              default=str, indent=1))
+        Path(args.json).write_text(
+            json.dumps({"methods": methods, "hands": seeds, "seed": args.seed, "results": res}, default=str, indent=1)
+        )
 
 
 if __name__ == "__main__":

@@ -13,6 +13,7 @@ virtual board of that very hand, once per plant seed, and passed inline to every
 Nothing here changes the plant: objects use the simulator's defaults except where a protocol says where
 the object sits (e.g. contact angle for "several finger configurations").
 """
+
 import json
 import math
 import shutil
@@ -23,17 +24,23 @@ from pathlib import Path
 from softhand import scenario_runner as S
 
 TRUTH_MS = 2
-HEAP = "512k"          # the VM heap for quality runs (plant + world + firmware; the 128 KB budget is
-                       # measured on its own in the memory section)
-THESIS_LEVELS = ((2000, 2000, 4000), (1500, 1500, 3000), (1000, 1000, 2000), (750, 750, 1500),
-                 (500, 500, 1000), (250, 250, 500))
+HEAP = "512k"  # the VM heap for quality runs (plant + world + firmware; the 128 KB budget is
+# measured on its own in the memory section)
+THESIS_LEVELS = (
+    (2000, 2000, 4000),
+    (1500, 1500, 3000),
+    (1000, 1000, 2000),
+    (750, 750, 1500),
+    (500, 500, 1000),
+    (250, 250, 500),
+)
 # thesis tables 5.1 / 5.2: (dropped, deformed) out of 10 per level, same order as THESIS_LEVELS
 THESIS_TABLE = {
     "plastic_cup": ((0, 10), (0, 10), (0, 9), (0, 4), (0, 1), (6, 0)),
     "paper_cup": ((0, 10), (0, 8), (0, 2), (3, 1), (8, 0), (10, 0)),
 }
-BEST_LEVEL = {"plastic_cup": 4, "paper_cup": 2}     # the thesis's green columns (index in THESIS_LEVELS)
-GAINS = {"Kp 20 Ki 3": (13107, 1966), "Kp 10 Ki 1.5": (6554, 983)}   # duty_u16 per N, per N s
+BEST_LEVEL = {"plastic_cup": 4, "paper_cup": 2}  # the thesis's green columns (index in THESIS_LEVELS)
+GAINS = {"Kp 20 Ki 3": (13107, 1966), "Kp 10 Ki 1.5": (6554, 983)}  # duty_u16 per N, per N s
 
 
 # Named firmware methods the quality protocols run side by side on the same hands and seeds: each is a list
@@ -42,12 +49,15 @@ GAINS = {"Kp 20 Ki 3": (13107, 1966), "Kp 10 Ki 1.5": (6554, 983)}   # duty_u16 
 # "new" = the two-degree-of-freedom PI (issue 15), the FSR creep/hysteresis inverse and the angle-band + CUSUM
 # detector (issue 14): the firmware's defaults; "ctl1" = ctl 1 with the other defaults. Extend here or give
 # `--methods thesis,ctl=1,ctl=1+est=1`.
-METHODS = {"thesis": [("ctl", 0), ("est", 0), ("det", 0)], "new": [("ctl", 1), ("est", 1), ("det", 1)],
-           "ctl1": [("ctl", 1)]}
+METHODS = {
+    "thesis": [("ctl", 0), ("est", 0), ("det", 0)],
+    "new": [("ctl", 1), ("est", 1), ("det", 1)],
+    "ctl1": [("ctl", 1)],
+}
 
 
 def parse_methods(text):
-    """"thesis,ctl=1,ctl=1+est=2" -> [(name, [(key, value), ...]), ...]; names from METHODS or key=value
+    """ "thesis,ctl=1,ctl=1+est=2" -> [(name, [(key, value), ...]), ...]; names from METHODS or key=value
     lists joined by '+'. ValueError on a malformed entry (the firmware refuses an unknown key at run time)."""
     out = []
     for name in [t.strip() for t in text.split(",") if t.strip()]:
@@ -75,16 +85,27 @@ class SeedPlan:
 
     def draw(self, protocol, n):
         import random
+
         rng = random.Random("%d/%s" % (self.master, protocol))
-        return [rng.randrange(1, 2 ** 31 - 1) for _ in range(n)]
+        return [rng.randrange(1, 2**31 - 1) for _ in range(n)]
 
 
 class SimBench:
     """Calibrations per plant seed (the user's workflow, softhand.workflow) + a template flash; ``run(sc)``
     runs one scenario on a copy of it."""
 
-    def __init__(self, workdir, heapsize=HEAP, timeout_s=600, cal_speed=1.0, cal_cycles=2, cal_quick=False,
-                 master_seed=1, cal_jobs=4, cal_kind="workflow"):
+    def __init__(
+        self,
+        workdir,
+        heapsize=HEAP,
+        timeout_s=600,
+        cal_speed=1.0,
+        cal_cycles=2,
+        cal_quick=False,
+        master_seed=1,
+        cal_jobs=4,
+        cal_kind="workflow",
+    ):
         self.dir = Path(workdir)
         self.dir.mkdir(parents=True, exist_ok=True)
         self.heap = heapsize
@@ -108,7 +129,7 @@ class SimBench:
         self.lock = threading.Lock()
         self._cal_locks = {}
         self.n = 0
-        self.virtual_s = 0.0        # totals over every scenario run: what the section cost, to extrapolate sizes
+        self.virtual_s = 0.0  # totals over every scenario run: what the section cost, to extrapolate sizes
         self.vm_cpu_s = 0.0
         self.vm_wall_s = 0.0
 
@@ -119,6 +140,7 @@ class SimBench:
 
     def calibrate(self, plant_seed):
         from softhand import workflow
+
         with self.lock:
             lk = self._cal_locks.setdefault(plant_seed, threading.Lock())
         with lk:
@@ -133,20 +155,35 @@ class SimBench:
                     if self.cal_kind == "auto":
                         res = self._auto(plant_seed, s)
                         break
-                    res = workflow.calibrate_virtual_hand(plant_seed, s, self.cal_dir(plant_seed), speed=self.cal_speed,
-                                                          cycles=self.cal_cycles, quick=self.cal_quick,
-                                                          heapsize=self.heap)
+                    res = workflow.calibrate_virtual_hand(
+                        plant_seed,
+                        s,
+                        self.cal_dir(plant_seed),
+                        speed=self.cal_speed,
+                        cycles=self.cal_cycles,
+                        quick=self.cal_quick,
+                        heapsize=self.heap,
+                    )
                     break
-                except Exception as e:           # CalibrateError, LinkError, DeployError, WorkflowError
+                except Exception as e:  # CalibrateError, LinkError, DeployError, WorkflowError
                     failed.append("noise seed %d: %s: %s" % (s, type(e).__name__, str(e)[:200]))
             if res is None:
                 raise RuntimeError("plant %d could not be calibrated: %s" % (plant_seed, "; ".join(failed)))
             fit = res["fit"]
-            info = {"source": self.cal_kind, "seed": res["seed"], "seconds": res["seconds"], "speed": res["speed"],
-                    "cycles": self.cal_cycles, "rows": sum(res["sweep"]["rows"].values()),
-                    "sweep_gaps": res["sweep"]["gaps"], "checksum": res["checksum"], "sensors": res["sensors"],
-                    "degrees": {k: v.get("degree") for k, v in fit["fingers"].items()},
-                    "fsr_gain": workflow.gain_errors(res, plant_seed), "failed_attempts": failed}
+            info = {
+                "source": self.cal_kind,
+                "seed": res["seed"],
+                "seconds": res["seconds"],
+                "speed": res["speed"],
+                "cycles": self.cal_cycles,
+                "rows": sum(res["sweep"]["rows"].values()),
+                "sweep_gaps": res["sweep"]["gaps"],
+                "checksum": res["checksum"],
+                "sensors": res["sensors"],
+                "degrees": {k: v.get("degree") for k, v in fit["fingers"].items()},
+                "fsr_gain": workflow.gain_errors(res, plant_seed),
+                "failed_attempts": failed,
+            }
             with self.lock:
                 self.cals[plant_seed] = res["calibration"]
                 self.cal_info[plant_seed] = info
@@ -157,16 +194,35 @@ class SimBench:
         (softhand.scenario_runner.auto_calibration); no bend or force capture, so the FSR gain stays the
         nominal one."""
         from softhand import calibrate
-        obj, info = S.auto_calibration({"plant_seed": plant_seed, "seed": seed}, self.cal_dir(plant_seed),
-                                       heapsize=self.heap, timeout_s=self.timeout, cycles=self.cal_cycles)
+
+        obj, info = S.auto_calibration(
+            {"plant_seed": plant_seed, "seed": seed},
+            self.cal_dir(plant_seed),
+            heapsize=self.heap,
+            timeout_s=self.timeout,
+            cycles=self.cal_cycles,
+        )
         nom = calibrate.nominal_calibration()["fingers"]
-        sensors = {str(i + 1): {"r0_ohm": f["bend"]["r0_ohm"], "r90_ohm": f["bend"]["r90_ohm"],
-                                "fsr_mN_per_uS_q8": f["fsr"]["mN_per_uS_q8"], "fsr_offset_uS": f["fsr"]["offset_uS"]}
-                   for i, f in enumerate(obj["fingers"])}
-        return {"calibration": obj, "checksum": obj.get("checksum"), "sensors": sensors, "seed": seed,
-                "seconds": 0.0, "speed": None, "sweep": {"rows": {"all": info["rows"]}, "gaps": 0},
-                "fit": {"fingers": {k: {"degree": v} for k, v in info["degrees"].items()}},
-                "nominal": {"fsr_mN_per_uS_q8": [f["fsr"]["mN_per_uS_q8"] for f in nom]}}
+        sensors = {
+            str(i + 1): {
+                "r0_ohm": f["bend"]["r0_ohm"],
+                "r90_ohm": f["bend"]["r90_ohm"],
+                "fsr_mN_per_uS_q8": f["fsr"]["mN_per_uS_q8"],
+                "fsr_offset_uS": f["fsr"]["offset_uS"],
+            }
+            for i, f in enumerate(obj["fingers"])
+        }
+        return {
+            "calibration": obj,
+            "checksum": obj.get("checksum"),
+            "sensors": sensors,
+            "seed": seed,
+            "seconds": 0.0,
+            "speed": None,
+            "sweep": {"rows": {"all": info["rows"]}, "gaps": 0},
+            "fit": {"fingers": {k: {"degree": v} for k, v in info["degrees"].items()}},
+            "nominal": {"fsr_mN_per_uS_q8": [f["fsr"]["mN_per_uS_q8"] for f in nom]},
+        }
 
     def firmware_calibration(self, plant_seed):
         """This hand's calibration as the firmware under test gets it (``cal_adapt``, else unchanged)."""
@@ -201,8 +257,13 @@ class SimBench:
         flash = self.dir / ("run%04d" % k) / "flash"
         shutil.copytree(self.flash_tpl, flash)
         try:
-            r = S.run_scenario(sc, flash_dir=flash, heapsize=self.heap, timeout_s=self.timeout,
-                               workdir=self.dir / ("run%04d" % k) / "tmp")
+            r = S.run_scenario(
+                sc,
+                flash_dir=flash,
+                heapsize=self.heap,
+                timeout_s=self.timeout,
+                workdir=self.dir / ("run%04d" % k) / "tmp",
+            )
         finally:
             shutil.rmtree(self.dir / ("run%04d" % k), ignore_errors=True)
         t = r.get("timing", {})
@@ -214,8 +275,10 @@ class SimBench:
             raise RuntimeError("scenario failed: %s %s" % (r["error"], " | ".join(r.get("console", [])[-4:])))
         for h in r.get("host", []):
             if h["line"] in sets and not (h.get("reply") or {}).get("ok"):
-                raise RuntimeError("method parameter `%s` refused by the firmware: %s" % (
-                    h["line"], (h.get("reply") or {}).get("line", "no reply")))
+                raise RuntimeError(
+                    "method parameter `%s` refused by the firmware: %s"
+                    % (h["line"], (h.get("reply") or {}).get("line", "no reply"))
+                )
         return r
 
 
@@ -274,8 +337,8 @@ def rmse(vals, ref):
     return math.sqrt(sum((v - ref) ** 2 for v in vals) / len(vals))
 
 
-SMOOTH_S = 0.1      # settling is judged on a 100 ms moving average: the FSR's 0.15 N noise (thesis 5.1.3)
-                    # would otherwise leave a +-0.1 N band on single samples however well the loop settles
+SMOOTH_S = 0.1  # settling is judged on a 100 ms moving average: the FSR's 0.15 N noise (thesis 5.1.3)
+# would otherwise leave a +-0.1 N band on single samples however well the loop settles
 
 
 def smooth(series, win_s=SMOOTH_S):
@@ -341,9 +404,17 @@ def detect_times(r, off):
 
 def _base(plant_seed, seed, obj, duration_s, events, tele=True):
     ev = [{"t": 0.2, "do": "host", "line": "tele 200"}] if tele else []
-    return {"plant_seed": plant_seed, "seed": seed, "object": obj, "duration_s": duration_s,
-            "events": ev + events, "record_truth": tele, "record_telemetry": tele, "truth_period_ms": TRUTH_MS,
-            "final_status": False}
+    return {
+        "plant_seed": plant_seed,
+        "seed": seed,
+        "object": obj,
+        "duration_s": duration_s,
+        "events": ev + events,
+        "record_truth": tele,
+        "record_telemetry": tele,
+        "truth_period_ms": TRUTH_MS,
+        "final_status": False,
+    }
 
 
 # ------------------------------------------------------------------------------------------ protocols
@@ -353,8 +424,9 @@ def contact_detection(sb, seeds, dur=16.0, method=None):
     rows = []
 
     def one(ps, s):
-        r = sb.run(_base(ps, s, {"kind": "rigid"}, dur, [{"t": 0.5, "do": "host", "line": "grasp 1000 1000 2000"}]),
-                   method)
+        r = sb.run(
+            _base(ps, s, {"kind": "rigid"}, dur, [{"t": 0.5, "do": "host", "line": "grasp 1000 1000 2000"}]), method
+        )
         off = clock_offset_s(r)
         det = detect_times(r, off)
         out = []
@@ -362,13 +434,21 @@ def contact_detection(sb, seeds, dur=16.0, method=None):
             ser = truth_series(r, i)
             tc = next((t for t, v in ser if v > 0.0), None)
             td, rec = det[i]
-            out.append({"plant_seed": ps, "seed": s, "finger": i + 1,
-                        "touch_s": tc, "detect_s": td,
-                        "delay_ms": (td - tc) * 1000.0 if (tc is not None and td is not None) else None,
-                        "true_force_at_detect_n": truth_at(ser, td) if td is not None else None,
-                        "est_fc_at_detect_n": rec["fingers"][i]["fc_mN"] / 1000.0 if rec else None,
-                        "duty_pct_at_detect": rec["fingers"][i]["duty_u16"] * 100.0 / 65535 if rec else None})
+            out.append(
+                {
+                    "plant_seed": ps,
+                    "seed": s,
+                    "finger": i + 1,
+                    "touch_s": tc,
+                    "detect_s": td,
+                    "delay_ms": (td - tc) * 1000.0 if (tc is not None and td is not None) else None,
+                    "true_force_at_detect_n": truth_at(ser, td) if td is not None else None,
+                    "est_fc_at_detect_n": rec["fingers"][i]["fc_mN"] / 1000.0 if rec else None,
+                    "duty_pct_at_detect": rec["fingers"][i]["duty_u16"] * 100.0 / 65535 if rec else None,
+                }
+            )
         return out
+
     with ThreadPoolExecutor(max_workers=2) as ex:
         for res in ex.map(lambda a: one(*a), seeds):
             rows.extend(res)
@@ -411,9 +491,19 @@ def free_space(sb, chunks, attempts_per_chunk, period=12.5, method=None):
         for e in r["faults"]:
             k = str(e.get("code"))
             faults[k] = faults.get(k, 0) + 1
-        return {"plant_seed": ps, "seed": s, "attempts": accepted, "scheduled": attempts_per_chunk, "false": false,
-                "no_object": noobj, "refused": len(refused), "refused_why": sorted(set(refused))[:3],
-                "faults": faults, "virtual_s": r["timing"]["virtual_s"]}
+        return {
+            "plant_seed": ps,
+            "seed": s,
+            "attempts": accepted,
+            "scheduled": attempts_per_chunk,
+            "false": false,
+            "no_object": noobj,
+            "refused": len(refused),
+            "refused_why": sorted(set(refused))[:3],
+            "faults": faults,
+            "virtual_s": r["timing"]["virtual_s"],
+        }
+
     with ThreadPoolExecutor(max_workers=2) as ex:
         return list(ex.map(one, chunks))
 
@@ -424,8 +514,16 @@ def estimation_error(sb, jobs, hold_s=6.0, method=None):
 
     def one(arg):
         ps, seed, ang, tg = arg
-        r = sb.run(_base(ps, seed, {"kind": "rigid", "contact_deg": ang}, 1.0 + 12.0 + hold_s,
-                         [{"t": 0.5, "do": "host", "line": "grasp %d %d %d" % (tg, tg, tg)}]), method)
+        r = sb.run(
+            _base(
+                ps,
+                seed,
+                {"kind": "rigid", "contact_deg": ang},
+                1.0 + 12.0 + hold_s,
+                [{"t": 0.5, "do": "host", "line": "grasp %d %d %d" % (tg, tg, tg)}],
+            ),
+            method,
+        )
         off = clock_offset_s(r)
         t1 = r["timing"]["virtual_s"] - 0.3
         t0 = t1 - 3.0
@@ -438,13 +536,22 @@ def estimation_error(sb, jobs, hold_s=6.0, method=None):
                 if t0 <= tv <= t1 and rec["fingers"][i]["state"] == 2:
                     errs.append(rec["fingers"][i]["fc_mN"] / 1000.0 - truth_at(ser, tv))
             tw = window(ser, t0, t1)
-            out.append({"plant_seed": ps, "seed": seed, "angle_deg": ang, "target_n": tg / 1000.0, "finger": i + 1,
-                        "mean_true_n": sum(tw) / len(tw) if tw else float("nan"),
-                        "mean_err_n": sum(errs) / len(errs) if errs else float("nan"),
-                        "rms_err_n": rmse(errs, 0.0) if errs else float("nan"),
-                        "max_abs_err_n": max(abs(e) for e in errs) if errs else float("nan"),
-                        "angle_at_hold_deg": r["final_angle_deg"][i]})
+            out.append(
+                {
+                    "plant_seed": ps,
+                    "seed": seed,
+                    "angle_deg": ang,
+                    "target_n": tg / 1000.0,
+                    "finger": i + 1,
+                    "mean_true_n": sum(tw) / len(tw) if tw else float("nan"),
+                    "mean_err_n": sum(errs) / len(errs) if errs else float("nan"),
+                    "rms_err_n": rmse(errs, 0.0) if errs else float("nan"),
+                    "max_abs_err_n": max(abs(e) for e in errs) if errs else float("nan"),
+                    "angle_at_hold_deg": r["final_angle_deg"][i],
+                }
+            )
         return out
+
     rows = []
     with ThreadPoolExecutor(max_workers=2) as ex:
         for res in ex.map(one, jobs):
@@ -459,8 +566,11 @@ def one_finger(sb, jobs, gains=GAINS, dur=20.0, method=None):
     def one(arg):
         ps, seed, gname, tg = arg
         kp, ki = gains[gname]
-        ev = [{"t": 0.3, "do": "host", "line": "set kp %d" % kp}, {"t": 0.35, "do": "host", "line": "set ki %d" % ki},
-              {"t": 0.5, "do": "host", "line": "grasp %d 0 0" % tg}]
+        ev = [
+            {"t": 0.3, "do": "host", "line": "set kp %d" % kp},
+            {"t": 0.35, "do": "host", "line": "set ki %d" % ki},
+            {"t": 0.5, "do": "host", "line": "grasp %d 0 0" % tg},
+        ]
         r = sb.run(_base(ps, seed, {"kind": "rigid"}, dur, ev), method)
         off = clock_offset_s(r)
         td, _ = detect_times(r, off)[0]
@@ -483,6 +593,7 @@ def one_finger(sb, jobs, gains=GAINS, dur=20.0, method=None):
         res["settling_est_s"] = settling_s(est, td, end, tgn, max(0.1, 0.05 * tgn))
         res["max_true_n"] = max(window(ser, td, end))
         return res
+
     with ThreadPoolExecutor(max_workers=2) as ex:
         return list(ex.map(one, jobs))
 
@@ -496,8 +607,10 @@ def three_finger_steps(sb, jobs, t_change=10.0, dur=20.0, method=None, open_loop
 def three_finger_step(sb, plant_seed, seed=31, t_change=10.0, dur=20.0, method=None, open_loop=True):
     """Thesis fig. 5.20: all fingers 0 -> 3 N (from contact) then 3 -> 2 N; then the same plant driven
     open loop: the duty steps straight to the duties the closed loop ended at (no ramp, no feedback)."""
-    ev = [{"t": 0.5, "do": "host", "line": "grasp 3000 3000 3000"},
-          {"t": t_change, "do": "host", "line": "target 2000 2000 2000"}]
+    ev = [
+        {"t": 0.5, "do": "host", "line": "grasp 3000 3000 3000"},
+        {"t": t_change, "do": "host", "line": "target 2000 2000 2000"},
+    ]
     r = sb.run(_base(plant_seed, seed, {"kind": "rigid"}, dur, ev), method)
     off = clock_offset_s(r)
     det = detect_times(r, off)
@@ -508,8 +621,11 @@ def three_finger_step(sb, plant_seed, seed=31, t_change=10.0, dur=20.0, method=N
         ser = truth_series(r, i)
         est = [(rec["t_ms"] / 1000.0 + off, rec["fingers"][i]["fc_mN"] / 1000.0) for rec in tele_list(r)]
         td = det[i][0]
-        u3 = [rec["fingers"][i]["duty_u16"] for rec in tele_list(r)
-              if t_change - 1.0 <= rec["t_ms"] / 1000.0 + off < t_change]
+        u3 = [
+            rec["fingers"][i]["duty_u16"]
+            for rec in tele_list(r)
+            if t_change - 1.0 <= rec["t_ms"] / 1000.0 + off < t_change
+        ]
         u2 = [rec["fingers"][i]["duty_u16"] for rec in tele_list(r) if end - 1.0 <= rec["t_ms"] / 1000.0 + off]
         duties.append((int(sum(u3) / max(1, len(u3))), int(sum(u2) / max(1, len(u2)))))
         row = {"plant_seed": plant_seed, "seed": seed, "finger": i + 1, "detect_s": td}
@@ -529,8 +645,15 @@ def three_finger_step(sb, plant_seed, seed=31, t_change=10.0, dur=20.0, method=N
             row["rmse_true_last3_n"] = rmse(window(ser, end - 3.0, end), 2.0)
         rows.append(row)
     if not open_loop:
-        return {"closed": rows, "open": [], "min_time": [], "t_change": t_change, "dur": dur,
-                "plant_seed": plant_seed, "seed": seed}
+        return {
+            "closed": rows,
+            "open": [],
+            "min_time": [],
+            "t_change": t_change,
+            "dur": dur,
+            "plant_seed": plant_seed,
+            "seed": seed,
+        }
     # open loop on the same plant and seed (the plant's bound: the same for every method, run once)
     ev = []
     for i in range(3):
@@ -545,9 +668,16 @@ def three_finger_step(sb, plant_seed, seed=31, t_change=10.0, dur=20.0, method=N
         f2 = window(ser, end2 - 0.5, end2)
         v3 = sum(f3) / len(f3) if f3 else float("nan")
         v2 = sum(f2) / len(f2) if f2 else float("nan")
-        ol.append({"plant_seed": plant_seed, "finger": i + 1, "duty_u16": duties[i], "final_n": (v3, v2),
-                   "settle_up_s": settling_s(ser, 0.5, t_change, v3, 0.15),
-                   "settle_down_s": settling_s(ser, t_change, end2, v2, 0.1)})
+        ol.append(
+            {
+                "plant_seed": plant_seed,
+                "finger": i + 1,
+                "duty_u16": duties[i],
+                "final_n": (v3, v2),
+                "settle_up_s": settling_s(ser, 0.5, t_change, v3, 0.15),
+                "settle_down_s": settling_s(ser, t_change, end2, v2, 0.1),
+            }
+        )
     # minimum-time open loop (the physical bound): full duty (max closure, 90 %) until the true force
     # reaches 3 N, then straight to the holding duty; run A finds each finger's crossing time, run B switches
     # there. Settling is counted from the first touch (the closed loop's from its detection).
@@ -574,8 +704,15 @@ def three_finger_step(sb, plant_seed, seed=31, t_change=10.0, dur=20.0, method=N
         m["final_n"] = vf
         m["rise_s"] = (m["reach_s"] - m["touch_s"]) if (m["reach_s"] is not None and m["touch_s"] is not None) else None
         m["settle_s"] = settling_s(ser, m["touch_s"], endb, vf, 0.15) if m["touch_s"] is not None else float("nan")
-    return {"closed": rows, "open": ol, "min_time": mt, "t_change": t_change, "dur": dur, "plant_seed": plant_seed,
-            "seed": seed}
+    return {
+        "closed": rows,
+        "open": ol,
+        "min_time": mt,
+        "t_change": t_change,
+        "dur": dur,
+        "plant_seed": plant_seed,
+        "seed": seed,
+    }
 
 
 def grasp_trials(sb, cups, levels, attempts, plant_seeds, seeds=None, method=None):
@@ -593,16 +730,37 @@ def grasp_trials(sb, cups, levels, attempts, plant_seeds, seeds=None, method=Non
         cup, li, a, seed = arg
         f = THESIS_LEVELS[li]
         ps = plant_seeds[a % len(plant_seeds)]
-        ev = [{"t": 0.5, "do": "host", "line": "grasp %d %d %d" % f},
-              {"t": 6.0, "do": "lift", "height_m": 0.3},
-              {"t": 8.0, "do": "rotate", "deg": 90},
-              {"t": 10.0, "do": "rotate", "deg": -90},
-              {"t": 12.0, "do": "rotate", "deg": 0}]
-        r = sb.run({"plant_seed": ps, "seed": seed, "object": {"kind": cup}, "duration_s": 14.0,
-                    "events": ev, "final_status": False}, method)
-        return {"cup": cup, "level": li, "attempt": a, "plant_seed": ps, "seed": seed, "outcome": r["outcome"],
-                "dropped": r["object"]["dropped"], "deformed": r["object"]["deformed"],
-                "max_true_force_n": r["max_true_force_n"], "faults": [e.get("code") for e in r["faults"]]}
+        ev = [
+            {"t": 0.5, "do": "host", "line": "grasp %d %d %d" % f},
+            {"t": 6.0, "do": "lift", "height_m": 0.3},
+            {"t": 8.0, "do": "rotate", "deg": 90},
+            {"t": 10.0, "do": "rotate", "deg": -90},
+            {"t": 12.0, "do": "rotate", "deg": 0},
+        ]
+        r = sb.run(
+            {
+                "plant_seed": ps,
+                "seed": seed,
+                "object": {"kind": cup},
+                "duration_s": 14.0,
+                "events": ev,
+                "final_status": False,
+            },
+            method,
+        )
+        return {
+            "cup": cup,
+            "level": li,
+            "attempt": a,
+            "plant_seed": ps,
+            "seed": seed,
+            "outcome": r["outcome"],
+            "dropped": r["object"]["dropped"],
+            "deformed": r["object"]["deformed"],
+            "max_true_force_n": r["max_true_force_n"],
+            "faults": [e.get("code") for e in r["faults"]],
+        }
+
     with ThreadPoolExecutor(max_workers=2) as ex:
         return list(ex.map(one, jobs))
 

@@ -14,6 +14,7 @@
 
 Every function returns plain dicts; tools/bench.py formats them.
 """
+
 import json
 import re
 import shutil
@@ -36,7 +37,7 @@ STAGES_FLOAT = ("sensing", "estimation", "control", "stubs", "fill", "step", "to
 
 
 REPO_BOARD_SRC = BOARD  # where the simulator's world reads profiles.py (source) from
-SIMVM_MPY = None        # the simulator's .mpy cache (softhand_sim.vmproc.mpy_cache()), if the caller sets it
+SIMVM_MPY = None  # the simulator's .mpy cache (softhand_sim.vmproc.mpy_cache()), if the caller sets it
 
 
 def micropypath():
@@ -46,8 +47,13 @@ def micropypath():
 
 def pinned_env():
     """A fixed environment (callgrind counts shift with the environment's size)."""
-    return {"PATH": "/usr/bin:/bin", "LANG": "C", "HOME": "/nonexistent", "MICROPYPATH": micropypath(),
-            "PYTHONHASHSEED": "0"}
+    return {
+        "PATH": "/usr/bin:/bin",
+        "LANG": "C",
+        "HOME": "/nonexistent",
+        "MICROPYPATH": micropypath(),
+        "PYTHONHASHSEED": "0",
+    }
 
 
 def _bench_json(stdout):
@@ -63,18 +69,33 @@ def run_vm_task(cfg, workdir, heapsize="512k", timeout=300, name="cfg"):
     workdir.mkdir(parents=True, exist_ok=True)
     cp = workdir / (name + ".json")
     cp.write_text(json.dumps(cfg, sort_keys=True))
-    p = subprocess.run([MICROPYTHON, "-X", "heapsize=" + heapsize, str(BENCH_VM / "ctlbench.py"), str(cp)],
-                       capture_output=True, text=True, timeout=timeout, cwd=str(workdir), env=pinned_env())
+    p = subprocess.run(
+        [MICROPYTHON, "-X", "heapsize=" + heapsize, str(BENCH_VM / "ctlbench.py"), str(cp)],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        cwd=str(workdir),
+        env=pinned_env(),
+    )
     res = _bench_json(p.stdout)
     if p.returncode != 0 or res is None or res.get("error"):
-        raise RuntimeError("ctlbench %s failed (exit %s): %s %s" % (
-            cfg.get("task"), p.returncode, (res or {}).get("error", ""), (p.stdout + p.stderr)[-1500:]))
+        raise RuntimeError(
+            "ctlbench %s failed (exit %s): %s %s"
+            % (cfg.get("task"), p.returncode, (res or {}).get("error", ""), (p.stdout + p.stderr)[-1500:])
+        )
     return res, p.stdout
 
 
 def base_cfg(calib_path, **kw):
-    c = {"calib": str(calib_path), "repo_board": str(REPO_BOARD_SRC), "profile": "esp32s3", "plant_seed": 1, "seed": 1,
-         "object": "rigid", "targets_mN": [2000, 2000, 4000]}
+    c = {
+        "calib": str(calib_path),
+        "repo_board": str(REPO_BOARD_SRC),
+        "profile": "esp32s3",
+        "plant_seed": 1,
+        "seed": 1,
+        "object": "rigid",
+        "targets_mN": [2000, 2000, 4000],
+    }
     c.update(kw)
     return c
 
@@ -83,8 +104,15 @@ def run_live(calib_path, workdir, n=2000, warm_steps=600, heap_lock_steps=10000,
     """Bytes per step (fixed and float) with the plant running; the fixed run also returns the ADC state."""
     out = {}
     for mode in ("fixed", "float"):
-        cfg = base_cfg(calib_path, task="live", mode=mode, n=n, warm_steps=warm_steps,
-                       heap_lock_steps=heap_lock_steps if mode == "fixed" else 0, **kw)
+        cfg = base_cfg(
+            calib_path,
+            task="live",
+            mode=mode,
+            n=n,
+            warm_steps=warm_steps,
+            heap_lock_steps=heap_lock_steps if mode == "fixed" else 0,
+            **kw,
+        )
         out[mode], _ = run_vm_task(cfg, workdir, name="live_" + mode)
     return out
 
@@ -107,10 +135,20 @@ def _callgrind_one(cfg, workdir, tag, heapsize, timeout):
     cp = wd / ("c_%s.json" % tag)
     cp.write_text(json.dumps(cfg, sort_keys=True))
     out = wd / ("cg_%s.out" % tag)
-    code = ("import micropython_run; micropython_run.run_main(['micropython', '-X', 'heapsize=%s', %r, %r])"
-            % (heapsize, str(BENCH_VM / "ctlbench.py"), cp.name))
-    argv = [VALGRIND, "--tool=callgrind", "--toggle-collect=micropython_unix_main",
-            "--callgrind-out-file=" + str(out), PY, "-c", code]
+    code = "import micropython_run; micropython_run.run_main(['micropython', '-X', 'heapsize=%s', %r, %r])" % (
+        heapsize,
+        str(BENCH_VM / "ctlbench.py"),
+        cp.name,
+    )
+    argv = [
+        VALGRIND,
+        "--tool=callgrind",
+        "--toggle-collect=micropython_unix_main",
+        "--callgrind-out-file=" + str(out),
+        PY,
+        "-c",
+        code,
+    ]
     p = subprocess.run(argv, capture_output=True, text=True, timeout=timeout, cwd=str(wd), env=pinned_env())
     res = _bench_json(p.stdout)
     if p.returncode != 0 or res is None:
@@ -125,8 +163,17 @@ def _callgrind_one(cfg, workdir, tag, heapsize, timeout):
     return total, res
 
 
-def callgrind_costs(calib_path, live_fixed, workdir, n=1000, heapsize="512k", jobs=2, timeout=900,
-                    stages_fixed=STAGES_FIXED, stages_float=STAGES_FLOAT):
+def callgrind_costs(
+    calib_path,
+    live_fixed,
+    workdir,
+    n=1000,
+    heapsize="512k",
+    jobs=2,
+    timeout=900,
+    stages_fixed=STAGES_FIXED,
+    stages_float=STAGES_FLOAT,
+):
     """{"fixed": {stage: instr/step}, "float": {...}, "n", "empty_per_iter", "states"}: see the module
     docstring. "control" (step - sensing - estimation - fill) is added when those stages were run."""
     wd = Path(workdir)
@@ -138,12 +185,22 @@ def callgrind_costs(calib_path, live_fixed, workdir, n=1000, heapsize="512k", jo
     for mode, stages in plan:
         for st in stages:
             for k in (1, 2):
-                cfg = base_cfg(calib_path, task="cost", mode=mode, stage=st, n=n * k, warm_steps=200,
-                               codes=live_fixed["codes"], ns=live_fixed["ns"])
+                cfg = base_cfg(
+                    calib_path,
+                    task="cost",
+                    mode=mode,
+                    stage=st,
+                    n=n * k,
+                    warm_steps=200,
+                    codes=live_fixed["codes"],
+                    ns=live_fixed["ns"],
+                )
                 runs.append(((mode, st, k), cfg))
     with ThreadPoolExecutor(max_workers=jobs) as ex:
-        futs = {key: ex.submit(_callgrind_one, cfg, wd, "%s_%s_%d" % (key[0], key[1], key[2]), heapsize, timeout)
-                for key, cfg in runs}
+        futs = {
+            key: ex.submit(_callgrind_one, cfg, wd, "%s_%s_%d" % (key[0], key[1], key[2]), heapsize, timeout)
+            for key, cfg in runs
+        }
         raw = {key: f.result() for key, f in futs.items()}
     counts = {key: v[0] for key, v in raw.items()}
     states = {"%s/%s" % (key[0], key[1]): v[1]["states"] for key, v in raw.items() if key[2] == 2}
@@ -164,7 +221,7 @@ def callgrind_costs(calib_path, live_fixed, workdir, n=1000, heapsize="512k", jo
             m["control"] = m["control"] - m["stubs"] - m["fill"]
         if all(k in m for k in ("step", "sensing", "estimation", "control", "fill")):
             m["rest"] = m["step"] - m["sensing"] - m["estimation"] - m["control"] - m["fill"]
-    for k in ("encode", "adc"):                             # the same encoder / fake ADC in both
+    for k in ("encode", "adc"):  # the same encoder / fake ADC in both
         if k in out["fixed"]:
             out["float"][k] = out["fixed"][k]
     return out

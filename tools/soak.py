@@ -23,6 +23,7 @@ while holding), hold, release, until every finger is IDLE again. Checked per cyc
 Usage: ``python tools/soak.py [--cycles 10000] [--seed 1] [--json]``; exit 0 when every check passed.
 ``make soak`` runs the full 10,000 cycles; tests/test_rel_soak.py runs 200 of them in ``make test``.
 """
+
 import argparse
 import json
 import sys
@@ -187,11 +188,17 @@ def run(cycles=10000, seed=1, sample=None, heap="256k", timeout=None, workdir=No
     """Run the soak on the VM; returns the result dict (stats, mem_free samples, problems, verdict)."""
     import fwplant
     from vmrun import run_vm
+
     sample = sample or max(1, min(100, cycles // 20))
     tmp = Path(workdir or tempfile.mkdtemp(prefix="softhand-soak-"))
     lib = fwplant.compile_mpy(tmp / "lib")
-    code = VM_SCRIPT % {"cal": str(tmp / "calib.json"), "cycles": cycles, "seed": seed, "sample": sample,
-                        "progress": str(progress) if progress else ""}
+    code = VM_SCRIPT % {
+        "cal": str(tmp / "calib.json"),
+        "cycles": cycles,
+        "seed": seed,
+        "sample": sample,
+        "progress": str(progress) if progress else "",
+    }
     t0 = time.monotonic()
     out = run_vm(code, path=[lib], heapsize=heap, timeout=timeout or max(120, cycles * 2))
     res = json.loads(out.split("RESULT ", 1)[1])
@@ -248,17 +255,36 @@ def main(argv=None):
         print(json.dumps(res))
     else:
         s = res["stats"]
-        print("soak: %d cycles (%d held, %d of them at target: soft/medium/rigid %s, %d no-object, %d custom targets, %d target "
-              "changes), %d control steps in %.0f s wall" % (
-                  s["cycles"], s["held"], s["at_target"], s["objects"], s["no_object"], s["custom"], s["target_changes"],
-                  s["steps"], res["wall_s"]))
-        print("  step time max %d us (budget 5000), late steps %d, histogram <250/<500/<1k/<2k/<5k/<10k/more us: %s;"
-              " grasp <= %d ms, release <= %d ms (virtual)"
-              % (s["max_step_us"], s["late_steps"], s["step_us_hist"], s["max_grasp_ms"], s["max_release_ms"]))
+        print(
+            "soak: %d cycles (%d held, %d of them at target: soft/medium/rigid %s, %d no-object, %d custom targets, %d target "
+            "changes), %d control steps in %.0f s wall"
+            % (
+                s["cycles"],
+                s["held"],
+                s["at_target"],
+                s["objects"],
+                s["no_object"],
+                s["custom"],
+                s["target_changes"],
+                s["steps"],
+                res["wall_s"],
+            )
+        )
+        print(
+            "  step time max %d us (budget 5000), late steps %d, histogram <250/<500/<1k/<2k/<5k/<10k/more us: %s;"
+            " grasp <= %d ms, release <= %d ms (virtual)"
+            % (s["max_step_us"], s["late_steps"], s["step_us_hist"], s["max_grasp_ms"], s["max_release_ms"])
+        )
         m = res["mem_free"]
-        print("  gc.mem_free after collect: first %d, min %d, max %d, last %d (%d samples)" % (
-            m[0], min(m), max(m), m[-1], len(m)) if m else "  no heap samples")
-        print("  faults %d, stuck %d -> %s" % (s["faults"], s["stuck"], "PASS" if not bad else "FAIL: " + "; ".join(bad)))
+        print(
+            "  gc.mem_free after collect: first %d, min %d, max %d, last %d (%d samples)"
+            % (m[0], min(m), max(m), m[-1], len(m))
+            if m
+            else "  no heap samples"
+        )
+        print(
+            "  faults %d, stuck %d -> %s" % (s["faults"], s["stuck"], "PASS" if not bad else "FAIL: " + "; ".join(bad))
+        )
     return 0 if not bad else 1
 
 

@@ -3,6 +3,7 @@
 
 Python API: ``softhand.Hand(port)`` (softhand.api; ``softhand.Hand.sim()`` for a simulated hand).
 """
+
 from softhand_shared.version import FW_VERSION as __version__  # noqa: F401  (the one version source)
 
 
@@ -10,5 +11,6 @@ def __getattr__(name):
     # lazy: `import softhand` stays cheap for the CLI and the VM-side tools
     if name == "Hand":
         from softhand.api import Hand
+
         return Hand
     raise AttributeError("module 'softhand' has no attribute %r" % name)

@@ -1,4 +1,5 @@
 # SPDX-License-Identifier: MIT
 import sys
 from softhand.cli import main
+
 sys.exit(main())

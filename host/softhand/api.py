@@ -23,6 +23,7 @@ arguments (nothing sent).
 ``Hand.sim()`` starts a simulated hand on a virtual board (the real firmware on the MicroPython VM, on a
 pseudo-terminal) with the firmware and a calibration on its flash, and stops it at ``close()``.
 """
+
 import math
 import shutil
 import tempfile
@@ -58,11 +59,12 @@ class Hand:
         if not port:
             raise ValueError("no serial port: give Hand(port) or set SOFTHAND_PORT")
         self.timeout = timeout
-        self._owned = _owned          # (VirtualBoard, temp dir) that close() stops and removes
+        self._owned = _owned  # (VirtualBoard, temp dir) that close() stops and removes
         self.board = link.Board.open(port)
         try:
-            self.info = self.board.ensure_running(timeout=timeout + 10) if soft_reset else \
-                self.board.hello(timeout=timeout)
+            self.info = (
+                self.board.ensure_running(timeout=timeout + 10) if soft_reset else self.board.hello(timeout=timeout)
+            )
         except BaseException:
             self.close()
             raise
@@ -70,8 +72,18 @@ class Hand:
 
     # -- a simulated hand --------------------------------------------------------------------------
     @classmethod
-    def sim(cls, object="rigid", calibration="nominal", plant_seed=0, seed=0, speed=1.0, profile="pico",
-            heapsize=None, flash_dir=None, timeout=30.0):
+    def sim(
+        cls,
+        object="rigid",
+        calibration="nominal",
+        plant_seed=0,
+        seed=0,
+        speed=1.0,
+        profile="pico",
+        heapsize=None,
+        flash_dir=None,
+        timeout=30.0,
+    ):
         """Start a virtual board and return a Hand on it (stopped by :meth:`close`).
 
         ``object``: what is in the hand's reach (none, rigid, soft, plastic_cup, paper_cup, egg).
@@ -84,6 +96,7 @@ class Hand:
         from softhand_sim import vmproc
         from softhand_sim.vboard import VirtualBoard
         from softhand_shared import calib as calibmod
+
         tmp = Path(tempfile.mkdtemp(prefix="softhand-sim-"))
         flash = Path(flash_dir) if flash_dir else tmp / "flash"
         vb = None
@@ -92,11 +105,20 @@ class Hand:
             _install_firmware(flash, tmp / "mpy", deploy, vmproc)
             if calibration == "nominal":
                 from softhand import calibrate
+
                 calibration = calibrate.nominal_calibration("virtual " + profile)
             if calibration is not None:
                 (flash / "calib.json").write_text(calibmod.dumps(calibration))
-            vb = VirtualBoard(flash, profile=profile, object=object, plant_seed=plant_seed, seed=seed,
-                              speed=speed, heapsize=heapsize, log=lambda msg: None)
+            vb = VirtualBoard(
+                flash,
+                profile=profile,
+                object=object,
+                plant_seed=plant_seed,
+                seed=seed,
+                speed=speed,
+                heapsize=heapsize,
+                log=lambda msg: None,
+            )
             dev = vb.start()
             b = link.Board.open(dev)
             try:
@@ -151,6 +173,7 @@ class Hand:
     def status(self):
         """State, fault, calibration, versions and per-finger values: the ``softhand status --json`` dict."""
         from softhand.status import gather_status
+
         return gather_status(self._b(), self.timeout)
 
     def grasp(self, preset=None, forces_n=None, wait=False, wait_timeout=20.0):
@@ -163,6 +186,7 @@ class Hand:
             raise ValueError("give either a preset or forces_n")
         if preset is not None:
             from softhand_shared import protocol
+
             if preset not in protocol.PRESETS:
                 raise ValueError("unknown preset %r (known: %s)" % (preset, ", ".join(sorted(protocol.PRESETS))))
             line = "grasp %s" % preset
@@ -172,6 +196,7 @@ class Hand:
         if not wait:
             return reply
         from softhand.status import wait_outcome
+
         return wait_outcome(self._b(), wait_timeout)[0]
 
     def target(self, forces_n):
@@ -183,6 +208,7 @@ class Hand:
         reply = self.command("release")
         if wait:
             from softhand.status import state_name
+
             t0 = time.monotonic()
             while state_name(self.command("status").get("state")) != "IDLE":
                 if time.monotonic() - t0 > wait_timeout:
@@ -241,6 +267,7 @@ class Hand:
         else CSV), with the CLI's no-loss rules. Returns {"reason", "records", "gaps", ..., "rows_in_file"}."""
         from softhand.monitor import recording_meta, run_monitor
         from softhand.recording import open_recorder
+
         b = self._b()
         try:
             st = b.command("status", timeout=self.timeout)
@@ -261,9 +288,16 @@ class Hand:
 def _install_firmware(flash, work, deploy, vmproc):
     """The firmware on a virtual board's flash as deploy lays it out (.mpy for the VM's bytecode)."""
     import subprocess
-    mpy = int(subprocess.run([str(vmproc.micropython_path()), "-c",
-                              "import sys; print(sys.implementation._mpy)"],
-                             capture_output=True, text=True, timeout=30, check=True).stdout.strip())
+
+    mpy = int(
+        subprocess.run(
+            [str(vmproc.micropython_path()), "-c", "import sys; print(sys.implementation._mpy)"],
+            capture_output=True,
+            text=True,
+            timeout=30,
+            check=True,
+        ).stdout.strip()
+    )
     board_dir, shared_dir = deploy.firmware_sources()
     work.mkdir(parents=True, exist_ok=True)
     for remote, local in deploy.plan_files(board_dir, shared_dir, deploy.mpy_options(mpy), work).items():

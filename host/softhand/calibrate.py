@@ -35,6 +35,7 @@ recomputes both from bend_raw / force_raw with the shared integer code the board
 With a t_ms column, samples taken while the finger bends faster than the quasi-static limit (the collapse when
 the sweep vents) are left out of the fit (softhand.fit.quasi_static_mask; the summary counts them).
 """
+
 import datetime
 import json
 import math
@@ -52,12 +53,12 @@ from softhand_shared import fixedpoint, sensors
 
 REQUIRED_COLUMNS = ("finger", "angle_deg", "force_n")
 SWEEP_COLUMNS = ("seq", "t_ms", "finger", "angle_deg", "force_n", "bend_raw", "force_raw", "duty_u16", "press_raw")
-STATE_SWEEP = 5                      # DESIGN.md finger states
+STATE_SWEEP = 5  # DESIGN.md finger states
 # Fallback sweep cycle length for the progress bar when neither the board's reply nor the firmware's constants
 # say (thesis 4.3 ramp: +2 % every 200 ms up to 90 % and back down = 18 s); only the progress bar uses it.
 SWEEP_CYCLE_S = 2 * 45 * 0.2
-THESIS_WEIGHT_G = 108.2              # thesis 5.1.3: the battery used as a known load ...
-THESIS_WEIGHTS_G = (108.2, 216.4)    # ... once, then two of them
+THESIS_WEIGHT_G = 108.2  # thesis 5.1.3: the battery used as a known load ...
+THESIS_WEIGHTS_G = (108.2, 216.4)  # ... once, then two of them
 G_N_PER_KG = 9.80665
 # `raw` readings averaged per known-load point. The FSR's noise is ~15 % of the load (thesis 5.1.3) and
 # correlated over ~20 ms: 20 readings (~0.2 s) left the fitted gain up to 15 % off on the simulated hand,
@@ -75,7 +76,7 @@ FORCE_UNLOAD_S = 8.0
 # 0.15 N (thesis 5.1.3: the two-battery reading was no noisier), so a heavier weight shows creep and
 # hysteresis with a better signal to noise ratio; 4.2 N is also the top of the thesis's force range (5.4).
 HISTORY_WEIGHTS_G = (108.2, 432.8)
-HEX_CHUNK = 128                      # `calib data <hex>`: at most 128 hex characters (64 bytes) per line
+HEX_CHUNK = 128  # `calib data <hex>`: at most 128 hex characters (64 bytes) per line
 
 
 class CalibrateError(Exception):
@@ -83,6 +84,7 @@ class CalibrateError(Exception):
 
 
 # ------------------------------------------------------------------------------------------ file helpers
+
 
 def write_atomic(path, text):
     """Write ``text`` to ``path`` through a temporary file in the same folder and a rename."""
@@ -123,10 +125,11 @@ def _now_iso():
 def _text_field(s):
     """A calibration text field: printable ASCII, at most calib.TEXT_MAX characters."""
     s = "".join(ch if " " <= ch <= "~" else "?" for ch in str(s))
-    return s[:calibmod.TEXT_MAX]
+    return s[: calibmod.TEXT_MAX]
 
 
 # ------------------------------------------------------------------------------------------ sweep CSV
+
 
 class SweepData:
     """A parsed sweep CSV: ``meta`` (header "# key: value" lines), ``columns``, ``rows`` {finger: {col: array}}."""
@@ -179,14 +182,17 @@ def read_sweep_csv(path):
                     wide = [k for k in (1, 2, 3) if "f%d_angle_cdeg" % k in header and "f%d_fm_mN" % k in header]
                     missing = [c for c in REQUIRED_COLUMNS if c not in header]
                     if missing and not wide:
-                        raise CalibrateError("%s:%d: missing column(s) %s (need at least %s)"
-                                             % (path, lineno, ", ".join(missing), ", ".join(REQUIRED_COLUMNS)))
+                        raise CalibrateError(
+                            "%s:%d: missing column(s) %s (need at least %s)"
+                            % (path, lineno, ", ".join(missing), ", ".join(REQUIRED_COLUMNS))
+                        )
                     if not missing:
                         wide = None
                     continue
                 if len(cells) != len(header):
-                    raise CalibrateError("%s:%d: %d values, the header has %d columns"
-                                         % (path, lineno, len(cells), len(header)))
+                    raise CalibrateError(
+                        "%s:%d: %d values, the header has %d columns" % (path, lineno, len(cells), len(header))
+                    )
                 try:
                     vals = [float(c) for c in cells]
                 except ValueError:
@@ -197,8 +203,9 @@ def read_sweep_csv(path):
                 if wide is None:
                     fin = vals[header.index("finger")]
                     if fin not in (1.0, 2.0, 3.0):
-                        raise CalibrateError("%s:%d: finger %s is not 1, 2 or 3"
-                                             % (path, lineno, cells[header.index("finger")]))
+                        raise CalibrateError(
+                            "%s:%d: finger %s is not 1, 2 or 3" % (path, lineno, cells[header.index("finger")])
+                        )
                 table.append(vals)
     except UnicodeDecodeError:
         raise CalibrateError("%s: not a text (UTF-8) file" % path)
@@ -222,7 +229,9 @@ def _long_from_wide(header, table, fingers):
     """Monitor recordings (one row per record, per-finger columns f<k>_*) -> sweep rows per finger."""
     ix = {c: i for i, c in enumerate(header)}
     cols = ["finger", "angle_deg", "force_n"] + [c for c in ("seq", "t_ms") if c in ix]
-    per = [c for c in ("bend_raw", "force_raw", "duty_u16", "press_raw") if all("f%d_%s" % (k, c) in ix for k in fingers)]
+    per = [
+        c for c in ("bend_raw", "force_raw", "duty_u16", "press_raw") if all("f%d_%s" % (k, c) in ix for k in fingers)
+    ]
     out = []
     for vals in table:
         for k in fingers:
@@ -250,7 +259,8 @@ def _same_sensors(a, b):
         return False
     try:
         return a["divider_ohm"] == b["divider_ohm"] and all(
-            fa["bend"] == fb["bend"] and fa["fsr"] == fb["fsr"] for fa, fb in zip(a["fingers"], b["fingers"]))
+            fa["bend"] == fb["bend"] and fa["fsr"] == fb["fsr"] for fa, fb in zip(a["fingers"], b["fingers"])
+        )
     except (KeyError, TypeError):
         return False
 
@@ -275,6 +285,7 @@ def recompute_from_raw(sweep, calib_obj):
 
 # ------------------------------------------------------------------------------------------ fit
 
+
 def nominal_calibration(board_name="nominal"):
     """A sealed calibration with the sensor values the firmware uses when it has no valid calibration
     (softhand_shared.sensors.NOMINAL_*: 47 kOhm dividers, flex 30/70 kOhm, FSR 12.5 mN/uS), so a sweep
@@ -283,7 +294,7 @@ def nominal_calibration(board_name="nominal"):
     obj = json.loads(json.dumps(calibmod.example_calibration()))
     obj.pop("checksum")
     obj["board"] = _text_field(board_name)
-    obj["preset"] = "auto"      # the button's default grasp: classify the object, then its class's targets
+    obj["preset"] = "auto"  # the button's default grasp: classify the object, then its class's targets
     obj["divider_ohm"] = sensors.NOMINAL_DIVIDER_OHM
     for fo in obj["fingers"]:
         fo["bend"] = {"r0_ohm": sensors.NOMINAL_R0_OHM, "r90_ohm": sensors.NOMINAL_R90_OHM}
@@ -387,8 +398,10 @@ def fit_file(csv_path, sensors_calib=None, out_json=None, plot_dir=None, degrees
     plots = []
     if plot_dir:
         from softhand import plots as plotlib
-        plots = plotlib.write_fit_plots({str(k): v for k, v in fits.items()},
-                                        {str(k): v for k, v in data.items()}, plot_dir)
+
+        plots = plotlib.write_fit_plots(
+            {str(k): v for k, v in fits.items()}, {str(k): v for k, v in data.items()}, plot_dir
+        )
     if out_json:
         write_atomic(out_json, calibmod.dumps(sealed))
     per = {}
@@ -399,12 +412,18 @@ def fit_file(csv_path, sensors_calib=None, out_json=None, plot_dir=None, degrees
         if k in excluded:
             per[str(k)]["fast_samples_excluded"] = excluded[k]
     return {
-        "csv": str(csv_path), "output": str(out_json) if out_json else None, "checksum": sealed["checksum"],
-        "base": base_src, "plots": plots, "fingers": per, "calibration": sealed,
+        "csv": str(csv_path),
+        "output": str(out_json) if out_json else None,
+        "checksum": sealed["checksum"],
+        "base": base_src,
+        "plots": plots,
+        "fingers": per,
+        "calibration": sealed,
     }
 
 
 # ------------------------------------------------------------------------------------------ predict
+
 
 def parse_angles(text):
     """'10,45.5,90' -> [10.0, 45.5, 90.0] (degrees); CalibrateError on anything else."""
@@ -434,14 +453,16 @@ def predict(calib_obj, angles_deg):
         it = fo["internal"]
         vals = []
         for a in angles_deg:
-            mN = fixedpoint.eval_poly_mN(it["coef_q6"], it["degree"], int(round(a * 100.0)),
-                                         it["center_cdeg"], it["half_cdeg"])
+            mN = fixedpoint.eval_poly_mN(
+                it["coef_q6"], it["degree"], int(round(a * 100.0)), it["center_cdeg"], it["half_cdeg"]
+            )
             vals.append(mN / 1000.0)
         out[str(fo["finger"])] = vals
     return out
 
 
 # ------------------------------------------------------------------------------------------ flash
+
 
 def flash_calibration(board, calib_obj, timeout=5.0):
     """Upload a calibration to ``board`` (a softhand.link.Board); return the checksum the board answered.
@@ -457,11 +478,12 @@ def flash_calibration(board, calib_obj, timeout=5.0):
     data = calibmod.dumps(calib_obj).encode("ascii")
     crc = "%08x" % (zlib.crc32(data) & 0xFFFFFFFF)
     from softhand.link import LinkError
+
     board.command("calib begin %d %s" % (len(data), crc), timeout=timeout)
     try:
         hexed = data.hex()
         for i in range(0, len(hexed), HEX_CHUNK):
-            board.command("calib data " + hexed[i:i + HEX_CHUNK], timeout=timeout)
+            board.command("calib data " + hexed[i : i + HEX_CHUNK], timeout=timeout)
         reply = board.command("calib commit", timeout=max(timeout, 10.0))
     except LinkError:
         try:
@@ -477,9 +499,11 @@ def flash_calibration(board, calib_obj, timeout=5.0):
 
 # ------------------------------------------------------------------------------------------ record
 
+
 def _calib_in_force(board):
     """(header text, calibration dict or None) from `calib show`; tolerant of the reply's exact shape."""
     from softhand.link import BoardError
+
     try:
         rep = board.command("calib show")
     except BoardError as e:
@@ -519,15 +543,21 @@ def record_sweep(board, fingers, cycles, path, progress=None, idle_timeout=5.0, 
     which = "all" if fingers == [1, 2, 3] else str(fingers[0])
     if len(fingers) > 1 and which != "all":
         raise CalibrateError("the board sweeps one finger or all; give --finger N or all")
-    header = ["# softhand calibration sweep",
-              "# board: %s" % info.get("board", "?"),
-              "# firmware: %s" % info.get("fw", "?"),
-              "# protocol: %s" % info.get("proto", "?"),
-              "# calibration: %s" % calib_text]
+    header = [
+        "# softhand calibration sweep",
+        "# board: %s" % info.get("board", "?"),
+        "# firmware: %s" % info.get("fw", "?"),
+        "# protocol: %s" % info.get("proto", "?"),
+        "# calibration: %s" % calib_text,
+    ]
     if calib_obj is not None:
         header.append("# calibration_json: %s" % calibmod.canonical(calib_obj))
-    header += ["# date: %s" % _now_iso(), "# fingers: %s" % ",".join(map(str, fingers)),
-               "# cycles: %d" % int(cycles), ",".join(SWEEP_COLUMNS)]
+    header += [
+        "# date: %s" % _now_iso(),
+        "# fingers: %s" % ",".join(map(str, fingers)),
+        "# cycles: %d" % int(cycles),
+        ",".join(SWEEP_COLUMNS),
+    ]
     part = path + ".part"
     rows = {f: 0 for f in fingers}
     t0 = time.monotonic()
@@ -535,16 +565,18 @@ def record_sweep(board, fingers, cycles, path, progress=None, idle_timeout=5.0, 
     try:
         with open(part, "w", encoding="ascii", newline="\n") as out:
             out.write("\n".join(header) + "\n")
-            st, done, seen_sweep = _record_rows(board, which, int(cycles), fingers, out, rows, progress,
-                                                idle_timeout, expected_s, t0)
+            st, done, seen_sweep = _record_rows(
+                board, which, int(cycles), fingers, out, rows, progress, idle_timeout, expected_s, t0
+            )
     except KeyboardInterrupt:
         # stop the ramp on the board (its valves vent); keep what was recorded in the .part file
         try:
             board.command("vent", timeout=2.0)
         except Exception:
             pass
-        sys.stderr.write("\nrecording interrupted: %d rows kept in %s (not a complete sweep)\n"
-                         % (sum(rows.values()), part))
+        sys.stderr.write(
+            "\nrecording interrupted: %d rows kept in %s (not a complete sweep)\n" % (sum(rows.values()), part)
+        )
         raise
     if not seen_sweep:
         os.unlink(part)
@@ -552,15 +584,22 @@ def record_sweep(board, fingers, cycles, path, progress=None, idle_timeout=5.0, 
     os.replace(part, path)
     if progress:
         progress(1.0, sum(rows.values()))
-    return {"path": path, "rows": {str(k): v for k, v in rows.items()}, "records": st["records"],
-            "gaps": st["gaps"], "crc_errors": st["crc_errors"], "duration_s": round(time.monotonic() - t0, 2),
-            "done_event": done}
+    return {
+        "path": path,
+        "rows": {str(k): v for k, v in rows.items()},
+        "records": st["records"],
+        "gaps": st["gaps"],
+        "crc_errors": st["crc_errors"],
+        "duration_s": round(time.monotonic() - t0, 2),
+        "done_event": done,
+    }
 
 
 def _sweep_seconds(cycles):
     """Expected sweep duration for the progress bar: from the firmware's constants when importable."""
     try:
         from softhand_fw import config as fwc
+
         steps = -(-fwc.SWEEP_MAX_U16 // fwc.RAMP_STEP_U16)
         return cycles * ((2 * steps + 1) * fwc.RAMP_PERIOD_MS + fwc.SWEEP_REST_MS) / 1000.0
     except (ImportError, AttributeError):
@@ -573,7 +612,7 @@ def _record_rows(board, which, cycles, fingers, out, rows, progress, idle_timeou
     for k in ("duration_ms", "expected_ms"):
         if isinstance(rep.get(k), int) and rep[k] > 0:
             expected_s = rep[k] / 1000.0
-    deadline = t0 + 2.0 * expected_s + 30.0       # a board that never says "done" must not hang us
+    deadline = t0 + 2.0 * expected_s + 30.0  # a board that never says "done" must not hang us
     pending = set(fingers)
     last_p = 0.0
     done = None
@@ -598,16 +637,29 @@ def _record_rows(board, which, cycles, fingers, out, rows, progress, idle_timeou
             if fd["state"] != STATE_SWEEP:
                 continue
             seen_sweep = True
-            out.write("%d,%d,%d,%s,%.3f,%d,%d,%d,%d\n" % (
-                item["seq"], item["t_ms"], f, _fmt_num(fd["angle_cdeg"] / 100.0), fd["fm_mN"] / 1000.0,
-                fd["bend_raw"], fd["force_raw"], fd["duty_u16"], fd["press_raw"]))
+            out.write(
+                "%d,%d,%d,%s,%.3f,%d,%d,%d,%d\n"
+                % (
+                    item["seq"],
+                    item["t_ms"],
+                    f,
+                    _fmt_num(fd["angle_cdeg"] / 100.0),
+                    fd["fm_mN"] / 1000.0,
+                    fd["bend_raw"],
+                    fd["force_raw"],
+                    fd["duty_u16"],
+                    fd["press_raw"],
+                )
+            )
             rows[f] += 1
         if progress and now - last_p >= 0.1:
             last_p = now
             progress(min(0.99, (now - t0) / expected_s), sum(rows.values()))
     st = dict(board.stats)
-    out.write("# end rows=%d records=%d gaps=%d crc_errors=%d reason=sweep done\n"
-              % (sum(rows.values()), st["records"], st["gaps"], st["crc_errors"]))
+    out.write(
+        "# end rows=%d records=%d gaps=%d crc_errors=%d reason=sweep done\n"
+        % (sum(rows.values()), st["records"], st["gaps"], st["crc_errors"])
+    )
     return st, done, seen_sweep
 
 
@@ -621,10 +673,12 @@ def progress_bar(stream=None, width=30):
         if frac >= 1.0:
             stream.write("\n")
         stream.flush()
+
     return show
 
 
 # ------------------------------------------------------------------------------------------ bend / force
+
 
 def raw_counts(board, finger):
     """(bend_raw, force_raw) averaged counts of one finger from the board's ``raw`` command."""
@@ -657,8 +711,17 @@ def capture_bend(board, fingers, prepare, divider_ohm, samples=5):
     return out
 
 
-def capture_force(board, fingers, prepare, divider_ohm, weights_g=THESIS_WEIGHTS_G, samples=FORCE_SAMPLES,
-                  hold_s=0.0, rest_s=FORCE_REST_S, progress=None):
+def capture_force(
+    board,
+    fingers,
+    prepare,
+    divider_ohm,
+    weights_g=THESIS_WEIGHTS_G,
+    samples=FORCE_SAMPLES,
+    hold_s=0.0,
+    rest_s=FORCE_REST_S,
+    progress=None,
+):
     """Zero-load and known-load FSR captures: {finger: (mN_per_uS_q8, offset_uS, points, est)}.
 
     prepare(finger, force_n) loads the FSR with ``force_n`` (0 = unloaded; None = done). The line
@@ -680,8 +743,10 @@ def capture_force(board, fingers, prepare, divider_ohm, weights_g=THESIS_WEIGHTS
         out, hist = _capture_history(board, fingers, prepare, divider_ohm, weights_g, samples, hold_s, rest_s)
         for f in fingers:
             h = hist[f]
-            progress("finger %d: %.2f mN/uS, creep %.1f %%/decade, hysteresis %.1f %% (tau %.1f s)"
-                     % (f, out[f][0] / 256.0, 100 * h["creep_per_decade"], 100 * h["hyst"], h["tau_s"]))
+            progress(
+                "finger %d: %.2f mN/uS, creep %.1f %%/decade, hysteresis %.1f %% (tau %.1f s)"
+                % (f, out[f][0] / 256.0, 100 * h["creep_per_decade"], 100 * h["hyst"], h["tau_s"])
+            )
             out[f] = out[f] + (h,)
         return out
     out = {}
@@ -697,12 +762,13 @@ def capture_force(board, fingers, prepare, divider_ohm, weights_g=THESIS_WEIGHTS
         dg = np.array([p[1] - g0 for p in pts[1:]])
         fm = np.array([p[0] * 1000.0 for p in pts[1:]])
         if np.all(dg <= 0.5):
-            raise CalibrateError("finger %d: the FSR's conductance did not rise under load (%.1f -> %s uS)"
-                                 % (f, g0, ", ".join("%.1f" % p[1] for p in pts[1:])))
-        gain = float(np.dot(fm, dg) / np.dot(dg, dg))          # mN per uS, least squares through the origin
+            raise CalibrateError(
+                "finger %d: the FSR's conductance did not rise under load (%.1f -> %s uS)"
+                % (f, g0, ", ".join("%.1f" % p[1] for p in pts[1:]))
+            )
+        gain = float(np.dot(fm, dg) / np.dot(dg, dg))  # mN per uS, least squares through the origin
         out[f] = (int(round(gain * 256)), int(round(g0)), pts, None)
     return out
-
 
 
 def _raw_all(board):
@@ -726,8 +792,8 @@ def _capture_history(board, fingers, prepare, divider_ohm, weights_g, samples, h
         for i in range(3):
             acc[i].append(c[i])
     g0 = {f: sensors.conductance_nS(int(round(sum(acc[f - 1]) / samples)), divider_ohm) / 1000.0 for f in fingers}
-    events = {f: [] for f in fingers}     # (host time the load went on, load N)
-    rows = []                             # (host time, [G_uS x 3])
+    events = {f: [] for f in fingers}  # (host time the load went on, load N)
+    rows = []  # (host time, [G_uS x 3])
 
     def load(w):
         for f in fingers:
@@ -776,7 +842,7 @@ def update_sensors(base, bend=None, fsr=None):
     for f, v in (fsr or {}).items():
         obj["fingers"][f - 1]["fsr"] = {"mN_per_uS_q8": int(v[0]), "offset_uS": int(v[1])}
         if len(v) > 3 and v[3]:
-            obj["fingers"][f - 1]["est"] = dict(v[3])     # creep / hysteresis (issue 14)
+            obj["fingers"][f - 1]["est"] = dict(v[3])  # creep / hysteresis (issue 14)
             obj["version"] = calibmod.VERSION
     sealed = calibmod.seal(obj)
     reason = calibmod.validate(sealed)
@@ -786,6 +852,7 @@ def update_sensors(base, bend=None, fsr=None):
 
 
 # ------------------------------------------------------------------------------------------ sim adapter
+
 
 def world_positioner(world, kind, settle_s=0.5):
     """A ``prepare`` callback for capture_bend / capture_force that uses the simulator's world events.
@@ -798,12 +865,17 @@ def world_positioner(world, kind, settle_s=0.5):
 
     def prep(f, v):
         if v is None:
-            send_event(world, {"do": "jig", "finger": f, "release": True} if kind == "bend"
-                       else {"do": "load", "finger": f, "force_n": 0.0})
+            send_event(
+                world,
+                {"do": "jig", "finger": f, "release": True}
+                if kind == "bend"
+                else {"do": "load", "finger": f, "force_n": 0.0},
+            )
         elif kind == "bend":
             send_event(world, {"do": "jig", "finger": f, "deg": v})
         else:
             send_event(world, {"do": "load", "finger": f, "force_n": v})
         if v is not None:
             time.sleep(settle_s)
+
     return prep

@@ -22,6 +22,7 @@ Public API: deploy_circuitpy, flash_calibration_circuitpy, read_boot_out, cli_de
 package_json_text, check_package_json, build_mip_package, fw_version, check_fw_version, DeployError.
 Everything here is plain file work on CPython (mpy-cross for the compiled package); no board needed.
 """
+
 import argparse
 import json
 import os
@@ -103,7 +104,10 @@ def package_json_text(root=REPO_ROOT):
     m = package_manifest(root)
     urls = ",\n".join("    " + json.dumps(u) for u in m["urls"])
     return '{\n  "urls": [\n%s\n  ],\n  "deps": %s,\n  "version": %s\n}\n' % (
-        urls, json.dumps(m["deps"]), json.dumps(m["version"]))
+        urls,
+        json.dumps(m["deps"]),
+        json.dumps(m["version"]),
+    )
 
 
 def check_package_json(root=REPO_ROOT):
@@ -139,6 +143,7 @@ def build_mip_package(out_dir, root=REPO_ROOT, march=None, bytecode=None):
     """
     import shutil
     import subprocess
+
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     src_pkg = package_manifest(root)
@@ -154,8 +159,9 @@ def build_mip_package(out_dir, root=REPO_ROOT, march=None, bytecode=None):
             mdest = dest[:-3] + ".mpy"
             target = out / mdest
             target.parent.mkdir(parents=True, exist_ok=True)
-            p = subprocess.run(cross + ["-s", dest[4:], "-o", str(target), str(s)],
-                               capture_output=True, text=True, timeout=60)
+            p = subprocess.run(
+                cross + ["-s", dest[4:], "-o", str(target), str(s)], capture_output=True, text=True, timeout=60
+            )
             if p.returncode == 0:
                 urls.append([mdest, mdest])
                 continue
@@ -272,17 +278,27 @@ def deploy_circuitpy(drive, root=REPO_ROOT, profile=None, calib=None, force=Fals
         raise DeployError("%s has no boot_out.txt: not a CIRCUITPY drive (use --force to copy anyway)" % drive)
     if profile is not None:
         from softhand_fw import profiles
+
         if profile not in profiles.PROFILES:
             raise DeployError("unknown board profile %r (known: %s)" % (profile, ", ".join(sorted(profiles.PROFILES))))
     info = read_boot_out(drive)
     if not force and info["version"] is not None and info["version"][:2] < MIN_CIRCUITPYTHON:
-        raise DeployError("%s runs CircuitPython %s; the firmware needs %d.%d or newer (keypad, "
-                          "supervisor.ticks_ms)" % (drive, ".".join(map(str, info["version"])), *MIN_CIRCUITPYTHON))
-    if not force and profile is not None and info["chip"] in CHIP_PROFILES and profile not in CHIP_PROFILES[info["chip"]]:
-        raise DeployError("profile %r is not wired for this board (%s): use --profile %s"
-                          % (profile, info["board"], " or ".join(CHIP_PROFILES[info["chip"]])))
+        raise DeployError(
+            "%s runs CircuitPython %s; the firmware needs %d.%d or newer (keypad, "
+            "supervisor.ticks_ms)" % (drive, ".".join(map(str, info["version"])), *MIN_CIRCUITPYTHON)
+        )
+    if (
+        not force
+        and profile is not None
+        and info["chip"] in CHIP_PROFILES
+        and profile not in CHIP_PROFILES[info["chip"]]
+    ):
+        raise DeployError(
+            "profile %r is not wired for this board (%s): use --profile %s"
+            % (profile, info["board"], " or ".join(CHIP_PROFILES[info["chip"]]))
+        )
     files = circuitpy_files(root)
-    cal_data = calib_bytes(calib) if calib is not None else None   # refuse before touching the drive
+    cal_data = calib_bytes(calib) if calib is not None else None  # refuse before touching the drive
     wanted = {d for d, _ in files}
     for pkg in (SHARED_PACKAGE, FW_PACKAGE):
         d = drive / "lib" / pkg
@@ -308,7 +324,7 @@ def deploy_circuitpy(drive, root=REPO_ROOT, profile=None, calib=None, force=Fals
         put(PROFILE_NAME, (profile + "\n").encode(), "profile %s" % profile)
     if cal_data is not None:
         put(CALIB_NAME, cal_data, "calibration %s" % CALIB_NAME)
-    for dest, src in entry:    # boot.py, then code.py: last, see circuitpy_files()
+    for dest, src in entry:  # boot.py, then code.py: last, see circuitpy_files()
         put(dest, src.read_bytes(), "copied %s" % dest)
     _sync()
     return written
@@ -320,6 +336,7 @@ def calib_bytes(calib):
     ``calib``: a dict, JSON text or bytes. Raises DeployError with validate()'s reason when it is invalid.
     """
     from softhand_shared import calib as calmod
+
     if isinstance(calib, (bytes, bytearray)):
         calib = calib.decode()
     if isinstance(calib, str):
@@ -359,8 +376,10 @@ def flash_calibration_circuitpy(drive, calib, force=False, log=None):
 # the softhand CLI: ``softhand deploy --circuitpy PATH``, ``softhand calibrate flash --circuitpy PATH``
 
 
-CIRCUITPY_HELP = ("mounted CIRCUITPY drive (a folder) of a CircuitPython board: copy the files there "
-                  "instead of using mpremote on --port")
+CIRCUITPY_HELP = (
+    "mounted CIRCUITPY drive (a folder) of a CircuitPython board: copy the files there "
+    "instead of using mpremote on --port"
+)
 
 
 def cli_deploy(args):
@@ -368,23 +387,39 @@ def cli_deploy(args):
     only mean something over mpremote (--mpy, --reset hard); a DeployError propagates to the CLI's
     handler, which prints it and exits 3 like a failed deploy over mpremote (README "Exit codes")."""
     if getattr(args, "mpy", False):
-        print("softhand deploy: --mpy does not apply to CircuitPython (its .mpy format is not "
-              "MicroPython's); the .py sources are copied", file=sys.stderr)
+        print(
+            "softhand deploy: --mpy does not apply to CircuitPython (its .mpy format is not "
+            "MicroPython's); the .py sources are copied",
+            file=sys.stderr,
+        )
         return 2
     if getattr(args, "reset", "soft") == "hard":
-        print("softhand deploy: --reset hard does not apply to --circuitpy: CircuitPython reloads "
-              "code.py by itself after the copy", file=sys.stderr)
+        print(
+            "softhand deploy: --reset hard does not apply to --circuitpy: CircuitPython reloads "
+            "code.py by itself after the copy",
+            file=sys.stderr,
+        )
         return 2
-    done = deploy_circuitpy(args.circuitpy, profile=getattr(args, "profile", None),
-                            force=getattr(args, "force", False),
-                            log=lambda m: print("deploy: " + m, file=sys.stderr, flush=True))
-    summary = {"drive": str(args.circuitpy), "written": done, "firmware": fw_version(),
-               "profile": getattr(args, "profile", None)}
+    done = deploy_circuitpy(
+        args.circuitpy,
+        profile=getattr(args, "profile", None),
+        force=getattr(args, "force", False),
+        log=lambda m: print("deploy: " + m, file=sys.stderr, flush=True),
+    )
+    summary = {
+        "drive": str(args.circuitpy),
+        "written": done,
+        "firmware": fw_version(),
+        "profile": getattr(args, "profile", None),
+    }
     if getattr(args, "json", False):
         print(json.dumps(summary, indent=1))
     else:
-        print("deployed firmware %s to %s: %d file(s) written; CircuitPython reloads code.py by itself"
-              % (summary["firmware"], args.circuitpy, len(done)), file=sys.stderr)
+        print(
+            "deployed firmware %s to %s: %d file(s) written; CircuitPython reloads code.py by itself"
+            % (summary["firmware"], args.circuitpy, len(done)),
+            file=sys.stderr,
+        )
     return 0
 
 
@@ -395,16 +430,14 @@ def cli_flash(args, calib_obj):
     Exit code 0, or 1 on DeployError.
     """
     try:
-        flash_calibration_circuitpy(args.circuitpy, calib_obj,
-                                    log=lambda m: print("calibrate: " + m, file=sys.stderr))
+        flash_calibration_circuitpy(args.circuitpy, calib_obj, log=lambda m: print("calibrate: " + m, file=sys.stderr))
     except DeployError as e:
         print("softhand calibrate: error: %s" % e, file=sys.stderr)
         return 1
     if getattr(args, "json", False):
         print(json.dumps({"checksum": calib_obj.get("checksum"), "drive": str(args.circuitpy)}))
     else:
-        print("flashed calibration %s to %s/calib.json" % (calib_obj.get("checksum"), args.circuitpy),
-              file=sys.stderr)
+        print("flashed calibration %s to %s/calib.json" % (calib_obj.get("checksum"), args.circuitpy), file=sys.stderr)
     return 0
 
 
@@ -442,12 +475,16 @@ def main(argv=None):
             return 0
         if args.cmd == "mip-build":
             m = build_mip_package(args.out, march=args.march, bytecode=args.bytecode)
-            print("wrote %s/package.json: %d files, version %s; install with: mpremote mip install "
-                  "--target / %s/package.json" % (args.out, len(m["urls"]), m["version"], args.out), file=sys.stderr)
+            print(
+                "wrote %s/package.json: %d files, version %s; install with: mpremote mip install "
+                "--target / %s/package.json" % (args.out, len(m["urls"]), m["version"], args.out),
+                file=sys.stderr,
+            )
             return 0
         calib = Path(args.calib).read_text() if args.calib else None
-        done = deploy_circuitpy(args.drive, profile=args.profile, calib=calib, force=args.force,
-                                log=lambda m: print(m, file=sys.stderr))
+        done = deploy_circuitpy(
+            args.drive, profile=args.profile, calib=calib, force=args.force, log=lambda m: print(m, file=sys.stderr)
+        )
         print("%d file(s) written to %s" % (len(done), args.drive), file=sys.stderr)
         return 0
     except DeployError as e:

@@ -5,6 +5,7 @@ Each command group lives in its own module and registers itself through ``add_pa
 its handler gets the parsed ``args`` and returns the process exit code (0 ok, 1 failure, 2 usage,
 3 board/protocol error). ``--json`` output goes to stdout, progress and messages to stderr.
 """
+
 import argparse
 import importlib
 import sys
@@ -13,12 +14,12 @@ from softhand import __version__
 
 # module name -> its add_parser(subparsers) registers one or more subcommands
 COMMAND_MODULES = (
-    "softhand.commands",      # deploy, status, grasp, release, clear, set, monitor, demo
-    "softhand.calibrate_cli", # calibrate bend|force|record|fit|predict|flash (library: softhand.calibrate)
-    "softhand.sim_cli",       # sim, sim run (the simulator: softhand_sim)
-    "softhand.convert",       # convert CSV -> MCAP (issue 17)
-    "softhand.presets_cli",   # presets list|add|remove (issue 16)
-    "softhand.learn",         # learn NAME (issue 16)
+    "softhand.commands",  # deploy, status, grasp, release, clear, set, monitor, demo
+    "softhand.calibrate_cli",  # calibrate bend|force|record|fit|predict|flash (library: softhand.calibrate)
+    "softhand.sim_cli",  # sim, sim run (the simulator: softhand_sim)
+    "softhand.convert",  # convert CSV -> MCAP (issue 17)
+    "softhand.presets_cli",  # presets list|add|remove (issue 16)
+    "softhand.learn",  # learn NAME (issue 16)
 )
 
 

@@ -14,6 +14,7 @@ Forces are newtons on the command line and millinewtons on the wire; duty is sho
 The library underneath (what the demo, the bench and the Python API call): softhand.status (status,
 grasp outcome), softhand.monitor (telemetry streaming and recording), softhand.link, softhand.deploy.
 """
+
 import contextlib
 import json
 import math
@@ -23,8 +24,17 @@ import time
 from softhand import hints, link
 from softhand.exitcodes import EXIT_BOARD, EXIT_FAILED, EXIT_OK, EXIT_USAGE
 from softhand.monitor import recording_meta, run_monitor
-from softhand.status import (_fault_info, _finger_statuses, calibration_info, fault_name, format_status,
-                             gather_status, state_name, status_hint_keys, wait_outcome)
+from softhand.status import (
+    _fault_info,
+    _finger_statuses,
+    calibration_info,
+    fault_name,
+    format_status,
+    gather_status,
+    state_name,
+    status_hint_keys,
+    wait_outcome,
+)
 from softhand_shared import protocol
 
 
@@ -37,6 +47,7 @@ def say(msg):
 
 
 # -- argument helpers ---------------------------------------------------------------------------------
+
 
 def parse_forces_n(text):
     """``"0.5,0.5,1.0"`` (newtons) -> ``[500, 500, 1000]`` (mN, rounded). Raises UsageError."""
@@ -117,6 +128,7 @@ def _hint_key(args, e):
 
 def _run(func):
     """Wrap a handler: map exceptions to exit codes and clear messages (and what to run next)."""
+
     def handler(args):
         try:
             return func(args)
@@ -124,7 +136,7 @@ def _run(func):
             say("softhand %s: %s" % (args.command, e))
             say_hint(args, _hint_key(args, e))
             return EXIT_USAGE
-        except link.CommandTextError as e:      # e.g. a non-ASCII key for `set`: nothing was sent
+        except link.CommandTextError as e:  # e.g. a non-ASCII key for `set`: nothing was sent
             say("softhand %s: %s" % (args.command, e))
             return EXIT_USAGE
         except link.BoardError as e:
@@ -142,23 +154,31 @@ def _run(func):
         except _deploy_error() as e:
             say("softhand %s: deploy failed: %s" % (args.command, e))
             return EXIT_BOARD
+
     handler.__name__ = func.__name__
     return handler
 
 
 def _deploy_error():
     from softhand.deploy import DeployError
+
     return DeployError
 
 
 def _common(p, timeout=5.0):
     p.add_argument("--port", help="serial port of the board (default: $SOFTHAND_PORT)")
-    p.add_argument("--timeout", type=float, default=timeout, help="seconds to wait for each reply (default %(default)s)")
-    p.add_argument("--soft-reset", action="store_true",
-                   help="if the board sits at the MicroPython REPL, soft-reset it (Ctrl-D) so main.py runs")
+    p.add_argument(
+        "--timeout", type=float, default=timeout, help="seconds to wait for each reply (default %(default)s)"
+    )
+    p.add_argument(
+        "--soft-reset",
+        action="store_true",
+        help="if the board sits at the MicroPython REPL, soft-reset it (Ctrl-D) so main.py runs",
+    )
 
 
 # -- status -------------------------------------------------------------------------------------------
+
 
 @_run
 def cmd_status(args):
@@ -177,9 +197,11 @@ def cmd_status(args):
 
 # -- grasp / release ----------------------------------------------------------------------------------
 
+
 def _stored_name(name):
     # a preset stored on the board (softhand presets) may have any valid name: the board says if it exists
     from softhand_shared import presetfile
+
     return presetfile.check(name, 1, 1, 2) is None
 
 
@@ -205,15 +227,22 @@ def cmd_grasp(args):
             return EXIT_OK
         say("grasping with %s; waiting up to %.0f s for the outcome" % (what, args.wait_timeout))
         outcome, st, secs = wait_outcome(b, args.wait_timeout)
-    result = {"sent": line, "outcome": outcome, "seconds": round(secs, 2),
-              "fingers": _finger_statuses(st), "fault": _fault_info(st)}
+    result = {
+        "sent": line,
+        "outcome": outcome,
+        "seconds": round(secs, 2),
+        "fingers": _finger_statuses(st),
+        "fault": _fault_info(st),
+    }
     if args.json:
         print(json.dumps(result))
-    msg = {"holding": "holding the object after %.1f s" % secs,
-           "no_object": "no object: the fingers closed fully without contact (%.1f s)" % secs,
-           "lost": "contact lost (the object slipped or was taken away) after %.1f s" % secs,
-           "fault": "fault: %s" % (result["fault"] or {}).get("name", "?"),
-           "timeout": "no outcome within %.0f s (finger status: %s)" % (args.wait_timeout, result["fingers"])}[outcome]
+    msg = {
+        "holding": "holding the object after %.1f s" % secs,
+        "no_object": "no object: the fingers closed fully without contact (%.1f s)" % secs,
+        "lost": "contact lost (the object slipped or was taken away) after %.1f s" % secs,
+        "fault": "fault: %s" % (result["fault"] or {}).get("name", "?"),
+        "timeout": "no outcome within %.0f s (finger status: %s)" % (args.wait_timeout, result["fingers"]),
+    }[outcome]
     say(msg)
     if outcome == "fault":
         say_hint(args, "fault")
@@ -231,7 +260,7 @@ def cmd_release(args):
                 hs = state_name(st.get("state", st.get("hand_state")))
                 if hs == "IDLE":
                     break
-                if hs == "FAULT":       # vented, but a latched fault keeps the hand in FAULT
+                if hs == "FAULT":  # vented, but a latched fault keeps the hand in FAULT
                     say("released (valves vented), but fault %s is latched" % fault_name(st.get("fault")))
                     say_hint(args, "fault")
                     return EXIT_FAILED
@@ -258,13 +287,16 @@ def cmd_clear(args):
     else:
         say("cleared fault %s" % was if was not in (None, "NONE") else "no fault was latched")
     if s["calibration"]["valid"] is False:
-        say("the board still has no valid calibration (%s): it shows fault CALIB until it has one"
-            % (s["calibration"]["reason"] or "no calibration"))
+        say(
+            "the board still has no valid calibration (%s): it shows fault CALIB until it has one"
+            % (s["calibration"]["reason"] or "no calibration")
+        )
         say_hint(args, "calib")
     return EXIT_OK
 
 
 # -- set ----------------------------------------------------------------------------------------------
+
 
 @_run
 def cmd_set(args):
@@ -277,7 +309,7 @@ def cmd_set(args):
                 items = params.get("params", params)
                 for k in sorted(items):
                     v = items[k]
-                    if isinstance(v, list) and len(v) == 3:      # [value, lo, hi]
+                    if isinstance(v, list) and len(v) == 3:  # [value, lo, hi]
                         print("%-16s %-8s (%s..%s)" % (k, v[0], v[1], v[2]))
                     elif isinstance(v, dict):
                         extra = "  (%s..%s)" % (v.get("min"), v.get("max")) if "min" in v else ""
@@ -290,7 +322,9 @@ def cmd_set(args):
         try:
             val = int(args.value, 0)
         except ValueError:
-            raise UsageError("VALUE must be an integer in the key's unit (see `softhand set --list`), got %r" % args.value)
+            raise UsageError(
+                "VALUE must be an integer in the key's unit (see `softhand set --list`), got %r" % args.value
+            )
         reply = b.command("set %s %d" % (args.key, val), timeout=args.timeout)
     if args.json:
         print(json.dumps(reply))
@@ -301,6 +335,7 @@ def cmd_set(args):
 
 # -- monitor ------------------------------------------------------------------------------------------
 
+
 def _live_view(args, b, start):
     """The redrawn-in-place view (softhand.liveview) when its stream is a terminal and not --plain, else
     None. ``start``: {"calibration", "fault"} as the board reported them when the monitor started."""
@@ -308,25 +343,34 @@ def _live_view(args, b, start):
     if args.plain or not stream.isatty():
         return None
     from softhand import liveview
+
     info = b.info or {}
     f = start["fault"]
     model = liveview.MonitorModel(
-        port=b.port, board=info.get("board"), firmware=info.get("fw"), asked_hz=args.rate,
-        calib=start["calibration"], stats=b.stats, simulated=_simulated(args),
-        fault_event={"code": f["name"], "finger": f.get("finger") or 0, "channel": f.get("channel")} if f else None)
+        port=b.port,
+        board=info.get("board"),
+        firmware=info.get("fw"),
+        asked_hz=args.rate,
+        calib=start["calibration"],
+        stats=b.stats,
+        simulated=_simulated(args),
+        fault_event={"code": f["name"], "finger": f.get("finger") or 0, "channel": f.get("channel")} if f else None,
+    )
     return liveview.LiveView(model, file=stream)
 
 
 @_run
 def cmd_monitor(args):
     from softhand.recording import open_recorder
+
     if args.rate is not None and not 1 <= args.rate <= 1000:
         raise UsageError("--rate must be 1..1000 Hz")
     if args.duration is not None and args.duration <= 0:
         raise UsageError("--duration must be > 0 s")
     live = None
-    if args.foxglove:            # issue 17: the optional extra softhand[live]
+    if args.foxglove:  # issue 17: the optional extra softhand[live]
         from softhand import live as livemod
+
         if not 0 <= args.ws_port <= 65535:
             raise UsageError("--ws-port must be 0..65535 (0: any free port)")
         try:
@@ -341,57 +385,86 @@ def cmd_monitor(args):
             st = {}
         if args.record:
             try:
-                rec = open_recorder(args.record, meta=recording_meta(b, st), board=b)   # CSV or .mcap
+                rec = open_recorder(args.record, meta=recording_meta(b, st), board=b)  # CSV or .mcap
             except OSError as e:
                 raise UsageError("cannot create %s: %s" % (args.record, e.strerror or e))
         if args.foxglove:
             try:
                 live = livemod.LiveServer(board=b, port=args.ws_port)
-            except Exception as e:    # the port is taken, ...
+            except Exception as e:  # the port is taken, ...
                 if rec is not None:
                     rec.close(reason="live view failed")
                 raise UsageError("--foxglove: cannot serve on port %d (%s): try another --ws-port" % (args.ws_port, e))
             say("live view (Foxglove WebSocket) on %s: open it in Foxglove or Lichtblick" % live.url)
         start = {"calibration": calibration_info(b, b.info or {}, st, args.timeout), "fault": _fault_info(st)}
         view = None if args.quiet else _live_view(args, b, start)
-        show = None if args.quiet or view else (
-            lambda line: print(line, file=sys.stderr if args.json else sys.stdout, flush=True))
-        say("monitoring %s at %d Hz%s; Ctrl-C to stop" % (
-            b.port, args.rate, " for %g s" % args.duration if args.duration else ""))
+        show = (
+            None
+            if args.quiet or view
+            else (lambda line: print(line, file=sys.stderr if args.json else sys.stdout, flush=True))
+        )
+        say(
+            "monitoring %s at %d Hz%s; Ctrl-C to stop"
+            % (b.port, args.rate, " for %g s" % args.duration if args.duration else "")
+        )
         for key in status_hint_keys(start) if st else ():
             say_hint(args, key)
         reason, code = "error", EXIT_BOARD
         try:
             with view or contextlib.nullcontext():
-                reason, code = run_monitor(b, args.duration, args.rate, livemod.Tee(rec, live) if live else rec,
-                                           show, watch=view.feed if view else None)
+                reason, code = run_monitor(
+                    b,
+                    args.duration,
+                    args.rate,
+                    livemod.Tee(rec, live) if live else rec,
+                    show,
+                    watch=view.feed if view else None,
+                )
         finally:
             if live is not None:
                 live.close()
             if rec is not None:
                 rec.close(reason=reason, stats=b.stats)
         stats = dict(b.stats)
-    out = {"reason": reason, "records": stats["records"], "gaps": stats["gaps"], "crc_errors": stats["crc_errors"],
-           "bad_lines": stats["bad_lines"], "resets": stats["resets"]}
+    out = {
+        "reason": reason,
+        "records": stats["records"],
+        "gaps": stats["gaps"],
+        "crc_errors": stats["crc_errors"],
+        "bad_lines": stats["bad_lines"],
+        "resets": stats["resets"],
+    }
     if rec is not None:
-        out.update(file=args.record, rows_in_file=rec.rows_on_disk,
-                   file_error=None if rec.failed is None else str(rec.failed))
+        out.update(
+            file=args.record, rows_in_file=rec.rows_on_disk, file_error=None if rec.failed is None else str(rec.failed)
+        )
     if args.json:
         print(json.dumps(out))
-    say("%s: %d records, %d gaps, %d crc errors, %d bad lines, %d board resets%s" % (
-        {"duration": "done", "ctrl-c": "stopped by Ctrl-C"}.get(reason, "stopped (%s)" % reason),
-        stats["records"], stats["gaps"], stats["crc_errors"], stats["bad_lines"], stats["resets"],
-        "; %s keeps %d records" % (args.record, rec.rows_on_disk) if rec is not None else ""))
+    say(
+        "%s: %d records, %d gaps, %d crc errors, %d bad lines, %d board resets%s"
+        % (
+            {"duration": "done", "ctrl-c": "stopped by Ctrl-C"}.get(reason, "stopped (%s)" % reason),
+            stats["records"],
+            stats["gaps"],
+            stats["crc_errors"],
+            stats["bad_lines"],
+            stats["resets"],
+            "; %s keeps %d records" % (args.record, rec.rows_on_disk) if rec is not None else "",
+        )
+    )
     return code
 
 
 # -- deploy / demo ------------------------------------------------------------------------------------
 
+
 @_run
 def cmd_deploy(args):
     from softhand import deploy
-    if getattr(args, "circuitpy", None):   # CircuitPython: copy onto the CIRCUITPY drive (issue 8)
+
+    if getattr(args, "circuitpy", None):  # CircuitPython: copy onto the CIRCUITPY drive (issue 8)
         from softhand import circuitpy
+
         return circuitpy.cli_deploy(args)
     port = link.default_port(args.port)
     if not port:
@@ -401,20 +474,26 @@ def cmd_deploy(args):
 
 def cmd_demo(args):
     from softhand import demo
+
     return demo.run_cli(args)
 
 
 # -- registration -------------------------------------------------------------------------------------
 
+
 def add_parser(sub):
     """Register deploy, status, grasp, release, clear, set, monitor, demo on the ``softhand`` CLI."""
     from softhand import deploy
 
-    p = sub.add_parser("deploy", help="put the firmware on the board (mpremote), verify, restart",
-                       description=deploy.__doc__.split("\n\n")[0])
+    p = sub.add_parser(
+        "deploy",
+        help="put the firmware on the board (mpremote), verify, restart",
+        description=deploy.__doc__.split("\n\n")[0],
+    )
     p.add_argument("--port", help="serial port of the board (default: $SOFTHAND_PORT)")
     deploy.add_arguments(p)
     from softhand.circuitpy import CIRCUITPY_HELP
+
     p.add_argument("--circuitpy", metavar="PATH", help=CIRCUITPY_HELP)
     p.set_defaults(func=cmd_deploy)
 
@@ -423,8 +502,11 @@ def add_parser(sub):
     p.add_argument("--json", action="store_true", help="print the status object on stdout")
     p.set_defaults(func=cmd_status)
 
-    p = sub.add_parser("grasp", help="grasp with a preset or explicit target forces",
-                       epilog="exit 0: sent (with --wait: holding); 1: refused or not holding; 3: board error")
+    p = sub.add_parser(
+        "grasp",
+        help="grasp with a preset or explicit target forces",
+        epilog="exit 0: sent (with --wait: holding); 1: refused or not holding; 3: board error",
+    )
     _common(p)
     g = p.add_mutually_exclusive_group(required=True)
     g.add_argument("--preset", help="preset name (%s)" % ", ".join(sorted(presets())) if presets() else "preset name")
@@ -446,10 +528,13 @@ def add_parser(sub):
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_release)
 
-    p = sub.add_parser("set", help="set a parameter (gains, thresholds, limits); --list shows them",
-                       description="Set KEY to the integer VALUE in the firmware's units (e.g. kp 6554: "
-                                   "duty_u16 per N = thesis Kp 10 %%/N; th1 400: contact threshold in mN). "
-                                   "--list shows every key with its value and range.")
+    p = sub.add_parser(
+        "set",
+        help="set a parameter (gains, thresholds, limits); --list shows them",
+        description="Set KEY to the integer VALUE in the firmware's units (e.g. kp 6554: "
+        "duty_u16 per N = thesis Kp 10 %%/N; th1 400: contact threshold in mN). "
+        "--list shows every key with its value and range.",
+    )
     _common(p)
     p.add_argument("key", nargs="?", metavar="KEY")
     p.add_argument("value", nargs="?", metavar="VALUE")
@@ -457,26 +542,46 @@ def add_parser(sub):
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_set)
 
-    p = sub.add_parser("monitor", help="live telemetry per finger, optionally recorded (CSV or MCAP) without loss",
-                       epilog="exit 0: duration reached or Ctrl-C; 1: recording stopped by a write error "
-                              "(disk full) or the board reset during it; 3: port failed or telemetry stopped")
+    p = sub.add_parser(
+        "monitor",
+        help="live telemetry per finger, optionally recorded (CSV or MCAP) without loss",
+        epilog="exit 0: duration reached or Ctrl-C; 1: recording stopped by a write error "
+        "(disk full) or the board reset during it; 3: port failed or telemetry stopped",
+    )
     _common(p)
-    p.add_argument("--record", metavar="FILE", help="record every telemetry record to FILE: MCAP with ROS 2 "
-                   "messages if it ends .mcap (Foxglove, Lichtblick, ros2 bag), else CSV")
-    p.add_argument("--foxglove", action="store_true", help="serve the live channels over the Foxglove WebSocket "
-                   "protocol, grasp/release/target as services (needs: pip install 'softhand[live]')")
-    p.add_argument("--ws-port", type=int, default=8765, metavar="N",
-                   help="WebSocket port for --foxglove (default %(default)s; --port is the serial port)")
+    p.add_argument(
+        "--record",
+        metavar="FILE",
+        help="record every telemetry record to FILE: MCAP with ROS 2 "
+        "messages if it ends .mcap (Foxglove, Lichtblick, ros2 bag), else CSV",
+    )
+    p.add_argument(
+        "--foxglove",
+        action="store_true",
+        help="serve the live channels over the Foxglove WebSocket "
+        "protocol, grasp/release/target as services (needs: pip install 'softhand[live]')",
+    )
+    p.add_argument(
+        "--ws-port",
+        type=int,
+        default=8765,
+        metavar="N",
+        help="WebSocket port for --foxglove (default %(default)s; --port is the serial port)",
+    )
     p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds (default: until Ctrl-C)")
     p.add_argument("--rate", type=int, default=100, metavar="HZ", help="telemetry rate 1..1000 Hz (default 100)")
     p.add_argument("--quiet", action="store_true", help="no live view")
-    p.add_argument("--plain", action="store_true",
-                   help="one line per record (every 0.25 s) instead of the view redrawn in place; the default "
-                        "when the output is not a terminal")
+    p.add_argument(
+        "--plain",
+        action="store_true",
+        help="one line per record (every 0.25 s) instead of the view redrawn in place; the default "
+        "when the output is not a terminal",
+    )
     p.add_argument("--json", action="store_true", help="print the final stats as JSON on stdout (live view on stderr)")
     p.set_defaults(func=cmd_monitor)
 
     from softhand import demo
+
     p = sub.add_parser("demo", help="the whole job on a virtual board: deploy, calibrate, grasp, lift, release")
     demo.add_arguments(p)
     p.set_defaults(func=cmd_demo)

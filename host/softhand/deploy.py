@@ -20,6 +20,7 @@ feeds the firmware's unstoppable watchdog, and the board would hard-reset mid-co
 
 Progress goes to stderr; ``--json`` prints a summary object on stdout.
 """
+
 import hashlib
 import json
 import re
@@ -32,8 +33,21 @@ from pathlib import Path
 from softhand import link
 
 # sys.implementation._mpy >> 10 -> mpy-cross -march name (MicroPython docs, "MicroPython .mpy files")
-MPY_ARCHS = (None, "x86", "x64", "armv6", "armv6m", "armv7m", "armv7em", "armv7emsp", "armv7emdp",
-             "xtensa", "xtensawin", "rv32imc", "rv64imc")
+MPY_ARCHS = (
+    None,
+    "x86",
+    "x64",
+    "armv6",
+    "armv6m",
+    "armv7m",
+    "armv7em",
+    "armv7emsp",
+    "armv7emdp",
+    "xtensa",
+    "xtensawin",
+    "rv32imc",
+    "rv64imc",
+)
 PACKAGES = (("softhand_fw", "/lib/softhand_fw"), ("softhand_shared", "/lib/softhand_shared"))
 PROFILE_PATH = "/softhand_profile"
 PROFILES = ("pico", "esp32s3")
@@ -95,6 +109,7 @@ def firmware_sources():
     """(board_dir, shared_dir): where board/main.py, board/softhand_fw and shared/softhand_shared are."""
     import softhand_fw
     import softhand_shared
+
     fw = Path(softhand_fw.__file__).resolve().parent
     board_dir = fw.parent
     if not (board_dir / "main.py").exists():
@@ -195,11 +210,11 @@ class Mpremote:
         # so the board would hard-reset in the middle of the copy (softhand_fw/watchdog.py "Known limit").
         cmd = [sys.executable, "-m", "mpremote", "connect", self.port] + (["resume"] if resume else []) + list(args)
         try:
-            p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout,
-                               stdin=subprocess.DEVNULL)
+            p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, stdin=subprocess.DEVNULL)
         except subprocess.TimeoutExpired as e:
-            raise DeployError("%s: mpremote did not finish within %.0f s (board not answering on %s?)"
-                              % (what, timeout, self.port)) from e
+            raise DeployError(
+                "%s: mpremote did not finish within %.0f s (board not answering on %s?)" % (what, timeout, self.port)
+            ) from e
         if p.returncode != 0:
             msg = (p.stderr.strip() or p.stdout.strip() or "exit code %d" % p.returncode).splitlines()
             raise DeployError("%s failed on %s: %s" % (what, self.port, " | ".join(msg[-4:])))
@@ -209,7 +224,7 @@ class Mpremote:
         out = self.run(["exec", _PROBE], timeout=timeout, what="probing the board")
         for line in out.splitlines():
             if line.startswith(PROBE_TAG + " "):
-                return json.loads(line[len(PROBE_TAG) + 1:])
+                return json.loads(line[len(PROBE_TAG) + 1 :])
         raise DeployError("probing the board: no answer from the probe script (output: %r)" % out[-300:])
 
 
@@ -240,13 +255,22 @@ def deploy(port, mpy=False, profile=None, reset="soft", progress=None, timeout=2
 
     progress("probing %s" % port)
     before = mp.probe()
-    progress("board: %s %s, %s, _mpy=%s, %d softhand files present"
-             % (before["impl"], ".".join(map(str, before["version"])), before["platform"], before["mpy"],
-                len(before["files"])))
+    progress(
+        "board: %s %s, %s, _mpy=%s, %d softhand files present"
+        % (
+            before["impl"],
+            ".".join(map(str, before["version"])),
+            before["platform"],
+            before["mpy"],
+            len(before["files"]),
+        )
+    )
     with tempfile.TemporaryDirectory(prefix="softhand-mpy-") as work:
         mpy_opts = mpy_options(before["mpy"]) if mpy else None
         if mpy_opts:
-            progress("compiling with mpy-cross for .mpy %s, arch %s" % (mpy_opts["version"], mpy_opts["march"] or "none"))
+            progress(
+                "compiling with mpy-cross for .mpy %s, arch %s" % (mpy_opts["version"], mpy_opts["march"] or "none")
+            )
         files = plan_files(board_dir, shared_dir, mpy_opts, work, progress)
         want = {r: sha256_file(l) for r, l in files.items()}
         if profile is not None:
@@ -284,20 +308,34 @@ def deploy(port, mpy=False, profile=None, reset="soft", progress=None, timeout=2
     missing = [r for r in want if r not in after["files"]]
     left = sorted(r for r in after["files"] if r.startswith(ours) and r not in files)
     if missing or bad or left:
-        raise DeployError("verification failed: missing %s, wrong hash %s, stale %s"
-                          % (missing or "none", bad or "none", left or "none"))
+        raise DeployError(
+            "verification failed: missing %s, wrong hash %s, stale %s"
+            % (missing or "none", bad or "none", left or "none")
+        )
 
     hello = None
     if reset != "none":
         hello = restart(port, reset, mp, progress)
         if fw_version and hello.get("fw") != fw_version:
-            raise DeployError("the board restarted but runs firmware %r, not the deployed %r"
-                              % (hello.get("fw"), fw_version))
+            raise DeployError(
+                "the board restarted but runs firmware %r, not the deployed %r" % (hello.get("fw"), fw_version)
+            )
         progress("running firmware %s, protocol %s" % (hello.get("fw"), hello.get("proto")))
-    return {"port": port, "copied": copy, "skipped": skipped, "removed": stale, "bytes": nbytes,
-            "mpy": bool(mpy), "mpy_version": mpy_opts["version"] if mpy_opts else None,
-            "arch": mpy_opts["march"] if mpy_opts else None, "profile": profile, "verified": True,
-            "firmware": fw_version, "hello": hello, "seconds": round(time.monotonic() - t0, 2)}
+    return {
+        "port": port,
+        "copied": copy,
+        "skipped": skipped,
+        "removed": stale,
+        "bytes": nbytes,
+        "mpy": bool(mpy),
+        "mpy_version": mpy_opts["version"] if mpy_opts else None,
+        "arch": mpy_opts["march"] if mpy_opts else None,
+        "profile": profile,
+        "verified": True,
+        "firmware": fw_version,
+        "hello": hello,
+        "seconds": round(time.monotonic() - t0, 2),
+    }
 
 
 def restart(port, how, mp=None, progress=None, timeout=20.0):
@@ -327,23 +365,40 @@ def restart(port, how, mp=None, progress=None, timeout=20.0):
 
 # -- CLI ------------------------------------------------------------------------------------------
 
+
 def add_arguments(p):
-    p.add_argument("--mpy", action="store_true", help="compile package modules with mpy-cross for the board's .mpy version and architecture")
+    p.add_argument(
+        "--mpy",
+        action="store_true",
+        help="compile package modules with mpy-cross for the board's .mpy version and architecture",
+    )
     p.add_argument("--profile", choices=PROFILES, help="write /softhand_profile (pin layout) on the board")
-    p.add_argument("--reset", choices=("soft", "hard", "none"), default="soft",
-                   help="how to restart after writing: soft (Ctrl-D at the REPL, default), hard (machine.reset()), none")
+    p.add_argument(
+        "--reset",
+        choices=("soft", "hard", "none"),
+        default="soft",
+        help="how to restart after writing: soft (Ctrl-D at the REPL, default), hard (machine.reset()), none",
+    )
     p.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
 
 
 def run_cli(args, port):
     def progress(msg):
         print("deploy: " + msg, file=sys.stderr, flush=True)
+
     summary = deploy(port, mpy=args.mpy, profile=args.profile, reset=args.reset, progress=progress)
     if args.json:
         print(json.dumps(summary, indent=1, default=str))
     else:
-        print("deployed %d files (%d unchanged, %d stale removed) in %.1f s; %s"
-              % (len(summary["copied"]), summary["skipped"], len(summary["removed"]), summary["seconds"],
-                 "firmware %s running" % summary["hello"]["fw"] if summary["hello"] else "not restarted"),
-              file=sys.stderr)
+        print(
+            "deployed %d files (%d unchanged, %d stale removed) in %.1f s; %s"
+            % (
+                len(summary["copied"]),
+                summary["skipped"],
+                len(summary["removed"]),
+                summary["seconds"],
+                "firmware %s running" % summary["hello"]["fw"] if summary["hello"] else "not restarted",
+            ),
+            file=sys.stderr,
+        )
     return 0

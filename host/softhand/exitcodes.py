@@ -8,4 +8,5 @@
 - 3: board or protocol error (no port, port failed/unplugged, no answer, board at the REPL without the
   firmware running, protocol version mismatch, deploy failed).
 """
+
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_BOARD = 0, 1, 2, 3

@@ -27,6 +27,7 @@ F_i = h(theta) (eq. 3.10). This module learns h from a free-space sweep (angle i
 Units: angles in degrees (float) at the API, centidegrees (int) for the board's domain; forces in newtons
 (float) at the API, millinewtons (int) on the board.
 """
+
 import math
 from dataclasses import dataclass, field
 
@@ -34,17 +35,19 @@ import numpy as np
 
 from softhand_shared import fixedpoint
 
-DEGREES = tuple(range(1, 11))      # thesis fig. 5.7 compares degrees 1..10
-MIN_POINTS = 40                    # below this the BIC of a degree-10 fit (k = 11) means little
-MIN_SPAN_DEG = 10.0                # a sweep that barely bends the finger cannot calibrate it
-MAX_QUANT_ERROR_MN = 1             # issue 4: the board's fixed point may differ from float64 by <= 1 mN
-THRESHOLD_FLOOR_N = 0.3            # never below the FSR's turn-on region (~0.2 N, Interlink datasheet)
+DEGREES = tuple(range(1, 11))  # thesis fig. 5.7 compares degrees 1..10
+MIN_POINTS = 40  # below this the BIC of a degree-10 fit (k = 11) means little
+MIN_SPAN_DEG = 10.0  # a sweep that barely bends the finger cannot calibrate it
+MAX_QUANT_ERROR_MN = 1  # issue 4: the board's fixed point may differ from float64 by <= 1 mN
+THRESHOLD_FLOOR_N = 0.3  # never below the FSR's turn-on region (~0.2 N, Interlink datasheet)
 THRESHOLD_SIGMAS = 4.0
 THRESHOLD_PERCENTILE = 99.5
-THRESHOLD_BANDS = 8                # sigma is taken in the noisiest of this many equal bend-angle bands ...
-THRESHOLD_BAND_MIN = 30            # ... that hold at least this many samples
-THRESHOLD_RULE = ("threshold = max(0.3 N, 4 * standard deviation of the residuals in the noisiest of 8 "
-                  "bend-angle bands, 99.5th percentile of |residual|), rounded up to 10 mN")
+THRESHOLD_BANDS = 8  # sigma is taken in the noisiest of this many equal bend-angle bands ...
+THRESHOLD_BAND_MIN = 30  # ... that hold at least this many samples
+THRESHOLD_RULE = (
+    "threshold = max(0.3 N, 4 * standard deviation of the residuals in the noisiest of 8 "
+    "bend-angle bands, 99.5th percentile of |residual|), rounded up to 10 mN"
+)
 
 
 class FitError(ValueError):
@@ -54,6 +57,7 @@ class FitError(ValueError):
 @dataclass
 class Candidate:
     """One least-squares fit of one degree. coefs_n: monomial coefficients in x (newtons), index 0 constant."""
+
     degree: int
     coefs_n: np.ndarray
     rss: float
@@ -69,22 +73,23 @@ class Candidate:
 @dataclass
 class FingerFit:
     """Everything `calibrate fit` reports for one finger, plus the board's fixed-point internal section."""
+
     n: int
     angle_min_deg: float
     angle_max_deg: float
     center_cdeg: int
     half_cdeg: int
-    candidates: list                       # Candidate per degree, in DEGREES order
-    degree: int                            # the pick: lowest BIC among the plausible degrees
-    bic_degree: int                        # lowest BIC regardless of plausibility (the thesis's first answer)
+    candidates: list  # Candidate per degree, in DEGREES order
+    degree: int  # the pick: lowest BIC among the plausible degrees
+    bic_degree: int  # lowest BIC regardless of plausibility (the thesis's first answer)
     r2: float
     residual_min_n: float
     residual_max_n: float
-    residual_sigma_n: float                # robust (1.4826 * MAD)
+    residual_sigma_n: float  # robust (1.4826 * MAD)
     threshold_n: float
     coef_q6: list
     max_quantization_error_n: float
-    noise_n: float                         # data noise estimate used by the plausibility tolerances
+    noise_n: float  # data noise estimate used by the plausibility tolerances
     tolerance_n: float
     threshold_rule: str = THRESHOLD_RULE
     residuals_n: np.ndarray = field(default=None, repr=False)
@@ -110,8 +115,12 @@ class FingerFit:
 
     def internal_section(self):
         """The calibration file's per-finger "internal" object (integers only)."""
-        return {"degree": self.degree, "center_cdeg": self.center_cdeg, "half_cdeg": self.half_cdeg,
-                "coef_q6": list(self.coef_q6)}
+        return {
+            "degree": self.degree,
+            "center_cdeg": self.center_cdeg,
+            "half_cdeg": self.half_cdeg,
+            "coef_q6": list(self.coef_q6),
+        }
 
     def threshold_mN(self):
         return int(round(self.threshold_n * 1000))
@@ -142,6 +151,7 @@ class FingerFit:
 
 # ---------------------------------------------------------------------------------------------- helpers
 
+
 def choose_domain(angle_min_deg, angle_max_deg):
     """(center_cdeg, half_cdeg) covering the measured range plus a margin on each side.
 
@@ -171,14 +181,14 @@ def count_reversals(values, tol):
     except StopIteration:
         return 0
     hi = lo = first
-    direction = 0                      # +1 rising, -1 falling, 0 not decided yet
+    direction = 0  # +1 rising, -1 falling, 0 not decided yet
     reversals = 0
     for v in it:
         v = float(v)
         if direction >= 0:
             if v > hi:
                 hi = v
-            if hi - v > tol:           # fell by more than tol from the top
+            if hi - v > tol:  # fell by more than tol from the top
                 if direction > 0:
                     reversals += 1
                 direction, lo = -1, v
@@ -257,14 +267,18 @@ def _plausibility(cand, ctx):
     room = 0.25 * (ymax - ymin) + tol
     j = int(np.argmax(np.maximum(p - (ymax + room), (ymin - room) - p)))
     if p[j] > ymax + room or p[j] < ymin - room:
-        return ("reaches %.2f N at %.1f deg, far outside the data's span %.2f..%.2f N"
-                % (p[j], g_deg[j], ymin, ymax))
+        return "reaches %.2f N at %.1f deg, far outside the data's span %.2f..%.2f N" % (p[j], g_deg[j], ymin, ymax)
     # 2. direction changes inside the measured range that the data (binned medians) does not show
     inside = (g_deg >= amin) & (g_deg <= amax)
     n_fit = count_reversals(p[inside], tol)
     if n_fit > ctx["data_reversals"]:
-        return ("slope changes sign %d time(s) inside %.0f..%.0f deg (by more than %.2f N); the data shows %d"
-                % (n_fit, amin, amax, tol, ctx["data_reversals"]))
+        return "slope changes sign %d time(s) inside %.0f..%.0f deg (by more than %.2f N); the data shows %d" % (
+            n_fit,
+            amin,
+            amax,
+            tol,
+            ctx["data_reversals"],
+        )
     # 3. beyond the data (the margin the board still evaluates): continue the data's edge trend. Moving
     #    away from the data by d deg, the change must lie within [0.5, 1.5] x the linear continuation
     #    (edge slope x d), widened by margin_tol: a fit may flatten or steepen a little, not turn around
@@ -276,7 +290,7 @@ def _plausibility(cand, ctx):
         edge_deg, edge = (seg_deg[0], seg[0]) if upper else (seg_deg[-1], seg[-1])
         away = seg - edge
         slope = ctx["slope_hi"] if upper else ctx["slope_lo"]
-        expect = slope * (seg_deg - edge_deg)             # linear continuation (negative d below amin)
+        expect = slope * (seg_deg - edge_deg)  # linear continuation (negative d below amin)
         # the fitted curve is smooth, so its allowance here is tighter than the data-noise tolerance
         mtol = ctx["margin_tol"]
         lo_b = np.minimum(0.5 * expect, 1.5 * expect) - mtol
@@ -284,15 +298,24 @@ def _plausibility(cand, ctx):
         where = "above %.0f deg" % amax if upper else "below %.0f deg" % amin
         k = int(np.argmax(np.maximum(lo_b - away, away - hi_b)))
         if away[k] < lo_b[k] or away[k] > hi_b[k]:
-            rising_away = slope > 0 if upper else slope < 0      # the data's values grow moving away
+            rising_away = slope > 0 if upper else slope < 0  # the data's values grow moving away
             if away[k] < lo_b[k] and rising_away and upper:
                 if away[k] < 0:
-                    return ("turns down by %.2f N at %.1f deg (%s) where the data keeps rising"
-                            % (-away[k], seg_deg[k], where))
-                return ("flattens: rises only %+.2f N by %.1f deg (%s) where the data keeps rising at %.3f N/deg"
-                        % (away[k], seg_deg[k], where, slope))
-            return ("moves %+.2f N from the data's edge to %.1f deg (%s); the data's edge slope %.3f N/deg "
-                    "allows %+.2f..%+.2f N" % (away[k], seg_deg[k], where, slope, lo_b[k], hi_b[k]))
+                    return "turns down by %.2f N at %.1f deg (%s) where the data keeps rising" % (
+                        -away[k],
+                        seg_deg[k],
+                        where,
+                    )
+                return "flattens: rises only %+.2f N by %.1f deg (%s) where the data keeps rising at %.3f N/deg" % (
+                    away[k],
+                    seg_deg[k],
+                    where,
+                    slope,
+                )
+            return (
+                "moves %+.2f N from the data's edge to %.1f deg (%s); the data's edge slope %.3f N/deg "
+                "allows %+.2f..%+.2f N" % (away[k], seg_deg[k], where, slope, lo_b[k], hi_b[k])
+            )
         if count_reversals(seg, tol) > 0:
             return "changes direction %s, beyond the measured data" % where
     return ""
@@ -314,8 +337,9 @@ def quantize_candidate(coefs_n, degree, center_cdeg, half_cdeg, lo_cdeg=None, hi
     x = np.clip((angles - center_cdeg) / float(half_cdeg), -1.0, 1.0)
     ref_mN = np.polynomial.polynomial.polyval(x, np.asarray(coefs_mN))
     ev = fixedpoint.eval_poly_mN
-    board_mN = np.fromiter((ev(q6, degree, int(a), center_cdeg, half_cdeg) for a in angles),
-                           dtype=np.float64, count=angles.size)
+    board_mN = np.fromiter(
+        (ev(q6, degree, int(a), center_cdeg, half_cdeg) for a in angles), dtype=np.float64, count=angles.size
+    )
     return q6, float(np.max(np.abs(board_mN - ref_mN)))
 
 
@@ -347,6 +371,7 @@ def quasi_static_mask(t_ms, angle_deg, min_limit_deg_s=40.0, factor=3.0, half_wi
 
 # ---------------------------------------------------------------------------------------------- main entry
 
+
 def fit_internal_force(angle_deg, force_n, degrees=DEGREES):
     """Fit F_i(theta) for one finger from a free-space sweep; return a FingerFit (see module docstring).
 
@@ -366,8 +391,10 @@ def fit_internal_force(angle_deg, force_n, degrees=DEGREES):
         raise FitError("non-finite angle or force values")
     amin, amax = float(a.min()), float(a.max())
     if amax - amin < MIN_SPAN_DEG:
-        raise FitError("the finger bent only %.1f deg (%.1f..%.1f); need at least %.0f deg"
-                       % (amax - amin, amin, amax, MIN_SPAN_DEG))
+        raise FitError(
+            "the finger bent only %.1f deg (%.1f..%.1f); need at least %.0f deg"
+            % (amax - amin, amin, amax, MIN_SPAN_DEG)
+        )
     center, half = choose_domain(amin, amax)
     x = (a * 100.0 - center) / half
     n = a.size
@@ -378,10 +405,10 @@ def fit_internal_force(angle_deg, force_n, degrees=DEGREES):
         # Polynomial.fit solves by lstsq on a column-scaled Vandermonde; domain == window keeps x as is
         poly = np.polynomial.Polynomial.fit(x, y, d, domain=[-1, 1], window=[-1, 1])
         coefs = np.zeros(d + 1)
-        coefs[:poly.coef.size] = poly.coef
+        coefs[: poly.coef.size] = poly.coef
         r = y - np.polynomial.polynomial.polyval(x, coefs)
         rss = float(np.dot(r, r))
-        bic = n * math.log(max(rss, 1e-300) / n) + (d + 1) * math.log(n)   # eq. 3.12
+        bic = n * math.log(max(rss, 1e-300) / n) + (d + 1) * math.log(n)  # eq. 3.12
         r2 = 1.0 - rss / tss if tss > 0 else 0.0
         cands.append(Candidate(d, coefs, rss, bic, r2))
 
@@ -393,10 +420,17 @@ def fit_internal_force(angle_deg, force_n, degrees=DEGREES):
     centres, meds = binned_medians(a, y)
     grid_cdeg = np.linspace(center - half, center + half, 801)
     ctx = {
-        "grid_deg": grid_cdeg / 100.0, "grid_x": (grid_cdeg - center) / half,
-        "tol": tol, "margin_tol": max(noise, 0.03 * (ymax - ymin), 0.02), "ymin": ymin, "ymax": ymax, "amin": amin, "amax": amax,
+        "grid_deg": grid_cdeg / 100.0,
+        "grid_x": (grid_cdeg - center) / half,
+        "tol": tol,
+        "margin_tol": max(noise, 0.03 * (ymax - ymin), 0.02),
+        "ymin": ymin,
+        "ymax": ymax,
+        "amin": amin,
+        "amax": amax,
         "data_reversals": count_reversals(meds, tol),
-        "slope_hi": _edge_slope(a, y, True), "slope_lo": _edge_slope(a, y, False),
+        "slope_hi": _edge_slope(a, y, True),
+        "slope_lo": _edge_slope(a, y, False),
     }
     for c in cands:
         why = _plausibility(c, ctx)
@@ -421,19 +455,36 @@ def fit_internal_force(angle_deg, force_n, degrees=DEGREES):
 
     res = y - pick.predict_n(x)
     sig = _robust_sigma(res)
-    thr = max(THRESHOLD_FLOOR_N, THRESHOLD_SIGMAS * _band_sigma(x, res),
-              float(np.percentile(np.abs(res), THRESHOLD_PERCENTILE)))
-    thr = math.ceil(thr * 100.0 - 1e-9) / 100.0          # round up to 10 mN
+    thr = max(
+        THRESHOLD_FLOOR_N,
+        THRESHOLD_SIGMAS * _band_sigma(x, res),
+        float(np.percentile(np.abs(res), THRESHOLD_PERCENTILE)),
+    )
+    thr = math.ceil(thr * 100.0 - 1e-9) / 100.0  # round up to 10 mN
     return FingerFit(
-        n=n, angle_min_deg=amin, angle_max_deg=amax, center_cdeg=center, half_cdeg=half,
-        candidates=cands, degree=pick.degree, bic_degree=bic_degree, r2=pick.r2,
-        residual_min_n=float(res.min()), residual_max_n=float(res.max()), residual_sigma_n=sig,
-        threshold_n=thr, coef_q6=q6, max_quantization_error_n=round(qerr / 1000.0, 6),
-        noise_n=noise, tolerance_n=tol, residuals_n=res)
+        n=n,
+        angle_min_deg=amin,
+        angle_max_deg=amax,
+        center_cdeg=center,
+        half_cdeg=half,
+        candidates=cands,
+        degree=pick.degree,
+        bic_degree=bic_degree,
+        r2=pick.r2,
+        residual_min_n=float(res.min()),
+        residual_max_n=float(res.max()),
+        residual_sigma_n=sig,
+        threshold_n=thr,
+        coef_q6=q6,
+        max_quantization_error_n=round(qerr / 1000.0, 6),
+        noise_n=noise,
+        tolerance_n=tol,
+        residuals_n=res,
+    )
 
 
 # ------------------------------------------------------------------ FSR history: gain, creep, hysteresis (issue 14)
-HYST_TAUS_S = (0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 9.0)   # grid of the unloading hysteresis' memory
+HYST_TAUS_S = (0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 9.0)  # grid of the unloading hysteresis' memory
 
 
 def fsr_history_regressors(t_s, load_n, tau_s):
@@ -470,16 +521,24 @@ def fit_fsr_history(t_s, load_n, g_us, g0_us, taus_s=HYST_TAUS_S):
     rss, tau, (k, kc, kh) = best
     if not k > 0.0:
         raise FitError("the FSR's conductance did not rise under load (gain %.3g uS/N)" % k)
-    return {"uS_per_N": float(k), "creep_per_decade": max(0.0, float(kc / k)), "hyst": max(0.0, float(kh / k)),
-            "tau_s": float(tau), "rms_uS": math.sqrt(rss / max(1, len(g)))}
+    return {
+        "uS_per_N": float(k),
+        "creep_per_decade": max(0.0, float(kc / k)),
+        "hyst": max(0.0, float(kh / k)),
+        "tau_s": float(tau),
+        "rms_uS": math.sqrt(rss / max(1, len(g))),
+    }
 
 
 def est_section(hist):
     """The calibration's per-finger "est" block (integers, calib.py ranges) from fit_fsr_history's result."""
     from softhand_shared import calib as calibmod
-    return {"creep_q16": int(min(calibmod.CREEP_Q16_MAX, round(hist["creep_per_decade"] * 65536))),
-            "hyst_q12": int(min(calibmod.HYST_Q12_MAX, round(hist["hyst"] * 4096))),
-            "hyst_tau_ms": int(min(calibmod.HYST_TAU_MS_MAX, max(calibmod.HYST_TAU_MS_MIN, round(hist["tau_s"] * 1000))))}
+
+    return {
+        "creep_q16": int(min(calibmod.CREEP_Q16_MAX, round(hist["creep_per_decade"] * 65536))),
+        "hyst_q12": int(min(calibmod.HYST_Q12_MAX, round(hist["hyst"] * 4096))),
+        "hyst_tau_ms": int(min(calibmod.HYST_TAU_MS_MAX, max(calibmod.HYST_TAU_MS_MIN, round(hist["tau_s"] * 1000)))),
+    }
 
 
 def correct_fm(t_ms, fm_n, est):
@@ -487,6 +546,7 @@ def correct_fm(t_ms, fm_n, est):
     run over a recorded F_m series (t_ms, newtons); returns the corrected series in newtons."""
     from array import array
     from softhand_shared import fsrmodel
+
     st = array("i", [est["creep_q16"], est["hyst_q12"], est["hyst_tau_ms"]] + [0] * (fsrmodel.N - 3))
     out = np.empty(len(fm_n))
     last = None
@@ -498,7 +558,7 @@ def correct_fm(t_ms, fm_n, est):
     return out
 
 
-BAND_EDGES_DEG = (20.0, 40.0, 60.0, 80.0, 100.0)    # per-angle-band thresholds: these band edges (6 bands)
+BAND_EDGES_DEG = (20.0, 40.0, 60.0, 80.0, 100.0)  # per-angle-band thresholds: these band edges (6 bands)
 BAND_SIGMAS = 4.0
 # The sweep ramps straight back down; an approach holds at full closure for 1 s and re-grasps 0.5-2 s after
 # venting, and there F_c wandered 0.4-0.56 N (12 false detections in 102 free-space approaches with the plain
@@ -520,14 +580,15 @@ def band_thresholds(ff, angle_deg, edges_deg=BAND_EDGES_DEG, sigmas=BAND_SIGMAS,
         if len(r) < min_n:
             out.append(math.ceil(BAND_MARGIN * ff.threshold_n * 100.0 - 1e-9) / 100.0)
             continue
-        thr = BAND_MARGIN * max(THRESHOLD_FLOOR_N, sigmas * float(np.std(r)),
-                                float(np.percentile(np.abs(r), THRESHOLD_PERCENTILE)))
+        thr = BAND_MARGIN * max(
+            THRESHOLD_FLOOR_N, sigmas * float(np.std(r)), float(np.percentile(np.abs(r), THRESHOLD_PERCENTILE))
+        )
         out.append(math.ceil(thr * 100.0 - 1e-9) / 100.0)
     return [int(round(e * 100)) for e in edges_deg], [int(round(t * 1000)) for t in out]
 
 
-CUSUM_K_FRACTION = 0.75     # CUSUM drift allowance k = this fraction of the finger's threshold ...
-CUSUM_H_S = 0.06            # ... decision level h = k * this many seconds: x = 2 k held 60 ms fires
+CUSUM_K_FRACTION = 0.75  # CUSUM drift allowance k = this fraction of the finger's threshold ...
+CUSUM_H_S = 0.06  # ... decision level h = k * this many seconds: x = 2 k held 60 ms fires
 # (k = 0.5 threshold: with the band floor at 0.15 N, 8 false detections in 102 free-space approaches)
 
 

@@ -16,6 +16,7 @@ Usage::
     print(hints.format_hint("calib", simulated=hints.is_simulated(port)))
     hints.for_board_error(err)        # -> "calib" / "fault" / "busy" / None for a link.BoardError
 """
+
 import os
 
 from softhand_shared import protocol
@@ -46,45 +47,75 @@ _CAL_BOARD = (
     "softhand calibrate flash calib.json",
 )
 # the simulated hand: the same steps, its jig and known loads moved through its control FIFO (--world)
-_CAL_SIM = ("softhand demo                 # the whole job on its own simulated hand",
-            "# or calibrate this one: start it as `softhand sim --control FIFO`, then") + tuple(
-    c.replace("bend ", "bend --world FIFO ").replace("force ", "force --world FIFO ").replace(
-        "--cycles 3", "--cycles 2") for c in _CAL_BOARD)
+_CAL_SIM = (
+    "softhand demo                 # the whole job on its own simulated hand",
+    "# or calibrate this one: start it as `softhand sim --control FIFO`, then",
+) + tuple(
+    c.replace("bend ", "bend --world FIFO ")
+    .replace("force ", "force --world FIFO ")
+    .replace("--cycles 3", "--cycles 2")
+    for c in _CAL_BOARD
+)
 
 # key -> (situation, why, commands on a real board, commands on the simulated hand (None: the same)).
 # In the commands, {cmd} is the softhand command that was refused (e.g. "status").
 HINTS = {
-    "calib": ("no or invalid calibration",
-              "grasps need a valid calibration (thesis 4.3)",
-              _CAL_BOARD, _CAL_SIM),
-    "fault": ("a fault is latched",
-              "the hand vented and stays in FAULT until cleared",
-              ("softhand clear                # after fixing the cause",), None),
-    "busy": ("the hand is grasping",
-             "a new grasp needs the hand idle (or change the targets of this one)",
-             ("softhand release --wait",), None),
-    "repl": ("the board is at the MicroPython REPL",
-             "main.py (the firmware) is not running: stopped by Ctrl-C or not installed",
-             ("softhand {cmd} --soft-reset     # Ctrl-D at the REPL runs main.py",
-              "softhand deploy               # if the board has no firmware yet"), None),
-    "no_firmware": ("no working firmware on the board",
-                    "a soft reset brought the REPL back: no main.py, or it crashes",
-                    ("softhand deploy",), None),
-    "mismatch": ("host and firmware speak different protocols",
-                 "the firmware on the board is older or newer than this host package",
-                 ("softhand deploy               # the firmware of this host package",), None),
-    "no_reply": ("the board does not answer",
-                 "wrong port, a board restarting, or no firmware running",
-                 ("softhand {cmd} --soft-reset",
-                  "softhand deploy               # if the board has no firmware yet"), None),
-    "port_busy": ("the port is in use",
-                  "another program has the port open (a `softhand monitor`, mpremote)",
-                  ("# stop the other program (Ctrl-C in its terminal), then again:", "softhand {cmd}"), None),
-    "no_port": ("no serial port",
-                "every board command needs the board's port",
-                ("softhand {cmd} --port /dev/ttyACM0   # the board's port (macOS: /dev/cu.usbmodem*)",
-                 "export SOFTHAND_PORT=/dev/ttyACM0    # then no --port is needed",
-                 "softhand sim                  # no board? a simulated hand: it prints its port"), None),
+    "calib": ("no or invalid calibration", "grasps need a valid calibration (thesis 4.3)", _CAL_BOARD, _CAL_SIM),
+    "fault": (
+        "a fault is latched",
+        "the hand vented and stays in FAULT until cleared",
+        ("softhand clear                # after fixing the cause",),
+        None,
+    ),
+    "busy": (
+        "the hand is grasping",
+        "a new grasp needs the hand idle (or change the targets of this one)",
+        ("softhand release --wait",),
+        None,
+    ),
+    "repl": (
+        "the board is at the MicroPython REPL",
+        "main.py (the firmware) is not running: stopped by Ctrl-C or not installed",
+        (
+            "softhand {cmd} --soft-reset     # Ctrl-D at the REPL runs main.py",
+            "softhand deploy               # if the board has no firmware yet",
+        ),
+        None,
+    ),
+    "no_firmware": (
+        "no working firmware on the board",
+        "a soft reset brought the REPL back: no main.py, or it crashes",
+        ("softhand deploy",),
+        None,
+    ),
+    "mismatch": (
+        "host and firmware speak different protocols",
+        "the firmware on the board is older or newer than this host package",
+        ("softhand deploy               # the firmware of this host package",),
+        None,
+    ),
+    "no_reply": (
+        "the board does not answer",
+        "wrong port, a board restarting, or no firmware running",
+        ("softhand {cmd} --soft-reset", "softhand deploy               # if the board has no firmware yet"),
+        None,
+    ),
+    "port_busy": (
+        "the port is in use",
+        "another program has the port open (a `softhand monitor`, mpremote)",
+        ("# stop the other program (Ctrl-C in its terminal), then again:", "softhand {cmd}"),
+        None,
+    ),
+    "no_port": (
+        "no serial port",
+        "every board command needs the board's port",
+        (
+            "softhand {cmd} --port /dev/ttyACM0   # the board's port (macOS: /dev/cu.usbmodem*)",
+            "export SOFTHAND_PORT=/dev/ttyACM0    # then no --port is needed",
+            "softhand sim                  # no board? a simulated hand: it prints its port",
+        ),
+        None,
+    ),
 }
 
 
@@ -154,9 +185,14 @@ def markdown_table():
     """The README's hints table (generated from HINTS; tests/host/test_liveview.py checks the README has it)."""
     rows = ["| situation | why | next, on a board | next, on `softhand sim` |", "|---|---|---|---|"]
     for key, (situation, why, _, sim) in HINTS.items():
+
         def cell(simulated):
-            return "<br>".join("`%s`" % c.split("  #")[0].strip().replace("|", "\\|")
-                               for c in commands(key, simulated, "COMMAND") if not c.startswith("#"))
+            return "<br>".join(
+                "`%s`" % c.split("  #")[0].strip().replace("|", "\\|")
+                for c in commands(key, simulated, "COMMAND")
+                if not c.startswith("#")
+            )
+
         rows.append("| %s | %s | %s | %s |" % (situation, why, cell(False), "same" if sim is None else cell(True)))
     return "\n".join(rows)
 
@@ -165,15 +201,19 @@ def led_table():
     """The README's LED table, drawn from board/softhand_fw/led.py's masks (20 slots of 100 ms)."""
     from softhand_fw import led
     from softhand_shared import protocol
+
     n = len(led.PAT_PRESET)
-    pats = (("idle, preset %s (%s)" % (" / ".join(str(i + 1) for i in range(n)), " / ".join(protocol.PRESET_NAMES[:n])),
-             led.PAT_PRESET),
-            ("idle, a preset stored on the board (`softhand presets`)", (led._PAT_STORED,)),
-            ("approaching, sweep, manual", (led._PAT_MOVING,)),
-            ("holding", (led._PAT_HOLDING,)),
-            ("no object / object lost", (led._PAT_NO_OBJECT,)),
-            ("fault latched, or no valid calibration: run `softhand status`, it says what next",
-             (led._PAT_FAULT,)))
+    pats = (
+        (
+            "idle, preset %s (%s)" % (" / ".join(str(i + 1) for i in range(n)), " / ".join(protocol.PRESET_NAMES[:n])),
+            led.PAT_PRESET,
+        ),
+        ("idle, a preset stored on the board (`softhand presets`)", (led._PAT_STORED,)),
+        ("approaching, sweep, manual", (led._PAT_MOVING,)),
+        ("holding", (led._PAT_HOLDING,)),
+        ("no object / object lost", (led._PAT_NO_OBJECT,)),
+        ("fault latched, or no valid calibration: run `softhand status`, it says what next", (led._PAT_FAULT,)),
+    )
     rows = ["| hand | LED over one 2 s frame (# = on, . = off, 100 ms each) |", "|---|---|"]
     for what, masks in pats:
         strips = ["`%s`" % "".join("#" if m >> k & 1 else "." for k in range(20)) for m in masks]

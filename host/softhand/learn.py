@@ -22,18 +22,18 @@ Trials:
 Exit codes: 0 found (and stored if a board was given), 1 no level held (or the board refused), 2 usage,
 3 board error.
 """
+
 import json
 import sys
 
-from softhand.commands import (EXIT_FAILED, EXIT_OK, UsageError, _common, _open, _run, say, wait_outcome)
+from softhand.commands import EXIT_FAILED, EXIT_OK, UsageError, _common, _open, _run, say, wait_outcome
 from softhand_shared import presetfile, protocol
 
 # F3 levels in mN (F1 = F2 = F3 / 2): the thesis's six levels (tables 5.1/5.2) with the steps between them,
 # up to the stored presets' guard
 LEVELS_MN = (500, 750, 1000, 1250, 1500, 1750, 2000, 2500, 3000, 3500, 4000, 4500)
 OUTCOMES = ("held", "dropped", "deformed", "no_object", "fault", "timeout")
-ANSWERS = {"h": "held", "held": "held", "d": "dropped", "dropped": "dropped", "x": "deformed",
-           "deformed": "deformed"}
+ANSWERS = {"h": "held", "held": "held", "d": "dropped", "dropped": "dropped", "x": "deformed", "deformed": "deformed"}
 
 
 def targets(f3):
@@ -67,7 +67,7 @@ def search(trial, levels=LEVELS_MN, attempts=2, margin=1, progress=None):
 
     res = {"found": False, "targets": None, "lowest": None, "trials": log, "note": ""}
     low = None
-    top = len(levels)             # index of the first level known to deform (exclusive bound)
+    top = len(levels)  # index of the first level known to deform (exclusive bound)
     for k, f3 in enumerate(levels):
         out = run_level(f3)
         if out == "held":
@@ -87,7 +87,7 @@ def search(trial, levels=LEVELS_MN, attempts=2, margin=1, progress=None):
     res["lowest"] = levels[low]
     pick = low
     want = min(low + margin, top - 1)
-    for k in range(low + 1, want + 1):     # climb to the margin, each level verified
+    for k in range(low + 1, want + 1):  # climb to the margin, each level verified
         out = run_level(levels[k])
         if out == "deformed":
             res["note"] = "margin limited: F3 %g N deformed the object" % (levels[k] / 1000.0)
@@ -108,11 +108,25 @@ def sim_trial_fn(kind, plant_seed, seed, calibration, timeout_s=300.0):
     from softhand import scenario_runner as S
 
     def trial(f1, f2, f3):
-        ev = [{"t": 0.5, "do": "host", "line": "grasp %d %d %d" % (f1, f2, f3)},
-              {"t": 6.0, "do": "lift", "height_m": 0.3}, {"t": 8.0, "do": "rotate", "deg": 90},
-              {"t": 10.0, "do": "rotate", "deg": -90}, {"t": 12.0, "do": "rotate", "deg": 0}]
-        r = S.run_scenario({"plant_seed": plant_seed, "seed": seed, "object": {"kind": kind}, "duration_s": 14.0,
-                            "events": ev, "calibration": calibration, "final_status": False}, timeout_s=timeout_s)
+        ev = [
+            {"t": 0.5, "do": "host", "line": "grasp %d %d %d" % (f1, f2, f3)},
+            {"t": 6.0, "do": "lift", "height_m": 0.3},
+            {"t": 8.0, "do": "rotate", "deg": 90},
+            {"t": 10.0, "do": "rotate", "deg": -90},
+            {"t": 12.0, "do": "rotate", "deg": 0},
+        ]
+        r = S.run_scenario(
+            {
+                "plant_seed": plant_seed,
+                "seed": seed,
+                "object": {"kind": kind},
+                "duration_s": 14.0,
+                "events": ev,
+                "calibration": calibration,
+                "final_status": False,
+            },
+            timeout_s=timeout_s,
+        )
         if r.get("error"):
             raise RuntimeError("scenario failed: %s" % r["error"])
         if r["object"]["deformed"]:
@@ -122,6 +136,7 @@ def sim_trial_fn(kind, plant_seed, seed, calibration, timeout_s=300.0):
         if r["outcome"] == "held":
             return "held"
         return "fault" if r["faults"] else r["outcome"] if r["outcome"] in OUTCOMES else "dropped"
+
     return trial
 
 
@@ -143,6 +158,7 @@ def ask_fn(inp=None, out=None):
             if a in choices:
                 return choices[a]
             out.write("please answer held, dropped or deformed (h / d / x)\n")
+
     return ask
 
 
@@ -157,13 +173,17 @@ def board_trial_fn(b, ask, wait_s=20.0, timeout=5.0):
             outcome, st, _ = wait_outcome(b, wait_s)
             if outcome != "holding":
                 return {"no_object": "no_object", "lost": "dropped", "fault": "fault"}.get(outcome, "timeout")
-            ans = ask("Holding at %s. Lift the hand ~30 cm, turn it +90 and -90 deg, put it back; "
-                      "held / dropped / deformed? " % lv, ANSWERS)
+            ans = ask(
+                "Holding at %s. Lift the hand ~30 cm, turn it +90 and -90 deg, put it back; "
+                "held / dropped / deformed? " % lv,
+                ANSWERS,
+            )
         finally:
             b.command("release", timeout=timeout)
         if ans == "deformed":
             ask("The object is damaged: put an undamaged one of the same kind ready and press Enter: ")
         return ans
+
     return trial
 
 
@@ -174,8 +194,9 @@ def _levels(text):
     except ValueError:
         raise UsageError("--levels: F3 forces in newtons, comma-separated, e.g. 0.5,1,1.5")
     if not v or min(v) <= 0 or max(v) > presetfile.MAX_TARGET_MN:
-        raise UsageError("--levels: each F3 in (0, %g] N (the stored presets' crush guard)"
-                         % (presetfile.MAX_TARGET_MN / 1000.0))
+        raise UsageError(
+            "--levels: each F3 in (0, %g] N (the stored presets' crush guard)" % (presetfile.MAX_TARGET_MN / 1000.0)
+        )
     return v
 
 
@@ -189,6 +210,7 @@ def cmd_learn(args):
         raise UsageError("--attempts >= 1, --margin >= 0")
     if args.sim_object:
         from softhand import scenario_runner as S
+
         if args.sim_object not in S.OBJECT_KINDS or args.sim_object == "none":
             raise UsageError("--sim-object: one of %s" % ", ".join(k for k in S.OBJECT_KINDS if k != "none"))
         if args.calibration:
@@ -198,19 +220,31 @@ def cmd_learn(args):
                 raise UsageError("--calibration: %s" % e)
         else:
             import tempfile
+
             say("calibrating the simulated hand %d (headless sweep) ..." % args.plant_seed)
-            cal, _ = S.auto_calibration({"plant_seed": args.plant_seed, "seed": args.seed + 1},
-                                        tempfile.mkdtemp(prefix="softhand-learn-"))
-        res = search(sim_trial_fn(args.sim_object, args.plant_seed, args.seed, cal), levels, args.attempts,
-                     args.margin, progress=say)
+            cal, _ = S.auto_calibration(
+                {"plant_seed": args.plant_seed, "seed": args.seed + 1}, tempfile.mkdtemp(prefix="softhand-learn-")
+            )
+        res = search(
+            sim_trial_fn(args.sim_object, args.plant_seed, args.seed, cal),
+            levels,
+            args.attempts,
+            args.margin,
+            progress=say,
+        )
         b = _open(args) if (res["found"] and args.port) else None
     else:
         if not args.port and not _has_env_port():
             raise UsageError("no serial port: give --port PORT (or --sim-object KIND for the simulator)")
         b = _open(args)
         try:
-            res = search(board_trial_fn(b, ask_fn(), args.wait_timeout, args.timeout), levels, args.attempts,
-                         args.margin, progress=say)
+            res = search(
+                board_trial_fn(b, ask_fn(), args.wait_timeout, args.timeout),
+                levels,
+                args.attempts,
+                args.margin,
+                progress=say,
+            )
         except BaseException:
             b.close()
             raise
@@ -228,10 +262,18 @@ def cmd_learn(args):
         print(json.dumps(res))
     if res["found"]:
         t = "%g/%g/%g" % tuple(v / 1000.0 for v in res["targets"])
-        say("%s: lowest holding F3 %g N; preset %s N%s%s" % (
-            args.name, res["lowest"] / 1000.0, t, " (%s)" % res["note"] if res["note"] else "",
-            "; stored on the board" if stored else
-            "; not stored (no board): softhand presets add %s --force %s" % (args.name, t.replace("/", ","))))
+        say(
+            "%s: lowest holding F3 %g N; preset %s N%s%s"
+            % (
+                args.name,
+                res["lowest"] / 1000.0,
+                t,
+                " (%s)" % res["note"] if res["note"] else "",
+                "; stored on the board"
+                if stored
+                else "; not stored (no board): softhand presets add %s --force %s" % (args.name, t.replace("/", ",")),
+            )
+        )
         return EXIT_OK
     say("%s: no level held: %s; nothing stored" % (args.name, res["note"]))
     return EXIT_FAILED
@@ -239,21 +281,30 @@ def cmd_learn(args):
 
 def _has_env_port():
     from softhand import link
+
     return bool(link.default_port(None))
 
 
 def add_parser(sub):
-    p = sub.add_parser("learn", help="find the lowest force that holds the object in the hand; store it as a preset",
-                       description=__doc__.split("\n\n")[0].replace("``", ""),
-                       epilog="exit 0: found (stored when a board is given); 1: no level held or refused; "
-                              "2: usage; 3: board error")
+    p = sub.add_parser(
+        "learn",
+        help="find the lowest force that holds the object in the hand; store it as a preset",
+        description=__doc__.split("\n\n")[0].replace("``", ""),
+        epilog="exit 0: found (stored when a board is given); 1: no level held or refused; 2: usage; 3: board error",
+    )
     _common(p)
     p.add_argument("name", metavar="NAME", help="preset name: 1..16 of a-z 0-9 _")
-    p.add_argument("--levels", metavar="F3,...", help="F3 levels to try in newtons (F1 = F2 = F3/2; default %s)"
-                   % ",".join("%g" % (v / 1000.0) for v in LEVELS_MN))
+    p.add_argument(
+        "--levels",
+        metavar="F3,...",
+        help="F3 levels to try in newtons (F1 = F2 = F3/2; default %s)"
+        % ",".join("%g" % (v / 1000.0) for v in LEVELS_MN),
+    )
     p.add_argument("--attempts", type=int, default=2, help="trials that must hold at a level (default %(default)s)")
     p.add_argument("--margin", type=int, default=1, help="levels above the lowest holding one (default %(default)s)")
-    p.add_argument("--wait-timeout", type=float, default=20.0, help="seconds for the grasp to hold (default %(default)s)")
+    p.add_argument(
+        "--wait-timeout", type=float, default=20.0, help="seconds for the grasp to hold (default %(default)s)"
+    )
     p.add_argument("--sim-object", metavar="KIND", help="trials on the simulator with this object kind")
     p.add_argument("--plant-seed", type=int, default=1, help="simulator: the hand (default %(default)s)")
     p.add_argument("--seed", type=int, default=1, help="simulator: the object instance (default %(default)s)")

@@ -25,6 +25,7 @@ Usage::
             ...
         print(b.stats)                   # records, gaps, crc_errors, bad_lines, resets
 """
+
 import collections
 import json
 import os
@@ -37,11 +38,11 @@ import serial
 
 from softhand_shared import protocol, teledecode
 
-SEQ_MOD = 1 << 24          # telemetry seq counts modulo 2**24 (DESIGN.md)
-MAX_LINE = 160             # host -> board line limit in bytes, without the newline (DESIGN.md)
+SEQ_MOD = 1 << 24  # telemetry seq counts modulo 2**24 (DESIGN.md)
+MAX_LINE = 160  # host -> board line limit in bytes, without the newline (DESIGN.md)
 DEFAULT_BAUD = 115200
 _READ_CHUNK = 4096
-_KEEP_OTHER = 200          # how many non-protocol lines to keep for diagnostics
+_KEEP_OTHER = 200  # how many non-protocol lines to keep for diagnostics
 
 
 class LinkError(Exception):
@@ -94,7 +95,7 @@ def classify_bad_telemetry(line):
     if star < 0 or len(line) - star - 1 != 4:
         return "bad"
     try:
-        want = int(line[star + 1:], 16)
+        want = int(line[star + 1 :], 16)
     except ValueError:
         return "bad"
     body = line[:star].encode("ascii", "replace")
@@ -137,18 +138,18 @@ class Board:
         self.other_lines = collections.deque(maxlen=_KEEP_OTHER)
         self.stats = {"records": 0, "gaps": 0, "crc_errors": 0, "bad_lines": 0, "resets": 0, "stray_replies": 0}
         self.info = None
-        self.boot_error = None            # last exception line the board printed (e.g. main.py's crash)
+        self.boot_error = None  # last exception line the board printed (e.g. main.py's crash)
         self._replies = queue.Queue()
-        self._stream = queue.Queue()      # ("T", record) / ("EV", event) / ("X", exception) in arrival order
+        self._stream = queue.Queue()  # ("T", record) / ("EV", event) / ("X", exception) in arrival order
         self._last_seq = None
         self._partial = b""
-        self._repl_seen = 0.0             # monotonic time a REPL prompt/banner was last seen
+        self._repl_seen = 0.0  # monotonic time a REPL prompt/banner was last seen
         self._raw_repl = False
         self._error = None
         self._closing = False
         self._wlock = threading.Lock()
-        self._cmd_lock = threading.RLock()   # one command at a time (API users, live-view services)
-        self._last_rx = 0.0                  # monotonic time bytes last arrived
+        self._cmd_lock = threading.RLock()  # one command at a time (API users, live-view services)
+        self._last_rx = 0.0  # monotonic time bytes last arrived
         self._thread = threading.Thread(target=self._reader, name="softhand-link", daemon=True)
         self._thread.start()
 
@@ -166,13 +167,18 @@ class Board:
         while True:
             try:
                 # short read timeout: the reader thread polls so close() and errors are noticed fast
-                ser = serial.serial_for_url(port, baudrate=baud, timeout=0.05, write_timeout=timeout,
-                                            exclusive=True if os.name == "posix" else None)
+                ser = serial.serial_for_url(
+                    port,
+                    baudrate=baud,
+                    timeout=0.05,
+                    write_timeout=timeout,
+                    exclusive=True if os.name == "posix" else None,
+                )
                 break
             except (serial.SerialException, OSError, ValueError) as e:
                 if time.monotonic() >= deadline:
                     raise PortError("cannot open %s: %s" % (port, e)) from e
-                time.sleep(0.1)   # a board that just reset re-enumerates its USB port after a moment
+                time.sleep(0.1)  # a board that just reset re-enumerates its USB port after a moment
         b = cls(ser, port)
         if resync:
             try:
@@ -218,7 +224,7 @@ class Board:
                 data = self._ser.read(min(max(n, 1), _READ_CHUNK))
                 if data:
                     self._feed(data)
-        except Exception as e:            # serial.SerialException, OSError (unplugged), TypeError on close
+        except Exception as e:  # serial.SerialException, OSError (unplugged), TypeError on close
             if not self._closing:
                 self._error = PortError("serial port %s failed: %s" % (self.port, e))
                 self._error.__cause__ = e
@@ -230,7 +236,7 @@ class Board:
         buf = self._partial + data
         lines = buf.split(b"\n")
         self._partial = lines.pop()
-        if len(self._partial) > 4096:     # a stream with no newlines (garbage): do not grow forever
+        if len(self._partial) > 4096:  # a stream with no newlines (garbage): do not grow forever
             self._note_other(self._partial.decode("ascii", "replace"))
             self._partial = b""
         for raw in lines:
@@ -250,16 +256,16 @@ class Board:
         self.other_lines.append(line)
         bare = line
         while bare.startswith(">>> "):
-            bare = bare[4:]       # a prompt that ended no line (e.g. after our resync newline), completed by what followed
+            bare = bare[4:]  # a prompt that ended no line (e.g. after our resync newline), completed by what followed
         if bare.startswith("MPY: soft reboot"):
             self.boot_error = None
-            self._repl_seen = 0.0     # the REPL is being left: main.py runs next (a crash shows the banner again)
+            self._repl_seen = 0.0  # the REPL is being left: main.py runs next (a crash shows the banner again)
             self._raw_repl = False
             return
         if _EXC_RE.match(line) and not _OWN_NAME_ERROR_RE.match(line):
             # the exception that ended main.py (not the NameError our own command typed at a REPL makes)
             self.boot_error = line
-        if line.startswith("MicroPython v") or line.startswith("Type \"help()\""):
+        if line.startswith("MicroPython v") or line.startswith('Type "help()"'):
             self._repl_seen = time.monotonic()
             self._raw_repl = False
         elif line.startswith("raw REPL; CTRL-B to exit"):
@@ -280,7 +286,7 @@ class Board:
             self.stats["records"] += 1
             self._stream.put(("T", rec))
         elif line.startswith("OK ") or line.startswith("ERR "):
-            self._repl_seen = 0.0     # the firmware is answering
+            self._repl_seen = 0.0  # the firmware is answering
             self._replies.put(("R", line))
         elif line.startswith("EV "):
             try:
@@ -295,7 +301,7 @@ class Board:
                 self._repl_seen = 0.0
                 if self._last_seq is not None:
                     self.stats["resets"] += 1
-                self._last_seq = None     # seq restarts after a reset: not a gap
+                self._last_seq = None  # seq restarts after a reset: not a gap
             self.events.append(ev)
             self._stream.put(("EV", ev))
         elif line:
@@ -359,7 +365,7 @@ class Board:
 
     def _command(self, text, timeout):
         name = text.split(" ", 1)[0]
-        self._drain_replies()        # a late reply to an earlier, timed-out command is not ours
+        self._drain_replies()  # a late reply to an earlier, timed-out command is not ours
         self.send(text)
         deadline = time.monotonic() + timeout
         while True:
@@ -376,7 +382,7 @@ class Board:
                     raise NotRunning(self._not_running_msg())
                 continue
             if kind == "X":
-                self._replies.put((kind, line))   # keep the port error visible to later calls
+                self._replies.put((kind, line))  # keep the port error visible to later calls
                 raise line
             result = self._parse_reply(line, name)
             if result is not None:
@@ -437,21 +443,27 @@ class Board:
             info = self.command("hello", timeout=timeout)
         except BoardError as e:
             if e.code == "io" and e.message.startswith("unparseable reply"):
-                raise LineNoise("the board on %s answered 'hello' with a garbled line (%s): the serial line is "
-                                "noisy or another program uses the port; try again" % (self.port, e.message))
+                raise LineNoise(
+                    "the board on %s answered 'hello' with a garbled line (%s): the serial line is "
+                    "noisy or another program uses the port; try again" % (self.port, e.message)
+                )
             if e.code != protocol.ERR_UNKNOWN:
-                raise LineNoise("the board on %s refused 'hello' (%s: %s): it runs softhand firmware but got a "
-                                "damaged line; the serial line is noisy or another program writes to the port"
-                                % (self.port, e.code, e.message))
+                raise LineNoise(
+                    "the board on %s refused 'hello' (%s: %s): it runs softhand firmware but got a "
+                    "damaged line; the serial line is noisy or another program writes to the port"
+                    % (self.port, e.code, e.message)
+                )
             raise ProtocolMismatch(
                 "the board on %s does not answer 'hello' like softhand firmware (%s: %s); host protocol is "
-                "version %d: run `softhand deploy`" % (self.port, e.code, e.message, protocol.PROTOCOL_VERSION))
+                "version %d: run `softhand deploy`" % (self.port, e.code, e.message, protocol.PROTOCOL_VERSION)
+            )
         theirs = info.get("proto")
         if theirs != protocol.PROTOCOL_VERSION:
             raise ProtocolMismatch(
                 "protocol mismatch: board on %s speaks protocol version %s (firmware %s), this host speaks "
                 "version %d: update the host package or run `softhand deploy`"
-                % (self.port, theirs, info.get("fw", "?"), protocol.PROTOCOL_VERSION))
+                % (self.port, theirs, info.get("fw", "?"), protocol.PROTOCOL_VERSION)
+            )
         self.info = info
         return info
 
@@ -488,7 +500,7 @@ class Board:
                     raise
                 # no REPL either: the firmware may be restarting (e.g. a watchdog reset); ask again
         if self._raw_repl:
-            self.write_raw(b"\x02")        # Ctrl-B: leave the raw REPL for the friendly one
+            self.write_raw(b"\x02")  # Ctrl-B: leave the raw REPL for the friendly one
             time.sleep(0.2)
         # let the REPL finish answering what we sent (the resync newline, our hello): a prompt arriving
         # after the soft reset would read as "back at the REPL" (a slow VM took > 0.3 s for it)
@@ -497,7 +509,7 @@ class Board:
             time.sleep(0.05)
         self._repl_seen = 0.0
         n_ev = len(self.events)
-        self.write_raw(b"\x04")            # Ctrl-D at the friendly REPL: soft reset, runs main.py
+        self.write_raw(b"\x04")  # Ctrl-D at the friendly REPL: soft reset, runs main.py
         deadline = time.monotonic() + timeout
         # bytes sent while the board reboots are lost: wait for main.py's boot event (or a prompt again,
         # i.e. it crashed) before asking hello; a firmware without boot event is asked every 2 s
@@ -519,16 +531,21 @@ class Board:
         while time.monotonic() < deadline:
             try:
                 return self.hello(timeout=min(1.5, max(0.2, deadline - time.monotonic())))
-            except NotRunning as e:       # main.py ended (crashed) after the reboot: the REPL is back
+            except NotRunning as e:  # main.py ended (crashed) after the reboot: the REPL is back
                 last = e
                 break
             except BoardTimeout as e:
                 last = e
         if self.at_repl():
-            why = ("main.py stopped with: %s" % self.boot_error) if self.boot_error else \
-                "last output: %s" % " | ".join(list(self.other_lines)[-3:])
-            raise NotRunning("the board on %s went back to the REPL after a soft reset: there is no working "
-                             "main.py on it (run `softhand deploy`); %s" % (self.port, why))
+            why = (
+                ("main.py stopped with: %s" % self.boot_error)
+                if self.boot_error
+                else "last output: %s" % " | ".join(list(self.other_lines)[-3:])
+            )
+            raise NotRunning(
+                "the board on %s went back to the REPL after a soft reset: there is no working "
+                "main.py on it (run `softhand deploy`); %s" % (self.port, why)
+            )
         raise BoardTimeout("the board on %s did not answer 'hello' after a soft reset: %s" % (self.port, last))
 
     def status(self, timeout=5.0):
@@ -589,9 +606,11 @@ class Board:
         self._last_seq = None
 
 
-_NOT_RUNNING_MSG = ("%s is at the MicroPython REPL prompt: the softhand firmware (main.py) is not running. "
-                    "Run `softhand deploy` to install it, or soft-reset the board (Ctrl-D at the REPL; "
-                    "the softhand commands do this with --soft-reset)")
+_NOT_RUNNING_MSG = (
+    "%s is at the MicroPython REPL prompt: the softhand firmware (main.py) is not running. "
+    "Run `softhand deploy` to install it, or soft-reset the board (Ctrl-D at the REPL; "
+    "the softhand commands do this with --soft-reset)"
+)
 
 
 _EXC_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_.]*(Error|Exception|Interrupt|Exit)\b")

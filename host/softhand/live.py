@@ -15,14 +15,14 @@ panel):
 A service answers ``{"ok": true, "reply": {...}}`` with the board's reply, or
 ``{"ok": false, "error": "..."}`` when the board refuses it or the request is malformed.
 """
+
 import json
 import math
 import time
 
 from softhand import mcaplog
 
-INSTALL_HINT = ("the live view needs the optional extra: pip install 'softhand[live]' "
-                "(the foxglove-sdk package)")
+INSTALL_HINT = "the live view needs the optional extra: pip install 'softhand[live]' (the foxglove-sdk package)"
 DEFAULT_WS_PORT = 8765
 
 
@@ -80,6 +80,7 @@ def request_line(service, req):
     if service == "grasp":
         if "preset" in req:
             from softhand_shared import protocol as P
+
             if req["preset"] not in P.PRESETS:
                 raise ValueError("unknown preset %r (known: %s)" % (req["preset"], ", ".join(sorted(P.PRESETS))))
             return "grasp %s" % req["preset"]
@@ -105,27 +106,56 @@ class LiveServer:
         services = []
         if board is not None:
             ws = fg.websocket
-            req_schema = ws.MessageSchema(encoding="json", schema=fg.Schema(
-                name="softhand.ServiceRequest", encoding="jsonschema",
-                data=json.dumps({"type": "object", "properties": {
-                    "preset": {"type": "string"}, "forces_n": {"type": "array", "items": {"type": "number"}}}}).encode()))
-            resp_schema = ws.MessageSchema(encoding="json", schema=fg.Schema(
-                name="softhand.ServiceResponse", encoding="jsonschema",
-                data=json.dumps({"type": "object", "properties": {
-                    "ok": {"type": "boolean"}, "error": {"type": "string"}, "reply": {"type": "object"}}}).encode()))
+            req_schema = ws.MessageSchema(
+                encoding="json",
+                schema=fg.Schema(
+                    name="softhand.ServiceRequest",
+                    encoding="jsonschema",
+                    data=json.dumps(
+                        {
+                            "type": "object",
+                            "properties": {
+                                "preset": {"type": "string"},
+                                "forces_n": {"type": "array", "items": {"type": "number"}},
+                            },
+                        }
+                    ).encode(),
+                ),
+            )
+            resp_schema = ws.MessageSchema(
+                encoding="json",
+                schema=fg.Schema(
+                    name="softhand.ServiceResponse",
+                    encoding="jsonschema",
+                    data=json.dumps(
+                        {
+                            "type": "object",
+                            "properties": {
+                                "ok": {"type": "boolean"},
+                                "error": {"type": "string"},
+                                "reply": {"type": "object"},
+                            },
+                        }
+                    ).encode(),
+                ),
+            )
             for svc in ("grasp", "release", "target"):
-                services.append(ws.Service(
-                    "/softhand/" + svc, handler=self._handler(svc),
-                    schema=ws.ServiceSchema("softhand.%s" % svc, request=req_schema, response=resp_schema)))
-        self.server = fg.start_server(name=name, host=host, port=port, services=services or None,
-                                      context=self.context)
+                services.append(
+                    ws.Service(
+                        "/softhand/" + svc,
+                        handler=self._handler(svc),
+                        schema=ws.ServiceSchema("softhand.%s" % svc, request=req_schema, response=resp_schema),
+                    )
+                )
+        self.server = fg.start_server(name=name, host=host, port=port, services=services or None, context=self.context)
         self.port = self.server.port
         self.url = "ws://%s:%d" % (host, self.port)
-        self.calls = []              # (service, request line, ok) for each call served
+        self.calls = []  # (service, request line, ok) for each call served
 
     def _handler(self, svc):
         def handle(request):
             from softhand import link
+
             try:
                 req = json.loads(bytes(request.payload) or b"{}")
                 line = request_line(svc, req)
@@ -139,6 +169,7 @@ class LiveServer:
                 return json.dumps({"ok": False, "error": str(e)}).encode()
             self.calls.append((svc, line, True))
             return json.dumps({"ok": True, "reply": reply}).encode()
+
         return handle
 
     # -- the recorder interface ----------------------------------------------------------------------

@@ -16,6 +16,7 @@ Units on screen: degrees, newtons, percent (the wire's cdeg, mN, duty_u16).
 ``python -m softhand.liveview [--width N] [REC.csv]`` prints the view of a synthetic grasp (the README's
 block comes from it), or of the end of a ``softhand monitor --record`` file.
 """
+
 import collections
 import sys
 import time
@@ -29,14 +30,26 @@ from softhand.records import finger_list as _finger_list
 from softhand_shared import protocol, teledecode
 from softhand_shared.version import FW_VERSION
 
-TREND_S = 10.0            # the F_c sparkline covers the last 10 s of board time
-RATE_WINDOW_S = 2.0       # record rate: arrivals over the last 2 s of host time
+TREND_S = 10.0  # the F_c sparkline covers the last 10 s of board time
+RATE_WINDOW_S = 2.0  # record rate: arrivals over the last 2 s of host time
 _SPARK = "▁▂▃▄▅▆▇█"
 _NICE_N = (0.5, 1, 1.5, 2, 3, 5, 10, 20, 50, 100)
-_STATE_STYLE = {"FAULT": "bold red", "FORCE": "green", "APPROACH": "cyan", "RELEASE": "cyan",
-                "SWEEP": "magenta", "MANUAL": "magenta"}
-_STATUS_STYLE = {"HOLDING": "bold green", "CONTACT": "yellow", "MOVING": "cyan", "NO_OBJECT": "magenta",
-                 "LOST": "bold magenta", "FAULT": "bold red"}
+_STATE_STYLE = {
+    "FAULT": "bold red",
+    "FORCE": "green",
+    "APPROACH": "cyan",
+    "RELEASE": "cyan",
+    "SWEEP": "magenta",
+    "MANUAL": "magenta",
+}
+_STATUS_STYLE = {
+    "HOLDING": "bold green",
+    "CONTACT": "yellow",
+    "MOVING": "cyan",
+    "NO_OBJECT": "magenta",
+    "LOST": "bold magenta",
+    "FAULT": "bold red",
+}
 
 
 def _name(table, v):
@@ -52,8 +65,19 @@ class MonitorModel:
     EV), the only source of the channel (telemetry carries code and finger).
     """
 
-    def __init__(self, port=None, board=None, firmware=None, asked_hz=None, calib=None, stats=None,
-                 simulated=False, fault_event=None, trend_s=TREND_S, rate_window_s=RATE_WINDOW_S):
+    def __init__(
+        self,
+        port=None,
+        board=None,
+        firmware=None,
+        asked_hz=None,
+        calib=None,
+        stats=None,
+        simulated=False,
+        fault_event=None,
+        trend_s=TREND_S,
+        rate_window_s=RATE_WINDOW_S,
+    ):
         self.port, self.board, self.firmware, self.asked_hz = port, board, firmware, asked_hz
         self.calib = calib or {"valid": None, "reason": None, "checksum": None}
         self.stats = stats if stats is not None else {}
@@ -64,8 +88,8 @@ class MonitorModel:
         self.fingers = None
         self.records = 0
         self.fault_event = fault_event
-        self.hist = [collections.deque() for _ in range(3)]     # (t_ms, fc_mN) over trend_s
-        self.arrivals = collections.deque()                       # host times (s) over rate_window_s
+        self.hist = [collections.deque() for _ in range(3)]  # (t_ms, fc_mN) over trend_s
+        self.arrivals = collections.deque()  # host times (s) over rate_window_s
 
     def feed(self, kind, item, now=None):
         """One stream item: ``("T", record)`` (teledecode.decode_telemetry's dict, or a recorder CSV row)
@@ -79,7 +103,7 @@ class MonitorModel:
         now = time.monotonic() if now is None else now
         fingers = _finger_list(item)
         t = item["t_ms"]
-        if self.last is not None and t < self.last["t_ms"]:      # board restarted: its clock too
+        if self.last is not None and t < self.last["t_ms"]:  # board restarted: its clock too
             for h in self.hist:
                 h.clear()
         self.last, self.fingers = item, fingers
@@ -126,8 +150,14 @@ class MonitorModel:
 
 # (key, header, width, priority): columns of lower priority are dropped first when the terminal is narrow
 _COLUMNS = (
-    ("finger", "#", 1, 0), ("state", "state", 8, 0), ("object", "object", 9, 0), ("angle", "angle°", 6, 1),
-    ("fm", "F_m N", 6, 3), ("fi", "F_i N", 6, 3), ("fc", "F_c N", 6, 0), ("target", "target", 6, 1),
+    ("finger", "#", 1, 0),
+    ("state", "state", 8, 0),
+    ("object", "object", 9, 0),
+    ("angle", "angle°", 6, 1),
+    ("fm", "F_m N", 6, 3),
+    ("fi", "F_i N", 6, 3),
+    ("fc", "F_c N", 6, 0),
+    ("target", "target", 6, 1),
     ("duty", "duty %", 6, 1),
 )
 _TREND_MIN, _TREND_MAX, _TREND_PRIORITY = 12, 60, 2
@@ -206,18 +236,25 @@ def _pack(pieces, width, sep="   "):
     return lines
 
 
-def header(model, width=10 ** 6):
+def header(model, width=10**6):
     """The header lines (rich Text each), packed to ``width`` columns."""
     rec = model.last or {}
     where = Text.assemble(("softhand monitor", "bold"), " %s" % model.port if model.port else "")
-    board = Text("%s, firmware %s%s" % (model.board or "?", model.firmware or "?",
-                                        ", simulated" if model.simulated else ""))
+    board = Text(
+        "%s, firmware %s%s" % (model.board or "?", model.firmware or "?", ", simulated" if model.simulated else "")
+    )
     hs = _name(protocol.STATE_NAMES, rec.get("hand_state")) if rec else "-"
     pre = rec.get("preset")
-    preset = "custom" if pre == protocol.PRESET_CUSTOM else (
-        _name(protocol.PRESET_NAMES, pre) if pre is not None else "-")
-    first = [where, board, Text.assemble("hand ", (hs, _STATE_STYLE.get(hs, "bold"))), Text("preset %s" % preset),
-             Text("t %.2f s  #%d" % (rec["t_ms"] / 1000.0, rec["seq"]) if rec else "(no record yet)")]
+    preset = (
+        "custom" if pre == protocol.PRESET_CUSTOM else (_name(protocol.PRESET_NAMES, pre) if pre is not None else "-")
+    )
+    first = [
+        where,
+        board,
+        Text.assemble("hand ", (hs, _STATE_STYLE.get(hs, "bold"))),
+        Text("preset %s" % preset),
+        Text("t %.2f s  #%d" % (rec["t_ms"] / 1000.0, rec["seq"]) if rec else "(no record yet)"),
+    ]
     f = model.fault()
     cal = model.calib
     if f:
@@ -234,11 +271,17 @@ def header(model, width=10 ** 6):
         c = Text.assemble("calibration: ", ("NOT valid: %s" % (cal.get("reason") or "no calibration"), "bold red"))
     st = model.stats
     rate = model.rate_hz()
-    counts = [Text("records %d" % st.get("records", model.records)),
-              Text("rate %s/s%s" % ("-" if rate is None else "%.1f" % rate,
-                                    " (asked %d)" % model.asked_hz if model.asked_hz else "")),
-              Text("lost %d" % st.get("gaps", 0)), Text("crc errors %d" % st.get("crc_errors", 0)),
-              Text("bad lines %d" % st.get("bad_lines", 0)), Text("board resets %d" % st.get("resets", 0))]
+    counts = [
+        Text("records %d" % st.get("records", model.records)),
+        Text(
+            "rate %s/s%s"
+            % ("-" if rate is None else "%.1f" % rate, " (asked %d)" % model.asked_hz if model.asked_hz else "")
+        ),
+        Text("lost %d" % st.get("gaps", 0)),
+        Text("crc errors %d" % st.get("crc_errors", 0)),
+        Text("bad lines %d" % st.get("bad_lines", 0)),
+        Text("board resets %d" % st.get("resets", 0)),
+    ]
     lines = _pack(first, width) + [fault, c] + _pack(counts, width)
     key = model.hint_key()
     if key:
@@ -248,11 +291,25 @@ def header(model, width=10 ** 6):
 
 def finger_table(model, width):
     cols, trend_w = _layout(width)
-    table = Table(box=None, padding=(0, 1), pad_edge=False, show_edge=False, expand=False,
-                  header_style="bold", collapse_padding=False)
+    table = Table(
+        box=None,
+        padding=(0, 1),
+        pad_edge=False,
+        show_edge=False,
+        expand=False,
+        header_style="bold",
+        collapse_padding=False,
+    )
     for key, head, w, _ in cols:
-        table.add_column(head, width=w, min_width=w, max_width=w, no_wrap=True, overflow="ellipsis",
-                         justify="left" if key in ("state", "object") else "right")
+        table.add_column(
+            head,
+            width=w,
+            min_width=w,
+            max_width=w,
+            no_wrap=True,
+            overflow="ellipsis",
+            justify="left" if key in ("state", "object") else "right",
+        )
     top = 0.5
     if trend_w:
         peak = 0
@@ -265,8 +322,9 @@ def finger_table(model, width):
         label = "F_c last %g s, 0-%g N" % (model.trend_ms / 1000.0, top)
         if len(label) > trend_w:
             label = "F_c 0-%g N" % top
-        table.add_column(label, width=trend_w, min_width=trend_w, max_width=trend_w, no_wrap=True,
-                         overflow="crop", justify="left")
+        table.add_column(
+            label, width=trend_w, min_width=trend_w, max_width=trend_w, no_wrap=True, overflow="crop", justify="left"
+        )
     t_end = model.last["t_ms"] if model.last else 0
     for i in range(3):
         fd = model.fingers[i] if model.fingers else None
@@ -320,6 +378,7 @@ class LiveView:
     def __init__(self, model, file=None, refresh_s=0.25, console=None):
         from rich.console import Console
         from rich.live import Live
+
         self.model = model
         self.refresh_s = refresh_s
         self.console = console or Console(file=file or sys.stdout)
@@ -356,11 +415,14 @@ class LiveView:
                 self._live.stop()
             except Exception:
                 pass
-            print("softhand monitor: the live view stopped (%s: %s); monitoring goes on" % (type(e).__name__, e),
-                  file=sys.stderr)
+            print(
+                "softhand monitor: the live view stopped (%s: %s); monitoring goes on" % (type(e).__name__, e),
+                file=sys.stderr,
+            )
 
 
 # -- a view without a board: synthetic grasp, or a recording ------------------------------------------
+
 
 def synthetic_stream(seconds=10.0, rate_hz=100, lose_every=0):
     """A plausible plastic-cup grasp as wire records ("T" lines, protocol's encoder): fingers close in
@@ -378,13 +440,16 @@ def synthetic_stream(seconds=10.0, rate_hz=100, lose_every=0):
         vals = [k, t, protocol.STATE_FORCE if rel > min(touch_ms) else protocol.STATE_APPROACH, 0, 0, 0]
         for i in range(3):
             touched = rel >= touch_ms[i]
-            ang = min(rel, touch_ms[i]) * 14 // 10 + 500 * i                    # cdeg: 1.4 deg per 100 ms
-            fi = ang * ang // 20000                                             # internal force grows with bend
+            ang = min(rel, touch_ms[i]) * 14 // 10 + 500 * i  # cdeg: 1.4 deg per 100 ms
+            fi = ang * ang // 20000  # internal force grows with bend
             ramp = min(1.0, (rel - touch_ms[i]) / 600.0) if touched else 0.0
-            wobble = ((k * 37 + i * 11) % 23 - 11) * 3                          # a few mN of noise
+            wobble = ((k * 37 + i * 11) % 23 - 11) * 3  # a few mN of noise
             fc = int(targets[i] * ramp * (1.15 - 0.15 * ramp)) + (wobble if touched else 0)
-            status = (protocol.STATUS_HOLDING if ramp >= 1 else protocol.STATUS_CONTACT) if touched \
+            status = (
+                (protocol.STATUS_HOLDING if ramp >= 1 else protocol.STATUS_CONTACT)
+                if touched
                 else protocol.STATUS_MOVING
+            )
             state = protocol.STATE_FORCE if touched else protocol.STATE_APPROACH
             duty = min(60000, 9000 + rel * 8) if not touched else 22000 + fc * 6
             vals += [state, status, ang, fi + fc, fi, fc, targets[i], duty, 30000 + ang, 20000 + fc, -1]
@@ -404,24 +469,40 @@ def model_from_lines(lines, **kw):
 def main(argv=None):
     import argparse
     from rich.console import Console
-    p = argparse.ArgumentParser(prog="python -m softhand.liveview",
-                                description="Print softhand monitor's live view once: of a synthetic "
-                                            "grasp, or of the end of a recording.")
+
+    p = argparse.ArgumentParser(
+        prog="python -m softhand.liveview",
+        description="Print softhand monitor's live view once: of a synthetic grasp, or of the end of a recording.",
+    )
     p.add_argument("recording", nargs="?", help="CSV from `softhand monitor --record`")
     p.add_argument("--width", type=int, default=110)
     args = p.parse_args(argv)
     if args.recording:
         from softhand.recorder import read_csv
+
         meta, rows, _ = read_csv(args.recording)
         cal = meta.get("calibration", "")
-        m = MonitorModel(board=meta.get("board"), firmware=meta.get("firmware"), port=meta.get("port"),
-                         calib={"valid": not cal.startswith("none"), "checksum": cal,
-                                "reason": cal[6:-1] if cal.startswith("none (") else None})
+        m = MonitorModel(
+            board=meta.get("board"),
+            firmware=meta.get("firmware"),
+            port=meta.get("port"),
+            calib={
+                "valid": not cal.startswith("none"),
+                "checksum": cal,
+                "reason": cal[6:-1] if cal.startswith("none (") else None,
+            },
+        )
         for r in rows:
             m.feed("T", r, r["host_time_s"])
     else:
-        m = model_from_lines(synthetic_stream(), port="/dev/ttyACM0", board="pico", firmware=FW_VERSION,
-                             asked_hz=100, calib={"valid": True, "checksum": "df1e0fb0", "reason": None})
+        m = model_from_lines(
+            synthetic_stream(),
+            port="/dev/ttyACM0",
+            board="pico",
+            firmware=FW_VERSION,
+            asked_hz=100,
+            calib={"valid": True, "checksum": "df1e0fb0", "reason": None},
+        )
     console = Console(width=args.width, file=sys.stdout, color_system=None, force_terminal=False)
     console.print(render(m, args.width))
     return 0

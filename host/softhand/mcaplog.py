@@ -45,6 +45,7 @@ records back. On a write error (disk full) the file is cut back to the end of it
 the recorder stops (:attr:`McapRecorder.failed`) and :attr:`~McapRecorder.rows_on_disk` tells how many
 records it keeps.
 """
+
 import datetime
 import json
 import math
@@ -68,18 +69,21 @@ _HEADER = "MSG: std_msgs/Header\nbuiltin_interfaces/Time stamp\nstring frame_id\
 _VECTOR3 = "MSG: geometry_msgs/Vector3\nfloat64 x\nfloat64 y\nfloat64 z\n"
 ROS2_MSGDEFS = {
     "sensor_msgs/msg/JointState": "std_msgs/Header header\nstring[] name\nfloat64[] position\n"
-                                  "float64[] velocity\nfloat64[] effort\n" + _SEP + _HEADER + _SEP + _TIME,
-    "geometry_msgs/msg/WrenchStamped": "std_msgs/Header header\ngeometry_msgs/Wrench wrench\n" + _SEP
-                                       + "MSG: geometry_msgs/Wrench\ngeometry_msgs/Vector3 force\n"
-                                         "geometry_msgs/Vector3 torque\n" + _SEP + _VECTOR3 + _SEP + _HEADER
-                                       + _SEP + _TIME,
+    "float64[] velocity\nfloat64[] effort\n" + _SEP + _HEADER + _SEP + _TIME,
+    "geometry_msgs/msg/WrenchStamped": "std_msgs/Header header\ngeometry_msgs/Wrench wrench\n"
+    + _SEP
+    + "MSG: geometry_msgs/Wrench\ngeometry_msgs/Vector3 force\n"
+    "geometry_msgs/Vector3 torque\n" + _SEP + _VECTOR3 + _SEP + _HEADER + _SEP + _TIME,
     "sensor_msgs/msg/FluidPressure": "std_msgs/Header header\nfloat64 fluid_pressure\nfloat64 variance\n"
-                                     + _SEP + _HEADER + _SEP + _TIME,
-    "std_msgs/msg/Float32MultiArray": "std_msgs/MultiArrayLayout layout\nfloat32[] data\n" + _SEP
-                                      + "MSG: std_msgs/MultiArrayLayout\nstd_msgs/MultiArrayDimension[] dim\n"
-                                        "uint32 data_offset\n" + _SEP
-                                      + "MSG: std_msgs/MultiArrayDimension\nstring label\nuint32 size\n"
-                                        "uint32 stride\n",
+    + _SEP
+    + _HEADER
+    + _SEP
+    + _TIME,
+    "std_msgs/msg/Float32MultiArray": "std_msgs/MultiArrayLayout layout\nfloat32[] data\n"
+    + _SEP
+    + "MSG: std_msgs/MultiArrayLayout\nstd_msgs/MultiArrayDimension[] dim\n"
+    "uint32 data_offset\n" + _SEP + "MSG: std_msgs/MultiArrayDimension\nstring label\nuint32 size\n"
+    "uint32 stride\n",
 }
 
 _INT = {"type": "integer"}
@@ -87,23 +91,66 @@ _NUM = {"type": "number"}
 _STR = {"type": "string"}
 JSON_SCHEMAS = {
     "softhand.State": {
-        "type": "object", "title": "softhand hand and finger state",
+        "type": "object",
+        "title": "softhand hand and finger state",
         "properties": {
-            "seq": _INT, "t_ms": _INT, "hand_state": _INT, "hand_state_name": _STR, "fault_code": _INT,
-            "fault_name": _STR, "fault_finger": _INT, "preset": _INT, "preset_name": _STR,
-            "fingers": {"type": "array", "items": {"type": "object", "properties": {
-                "finger": _INT, "state": _INT, "state_name": _STR, "status": _INT, "status_name": _STR,
-                "target_n": _NUM, "duty_pct": _NUM}}}}},
+            "seq": _INT,
+            "t_ms": _INT,
+            "hand_state": _INT,
+            "hand_state_name": _STR,
+            "fault_code": _INT,
+            "fault_name": _STR,
+            "fault_finger": _INT,
+            "preset": _INT,
+            "preset_name": _STR,
+            "fingers": {
+                "type": "array",
+                "items": {
+                    "type": "object",
+                    "properties": {
+                        "finger": _INT,
+                        "state": _INT,
+                        "state_name": _STR,
+                        "status": _INT,
+                        "status_name": _STR,
+                        "target_n": _NUM,
+                        "duty_pct": _NUM,
+                    },
+                },
+            },
+        },
+    },
     "softhand.Telemetry": {
-        "type": "object", "title": "softhand telemetry record, wire units (DESIGN.md Wire protocol)",
-        "properties": dict([("host_time_s", _NUM)] + [(k, _INT) for k in TELE_HEAD] + [
-            ("fingers", {"type": "array", "items": {"type": "object",
-                                                    "properties": {k: _INT for k in TELE_FINGER}}})])},
-    "softhand.Event": {"type": "object", "title": "board event (EV line) or recorder note",
-                       "properties": {"kind": _STR, "host_time_s": _NUM, "text": _STR, "event": {"type": "object"}}},
-    "softhand.SimWorld": {"type": "object", "title": "simulator truth: object and world",
-                          "properties": {"t": _NUM, "object": _STR, "lift_m": _NUM, "rotation_deg": _NUM,
-                                         "duty_u16": {"type": "array", "items": _INT}, "led": _INT}},
+        "type": "object",
+        "title": "softhand telemetry record, wire units (DESIGN.md Wire protocol)",
+        "properties": dict(
+            [("host_time_s", _NUM)]
+            + [(k, _INT) for k in TELE_HEAD]
+            + [
+                (
+                    "fingers",
+                    {"type": "array", "items": {"type": "object", "properties": {k: _INT for k in TELE_FINGER}}},
+                )
+            ]
+        ),
+    },
+    "softhand.Event": {
+        "type": "object",
+        "title": "board event (EV line) or recorder note",
+        "properties": {"kind": _STR, "host_time_s": _NUM, "text": _STR, "event": {"type": "object"}},
+    },
+    "softhand.SimWorld": {
+        "type": "object",
+        "title": "simulator truth: object and world",
+        "properties": {
+            "t": _NUM,
+            "object": _STR,
+            "lift_m": _NUM,
+            "rotation_deg": _NUM,
+            "duty_u16": {"type": "array", "items": _INT},
+            "led": _INT,
+        },
+    },
 }
 
 TOPIC_JOINTS = "/softhand/joint_states"
@@ -125,6 +172,7 @@ def pressure_topic(finger, prefix="/softhand"):
 def _pmax_pa():
     # the firmware's sensing stage owns the sensor's full scale; one definition
     from softhand_fw import sensing
+
     return sensing._PRESSURE_PMAX_PA
 
 
@@ -132,6 +180,7 @@ def gauge_pressure_pa(press_raw):
     """The board's gauge pressure (Pa) for a telemetry ``press_raw`` count, the firmware's own integer
     conversion (softhand_shared.sensors.pressure_Pa); None for -1 (no sensor)."""
     from softhand_shared import sensors
+
     if press_raw is None or press_raw < 0:
         return None
     return sensors.pressure_Pa(int(press_raw), _pmax_pa())
@@ -162,8 +211,10 @@ def _preset_name(v):
 
 
 def _wrench(stamp, frame, fz_n):
-    return {"header": {"stamp": stamp, "frame_id": frame},
-            "wrench": {"force": {"x": 0.0, "y": 0.0, "z": float(fz_n)}, "torque": {"x": 0.0, "y": 0.0, "z": 0.0}}}
+    return {
+        "header": {"stamp": stamp, "frame_id": frame},
+        "wrench": {"force": {"x": 0.0, "y": 0.0, "z": float(fz_n)}, "torque": {"x": 0.0, "y": 0.0, "z": 0.0}},
+    }
 
 
 def _pressure(stamp, frame, abs_pa):
@@ -171,36 +222,75 @@ def _pressure(stamp, frame, abs_pa):
 
 
 def _joints(stamp, angles_rad):
-    return {"header": {"stamp": stamp, "frame_id": FRAME_HAND}, "name": ["finger%d" % i for i in FINGERS],
-            "position": [float(a) for a in angles_rad], "velocity": [], "effort": []}
+    return {
+        "header": {"stamp": stamp, "frame_id": FRAME_HAND},
+        "name": ["finger%d" % i for i in FINGERS],
+        "position": [float(a) for a in angles_rad],
+        "velocity": [],
+        "effort": [],
+    }
 
 
 def record_messages(rec, host_time_s):
     """[(topic, schema name, message dict)] for one telemetry record (see the module doc's table)."""
     st = _stamp(host_time_s)
     fs = fingers_of(rec)
-    out = [(TOPIC_JOINTS, "sensor_msgs/msg/JointState",
-            _joints(st, [math.radians(f["angle_cdeg"] / 100.0) for f in fs]))]
+    out = [
+        (TOPIC_JOINTS, "sensor_msgs/msg/JointState", _joints(st, [math.radians(f["angle_cdeg"] / 100.0) for f in fs]))
+    ]
     for i, f in zip(FINGERS, fs):
-        out.append((wrench_topic(i), "geometry_msgs/msg/WrenchStamped",
-                    _wrench(st, "finger%d_pad" % i, f["fc_mN"] / 1000.0)))
+        out.append(
+            (wrench_topic(i), "geometry_msgs/msg/WrenchStamped", _wrench(st, "finger%d_pad" % i, f["fc_mN"] / 1000.0))
+        )
     for i, f in zip(FINGERS, fs):
         g = gauge_pressure_pa(f["press_raw"])
         if g is not None:
-            out.append((pressure_topic(i), "sensor_msgs/msg/FluidPressure",
-                        _pressure(st, "finger%d_chamber" % i, g + ATMOSPHERE_PA)))
-    out.append((TOPIC_VALVES, "std_msgs/msg/Float32MultiArray",
-                {"layout": {"dim": [{"label": "finger", "size": 3, "stride": 3}], "data_offset": 0},
-                 "data": [f["duty_u16"] * 100.0 / 65535 for f in fs]}))
-    out.append((TOPIC_STATE, "softhand.State", {
-        "seq": rec["seq"], "t_ms": rec["t_ms"], "hand_state": rec["hand_state"],
-        "hand_state_name": _name(P.STATE_NAMES, rec["hand_state"]), "fault_code": rec["fault_code"],
-        "fault_name": _name(P.FAULT_NAMES, rec["fault_code"]), "fault_finger": rec["fault_finger"],
-        "preset": rec["preset"], "preset_name": _preset_name(rec["preset"]),
-        "fingers": [{"finger": i, "state": f["state"], "state_name": _name(P.STATE_NAMES, f["state"]),
-                     "status": f["status"], "status_name": _name(P.STATUS_NAMES, f["status"]),
-                     "target_n": f["target_mN"] / 1000.0, "duty_pct": f["duty_u16"] * 100.0 / 65535}
-                    for i, f in zip(FINGERS, fs)]}))
+            out.append(
+                (
+                    pressure_topic(i),
+                    "sensor_msgs/msg/FluidPressure",
+                    _pressure(st, "finger%d_chamber" % i, g + ATMOSPHERE_PA),
+                )
+            )
+    out.append(
+        (
+            TOPIC_VALVES,
+            "std_msgs/msg/Float32MultiArray",
+            {
+                "layout": {"dim": [{"label": "finger", "size": 3, "stride": 3}], "data_offset": 0},
+                "data": [f["duty_u16"] * 100.0 / 65535 for f in fs],
+            },
+        )
+    )
+    out.append(
+        (
+            TOPIC_STATE,
+            "softhand.State",
+            {
+                "seq": rec["seq"],
+                "t_ms": rec["t_ms"],
+                "hand_state": rec["hand_state"],
+                "hand_state_name": _name(P.STATE_NAMES, rec["hand_state"]),
+                "fault_code": rec["fault_code"],
+                "fault_name": _name(P.FAULT_NAMES, rec["fault_code"]),
+                "fault_finger": rec["fault_finger"],
+                "preset": rec["preset"],
+                "preset_name": _preset_name(rec["preset"]),
+                "fingers": [
+                    {
+                        "finger": i,
+                        "state": f["state"],
+                        "state_name": _name(P.STATE_NAMES, f["state"]),
+                        "status": f["status"],
+                        "status_name": _name(P.STATUS_NAMES, f["status"]),
+                        "target_n": f["target_mN"] / 1000.0,
+                        "duty_pct": f["duty_u16"] * 100.0 / 65535,
+                    }
+                    for i, f in zip(FINGERS, fs)
+                ],
+            },
+        )
+    )
     raw = {"host_time_s": host_time_s}
     for k in TELE_HEAD:
         raw[k] = rec[k]
@@ -215,20 +305,32 @@ def truth_messages(sample, stamp_s):
     st = _stamp(stamp_s)
     out = []
     if "angle_deg" in sample:
-        out.append((TRUTH_PREFIX + "/joint_states", "sensor_msgs/msg/JointState",
-                    _joints(st, [math.radians(a) for a in sample["angle_deg"]])))
+        out.append(
+            (
+                TRUTH_PREFIX + "/joint_states",
+                "sensor_msgs/msg/JointState",
+                _joints(st, [math.radians(a) for a in sample["angle_deg"]]),
+            )
+        )
     for i, fn in zip(FINGERS, sample.get("force_n") or ()):
-        out.append((wrench_topic(i, TRUTH_PREFIX), "geometry_msgs/msg/WrenchStamped",
-                    _wrench(st, "finger%d_pad" % i, fn)))
+        out.append(
+            (wrench_topic(i, TRUTH_PREFIX), "geometry_msgs/msg/WrenchStamped", _wrench(st, "finger%d_pad" % i, fn))
+        )
     for i, kpa in zip(FINGERS, sample.get("pressure_kpa") or ()):
-        out.append((pressure_topic(i, TRUTH_PREFIX), "sensor_msgs/msg/FluidPressure",
-                    _pressure(st, "finger%d_chamber" % i, kpa * 1000.0 + ATMOSPHERE_PA)))
+        out.append(
+            (
+                pressure_topic(i, TRUTH_PREFIX),
+                "sensor_msgs/msg/FluidPressure",
+                _pressure(st, "finger%d_chamber" % i, kpa * 1000.0 + ATMOSPHERE_PA),
+            )
+        )
     world = {k: sample[k] for k in ("t", "object", "lift_m", "rotation_deg", "duty_u16", "led") if k in sample}
     out.append((TRUTH_PREFIX + "/world", "softhand.SimWorld", world))
     return out
 
 
 # ---- channel registry over a sink (MCAP file or live server) ---------------------------------------------
+
 
 class Channels:
     """Encodes messages and registers each topic once on ``sink``.
@@ -248,10 +350,13 @@ class Channels:
         if enc is None:
             if schema in ROS2_MSGDEFS:
                 from mcap_ros2._dynamic import serialize_dynamic
+
                 enc = serialize_dynamic(schema, ROS2_MSGDEFS[schema])[schema]
             else:
+
                 def enc(msg):
                     return json.dumps(msg, sort_keys=True, separators=(",", ":")).encode()
+
             self._encoders[schema] = enc
         return enc
 
@@ -261,8 +366,9 @@ class Channels:
             if schema in ROS2_MSGDEFS:
                 h = self.sink.add_channel(topic, schema, "ros2msg", ROS2_MSGDEFS[schema].encode(), "cdr")
             else:
-                h = self.sink.add_channel(topic, schema, "jsonschema",
-                                          json.dumps(JSON_SCHEMAS[schema], sort_keys=True).encode(), "json")
+                h = self.sink.add_channel(
+                    topic, schema, "jsonschema", json.dumps(JSON_SCHEMAS[schema], sort_keys=True).encode(), "json"
+                )
             self._chan[topic] = h
             self._seq[topic] = 0
         return h
@@ -307,6 +413,7 @@ class _McapSink:
 
 # ---- the recorder --------------------------------------------------------------------------------------
 
+
 class _Out:
     """The stream handed to mcap's Writer: unbuffered writes to the raw file, counting bytes (tell())."""
 
@@ -316,8 +423,9 @@ class _Out:
 
     def write(self, data):
         from softhand.recorder import write_all
+
         data = bytes(data)
-        write_all(self.raw, data)   # OSError: the recorder truncates the file to its last flush
+        write_all(self.raw, data)  # OSError: the recorder truncates the file to its last flush
         self.size += len(data)
         return len(data)
 
@@ -343,6 +451,7 @@ class McapRecorder:
 
     def __init__(self, path, meta=None, flush_s=0.25, opener=None, attachments=None, compression="zstd"):
         from mcap.writer import CompressionType, Writer
+
         self.path = str(path)
         self.flush_s = min(float(flush_s), 0.5)
         self.rows = 0
@@ -351,7 +460,7 @@ class McapRecorder:
         self.closed = False
         self._f = (opener or _open_raw)(self.path)
         self._out = _Out(self._f)
-        self._good = 0                  # file size after the last complete flush
+        self._good = 0  # file size after the last complete flush
         self._last_flush = time.monotonic()
         comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}[compression]
         meta = {k: _meta_str(v) for k, v in dict(meta or {}).items()}
@@ -359,6 +468,7 @@ class McapRecorder:
         meta["atmosphere_Pa"] = str(ATMOSPHERE_PA)
         meta["pressure_note"] = "FluidPressure is gauge (board) + atmosphere_Pa"
         from softhand import __version__
+
         meta["host"] = "softhand " + __version__
         self._guard(self._start, comp, Writer, meta, attachments or {})
 
@@ -382,13 +492,16 @@ class McapRecorder:
             fn(*args)
         except OSError as e:
             from softhand.recorder import RecorderError
+
             self.failed = e
             try:
-                self._f.truncate(self._good)     # drop a half-written chunk: every chunk left is whole
+                self._f.truncate(self._good)  # drop a half-written chunk: every chunk left is whole
             except (OSError, ValueError, AttributeError):
                 pass
-            raise RecorderError("cannot write %s (%s): the file keeps the %d records before it"
-                                % (self.path, e.strerror or e, self.rows_on_disk)) from e
+            raise RecorderError(
+                "cannot write %s (%s): the file keeps the %d records before it"
+                % (self.path, e.strerror or e, self.rows_on_disk)
+            ) from e
 
     def __enter__(self):
         return self
@@ -399,6 +512,7 @@ class McapRecorder:
     def _check(self):
         if self.failed is not None:
             from softhand.recorder import RecorderError
+
             raise RecorderError("recording to %s stopped: %s" % (self.path, self.failed))
 
     def write(self, rec, host_time_s=None):
@@ -469,21 +583,24 @@ class McapRecorder:
                     self.flush()
                     self._guard(self._w.add_metadata, "softhand.end", end)
                     self._guard(self._w.finish)
-                except Exception:      # RecorderError: failed is set, the file keeps rows_on_disk records
+                except Exception:  # RecorderError: failed is set, the file keeps rows_on_disk records
                     pass
                 else:
                     self.rows_on_disk = self.rows
         finally:
             from softhand.recorder import close_file
+
             close_file(self)
 
 
 def _meta_str(v):
     from softhand.recorder import _one_line
+
     return _one_line(v)
 
 
 # ---- reading -------------------------------------------------------------------------------------------
+
 
 def read_mcap(path):
     """Read a recording back, complete or cut short (no summary after kill -9): a streaming read of every
@@ -495,6 +612,7 @@ def read_mcap(path):
     from mcap.exceptions import McapError
     from mcap.stream_reader import StreamReader
     from mcap_ros2.decoder import DecoderFactory
+
     out = {"metadata": {}, "attachments": {}, "messages": {}, "schemas": {}, "complete": False, "error": None}
     schemas, channels, decoders = {}, {}, {}
     factory = DecoderFactory()
@@ -532,6 +650,7 @@ def read_mcap(path):
 
 # ---- conversion ----------------------------------------------------------------------------------------
 
+
 def truth_clock(records, truth, board_offset_ms=None):
     """A function world time (s) -> host time (s) for the simulator's truth samples, or None when the logs
     never show it. The world's clock and the board's ``t_ms`` share a rate (both virtual time) and are
@@ -543,6 +662,7 @@ def truth_clock(records, truth, board_offset_ms=None):
         return None
     if board_offset_ms is None:
         from softhand.truth import clock_offset_ms
+
         board_offset_ms = clock_offset_ms(recs, truth)
         if board_offset_ms is None:
             return None
@@ -567,9 +687,11 @@ def convert_csv(csv_path, mcap_path, truth=None, truth_offset=None, board_offset
     alignment (``board_offset_ms`` passed on to it).
     """
     from softhand.recorder import read_csv
+
     meta, rows, notes = read_csv(csv_path)
     if isinstance(truth, (str, bytes)) or hasattr(truth, "__fspath__"):
         from softhand.truth import load_truth
+
         truth = load_truth(truth)
     summary = {"records": len(rows), "truth_samples": 0, "events": 0, "file": str(mcap_path)}
     end, events = {}, []
@@ -609,14 +731,14 @@ def convert_csv(csv_path, mcap_path, truth=None, truth_offset=None, board_offset
         summary["events"] = len(events)
         if truth:
             if truth_offset is not None:
-                clock = lambda world_s: world_s + truth_offset   # noqa: E731
+                clock = lambda world_s: world_s + truth_offset  # noqa: E731
                 summary["truth_alignment"] = "given offset"
             else:
                 clock = truth_clock(rows, truth, board_offset_ms)
                 summary["truth_alignment"] = "first valve opening"
             if clock is None:
                 t0 = rows[0]["host_time_s"] if rows else time.time()
-                clock = lambda world_s: t0 + world_s - truth[0]["t"]   # noqa: E731
+                clock = lambda world_s: t0 + world_s - truth[0]["t"]  # noqa: E731
                 summary["truth_alignment"] = "first sample (no valve opening in both logs)"
             for sample in truth:
                 rec.truth(sample, clock(sample["t"]))
@@ -632,6 +754,7 @@ def board_attachments(b, timeout=5.0):
     profile), ``calibration.json`` (``calib show``) and ``params.json`` (gains, thresholds: ``params``).
     What the board refuses or does not answer is left out (the recording must start anyway)."""
     from softhand import link
+
     out = {}
     if b.info:
         out["hello.json"] = b.info

@@ -5,6 +5,7 @@
 run_monitor records every record (CSV or MCAP recorder, softhand.recording) without loss until a duration,
 Ctrl-C, a port or disk error; it returns (reason, exit code as softhand.exitcodes).
 """
+
 import time
 
 from softhand import link
@@ -19,14 +20,25 @@ def format_record(rec):
     if rec.get("fault_code"):
         parts.append("FAULT %s f%s" % (fault_name(rec["fault_code"]), rec.get("fault_finger")))
     for i, fd in enumerate(_finger_list(rec), 1):
-        parts.append("| f%d %6.1fdeg Fm%5.2f Fi%5.2f Fc%5.2f duty%5.1f%% %s/%s" % (
-            i, fd["angle_cdeg"] / 100.0, fd["fm_mN"] / 1000.0, fd["fi_mN"] / 1000.0, fd["fc_mN"] / 1000.0,
-            fd["duty_u16"] * 100.0 / 65535, state_name(fd["state"]), status_name(fd["status"])))
+        parts.append(
+            "| f%d %6.1fdeg Fm%5.2f Fi%5.2f Fc%5.2f duty%5.1f%% %s/%s"
+            % (
+                i,
+                fd["angle_cdeg"] / 100.0,
+                fd["fm_mN"] / 1000.0,
+                fd["fi_mN"] / 1000.0,
+                fd["fc_mN"] / 1000.0,
+                fd["duty_u16"] * 100.0 / 65535,
+                state_name(fd["state"]),
+                status_name(fd["status"]),
+            )
+        )
     return " ".join(parts)
 
 
-def run_monitor(b, duration=None, rate_hz=100, recorder=None, show=None, show_every_s=0.25, idle_timeout=3.0,
-                watch=None):
+def run_monitor(
+    b, duration=None, rate_hz=100, recorder=None, show=None, show_every_s=0.25, idle_timeout=3.0, watch=None
+):
     """Stream telemetry from ``b`` until ``duration`` s (None: until Ctrl-C), recording every record.
 
     ``show(text)`` gets a readable line at most every ``show_every_s``; ``watch(kind, item)`` gets every
@@ -35,6 +47,7 @@ def run_monitor(b, duration=None, rate_hz=100, recorder=None, show=None, show_ev
     event or seq restart) is noted in the recording and telemetry re-enabled; it makes the exit code 1.
     """
     from softhand.recorder import RecorderError
+
     b.drain()
     b.reset_stats()
     b.telemetry(rate_hz)
@@ -72,7 +85,7 @@ def run_monitor(b, duration=None, rate_hz=100, recorder=None, show=None, show_ev
                     if show and now - last_show >= show_every_s:
                         last_show = now
                         show(format_record(item))
-                break            # duration reached
+                break  # duration reached
             except link.NotRunning:
                 raise
             except link.BoardTimeout as e:
@@ -115,7 +128,10 @@ def run_monitor(b, duration=None, rate_hz=100, recorder=None, show=None, show_ev
 def recording_meta(b, st=None):
     hello = b.info or {}
     cal = calibration_info(b, hello, st or {})
-    return {"board": hello.get("board", "unknown"), "firmware": hello.get("fw", "unknown"),
-            "protocol": hello.get("proto", "unknown"),
-            "calibration": cal["checksum"] if cal["valid"] else "none (%s)" % (cal["reason"] or "not valid"),
-            "port": b.port}
+    return {
+        "board": hello.get("board", "unknown"),
+        "firmware": hello.get("fw", "unknown"),
+        "protocol": hello.get("proto", "unknown"),
+        "calibration": cal["checksum"] if cal["valid"] else "none (%s)" % (cal["reason"] or "not valid"),
+        "port": b.port,
+    }

@@ -8,6 +8,7 @@
 
 matplotlib's Agg backend only (no display needed); figures are closed after saving.
 """
+
 import os
 
 import matplotlib
@@ -60,22 +61,39 @@ def plot_fits(fits, data, path, max_curves=6):
     for ax, k in zip(axes[0], keys):
         f = fits[k]
         a, y = data[k]
-        step = max(1, a.size // 4000)      # keep the PNG light for long recordings
+        step = max(1, a.size // 4000)  # keep the PNG light for long recordings
         ax.plot(a[::step], y[::step], ".", ms=2, color="0.6", label="sweep data")
         lo = (f.center_cdeg - f.half_cdeg) / 100.0
         hi = (f.center_cdeg + f.half_cdeg) / 100.0
         g = np.linspace(lo, hi, 400)
         shown = sorted({d for d in range(1, max_curves + 1)} | {f.degree, f.bic_degree})
-        palette = ["tab:blue", "tab:orange", "tab:green", "tab:purple", "tab:brown", "tab:pink", "tab:olive",
-                   "tab:cyan", "tab:gray", "navy", "gold"]
+        palette = [
+            "tab:blue",
+            "tab:orange",
+            "tab:green",
+            "tab:purple",
+            "tab:brown",
+            "tab:pink",
+            "tab:olive",
+            "tab:cyan",
+            "tab:gray",
+            "navy",
+            "gold",
+        ]
         for d in shown:
             if d > len(f.candidates):
                 continue
             c = f.candidates[d - 1]
-            style = dict(lw=2.2, color="red") if d == f.degree else dict(
-                lw=1.0, ls="--" if not c.plausible else "-", color=palette[d % len(palette)])
-            label = "degree %d%s%s" % (d, " (chosen)" if d == f.degree else "",
-                                       " (rejected)" if not c.plausible else "")
+            style = (
+                dict(lw=2.2, color="red")
+                if d == f.degree
+                else dict(lw=1.0, ls="--" if not c.plausible else "-", color=palette[d % len(palette)])
+            )
+            label = "degree %d%s%s" % (
+                d,
+                " (chosen)" if d == f.degree else "",
+                " (rejected)" if not c.plausible else "",
+            )
             ax.plot(g, f.predict_n(g, degree=d), label=label, **style)
         ax.axvspan(f.angle_max_deg, hi, color="orange", alpha=0.08)
         ax.axvspan(lo, f.angle_min_deg, color="orange", alpha=0.08)
@@ -102,8 +120,7 @@ def plot_residuals(fits, data, path):
         ax.axhline(f.threshold_n, color="red", lw=1, label="threshold %.2f N" % f.threshold_n)
         ax.axhline(-f.threshold_n, color="red", lw=1, ls=":")
         ax.axhline(0, color="k", lw=0.5)
-        ax.set_title("finger %s: degree %d, residual %.2f..%.2f N"
-                     % (k, f.degree, f.residual_min_n, f.residual_max_n))
+        ax.set_title("finger %s: degree %d, residual %.2f..%.2f N" % (k, f.degree, f.residual_min_n, f.residual_max_n))
         ax.set_xlabel("bend angle (deg)")
         ax.set_ylabel("F_m - F_i (N)")
         ax.legend(fontsize=7)
@@ -116,6 +133,8 @@ def plot_residuals(fits, data, path):
 def write_fit_plots(fits, data, out_dir):
     """Write bic.png, fits.png and residuals.png into ``out_dir`` (created); return their paths."""
     os.makedirs(out_dir, exist_ok=True)
-    return [plot_bic(fits, os.path.join(out_dir, "bic.png")),
-            plot_fits(fits, data, os.path.join(out_dir, "fits.png")),
-            plot_residuals(fits, data, os.path.join(out_dir, "residuals.png"))]
+    return [
+        plot_bic(fits, os.path.join(out_dir, "bic.png")),
+        plot_fits(fits, data, os.path.join(out_dir, "fits.png")),
+        plot_residuals(fits, data, os.path.join(out_dir, "residuals.png")),
+    ]

@@ -7,6 +7,7 @@ remove NAME``; ``--json`` prints the board's list. The board validates, writes `
 (softhand_shared.presetfile.MAX_TARGET_MN); the button's long press cycles through the built-in presets,
 then the stored ones.
 """
+
 import json
 
 from softhand.commands import EXIT_OK, UsageError, _common, _open, _run, parse_forces_n, say
@@ -16,8 +17,10 @@ from softhand_shared import presetfile, protocol
 def _print(lst):
     for p in lst["presets"]:
         t = "/".join("%g" % (v / 1000.0) for v in p["targets"])
-        say("%s %-16s %s N%s" % ("*" if p["name"] == lst.get("active") else " ", p["name"], t,
-                                 "   (stored)" if p["stored"] else ""))
+        say(
+            "%s %-16s %s N%s"
+            % ("*" if p["name"] == lst.get("active") else " ", p["name"], t, "   (stored)" if p["stored"] else "")
+        )
 
 
 @_run
@@ -48,8 +51,11 @@ def cmd_presets(args):
 
 
 def add_parser(sub):
-    p = sub.add_parser("presets", help="list, add or remove the grasp presets stored on the board",
-                       epilog="exit 0: done; 1: refused by the board; 2: usage; 3: board error")
+    p = sub.add_parser(
+        "presets",
+        help="list, add or remove the grasp presets stored on the board",
+        epilog="exit 0: done; 1: refused by the board; 2: usage; 3: board error",
+    )
     _common(p)
     p.add_argument("action", nargs="?", choices=("list", "add", "remove"), default="list")
     p.add_argument("name", nargs="?", metavar="NAME")

@@ -30,14 +30,15 @@ On a write error (e.g. ``ENOSPC``, disk full) the file is cut back to its last c
 recorder stops (:attr:`failed` holds the OSError) and :attr:`rows_on_disk` tells how many records the
 file keeps; further records raise :class:`RecorderError`.
 """
+
 import datetime
 import errno
 import json
 import time
 
 from softhand_shared.teledecode import TELE_FINGER as FINGER_FIELDS, TELE_HEAD as HAND_FIELDS
-COLUMNS = ("host_time_s",) + HAND_FIELDS + tuple(
-    "f%d_%s" % (i, f) for i in (1, 2, 3) for f in FINGER_FIELDS)
+
+COLUMNS = ("host_time_s",) + HAND_FIELDS + tuple("f%d_%s" % (i, f) for i in (1, 2, 3) for f in FINGER_FIELDS)
 
 
 class RecorderError(Exception):
@@ -73,11 +74,11 @@ class TelemetryRecorder:
     def __init__(self, path, meta=None, flush_s=0.25, opener=None):
         self.path = str(path)
         self.flush_s = min(float(flush_s), 0.5)
-        self.rows = 0              # records accepted
-        self.rows_on_disk = 0      # records handed to the OS (survive a crash of this process)
-        self.failed = None         # the OSError that stopped the recording
+        self.rows = 0  # records accepted
+        self.rows_on_disk = 0  # records handed to the OS (survive a crash of this process)
+        self.failed = None  # the OSError that stopped the recording
         self.closed = False
-        self._pending = []         # (bytes, is_record)
+        self._pending = []  # (bytes, is_record)
         self._last_flush = time.monotonic()
         self._f = (opener or _open_raw)(self.path)
         self._size = 0
@@ -144,8 +145,10 @@ class TelemetryRecorder:
             except OSError as e:
                 self.failed = e
                 self._cut_back()
-                raise RecorderError("cannot write %s (%s): the file keeps the %d records before it"
-                                    % (self.path, e.strerror or e, self.rows_on_disk)) from e
+                raise RecorderError(
+                    "cannot write %s (%s): the file keeps the %d records before it"
+                    % (self.path, e.strerror or e, self.rows_on_disk)
+                ) from e
             self._size += len(data)
             if is_rec:
                 self.rows_on_disk += 1

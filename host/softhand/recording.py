@@ -3,6 +3,7 @@
 
 Its own module so that neither format's module imports the other (mcaplog uses recorder's file helpers).
 """
+
 from softhand import mcaplog
 from softhand.recorder import TelemetryRecorder
 

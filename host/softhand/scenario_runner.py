@@ -13,26 +13,40 @@ on a flash folder and knows nothing of deploy or calibration; this module gives 
 ``run_scenario`` here takes what softhand_sim.scenario.run_scenario takes and passes both; the scenario
 file's format and the result dict are in DESIGN.md "Simulator".
 """
+
 import shutil
 import tempfile
 from pathlib import Path
 
 from softhand_sim import vmproc
-from softhand_sim.scenario import (OBJECT_KINDS, ScenarioError, load_scenario,  # noqa: F401  (the runner's API)
-                                   sweep_scenario, vm_mpy_version)
+from softhand_sim.scenario import (
+    OBJECT_KINDS,  # noqa: F401  (the runner's API)
+    ScenarioError,
+    load_scenario,  # noqa: F401  (the runner's API)
+    sweep_scenario,
+    vm_mpy_version,
+)
 from softhand_sim import scenario as sim_scenario
 
 
 def run_scenario(scenario, flash_dir=None, timeout_s=None, heapsize=None, workdir=None, keep_files=False):
     """softhand_sim.scenario.run_scenario with the host's flash layout and calibrations (see the module)."""
-    return sim_scenario.run_scenario(scenario, flash_dir=flash_dir, timeout_s=timeout_s, heapsize=heapsize,
-                                     workdir=workdir, keep_files=keep_files, build_flash=build_flash,
-                                     calibrate=calibrate_scenario)
+    return sim_scenario.run_scenario(
+        scenario,
+        flash_dir=flash_dir,
+        timeout_s=timeout_s,
+        heapsize=heapsize,
+        workdir=workdir,
+        keep_files=keep_files,
+        build_flash=build_flash,
+        calibrate=calibrate_scenario,
+    )
 
 
 def build_flash(dest, mpy=True, profile=None):
     """A flash folder laid out as ``softhand deploy`` does (softhand.deploy.plan_files); returns its Path."""
     from softhand import deploy
+
     dest = Path(dest)
     dest.mkdir(parents=True, exist_ok=True)
     board_dir, shared_dir = vmproc.REPO_BOARD, vmproc.REPO_SHARED
@@ -59,7 +73,7 @@ def calibrate_scenario(kind, sc, workdir, heapsize=None, timeout_s=300.0):
         return workflow_calibration(sc, workdir, heapsize=heapsize)
     if kind == "auto":
         return auto_calibration(sc, workdir, heapsize=heapsize, timeout_s=timeout_s)
-    raise ScenarioError("unknown calibration %r (a path, an inline dict, \"auto\" or \"workflow\")" % (kind,))
+    raise ScenarioError('unknown calibration %r (a path, an inline dict, "auto" or "workflow")' % (kind,))
 
 
 def workflow_calibration(sc, workdir, heapsize=None, speed=None, cycles=None, progress=None):
@@ -69,18 +83,32 @@ def workflow_calibration(sc, workdir, heapsize=None, speed=None, cycles=None, pr
     virtual seconds per wall second; ``calibration_cycles`` sweep cycles, default 2). Unlike "auto", the
     FSR gain and the flex R0/R90 are then measured on this very hand. Returns (calibration dict, info)."""
     from softhand import workflow
+
     speed = float(speed or sc.get("calibration_speed", 1.0))
     cycles = int(cycles or sc.get("calibration_cycles", workflow.SWEEP_CYCLES))
-    res = workflow.calibrate_virtual_hand(sc["plant_seed"], sc["seed"] + 1000003, workdir, speed=speed,
-                                          cycles=cycles, heapsize=heapsize, profile=sc.get("profile", "pico"),
-                                          progress=progress)
+    res = workflow.calibrate_virtual_hand(
+        sc["plant_seed"],
+        sc["seed"] + 1000003,
+        workdir,
+        speed=speed,
+        cycles=cycles,
+        heapsize=heapsize,
+        profile=sc.get("profile", "pico"),
+        progress=progress,
+    )
     obj = res["calibration"]
     sw = res["sweep"]
-    return obj, {"source": "workflow", "checksum": res["checksum"], "sensors": res["sensors"],
-                 "degrees": {k: v.get("degree") for k, v in res["fit"]["fingers"].items()},
-                 "sweep": {"records": sw["records"], "gaps": sw["gaps"], "crc_errors": sw["crc_errors"]},
-                 "seconds": res["seconds"], "speed": speed, "cycles": cycles,
-                 "fsr_gain": workflow.gain_errors(res, sc["plant_seed"])}
+    return obj, {
+        "source": "workflow",
+        "checksum": res["checksum"],
+        "sensors": res["sensors"],
+        "degrees": {k: v.get("degree") for k, v in res["fit"]["fingers"].items()},
+        "sweep": {"records": sw["records"], "gaps": sw["gaps"], "crc_errors": sw["crc_errors"]},
+        "seconds": res["seconds"],
+        "speed": speed,
+        "cycles": cycles,
+        "fsr_gain": workflow.gain_errors(res, sc["plant_seed"]),
+    }
 
 
 def auto_calibration(sc, workdir, heapsize=None, timeout_s=300.0, cycles=2):
@@ -88,6 +116,7 @@ def auto_calibration(sc, workdir, heapsize=None, timeout_s=300.0, cycles=2):
     sim, write the sweep CSV (softhand.calibrate's format) and fit it with softhand.calibrate.fit_file
     (nominal sensor constants, as an uncalibrated board reports them). Returns (calibration dict, info)."""
     from softhand import calibrate
+
     workdir = Path(workdir)
     workdir.mkdir(parents=True, exist_ok=True)
     swp = sweep_scenario(sc, cycles)
@@ -104,15 +133,32 @@ def auto_calibration(sc, workdir, heapsize=None, timeout_s=300.0, cycles=2):
                 fd = rec["fingers"][f]
                 if fd["state"] != calibrate.STATE_SWEEP:
                     continue
-                out.write("%d,%d,%d,%.2f,%.3f,%d,%d,%d,%d\n" % (
-                    rec["seq"], rec["t_ms"], f + 1, fd["angle_cdeg"] / 100.0, fd["fm_mN"] / 1000.0,
-                    fd["bend_raw"], fd["force_raw"], fd["duty_u16"], fd["press_raw"]))
+                out.write(
+                    "%d,%d,%d,%.2f,%.3f,%d,%d,%d,%d\n"
+                    % (
+                        rec["seq"],
+                        rec["t_ms"],
+                        f + 1,
+                        fd["angle_cdeg"] / 100.0,
+                        fd["fm_mN"] / 1000.0,
+                        fd["bend_raw"],
+                        fd["force_raw"],
+                        fd["duty_u16"],
+                        fd["press_raw"],
+                    )
+                )
                 rows += 1
     if rows < 100:
-        raise ScenarioError("calibration sweep gave only %d samples (telemetry %s, console: %s)"
-                            % (rows, r["telemetry"]["records"], " | ".join(r["console"][-5:])))
+        raise ScenarioError(
+            "calibration sweep gave only %d samples (telemetry %s, console: %s)"
+            % (rows, r["telemetry"]["records"], " | ".join(r["console"][-5:]))
+        )
     summary = calibrate.fit_file(str(csv), out_json=str(workdir / "calib.json"))
     obj = summary["calibration"]
-    return obj, {"source": "auto", "rows": rows, "checksum": obj.get("checksum"),
-                 "degrees": {k: v.get("degree") for k, v in summary["fingers"].items()},
-                 "sweep_speedup": r["timing"]["speedup"]}
+    return obj, {
+        "source": "auto",
+        "rows": rows,
+        "checksum": obj.get("checksum"),
+        "degrees": {k: v.get("degree") for k, v in summary["fingers"].items()},
+        "sweep_speedup": r["timing"]["speedup"],
+    }

@@ -5,6 +5,7 @@
 ``grasp_outcome(status reply)`` / ``wait_outcome(board, timeout)`` decide whether a grasp holds. Used by the
 CLI (softhand.commands), the Python API (softhand.api) and the recorder (softhand.monitor).
 """
+
 import time
 
 from softhand import hints, link
@@ -13,8 +14,21 @@ from softhand_shared import protocol
 # DESIGN.md "Wire protocol" names; protocol.py's tables are used when it has them
 _STATE_NAMES = ("IDLE", "APPROACH", "FORCE", "RELEASE", "FAULT", "SWEEP", "MANUAL")
 _STATUS_NAMES = ("IDLE", "MOVING", "CONTACT", "HOLDING", "NO_OBJECT", "LOST", "FAULT")
-_FAULT_NAMES = ("none", "MAX_DUTY", "INFLATION_TIME", "FORCE_CEILING", "PRESSURE", "ADC_RAIL", "CALIB",
-                "WATCHDOG", "LEAK", "STUCK_VALVE", "SENSOR_STUCK", "NOISE", "OVERRUN")
+_FAULT_NAMES = (
+    "none",
+    "MAX_DUTY",
+    "INFLATION_TIME",
+    "FORCE_CEILING",
+    "PRESSURE",
+    "ADC_RAIL",
+    "CALIB",
+    "WATCHDOG",
+    "LEAK",
+    "STUCK_VALVE",
+    "SENSOR_STUCK",
+    "NOISE",
+    "OVERRUN",
+)
 
 
 def _names(attr, fallback):
@@ -48,19 +62,28 @@ def _calib_info(hello, st):
     c = st.get("calib", hello.get("calib"))
     if isinstance(c, dict):
         valid = c.get("valid", c.get("ok"))
-        return {"valid": bool(valid), "reason": c.get("reason") or c.get("why"),
-                "checksum": c.get("checksum") or c.get("crc")}
+        return {
+            "valid": bool(valid),
+            "reason": c.get("reason") or c.get("why"),
+            "checksum": c.get("checksum") or c.get("crc"),
+        }
     if isinstance(c, bool):
-        out = {"valid": c, "reason": st.get("calib_reason", hello.get("calib_reason")) or None,
-               "checksum": st.get("calib_checksum", hello.get("calib_checksum"))}
+        out = {
+            "valid": c,
+            "reason": st.get("calib_reason", hello.get("calib_reason")) or None,
+            "checksum": st.get("calib_checksum", hello.get("calib_checksum")),
+        }
         src = st.get("calib_source", hello.get("calib_source"))
         if src:
             out["source"] = src
         return out
     if isinstance(c, str):
         ok = c in ("ok", "valid")
-        return {"valid": ok, "reason": None if ok else c,
-                "checksum": st.get("calib_checksum", hello.get("calib_checksum"))}
+        return {
+            "valid": ok,
+            "reason": None if ok else c,
+            "checksum": st.get("calib_checksum", hello.get("calib_checksum")),
+        }
     return {"valid": None, "reason": "the board did not say", "checksum": None}
 
 
@@ -70,14 +93,28 @@ def _fault_info(st):
         return None
     if isinstance(f, dict):
         code = f.get("code")
-        return {"code": code, "name": f.get("name") or fault_name(code), "finger": f.get("finger"),
-                "message": f.get("message") or f.get("msg")}
+        return {
+            "code": code,
+            "name": f.get("name") or fault_name(code),
+            "finger": f.get("finger"),
+            "message": f.get("message") or f.get("msg"),
+        }
     if isinstance(f, int):
-        return {"code": f, "name": fault_name(f), "finger": st.get("fault_finger") or None,
-                "channel": st.get("fault_channel"), "message": None}
+        return {
+            "code": f,
+            "name": fault_name(f),
+            "finger": st.get("fault_finger") or None,
+            "channel": st.get("fault_channel"),
+            "message": None,
+        }
     code = [k for k, v in FAULT_NAMES.items() if v == f]
-    return {"code": code[0] if code else None, "name": str(f), "finger": st.get("fault_finger") or None,
-            "channel": st.get("fault_channel"), "message": None}
+    return {
+        "code": code[0] if code else None,
+        "name": str(f),
+        "finger": st.get("fault_finger") or None,
+        "channel": st.get("fault_channel"),
+        "message": None,
+    }
 
 
 def calibration_info(b, hello, st, timeout=5.0):
@@ -108,17 +145,19 @@ def gather_status(b, timeout=5.0):
         duty = fd.get("duty_u16")
         fc = fd.get("fc_mN", fd.get("contact_mN"))
         stat = fd.get("status")
-        fingers.append({
-            "finger": i + 1,
-            "state": state_name(fd.get("state")) if fd.get("state") is not None else None,
-            "status": status_name(stat) if stat is not None else None,
-            "duty_u16": duty,
-            "duty_pct": None if duty is None else round(duty * 100.0 / 65535, 1),
-            "contact_force_n": None if fc is None else fc / 1000.0,
-            "target_n": None if fd.get("target_mN") is None else fd["target_mN"] / 1000.0,
-            "angle_deg": None if fd.get("angle_cdeg") is None else fd["angle_cdeg"] / 100.0,
-            "stiffness": fd.get("stiffness"),
-        })
+        fingers.append(
+            {
+                "finger": i + 1,
+                "state": state_name(fd.get("state")) if fd.get("state") is not None else None,
+                "status": status_name(stat) if stat is not None else None,
+                "duty_u16": duty,
+                "duty_pct": None if duty is None else round(duty * 100.0 / 65535, 1),
+                "contact_force_n": None if fc is None else fc / 1000.0,
+                "target_n": None if fd.get("target_mN") is None else fd["target_mN"] / 1000.0,
+                "angle_deg": None if fd.get("angle_cdeg") is None else fd["angle_cdeg"] / 100.0,
+                "stiffness": fd.get("stiffness"),
+            }
+        )
     hs = st.get("state", st.get("hand_state"))
     return {
         "port": b.port,
@@ -149,26 +188,38 @@ def format_status(s):
     c = s["calibration"]
     if c["valid"]:
         cal = "valid" + (" (checksum %s)" % c["checksum"] if c.get("checksum") else "")
-        if c.get("reason"):   # a fallback copy: /calib.json itself was refused
+        if c.get("reason"):  # a fallback copy: /calib.json itself was refused
             cal += "; WARNING %s" % c["reason"]
     elif c["valid"] is None:
         cal = "unknown (%s)" % c["reason"]
     else:
         cal = "NOT valid: %s" % (c["reason"] or "no calibration")
     f = s["fault"]
-    fault = "none" if f is None else hints.fault_text(f["name"], f.get("finger"), f.get("channel"),
-                                                       c.get("reason")) + (": " + f["message"] if f.get("message") else "")
-    lines = ["board %s on %s: firmware %s, protocol %s (host %s)" % (
-                 s["board"], s["port"], s["firmware"], s["protocol"], s["host_protocol"]),
-             "state: %s   fault: %s" % (s["state"], fault),
-             "calibration: %s" % cal,
-             "finger  state     object      duty %   contact N   target N"]
+    fault = (
+        "none"
+        if f is None
+        else hints.fault_text(f["name"], f.get("finger"), f.get("channel"), c.get("reason"))
+        + (": " + f["message"] if f.get("message") else "")
+    )
+    lines = [
+        "board %s on %s: firmware %s, protocol %s (host %s)"
+        % (s["board"], s["port"], s["firmware"], s["protocol"], s["host_protocol"]),
+        "state: %s   fault: %s" % (s["state"], fault),
+        "calibration: %s" % cal,
+        "finger  state     object      duty %   contact N   target N",
+    ]
     for fd in s["fingers"]:
-        lines.append("%-7d %-9s %-11s %-8s %-11s %s" % (
-            fd["finger"], fd["state"] or "-", fd["status"] or "-",
-            "-" if fd["duty_pct"] is None else "%.1f" % fd["duty_pct"],
-            "-" if fd["contact_force_n"] is None else "%.3f" % fd["contact_force_n"],
-            "-" if fd["target_n"] is None else "%.3f" % fd["target_n"]))
+        lines.append(
+            "%-7d %-9s %-11s %-8s %-11s %s"
+            % (
+                fd["finger"],
+                fd["state"] or "-",
+                fd["status"] or "-",
+                "-" if fd["duty_pct"] is None else "%.1f" % fd["duty_pct"],
+                "-" if fd["contact_force_n"] is None else "%.3f" % fd["contact_force_n"],
+                "-" if fd["target_n"] is None else "%.3f" % fd["target_n"],
+            )
+        )
     return "\n".join(lines)
 
 
@@ -181,7 +232,7 @@ def _finger_statuses(st):
 
 
 def grasp_outcome(st):
-    """"holding" | "no_object" | "lost" | "fault" | None (still going) from a ``status`` reply.
+    """ "holding" | "no_object" | "lost" | "fault" | None (still going) from a ``status`` reply.
 
     Fingers with a 0 target take no part (the firmware leaves them vented). Holding = every finger
     used is HOLDING; one used finger that closed fully without contact (NO_OBJECT) or lost it fails the grasp.

@@ -3,6 +3,7 @@
 
 Pure functions on files and lists; no simulator import, so recorders and the demo can both use them.
 """
+
 import json
 
 
@@ -17,7 +18,7 @@ def load_truth(path):
             try:
                 out.append(json.loads(line))
             except ValueError:
-                continue     # a line cut by the VM's exit
+                continue  # a line cut by the VM's exit
     return out
 
 

@@ -16,6 +16,7 @@ scenario brings its flash and its calibration.
 ``host`` events reach the firmware's stdin at exactly their virtual time: the world prints
 ``#SIMHOST <id>`` and blocks on an ack FIFO; the runner writes the line to the VM's stdin, then acks.
 """
+
 import json
 import os
 import resource
@@ -29,9 +30,21 @@ from pathlib import Path
 from softhand_sim import vmproc
 
 OBJECT_KINDS = ("none", "rigid", "soft", "plastic_cup", "paper_cup", "egg")
-EVENT_KINDS = ("press_button", "lift", "rotate", "host", "fault", "stall", "place", "remove", "jig", "load",
-               "power_cut", "log")
-FINAL_STATUS_S = 0.3          # the runner's closing `status` is sent this long before the end
+EVENT_KINDS = (
+    "press_button",
+    "lift",
+    "rotate",
+    "host",
+    "fault",
+    "stall",
+    "place",
+    "remove",
+    "jig",
+    "load",
+    "power_cut",
+    "log",
+)
+FINAL_STATUS_S = 0.3  # the runner's closing `status` is sent this long before the end
 DEFAULT_TIMEOUT_S = 600.0
 
 
@@ -101,8 +114,12 @@ def vm_mpy_version():
     """The .mpy format version of the simulator's MicroPython VM (what a flash for it is compiled to)."""
     global _MPY
     if _MPY is None:
-        p = subprocess.run([vmproc.micropython_path(), "-c", "import sys; print(sys.implementation._mpy)"],
-                           capture_output=True, text=True, timeout=30)
+        p = subprocess.run(
+            [vmproc.micropython_path(), "-c", "import sys; print(sys.implementation._mpy)"],
+            capture_output=True,
+            text=True,
+            timeout=30,
+        )
         _MPY = int(p.stdout.strip())
     return _MPY
 
@@ -114,8 +131,8 @@ class _Run:
     def __init__(self, host_lines, keep_telemetry):
         self.host_lines = host_lines
         self.keep_tele = keep_telemetry
-        self.host = []               # [{"id", "line", "reply"}]
-        self.pending = []            # host entries waiting for their OK/ERR
+        self.host = []  # [{"id", "line", "reply"}]
+        self.pending = []  # host entries waiting for their OK/ERR
         self.events = []
         self.faults = []
         self.console = []
@@ -128,6 +145,7 @@ class _Run:
 
     def reader(self, proc, ack_fd):
         from softhand_shared import teledecode
+
         for raw in iter(proc.stdout.readline, b""):
             line = raw.decode("utf-8", "replace").rstrip("\r\n")
             if line.startswith("#SIMHOST "):
@@ -189,12 +207,25 @@ def _parse_reply(line):
             data = body
         return {"ok": True, "cmd": parts[1] if len(parts) > 1 else "", "data": data, "line": line}
     err = line.split(" ", 3)
-    return {"ok": False, "cmd": err[1] if len(err) > 1 else "?", "code": err[2] if len(err) > 2 else "",
-            "message": err[3] if len(err) > 3 else "", "line": line}
+    return {
+        "ok": False,
+        "cmd": err[1] if len(err) > 1 else "?",
+        "code": err[2] if len(err) > 2 else "",
+        "message": err[3] if len(err) > 3 else "",
+        "line": line,
+    }
 
 
-def run_scenario(scenario, flash_dir=None, timeout_s=None, heapsize=None, workdir=None, keep_files=False,
-                 build_flash=None, calibrate=None):
+def run_scenario(
+    scenario,
+    flash_dir=None,
+    timeout_s=None,
+    heapsize=None,
+    workdir=None,
+    keep_files=False,
+    build_flash=None,
+    calibrate=None,
+):
     """Run a scenario headless in virtual time; returns the result dict (DESIGN.md "Simulator").
 
     scenario: dict, JSON path or JSON text. flash_dir: the board's flash folder (used as is, and it keeps
@@ -212,8 +243,10 @@ def run_scenario(scenario, flash_dir=None, timeout_s=None, heapsize=None, workdi
     try:
         if flash_dir is None:
             if build_flash is None:
-                raise ScenarioError("no flash: pass flash_dir, or build_flash (softhand.scenario_runner lays "
-                                    "the firmware out as softhand deploy does)")
+                raise ScenarioError(
+                    "no flash: pass flash_dir, or build_flash (softhand.scenario_runner lays "
+                    "the firmware out as softhand deploy does)"
+                )
             flash = build_flash(tmp / "flash", mpy=sc.get("mpy", True), profile=sc.get("flash_profile"))
         else:
             flash = Path(flash_dir)
@@ -266,14 +299,26 @@ def _execute(sc, flash, tmp, heapsize, timeout_s):
         state.unlink()
     result_path = tmp / "result.json"
     cfg = vmproc.make_config(
-        flash, profile=sc.get("profile", "pico"), plant_seed=sc["plant_seed"], seed=sc["seed"],
-        object=sc["object"], run_main=sc.get("run_main", True), state=state, result=result_path,
-        ack_fifo=ack, truth=truth, events=events, duration_s=total_s, plant=plant,
-        truth_period_ms=int(sc.get("truth_period_ms", 10)), sim_frames=bool(sc.get("sim_frames", False)))
+        flash,
+        profile=sc.get("profile", "pico"),
+        plant_seed=sc["plant_seed"],
+        seed=sc["seed"],
+        object=sc["object"],
+        run_main=sc.get("run_main", True),
+        state=state,
+        result=result_path,
+        ack_fifo=ack,
+        truth=truth,
+        events=events,
+        duration_s=total_s,
+        plant=plant,
+        truth_period_ms=int(sc.get("truth_period_ms", 10)),
+        sim_frames=bool(sc.get("sim_frames", False)),
+    )
     env = vmproc.vm_env()
     cfg["simvm_path"] = vmproc.simvm_path(env)
     run = _Run(lines, bool(sc.get("record_telemetry")))
-    ack_fd = os.open(str(ack), os.O_RDWR)        # O_RDWR never blocks on a FIFO
+    ack_fd = os.open(str(ack), os.O_RDWR)  # O_RDWR never blocks on a FIFO
     deadline = time.monotonic() + timeout_s
     exits = []
     error = None
@@ -287,8 +332,9 @@ def _execute(sc, flash, tmp, heapsize, timeout_s):
             argv = vmproc.vm_argv(cfg_path, interactive=False, heapsize=heapsize or sc.get("heapsize"))
             t0 = time.monotonic()
             ru0 = resource.getrusage(resource.RUSAGE_CHILDREN)
-            proc = subprocess.Popen(argv, env=env, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                                    stderr=subprocess.PIPE, cwd=str(tmp))
+            proc = subprocess.Popen(
+                argv, env=env, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=str(tmp)
+            )
             th = threading.Thread(target=run.reader, args=(proc, ack_fd), daemon=True)
             th.start()
             err_chunks = []
@@ -356,20 +402,29 @@ def _assemble(sc, run, world, exits, error, truth_path, t_vm, cpu_vm=0.0):
     final_status = None
     if final and final[-1]["reply"] and final[-1]["reply"].get("ok"):
         final_status = final[-1]["reply"]["data"]
-    user_host = [h for h in run.host if not (sc.get("final_status", True) and sc.get("run_main", True)
-                                             and h["id"] == max(run.host_lines))]
+    user_host = [
+        h
+        for h in run.host
+        if not (sc.get("final_status", True) and sc.get("run_main", True) and h["id"] == max(run.host_lines))
+    ]
     virtual_s = world.get("virtual_s", 0.0)
     res = {
         "outcome": outcome if not error else (outcome if world else "error"),
         "error": error,
-        "object": {"kind": kind, "state": ostate, "dropped": bool(world.get("dropped")),
-                   "deformed": bool(world.get("deformed")), "released": bool(world.get("released")),
-                   "params": world.get("object")},
+        "object": {
+            "kind": kind,
+            "state": ostate,
+            "dropped": bool(world.get("dropped")),
+            "deformed": bool(world.get("deformed")),
+            "released": bool(world.get("released")),
+            "params": world.get("object"),
+        },
         "max_true_force_n": [round(v, 4) for v in world.get("max_true_force_n", [0.0, 0.0, 0.0])],
         "final_true_force_n": [round(v, 4) for v in world.get("final_true_force_n", [0.0, 0.0, 0.0])],
         "final_angle_deg": [round(v, 2) for v in world.get("final_angle_deg", [0.0, 0.0, 0.0])],
         "final_pressure_kpa": [round(v, 3) for v in world.get("final_pressure_kpa", [0.0, 0.0, 0.0])],
-        "lift_m": world.get("lift_m"), "rotation_deg": world.get("rotation_deg"),
+        "lift_m": world.get("lift_m"),
+        "rotation_deg": world.get("rotation_deg"),
         "board": {"final_status": final_status, "last_telemetry": run.tele_last},
         "faults": run.faults,
         "events": run.events,
@@ -383,10 +438,14 @@ def _assemble(sc, run, world, exits, error, truth_path, t_vm, cpu_vm=0.0):
         "console": run.console[-100:],
         # speed-up over real time: by the VM processes' wall time, and by their CPU time (what an idle
         # machine gives; the wall figure drops when other work shares the 2 cores)
-        "timing": {"virtual_s": round(virtual_s, 4), "vm_wall_s": round(t_vm, 3), "vm_cpu_s": round(cpu_vm, 3),
-                   "speedup": round(virtual_s / t_vm, 2) if t_vm > 0 else None,
-                   "speedup_cpu": round(virtual_s / cpu_vm, 2) if cpu_vm > 0 else None,
-                   "plant_s": round(world.get("sim_s", 0.0), 3)},
+        "timing": {
+            "virtual_s": round(virtual_s, 4),
+            "vm_wall_s": round(t_vm, 3),
+            "vm_cpu_s": round(cpu_vm, 3),
+            "speedup": round(virtual_s / t_vm, 2) if t_vm > 0 else None,
+            "speedup_cpu": round(virtual_s / cpu_vm, 2) if cpu_vm > 0 else None,
+            "plant_s": round(world.get("sim_s", 0.0), 3),
+        },
         "seeds": {"plant_seed": sc["plant_seed"], "seed": sc["seed"]},
     }
     if error and exits and exits[-1]["stderr"]:
@@ -408,11 +467,19 @@ def _install_calibration(sc, flash, tmp, heapsize, deadline, calibrate=None):
         return {"source": "inline", "checksum": cal.get("checksum")}
     if cal in ("workflow", "auto"):
         if calibrate is None:
-            raise ScenarioError("calibration %r is the host's calibration: run the scenario through "
-                                "softhand.scenario_runner.run_scenario" % cal)
-        obj, info = calibrate(cal, sc, tmp / ("wfcal" if cal == "workflow" else "autocal"), heapsize=heapsize,
-                              timeout_s=max(30.0, deadline - time.monotonic()))
+            raise ScenarioError(
+                "calibration %r is the host's calibration: run the scenario through "
+                "softhand.scenario_runner.run_scenario" % cal
+            )
+        obj, info = calibrate(
+            cal,
+            sc,
+            tmp / ("wfcal" if cal == "workflow" else "autocal"),
+            heapsize=heapsize,
+            timeout_s=max(30.0, deadline - time.monotonic()),
+        )
         from softhand_shared import calib as calibmod
+
         (flash / "calib.json").write_text(calibmod.dumps(obj))
         return info
     src = Path(cal)
@@ -424,13 +491,23 @@ def sweep_scenario(sc, cycles=2):
     """The free-space sweep (thesis 4.3: +2 % duty every 200 ms to the top and back) of sc's hand."""
     try:
         from softhand_fw import config as fwc
+
         steps = -(-fwc.SWEEP_MAX_U16 // fwc.RAMP_STEP_U16)
         cyc_s = (2 * (steps + 1) * fwc.RAMP_PERIOD_MS + fwc.SWEEP_REST_MS) / 1000.0
     except (ImportError, AttributeError):
         cyc_s = 20.0
-    return {"plant_seed": sc["plant_seed"], "seed": sc["seed"] + 1000003, "object": {"kind": "none"},
-            "profile": sc.get("profile", "pico"), "plant": sc.get("plant", {}),
-            "lpf_ml": sc.get("lpf_ml", sc.get("plant", {}).get("lpf_ml", 30)),
-            "duration_s": 1.5 + cycles * cyc_s * 1.15 + 2.0, "record_telemetry": True, "final_status": False,
-            "events": [{"t": 0.5, "do": "host", "line": "tele 100"},
-                       {"t": 1.0, "do": "host", "line": "sweep all %d" % cycles}]}
+    return {
+        "plant_seed": sc["plant_seed"],
+        "seed": sc["seed"] + 1000003,
+        "object": {"kind": "none"},
+        "profile": sc.get("profile", "pico"),
+        "plant": sc.get("plant", {}),
+        "lpf_ml": sc.get("lpf_ml", sc.get("plant", {}).get("lpf_ml", 30)),
+        "duration_s": 1.5 + cycles * cyc_s * 1.15 + 2.0,
+        "record_telemetry": True,
+        "final_status": False,
+        "events": [
+            {"t": 0.5, "do": "host", "line": "tele 100"},
+            {"t": 1.0, "do": "host", "line": "sweep all %d" % cycles},
+        ],
+    }

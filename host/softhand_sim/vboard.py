@@ -47,6 +47,7 @@ stdout on a tty), so byte-exact binary output through stdout is not supported, e
 ``mpremote mount``: once the host has sent its ``__mount()`` call, output passes untouched until the VM
 restarts (its binary file protocol would otherwise be corrupted by any 0x0a byte).
 """
+
 import errno
 import fcntl
 import os
@@ -64,31 +65,31 @@ from pathlib import Path
 SOFT_REBOOT = b"MPY: soft reboot\r\n"
 RAW_BANNER = b"raw REPL; CTRL-B to exit\r\n"
 FRIENDLY_MARK = b'Type "help()" for more information.\r\n'
-_FRAME_HEAD = b'  File "'      # a traceback frame line starts so
+_FRAME_HEAD = b'  File "'  # a traceback frame line starts so
 _LONE_LF = re.compile(rb"(?<!\r)\n")
-_MOUNT_CALL = b"__mount()"     # what mpremote execs to start its remote filesystem (mpremote mount)
+_MOUNT_CALL = b"__mount()"  # what mpremote execs to start its remote filesystem (mpremote mount)
 # the unix VM's friendly banner, which a board back in raw REPL after a soft reset does not print
 _BANNER_RE = re.compile(rb"MicroPython [^\r\n]*\r\n" + re.escape(FRIENDLY_MARK) + rb">>> ")
 
-OUT_HIGH_BYTES = 1 << 16       # VM output queued for a connected host before the VM is made to wait
-OUT_STALL_S = 2.0              # a connected host that reads nothing this long: drop instead of waiting
-IN_LIMIT_BYTES = 1 << 16       # host input kept while the VM restarts
-RAW_RESTART_TIMEOUT_S = 15.0   # longest wait for a restarted VM to reach its raw REPL
-EXIT_WAIT_S = 3.0              # longest wait for a VM whose console closed to exit
-CTRL_C_HOLD_S = 10.0           # longest a Ctrl-C waits for a starting VM to install its SIGINT handler
-EOT_HOLD_S = 1.0               # longest trailing 0x04s wait to see whether the VM exits (hard reset)
-SOFT_RESET_DEADLINE_S = 5.0    # a VM that has not exited this long after a soft reset request is killed
-CTRL_C_GAP_S = 0.25            # least time between two 0x03 sent while code runs (see _in_held)
+OUT_HIGH_BYTES = 1 << 16  # VM output queued for a connected host before the VM is made to wait
+OUT_STALL_S = 2.0  # a connected host that reads nothing this long: drop instead of waiting
+IN_LIMIT_BYTES = 1 << 16  # host input kept while the VM restarts
+RAW_RESTART_TIMEOUT_S = 15.0  # longest wait for a restarted VM to reach its raw REPL
+EXIT_WAIT_S = 3.0  # longest wait for a VM whose console closed to exit
+CTRL_C_HOLD_S = 10.0  # longest a Ctrl-C waits for a starting VM to install its SIGINT handler
+EOT_HOLD_S = 1.0  # longest trailing 0x04s wait to see whether the VM exits (hard reset)
+SOFT_RESET_DEADLINE_S = 5.0  # a VM that has not exited this long after a soft reset request is killed
+CTRL_C_GAP_S = 0.25  # least time between two 0x03 sent while code runs (see _in_held)
 # the console line of a board whose simulated world could not be carried over (DESIGN.md, issue 19)
 LOST_TAIL = b": simulated world starts fresh\r\n"
-SELECT_PERIOD_S = 0.05         # relay loop tick (bounds every wait)
+SELECT_PERIOD_S = 0.05  # relay loop tick (bounds every wait)
 
 # Restart kinds, from the VM's exit status. 0 is what the unix REPL returns on Ctrl-D (soft reset).
 # The VM side (softhand_sim.vmproc) defines the codes for machine.reset / watchdog; read at start.
 KIND_SOFT = "soft"
 KIND_HARD = "hard"
 KIND_WATCHDOG = "watchdog"
-KIND_POWER = "power"       # a scripted power cut: power-up semantics
+KIND_POWER = "power"  # a scripted power cut: power-up semantics
 KIND_CRASH = "crash"
 
 
@@ -114,7 +115,7 @@ def _set_raw(fd, isig=False):
         a = termios.tcgetattr(fd)
         a[3] |= termios.ISIG
         cc = a[6]
-        for name in ("VQUIT", "VSUSP", "VDSUSP"):   # Ctrl-\ and Ctrl-Z are plain bytes on a board
+        for name in ("VQUIT", "VSUSP", "VDSUSP"):  # Ctrl-\ and Ctrl-Z are plain bytes on a board
             idx = getattr(termios, name, None)
             if idx is not None and idx < len(cc):
                 cc[idx] = b"\x00" if isinstance(cc[idx], bytes) else 0
@@ -162,9 +163,23 @@ class VirtualBoard:
     Counters ``boots`` (VM processes started) and ``crashes`` (unexpected VM exits) are public.
     """
 
-    def __init__(self, flash_dir=None, profile="pico", object="none", plant_seed=0, seed=0, link=None,
-                 speed=1.0, control=None, heapsize=None, launcher=None, log=None, extra_config=None,
-                 exit_kinds=None, hide_frames_from=None):
+    def __init__(
+        self,
+        flash_dir=None,
+        profile="pico",
+        object="none",
+        plant_seed=0,
+        seed=0,
+        link=None,
+        speed=1.0,
+        control=None,
+        heapsize=None,
+        launcher=None,
+        log=None,
+        extra_config=None,
+        exit_kinds=None,
+        hide_frames_from=None,
+    ):
         self.flash_dir = Path(flash_dir) if flash_dir is not None else default_flash_dir()
         self.profile = profile
         self.object = object
@@ -178,12 +193,15 @@ class VirtualBoard:
         self._launcher = launcher or self._vmproc_launcher
         self._exit_kinds_override = dict(exit_kinds or {})
         dirs = [str(Path(__file__).resolve().parent / "vm")] + [str(d) for d in (hide_frames_from or ())]
-        self._hide_re = re.compile(rb'  File "(?:' + b"|".join(re.escape(os.fsencode(d)) for d in dirs)
-                                   + rb')/[^"\r\n]*", line \d+, in [^\r\n]*\r?$')
-        self._carry = b""                 # an incomplete output line that may be a traceback frame
-        self._binary_out = False          # "mpremote mount" active: output passes untouched
+        self._hide_re = re.compile(
+            rb'  File "(?:'
+            + b"|".join(re.escape(os.fsencode(d)) for d in dirs)
+            + rb')/[^"\r\n]*", line \d+, in [^\r\n]*\r?$'
+        )
+        self._carry = b""  # an incomplete output line that may be a traceback frame
+        self._binary_out = False  # "mpremote mount" active: output passes untouched
         self._in_tail = b""
-        self._eot = b""                   # trailing 0x04s of the VM's output, held (see _vm_output)
+        self._eot = b""  # trailing 0x04s of the VM's output, held (see _vm_output)
         self._eot_at = 0.0
         self._carry_at = 0.0
         self._log = log if log is not None else sys.stderr
@@ -192,33 +210,33 @@ class VirtualBoard:
         self.crashes = 0
         self._thread = None
         self._stop = threading.Event()
-        self._ma = None                   # pty A master
-        self.host_connected = False       # some program has the port open
+        self._ma = None  # pty A master
+        self.host_connected = False  # some program has the port open
         self._out_progress_at = 0.0
-        self._mb = None                   # pty B master (current VM)
+        self._mb = None  # pty B master (current VM)
         self._proc = None
         self._wake_r, self._wake_w = None, None
-        self._out = bytearray()           # to the host (already fixed up)
-        self._in = bytearray()            # host bytes waiting for the VM
-        self._last_cr = False             # last byte sent to the host was \r (for the \n fix-up)
-        self._mode = "friendly"           # REPL the VM is in, tracked from its output
-        self._tail = b""                  # last VM output bytes, to find markers across reads
-        self._phase = "run"               # "run" | "to_raw" (new VM being put into raw REPL)
-        self._hold = bytearray()          # VM output held during "to_raw"
+        self._out = bytearray()  # to the host (already fixed up)
+        self._in = bytearray()  # host bytes waiting for the VM
+        self._last_cr = False  # last byte sent to the host was \r (for the \n fix-up)
+        self._mode = "friendly"  # REPL the VM is in, tracked from its output
+        self._tail = b""  # last VM output bytes, to find markers across reads
+        self._phase = "run"  # "run" | "to_raw" (new VM being put into raw REPL)
+        self._hold = bytearray()  # VM output held during "to_raw"
         self._phase_deadline = 0.0
-        self._sent_ctrl_a = False         # "to_raw": Ctrl-A already typed into the new VM
+        self._sent_ctrl_a = False  # "to_raw": Ctrl-A already typed into the new VM
         self._crash_times = []
         self._spawned_at = 0.0
-        self._restart_at = None           # monotonic time of a delayed restart (crash back-off)
+        self._restart_at = None  # monotonic time of a delayed restart (crash back-off)
         self._restart_args = None
         # the REPL's input state, followed from the VM's prompts and the host's bytes (_scan_host):
         # _at "friendly" | "raw" while a REPL reads a line (None: code runs or unknown), _empty its line
         self._at = None
         self._empty = False
-        self._reset_req = None            # (deadline, "friendly" | "raw"): host asked for a soft reset
-        self._ctrl_c_at = 0.0             # last 0x03 written while code ran
-        self._console_tty = None          # pty B's slave path, what the VM's fds 0/1 must point to
-        self._fresh_next = False          # the next VM starts a fresh world (default launcher)
+        self._reset_req = None  # (deadline, "friendly" | "raw"): host asked for a soft reset
+        self._ctrl_c_at = 0.0  # last 0x03 written while code ran
+        self._console_tty = None  # pty B's slave path, what the VM's fds 0/1 must point to
+        self._fresh_next = False  # the next VM starts a fresh world (default launcher)
 
     # ----- public ---------------------------------------------------------------------------------
     def start(self):
@@ -227,10 +245,10 @@ class VirtualBoard:
             return self.device
         self.flash_dir.mkdir(parents=True, exist_ok=True)
         self._ma, sa = os.openpty()
-        _set_raw(sa)          # the settings stay with the pty after this fd closes (Linux)
+        _set_raw(sa)  # the settings stay with the pty after this fd closes (Linux)
         _nonblock(self._ma)
         self.device = os.ttyname(sa)
-        os.close(sa)          # no slave open = no host: the master then reports a hang-up
+        os.close(sa)  # no slave open = no host: the master then reports a hang-up
         if self.link:
             try:
                 if self.link.is_symlink() or self.link.exists():
@@ -292,9 +310,17 @@ class VirtualBoard:
     # ----- VM processes ---------------------------------------------------------------------------
     def config(self, run_main):
         """The VM configuration (the keys softhand_sim.vmproc's builder takes)."""
-        cfg = dict(flash_dir=str(self.flash_dir), profile=self.profile, object=self.object,
-                   plant_seed=self.plant_seed, seed=self.seed, speed=self.speed, run_main=bool(run_main),
-                   realtime=True, control=self.control)
+        cfg = dict(
+            flash_dir=str(self.flash_dir),
+            profile=self.profile,
+            object=self.object,
+            plant_seed=self.plant_seed,
+            seed=self.seed,
+            speed=self.speed,
+            run_main=bool(run_main),
+            realtime=True,
+            control=self.control,
+        )
         if self.heapsize:
             cfg["heapsize"] = self.heapsize
         cfg.update(self.extra_config)
@@ -302,6 +328,7 @@ class VirtualBoard:
 
     def _vmproc_launcher(self, run_main, reason):
         from softhand_sim import vmproc
+
         # reason sets the firmware's reset_cause; "power-up"/"crash" start a fresh world, the others
         # resume the plant and virtual clock from the state file the last VM left
         fresh, self._fresh_next = self._fresh_next, False
@@ -309,6 +336,7 @@ class VirtualBoard:
 
     def _state_path(self):
         from softhand_sim import vmproc
+
         return Path(self.extra_config.get("state") or vmproc.state_dir(self.flash_dir) / "state.json")
 
     def _world_saved(self):
@@ -316,6 +344,7 @@ class VirtualBoard:
         if self._launcher != self._vmproc_launcher:
             return True
         import json
+
         try:
             return bool(json.loads(self._state_path().read_text()).get("resume"))
         except (OSError, ValueError, AttributeError):
@@ -352,8 +381,9 @@ class VirtualBoard:
             signal.signal(signal.SIGINT, signal.SIG_IGN)
 
         try:
-            proc = subprocess.Popen(argv, env=env, stdin=sb, stdout=sb, stderr=sb, preexec_fn=pre,
-                                    close_fds=True, cwd=str(self.flash_dir))
+            proc = subprocess.Popen(
+                argv, env=env, stdin=sb, stdout=sb, stderr=sb, preexec_fn=pre, close_fds=True, cwd=str(self.flash_dir)
+            )
         except BaseException:
             os.close(mb)
             raise
@@ -362,7 +392,7 @@ class VirtualBoard:
         _nonblock(mb)
         self._proc, self._mb = proc, mb
         self.boots += 1
-        self._binary_out = False          # a new VM has no remote mount
+        self._binary_out = False  # a new VM has no remote mount
         self._spawned_at = time.monotonic()
         self._tail = b""
         self._at, self._empty, self._reset_req = None, False, None
@@ -412,7 +442,7 @@ class VirtualBoard:
         self._reset_req = None
         self._kill_vm()
         self._flush_carry()
-        if self._phase == "to_raw":      # died before reaching raw REPL: let its output through
+        if self._phase == "to_raw":  # died before reaching raw REPL: let its output through
             self._emit(bytes(self._hold))
             self._hold = bytearray()
             self._phase = "run"
@@ -425,7 +455,7 @@ class VirtualBoard:
             # path): still a soft reset for the host, as on a board, with a fresh world
             kind, was_raw = KIND_SOFT, req[1] == "raw"
         if kind == KIND_SOFT:
-            self._emit(self._eot)   # a board prints the exec's end marks before a soft reboot
+            self._emit(self._eot)  # a board prints the exec's end marks before a soft reboot
         self._eot = b""
         if self._stop.is_set():
             return
@@ -485,7 +515,7 @@ class VirtualBoard:
             self._sent_ctrl_a = False
             self._phase = "run"
         self._eot = b""
-        self._in.clear()                  # typed for the dead VM
+        self._in.clear()  # typed for the dead VM
         self.crashes += 1
         self._say_lost(why)
         if soft:
@@ -505,7 +535,7 @@ class VirtualBoard:
             except FileNotFoundError:
                 return False
             except OSError:
-                return True               # no /proc (or not ours to read): cannot tell
+                return True  # no /proc (or not ours to read): cannot tell
         return True
 
     def _scan_host(self, data, now):
@@ -519,9 +549,8 @@ class VirtualBoard:
             b = data[i]
             if b in (3, 4) and not self._console_ok():
                 raw = self._mode == "raw"
-                self._restart_lost("the VM's console was closed (sys.stdin/sys.stdout)", soft=b == 4,
-                                   raw=raw)
-                rest = data[i + 1:]
+                self._restart_lost("the VM's console was closed (sys.stdin/sys.stdout)", soft=b == 4, raw=raw)
+                rest = data[i + 1 :]
                 # what the host typed after the key goes to the new VM (a Ctrl-C's repeats are spent)
                 self._in += rest.replace(b"\x03", b"") if b == 3 else rest
                 return None
@@ -535,7 +564,7 @@ class VirtualBoard:
                     self._reset_req = (now + SOFT_RESET_DEADLINE_S, at)
                     self._at = None
                 elif at == "raw":
-                    self._at = None       # raw REPL: run the line
+                    self._at = None  # raw REPL: run the line
             elif b == 1:
                 if self._empty or at == "raw":
                     self._at, self._empty = "raw", True
@@ -544,9 +573,9 @@ class VirtualBoard:
                     self._at, self._empty = "friendly", True
             elif b in (10, 13) and at == "friendly":
                 if not self._empty:
-                    self._at = None       # a line to run (or a continuation: unknown until a prompt)
+                    self._at = None  # a line to run (or a continuation: unknown until a prompt)
             elif b == 5:
-                self._at = None           # paste / raw-paste mode: unknown until the next prompt
+                self._at = None  # paste / raw-paste mode: unknown until the next prompt
             else:
                 self._empty = False
         return data
@@ -573,7 +602,7 @@ class VirtualBoard:
             return
         if b"\n" in data and not self._binary_out:
             head = b""
-            if self._last_cr and data[:1] == b"\n":   # "\r" ended the previous chunk
+            if self._last_cr and data[:1] == b"\n":  # "\r" ended the previous chunk
                 head, data = b"\n", data[1:]
             data = head + _LONE_LF.sub(b"\r\n", data)
         self._last_cr = data[-1:] == b"\r"
@@ -593,7 +622,7 @@ class VirtualBoard:
         kept back (``_carry``) until its end arrives or the output goes quiet (flushed by the relay)."""
         buf = self._carry + data if self._carry else data
         self._carry = b""
-        tail = buf[buf.rfind(b"\n") + 1:]
+        tail = buf[buf.rfind(b"\n") + 1 :]
         maybe = tail and (tail.startswith(_FRAME_HEAD) or _FRAME_HEAD.startswith(tail))
         if not maybe and _FRAME_HEAD not in buf:
             return buf
@@ -634,8 +663,8 @@ class VirtualBoard:
         m = _BANNER_RE.search(self._hold)
         if m and not self._sent_ctrl_a:
             # boot.py's output stays; the banner goes; then Ctrl-A as the host would type it.
-            self._emit(bytes(self._hold[:m.start()]))
-            del self._hold[:m.end()]
+            self._emit(bytes(self._hold[: m.start()]))
+            del self._hold[: m.end()]
             self._sent_ctrl_a = True
             self._write_vm(b"\x01")
         if self._sent_ctrl_a:
@@ -656,7 +685,7 @@ class VirtualBoard:
             return False
         try:
             if not termios.tcgetattr(self._mb)[3] & termios.ISIG:
-                return False    # the VM's REPL is reading: 0x03 is a plain character
+                return False  # the VM's REPL is reading: 0x03 is a plain character
         except termios.error:
             return False
         return not _sigint_caught(self._proc.pid)
@@ -747,11 +776,12 @@ class VirtualBoard:
             self._phase = "run"
         if self._reset_req is not None and now > self._reset_req[0] and self._proc is not None:
             raw = self._reset_req[1] == "raw"
-            self._restart_lost("the VM did not finish its soft reset in %.0f s" % SOFT_RESET_DEADLINE_S,
-                               soft=True, raw=raw)
+            self._restart_lost(
+                "the VM did not finish its soft reset in %.0f s" % SOFT_RESET_DEADLINE_S, soft=True, raw=raw
+            )
             return True
         if self._carry and now - self._carry_at > 2 * SELECT_PERIOD_S:
-            self._flush_carry()      # output went quiet in the middle of a line: let it out
+            self._flush_carry()  # output went quiet in the middle of a line: let it out
         if self._eot and now - self._eot_at > EOT_HOLD_S:
             self._emit(self._eot)
             self._eot = b""
@@ -769,7 +799,7 @@ class VirtualBoard:
             self._out.clear()
         elif len(self._out) > OUT_HIGH_BYTES and now - self._out_progress_at > OUT_STALL_S:
             # a host that keeps the port open but does not read: drop the oldest, keep the VM going
-            del self._out[:len(self._out) - OUT_HIGH_BYTES]
+            del self._out[: len(self._out) - OUT_HIGH_BYTES]
             self._out_progress_at = now
         return connected
 
@@ -782,7 +812,7 @@ class VirtualBoard:
             poll.register(self._ma, select.POLLIN | (select.POLLOUT if self._out else 0))
         if self._mb is not None:
             ev = 0
-            if len(self._out) <= OUT_HIGH_BYTES:      # else back-pressure: the VM waits, as on USB
+            if len(self._out) <= OUT_HIGH_BYTES:  # else back-pressure: the VM waits, as on USB
                 ev |= select.POLLIN
             if self._in and self._phase == "run" and not self._in_held(now):
                 ev |= select.POLLOUT
@@ -836,10 +866,10 @@ class VirtualBoard:
             if _MOUNT_CALL in scan:
                 # mpremote mount: its file protocol runs binary through stdout from now on
                 self._binary_out = True
-            self._in_tail = scan[-len(_MOUNT_CALL):]
+            self._in_tail = scan[-len(_MOUNT_CALL) :]
             self._in += data
             if len(self._in) > IN_LIMIT_BYTES:
-                del self._in[:len(self._in) - IN_LIMIT_BYTES]
+                del self._in[: len(self._in) - IN_LIMIT_BYTES]
         return False
 
     def _send_to_vm(self, now):
@@ -848,10 +878,10 @@ class VirtualBoard:
         i = chunk.find(b"\x03")
         if i >= 0 and self._isig():
             # one Ctrl-C per write, spaced (see _in_held)
-            chunk = chunk[:i + 1] if i == 0 else chunk[:i]
+            chunk = chunk[: i + 1] if i == 0 else chunk[:i]
         try:
             n = os.write(self._mb, chunk)
-            if chunk[n - 1:n] == b"\x03":
+            if chunk[n - 1 : n] == b"\x03":
                 self._ctrl_c_at = now
             del self._in[:n]
         except (BlockingIOError, InterruptedError):

@@ -8,6 +8,7 @@ channel, duration_s), stall (s), place (object) / remove, jig (finger, angle_deg
 The world reads the FIFO every 20 ms of virtual time while the firmware runs (sleeps); in the REPL it
 reads it at the next sleep/ticks call.
 """
+
 import errno
 import json
 import os
@@ -37,6 +38,6 @@ def send_event(fifo_path, event, timeout_s=2.0):
                 raise
             time.sleep(0.02)
     try:
-        os.write(fd, line)      # <= PIPE_BUF: atomic, so the world always reads whole lines
+        os.write(fd, line)  # <= PIPE_BUF: atomic, so the world always reads whole lines
     finally:
         os.close(fd)

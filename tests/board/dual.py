@@ -7,6 +7,7 @@ runs each of them as its own pytest test on CPython (:func:`cpython_params`) and
 process (:func:`run_on_vm`), which must report every check "ok". ``TMP``: a scratch folder a check may
 write (calibration files), set on the module before the checks run, on both sides.
 """
+
 import importlib
 import json
 import sys
@@ -53,8 +54,7 @@ def run_cpython(mod, name, tmp):
 
 def run_on_vm(mod, tmp, heapsize="2m", timeout=240):
     """{check name: "ok" or the exception} of every check of ``mod`` run on the VM in one process."""
-    out = run_vm(_RUNNER % {"mod": mod, "tmp": str(tmp)}, path=[VM_DIR, TESTS], heapsize=heapsize,
-                 timeout=timeout)
+    out = run_vm(_RUNNER % {"mod": mod, "tmp": str(tmp)}, path=[VM_DIR, TESTS], heapsize=heapsize, timeout=timeout)
     line = [ln for ln in out.splitlines() if ln.startswith("DUAL ")][-1]
     return json.loads(line[5:])
 

@@ -3,6 +3,7 @@
 the approach began, so an FSR still reading a load it has just shed is not contact. The same script runs on
 CPython and on the MicroPython VM (integer inputs from an integer PRNG, so both see the same samples) and
 must give the same step numbers, under heap_lock on the VM."""
+
 import json
 import subprocess
 import sys
@@ -12,7 +13,7 @@ import pytest
 
 from vmrun import BOARD, ROOT, SHARED, run_vm
 
-SCRIPT_PATH = Path(__file__).resolve().parent / "vm" / "cases_contact.py"   # the VM script, a real file
+SCRIPT_PATH = Path(__file__).resolve().parent / "vm" / "cases_contact.py"  # the VM script, a real file
 SCRIPT = SCRIPT_PATH.read_text()
 SCRIPT_BANDS = (SCRIPT_PATH.parent / "cases_contact_bands.py").read_text()
 
@@ -23,8 +24,14 @@ def _parse(text):
 
 def _cpython():
     env = {"PYTHONPATH": "%s:%s" % (BOARD, SHARED)}
-    p = subprocess.run([sys.executable, "-c", SCRIPT], capture_output=True, text=True, timeout=60, cwd=ROOT,
-                       env=dict(__import__("os").environ, **env))
+    p = subprocess.run(
+        [sys.executable, "-c", SCRIPT],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        cwd=ROOT,
+        env=dict(__import__("os").environ, **env),
+    )
     assert p.returncode == 0, p.stderr
     return _parse(p.stdout)
 
@@ -37,7 +44,7 @@ def test_contact_base_on_vm_and_cpython():
     assert vm == cp
     # rested: exactly the thesis threshold rule, 3 consecutive samples above it
     k, base = vm["rested"]
-    assert base <= 0 and k == vm["rested_first_over"] + 2, vm     # (a base below 0 is not subtracted)
+    assert base <= 0 and k == vm["rested_first_over"] + 2, vm  # (a base below 0 is not subtracted)
     # a decaying offset above the threshold is never taken for contact
     assert vm["decaying"][0] == -1 and vm["decaying"][1] > 0, vm
     # an object on top of the offset is found, one threshold above the lowest reading so far
@@ -52,8 +59,14 @@ def test_band_thresholds_and_cusum_on_vm_and_cpython():
     """det 1 (issue 14): the angle band picks the threshold; the CUSUM catches a sustained force below it."""
     vm = _parse(run_vm(SCRIPT_BANDS, timeout=60))
     env = {"PYTHONPATH": "%s:%s" % (BOARD, SHARED)}
-    p = subprocess.run([sys.executable, "-c", SCRIPT_BANDS], capture_output=True, text=True, timeout=60, cwd=ROOT,
-                       env=dict(__import__("os").environ, **env))
+    p = subprocess.run(
+        [sys.executable, "-c", SCRIPT_BANDS],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        cwd=ROOT,
+        env=dict(__import__("os").environ, **env),
+    )
     assert p.returncode == 0, p.stderr
     cp = _parse(p.stdout)
     print("\nVM %s\nCPython %s" % (vm, cp))
@@ -63,6 +76,6 @@ def test_band_thresholds_and_cusum_on_vm_and_cpython():
     # 450 mN: above the 200 and 400 mN bands' thresholds at once (3 samples), not the 600 mN band's
     assert vm["step1000"] == [102, 2] and vm["step4500"] == [102, 2], vm
     k, fired = vm["step9000"]
-    assert fired == 3 and 101 <= k <= 104, vm         # the CUSUM, not the 600 mN band: (450 - 100) * 5 ms per step
+    assert fired == 3 and 101 <= k <= 104, vm  # the CUSUM, not the 600 mN band: (450 - 100) * 5 ms per step
     k, fired = vm["cusum"]
-    assert fired == 3 and 100 < k < 200, vm           # 80 mN/step over k: 5000 / (80 * 5) ~ 13 steps
+    assert fired == 3 and 100 < k < 200, vm  # 80 mN/step over k: 5000 / (80 * 5) ~ 13 steps

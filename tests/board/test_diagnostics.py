@@ -4,6 +4,7 @@
 Tests board/softhand_fw/diagnostics.py: the checks of tests/board/vm/check_diagnostics.py, each on CPython, and all of
 them on the real MicroPython VM in one process (dual.py).
 """
+
 import dual
 
 test_cpython, test_vm = dual.tests("check_diagnostics")

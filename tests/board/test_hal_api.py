@@ -5,6 +5,7 @@ On CPython with ``inspect`` (the backends import their port modules only inside 
 import here); on the real MicroPython VM, that hal.backend() picks hal_machine where ``machine``
 imports and hal_circuitpy where it does not (tests/cpfake), and that each has every contract name.
 """
+
 import inspect
 import json
 from pathlib import Path
@@ -18,14 +19,18 @@ CPFAKE = Path(__file__).resolve().parents[1] / "cpfake"
 BACKENDS = (hal_machine, hal_circuitpy)
 # Public names a backend has beyond the contract, each for a reason: CircuitPython's pin lookup (used by
 # boot.py/code.py) and the machine stand-in's parts. A new one must be added here on purpose.
-EXTRAS = {"softhand_fw.hal_machine": set(),
-          "softhand_fw.hal_circuitpy": {"gpio", "Machine", "Timer"}}
+EXTRAS = {"softhand_fw.hal_machine": set(), "softhand_fw.hal_circuitpy": {"gpio", "Machine", "Timer"}}
 
 
 def _own_public(mod):
-    return {n for n, v in vars(mod).items()
-            if not n.startswith("_") and n != "const" and (inspect.isclass(v) or inspect.isfunction(v))
-            and getattr(v, "__module__", None) == mod.__name__}
+    return {
+        n
+        for n, v in vars(mod).items()
+        if not n.startswith("_")
+        and n != "const"
+        and (inspect.isclass(v) or inspect.isfunction(v))
+        and getattr(v, "__module__", None) == mod.__name__
+    }
 
 
 def _params(fn):
@@ -84,8 +89,8 @@ def test_same_signatures(be, name):
         g = _params(getattr(got, m))
         if m == "__init__":
             # the contract's parameters first; after them only defaulted ones (test injection points)
-            assert g[:len(w)] == w, "%s.%s(): %s, contract %s" % (name, m, g, w)
-            assert all(d is not inspect.Parameter.empty for _, d in g[len(w):]), (name, g)
+            assert g[: len(w)] == w, "%s.%s(): %s, contract %s" % (name, m, g, w)
+            assert all(d is not inspect.Parameter.empty for _, d in g[len(w) :]), (name, g)
         else:
             assert g == w, "%s.%s(): %s, contract %s" % (name, m, g, w)
 

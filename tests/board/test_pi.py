@@ -4,6 +4,7 @@
 Tests board/softhand_fw/pi.py: the checks of tests/board/vm/check_pi.py, each on CPython, and all of
 them on the real MicroPython VM in one process (dual.py).
 """
+
 import dual
 
 test_cpython, test_vm = dual.tests("check_pi")

@@ -15,21 +15,22 @@ simulator's ``machine`` side. ``supervisor.ticks_ms()`` is the backend's millise
 ``TICKS_OFFSET_MS``, modulo 2**29 like CircuitPython's, started close to its wrap (as CircuitPython
 itself does, to expose wrap bugs early) so a test of a few seconds crosses it.
 """
+
 import sys
 
 CP_TICKS_PERIOD = 1 << 29
-TICKS_OFFSET_MS = CP_TICKS_PERIOD - 3000   # wraps 3 s after start
+TICKS_OFFSET_MS = CP_TICKS_PERIOD - 3000  # wraps 3 s after start
 
-machine = None      # backend machine API (Pin, ADC, PWM)
-clock = None        # backend clock (ticks_us, ticks_ms, sleep_us)
-flash_dir = None    # host folder mounted as "/" (CIRCUITPY), or None: leave the VFS alone
-readonly = True     # CIRCUITPY read-only to code, CircuitPython's default
-NVM_SIZE = 4096     # RP2040 CircuitPython's nvm size
-console = None      # the usb_cdc.console object (created lazily)
-reset_reason = "POWER_ON"   # microcontroller.cpu.reset_reason's name
-wdt_start = None    # callable(timeout_ms) -> object with feed(): the backend's hardware watchdog, if any
-wdt_stop = None     # callable(): stop it (CircuitPython can; MicroPython's machine.WDT cannot)
-log = []            # (t_ms, what, detail) of noteworthy fake-hardware events (watchdog feeds etc.)
+machine = None  # backend machine API (Pin, ADC, PWM)
+clock = None  # backend clock (ticks_us, ticks_ms, sleep_us)
+flash_dir = None  # host folder mounted as "/" (CIRCUITPY), or None: leave the VFS alone
+readonly = True  # CIRCUITPY read-only to code, CircuitPython's default
+NVM_SIZE = 4096  # RP2040 CircuitPython's nvm size
+console = None  # the usb_cdc.console object (created lazily)
+reset_reason = "POWER_ON"  # microcontroller.cpu.reset_reason's name
+wdt_start = None  # callable(timeout_ms) -> object with feed(): the backend's hardware watchdog, if any
+wdt_stop = None  # callable(): stop it (CircuitPython can; MicroPython's machine.WDT cannot)
+log = []  # (t_ms, what, detail) of noteworthy fake-hardware events (watchdog feeds etc.)
 
 
 def install(machine_obj, clock_obj, flash=None, ro=True):
@@ -44,8 +45,8 @@ def install(machine_obj, clock_obj, flash=None, ro=True):
         readonly = ro
 
 
-vfs = None          # the VFS object mounted as "/" (the simulator swaps it out and back in)
-on_mount = None     # callable(vfs) told about every (re)mount (the simulator's World keeps it)
+vfs = None  # the VFS object mounted as "/" (the simulator swaps it out and back in)
+on_mount = None  # callable(vfs) told about every (re)mount (the simulator's World keeps it)
 
 
 EROFS = 30
@@ -59,6 +60,7 @@ class Drive:
 
     def __init__(self, folder, ro):
         import os
+
         self._v = os.VfsPosix(folder)
         self.ro = ro
         self._cwd = "/"
@@ -112,7 +114,7 @@ class Drive:
     def chdir(self, path):
         p = self._p(path)
         if not self._v.stat(p)[0] & 0x4000:
-            raise OSError(20)   # ENOTDIR
+            raise OSError(20)  # ENOTDIR
         self._cwd = p
 
     def getcwd(self):
@@ -123,6 +125,7 @@ def mount(folder, ro):
     """(Re)mount ``folder`` as "/" (a :class:`Drive`), read-only to code if ``ro``."""
     global readonly, vfs
     import os
+
     try:
         os.umount("/")
     except OSError:

@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: MIT
 """Fake ``analogio``: AnalogIn(pin).value (0..65535) read from the backend's ADC on that pin."""
+
 import _cpworld as W
 
 

@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: MIT
 """Fake CircuitPython ``board`` for a Raspberry Pi Pico: GP0..GP28, A0..A2, LED (pin names of the real one)."""
+
 import microcontroller as _m
 
 for _n in range(29):

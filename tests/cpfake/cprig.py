@@ -16,18 +16,31 @@ Afterwards ``import machine`` fails (this folder's machine.py refuses), so softh
 hal_circuitpy, as on a CircuitPython board. ``CPRig`` steps a controller built there at
 200 Hz exactly like fwplant.Rig does on the ``machine`` backend, so one scenario runs on both.
 """
+
 import sys
 
 import _cpworld as W
 
-FAKES = ("board", "microcontroller", "analogio", "pwmio", "digitalio", "keypad", "supervisor", "storage",
-         "usb_cdc", "watchdog", "time")
+FAKES = (
+    "board",
+    "microcontroller",
+    "analogio",
+    "pwmio",
+    "digitalio",
+    "keypad",
+    "supervisor",
+    "storage",
+    "usb_cdc",
+    "watchdog",
+    "time",
+)
 CP_DIR = "/_cp"
 
 
 def boot(flash_dir, machine_obj, clock_obj, cp_dir, readonly=True):
     """Install the backend, mount the drive, point sys.path at it (see the module docstring)."""
     import os
+
     for name in FAKES:
         __import__(name)
     W.install(machine_obj, clock_obj, flash=flash_dir, ro=readonly)
@@ -45,14 +58,15 @@ class CPRig:
     def __init__(self, profile="pico", calib_path="/calib.json"):
         import microcontroller
         from softhand_fw import app, hal, profiles
-        microcontroller.release_all()   # a new CPRig models a reload: pins free, nvm and drive kept
+
+        microcontroller.release_all()  # a new CPRig models a reload: pins free, nvm and drive kept
         assert hal.circuitpython(), "the CircuitPython backend was not selected"
         self.prof = profiles.PROFILES[profile]
         self.ctl = app.build(self.prof, calib_path=calib_path)
         self.clk = self.ctl.clock
         self.watch = None
         self.last_us = None
-        self.dt_min = 1 << 30    # smallest and largest ticks_diff between two steps (us)
+        self.dt_min = 1 << 30  # smallest and largest ticks_diff between two steps (us)
         self.dt_max = -(1 << 30)
 
     def cmd(self, text):

@@ -11,6 +11,7 @@ Environment: MICROPYPATH = this folder first (its machine.py and time.py shadow 
 the simulator's folder; CPSIM_VM_DIR = the folder the simulator's machine.py/time.py come from;
 CPFAKE_DIR = this folder.
 """
+
 import sys
 
 
@@ -23,12 +24,25 @@ def _main():
         cfg = json.load(f)
     cfg.setdefault("interactive", False)
     import simvm_world
+
     W = simvm_world.setup(cfg)
     import _cpworld
     import cprig
+
     sim_machine, sim_time = _cpworld.use_sim(os.getenv("CPSIM_VM_DIR"))
-    for name in ("array", "binascii", "errno", "hashlib", "math", "micropython", "select", "struct",
-                 "collections", "random", "re"):
+    for name in (
+        "array",
+        "binascii",
+        "errno",
+        "hashlib",
+        "math",
+        "micropython",
+        "select",
+        "struct",
+        "collections",
+        "random",
+        "re",
+    ):
         try:
             __import__(name)
         except ImportError:
@@ -36,7 +50,7 @@ def _main():
     host_vfs = os.VfsPosix("/")
 
     def keep(v):
-        W.flash_vfs = v          # the World swaps the host filesystem in for its cold imports
+        W.flash_vfs = v  # the World swaps the host filesystem in for its cold imports
 
     _cpworld.on_mount = keep
     # microcontroller.watchdog on the World's watchdog (its expiry resets the board: EXIT_WATCHDOG),
@@ -48,9 +62,12 @@ def _main():
         W._due()
 
     _cpworld.wdt_stop = wdt_stop
-    _cpworld.reset_reason = {simvm_world.PWRON_RESET: "POWER_ON", simvm_world.HARD_RESET: "RESET_PIN",
-                             simvm_world.WDT_RESET: "WATCHDOG", simvm_world.SOFT_RESET: "SOFTWARE"
-                             }.get(W.reset_cause, "UNKNOWN")
+    _cpworld.reset_reason = {
+        simvm_world.PWRON_RESET: "POWER_ON",
+        simvm_world.HARD_RESET: "RESET_PIN",
+        simvm_world.WDT_RESET: "WATCHDOG",
+        simvm_world.SOFT_RESET: "SOFTWARE",
+    }.get(W.reset_cause, "UNKNOWN")
     cprig.boot(cfg["flash_dir"], sim_machine, sim_time, os.getenv("CPFAKE_DIR"))
     d = cfg.get("simvm_path") or cfg.get("vm_dir")
     if d:
@@ -81,7 +98,8 @@ def _main():
     W.in_script = True
     run("boot.py")
     import microcontroller
-    microcontroller.release_all()   # CircuitPython resets every pin between boot.py and code.py
+
+    microcontroller.release_all()  # CircuitPython resets every pin between boot.py and code.py
     if cfg.get("run_main", True):
         run("code.py")
     W.in_script = False

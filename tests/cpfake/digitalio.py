@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: MIT
 """Fake ``digitalio``: DigitalInOut on the backend's machine.Pin."""
+
 import _cpworld as W
 
 

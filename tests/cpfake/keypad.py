@@ -6,6 +6,7 @@ each debounced change. Here a scan happens when the queue is asked (``events.get
 least one interval of virtual time has passed since the last scan: the firmware polls every 5 ms, so
 that is every 4th poll, as often as the real scanner.
 """
+
 import _cpworld as W
 
 
@@ -80,7 +81,7 @@ class Keys:
             return
         self.last_ms = now
         self.scans += 1
-        for i in range(len(self.pins)):      # no enumerate(): it allocates, the real scanner is C
+        for i in range(len(self.pins)):  # no enumerate(): it allocates, the real scanner is C
             down = 1 if self.pins[i].value() == self.vwp else 0
             if down != self.state[i]:
                 self.state[i] = down

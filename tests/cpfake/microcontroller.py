@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: MIT
 """Fake CircuitPython ``microcontroller``: pins, delay_us, nvm, watchdog, cpu, reset (see _cpworld)."""
+
 import _cpworld as W
 
 
@@ -27,7 +28,7 @@ class _PinNS:
 
 
 pin = _PinNS()
-for _n in range(49):   # RP2040 has GPIO0..29, ESP32-S3 GPIO0..48
+for _n in range(49):  # RP2040 has GPIO0..29, ESP32-S3 GPIO0..48
     setattr(pin, "GPIO%d" % _n, Pin(_n))
 del _n
 

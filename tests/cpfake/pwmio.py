@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: MIT
 """Fake ``pwmio``: PWMOut(pin, frequency=..., duty_cycle=...) on the backend's PWM (duty 0..65535)."""
+
 import _cpworld as W
 
 

@@ -3,6 +3,7 @@
 
 CircuitPython only allows remount in boot.py; here any time (tests call it where boot.py would).
 """
+
 import _cpworld as W
 
 

@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: MIT
 """Fake ``supervisor``: ticks_ms() wrapping at 2**29 (started near the wrap), runtime, reload."""
+
 import _cpworld as W
 
 
@@ -21,6 +22,7 @@ class _Runtime:
     @property
     def serial_bytes_available(self):
         import usb_cdc
+
         return usb_cdc.console.in_waiting
 
 

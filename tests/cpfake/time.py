@@ -4,6 +4,7 @@
 Deliberately no ticks_us/ticks_ms/sleep_us: CircuitPython's time has none, so firmware that used them
 would fail here as on a real board.
 """
+
 import _cpworld as W
 
 _ns_base = 0

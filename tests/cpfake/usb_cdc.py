@@ -4,12 +4,14 @@
 in_waiting / readinto / write / connected / timeout / write_timeout like CircuitPython's. ``data`` is
 None (boot.py did not enable the second port).
 """
+
 import sys
 
 
 class Serial:
     def __init__(self, inp=None, out=None):
         import select
+
         self.inp = inp if inp is not None else sys.stdin
         self.out = out if out is not None else sys.stdout
         self.inb = getattr(self.inp, "buffer", self.inp)

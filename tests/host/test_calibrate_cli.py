@@ -2,6 +2,7 @@
 """`softhand calibrate fit|predict|flash` through softhand.cli.main, on files; predict vs the board's evaluator
 on the real MicroPython VM. Budget: ~10 s (one VM run).
 """
+
 import json
 import zlib
 
@@ -17,8 +18,14 @@ from vmrun import run_vm
 FINGER_CURVES = {1: bump_curve, 2: CURVES["saturating"][0], 3: CURVES["exponential"][0]}
 
 
-def write_sweep(path, curves=FINGER_CURVES, seed=0, header=("# softhand calibration sweep", "# board: synthetic"),
-                raw_from=None, angle_col_garbage=False):
+def write_sweep(
+    path,
+    curves=FINGER_CURVES,
+    seed=0,
+    header=("# softhand calibration sweep", "# board: synthetic"),
+    raw_from=None,
+    angle_col_garbage=False,
+):
     """A sweep CSV like `calibrate record` writes. With raw_from=<calibration>, the raw columns are the ADC
     counts that calibration's divider/flex/FSR would read (inverse of softhand_shared.sensors)."""
     a = sweep_angles()
@@ -67,8 +74,9 @@ def fitted(tmp_path_factory):
 def test_fit_cli_json_summary_and_output(tmp_path, capsys):
     csv = write_sweep(tmp_path / "s.csv", seed=1)
     out = tmp_path / "calib.json"
-    code, stdout, err = run_cli(capsys, "calibrate", "fit", str(csv), "-o", str(out), "--json",
-                                "--plot", str(tmp_path / "png"))
+    code, stdout, err = run_cli(
+        capsys, "calibrate", "fit", str(csv), "-o", str(out), "--json", "--plot", str(tmp_path / "png")
+    )
     assert code == 0, err
     s = json.loads(stdout)
     assert sorted(s["fingers"]) == ["1", "2", "3"]
@@ -108,14 +116,18 @@ def test_fit_keeps_other_fingers_and_base_from_csv_header(tmp_path):
     body["fingers"] = json.loads(json.dumps(base["fingers"]))
     body["fingers"][1]["bend"] = {"r0_ohm": 25000, "r90_ohm": 81000}
     base = calibmod.seal(body)
-    hdr = ("# softhand calibration sweep", "# board: lab-hand-7", "# calibration: " + base["checksum"],
-           "# calibration_json: " + calibmod.canonical(base))
+    hdr = (
+        "# softhand calibration sweep",
+        "# board: lab-hand-7",
+        "# calibration: " + base["checksum"],
+        "# calibration_json: " + calibmod.canonical(base),
+    )
     csv = write_sweep(tmp_path / "s.csv", curves={2: CURVES["cubic"][0]}, header=hdr)
     s = calibrate.fit_file(str(csv), out_json=str(tmp_path / "c.json"))
     assert list(s["fingers"]) == ["2"] and s["base"].startswith("calibration recorded")
     obj = calibrate.load_calibration(str(tmp_path / "c.json"))
     assert obj["fingers"][1]["bend"] == {"r0_ohm": 25000, "r90_ohm": 81000}
-    assert obj["fingers"][0]["internal"] == base["fingers"][0]["internal"]      # untouched
+    assert obj["fingers"][0]["internal"] == base["fingers"][0]["internal"]  # untouched
     assert obj["fingers"][2]["internal"] == base["fingers"][2]["internal"]
     assert obj["fingers"][1]["internal"] != base["fingers"][1]["internal"]
 
@@ -145,8 +157,12 @@ def test_fit_with_the_sensors_the_board_recorded_with_uses_its_filtered_columns(
     recomputation from single raw counts. Shown with raw columns of a different curve: the fit follows the
     CSV's columns; with other sensor values given, it follows the raw counts."""
     cal = calibmod.example_calibration()
-    hdr = ("# softhand calibration sweep", "# board: synthetic", "# calibration: " + cal["checksum"],
-           "# calibration_json: " + calibmod.canonical(cal))
+    hdr = (
+        "# softhand calibration sweep",
+        "# board: synthetic",
+        "# calibration: " + cal["checksum"],
+        "# calibration_json: " + calibmod.canonical(cal),
+    )
     cols = {1: lambda a: 0.6 + 0.015 * a}
     raw = {1: lambda a: 0.2 + 0.030 * a}
     c1 = write_sweep(tmp_path / "cols.csv", curves=cols, header=hdr)
@@ -169,7 +185,7 @@ def test_fit_with_the_sensors_the_board_recorded_with_uses_its_filtered_columns(
     pred = np.array(calibrate.predict(calibrate.load_calibration(str(tmp_path / "a.json")), list(g))["1"])
     assert np.abs(pred - cols[1](g)).max() < NOISE_N
     other = json.loads(json.dumps(cal))
-    other["fingers"][1]["bend"] = {"r0_ohm": 26000, "r90_ohm": 74000}        # finger 2 differs
+    other["fingers"][1]["bend"] = {"r0_ohm": 26000, "r90_ohm": 74000}  # finger 2 differs
     other = calibmod.seal({k: v for k, v in other.items() if k != "checksum"})
     (tmp_path / "other.json").write_text(calibmod.dumps(other))
     calibrate.fit_file(str(csv), sensors_calib=str(tmp_path / "other.json"), out_json=str(tmp_path / "b.json"))
@@ -200,7 +216,7 @@ def test_fit_rejects_bad_csv_and_writes_nothing(tmp_path, capsys, case):
     assert code == 1
     assert msg in err and "error" in err
     assert not out.exists() and not (tmp_path / "png").exists()
-    assert sorted(x.name for x in tmp_path.iterdir()) == ["bad.csv"]     # no temp files left either
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["bad.csv"]  # no temp files left either
 
 
 def test_fit_missing_file(tmp_path, capsys):
@@ -217,8 +233,10 @@ def test_predict_cli_matches_board_evaluator_in_process(fitted, capsys):
     assert sorted(res) == ["1", "2", "3"]
     for fo in obj["fingers"]:
         it = fo["internal"]
-        want = [fixedpoint.eval_poly_mN(it["coef_q6"], it["degree"], a, it["center_cdeg"], it["half_cdeg"]) / 1000.0
-                for a in (0, 4550, 9000, 12000, -3000, 20000)]
+        want = [
+            fixedpoint.eval_poly_mN(it["coef_q6"], it["degree"], a, it["center_cdeg"], it["half_cdeg"]) / 1000.0
+            for a in (0, 4550, 9000, 12000, -3000, 20000)
+        ]
         assert res[str(fo["finger"])] == want
     # and near the generating curves (the whole point of the calibration)
     assert abs(res["2"][2] - CURVES["saturating"][0](90.0)) < NOISE_N
@@ -237,12 +255,14 @@ def test_predict_agrees_with_the_board_evaluator_on_the_vm(fitted, capsys):
         "for fo in obj['fingers']:\n"
         "    it = fo['internal']\n"
         "    print(fo['finger'], ','.join(str(fp.eval_poly_mN(it['coef_q6'], it['degree'], a, it['center_cdeg'],"
-        " it['half_cdeg'])) for a in %r))\n" % (str(out), angles))
+        " it['half_cdeg'])) for a in %r))\n" % (str(out), angles)
+    )
     vm = run_vm(code, timeout=60).strip().splitlines()
     assert vm[0] == "why None"
     # "--angles=" form: the list starts with a negative angle, which argparse would take for an option
-    code, stdout, err = run_cli(capsys, "calibrate", "predict", str(out), "--json",
-                                "--angles=" + ",".join("%g" % (a / 100.0) for a in angles))
+    code, stdout, err = run_cli(
+        capsys, "calibrate", "predict", str(out), "--json", "--angles=" + ",".join("%g" % (a / 100.0) for a in angles)
+    )
     assert code == 0, err
     host = json.loads(stdout)
     for line in vm[1:]:
@@ -275,8 +295,9 @@ def test_bad_calibration_json_refused_with_reason(tmp_path, capsys, case, step):
     make, msg = BAD_JSON[case]
     p = tmp_path / "c.json"
     p.write_text(make(calibmod.example_calibration()))
-    argv = ["calibrate", step, str(p)] + (["--angles", "10"] if step == "predict" else
-                                          ["--port", str(tmp_path / "no-such-port")])
+    argv = ["calibrate", step, str(p)] + (
+        ["--angles", "10"] if step == "predict" else ["--port", str(tmp_path / "no-such-port")]
+    )
     code, stdout, err = run_cli(capsys, *argv)
     # refused on the host (exit 1, the reason), never reaching for the port (which would be exit 3)
     assert code == 1, err
@@ -300,6 +321,7 @@ class FakeCalibBoard:
 
     def command(self, text, timeout=5.0):
         from softhand.link import BoardError, check_command_text
+
         check_command_text(text)
         self.lines.append(text)
         t = text.split(" ")
@@ -338,6 +360,7 @@ def test_flash_calibration_uploads_in_chunks_and_compares_checksum(fitted):
     with pytest.raises(calibrate.CalibrateError, match="checksum"):
         calibrate.flash_calibration(FakeCalibBoard(corrupt_checksum=True), obj)
     from softhand.link import BoardError
+
     b = FakeCalibBoard(refuse_at=3)
     with pytest.raises(BoardError):
         calibrate.flash_calibration(b, obj)
@@ -359,6 +382,7 @@ def test_fit_reads_a_monitor_recording_of_a_sweep(tmp_path):
     SWEEP samples from it."""
     from softhand import recorder
     from softhand_shared import teledecode
+
     a = sweep_angles(120.0, 2400, 2)
     rng = np.random.default_rng(9)
     curves = {1: CURVES["cubic"][0], 3: CURVES["saturating"][0]}
@@ -366,11 +390,17 @@ def test_fit_reads_a_monitor_recording_of_a_sweep(tmp_path):
     for i, ai in enumerate(a):
         fingers = []
         for k in (1, 2, 3):
-            sweeping = k in curves and i >= 100              # the first second: not yet sweeping
+            sweeping = k in curves and i >= 100  # the first second: not yet sweeping
             fm = int(round(1000 * (curves[k](ai) + rng.normal(0, NOISE_N)))) if k in curves else 0
             fd = dict.fromkeys(teledecode.TELE_FINGER, 0)
-            fd.update({"state": 5 if sweeping else 0, "angle_cdeg": int(round(ai * 100)),
-                       "fm_mN": max(fm, 0) if sweeping else 9999, "press_raw": -1})
+            fd.update(
+                {
+                    "state": 5 if sweeping else 0,
+                    "angle_cdeg": int(round(ai * 100)),
+                    "fm_mN": max(fm, 0) if sweeping else 9999,
+                    "press_raw": -1,
+                }
+            )
             fingers.append(fd)
         rec = dict.fromkeys(teledecode.TELE_HEAD, 0)
         rec.update({"seq": i, "t_ms": 10 * i, "hand_state": 5, "fingers": fingers})
@@ -380,7 +410,7 @@ def test_fit_reads_a_monitor_recording_of_a_sweep(tmp_path):
     p.write_text("\n".join(lines) + "\n")
     s = calibrate.fit_file(str(p), out_json=str(tmp_path / "c.json"))
     assert sorted(s["fingers"]) == ["1", "3"]
-    assert all(s["fingers"][k]["n"] <= a.size - 100 for k in ("1", "3"))   # only the SWEEP rows
+    assert all(s["fingers"][k]["n"] <= a.size - 100 for k in ("1", "3"))  # only the SWEEP rows
     obj = calibrate.load_calibration(str(tmp_path / "c.json"))
     g = list(np.linspace(0, 120, 25))
     pred = calibrate.predict(obj, g)
@@ -390,8 +420,9 @@ def test_fit_reads_a_monitor_recording_of_a_sweep(tmp_path):
 
 def test_fit_max_degree_limits_the_comparison(tmp_path, capsys):
     csv = write_sweep(tmp_path / "s.csv", curves={2: CURVES["saturating"][0]})
-    code, out, err = run_cli(capsys, "calibrate", "fit", str(csv), "-o", str(tmp_path / "c.json"), "--json",
-                             "--max-degree", "4")
+    code, out, err = run_cli(
+        capsys, "calibrate", "fit", str(csv), "-o", str(tmp_path / "c.json"), "--json", "--max-degree", "4"
+    )
     assert code == 0, err
     f = json.loads(out)["fingers"]["2"]
     assert f["degrees"] == [1, 2, 3, 4] and len(f["bic"]) == 4 and f["degree"] <= 4

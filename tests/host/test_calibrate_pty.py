@@ -4,6 +4,7 @@ against a scripted board that speaks DESIGN.md's wire protocol and sweeps a fing
 known curve. The same commands against the real firmware on the simulated hand are in test_calibrate_sim.py.
 Budget: ~10 s.
 """
+
 import json
 import os
 import select
@@ -24,7 +25,7 @@ pytestmark = pytest.mark.timeout(120)
 def curve_n(finger, a_deg):
     """The scripted hand's internal force (N) at a bend angle: a different rising curve per finger."""
     a = np.asarray(a_deg, dtype=float)
-    return (0.25 * (np.exp(a / 50.0) - 1.0), 3.0 * (1.0 - np.exp(-a / 45.0)), 2.0e-4 * a ** 2)[finger - 1]
+    return (0.25 * (np.exp(a / 50.0) - 1.0), 3.0 * (1.0 - np.exp(-a / 45.0)), 2.0e-4 * a**2)[finger - 1]
 
 
 class SweepBoard:
@@ -43,7 +44,7 @@ class SweepBoard:
         self.stop_flag = False
         self.stored = None
         self.upload = None
-        self.sweeping = None          # (fingers, total records, emitted)
+        self.sweeping = None  # (fingers, total records, emitted)
         self.seq = 0
         self.lines = []
         self.thread = threading.Thread(target=self._run, daemon=True)
@@ -91,16 +92,26 @@ class SweepBoard:
         t = line.split(" ")
         name = t[0]
         if name == "hello":
-            self.out('OK hello {"proto": 1, "fw": "test-1.0", "board": "pty-sweep", "calib": %s}\n'
-                     % ("true" if self.stored else "false"))
+            self.out(
+                'OK hello {"proto": 1, "fw": "test-1.0", "board": "pty-sweep", "calib": %s}\n'
+                % ("true" if self.stored else "false")
+            )
         elif name == "tele":
             self.out('OK tele {"hz": %s}\n' % t[1])
         elif name == "vent":
             self.sweeping = None
             self.out('OK vent {"vented": true}\n')
         elif line == "calib show":
-            self.out("OK calib %s\n" % json.dumps({"valid": self.stored is not None, "reason": None if self.stored
-                                                   else "no /calib.json", "calibration": self.stored}))
+            self.out(
+                "OK calib %s\n"
+                % json.dumps(
+                    {
+                        "valid": self.stored is not None,
+                        "reason": None if self.stored else "no /calib.json",
+                        "calibration": self.stored,
+                    }
+                )
+            )
         elif t[:2] == ["calib", "begin"]:
             self.upload = [int(t[2]), t[3], b""]
             self.out('OK calib {"nbytes": %s}\n' % t[2])
@@ -141,7 +152,7 @@ class SweepBoard:
             if sw is not None:
                 fingers, total, k = sw
                 burst = []
-                for _ in range(20):                  # 20 records per 2 ms: a fast but paced stream
+                for _ in range(20):  # 20 records per 2 ms: a fast but paced stream
                     if k >= total:
                         break
                     phase = (k % self.RECORDS_PER_CYCLE) / self.RECORDS_PER_CYCLE
@@ -170,10 +181,11 @@ def run_cli(capsys, *argv):
 
 def test_record_fit_flash_predict_over_the_serial_path(board, tmp_path, capsys):
     csv = tmp_path / "sweep.csv"
-    code, out, err = run_cli(capsys, "calibrate", "record", "--port", board.path, "--finger", "all",
-                             "--cycles", "2", "-o", str(csv))
+    code, out, err = run_cli(
+        capsys, "calibrate", "record", "--port", board.path, "--finger", "all", "--cycles", "2", "-o", str(csv)
+    )
     assert code == 0, err
-    assert "100 %" in err and "rows" in err                     # the progress bar, on stderr
+    assert "100 %" in err and "rows" in err  # the progress bar, on stderr
     assert "sweep all 2" in board.lines
     text = csv.read_text().splitlines()
     assert text[0] == "# softhand calibration sweep"
@@ -208,8 +220,20 @@ def test_record_fit_flash_predict_over_the_serial_path(board, tmp_path, capsys):
         assert np.abs(np.array(pred[str(f)]) - curve_n(f, [10, 40, 70, 100])).max() < 0.15, f
 
     # a second recording names the calibration now in force and embeds it for `fit` to build on
-    code, out, err = run_cli(capsys, "calibrate", "record", "--port", board.path, "--finger", "2",
-                             "--cycles", "1", "-o", str(tmp_path / "s2.csv"), "--json")
+    code, out, err = run_cli(
+        capsys,
+        "calibrate",
+        "record",
+        "--port",
+        board.path,
+        "--finger",
+        "2",
+        "--cycles",
+        "1",
+        "-o",
+        str(tmp_path / "s2.csv"),
+        "--json",
+    )
     assert code == 0, err
     rec = json.loads(out)
     assert rec["rows"] == {"2": 1200} and rec["gaps"] == 0 and rec["crc_errors"] == 0
@@ -221,13 +245,28 @@ def test_record_fit_flash_predict_over_the_serial_path(board, tmp_path, capsys):
 
 def test_bend_with_multimeter_values_and_flash(board, tmp_path, capsys):
     out_json = tmp_path / "bend.json"
-    code, out, err = run_cli(capsys, "calibrate", "bend", "--port", board.path, "--finger", "2",
-                             "--r0", "28000", "--r90", "75000", "-o", str(out_json), "--flash", "--json")
+    code, out, err = run_cli(
+        capsys,
+        "calibrate",
+        "bend",
+        "--port",
+        board.path,
+        "--finger",
+        "2",
+        "--r0",
+        "28000",
+        "--r90",
+        "75000",
+        "-o",
+        str(out_json),
+        "--flash",
+        "--json",
+    )
     assert code == 0, err
     res = json.loads(out)
     obj = calibrate.load_calibration(str(out_json))
     assert obj["fingers"][1]["bend"] == {"r0_ohm": 28000, "r90_ohm": 75000}
-    assert obj["fingers"][0]["bend"] == {"r0_ohm": 30000, "r90_ohm": 70000}     # nominal, untouched
+    assert obj["fingers"][0]["bend"] == {"r0_ohm": 30000, "r90_ohm": 70000}  # nominal, untouched
     assert res["flashed"] == obj["checksum"] and board.stored == obj
 
 
@@ -251,41 +290,49 @@ def test_flash_refused_by_the_board_is_reported(board, tmp_path, capsys, monkeyp
             board.out('OK calib {"checksum": "0badf00d"}\n')
         else:
             orig(line)
+
     board._handle = lying
     code, out, err = run_cli(capsys, "calibrate", "flash", str(cal), "--port", board.path)
     assert code == 1 and "0badf00d" in err
 
 
 def test_record_on_a_port_that_does_not_exist(tmp_path, capsys):
-    code, out, err = run_cli(capsys, "calibrate", "record", "--port", str(tmp_path / "ttyNONE"), "-o",
-                             str(tmp_path / "x.csv"))
+    code, out, err = run_cli(
+        capsys, "calibrate", "record", "--port", str(tmp_path / "ttyNONE"), "-o", str(tmp_path / "x.csv")
+    )
     assert code == 3 and "cannot open" in err and not (tmp_path / "x.csv").exists()
 
 
 def test_record_interrupted_vents_and_keeps_the_partial_file(board, tmp_path, capsys, monkeypatch):
-    from softhand import calibrate_cli as cal     # the CLI looks progress_bar up in its own module
+    from softhand import calibrate_cli as cal  # the CLI looks progress_bar up in its own module
+
     seen = []
 
     def impatient(stream=None, width=30):
         def show(frac, rows):
             seen.append(rows)
             if rows > 500:
-                raise KeyboardInterrupt        # what Ctrl-C does in the middle of a recording
+                raise KeyboardInterrupt  # what Ctrl-C does in the middle of a recording
+
         return show
+
     monkeypatch.setattr(cal, "progress_bar", impatient)
     out = tmp_path / "s.csv"
     code, _, err = run_cli(capsys, "calibrate", "record", "--port", board.path, "--cycles", "3", "-o", str(out))
     assert code == 130 and "interrupted" in err
-    assert not out.exists()                                  # not a complete sweep: never under the real name
+    assert not out.exists()  # not a complete sweep: never under the real name
     part = (tmp_path / "s.csv.part").read_text().splitlines()
     rows = [l for l in part if l and not l.startswith("#")][1:]
-    assert len(rows) >= 500 and "vent" in board.lines         # the board was told to stop the ramp
+    assert len(rows) >= 500 and "vent" in board.lines  # the board was told to stop the ramp
 
 
-@pytest.mark.parametrize("argv,msg", [
-    (["--cycles", "0"], "--cycles must be 1..100"),
-    (["--finger", "4"], "--finger must be 1, 2, 3 or all"),
-])
+@pytest.mark.parametrize(
+    "argv,msg",
+    [
+        (["--cycles", "0"], "--cycles must be 1..100"),
+        (["--finger", "4"], "--finger must be 1, 2, 3 or all"),
+    ],
+)
 def test_record_bad_arguments_refused_before_the_board(tmp_path, capsys, argv, msg):
     out = tmp_path / "s.csv"
     code, _, err = run_cli(capsys, "calibrate", "record", "--port", str(tmp_path / "nope"), "-o", str(out), *argv)

@@ -7,6 +7,7 @@ Every captured value is checked against the simulated hand's own parameters (sim
 the flex sensor's R0 / R90, the FSR's gain, the internal force g(theta)), which the host never sees.
 Budget: ~40 s (one VM, a one-cycle sweep of all three fingers at real-time speed).
 """
+
 import json
 import math
 import os
@@ -56,8 +57,7 @@ def sim(tmp_path_factory):
     flash.mkdir()
     _install_firmware(flash, d / "mpy")
     ctl = d / "world.fifo"
-    vb = VirtualBoard(flash_dir=flash, object="none", plant_seed=PLANT_SEED, seed=3, control=str(ctl),
-                      heapsize=HEAP)
+    vb = VirtualBoard(flash_dir=flash, object="none", plant_seed=PLANT_SEED, seed=3, control=str(ctl), heapsize=HEAP)
     dev = vb.start()
     try:
         with link.Board.open(dev) as b:
@@ -77,7 +77,8 @@ def true_internal_n(prm, theta_deg):
     """The plant's internal force g(theta) (simvm_plant.Finger.internal_n) times the FSR's part gain."""
     th = np.maximum(np.asarray(theta_deg, dtype=float), 0.0)
     g = prm["internal_g_n"] * (th / 120.0) ** prm["internal_p"] + prm["internal_bump_n"] * np.sin(
-        math.pi * th / prm["internal_bump_w_deg"])
+        math.pi * th / prm["internal_bump_w_deg"]
+    )
     return np.maximum(g, 0.0)
 
 
@@ -86,8 +87,21 @@ def test_full_calibration_on_the_simulated_hand(sim, capsys):
     d, dev, world = sim["dir"], sim["dev"], sim["world"]
 
     # 1. bend: the jig holds each finger flat, then at 90 deg (thesis fig. 3.2's two reference points)
-    code, out, err = run_cli(capsys, "calibrate", "bend", "--port", dev, "--world", world, "--settle", "0.3",
-                             "-o", str(d / "bend.json"), "--flash", "--json")
+    code, out, err = run_cli(
+        capsys,
+        "calibrate",
+        "bend",
+        "--port",
+        dev,
+        "--world",
+        world,
+        "--settle",
+        "0.3",
+        "-o",
+        str(d / "bend.json"),
+        "--flash",
+        "--json",
+    )
     assert code == 0, err
     bend = json.loads(out)
     # the jig's captures (means of 5 `raw` readings) were within 0.15 % of the plant's R0 / R90 in 18 finger
@@ -100,13 +114,13 @@ def test_full_calibration_on_the_simulated_hand(sim, capsys):
         assert got["r90_ohm"] == pytest.approx(r90, rel=BEND_TOL)
         # the check can fail: the nominal constants (bend calibration skipped) would fail it on every finger
         nb = nom_bend[prm["finger"] - 1]
-        assert (abs(nb["r0_ohm"] - prm["r0_ohm"]) > BEND_TOL * prm["r0_ohm"]
-                or abs(nb["r90_ohm"] - r90) > BEND_TOL * r90)
+        assert abs(nb["r0_ohm"] - prm["r0_ohm"]) > BEND_TOL * prm["r0_ohm"] or abs(nb["r90_ohm"] - r90) > BEND_TOL * r90
     assert bend["flashed"] == bend["checksum"]
 
     # 2. force: known loads on each (flat) finger's FSR; the thesis's 108.2 g battery, once and twice
-    code, out, err = run_cli(capsys, "calibrate", "force", "--port", dev, "--world", world,
-                             "-o", str(d / "force.json"), "--flash", "--json")
+    code, out, err = run_cli(
+        capsys, "calibrate", "force", "--port", dev, "--world", world, "-o", str(d / "force.json"), "--flash", "--json"
+    )
     assert code == 0, err
     force = json.loads(out)
     nominal = [f["fsr"]["mN_per_uS_q8"] / 256.0 for f in calibrate.nominal_calibration()["fingers"]]
@@ -120,9 +134,17 @@ def test_full_calibration_on_the_simulated_hand(sim, capsys):
         # within 5.6 % in 18 finger captures on this hand (2.3 % sigma), so 7 % is the slope's ~3 sigma
         err = abs(got["mN_per_uS_q8"] / 256.0 - want_mN_per_uS) / want_mN_per_uS
         # (stderr: this test reads the CLI's JSON from stdout through capsys)
-        print("finger %d: FSR gain %.3f mN/uS, true %.3f (%.1f %% off; nominal %.1f %% off)" % (
-            prm["finger"], got["mN_per_uS_q8"] / 256.0, want_mN_per_uS, 100 * err,
-            100 * abs(nominal[prm["finger"] - 1] - want_mN_per_uS) / want_mN_per_uS), file=sys.stderr)
+        print(
+            "finger %d: FSR gain %.3f mN/uS, true %.3f (%.1f %% off; nominal %.1f %% off)"
+            % (
+                prm["finger"],
+                got["mN_per_uS_q8"] / 256.0,
+                want_mN_per_uS,
+                100 * err,
+                100 * abs(nominal[prm["finger"] - 1] - want_mN_per_uS) / want_mN_per_uS,
+            ),
+            file=sys.stderr,
+        )
         assert err <= FSR_GAIN_TOL, (prm["finger"], err)
         nominal_passes &= abs(nominal[prm["finger"] - 1] - want_mN_per_uS) <= FSR_GAIN_TOL * want_mN_per_uS
         # the unloaded FSR: its leak plus what the jig's bend left in its memory (hysteresis, 3 s): < 50 mN
@@ -131,16 +153,18 @@ def test_full_calibration_on_the_simulated_hand(sim, capsys):
     assert not nominal_passes
     fcal = calibmod.loads((d / "force.json").read_text())[0]
     assert [f["bend"] for f in fcal["fingers"]] == [
-        {"r0_ohm": v["r0_ohm"], "r90_ohm": v["r90_ohm"]} for _, v in sorted(bend["bend"].items())]
+        {"r0_ohm": v["r0_ohm"], "r90_ohm": v["r90_ohm"]} for _, v in sorted(bend["bend"].items())
+    ]
 
     # 3. record the free-space sweep of all fingers
     csv = d / "sweep.csv"
-    code, out, err = run_cli(capsys, "calibrate", "record", "--port", dev, "--finger", "all", "--cycles", "1",
-                             "-o", str(csv), "--json")
+    code, out, err = run_cli(
+        capsys, "calibrate", "record", "--port", dev, "--finger", "all", "--cycles", "1", "-o", str(csv), "--json"
+    )
     assert code == 0, err
     rec = json.loads(out)
     assert rec["gaps"] == 0 and rec["crc_errors"] == 0
-    assert all(n > 300 for n in rec["rows"].values()), rec      # ~10 s of 100 Hz telemetry per finger
+    assert all(n > 300 for n in rec["rows"].values()), rec  # ~10 s of 100 Hz telemetry per finger
     head = [l for l in csv.read_text().splitlines() if l.startswith("#")]
     assert "# calibration: %s" % force["checksum"] in head
 
@@ -172,8 +196,9 @@ def test_full_calibration_on_the_simulated_hand(sim, capsys):
     # 6. predict: the fitted F_i against the plant's true internal force over the swept angles
     top = min(f["angle_max_deg"] for f in fit["fingers"].values())
     angles = [float(a) for a in np.linspace(5.0, top - 5.0, 12)]
-    code, out, err = run_cli(capsys, "calibrate", "predict", str(cal), "--json",
-                             "--angles", ",".join("%.1f" % a for a in angles))
+    code, out, err = run_cli(
+        capsys, "calibrate", "predict", str(cal), "--json", "--angles", ",".join("%.1f" % a for a in angles)
+    )
     assert code == 0, err
     pred = json.loads(out)
     for prm in hand:

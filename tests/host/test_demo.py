@@ -1,6 +1,7 @@
 # SPDX-License-Identifier: MIT
 """The demo: its metrics on synthetic logs with known answers, and a reduced end-to-end run (``--quick``)
 on the virtual board (deploy with mpremote, calibrate, sweep, fit, flash, grasp, lift, rotate, release)."""
+
 import json
 import math
 import subprocess
@@ -15,10 +16,30 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 def _rec(t_ms, statuses, duty=(0, 0, 0)):
-    return {"seq": t_ms // 10, "t_ms": t_ms, "hand_state": 1, "fault_code": 0, "fault_finger": 0, "preset": 0,
-            "fingers": [{"state": 1, "status": st, "angle_cdeg": 0, "fm_mN": 0, "fi_mN": 0, "fc_mN": 0,
-                         "target_mN": 500, "duty_u16": d, "bend_raw": 0, "force_raw": 0, "press_raw": -1}
-                        for st, d in zip(statuses, duty)]}
+    return {
+        "seq": t_ms // 10,
+        "t_ms": t_ms,
+        "hand_state": 1,
+        "fault_code": 0,
+        "fault_finger": 0,
+        "preset": 0,
+        "fingers": [
+            {
+                "state": 1,
+                "status": st,
+                "angle_cdeg": 0,
+                "fm_mN": 0,
+                "fi_mN": 0,
+                "fc_mN": 0,
+                "target_mN": 500,
+                "duty_u16": d,
+                "bend_raw": 0,
+                "force_raw": 0,
+                "press_raw": -1,
+            }
+            for st, d in zip(statuses, duty)
+        ],
+    }
 
 
 def _truth(t, forces, duty=(0, 0, 0), obj="free"):
@@ -28,15 +49,16 @@ def _truth(t, forces, duty=(0, 0, 0), obj="free"):
 def test_clock_offset_and_contact_delay_known_values():
     # the world's clock runs 2500 ms behind the board's; valves open at world t = 1.0 s
     truth = [_truth(1.0 + k * 0.005, [0, 0, 0], duty=(1000, 1000, 1000) if k else (0, 0, 0)) for k in range(400)]
-    for s in truth:                       # true first touch at 2.0 / 2.1 / 2.2 s world time
+    for s in truth:  # true first touch at 2.0 / 2.1 / 2.2 s world time
         s["force_n"] = [0.05 if s["t"] >= 2.0 + 0.1 * i - 1e-9 else 0.0 for i in range(3)]
     recs = [_rec(3500 + k * 10, [1, 1, 1], duty=(1000, 1000, 1000) if k else (0, 0, 0)) for k in range(200)]
-    for r in recs:                        # the board says CONTACT 250 / 300 / 350 ms after the touch
+    for r in recs:  # the board says CONTACT 250 / 300 / 350 ms after the touch
         w = r["t_ms"] - 2500
-        r["fingers"] = [dict(fd, status=2 if w >= 2000 + 100 * i + 250 + 50 * i else 1)
-                        for i, fd in enumerate(r["fingers"])]
+        r["fingers"] = [
+            dict(fd, status=2 if w >= 2000 + 100 * i + 250 + 50 * i else 1) for i, fd in enumerate(r["fingers"])
+        ]
     off = demo.clock_offset_ms(recs, truth)
-    assert abs(off - 2505) <= 10          # first records/samples with duty on: 3510 ms vs 1.005 s
+    assert abs(off - 2505) <= 10  # first records/samples with duty on: 3510 ms vs 1.005 s
     d = demo.contact_delays_ms(recs, truth, 2500)
     assert [round(x) for x in d] == [250, 300, 350]
 
@@ -44,11 +66,11 @@ def test_clock_offset_and_contact_delay_known_values():
 def test_settling_rmse_and_outcome_known_values():
     tgt = (500, 500, 1000)
     truth = []
-    for k in range(1001):                 # 0..5 s at 5 ms
+    for k in range(1001):  # 0..5 s at 5 ms
         t = k * 0.005
-        f1 = 0.5 * (1 - math.exp(-t / 0.2))           # enters 0.5 +- 0.1 at t = 0.2 ln 5 = 0.322 s
-        f2 = 0.5 + (0.3 if t < 1.0 else 0.05)          # leaves the band until 1.0 s
-        f3 = 1.0 + 0.2 * math.sin(2 * math.pi * t)     # never settles in +-0.1
+        f1 = 0.5 * (1 - math.exp(-t / 0.2))  # enters 0.5 +- 0.1 at t = 0.2 ln 5 = 0.322 s
+        f2 = 0.5 + (0.3 if t < 1.0 else 0.05)  # leaves the band until 1.0 s
+        f3 = 1.0 + 0.2 * math.sin(2 * math.pi * t)  # never settles in +-0.1
         truth.append(_truth(t, [f1, f2, f3], obj="held"))
     st = demo.settling_ms(truth, tgt, 0.0, 5.0)
     assert abs(st[0] - 322) < 6 and abs(st[1] - 995) < 6 and st[2] is None
@@ -71,8 +93,12 @@ def test_settling_rmse_and_outcome_known_values():
 def test_quick_demo_end_to_end(tmp_path):
     """`softhand demo --quick --json`: the real pipeline on a virtual board, with a summary that holds up."""
     out = tmp_path / "demo"
-    p = subprocess.run([sys.executable, "-m", "softhand", "demo", "--quick", "--json", "--out", str(out)],
-                       capture_output=True, text=True, timeout=280)
+    p = subprocess.run(
+        [sys.executable, "-m", "softhand", "demo", "--quick", "--json", "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=280,
+    )
     assert p.returncode == 0, p.stderr[-3000:]
     s = json.loads(p.stdout)
     assert s["outcome"] == "held", s
@@ -88,4 +114,4 @@ def test_quick_demo_end_to_end(tmp_path):
         assert Path(f).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert any(f.endswith("grasp.png") for f in s["figures"]) and len(s["figures"]) >= 4
     assert json.loads((out / "summary.json").read_text())["outcome"] == "held"
-    assert "softhand demo summary" not in p.stdout      # --json: only the JSON on stdout
+    assert "softhand demo summary" not in p.stdout  # --json: only the JSON on stdout

@@ -3,6 +3,7 @@
 
 The board is the product's virtual board (softhand_sim.vboard.VirtualBoard on the MicroPython VM).
 """
+
 import json
 import shutil
 import subprocess
@@ -48,7 +49,7 @@ def vboard(tmp_path):
     flash.mkdir()
     b = VirtualBoard(flash, object="none", heapsize=SOURCE_HEAP)
     b.start()
-    check_flash_confined(b.device, flash)      # never deploy into the host's own root
+    check_flash_confined(b.device, flash)  # never deploy into the host's own root
     yield b
     b.stop()
 
@@ -57,7 +58,7 @@ def vboard(tmp_path):
 def vboard_budget(tmp_path):
     flash = tmp_path / "flash"
     flash.mkdir()
-    b = VirtualBoard(flash, object="none")        # the simulator's board-sized heap
+    b = VirtualBoard(flash, object="none")  # the simulator's board-sized heap
     b.start()
     check_flash_confined(b.device, flash)
     yield b
@@ -81,8 +82,9 @@ def test_copy_skip_unchanged_remove_stale_and_twins(vboard, tmp_path):
     assert s2["copied"] == ["/lib/softhand_shared/version.py"]
     assert s2["skipped"] > 10 and s2["removed"] == ["/lib/softhand_fw/obsolete.py"]
     assert not (flash / "lib/softhand_fw/obsolete.py").exists()
-    assert (flash / "lib/softhand_shared/version.py").read_bytes() == \
-        (ROOT / "shared/softhand_shared/version.py").read_bytes()
+    assert (flash / "lib/softhand_shared/version.py").read_bytes() == (
+        ROOT / "shared/softhand_shared/version.py"
+    ).read_bytes()
     s3 = deploy.deploy(vboard.device, reset="none")
     assert s3["copied"] == [] and s3["removed"] == []
 
@@ -90,12 +92,23 @@ def test_copy_skip_unchanged_remove_stale_and_twins(vboard, tmp_path):
     files = _flash_files(flash)
     assert s4["arch"] == "x64" and s4["mpy_version"] == "6.3"
     assert "lib/softhand_fw/hal.mpy" in files and "lib/softhand_fw/hal.py" not in files
-    assert not [f for f in files if f.startswith("lib/") and f.endswith(".py")]   # no .py twins left
+    assert not [f for f in files if f.startswith("lib/") and f.endswith(".py")]  # no .py twins left
     assert "main.py" in files and (flash / "softhand_profile").read_text() == "esp32s3\n"
     # the compiled modules import on the board's VM (right .mpy version and arch)
-    p = subprocess.run([sys.executable, "-m", "mpremote", "connect", vboard.device, "exec",
-                        "import softhand_shared.version as v; print('V', v.FW_VERSION)"],
-                       capture_output=True, text=True, timeout=60)
+    p = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "mpremote",
+            "connect",
+            vboard.device,
+            "exec",
+            "import softhand_shared.version as v; print('V', v.FW_VERSION)",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert "V 0.0.1-old" in p.stdout, p.stdout + p.stderr
 
 
@@ -106,10 +119,10 @@ def test_probe_failure_is_a_clear_error(tmp_path):
 
 
 def test_mpy_options_decode_sys_implementation_mpy():
-    assert deploy.mpy_options(2822) == {"version": "6.3", "march": "x64"}          # this VM
-    assert deploy.mpy_options(6 | 3 << 8 | 4 << 10)["march"] == "armv6m"          # RP2040
-    assert deploy.mpy_options(6 | 3 << 8 | 10 << 10)["march"] == "xtensawin"      # ESP32-S3
-    assert deploy.mpy_options(6 | 1 << 8 | 4 << 10)["bytecode"] == "6.1"          # older board
+    assert deploy.mpy_options(2822) == {"version": "6.3", "march": "x64"}  # this VM
+    assert deploy.mpy_options(6 | 3 << 8 | 4 << 10)["march"] == "armv6m"  # RP2040
+    assert deploy.mpy_options(6 | 3 << 8 | 10 << 10)["march"] == "xtensawin"  # ESP32-S3
+    assert deploy.mpy_options(6 | 1 << 8 | 4 << 10)["bytecode"] == "6.1"  # older board
     with pytest.raises(deploy.DeployError):
         deploy.mpy_options(0)
 
@@ -121,12 +134,20 @@ def test_fresh_board_then_older_board_end_up_running_this_firmware(vboard, tmp_p
     with pytest.raises(link.ProtocolMismatch) as ei:
         deploy.deploy(vboard.device, sources=_old_tree(tmp_path, proto=old_proto))
     assert "version %d" % old_proto in str(ei.value) and "version %d" % protocol.PROTOCOL_VERSION in str(ei.value)
-    p = subprocess.run([sys.executable, "-m", "softhand", "status", "--port", vboard.device],
-                       capture_output=True, text=True, timeout=60)
+    p = subprocess.run(
+        [sys.executable, "-m", "softhand", "status", "--port", vboard.device],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert p.returncode == 3 and "protocol mismatch" in p.stderr
     # ... then the CLI deploys this checkout's: stale module removed, the new version answers hello
-    p = subprocess.run([sys.executable, "-m", "softhand", "deploy", "--port", vboard.device, "--json"],
-                       capture_output=True, text=True, timeout=180)
+    p = subprocess.run(
+        [sys.executable, "-m", "softhand", "deploy", "--port", vboard.device, "--json"],
+        capture_output=True,
+        text=True,
+        timeout=180,
+    )
     assert p.returncode == 0, p.stderr
     s = json.loads(p.stdout)
     assert s["hello"]["fw"] == version.FW_VERSION and s["hello"]["proto"] == protocol.PROTOCOL_VERSION

@@ -2,6 +2,7 @@
 """softhand.fit's FSR history (issue 14): the timed-hold fit recovers gain, creep and hysteresis from data made
 by the simulator's FSR model (datasheet shapes), the sweep correction is the board's own integer code, and the
 per-band thresholds follow the residuals. Budget: a few seconds."""
+
 import math
 import random
 
@@ -14,8 +15,9 @@ from softhand_shared import calib, fsrmodel
 pytestmark = pytest.mark.timeout(60)
 
 
-def _hold(creep, hyst, tau, gain_us_per_n=80.0, noise_n=0.0, seed=1, dt=0.02, w1=1.06, w2=4.24,
-          phases=(1.0, 20.0, 8.0)):
+def _hold(
+    creep, hyst, tau, gain_us_per_n=80.0, noise_n=0.0, seed=1, dt=0.02, w1=1.06, w2=4.24, phases=(1.0, 20.0, 8.0)
+):
     """(t_s, load_n, G_uS) of the capture's history w1 -> w2 -> w1, through the simulator's FSR shape
     (simvm_plant.sense: envelope with memory tau, reading = load + h (env - load), creep 1 + c log10(1 + t))."""
     rng = random.Random(seed)
@@ -45,8 +47,11 @@ def test_noise_free_history_is_recovered():
     assert h["hyst"] == pytest.approx(0.12, abs=0.01)
     assert h["tau_s"] == 3.0
     est = fit.est_section(h)
-    assert est == {"creep_q16": round(h["creep_per_decade"] * 65536), "hyst_q12": round(h["hyst"] * 4096),
-                   "hyst_tau_ms": 3000}
+    assert est == {
+        "creep_q16": round(h["creep_per_decade"] * 65536),
+        "hyst_q12": round(h["hyst"] * 4096),
+        "hyst_tau_ms": 3000,
+    }
 
 
 def test_noisy_history_predicts_the_held_reading():
@@ -78,6 +83,7 @@ def test_correct_fm_is_the_board_code_and_removes_the_history():
     got = fit.correct_fm(t * 1000.0, fm, est)
     # the same integer function by hand
     from array import array
+
     st = array("i", [est["creep_q16"], est["hyst_q12"], est["hyst_tau_ms"]] + [0] * (fsrmodel.N - 3))
     last = None
     for i in range(len(t)):
@@ -85,25 +91,32 @@ def test_correct_fm_is_the_board_code_and_removes_the_history():
         last = t[i] * 1000.0
         assert got[i] * 1000.0 == fsrmodel.fsr_correct(st, int(round(fm[i] * 1000.0)), dt)
     settled = (t > 3.0) & (np.abs(w - 4.24) < 1e-9) | (t > 25.0)
-    assert np.max(np.abs(fm[settled] - w[settled])) > 0.1           # the history is there ...
-    assert np.max(np.abs(got[settled] - w[settled])) < 0.02          # ... and removed
+    assert np.max(np.abs(fm[settled] - w[settled])) > 0.1  # the history is there ...
+    assert np.max(np.abs(got[settled] - w[settled])) < 0.02  # ... and removed
 
 
 def test_band_thresholds_follow_the_residuals():
     rng = np.random.default_rng(3)
     a = np.concatenate([np.linspace(0, 130, 2000), np.linspace(130, 0, 2000)])
-    sigma = np.where(a < 60, 0.03, 0.12)                 # quiet small bends, noisy near closure
+    sigma = np.where(a < 60, 0.03, 0.12)  # quiet small bends, noisy near closure
     y = 1.5 * (a / 120.0) ** 2 + rng.normal(0.0, 1.0, a.size) * sigma
     ff = fit.fit_internal_force(a, y)
     edges, th = fit.band_thresholds(ff, a)
     assert edges == [2000, 4000, 6000, 8000, 10000] and len(th) == 6
     floor = round(fit.BAND_MARGIN * fit.THRESHOLD_FLOOR_N * 1000)
-    assert th[0] == th[1] == floor                                   # the floor where the sensor is quiet
-    assert all(t > 1.3 * 400 for t in th[3:]), th                    # ~4 sigma where it is not
+    assert th[0] == th[1] == floor  # the floor where the sensor is quiet
+    assert all(t > 1.3 * 400 for t in th[3:]), th  # ~4 sigma where it is not
     k, h = fit.cusum_constants(ff)
     assert k == round(fit.CUSUM_K_FRACTION * fit.BAND_MARGIN * ff.threshold_n * 1000) and h == round(k * fit.CUSUM_H_S)
-    est = {"creep_q16": 0, "hyst_q12": 0, "hyst_tau_ms": 1000, "band_cdeg": edges, "band_mN": th,
-           "cusum_k_mN": k, "cusum_h_mNs": h}
+    est = {
+        "creep_q16": 0,
+        "hyst_q12": 0,
+        "hyst_tau_ms": 1000,
+        "band_cdeg": edges,
+        "band_mN": th,
+        "cusum_k_mN": k,
+        "cusum_h_mNs": h,
+    }
     obj = calib.example_calibration()
     obj["fingers"][0]["est"] = est
     assert calib.validate(calib.seal(obj)) is None

@@ -4,6 +4,7 @@
 The sweeps imitate the thesis's calibration (4.3): angle going 0 -> 130 deg and back, repeated, with the
 FSR noise the thesis measured (about 0.15 N std, plant-parameters.md). Budget: a few seconds.
 """
+
 import math
 import zlib
 
@@ -24,18 +25,19 @@ def sweep_angles(amax=130.0, n=3600, cycles=2):
 
 # Internal-force shapes (N vs deg): monotone rising as the thesis's Figure 3.5 / 5.9, but different per finger.
 CURVES = {
-    "quadratic": (lambda a: 2.0e-4 * a ** 2, 2),
-    "cubic": (lambda a: 1.0e-6 * a ** 3 + 0.01 * a, 3),
+    "quadratic": (lambda a: 2.0e-4 * a**2, 2),
+    "cubic": (lambda a: 1.0e-6 * a**3 + 0.01 * a, 3),
     "exponential": (lambda a: 0.2 * (np.exp(a / 50.0) - 1.0), None),
     "saturating": (lambda a: 4.0 * (1.0 - np.exp(-a / 40.0)), None),
     "tanh_plus_linear": (lambda a: 2.0 * np.tanh(a / 30.0) + 0.01 * a, None),
     "sigmoid": (lambda a: 3.0 / (1.0 + np.exp(-(a - 70.0) / 15.0)), None),
 }
 
+
 # Rising everywhere (derivative > 0), but with a bump that tempts high degrees: BIC's favourite, degree 10,
 # turns down right after the measured range, like the thesis's degree 5 "after 120 degrees" (5.3).
 def bump_curve(a):
-    return 0.02 * a + 0.5 * np.exp(-((a - 60.0) / 10.0) ** 2)
+    return 0.02 * a + 0.5 * np.exp(-(((a - 60.0) / 10.0) ** 2))
 
 
 def noisy(curve, seed, amax=130.0):
@@ -73,7 +75,7 @@ def test_bic_table_matches_eq_3_12_with_an_independent_solver():
     r = fit.fit_internal_force(a, y)
     n = a.size
     assert r.n == n
-    for c in r.candidates[:6]:          # np.polyfit on raw degrees is well conditioned enough up to here
+    for c in r.candidates[:6]:  # np.polyfit on raw degrees is well conditioned enough up to here
         p = np.polyfit(a, y, c.degree)
         rss = float(np.sum((y - np.polyval(p, a)) ** 2))
         bic = n * math.log(rss / n) + (c.degree + 1) * math.log(n)
@@ -120,7 +122,7 @@ def test_rejects_a_wiggle_the_data_does_not_show():
     r = fit.fit_internal_force(a, y)
     assert fit.count_reversals(r.predict_n(np.linspace(0, 130, 400)), r.tolerance_n) == 0
     wiggle = np.linspace(0, 130, 400)
-    vals = 2.0e-4 * wiggle ** 2 + 1.5 * np.sin(wiggle / 8.0)
+    vals = 2.0e-4 * wiggle**2 + 1.5 * np.sin(wiggle / 8.0)
     assert fit.count_reversals(vals, r.tolerance_n) >= 2
 
 
@@ -128,8 +130,8 @@ def test_count_reversals_ignores_noise_and_counts_turns():
     rng = np.random.default_rng(0)
     x = np.linspace(0, 1, 500)
     assert fit.count_reversals(x + rng.normal(0, 0.01, x.size), 0.05) == 0
-    assert fit.count_reversals(np.sin(np.pi * x), 0.1) == 1              # up then down
-    assert fit.count_reversals(np.sin(2 * np.pi * x), 0.1) == 2          # up, down, up
+    assert fit.count_reversals(np.sin(np.pi * x), 0.1) == 1  # up then down
+    assert fit.count_reversals(np.sin(2 * np.pi * x), 0.1) == 2  # up, down, up
     assert fit.count_reversals(np.sin(4 * np.pi * x), 0.1) == 4
     assert fit.count_reversals(0.05 * np.sin(4 * np.pi * x), 0.1) == 0  # smaller than the tolerance
     assert fit.count_reversals([], 0.1) == 0
@@ -173,17 +175,20 @@ def test_quantisation_error_reported_and_checked_against_the_board_evaluator():
 def test_domain_covers_the_data_with_margins():
     c, h = fit.choose_domain(0.0, 130.0)
     assert c - h <= -200 and c + h >= 13500
-    assert c - h >= -300 and c + h <= 13800     # short margins: "just beyond" the data
+    assert c - h >= -300 and c + h <= 13800  # short margins: "just beyond" the data
     c, h = fit.choose_domain(20.0, 40.0)
     assert c - h <= 1800 and c + h >= 4500
 
 
-@pytest.mark.parametrize("angles,forces,msg", [
-    (np.linspace(0, 90, 20), np.zeros(20), "samples"),
-    (np.linspace(0, 5, 500), np.zeros(500), "bent only"),
-    (np.r_[np.linspace(0, 90, 499), np.nan], np.zeros(500), "non-finite"),
-    (np.linspace(0, 90, 500), np.zeros(499), "different lengths"),
-])
+@pytest.mark.parametrize(
+    "angles,forces,msg",
+    [
+        (np.linspace(0, 90, 20), np.zeros(20), "samples"),
+        (np.linspace(0, 5, 500), np.zeros(500), "bent only"),
+        (np.r_[np.linspace(0, 90, 499), np.nan], np.zeros(500), "non-finite"),
+        (np.linspace(0, 90, 500), np.zeros(499), "different lengths"),
+    ],
+)
 def test_bad_input_raises_fit_error(angles, forces, msg):
     with pytest.raises(fit.FitError, match=msg):
         fit.fit_internal_force(angles, forces)
@@ -213,7 +218,7 @@ def vented_sweep(curve, seed=0, cycles=3, amax=120.0):
         t0 += 10.0
     t, a = np.array(t), np.array(a)
     falling = np.r_[np.diff(a) < 0, False]
-    seen = np.where(falling, np.interp(t + 0.06, t, a), a)      # what the FSR "sees"
+    seen = np.where(falling, np.interp(t + 0.06, t, a), a)  # what the FSR "sees"
     y = curve(seen) + rng.normal(0, NOISE_N, a.size)
     return t * 1000.0, a, y
 
@@ -223,9 +228,9 @@ def test_quasi_static_mask_drops_the_vent_collapse_only():
     keep, limit = fit.quasi_static_mask(t_ms, a)
     assert limit >= 40.0
     v = np.abs(np.gradient(a, t_ms / 1000.0))
-    assert np.mean(keep[v < 0.5 * limit]) > 0.99         # the slow samples are kept (but the edge of a collapse) ...
-    assert not np.any(keep[v > 2 * limit])               # ... every fast one dropped
-    assert 0.01 < np.mean(~keep) < 0.1                   # the collapse is a small part of a sweep
+    assert np.mean(keep[v < 0.5 * limit]) > 0.99  # the slow samples are kept (but the edge of a collapse) ...
+    assert not np.any(keep[v > 2 * limit])  # ... every fast one dropped
+    assert 0.01 < np.mean(~keep) < 0.1  # the collapse is a small part of a sweep
     assert fit.quasi_static_mask([0, 10], [0, 1])[0].all()  # too short to judge: keep all
 
 
@@ -237,8 +242,8 @@ def test_vent_collapse_would_bias_the_fit_and_the_mask_prevents_it():
     keep, _ = fit.quasi_static_mask(t_ms, a)
     clean = fit.fit_internal_force(a[keep], y[keep])
     assert np.abs(clean.predict_n(g) - curve(g)).max() < NOISE_N
-    assert clean.residual_min_n > -5 * NOISE_N                       # no collapse outliers left
-    assert raw.residual_min_n < clean.residual_min_n - 0.3           # the premise: they were there
+    assert clean.residual_min_n > -5 * NOISE_N  # no collapse outliers left
+    assert raw.residual_min_n < clean.residual_min_n - 0.3  # the premise: they were there
 
 
 def test_threshold_follows_the_noisiest_bend_band():
@@ -251,11 +256,13 @@ def test_threshold_follows_the_noisiest_bend_band():
     y = CURVES["exponential"][0](a) + rng.normal(0.0, 1.0, a.size) * sig
     r = fit.fit_internal_force(a, y)
     res = y - r.predict_n(a)
-    top = a > 113.75                                      # the top eighth of the angle range
+    top = a > 113.75  # the top eighth of the angle range
     glob = fit._robust_sigma(res)
-    print("\nall-sample robust sigma %.3f N (4 sigma %.2f N); top-band sigma %.3f N; threshold %.2f N"
-          % (glob, 4 * glob, fit._robust_sigma(res[top]), r.threshold_n))
-    assert 4 * glob < 0.9 * r.threshold_n                 # the old rule would have sat lower ...
-    assert r.threshold_n >= 4 * 0.9 * 0.11                # ... this one clears ~4 sigma of the top band
+    print(
+        "\nall-sample robust sigma %.3f N (4 sigma %.2f N); top-band sigma %.3f N; threshold %.2f N"
+        % (glob, 4 * glob, fit._robust_sigma(res[top]), r.threshold_n)
+    )
+    assert 4 * glob < 0.9 * r.threshold_n  # the old rule would have sat lower ...
+    assert r.threshold_n >= 4 * 0.9 * 0.11  # ... this one clears ~4 sigma of the top band
     assert np.mean(res[top] > r.threshold_n) < 0.001
-    assert r.threshold_n < 0.7                            # and not more than that
+    assert r.threshold_n < 0.7  # and not more than that

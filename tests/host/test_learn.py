@@ -8,6 +8,7 @@
   board's /presets.txt through its own `presets add` (atomic, checksummed);
 - the simulator path: the trials are headless scenarios of one object instance on a simulated hand.
 """
+
 import io
 import json
 
@@ -27,6 +28,7 @@ def model(hold_from, crush_from=None):
         if crush_from is not None and f3 >= crush_from:
             return "deformed"
         return "held" if f3 >= hold_from else "dropped"
+
     return trial, calls
 
 
@@ -34,7 +36,7 @@ def test_search_lowest_holding_level_plus_margin():
     trial, calls = model(1000)
     r = learn.search(trial, attempts=2, margin=1)
     assert r["found"] and r["lowest"] == 1000 and r["targets"] == (625, 625, 1250), r
-    assert calls == [500, 750, 1000, 1000, 1250, 1250]      # one drop per level below, 2 holds at each kept
+    assert calls == [500, 750, 1000, 1000, 1250, 1250]  # one drop per level below, 2 holds at each kept
 
 
 def test_search_margin_never_reaches_a_deforming_level():
@@ -63,6 +65,7 @@ class RigBoard:
 
     def command(self, line, timeout=5.0):
         from softhand import link
+
         self.rig.run_ms(100)
         self.sent.append(line)
         rep = self.rig.cmd(line)
@@ -78,6 +81,7 @@ class RigBoard:
 def _rig(tmp_path):
     import fwplant
     from softhand_shared import calib
+
     p = tmp_path / "calib.json"
     p.write_text(calib.dumps(fwplant.test_calibration()))
     return fwplant.Rig(str(p))
@@ -94,15 +98,20 @@ def test_interactive_path_with_fake_stdin_stores_the_preset_on_the_board(tmp_pat
     r = learn.search(learn.board_trial_fn(b, ask), attempts=2, margin=1)
     assert r["found"] and r["lowest"] == 750 and r["targets"] == (375, 375, 750), r
     assert [o for _, o in r["trials"]] == ["dropped", "held", "held", "deformed"]
-    assert [ln for ln in b.sent if ln.startswith("grasp")] == ["grasp 250 250 500", "grasp 375 375 750",
-                                                               "grasp 375 375 750", "grasp 500 500 1000"]
-    assert b.sent.count("release") == 4                       # every trial ends released
-    assert "undamaged" in err.getvalue()                      # after the deformation: a fresh object
+    assert [ln for ln in b.sent if ln.startswith("grasp")] == [
+        "grasp 250 250 500",
+        "grasp 375 375 750",
+        "grasp 375 375 750",
+        "grasp 500 500 1000",
+    ]
+    assert b.sent.count("release") == 4  # every trial ends released
+    assert "undamaged" in err.getvalue()  # after the deformation: a fresh object
     # store it the way cmd_learn does: the board's own presets command
     b.command("presets add cup7 %d %d %d" % r["targets"])
     lst = b.command("presets")
     assert {"name": "cup7", "targets": [375, 375, 750]}.items() <= next(
-        p for p in lst["presets"] if p["name"] == "cup7").items()
+        p for p in lst["presets"] if p["name"] == "cup7"
+    ).items()
     data = (tmp_path / "presets.txt").read_bytes()
     assert presetfile.loads(data, protocol.PRESET_NAMES)[0] == [("cup7", 375, 375, 750)]
 
@@ -118,9 +127,10 @@ def test_interactive_answers_are_checked_and_eof_stores_nothing():
 
 def test_cli_refuses_bad_input(capsys):
     from softhand import cli
-    assert cli.main(["learn", "auto", "--sim-object", "egg"]) == 2           # a built-in preset's name
+
+    assert cli.main(["learn", "auto", "--sim-object", "egg"]) == 2  # a built-in preset's name
     assert cli.main(["learn", "Bad-Name", "--sim-object", "egg"]) == 2
-    assert cli.main(["learn", "x1", "--sim-object", "egg", "--levels", "9"]) == 2   # above the guard
+    assert cli.main(["learn", "x1", "--sim-object", "egg", "--levels", "9"]) == 2  # above the guard
     assert cli.main(["learn", "x1", "--sim-object", "teapot"]) == 2
     err = capsys.readouterr().err
     assert "built-in" in err and "crush guard" in err
@@ -132,13 +142,31 @@ def test_sim_path_learns_a_plastic_cup(tmp_path, capsys):
     """Two levels on one simulated plastic cup instance (headless sweep calibration): the search runs real
     scenarios; the preset is the lowest level whose trial held, and that trial neither dropped nor crushed."""
     from softhand import cli
-    rc = cli.main(["learn", "cup1", "--sim-object", "plastic_cup", "--plant-seed", "2", "--seed", "11",
-                   "--levels", "0.25,0.8", "--attempts", "1", "--margin", "0", "--json"])
+
+    rc = cli.main(
+        [
+            "learn",
+            "cup1",
+            "--sim-object",
+            "plastic_cup",
+            "--plant-seed",
+            "2",
+            "--seed",
+            "11",
+            "--levels",
+            "0.25,0.8",
+            "--attempts",
+            "1",
+            "--margin",
+            "0",
+            "--json",
+        ]
+    )
     out = capsys.readouterr().out
     res = json.loads(out.strip().splitlines()[-1])
     print(res)
     assert rc == (0 if res["found"] else 1)
-    assert res["stored"] is False                     # no board given: printed, not stored
+    assert res["stored"] is False  # no board given: printed, not stored
     if res["found"]:
         f3 = res["targets"][2]
         assert (f3, "held") in [tuple(t) for t in res["trials"]]

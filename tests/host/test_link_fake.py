@@ -5,6 +5,7 @@ The fake writes telemetry lines built here from DESIGN.md's wire format with an 
 these tests also check the shared decoder against the spec. The end-to-end tests against the real
 firmware on the virtual board are in test_host_*.py.
 """
+
 import os
 import select
 import threading
@@ -33,7 +34,7 @@ def tele_line(seq, t_ms=0, hand_state=2, angle=1500, fc=480, corrupt=False):
     body = ",".join(str(p) for p in parts)
     crc = crc16(body.encode())
     if corrupt:
-        body = body.replace(",1500,", ",1501,", 1)   # damaged in transit: CRC no longer matches
+        body = body.replace(",1500,", ",1501,", 1)  # damaged in transit: CRC no longer matches
     return "%s*%04X" % (body, crc)
 
 
@@ -51,8 +52,8 @@ class FakeBoard:
         self.tele_hz = tele_hz
         self.seq = 0
         self.received = bytearray()
-        self.skip_seq = set()        # seqs to drop (gaps)
-        self.corrupt_seq = set()     # seqs to send with a bad CRC
+        self.skip_seq = set()  # seqs to drop (gaps)
+        self.corrupt_seq = set()  # seqs to send with a bad CRC
         self.lock = threading.Lock()
         self.stop_flag = False
         self.thread = threading.Thread(target=self._run, daemon=True)
@@ -103,18 +104,24 @@ class FakeBoard:
                     # a raw REPL left behind by an interrupted mpremote: silent until Ctrl-B
                     if b"\x02" in data:
                         self.mode = "repl"
-                        self.out("\r\nMicroPython v1.29.0 on 2026-01-01; fake\r\nType \"help()\" for more information.\r\n>>> ")
+                        self.out(
+                            '\r\nMicroPython v1.29.0 on 2026-01-01; fake\r\nType "help()" for more information.\r\n>>> '
+                        )
                     continue
                 if self.mode == "crash":
                     # main.py dies at every soft reset, as a firmware that runs out of memory would
                     if b"\x04" in data:
-                        self.out("MPY: soft reboot\r\nTraceback (most recent call last):\r\n"
-                                 "  File \"main.py\", line 3, in <module>\r\n"
-                                 "MemoryError: memory allocation failed, allocating 2048 bytes\r\n"
-                                 "MicroPython v1.29.0 on 2026-01-01; fake\r\n>>> ")
+                        self.out(
+                            "MPY: soft reboot\r\nTraceback (most recent call last):\r\n"
+                            '  File "main.py", line 3, in <module>\r\n'
+                            "MemoryError: memory allocation failed, allocating 2048 bytes\r\n"
+                            "MicroPython v1.29.0 on 2026-01-01; fake\r\n>>> "
+                        )
                     elif b"\n" in data:
-                        self.out("\r\nTraceback (most recent call last):\r\n  File \"<stdin>\", line 1\r\n"
-                                 "NameError: name 'hello' isn't defined\r\n>>> ")
+                        self.out(
+                            '\r\nTraceback (most recent call last):\r\n  File "<stdin>", line 1\r\n'
+                            "NameError: name 'hello' isn't defined\r\n>>> "
+                        )
                     continue
                 if self.mode == "repl":
                     if b"\x04" in data:
@@ -161,6 +168,7 @@ def fake():
         b = FakeBoard(**kw)
         boards.append(b)
         return b
+
     yield make
     for b in boards:
         b.close()
@@ -202,7 +210,7 @@ def test_timeout_never_hangs(fake):
         assert not isinstance(ei.value, link.NotRunning)
         # it waited its timeout, and came back (a loaded machine may add seconds: the bound is only "no hang")
         assert 0.45 < time.monotonic() - t0 < 10.0
-        assert b.command("status")["state"] == 0     # still usable afterwards
+        assert b.command("status")["state"] == 0  # still usable afterwards
 
 
 def test_protocol_mismatch_names_both_versions(fake):
@@ -252,7 +260,7 @@ def test_illegal_command_text_is_refused_before_sending(fake):
         for bad in ("grasp\x03", "x" * 161, "", "two  spaces", "caf\u00e9"):
             with pytest.raises(ValueError):
                 b.send(bad)
-    assert fb.received == b"\n"     # only the session-start newline (link.Board.resync)
+    assert fb.received == b"\n"  # only the session-start newline (link.Board.resync)
 
 
 def test_records_stats_gaps_and_crc(fake):
@@ -298,7 +306,7 @@ def test_reset_mid_stream_is_counted_not_a_gap(fake):
         for rec in b.records(timeout=2):
             n += 1
             if n == 20:
-                fb.seq = 0            # restart without a boot event
+                fb.seq = 0  # restart without a boot event
             if n == 40:
                 break
     assert b.stats["resets"] == 1
@@ -314,6 +322,7 @@ def test_open_missing_port_is_a_port_error():
 
 class _NullSerial:
     """No port at all: bytes are fed to the link's line handling directly."""
+
     in_waiting = 0
 
     def read(self, n):
@@ -335,8 +344,7 @@ from hypothesis import given, settings, strategies as st  # noqa: E402
 
 @pytest.mark.timeout(120)
 @settings(max_examples=2000, deadline=None)
-@given(chunks=st.lists(st.binary(max_size=300), max_size=8),
-       good=st.lists(st.integers(0, (1 << 24) - 1), max_size=4))
+@given(chunks=st.lists(st.binary(max_size=300), max_size=8), good=st.lists(st.integers(0, (1 << 24) - 1), max_size=4))
 def test_link_line_handling_survives_any_bytes(chunks, good):
     """Random bytes mixed with valid records, cut anywhere (2000 cases): no exception, every valid record decoded,
     every damaged telemetry line counted, nothing else mistaken for a record."""
@@ -349,7 +357,7 @@ def test_link_line_handling_survives_any_bytes(chunks, good):
         i = 0
         k = 1
         while i < len(stream):
-            b._feed(stream[i:i + k])
+            b._feed(stream[i : i + k])
             i += k
             k = k % 97 + 1
         b._feed(b"\n")
@@ -358,7 +366,7 @@ def test_link_line_handling_survives_any_bytes(chunks, good):
             kind, item = b._stream.get_nowait()
             if kind == "T":
                 got.append(item["seq"])
-        assert got == good                    # random bytes never pass for a record (CRC-16)
+        assert got == good  # random bytes never pass for a record (CRC-16)
         assert b.stats["records"] == len(good)
     finally:
         b.close()

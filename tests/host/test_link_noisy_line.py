@@ -6,6 +6,7 @@ without the resync newline shows what used to happen (the first command is glued
 
 The virtual board: the firmware .mpy on the MicroPython VM (softhand.Hand.sim), no calibration needed.
 """
+
 import json
 import os
 import random
@@ -23,9 +24,10 @@ pytestmark = [pytest.mark.xdist_group("noisy_line"), pytest.mark.vm]
 @pytest.fixture(scope="module")
 def board():
     import softhand
+
     h = softhand.Hand.sim(object="none", calibration=None, heapsize="512k", timeout=60)
     dev = h.port
-    h.board.close()                 # the tests open the port themselves
+    h.board.close()  # the tests open the port themselves
     h.board = None
     yield dev
     h.close()
@@ -39,27 +41,39 @@ def _noise(dev, rng, n):
     try:
         s.write(data)
         s.flush()
-        s.read(65536)               # the ERR replies to any whole garbage lines
+        s.read(65536)  # the ERR replies to any whole garbage lines
     finally:
         s.close()
     return data
 
 
 def cli(dev, *args, timeout=60):
-    return subprocess.run([sys.executable, "-m", "softhand", *args], capture_output=True, text=True,
-                          timeout=timeout, env=dict(os.environ, SOFTHAND_PORT=dev))
+    return subprocess.run(
+        [sys.executable, "-m", "softhand", *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env=dict(os.environ, SOFTHAND_PORT=dev),
+    )
 
 
 @pytest.mark.timeout(200)
 def test_status_succeeds_first_try_after_random_bytes(board):
     rng = random.Random(17)
     for round_ in range(4):
-        n = (1, 40, 159, 600)[round_]          # short, medium, one under the line limit, overlong
+        n = (1, 40, 159, 600)[round_]  # short, medium, one under the line limit, overlong
         data = _noise(board, rng, n)
         p = cli(board, "status", "--json")
-        print("\nround %d: %d random bytes (partial line of %d bytes left), then `softhand status`: exit %d%s"
-              % (round_, len(data), len(data) - data.rfind(b"\n") - 1, p.returncode,
-                 "" if p.returncode == 0 else "; " + p.stderr.strip()))
+        print(
+            "\nround %d: %d random bytes (partial line of %d bytes left), then `softhand status`: exit %d%s"
+            % (
+                round_,
+                len(data),
+                len(data) - data.rfind(b"\n") - 1,
+                p.returncode,
+                "" if p.returncode == 0 else "; " + p.stderr.strip(),
+            )
+        )
         assert p.returncode == 0, p.stderr
         st = json.loads(p.stdout)
         assert st["protocol"] == st["host_protocol"]
@@ -80,16 +94,17 @@ def test_without_resync_the_first_command_is_lost(board):
         assert b.stats["stray_replies"] >= 1
         print("\nwithout resync: hello unanswered; stray reply kept: %r" % list(b.other_lines)[-1])
         assert list(b.other_lines)[-1].startswith("ERR ? parse ")
-        assert b.hello()["proto"] >= 1      # the line is clean again afterwards
+        assert b.hello()["proto"] >= 1  # the line is clean again afterwards
 
 
 @pytest.mark.timeout(120)
 def test_garbled_reply_is_diagnosed_as_noise_not_wrong_firmware():
     """A reply the host cannot parse says what it is (LineNoise), not "run softhand deploy"."""
     from test_link_fake import _NullSerial
+
     b = link.Board(_NullSerial(), "fake")
     try:
-        reply = ['OK hello {"proto": 1, "fw": ']                     # cut short by noise
+        reply = ['OK hello {"proto": 1, "fw": ']  # cut short by noise
         b.send = lambda text: b._replies.put(("R", reply[0]))
         with pytest.raises(link.LineNoise) as ei:
             b.hello(timeout=1.0)
@@ -110,14 +125,15 @@ def test_prompt_left_by_the_resync_newline_is_not_a_repl_after_soft_reboot():
     """At the REPL the resync newline draws a prompt that ends no line; the soft reboot's first line then
     completes it (">>> MPY: soft reboot"): that is the REPL being left, not the REPL again."""
     from test_link_fake import _NullSerial
+
     b = link.Board(_NullSerial(), "fake")
     try:
         b._feed(b"\r\n>>> ")
         assert b.at_repl()
-        b._repl_seen = 0.0          # what ensure_running does before Ctrl-D
+        b._repl_seen = 0.0  # what ensure_running does before Ctrl-D
         b._feed(b"MPY: soft reboot\r\n")
         assert not b.at_repl()
         b._feed(b"Traceback (most recent call last):\r\nMemoryError: boom\r\nMicroPython v1.29.0 on x\r\n>>> ")
-        assert b.at_repl() and b.boot_error == "MemoryError: boom"    # a crashing main.py still shows
+        assert b.at_repl() and b.boot_error == "MemoryError: boom"  # a crashing main.py still shows
     finally:
         b.close()

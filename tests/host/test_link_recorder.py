@@ -1,6 +1,7 @@
 # SPDX-License-Identifier: MIT
 """TelemetryRecorder and the monitor loop: nothing received is lost on Ctrl-C, unplug, board reset or a
 full disk (issue 7, host side). Uses the fake board of test_link_fake on a real pty."""
+
 import errno
 import os
 import signal
@@ -21,10 +22,30 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 def _rec(seq):
-    return {"seq": seq, "t_ms": seq * 10, "hand_state": 2, "fault_code": 0, "fault_finger": 0, "preset": 0,
-            "fingers": [{"state": 2, "status": 3, "angle_cdeg": 1000 + i, "fm_mN": 1, "fi_mN": 2, "fc_mN": 3,
-                         "target_mN": 500, "duty_u16": 30000, "bend_raw": 5, "force_raw": 6, "press_raw": -1}
-                        for i in range(3)]}
+    return {
+        "seq": seq,
+        "t_ms": seq * 10,
+        "hand_state": 2,
+        "fault_code": 0,
+        "fault_finger": 0,
+        "preset": 0,
+        "fingers": [
+            {
+                "state": 2,
+                "status": 3,
+                "angle_cdeg": 1000 + i,
+                "fm_mN": 1,
+                "fi_mN": 2,
+                "fc_mN": 3,
+                "target_mN": 500,
+                "duty_u16": 30000,
+                "bend_raw": 5,
+                "force_raw": 6,
+                "press_raw": -1,
+            }
+            for i in range(3)
+        ],
+    }
 
 
 def test_format_header_rows_and_end_line(tmp_path):
@@ -48,11 +69,11 @@ def test_flushes_within_half_a_second_without_close(tmp_path):
     r = TelemetryRecorder(p, flush_s=0.2)
     r.write(_rec(0))
     time.sleep(0.25)
-    r.write(_rec(1))              # the write after flush_s flushes both
+    r.write(_rec(1))  # the write after flush_s flushes both
     assert len(read_csv(p)[1]) == 2
     r.write(_rec(2))
     time.sleep(0.25)
-    r.poll()                      # a quiet stream still lands
+    r.poll()  # a quiet stream still lands
     assert len(read_csv(p)[1]) == 3
     r.close()
 
@@ -66,7 +87,7 @@ def test_disk_full_keeps_whole_rows_and_says_so(tmp_path):
     assert "No space" in str(ei.value) or "ENOSPC" in str(ei.value) or "space" in str(ei.value)
     assert isinstance(r.failed, OSError) and r.failed.errno == errno.ENOSPC
     r.close()
-    meta, rows, _ = read_csv(p)            # parses: no half row left at the end
+    meta, rows, _ = read_csv(p)  # parses: no half row left at the end
     assert 0 < len(rows) == r.rows_on_disk < 1000
     assert [x["seq"] for x in rows] == list(range(len(rows)))
     assert p.read_bytes().endswith(b"\n")
@@ -79,6 +100,7 @@ class _CtrlC(BaseException):
 def test_close_cut_short_then_called_again_writes_one_end_line(tmp_path, monkeypatch):
     """A Ctrl-C while close() writes the end line, then close() again (a finally): one end line, not two."""
     from softhand import recorder as recmod
+
     p = tmp_path / "r.csv"
     r = TelemetryRecorder(p, flush_s=0.0)
     for s in range(3):
@@ -90,6 +112,7 @@ def test_close_cut_short_then_called_again_writes_one_end_line(tmp_path, monkeyp
         if b"# end " in bytes(data):
             raise _CtrlC
         return n
+
     monkeypatch.setattr(recmod, "write_all", interrupted_after_the_end_line)
     with pytest.raises(_CtrlC):
         r.close(reason="ctrl-c")
@@ -111,12 +134,14 @@ def test_monitor_board_reset_is_noted_and_recording_continues(fake, tmp_path):
             time.sleep(0.4)
             fb.out('EV {"ev": "boot", "fw": "9.9.9"}\n')
             fb.seq = 0
+
         import threading
+
         threading.Thread(target=reset_later, daemon=True).start()
         reason, code = monitor.run_monitor(b, duration=1.0, rate_hz=200, recorder=rec)
         rec.close(reason=reason, stats=b.stats)
         stats = dict(b.stats)
-    assert reason == "duration" and code == monitor.EXIT_FAILED   # a reset makes the recording exit 1
+    assert reason == "duration" and code == monitor.EXIT_FAILED  # a reset makes the recording exit 1
     assert stats["resets"] == 1
     meta, rows, notes = read_csv(p)
     assert len(rows) == stats["records"] > 50
@@ -132,6 +157,7 @@ def test_monitor_unplug_keeps_everything(fake, tmp_path):
         b.hello()
         rec = TelemetryRecorder(p)
         import threading
+
         threading.Timer(0.5, fb.unplug).start()
         reason, code = monitor.run_monitor(b, duration=5.0, rate_hz=200, recorder=rec)
         rec.close(reason=reason, stats=b.stats)
@@ -147,9 +173,13 @@ def test_monitor_cli_ctrl_c_keeps_every_record(fake, tmp_path):
     fb = fake()
     p = tmp_path / "c.csv"
     env = dict(os.environ, SOFTHAND_PORT=fb.path)
-    proc = subprocess.Popen([sys.executable, "-m", "softhand", "monitor", "--record", str(p), "--rate", "200",
-                             "--json", "--quiet"], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "softhand", "monitor", "--record", str(p), "--rate", "200", "--json", "--quiet"],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     deadline = time.monotonic() + 10
     while fb.seq < 200 and time.monotonic() < deadline:
         time.sleep(0.05)
@@ -157,6 +187,7 @@ def test_monitor_cli_ctrl_c_keeps_every_record(fake, tmp_path):
     out, err = proc.communicate(timeout=10)
     assert proc.returncode == 0, err
     import json
+
     summary = json.loads(out.strip().splitlines()[-1])
     assert summary["reason"] == "ctrl-c" and "stopped by Ctrl-C" in err
     meta, rows, notes = read_csv(p)

@@ -6,6 +6,7 @@ lines from the shared encoder, some dropped and some damaged, sent over a real p
 softhand.link (which decodes them and counts lost records and CRC errors), plus a fault event. The hint
 table is checked against the firmware's own refusal messages (the controller on CPython, tests/fwplant).
 """
+
 import io
 import os
 import re
@@ -22,8 +23,8 @@ from softhand_shared import protocol, teledecode
 pytestmark = pytest.mark.timeout(60)
 
 ROOT = Path(__file__).resolve().parents[2]
-DROP = {100, 101, 350}          # records never sent: lost
-DAMAGE = {200, 500}             # records sent with a wrong CRC: counted as CRC errors and lost
+DROP = {100, 101, 350}  # records never sent: lost
+DAMAGE = {200, 500}  # records sent with a wrong CRC: counted as CRC errors and lost
 
 
 def _fault_tail(line, k):
@@ -46,7 +47,7 @@ def _recorded_stream(with_fault):
         if k in DROP:
             continue
         if k in DAMAGE:
-            line = line.replace(b",", b",9", 1)          # a digit changed in transit: CRC mismatch
+            line = line.replace(b",", b",9", 1)  # a digit changed in transit: CRC mismatch
         out.append(line)
     if with_fault:
         out.append(b'EV {"ev": "fault", "finger": 2, "code": "LEAK", "channel": "force"}\n')
@@ -95,26 +96,30 @@ def _check_width(text, width):
 
 @pytest.mark.parametrize("width", [80, 160])
 def test_view_fits_the_terminal_and_shows_every_finger_fault_rate_and_lost(width):
-    model, lost = _model_over_link(port="/dev/ttyACM0", board="pico", firmware="0.1.0",
-                                   calib={"valid": True, "checksum": "df1e0fb0", "reason": None})
+    model, lost = _model_over_link(
+        port="/dev/ttyACM0",
+        board="pico",
+        firmware="0.1.0",
+        calib={"valid": True, "checksum": "df1e0fb0", "reason": None},
+    )
     text = _screen(model, width)
     print(text)
     lines = _check_width(text, width)
-    assert "fault: LEAK (" in text and "on finger 2, force channel" in text     # spelled out, with where
+    assert "fault: LEAK (" in text and "on finger 2, force channel" in text  # spelled out, with where
     assert "calibration: df1e0fb0" in text
     assert "rate 100.0/s (asked 100)" in text and "lost %d " % lost in text and "crc errors 2" in text
-    assert "next: softhand clear" in text                                      # the fault's next step
+    assert "next: softhand clear" in text  # the fault's next step
     rows = [x for x in lines if re.match(r"^[123]  ", x)]
     assert [r[0] for r in rows] == ["1", "2", "3"]
     for r in rows:
-        assert "FAULT" in r and re.search(r"[▁▂▃▄▅▆▇█]{8,}", r), r            # state, object, F_c trend
+        assert "FAULT" in r and re.search(r"[▁▂▃▄▅▆▇█]{8,}", r), r  # state, object, F_c trend
     head = next(x for x in lines if x.startswith("#  state"))
     for col in ("object", "angle°", "F_c N", "target", "duty %", "F_c last 10 s"):
         assert col in head
     if width >= 100:
         assert "F_m N" in head and "F_i N" in head
     else:
-        assert "F_m N" not in head                                             # fewer fields when narrow
+        assert "F_m N" not in head  # fewer fields when narrow
 
 
 @pytest.mark.parametrize("width", [30, 40, 60, 100, 120, 200])
@@ -124,11 +129,12 @@ def test_view_never_wider_than_the_terminal(width):
 
 
 def test_view_without_calibration_names_the_next_command():
-    m = liveview.MonitorModel(port="/dev/pts/7", calib={"valid": False, "reason": "/calib.json missing",
-                                                        "checksum": None}, simulated=True)
+    m = liveview.MonitorModel(
+        port="/dev/pts/7", calib={"valid": False, "reason": "/calib.json missing", "checksum": None}, simulated=True
+    )
     for now, line in liveview.synthetic_stream(seconds=0.5):
         rec = teledecode.decode_telemetry(line)
-        rec["fault_code"], rec["fault_finger"] = protocol.FAULT_CALIB, 0     # how the board shows it
+        rec["fault_code"], rec["fault_finger"] = protocol.FAULT_CALIB, 0  # how the board shows it
         m.feed("T", rec, now)
     text = _screen(m, 120)
     assert "fault: CALIB (no valid calibration: /calib.json missing)" in text
@@ -151,14 +157,14 @@ def test_live_view_redraws_in_place():
     out = buf.getvalue()
     assert out.count("softhand monitor") >= 10 and "\x1b[1A" in out and "\x1b[2K" in out
     plain = re.sub(r"\x1b\[[0-9;?]*[A-Za-z]", "", out)
-    assert plain.rstrip().splitlines()[-1].startswith("3  ")   # the last frame stays: finger 3's row
+    assert plain.rstrip().splitlines()[-1].startswith("3  ")  # the last frame stays: finger 3's row
 
 
 def test_a_view_that_fails_to_draw_never_stops_the_stream(capsys):
     con = Console(file=io.StringIO(), force_terminal=True, width=100, color_system=None)
     v = liveview.LiveView(liveview.MonitorModel(), console=con, refresh_s=0.0)
     with v:
-        v.feed("T", {"seq": 1})                       # not a record: the model cannot take it
+        v.feed("T", {"seq": 1})  # not a record: the model cannot take it
         v.feed("T", {"seq": 2})
     assert isinstance(v.failed, KeyError) and "monitoring goes on" in capsys.readouterr().err
 
@@ -182,6 +188,7 @@ def test_layout_drops_fm_fi_first_then_trend():
 
 
 # -- hints ----------------------------------------------------------------------------------------------
+
 
 def test_every_hint_names_a_softhand_command():
     for key in hints.HINTS:
@@ -218,7 +225,7 @@ def test_the_firmwares_refusals_map_to_their_next_command(tmp_path):
         assert parts[0] == "ERR", reply
         return link.BoardError(parts[1], parts[2], parts[3])
 
-    r = fwplant.Rig(str(tmp_path / "calib.json"))           # no calibration file at all
+    r = fwplant.Rig(str(tmp_path / "calib.json"))  # no calibration file at all
     assert hints.for_board_error(err(r.cmd("grasp plastic_cup"))) == "calib"
     p = tmp_path / "good.json"
     p.write_text(calib.dumps(fwplant.test_calibration()))
@@ -238,6 +245,7 @@ def test_readme_has_the_generated_tables():
     assert hints.led_table() in readme, "README LED table: paste hints.led_table()"
     buf = io.StringIO()
     import contextlib
+
     with contextlib.redirect_stdout(buf):
         liveview.main(["--width", "110"])
     block = "\n".join(x.rstrip() for x in buf.getvalue().rstrip("\n").splitlines())
@@ -253,14 +261,24 @@ def test_liveview_module_prints_a_view(capsys):
 
 def test_liveview_renders_a_recording(tmp_path):
     from softhand.recorder import TelemetryRecorder
+
     path = tmp_path / "rec.csv"
-    rec = TelemetryRecorder(str(path), meta={"board": "pico", "firmware": "0.1.0", "protocol": 1,
-                                             "calibration": "none (/calib.json missing)", "port": "/dev/x"})
+    rec = TelemetryRecorder(
+        str(path),
+        meta={
+            "board": "pico",
+            "firmware": "0.1.0",
+            "protocol": 1,
+            "calibration": "none (/calib.json missing)",
+            "port": "/dev/x",
+        },
+    )
     for now, line in liveview.synthetic_stream(seconds=1.0):
         rec.write(teledecode.decode_telemetry(line))
     rec.close(reason="test", stats={})
     buf = io.StringIO()
     import contextlib
+
     with contextlib.redirect_stdout(buf):
         assert liveview.main([str(path), "--width", "90"]) == 0
     out = buf.getvalue()

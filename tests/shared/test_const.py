@@ -5,6 +5,7 @@ Tests shared/softhand_shared/__init__.py. On the real VM a folded private consta
 not stored in the module at all, and a function using it loads the literal; on CPython ``const`` is the
 identity, so the same names exist as plain ints.
 """
+
 import json
 
 import pytest
@@ -21,9 +22,14 @@ def test_identity_on_cpython():
 
 def test_no_module_carries_its_own_shim():
     from pathlib import Path
+
     root = Path(__file__).resolve().parents[2]
-    own = [str(p.relative_to(root)) for top in ("board", "shared") for p in (root / top).rglob("*.py")
-           if "def const(" in p.read_text()]
+    own = [
+        str(p.relative_to(root))
+        for top in ("board", "shared")
+        for p in (root / top).rglob("*.py")
+        if "def const(" in p.read_text()
+    ]
     assert own == ["shared/softhand_shared/__init__.py"]
 
 

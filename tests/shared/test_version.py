@@ -5,6 +5,7 @@ Tests softhand_shared/version.py: FW_VERSION is what the firmware reports (``hel
 real VM), the host package's ``__version__``, the installed distribution's version (pyproject reads it
 dynamically from FW_VERSION), package.json's ``version`` and what the deploy tools read from the source.
 """
+
 import json
 import re
 import tomllib
@@ -46,21 +47,27 @@ def test_package_json_and_deploy_tools_agree():
 
 def test_no_other_copy_of_the_version_in_the_source():
     # the string itself appears once in board/, shared/, host/ (a second copy is how they drift apart)
-    hits = [str(p.relative_to(ROOT)) for top in ("board", "shared", "host") for p in (ROOT / top).rglob("*.py")
-            if version.FW_VERSION in p.read_text()]
+    hits = [
+        str(p.relative_to(ROOT))
+        for top in ("board", "shared", "host")
+        for p in (ROOT / top).rglob("*.py")
+        if version.FW_VERSION in p.read_text()
+    ]
     assert hits == ["shared/softhand_shared/version.py"]
 
 
 @pytest.mark.vm
 @pytest.mark.timeout(180)
 def test_board_reports_it_on_the_vm():
-    code = ("import json, fwplant\n"
-            "r = fwplant.Rig('/nonexistent/calib.json')\n"
-            "h = r.cmd('hello')\n"
-            "print('R ' + json.dumps({'hello': json.loads(h[h.index('{'):]), 'boot': r.ctl.boot_event().decode()}))\n")
+    code = (
+        "import json, fwplant\n"
+        "r = fwplant.Rig('/nonexistent/calib.json')\n"
+        "h = r.cmd('hello')\n"
+        "print('R ' + json.dumps({'hello': json.loads(h[h.index('{'):]), 'boot': r.ctl.boot_event().decode()}))\n"
+    )
     out = run_vm(code, path=[TESTS], heapsize="1m", timeout=150)
     got = json.loads([ln for ln in out.splitlines() if ln.startswith("R ")][-1][2:])
     assert got["hello"]["fw"] == version.FW_VERSION
     assert got["hello"]["proto"] == version.PROTOCOL_VERSION
-    boot = json.loads(got["boot"][got["boot"].index("{"):])
+    boot = json.loads(got["boot"][got["boot"].index("{") :])
     assert boot["fw"] == version.FW_VERSION

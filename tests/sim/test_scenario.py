@@ -6,6 +6,7 @@ against the simulated hand, closed loop, with the thesis's protocols.
 The firmware tests use a calibration made the product way ("calibration": "auto": a free-space sweep of
 this hand in the sim, fitted by softhand.calibrate.fit_file), once per module. Budget: ~45 s.
 """
+
 import json
 import os
 from pathlib import Path
@@ -49,15 +50,21 @@ while True:
 
 def test_host_lines_reach_the_board_at_their_virtual_time(tmp_path):
     fl = _flash(tmp_path, ECHO_MAIN)
-    sc = {"duration_s": 2.0, "final_status": False,
-          "events": [{"t": 0.5, "do": "host", "line": "first"}, {"t": 1.25, "do": "host", "line": "second"},
-                     {"t": 1.25, "do": "host", "line": "third"}]}
-    r = simscenario.run_scenario(sc, flash_dir=fl, timeout_s=60)   # the sim alone
+    sc = {
+        "duration_s": 2.0,
+        "final_status": False,
+        "events": [
+            {"t": 0.5, "do": "host", "line": "first"},
+            {"t": 1.25, "do": "host", "line": "second"},
+            {"t": 1.25, "do": "host", "line": "third"},
+        ],
+    }
+    r = simscenario.run_scenario(sc, flash_dir=fl, timeout_s=60)  # the sim alone
     assert r["error"] is None, r
     got = [(h["line"], h["reply"]["data"]["line"], h["reply"]["data"]["t_us"]) for h in r["host"]]
     assert [g[0] for g in got] == ["first", "second", "third"] == [g[1] for g in got]
     for (line, _, t_us), t in zip(got, (0.5, 1.25, 1.25)):
-        assert t * 1e6 <= t_us <= t * 1e6 + 5100       # read at the board's next 5 ms loop turn
+        assert t * 1e6 <= t_us <= t * 1e6 + 5100  # read at the board's next 5 ms loop turn
     assert r["outcome"] == "no_object" and r["timing"]["virtual_s"] == pytest.approx(2.0)
 
 
@@ -76,15 +83,19 @@ while True:
     time.sleep_ms(10)
 """
     fl = _flash(tmp_path, main)
-    sc = {"duration_s": 1.0, "final_status": False, "object": "rigid",
-          "events": [{"t": 0.6, "do": "power_cut", "off_s": 0.2}]}
-    r = simscenario.run_scenario(sc, flash_dir=fl, timeout_s=60)   # the sim alone
+    sc = {
+        "duration_s": 1.0,
+        "final_status": False,
+        "object": "rigid",
+        "events": [{"t": 0.6, "do": "power_cut", "off_s": 0.2}],
+    }
+    r = simscenario.run_scenario(sc, flash_dir=fl, timeout_s=60)  # the sim alone
     assert r["error"] is None, r
     assert [e["kind"] for e in r["exits"]] == ["hard", "power", "done"]
     boots = [l.split() for l in r["console"] if l.startswith("BOOT")]
-    assert [b[1] for b in boots] == ["1", "2", "1"]         # power-up, hard reset, power-up
+    assert [b[1] for b in boots] == ["1", "2", "1"]  # power-up, hard reset, power-up
     t = [int(b[2]) for b in boots]
-    assert t[0] == 0 and 300 <= t[1] <= 310 and 800 <= t[2] <= 810   # one virtual clock across processes
+    assert t[0] == 0 and 300 <= t[1] <= 310 and 800 <= t[2] <= 810  # one virtual clock across processes
     assert r["max_true_force_n"][0] > 0.5 and r["final_true_force_n"][0] == 0.0
 
 
@@ -96,8 +107,9 @@ def test_the_sim_alone_asks_its_caller_for_flash_and_calibration(tmp_path):
     fl = _flash(tmp_path, "print('never runs')\n")
     for kind in ("auto", "workflow"):
         with pytest.raises(S.ScenarioError, match="scenario_runner"):
-            simscenario.run_scenario({"duration_s": 1.0, "calibration": kind}, flash_dir=fl,
-                                     workdir=tmp_path / ("w" + kind))
+            simscenario.run_scenario(
+                {"duration_s": 1.0, "calibration": kind}, flash_dir=fl, workdir=tmp_path / ("w" + kind)
+            )
     assert not (fl / "calib.json").exists()
     with pytest.raises(S.ScenarioError, match="unknown calibration"):
         S.calibrate_scenario("guess", {"plant_seed": 1, "seed": 1}, tmp_path / "w3")
@@ -124,9 +136,11 @@ def calib(tmp_path_factory):
     # bend (a plastic cup read 22.0 deg on plant 3 and took the paper level, 1.8 N). Auto is tested on
     # workflow-calibrated hands (tests/system/test_auto_grasp.py, the bench's auto section).
     from softhand_shared import calib as calibmod
+
     obj = calibmod.seal(dict(obj, preset="plastic_cup"))
     p = d / "calib.json"
     from softhand_shared import calib as calibmod
+
     p.write_text(calibmod.dumps(obj))
     return p, info
 
@@ -141,32 +155,47 @@ def _run(calib, **sc):
 
 def _thesis_trial(calib, kind, targets, seed):
     """Thesis 5.8: grasp to the targets, lift 30 cm, rotate +-90 deg about x, back; the object's fate."""
-    return _run(calib, seed=seed, object={"kind": kind}, duration_s=16.0, events=[
-        {"t": 0.5, "do": "host", "line": "grasp %d %d %d" % targets},
-        {"t": 6.0, "do": "lift", "height_m": 0.3, "duration_s": 1.0},
-        {"t": 7.5, "do": "rotate", "deg": 90, "duration_s": 1.0},
-        {"t": 9.0, "do": "rotate", "deg": -90, "duration_s": 2.0},
-        {"t": 11.5, "do": "rotate", "deg": 0, "duration_s": 1.0},
-        {"t": 13.0, "do": "lift", "height_m": 0.0, "duration_s": 1.0}])
+    return _run(
+        calib,
+        seed=seed,
+        object={"kind": kind},
+        duration_s=16.0,
+        events=[
+            {"t": 0.5, "do": "host", "line": "grasp %d %d %d" % targets},
+            {"t": 6.0, "do": "lift", "height_m": 0.3, "duration_s": 1.0},
+            {"t": 7.5, "do": "rotate", "deg": 90, "duration_s": 1.0},
+            {"t": 9.0, "do": "rotate", "deg": -90, "duration_s": 2.0},
+            {"t": 11.5, "do": "rotate", "deg": 0, "duration_s": 1.0},
+            {"t": 13.0, "do": "lift", "height_m": 0.0, "duration_s": 1.0},
+        ],
+    )
 
 
 def test_button_grasp_lift_rotate_holds_the_plastic_cup(calib):
-    r = _run(calib, object={"kind": "plastic_cup"}, duration_s=30.0, events=[
-        {"t": 1.0, "do": "press_button", "hold_s": 0.15},
-        {"t": 8.0, "do": "lift", "height_m": 0.3},
-        {"t": 10.0, "do": "rotate", "deg": 90},
-        {"t": 12.0, "do": "rotate", "deg": -90, "duration_s": 2.0},
-        {"t": 15.0, "do": "rotate", "deg": 0}])
+    r = _run(
+        calib,
+        object={"kind": "plastic_cup"},
+        duration_s=30.0,
+        events=[
+            {"t": 1.0, "do": "press_button", "hold_s": 0.15},
+            {"t": 8.0, "do": "lift", "height_m": 0.3},
+            {"t": 10.0, "do": "rotate", "deg": 90},
+            {"t": 12.0, "do": "rotate", "deg": -90, "duration_s": 2.0},
+            {"t": 15.0, "do": "rotate", "deg": 0},
+        ],
+    )
     assert r["outcome"] == "held", (r["outcome"], r["max_true_force_n"], r["plant_events"])
     assert r["board"]["final_status"] is not None
-    assert max(r["max_true_force_n"]) < 1.6            # not crushed
+    assert max(r["max_true_force_n"]) < 1.6  # not crushed
     # The speed-up over real time (issue 3 asks >= 20x by CPU time) is a property of the machine as much as
     # of the code: under load it fell to 9.9x in CI. It is printed here and judged by `make bench`, never
     # asserted in a test (issue 12).
     t = r["timing"]
-    assert t["virtual_s"] >= 30.0, t                  # the whole scenario ran in virtual time
-    print("closed loop speed-up: %.1fx real time by CPU time, %.1fx by wall time (printed, not judged)"
-          % (t["speedup_cpu"] or 0.0, t["speedup"] or 0.0))
+    assert t["virtual_s"] >= 30.0, t  # the whole scenario ran in virtual time
+    print(
+        "closed loop speed-up: %.1fx real time by CPU time, %.1fx by wall time (printed, not judged)"
+        % (t["speedup_cpu"] or 0.0, t["speedup"] or 0.0)
+    )
 
 
 def test_cup_squeezed_too_hard_is_deformed_and_held_too_gently_drops(calib):
@@ -180,14 +209,20 @@ def test_cup_squeezed_too_hard_is_deformed_and_held_too_gently_drops(calib):
 def test_firmware_sweep_internal_force_differs_per_finger_and_is_not_linear(calib):
     info = calib[1]
     assert info["rows"] > 1000
-    r = _run(calib, object={"kind": "none"}, duration_s=14.0, record_telemetry=True, final_status=False,
-             events=[{"t": 0.2, "do": "host", "line": "tele 100"}, {"t": 0.5, "do": "host", "line": "sweep all 1"}])
+    r = _run(
+        calib,
+        object={"kind": "none"},
+        duration_s=14.0,
+        record_telemetry=True,
+        final_status=False,
+        events=[{"t": 0.2, "do": "host", "line": "tele 100"}, {"t": 0.5, "do": "host", "line": "sweep all 1"}],
+    )
     recs = r["telemetry"]["list"]
     curves = []
     for f in range(3):
         a = np.array([x["fingers"][f]["angle_cdeg"] / 100.0 for x in recs if x["fingers"][f]["state"] == 5])
         fm = np.array([x["fingers"][f]["fm_mN"] / 1000.0 for x in recs if x["fingers"][f]["state"] == 5])
-        assert len(a) > 300 and fm.max() > 1.0          # free space, yet the FSR reads newtons (thesis 5.1.3)
+        assert len(a) > 300 and fm.max() > 1.0  # free space, yet the FSR reads newtons (thesis 5.1.3)
         lin = np.polyfit(a, fm, 1)
         p4 = np.polyfit(a, fm, 4)
         r1 = np.sqrt(np.mean((np.polyval(lin, a) - fm) ** 2))
@@ -200,11 +235,22 @@ def test_firmware_sweep_internal_force_differs_per_finger_and_is_not_linear(cali
 
 def _manual_hold(calib, lpf_ml):
     """Thesis 5.2: one finger held at 50 % duty (manual, open loop); its FSR as the firmware reads it."""
-    r = _run(calib, object={"kind": "none"}, duration_s=3.0, record_telemetry=True, final_status=False,
-             lpf_ml=lpf_ml, events=[{"t": 0.1, "do": "host", "line": "tele 100"},
-                                    {"t": 0.2, "do": "host", "line": "duty 1 32768"}])
-    raw = np.array([x["fingers"][0]["force_raw"] for x in r["telemetry"]["list"]
-                    if x["fingers"][0]["state"] == 6 and x["t_ms"] > 250])     # MANUAL, valve driven
+    r = _run(
+        calib,
+        object={"kind": "none"},
+        duration_s=3.0,
+        record_telemetry=True,
+        final_status=False,
+        lpf_ml=lpf_ml,
+        events=[{"t": 0.1, "do": "host", "line": "tele 100"}, {"t": 0.2, "do": "host", "line": "duty 1 32768"}],
+    )
+    raw = np.array(
+        [
+            x["fingers"][0]["force_raw"]
+            for x in r["telemetry"]["list"]
+            if x["fingers"][0]["state"] == 6 and x["t_ms"] > 250
+        ]
+    )  # MANUAL, valve driven
     faults = [e for e in r["faults"] if e.get("code") == "NOISE"]
     return raw, faults
 
@@ -224,7 +270,7 @@ def test_without_lpf_the_firmware_sees_the_fsr_shake(calib):
 def _ramp_events(finger=2, top_pct=70):
     ev = [{"t": 0.1, "do": "host", "line": "tele 100"}]
     t = 0.3
-    for k in range(1, top_pct // 2 + 1):                   # thesis 5.5/5.6: +2 % every 200 ms
+    for k in range(1, top_pct // 2 + 1):  # thesis 5.5/5.6: +2 % every 200 ms
         ev.append({"t": round(t, 3), "do": "host", "line": "duty %d %d" % (finger, k * 1311)})
         t += 0.2
     return ev, t
@@ -234,8 +280,16 @@ def test_rigid_stops_the_bending_soft_does_not_as_the_firmware_sees_it(calib):
     out = {}
     for kind in ("rigid", "soft"):
         ev, t_end = _ramp_events()
-        r = _run(calib, object={"kind": kind, "contact_deg": 45.0}, duration_s=t_end + 0.3, events=ev,
-                 record_telemetry=True, final_status=False, truth_period_ms=10, record_truth=True)
+        r = _run(
+            calib,
+            object={"kind": kind, "contact_deg": 45.0},
+            duration_s=t_end + 0.3,
+            events=ev,
+            record_telemetry=True,
+            final_status=False,
+            truth_period_ms=10,
+            record_truth=True,
+        )
         tr = r["truth"]
         k0 = next(i for i, x in enumerate(tr) if x["force_n"][1] > 0.05)
         t0 = tr[k0]["t"] * 1000
@@ -243,25 +297,39 @@ def test_rigid_stops_the_bending_soft_does_not_as_the_firmware_sees_it(calib):
         a = np.array([x["fingers"][1]["angle_cdeg"] / 100.0 for x in tel])
         fm = np.array([x["fingers"][1]["fm_mN"] / 1000.0 for x in tel])
         out[kind] = (a[-10:].mean() - a[:10].mean(), fm[-10:].mean() - fm[:10].mean())
-    assert out["rigid"][0] < 4.0 and out["rigid"][1] > 1.5, out   # angle stays, force rises (thesis 5.6)
-    assert out["soft"][0] > 15.0, out                               # the hat lets the finger bend on
+    assert out["rigid"][0] < 4.0 and out["rigid"][1] > 1.5, out  # angle stays, force rises (thesis 5.6)
+    assert out["soft"][0] > 15.0, out  # the hat lets the finger bend on
 
 
 def test_workflow_calibration_measures_this_hands_sensors_then_the_scenario_runs(tmp_path):
-    """"calibration": "workflow": the user's whole calibration (softhand.workflow: deploy with mpremote, bend
+    """ "calibration": "workflow": the user's whole calibration (softhand.workflow: deploy with mpremote, bend
     two-point, FSR with known weights, sweep, fit, flash) on a real-time virtual board of this hand, then the
     scenario on that calibration."""
-    r = S.run_scenario({"plant_seed": PLANT_SEED, "seed": 2, "calibration": "workflow", "calibration_cycles": 1,
-                        "object": {"kind": "rigid"}, "duration_s": 12.0, "record_telemetry": True,
-                        "events": [{"t": 0.5, "do": "host", "line": "tele 50"},
-                                   {"t": 0.6, "do": "host", "line": "grasp 2000 2000 2000"}]},
-                       timeout_s=280, heapsize=FW_HEAP, workdir=tmp_path / "w")
+    r = S.run_scenario(
+        {
+            "plant_seed": PLANT_SEED,
+            "seed": 2,
+            "calibration": "workflow",
+            "calibration_cycles": 1,
+            "object": {"kind": "rigid"},
+            "duration_s": 12.0,
+            "record_telemetry": True,
+            "events": [
+                {"t": 0.5, "do": "host", "line": "tele 50"},
+                {"t": 0.6, "do": "host", "line": "grasp 2000 2000 2000"},
+            ],
+        },
+        timeout_s=280,
+        heapsize=FW_HEAP,
+        workdir=tmp_path / "w",
+    )
     assert r["error"] is None, r.get("console")
     info = r["calibration"]
     assert info["source"] == "workflow" and info["cycles"] == 1 and info["sweep"]["gaps"] == 0
     assert all(1 <= d <= 10 for d in info["degrees"].values())
     # the bend and FSR constants are this hand's, not the nominal ones
     from softhand import calibrate
+
     nom = calibrate.nominal_calibration()["fingers"]
     got = [info["sensors"][str(f)] for f in (1, 2, 3)]
     assert [g["r0_ohm"] for g in got] != [n["bend"]["r0_ohm"] for n in nom]

@@ -4,6 +4,7 @@
 Each test puts a small main.py on a flash folder and boots it with vm/simvm_boot.py through
 softhand_sim.vmproc, exactly as the scenario runner and the pty supervisor do. Budget: ~15 s.
 """
+
 import json
 import os
 import resource
@@ -30,7 +31,7 @@ def boot(tmp_path, main_src, timeout=60, interactive=False, stdin=None, **cfg):
 
 
 def lines(p, tag):
-    return [l[len(tag):].strip() for l in p.stdout.splitlines() if l.startswith(tag)]
+    return [l[len(tag) :].strip() for l in p.stdout.splitlines() if l.startswith(tag)]
 
 
 # ------------------------------------------------------------------------------------------ allocation
@@ -136,9 +137,11 @@ def test_world_runs_far_faster_than_real_time(tmp_path):
     p, _ = boot(tmp_path, SPEED_MAIN, duration_s=50.0, object="plastic_cup")
     ru1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     wall_x, virt_s = map(float, lines(p, "SPEEDUP")[0].split())
-    cpu_s = (ru1.ru_utime - ru0.ru_utime) + (ru1.ru_stime - ru0.ru_stime)   # the whole VM process, boot included
-    print("plant + world with a 200 Hz I/O loop: %.0fx real time by CPU time, %.0fx by wall time"
-          % (virt_s / cpu_s, wall_x))
+    cpu_s = (ru1.ru_utime - ru0.ru_utime) + (ru1.ru_stime - ru0.ru_stime)  # the whole VM process, boot included
+    print(
+        "plant + world with a 200 Hz I/O loop: %.0fx real time by CPU time, %.0fx by wall time"
+        % (virt_s / cpu_s, wall_x)
+    )
     # issue 3 asks >= 20x; a speed depends on the machine's load, so it is printed here and judged by
     # `make bench`, never asserted in a test (issue 12). What is checked: the loop's 40 s of virtual time ran in full.
     assert virt_s >= 39.9, virt_s
@@ -172,7 +175,7 @@ print("CAUSE", machine.reset_cause() == machine.PWRON_RESET, time.time())
     assert n == 100 and one == 1 and 1000 <= dt <= 1001
     assert lines(p, "AFTER") == ["100"]
     assert lines(p, "WRAP") == ["5 6"]
-    assert lines(p, "BUSY") == ["1"]                 # each ticks call moves the clock by 1 us
+    assert lines(p, "BUSY") == ["1"]  # each ticks call moves the clock by 1 us
     assert lines(p, "CAUSE")[0].split()[0] == "True"
     assert p.returncode == vmproc.EXIT_DONE
 
@@ -210,7 +213,7 @@ else:
     boot_line = lines(p2, "BOOT")[0].split()
     assert boot_line[0] == "3" and 850 <= int(boot_line[1]) <= 860 and boot_line[2] == "2"
     assert lines(p2, "RESUMED")[0].startswith("[0, 0, 0]")
-    assert float(lines(p2, "VENTED")[0]) < 1.0      # valves vent after any reset
+    assert float(lines(p2, "VENTED")[0]) < 1.0  # valves vent after any reset
     assert p2.returncode == vmproc.EXIT_DONE
 
 
@@ -226,8 +229,7 @@ def test_machine_reset_exit_codes_headless_and_under_dash_i(tmp_path):
     p, _ = boot(tmp_path, main, duration_s=1.0)
     assert vmproc.exit_kind(p.returncode) == "soft"
     # from the REPL (after main.py): the exit status itself
-    p, _ = boot(tmp_path, "print('hi')\n", interactive=True, stdin="import machine\nmachine.reset()\n",
-                duration_s=1.0)
+    p, _ = boot(tmp_path, "print('hi')\n", interactive=True, stdin="import machine\nmachine.reset()\n", duration_s=1.0)
     assert p.returncode == vmproc.EXIT_HARD_RESET, p.stdout + p.stderr
 
 
@@ -236,7 +238,7 @@ def test_main_py_errors_print_the_micropython_way(tmp_path):
     out = p.stdout
     assert "Traceback (most recent call last):" in out and 'File "main.py", line 3' in out
     assert "OSError: [Errno 2] ENOENT" in out
-    assert "simvm_" not in out                     # the simulator's own frames are hidden
+    assert "simvm_" not in out  # the simulator's own frames are hidden
 
 
 def test_files_are_confined_to_the_flash(tmp_path):
@@ -284,19 +286,21 @@ print("FORCE2", rd(4))
 time.sleep_ms(700)
 print("FORCE2_OPEN", rd(4), "BEND1_SHORT", rd(0))
 """
-    evs = [{"t": 0.1, "do": "press_button", "hold_s": 0.3, "bounce": 3},
-           {"t": 0.5, "do": "load", "finger": 2, "mass_g": 108.2},
-           {"t": 1.5, "do": "fault", "kind": "open", "channel": "force2"},
-           {"t": 1.5, "do": "fault", "kind": "short", "channel": "bend", "finger": 1}]
+    evs = [
+        {"t": 0.1, "do": "press_button", "hold_s": 0.3, "bounce": 3},
+        {"t": 0.5, "do": "load", "finger": 2, "mass_g": 108.2},
+        {"t": 1.5, "do": "fault", "kind": "open", "channel": "force2"},
+        {"t": 1.5, "do": "fault", "kind": "short", "channel": "bend", "finger": 1},
+    ]
     truth = tmp_path / "truth.jsonl"
     p, _ = boot(tmp_path, main, duration_s=2.0, events=evs, truth=str(truth))
     e, last = map(int, lines(p, "EDGES")[0].split())
-    assert e > 2 and e % 2 == 0 and last == 1        # chatter at both edges, released at the end
-    assert int(lines(p, "FORCE2")[0]) > 20000        # 108.2 g on the FSR
+    assert e > 2 and e % 2 == 0 and last == 1  # chatter at both edges, released at the end
+    assert int(lines(p, "FORCE2")[0]) > 20000  # 108.2 g on the FSR
     parts = lines(p, "FORCE2_OPEN")[0].split()
     assert int(parts[0]) < 200 and int(parts[2]) > 65000
     recs = [json.loads(l) for l in truth.read_text().splitlines()]
-    assert 195 <= len(recs) <= 205                   # every 10 ms of virtual time
+    assert 195 <= len(recs) <= 205  # every 10 ms of virtual time
     assert set(recs[-1]) >= {"t", "force_n", "angle_deg", "pressure_kpa", "object", "lift_m", "rotation_deg"}
 
 
@@ -320,8 +324,9 @@ print("RATE", (W.now - v0) / 1000 / utime.ticks_diff(utime.ticks_ms(), w0))
     flash = tmp_path / "flash"
     flash.mkdir()
     (flash / "main.py").write_text(main)
-    argv, env = vmproc.build_command(interactive=False, flash_dir=str(flash), control=str(fifo), realtime=True,
-                                     speed=2.0, duration_s=30.0)
+    argv, env = vmproc.build_command(
+        interactive=False, flash_dir=str(flash), control=str(fifo), realtime=True, speed=2.0, duration_s=30.0
+    )
     proc = subprocess.Popen(argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         assert proc.stdout.readline().strip() == "READY"
@@ -330,7 +335,7 @@ print("RATE", (W.now - v0) / 1000 / utime.ticks_diff(utime.ticks_ms(), w0))
         out = proc.stdout.readline().split()
         assert out[:3] == ["PRESSED", "0", "True"]
         rate = float(proc.stdout.readline().split()[1])
-        assert 1.5 < rate < 2.5                    # virtual time follows the wall clock x speed
+        assert 1.5 < rate < 2.5  # virtual time follows the wall clock x speed
     finally:
         proc.kill()
         proc.communicate(timeout=10)
@@ -364,14 +369,14 @@ if machine.reset_cause() == machine.PWRON_RESET:
     p, _ = boot(tmp_path, main, duration_s=4.0, events=evs, truth=str(truth), truth_period_ms=50)
     assert p.returncode == vmproc.EXIT_WATCHDOG and "NO RESET" not in p.stdout, p.stdout + p.stderr
     st = json.loads((tmp_path / "state.json").read_text())
-    assert 800000 <= st["now"] <= 820000             # stalled from 0.3 s, reset 500 ms after the last feed
+    assert 800000 <= st["now"] <= 820000  # stalled from 0.3 s, reset 500 ms after the last feed
     recs = [json.loads(l) for l in truth.read_text().splitlines()]
-    assert recs[-1]["angle_deg"][1] == 90.0 and recs[-1]["angle_deg"][0] == 0.0   # the jig (calibrate bend)
+    assert recs[-1]["angle_deg"][1] == 90.0 and recs[-1]["angle_deg"][0] == 0.0  # the jig (calibrate bend)
 
 
 def test_button_held_at_power_up_reads_pressed_at_once(tmp_path):
     main = "from machine import Pin\nb = Pin(15, Pin.IN, Pin.PULL_UP)\nprint('BTN', b.value())\n"
     p, _ = boot(tmp_path, main, duration_s=0.5, events=[{"t": 0.0, "do": "press_button", "hold_s": 2.0}])
-    assert lines(p, "BTN") == ["0"], p.stdout           # safe boot (issue 5) sees the held button
+    assert lines(p, "BTN") == ["0"], p.stdout  # safe boot (issue 5) sees the held button
     p, _ = boot(tmp_path, main, duration_s=0.5, events=[{"t": 0.1, "do": "press_button", "hold_s": 2.0}])
     assert lines(p, "BTN") == ["1"]

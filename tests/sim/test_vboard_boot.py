@@ -2,6 +2,7 @@
 """Virtual board boot semantics: power-up / soft reset / hard reset, Ctrl-C, crashes, a program's own
 serial protocol. Driven by a plain pyserial connection (what a host program uses) and the real mpremote.
 """
+
 import io
 import os
 import signal
@@ -57,7 +58,7 @@ def board(tmp_path_factory):
     b = make_board(flash, tmp, log=log)
     b.start()
     b.test_log = log
-    assert wait_log(b, ["boot", "main"]) == ["boot", "main"]   # power-up finished before any test
+    assert wait_log(b, ["boot", "main"]) == ["boot", "main"]  # power-up finished before any test
     yield b
     b.stop()
 
@@ -65,7 +66,7 @@ def board(tmp_path_factory):
 def log_lines(board):
     try:
         return (board.flash_dir / "log.txt").read_text().split()
-    except FileNotFoundError:   # not written yet
+    except FileNotFoundError:  # not written yet
         return []
 
 
@@ -101,19 +102,19 @@ def test_power_up_runs_boot_and_main_and_the_program_protocol(board, probe):
 
 
 def test_ctrl_c_stops_main_and_friendly_soft_reset_runs_main(board, probe):
-    probe.read_until(b"tick", 10)                 # main.py is looping forever
+    probe.read_until(b"tick", 10)  # main.py is looping forever
     probe.write(b"\x03")
     out = probe.read_until(b">>> ", 10)
     assert b"Traceback (most recent call last):\r\n" in out
     assert b"KeyboardInterrupt" in out
     probe.read_for(0.3)
-    assert b"tick" not in probe.read_for(0.5)      # really stopped
+    assert b"tick" not in probe.read_for(0.5)  # really stopped
     probe.write(b"6*7\r")
     probe.read_until(b"42\r\n>>> ", 5)
     clear_log(board)
-    probe.write(b"\x04")                           # soft reset from the friendly REPL
+    probe.write(b"\x04")  # soft reset from the friendly REPL
     probe.read_until(b"MPY: soft reboot\r\n", 10)
-    probe.read_until(b"tick", 10)                  # main.py runs again
+    probe.read_until(b"tick", 10)  # main.py runs again
     assert wait_log(board, ["boot", "main"]) == ["boot", "main"]
 
 
@@ -151,7 +152,7 @@ def test_mpremote_soft_reset_then_boot_each_time(board):
 
 def test_traceback_in_main_reads_like_micropython(board, probe):
     probe.friendly()
-    probe.write(b"\x04")                           # soft reset -> main.py runs
+    probe.write(b"\x04")  # soft reset -> main.py runs
     probe.read_until(b"tick", 10)
     probe.write(b"boom\n")
     out = probe.read_until(b">>> ", 10)
@@ -159,7 +160,7 @@ def test_traceback_in_main_reads_like_micropython(board, probe):
     assert b'File "main.py", line ' in out
     assert b"NameError: name 'undefined_in_main' isn't defined\r\n" in out
     # only the user's frame: the VM side's boot script is C on a real board and never shows
-    tb = out[out.index(b"Traceback"):]
+    tb = out[out.index(b"Traceback") :]
     assert tb.count(b'  File "') == 1, tb
 
 
@@ -169,7 +170,7 @@ def test_machine_reset_from_main_is_power_up(board, probe):
     probe.read_until(b"tick", 10)
     clear_log(board)
     boots, crashes = board.boots, board.crashes
-    probe.write(b"reset\n")                        # main.py calls machine.reset()
+    probe.write(b"reset\n")  # main.py calls machine.reset()
     assert wait_log(board, ["boot", "main"]) == ["boot", "main"]
     assert board.boots == boots + 1 and board.crashes == crashes
     probe.read_until(b"tick", 10)
@@ -180,7 +181,7 @@ def test_killed_vm_is_restarted_and_reported(board, probe):
     assert pid
     clear_log(board)
     os.kill(pid, signal.SIGKILL)
-    assert wait_log(board, ["boot", "main"]) == ["boot", "main"]     # power-up semantics
+    assert wait_log(board, ["boot", "main"]) == ["boot", "main"]  # power-up semantics
     assert board.vm_pid not in (None, pid)
     assert "VM exited unexpectedly (signal 9)" in board.test_log.getvalue()
     probe.read_until(b"tick", 10)

@@ -3,6 +3,7 @@
 copies it to a fresh flash, ``mpremote reset`` starts it, and its own serial protocol (hello, telemetry)
 runs on the same device as the REPL; Ctrl-C stops it, and mpremote still gets in while it runs.
 """
+
 import json
 import re
 import time
@@ -31,11 +32,20 @@ def board(tmp_path_factory):
         dev = b.device
         # deploy with the real mpremote, as DESIGN's flash layout says
         mp(dev, "fs", "mkdir", ":lib")
-        mp(dev, "fs", "cp", "-r", str(ROOT / "board" / "softhand_fw"), str(ROOT / "shared" / "softhand_shared"),
-           ":lib/", timeout=60)
+        mp(
+            dev,
+            "fs",
+            "cp",
+            "-r",
+            str(ROOT / "board" / "softhand_fw"),
+            str(ROOT / "shared" / "softhand_shared"),
+            ":lib/",
+            timeout=60,
+        )
         mp(dev, "fs", "cp", str(ROOT / "board" / "boot.py"), str(ROOT / "board" / "main.py"), ":")
-        assert (flash / "lib" / "softhand_fw" / "app.py").read_bytes() == \
-            (ROOT / "board" / "softhand_fw" / "app.py").read_bytes()
+        assert (flash / "lib" / "softhand_fw" / "app.py").read_bytes() == (
+            ROOT / "board" / "softhand_fw" / "app.py"
+        ).read_bytes()
         yield b
     finally:
         b.stop()
@@ -44,7 +54,7 @@ def board(tmp_path_factory):
 def test_firmware_protocol_on_the_same_port_then_ctrl_c(board):
     p = Probe(board.device)
     try:
-        mp(board.device, "reset")                     # power-up: main.py starts the firmware
+        mp(board.device, "reset")  # power-up: main.py starts the firmware
         # the probe also sees mpremote's own exchange (raw REPL, raw-paste) before the firmware's lines
         text = p.read_until(b"\r\n", 20)
         while b"EV {" not in text:
@@ -57,17 +67,18 @@ def test_firmware_protocol_on_the_same_port_then_ctrl_c(board):
         p.write(b"tele 50\n")
         p.read_until(b"OK tele", 10)
         data = p.read_for(1.0)
-        recs = [teledecode.decode_telemetry(ln) for ln in data.split(b"\n") if ln.startswith(b"T,")
-                and ln.endswith(b"\r")]
-        assert len(recs) >= 10                        # CRC-checked records, one after another
+        recs = [
+            teledecode.decode_telemetry(ln) for ln in data.split(b"\n") if ln.startswith(b"T,") and ln.endswith(b"\r")
+        ]
+        assert len(recs) >= 10  # CRC-checked records, one after another
         seqs = [r["seq"] for r in recs]
         assert all(b == a + 1 for a, b in zip(seqs, seqs[1:])), seqs
-        p.write(b"\x03")                              # Ctrl-C: the firmware stops, the REPL is free
+        p.write(b"\x03")  # Ctrl-C: the firmware stops, the REPL is free
         out = p.read_until(b">>> ", 10)
         assert b"KeyboardInterrupt" in out
         p.read_for(0.3)
         assert b"T," not in p.read_for(0.5)
-        p.write(b"\x04")                              # friendly soft reset: the firmware starts again
+        p.write(b"\x04")  # friendly soft reset: the firmware starts again
         p.read_until(b"MPY: soft reboot\r\n", 10)
         p.read_until(b'"boot"', 20)
     finally:

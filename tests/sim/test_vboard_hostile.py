@@ -10,6 +10,7 @@ to ask it ``hello`` and ``status``. One board for the module; every step is boun
 The last test drives the board with pyboard.py itself, as MicroPython's tests/run-tests.py does (raw REPL
 and a soft reset before every script); it is skipped when the vendor source (../shared/vendor) is absent.
 """
+
 import json
 import re
 import shutil
@@ -22,15 +23,20 @@ import pytest
 from softhand_shared import protocol
 from test_vboard_common import ROOT, Probe, make_board
 
-pytestmark = [pytest.mark.timeout(90), pytest.mark.xdist_group("vboard_hostile")]   # one board for the module
+pytestmark = [pytest.mark.timeout(90), pytest.mark.xdist_group("vboard_hostile")]  # one board for the module
 
 RAW_BANNER = b"raw REPL; CTRL-B to exit\r\n"
-LOST = b"simulated world starts fresh"        # the console line of a board whose world state was lost
+LOST = b"simulated world starts fresh"  # the console line of a board whose world state was lost
 # MicroPython's source (its tools/pyboard.py): ../shared/vendor from the repository root in CI; a worktree
 # one level deeper (wt/N) finds it one more level up
-VENDOR_SRC = next((d / "shared" / "vendor" / "micropython-1.29-preview-src.tar.gz" for d in ROOT.parents[:2]
-                   if (d / "shared" / "vendor" / "micropython-1.29-preview-src.tar.gz").exists()),
-                  ROOT.parent / "shared" / "vendor" / "micropython-1.29-preview-src.tar.gz")
+VENDOR_SRC = next(
+    (
+        d / "shared" / "vendor" / "micropython-1.29-preview-src.tar.gz"
+        for d in ROOT.parents[:2]
+        if (d / "shared" / "vendor" / "micropython-1.29-preview-src.tar.gz").exists()
+    ),
+    ROOT.parent / "shared" / "vendor" / "micropython-1.29-preview-src.tar.gz",
+)
 
 
 @pytest.fixture(scope="module")
@@ -48,7 +54,7 @@ def board(tmp_path_factory):
     b.start()
     p = Probe(b.device)
     try:
-        p.read_until(b'"boot"', 60)           # power-up: main.py started the firmware
+        p.read_until(b'"boot"', 60)  # power-up: main.py started the firmware
     finally:
         p.close()
     yield b
@@ -110,23 +116,23 @@ def firmware_answers(p, timeout=30.0):
 
 HOSTILE = {
     "import_replaced": "import builtins\n"
-                       "def imp(name, *a):\n    raise ImportError('no imports: ' + name)\n"
-                       "builtins.__import__ = imp\n",
+    "def imp(name, *a):\n    raise ImportError('no imports: ' + name)\n"
+    "builtins.__import__ = imp\n",
     "print_replaced": "import builtins\nbuiltins.print = None\n",
     "open_replaced": "import builtins\ndef no_open(*a, **k):\n    raise OSError(5)\nbuiltins.open = no_open\n",
     "abs_replaced": "import builtins\nbuiltins.abs = lambda x: x + 1\nbuiltins.len = lambda x: 0\n",
     "sys_modules_deleted": "import sys\nfor k in list(sys.modules):\n    del sys.modules[k]\n",
     "heap_left_locked": "import micropython\nmicropython.heap_lock()\nmicropython.heap_lock()\n",
     "heap_filled": "keep = []\ntry:\n    while True:\n        keep.append(bytearray(256))\n"
-                   "except MemoryError:\n    pass\n",
+    "except MemoryError:\n    pass\n",
     "deep_recursion": "def f(n):\n    return f(n + 1)\ntry:\n    f(0)\nexcept RuntimeError:\n    pass\n"
-                      "def g(n):\n    return g(n + 1)\ng(0)\n",
+    "def g(n):\n    return g(n + 1)\ng(0)\n",
     "stdout_closed": "import sys\nsys.stdout.close()\n",
     "stdin_closed": "import sys\nsys.stdin.close()\n",
     "stdio_closed": "import sys\nsys.stdin.close()\nsys.stdout.close()\n",
     # beyond the issue's list: the simulator's own exit path patched to hang, or its atexit hook replaced
     "sim_exit_hangs": "import simvm_world\ndef hang(*a):\n    while True:\n        pass\n"
-                      "simvm_world.World._snapshot = hang\n",
+    "simvm_world.World._snapshot = hang\n",
     "atexit_replaced": "import sys\nsys.atexit(None)\n",
 }
 # where the script leaves the VM unable to take a snapshot, the board restarts fresh and says so
@@ -144,17 +150,16 @@ def test_hostile_script_then_soft_reset_firmware_answers(board, probe, name):
     probe.write(HOSTILE[name].encode() + b"\x04")
     probe.read_until(b"OK", 10)
     time.sleep(0.3)
-    seen = probe.read_for(0.2)        # the script's end marks (if its console still works)
+    seen = probe.read_for(0.2)  # the script's end marks (if its console still works)
     seen += soft_reset_raw(probe)
     print("%s: back in raw REPL after %.2f s" % (name, time.monotonic() - t0))
     if name in WORLD_LOST:
         assert LOST in seen, seen
     else:
-        assert LOST not in seen, seen        # the world's state survived the script:
-        assert int(raw_exec(probe, clock)[0]) >= before_ms   # its virtual clock went on
+        assert LOST not in seen, seen  # the world's state survived the script:
+        assert int(raw_exec(probe, clock)[0]) >= before_ms  # its virtual clock went on
     # the new VM has pristine builtins and modules
-    assert raw_exec(probe, "import sys\nprint(abs(-3), len('ab'), 'machine' in sys.modules)") == \
-        (b"3 2 True\r\n", b"")
+    assert raw_exec(probe, "import sys\nprint(abs(-3), len('ab'), 'machine' in sys.modules)") == (b"3 2 True\r\n", b"")
     firmware_answers(probe)
 
 
@@ -173,14 +178,16 @@ def test_ctrl_c_interrupts_a_busy_loop_then_soft_reset(board, probe):
 def test_hostile_script_then_machine_reset(board, probe):
     # a hard reset (mpremote reset's machine.reset()) from a VM whose builtins and heap are broken
     soft_reset_raw(probe)
-    probe.write(b"import builtins, machine, micropython, sys\nreset = machine.reset\n"
-                b"for k in list(sys.modules):\n    del sys.modules[k]\nmachine._W = None\n"
-                b"builtins.__import__ = None\nbuiltins.abs = None\nmicropython.heap_lock()\nreset()\n\x04")
+    probe.write(
+        b"import builtins, machine, micropython, sys\nreset = machine.reset\n"
+        b"for k in list(sys.modules):\n    del sys.modules[k]\nmachine._W = None\n"
+        b"builtins.__import__ = None\nbuiltins.abs = None\nmicropython.heap_lock()\nreset()\n\x04"
+    )
     probe.read_until(b"OK", 10)
-    seen = probe.read_until(b'"boot"', 30)        # power-up: main.py starts the firmware again
+    seen = probe.read_until(b'"boot"', 30)  # power-up: main.py starts the firmware again
     seen += probe.read_until(b"\r\n", 10)
     assert LOST not in seen, seen
-    assert b'"reset_cause": 2' in seen, seen      # machine.HARD_RESET: the world resumed after the reset
+    assert b'"reset_cause": 2' in seen, seen  # machine.HARD_RESET: the world resumed after the reset
     soft_reset_raw(probe)
     firmware_answers(probe)
 
@@ -205,25 +212,29 @@ def pyboard_mod(tmp_path_factory):
 def test_pyboard_py_runs_scripts_in_a_row_like_run_tests(board, pyboard_mod):
     """run-tests.py -t PORT: raw REPL and a soft reset before every test; basics/builtin_override.py
     replaced builtins.abs and builtins.__import__, and the next test never started (issue 19)."""
-    override = ("import builtins\n"
-                "builtins.abs = lambda x: x + 1\n"
-                "print(abs(1))\n"
-                "def custom_import(name, globals, locals, fromlist, level):\n"
-                "    print('import', name, fromlist, level)\n"
-                "    class M:\n        a = 1\n        b = 2\n"
-                "    return M\n"
-                "builtins.__import__ = custom_import\n"
-                "import a\n"
-                "from a import b\n")
-    scripts = [("print('first')", b"first\r\n"),
-               (override, b"2\r\nimport a None 0\r\nimport a ('b',) 0\r\n"),
-               ("print(abs(-5))", b"5\r\n"),
-               ("import sys\nprint(sys.implementation.name)", b"micropython\r\n")]
+    override = (
+        "import builtins\n"
+        "builtins.abs = lambda x: x + 1\n"
+        "print(abs(1))\n"
+        "def custom_import(name, globals, locals, fromlist, level):\n"
+        "    print('import', name, fromlist, level)\n"
+        "    class M:\n        a = 1\n        b = 2\n"
+        "    return M\n"
+        "builtins.__import__ = custom_import\n"
+        "import a\n"
+        "from a import b\n"
+    )
+    scripts = [
+        ("print('first')", b"first\r\n"),
+        (override, b"2\r\nimport a None 0\r\nimport a ('b',) 0\r\n"),
+        ("print(abs(-5))", b"5\r\n"),
+        ("import sys\nprint(sys.implementation.name)", b"micropython\r\n"),
+    ]
     for script, expect in scripts:
         pyb = pyboard_mod.Pyboard(board.device, 115200)
         try:
             t0 = time.monotonic()
-            pyb.enter_raw_repl()                 # Ctrl-C, Ctrl-A, Ctrl-D (soft reset)
+            pyb.enter_raw_repl()  # Ctrl-C, Ctrl-A, Ctrl-D (soft reset)
             out = pyb.exec_(script, timeout=10)
             print("pyboard.py: soft reset + script %.2f s" % (time.monotonic() - t0))
             assert out == expect

@@ -3,6 +3,7 @@
 
 One board for the whole module (start-up cost); every mpremote call has its own timeout.
 """
+
 import hashlib
 import os
 import pty
@@ -30,8 +31,7 @@ def board(tmp_path_factory):
     b.stop()
     if TIMINGS:
         ts = sorted(t for _, t in TIMINGS)
-        print("\nmpremote commands: %d, median %.2f s, max %.2f s"
-              % (len(ts), ts[len(ts) // 2], ts[-1]))
+        print("\nmpremote commands: %d, median %.2f s, max %.2f s" % (len(ts), ts[len(ts) // 2], ts[-1]))
 
 
 def test_connect_exec_eval(board):
@@ -48,8 +48,9 @@ def test_connect_through_link(board):
 
 
 def test_exec_output_is_crlf_like_a_board(board):
-    out = subprocess.run([MPREMOTE, "connect", board.device, "exec", "print('a'); print('b')"],
-                         capture_output=True, timeout=30).stdout
+    out = subprocess.run(
+        [MPREMOTE, "connect", board.device, "exec", "print('a'); print('b')"], capture_output=True, timeout=30
+    ).stdout
     assert out == b"a\r\nb\r\n"
 
 
@@ -57,7 +58,7 @@ def test_run_host_script(board, tmp_path):
     script = tmp_path / "hello.py"
     script.write_text("import os\nfor i in range(3):\n    print('line', i)\nprint(sorted(os.listdir('/')))\n")
     out = mp(board.device, "run", str(script)).stdout
-    assert "line 0\nline 1\nline 2\n" in out   # (text mode: \r\n read as \n)
+    assert "line 0\nline 1\nline 2\n" in out  # (text mode: \r\n read as \n)
     assert "'boots.txt'" in out
 
 
@@ -75,15 +76,15 @@ def test_traceback_reads_like_micropython(board, tmp_path):
 
 def test_fs_both_directions_binary_and_large(board, tmp_path):
     flash = board.flash_dir
-    data = bytes(range(256)) * 24 + os.urandom(1000)      # 7144 bytes: > 4 KB, every byte value
+    data = bytes(range(256)) * 24 + os.urandom(1000)  # 7144 bytes: > 4 KB, every byte value
     src = tmp_path / "blob.bin"
     src.write_bytes(data)
     mp(board.device, "fs", "mkdir", ":data")
     mp(board.device, "fs", "cp", str(src), ":data/blob.bin")
-    assert (flash / "data" / "blob.bin").read_bytes() == data          # host -> board
+    assert (flash / "data" / "blob.bin").read_bytes() == data  # host -> board
     back = tmp_path / "back.bin"
     mp(board.device, "fs", "cp", ":data/blob.bin", str(back))
-    assert back.read_bytes() == data                                    # board -> host
+    assert back.read_bytes() == data  # board -> host
     sha = mp(board.device, "fs", "sha256sum", ":data/blob.bin").stdout
     assert hashlib.sha256(data).hexdigest() in sha
     (tmp_path / "t.txt").write_text("hello board\n")
@@ -91,7 +92,7 @@ def test_fs_both_directions_binary_and_large(board, tmp_path):
     assert mp(board.device, "fs", "cat", ":data/t.txt").stdout == "hello board\n"
     ls = mp(board.device, "fs", "ls", ":data").stdout
     assert "blob.bin" in ls and "t.txt" in ls
-    assert "%d blob.bin" % len(data) in ls and "12 t.txt" in ls       # sizes, as littlefs/FAT list them
+    assert "%d blob.bin" % len(data) in ls and "12 t.txt" in ls  # sizes, as littlefs/FAT list them
     tree = mp(board.device, "fs", "tree").stdout
     assert "data" in tree and "blob.bin" in tree and "boot.py" in tree
     mp(board.device, "fs", "rm", ":data/t.txt")
@@ -127,14 +128,15 @@ def test_paths_outside_flash_unreachable(board, tmp_path):
     beside.write_text("host only")
     secret = tmp_path / "secret.txt"
     secret.write_text("host only")
-    code = ("import os\n"
-            "for p in (%r, '/etc/passwd', '../beside.txt', '/../beside.txt', 'x/../../beside.txt'):\n"
-            "    try:\n"
-            "        open(p).read(); print('READ', p)\n"
-            "    except OSError as e:\n"
-            "        print('ERR', e.errno)\n"
-            "print(sorted(os.listdir('/..')), sorted(os.listdir('..')))\n"
-            ) % str(secret)
+    code = (
+        "import os\n"
+        "for p in (%r, '/etc/passwd', '../beside.txt', '/../beside.txt', 'x/../../beside.txt'):\n"
+        "    try:\n"
+        "        open(p).read(); print('READ', p)\n"
+        "    except OSError as e:\n"
+        "        print('ERR', e.errno)\n"
+        "print(sorted(os.listdir('/..')), sorted(os.listdir('..')))\n"
+    ) % str(secret)
     out = mp(board.device, "exec", code).stdout
     assert "READ" not in out
     assert out.count("ERR 2") == 5
@@ -161,8 +163,11 @@ def test_root_lists_only_the_flash_files(board):
 def test_resume_keeps_state_soft_reset_clears_it(board):
     mp(board.device, "exec", "keep_me = 1234")
     # without resume every mpremote session soft-resets first: the global is gone
-    assert "NameError" in mp(board.device, "exec", "print(keep_me)", check=False).stdout + \
-        mp(board.device, "exec", "print(keep_me)", check=False).stderr
+    assert (
+        "NameError"
+        in mp(board.device, "exec", "print(keep_me)", check=False).stdout
+        + mp(board.device, "exec", "print(keep_me)", check=False).stderr
+    )
     mp(board.device, "exec", "keep_me = 5678")
     assert mp(board.device, "resume", "exec", "print(keep_me)").stdout.strip() == "5678"
     mp(board.device, "resume", "soft-reset")
@@ -178,7 +183,7 @@ def test_soft_reset_restarts_vm(board):
     boots = board.boots
     nboot = _boots(board)
     mp(board.device, "soft-reset")
-    assert board.boots > boots   # the unix VM exits on soft reset; the supervisor started a new one
+    assert board.boots > boots  # the unix VM exits on soft reset; the supervisor started a new one
     assert _boots(board) > nboot
 
 
@@ -199,8 +204,9 @@ def test_repl_through_a_pty(board):
     """Drive ``mpremote repl`` as a user would: type an expression, read the result, Ctrl-] to exit."""
     m, s = pty.openpty()
     t0 = time.monotonic()
-    p = subprocess.Popen([MPREMOTE, "connect", board.device, "repl"], stdin=s, stdout=s, stderr=s,
-                         close_fds=True, start_new_session=True)
+    p = subprocess.Popen(
+        [MPREMOTE, "connect", board.device, "repl"], stdin=s, stdout=s, stderr=s, close_fds=True, start_new_session=True
+    )
     os.close(s)
     buf = b""
 
@@ -224,7 +230,7 @@ def test_repl_through_a_pty(board):
         until(b"6170")
         os.write(m, b"x = [i*i for i in range(5)]\rx\r")
         until(b"[0, 1, 4, 9, 16]")
-        os.write(m, b"\x1d")   # Ctrl-]
+        os.write(m, b"\x1d")  # Ctrl-]
         assert p.wait(timeout=10) == 0
     finally:
         if p.poll() is None:
@@ -238,9 +244,11 @@ def test_mount_local_dir_binary_safe(board, tmp_path):
     """``mpremote mount``: the board works on a host folder through mpremote's binary protocol (lengths
     like 10 = 0x0a must pass the relay untouched)."""
     (tmp_path / "in.bin").write_bytes(b"\n\r\n\x00\x0a" * 50)
-    code = ("f = open('/remote/ten.txt', 'w'); f.write('0123456789'); f.close()\n"
-            "d = open('/remote/in.bin', 'rb').read(); print(len(d), d.count(b'\\n'))\n"
-            "f = open('/remote/out.bin', 'wb'); f.write(bytes(range(256))); f.close()\n")
+    code = (
+        "f = open('/remote/ten.txt', 'w'); f.write('0123456789'); f.close()\n"
+        "d = open('/remote/in.bin', 'rb').read(); print(len(d), d.count(b'\\n'))\n"
+        "f = open('/remote/out.bin', 'wb'); f.write(bytes(range(256))); f.close()\n"
+    )
     out = mp(board.device, "mount", str(tmp_path), "exec", code, timeout=30).stdout
     assert "250 150" in out
     assert (tmp_path / "ten.txt").read_bytes() == b"0123456789"

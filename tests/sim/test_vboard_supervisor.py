@@ -1,6 +1,7 @@
 # SPDX-License-Identifier: MIT
 """The supervisor itself never hangs and never spins: VMs that ignore SIGTERM, die at once, or cannot be
 started (stand-in processes via the ``launcher`` hook; no MicroPython needed)."""
+
 import io
 import os
 import time
@@ -33,7 +34,7 @@ def test_stop_is_bounded_with_a_vm_that_ignores_sigterm(tmp_path):
     assert time.monotonic() - t0 < 30, time.monotonic() - t0
     with pytest.raises(ProcessLookupError):
         os.kill(pid, 0)
-    assert not os.path.exists(b.device)        # the port is gone with the board
+    assert not os.path.exists(b.device)  # the port is gone with the board
 
 
 def test_a_vm_that_keeps_dying_is_restarted_with_back_off_and_reported(tmp_path):
@@ -53,12 +54,13 @@ def test_a_vm_that_cannot_start_is_retried_not_silent(tmp_path):
     def launcher(run_main, reason):
         calls.append(reason)
         if len(calls) == 1:
-            return ["sh", "-c", "exit 0"], dict(os.environ)        # "soft reset" at once
-        return [str(tmp_path / "no-such-vm")], dict(os.environ)      # then the VM cannot start
+            return ["sh", "-c", "exit 0"], dict(os.environ)  # "soft reset" at once
+        return [str(tmp_path / "no-such-vm")], dict(os.environ)  # then the VM cannot start
+
     log = io.StringIO()
     b = VirtualBoard(tmp_path / "flash", launcher=launcher, log=log)
     b.start()
     time.sleep(2.5)
     b.stop()
     assert "cannot start the VM" in log.getvalue() and "retrying in 1 s" in log.getvalue()
-    assert 2 <= len(calls) <= 5                # retried about once a second
+    assert 2 <= len(calls) <= 5  # retried about once a second

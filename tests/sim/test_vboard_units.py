@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: MIT
 """Unit checks of the virtual board's output fix-ups, fed in awkward chunkings (no VM, no pty)."""
+
 import os
 import random
 
@@ -14,7 +15,7 @@ def _feed(b, data, rng):
     i = 0
     while i < len(data):
         n = rng.randint(1, 7)
-        b._vm_output(data[i:i + n])
+        b._vm_output(data[i : i + n])
         i += n
     b._flush_carry()
     return bytes(b._out)
@@ -29,25 +30,27 @@ def test_lone_lf_becomes_crlf_across_chunks(tmp_path):
 
 
 def test_vm_frames_hidden_user_frames_kept_across_chunks(tmp_path):
-    tb = (b"Traceback (most recent call last):\n"
-          b'  File "/x/vm/simvm_boot.py", line 68, in _run\n'
-          b'  File "main.py", line 3, in <module>\n'
-          b'  File "/x/vm/machine.py", line 9, in value\n'
-          b"ValueError: bad\n")
+    tb = (
+        b"Traceback (most recent call last):\n"
+        b'  File "/x/vm/simvm_boot.py", line 68, in _run\n'
+        b'  File "main.py", line 3, in <module>\n'
+        b'  File "/x/vm/machine.py", line 9, in value\n'
+        b"ValueError: bad\n"
+    )
     rng = random.Random(2)
     for _ in range(50):
         b = _board(tmp_path)
         out = _feed(b, tb, rng)
-        assert out == (b"Traceback (most recent call last):\r\n"
-                       b'  File "main.py", line 3, in <module>\r\n'
-                       b"ValueError: bad\r\n")
+        assert out == (
+            b'Traceback (most recent call last):\r\n  File "main.py", line 3, in <module>\r\nValueError: bad\r\n'
+        )
 
 
 def test_partial_line_is_not_held_forever(tmp_path):
     b = _board(tmp_path)
-    b._vm_output(b"x\n  ")          # could be the start of a frame line
+    b._vm_output(b"x\n  ")  # could be the start of a frame line
     assert bytes(b._out) == b"x\r\n"
-    b._flush_carry()                # what the relay does once output goes quiet
+    b._flush_carry()  # what the relay does once output goes quiet
     assert bytes(b._out) == b"x\r\n  "
 
 
@@ -62,19 +65,20 @@ def test_repl_mode_tracked_across_chunks(tmp_path):
 
 def test_raw_paste_ack_passes_end_marks_wait_for_the_prompt(tmp_path):
     b = _board(tmp_path)
-    b._vm_output(b"\x04")                    # raw-paste end-of-data ack: mpremote waits on it, never held
+    b._vm_output(b"\x04")  # raw-paste end-of-data ack: mpremote waits on it, never held
     assert bytes(b._out) == b"\x04"
-    b._vm_output(b"42\n\x04\x04")            # the exec's end marks: held until the prompt follows...
+    b._vm_output(b"42\n\x04\x04")  # the exec's end marks: held until the prompt follows...
     assert bytes(b._out) == b"\x0442\r\n"
     b._vm_output(b">")
     assert bytes(b._out) == b"\x0442\r\n\x04\x04>"
-    b._vm_output(b"\x04\x04\x04")            # ack + end marks in one read: the ack goes out at once
+    b._vm_output(b"\x04\x04\x04")  # ack + end marks in one read: the ack goes out at once
     assert bytes(b._out).endswith(b">\x04")
 
 
 def test_flash_mount_on_the_vm_confines_renames_and_lists_sizes(tmp_path):
     """vm/simvm_flashfs.FlashVfs on the real VM, started outside the flash folder (cwd /)."""
     from vmrun import SIMVM, run_vm
+
     flash = tmp_path / "flash"
     (flash / "d").mkdir(parents=True)
     (flash / "a.txt").write_text("abc")

@@ -8,6 +8,7 @@ user's workflow (softhand.scenario_runner.auto_calibration: free-space sweep + s
 Two plant seeds per
 kind. The classifier's own unit tests (VM == CPython, heap_lock) are tests/board/test_classify.py.
 """
+
 import json
 
 import pytest
@@ -21,8 +22,13 @@ PLANT_SEEDS = (2, 5)
 WANT = {"rigid": "rigid", "egg": "rigid", "soft": "soft", "plastic_cup": "crushable", "paper_cup": "crushable"}
 # per kind: the class's targets for that object's size (classify.class_f3: egg-sized rigid 1.2 N, the thin
 # paper cup 1.8 N, the plastic cup the probe's 0.8 N)
-TARGETS = {"rigid": [2000, 2000, 4000], "egg": [600, 600, 1200], "soft": [1000, 1000, 2000],
-           "plastic_cup": [400, 400, 800], "paper_cup": [900, 900, 1800]}
+TARGETS = {
+    "rigid": [2000, 2000, 4000],
+    "egg": [600, 600, 1200],
+    "soft": [1000, 1000, 2000],
+    "plastic_cup": [400, 400, 800],
+    "paper_cup": [900, 900, 1800],
+}
 
 
 @pytest.fixture(scope="module")
@@ -52,8 +58,9 @@ def _object_events(r):
 @pytest.mark.parametrize("ps", PLANT_SEEDS)
 @pytest.mark.parametrize("kind", sorted(WANT))
 def test_grasp_auto_classifies_and_holds(calibs, kind, ps):
-    r = _run(calibs[ps], ps, object={"kind": kind}, duration_s=12.0,
-             events=[{"t": 0.5, "do": "host", "line": "grasp auto"}])
+    r = _run(
+        calibs[ps], ps, object={"kind": kind}, duration_s=12.0, events=[{"t": 0.5, "do": "host", "line": "grasp auto"}]
+    )
     ev = _object_events(r)
     st = r["board"]["final_status"]
     want = WANT[kind]
@@ -69,15 +76,29 @@ def test_grasp_auto_classifies_and_holds(calibs, kind, ps):
     guard = TARGETS[kind][2] / 1000.0
     assert max(r["final_true_force_n"]) <= guard * 1.1, r["final_true_force_n"]
     assert max(r["max_true_force_n"]) <= guard * 1.25, r["max_true_force_n"]
-    print("\n%s seed %d: class %s slope %d cdeg/N contact %d cdeg targets %s, max true force %s N"
-          % (kind, ps, ev[0]["class"], ev[0]["slope_cdeg_per_N"], ev[0]["contact_cdeg"], ev[0]["targets"],
-             r["max_true_force_n"]))
+    print(
+        "\n%s seed %d: class %s slope %d cdeg/N contact %d cdeg targets %s, max true force %s N"
+        % (
+            kind,
+            ps,
+            ev[0]["class"],
+            ev[0]["slope_cdeg_per_N"],
+            ev[0]["contact_cdeg"],
+            ev[0]["targets"],
+            r["max_true_force_n"],
+        )
+    )
 
 
 def test_grasp_auto_in_empty_air_reports_no_object(calibs):
     ps = PLANT_SEEDS[0]
-    r = _run(calibs[ps], ps, object={"kind": "none"}, duration_s=13.0,
-             events=[{"t": 0.5, "do": "host", "line": "grasp auto"}])
+    r = _run(
+        calibs[ps],
+        ps,
+        object={"kind": "none"},
+        duration_s=13.0,
+        events=[{"t": 0.5, "do": "host", "line": "grasp auto"}],
+    )
     ev = _object_events(r)
     assert [e["class"] for e in ev] == ["none"], ev
     assert r["outcome"] == "no_object"
@@ -87,8 +108,13 @@ def test_grasp_auto_in_empty_air_reports_no_object(calibs):
 def test_one_button_press_is_auto_on_a_workflow_calibrated_hand(calibs):
     """The calibration the workflow writes names `auto` as the button's preset: one short press on a can."""
     ps = PLANT_SEEDS[1]
-    r = _run(calibs[ps], ps, object={"kind": "rigid"}, duration_s=12.0,
-             events=[{"t": 0.5, "do": "press_button", "hold_s": 0.15, "bounce": True}])
+    r = _run(
+        calibs[ps],
+        ps,
+        object={"kind": "rigid"},
+        duration_s=12.0,
+        events=[{"t": 0.5, "do": "press_button", "hold_s": 0.15, "bounce": True}],
+    )
     ev = _object_events(r)
     st = r["board"]["final_status"]
     assert [e["class"] for e in ev] == ["rigid"], ev
@@ -100,12 +126,21 @@ def test_long_press_reaches_a_stored_preset_and_the_button_grasps_with_it(calibs
     """A preset stored on the simulated board's flash (/presets.txt, as `softhand presets add` writes it):
     after boot one long press moves from the workflow's `auto` to it, a short press grasps with it."""
     from softhand_shared import presetfile
+
     ps = PLANT_SEEDS[0]
     flash = S.build_flash(tmp_path / "flash")
     (flash / "presets.txt").write_bytes(presetfile.dumps([("jar", 750, 750, 1500)]))
-    sc = {"plant_seed": ps, "seed": 41, "calibration": str(calibs[ps]), "object": {"kind": "soft"},
-          "duration_s": 14.0, "events": [{"t": 1.0, "do": "press_button", "hold_s": 1.5, "bounce": True},
-                                         {"t": 4.0, "do": "press_button", "hold_s": 0.15, "bounce": True}]}
+    sc = {
+        "plant_seed": ps,
+        "seed": 41,
+        "calibration": str(calibs[ps]),
+        "object": {"kind": "soft"},
+        "duration_s": 14.0,
+        "events": [
+            {"t": 1.0, "do": "press_button", "hold_s": 1.5, "bounce": True},
+            {"t": 4.0, "do": "press_button", "hold_s": 0.15, "bounce": True},
+        ],
+    }
     r = S.run_scenario(sc, flash_dir=flash, timeout_s=300)
     assert r["error"] is None, r.get("console")
     ev = [e for e in r["events"] if isinstance(e, dict) and e.get("ev") == "preset"]
@@ -113,5 +148,7 @@ def test_long_press_reaches_a_stored_preset_and_the_button_grasps_with_it(calibs
     assert [e["preset"] for e in ev] == ["jar"] and ev[0]["index"] == 4, ev
     assert st["preset"] == "jar" and st["targets"] == [750, 750, 1500] and st["object"] is None, st
     assert st["state"] == "FORCE" and r["outcome"] == "held"
-    print("\nstored preset via long press: %s %s mN, max true force %s N"
-          % (st["preset"], st["targets"], r["max_true_force_n"]))
+    print(
+        "\nstored preset via long press: %s %s mN, max true force %s N"
+        % (st["preset"], st["targets"], r["max_true_force_n"])
+    )

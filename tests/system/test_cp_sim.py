@@ -9,6 +9,7 @@ CIRCUITPY drive laid out by ``softhand deploy --circuitpy``, boot.py then code.p
 digitalio/keypad/supervisor/microcontroller modules backed by the World's pins, ADC, PWM and clock).
 The calibration is made once the product way (S.auto_calibration) and used by both backends.
 """
+
 import json
 from pathlib import Path
 
@@ -27,13 +28,18 @@ MACHINE_HEAP = "512k"
 CP_HEAP = "1m"
 pytestmark = [pytest.mark.vm, pytest.mark.timeout(300), pytest.mark.xdist_group("cp_sim")]
 
-GRASP = {"object": {"kind": "plastic_cup"}, "duration_s": 20.0, "events": [
-    {"t": 1.0, "do": "press_button", "hold_s": 0.15},
-    {"t": 8.0, "do": "lift", "height_m": 0.3},
-    {"t": 10.0, "do": "rotate", "deg": 90},
-    {"t": 12.0, "do": "rotate", "deg": -90, "duration_s": 2.0},
-    {"t": 15.0, "do": "rotate", "deg": 0},
-    {"t": 16.0, "do": "host", "line": "hello"}]}
+GRASP = {
+    "object": {"kind": "plastic_cup"},
+    "duration_s": 20.0,
+    "events": [
+        {"t": 1.0, "do": "press_button", "hold_s": 0.15},
+        {"t": 8.0, "do": "lift", "height_m": 0.3},
+        {"t": 10.0, "do": "rotate", "deg": 90},
+        {"t": 12.0, "do": "rotate", "deg": -90, "duration_s": 2.0},
+        {"t": 15.0, "do": "rotate", "deg": 0},
+        {"t": 16.0, "do": "host", "line": "hello"},
+    ],
+}
 
 
 def _cp_launcher(mp):
@@ -50,8 +56,7 @@ def _cp_launcher(mp):
 
     def vm_argv(config_path, interactive=False, heapsize=None):
         # .py sources compile on the VM at import (CircuitPython's .mpy format is not MicroPython's)
-        return [vmproc.micropython_path(), "-X", "heapsize=" + CP_HEAP,
-                str(CPFAKE / "cpsim_boot.py"), str(config_path)]
+        return [vmproc.micropython_path(), "-X", "heapsize=" + CP_HEAP, str(CPFAKE / "cpsim_boot.py"), str(config_path)]
 
     mp.setattr(vmproc, "vm_env", vm_env)
     mp.setattr(vmproc, "vm_argv", vm_argv)
@@ -66,8 +71,10 @@ def calib_path(tmp_path_factory):
     # bend (a plastic cup read 22.0 deg on plant 3 and took the paper level, 1.8 N). Auto is tested on
     # workflow-calibrated hands (tests/system/test_auto_grasp.py, the bench's auto section).
     from softhand_shared import calib as calibmod
+
     obj = calibmod.seal(dict(obj, preset="plastic_cup"))
     from softhand_shared import calib as calibmod
+
     p = d / "calib.json"
     p.write_text(calibmod.dumps(obj))
     return p
@@ -75,10 +82,15 @@ def calib_path(tmp_path_factory):
 
 # the main loop hangs for 3 s while holding: the watchdog (fed by watchdog.py's Timer only while the loop
 # beats) must reset the board, which comes back vented and running
-STALL = {"object": {"kind": "rigid"}, "duration_s": 10.0, "events": [
-    {"t": 0.5, "do": "host", "line": "grasp plastic_cup"},
-    {"t": 5.0, "do": "stall", "s": 3.0},
-    {"t": 9.5, "do": "host", "line": "hello"}]}
+STALL = {
+    "object": {"kind": "rigid"},
+    "duration_s": 10.0,
+    "events": [
+        {"t": 0.5, "do": "host", "line": "grasp plastic_cup"},
+        {"t": 5.0, "do": "stall", "s": 3.0},
+        {"t": 9.5, "do": "host", "line": "hello"},
+    ],
+}
 
 
 def _pair(calib_path, tmp_path_factory, scenario):
@@ -94,8 +106,15 @@ def _pair(calib_path, tmp_path_factory, scenario):
         _cp_launcher(mp)
         c = S.run_scenario(dict(base), flash_dir=drive, timeout_s=240)
     for r in (m, c):
-        print(json.dumps({k: r.get(k) for k in ("outcome", "max_true_force_n", "final_true_force_n", "error",
-                                                 "timing", "exits")}, default=str))
+        print(
+            json.dumps(
+                {
+                    k: r.get(k)
+                    for k in ("outcome", "max_true_force_n", "final_true_force_n", "error", "timing", "exits")
+                },
+                default=str,
+            )
+        )
     return m, c
 
 
@@ -117,7 +136,7 @@ def test_cup_held_on_the_circuitpython_backend(runs):
     m, c = runs
     _ok(c)
     assert c["outcome"] == "held", (c["outcome"], c["max_true_force_n"], c.get("plant_events"), c.get("console"))
-    assert max(c["max_true_force_n"]) < 1.6                # not crushed
+    assert max(c["max_true_force_n"]) < 1.6  # not crushed
     hello = [h for h in c["host"] if h["line"] == "hello"][0]["reply"]["data"]
     assert hello["fw"] == circuitpy.fw_version()
     assert any(e.get("ev") == "button" for e in c["events"]), c["events"]
@@ -141,8 +160,8 @@ def test_stalled_loop_is_reset_by_the_watchdog(stall_runs):
         assert kinds == ["watchdog", "done"], r["exits"]
         boots = [e for e in r["events"] if e.get("ev") == "boot"]
         assert len(boots) == 2, boots
-        assert max(r["final_true_force_n"]) < 0.05             # vented after the reset
+        assert max(r["final_true_force_n"]) < 0.05  # vented after the reset
         hello = [h for h in r["host"] if h["line"] == "hello"][0]["reply"]
-        assert hello is not None and hello["data"]["fw"] == circuitpy.fw_version()   # running again
+        assert hello is not None and hello["data"]["fw"] == circuitpy.fw_version()  # running again
     cp_boots = [e for e in c["events"] if e.get("ev") == "boot"]
     assert [b["reset_cause"] for b in cp_boots] == ["POWER_ON", "WATCHDOG"]

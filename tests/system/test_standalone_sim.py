@@ -7,6 +7,7 @@ The firmware-only variants (test plant, scripted serial) are in test_fw_standalo
 attaches mid-hold and is killed is test_rel_vboard.py::test_host_killed_mid_hold_changes_nothing; the
 watchdog on the simulated hand is test_cp_sim.py::test_stalled_loop_is_reset_by_the_watchdog.
 """
+
 import json
 
 import pytest
@@ -29,8 +30,7 @@ def calib(tmp_path_factory):
 
 
 def _run(calib, **sc):
-    base = {"plant_seed": PLANT_SEED, "seed": 3, "calibration": str(calib), "record_truth": True,
-            "truth_period_ms": 20}
+    base = {"plant_seed": PLANT_SEED, "seed": 3, "calibration": str(calib), "record_truth": True, "truth_period_ms": 20}
     base.update(sc)
     r = S.run_scenario(base, timeout_s=300)
     assert r["error"] is None, json.dumps({k: r.get(k) for k in ("error", "console", "exits")}, indent=1)
@@ -44,15 +44,21 @@ def _between(truth, t0, t1):
 def test_press_grasps_holds_30s_through_lift_and_rotation_then_press_releases(calib):
     """Bouncy short press -> auto grasp (the workflow's preset; a cup: crushable, 0.4/0.4/0.8 N) -> 30 s hold ->
     lift 30 cm, +-90 deg -> press -> released."""
-    r = _run(calib, object={"kind": "plastic_cup"}, duration_s=52.0, events=[
-        {"t": 1.0, "do": "press_button", "hold_s": 0.15, "bounce": True},
-        {"t": 36.0, "do": "lift", "height_m": 0.3, "duration_s": 1.0},
-        {"t": 38.0, "do": "rotate", "deg": 90, "duration_s": 1.0},
-        {"t": 40.0, "do": "rotate", "deg": -90, "duration_s": 2.0},
-        {"t": 43.0, "do": "rotate", "deg": 0, "duration_s": 1.0},
-        {"t": 45.0, "do": "press_button", "hold_s": 0.15, "bounce": True}])
+    r = _run(
+        calib,
+        object={"kind": "plastic_cup"},
+        duration_s=52.0,
+        events=[
+            {"t": 1.0, "do": "press_button", "hold_s": 0.15, "bounce": True},
+            {"t": 36.0, "do": "lift", "height_m": 0.3, "duration_s": 1.0},
+            {"t": 38.0, "do": "rotate", "deg": 90, "duration_s": 1.0},
+            {"t": 40.0, "do": "rotate", "deg": -90, "duration_s": 2.0},
+            {"t": 43.0, "do": "rotate", "deg": 0, "duration_s": 1.0},
+            {"t": 45.0, "do": "press_button", "hold_s": 0.15, "bounce": True},
+        ],
+    )
     tr = r["truth"]
-    hold = _between(tr, 6.0, 45.0)            # from shortly after the grasp to the releasing press
+    hold = _between(tr, 6.0, 45.0)  # from shortly after the grasp to the releasing press
     assert hold and all(q["object"] == "held" for q in hold), sorted({q["object"] for q in hold})
     # one action per bouncy press: the valves never fall back to 0 during the hold (a doubled press
     # would have released right after the grasp)
@@ -65,28 +71,38 @@ def test_press_grasps_holds_30s_through_lift_and_rotation_then_press_releases(ca
     assert st["targets"] == [400, 400, 800], st["targets"]
     assert means == pytest.approx([0.4, 0.4, 0.8], abs=0.25), means
     after = _between(tr, 47.0, 52.0)
-    assert all(max(q["duty_u16"]) == 0 for q in after)            # released: every valve vented
+    assert all(max(q["duty_u16"]) == 0 for q in after)  # released: every valve vented
     assert r["outcome"] == "released", (r["outcome"], r["object"])
     assert not r["object"]["deformed"] and not r["object"]["dropped"]
-    print("\nheld 0.4/0.4/0.8 N (auto, crushable): mean true force over the 30 s hold %s N; max %s N; outcome %s"
-          % ([round(m, 3) for m in means], r["max_true_force_n"], r["outcome"]))
+    print(
+        "\nheld 0.4/0.4/0.8 N (auto, crushable): mean true force over the 30 s hold %s N; max %s N; outcome %s"
+        % ([round(m, 3) for m in means], r["max_true_force_n"], r["outcome"])
+    )
 
 
 def test_long_press_selects_the_next_preset_for_the_next_grasp(calib):
     """Long press (1.5 s) -> next preset (after the workflow's `auto`: plastic cup, 0.5/0.5/1 N) -> short
     press grasps with it, not with what auto would give the can (2/2/4 N)."""
-    r = _run(calib, object={"kind": "rigid"}, duration_s=16.0, events=[
-        {"t": 1.0, "do": "press_button", "hold_s": 1.5, "bounce": True},
-        {"t": 4.0, "do": "press_button", "hold_s": 0.15, "bounce": True}])
+    r = _run(
+        calib,
+        object={"kind": "rigid"},
+        duration_s=16.0,
+        events=[
+            {"t": 1.0, "do": "press_button", "hold_s": 1.5, "bounce": True},
+            {"t": 4.0, "do": "press_button", "hold_s": 0.15, "bounce": True},
+        ],
+    )
     tr = r["truth"]
-    assert all(max(q["duty_u16"]) == 0 for q in _between(tr, 0.0, 4.0))   # the long press grasped nothing
+    assert all(max(q["duty_u16"]) == 0 for q in _between(tr, 0.0, 4.0))  # the long press grasped nothing
     still = _between(tr, 12.0, 16.0)
     means = [sum(q["force_n"][i] for q in still) / len(still) for i in range(3)]
     st = r["board"]["final_status"]
     assert st["preset"] == "plastic_cup" and st["targets"] == [500, 500, 1000], st
-    assert st["object"] is None, st["object"]      # a fixed preset: no classification
-    assert st["button_presses"] == 2, st        # two bouncy presses, two actions
+    assert st["object"] is None, st["object"]  # a fixed preset: no classification
+    assert st["button_presses"] == 2, st  # two bouncy presses, two actions
     # and the hand squeezes with it: the cup level, well below the can's auto level
     assert means == pytest.approx([0.5, 0.5, 1.0], abs=0.3), means
-    print("\nafter one long press: preset %s, targets %s mN, true force held %s N"
-          % (st["preset"], st["targets"], [round(m, 3) for m in means]))
+    print(
+        "\nafter one long press: preset %s, targets %s mN, true force held %s N"
+        % (st["preset"], st["targets"], [round(m, 3) for m in means])
+    )

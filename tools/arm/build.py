@@ -28,6 +28,7 @@ and tools/bench_arm.py (``arm_build.build()``).
   keep a newer one from another tree.
 Standard library only (runs before the venv exists).
 """
+
 import argparse
 import fcntl
 import hashlib
@@ -45,14 +46,18 @@ TARBALL = "micropython-1.29-preview-src.tar.gz"
 # CI: a clone with shared/ beside it (../shared/vendor); a git worktree one level deeper finds it one up
 _CANDIDATES = [ROOT.parent / "shared" / "vendor" / TARBALL, ROOT.parents[1] / "shared" / "vendor" / TARBALL]
 DEFAULT_SRC = next((c for c in _CANDIDATES if c.exists()), _CANDIDATES[0])
-BUILD_VERSION = "2"          # bump when this script changes what it builds
+BUILD_VERSION = "2"  # bump when this script changes what it builds
 BOARD = "MICROBIT"
 CFLAGS_EXTRA = "-DMICROPY_EMIT_THUMB=1 -DMICROPY_EMIT_INLINE_THUMB=1"
 MPY_CROSS_FLAGS = "-march=armv6m"
 # USER_C_MODULES= is added by build(): a copy of tools/arm/usermod in the cache, named by its content, so the
 # make command (and the object files) are the same for every clone
-MAKE_VARS = ["BOARD=" + BOARD, "CFLAGS_EXTRA=" + CFLAGS_EXTRA, "MPY_CROSS_FLAGS=" + MPY_CROSS_FLAGS,
-             "MICROPY_VFS_LFS2=1"]
+MAKE_VARS = [
+    "BOARD=" + BOARD,
+    "CFLAGS_EXTRA=" + CFLAGS_EXTRA,
+    "MPY_CROSS_FLAGS=" + MPY_CROSS_FLAGS,
+    "MICROPY_VFS_LFS2=1",
+]
 TOOLS = ("arm-none-eabi-gcc", "qemu-system-arm", "make")
 
 
@@ -95,8 +100,10 @@ def missing(src=None):
     """None when everything the ARM build and its run need is there, else a sentence naming what is not."""
     lost = [t for t in TOOLS if shutil.which(t) is None]
     if lost:
-        return ("%s not found (Debian: apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi "
-                "qemu-system-arm)" % ", ".join(lost))
+        return (
+            "%s not found (Debian: apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi "
+            "qemu-system-arm)" % ", ".join(lost)
+        )
     p = source_path(src)
     if not p.exists():
         return "MicroPython source not found at %s (set MICROPY_SRC to a checkout or the tarball)" % p
@@ -131,8 +138,9 @@ def _mp_tree(src, out, log, jobs):
     """The MicroPython tree (extracted once from a tarball) with mpy-cross built; returns (tree, src_id)."""
     if src.is_dir():
         try:
-            rev = subprocess.run(["git", "-C", str(src), "rev-parse", "HEAD"], capture_output=True, text=True,
-                                 timeout=30).stdout.strip()
+            rev = subprocess.run(
+                ["git", "-C", str(src), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=30
+            ).stdout.strip()
         except (OSError, subprocess.SubprocessError):
             rev = ""
         src_id = "dir:%s:%s" % (src, rev)
@@ -166,16 +174,20 @@ def _manifest(repo):
     bm = board / "manifest.py"
     if bm.exists():
         lines.append("include(%r)" % str(bm))
-    else:   # a tree from before board/manifest.py: the same packages
+    else:  # a tree from before board/manifest.py: the same packages
         lines.append("package('softhand_fw', base_path=%r)" % str(board))
         lines.append("package('softhand_shared', base_path=%r)" % str(shared))
     lines.append("module('fwplant.py', base_path=%r)" % str(ROOT / "tests"))
     guest = HERE / "guest"
     for p in sorted(guest.glob("*.py")):
         lines.append("module(%r, base_path=%r)" % (p.name, str(guest)))
-    files = ([bm] if bm.exists() else []) + sorted((board / "softhand_fw").glob("*.py")) + \
-        sorted((shared / "softhand_shared").glob("*.py")) + [ROOT / "tests" / "fwplant.py"] + \
-        sorted(guest.glob("*.py"))
+    files = (
+        ([bm] if bm.exists() else [])
+        + sorted((board / "softhand_fw").glob("*.py"))
+        + sorted((shared / "softhand_shared").glob("*.py"))
+        + [ROOT / "tests" / "fwplant.py"]
+        + sorted(guest.glob("*.py"))
+    )
     return "\n".join(lines) + "\n", files
 
 
@@ -218,8 +230,7 @@ def build(repo=None, src=None, out=None, jobs=2, quiet=True):
             info["mp_tree"] = str(tree)
             return info
         if not quiet:
-            print("building MicroPython (qemu %s, armv6m) with the firmware of %s ..." % (BOARD, repo),
-                  file=sys.stderr)
+            print("building MicroPython (qemu %s, armv6m) with the firmware of %s ..." % (BOARD, repo), file=sys.stderr)
         tmp = out / ("tmp-" + key)
         if tmp.exists():
             shutil.rmtree(tmp)
@@ -234,19 +245,39 @@ def build(repo=None, src=None, out=None, jobs=2, quiet=True):
                 shutil.rmtree(stale)
             elif stale.exists():
                 stale.unlink()
-        _run(["make", "-C", tree / "ports" / "qemu", "-j%d" % jobs, "BUILD=" + str(obj),
-              "FROZEN_MANIFEST=" + str(tmp / "manifest.py")] + make_vars, log)
+        _run(
+            [
+                "make",
+                "-C",
+                tree / "ports" / "qemu",
+                "-j%d" % jobs,
+                "BUILD=" + str(obj),
+                "FROZEN_MANIFEST=" + str(tmp / "manifest.py"),
+            ]
+            + make_vars,
+            log,
+        )
         shutil.copy2(obj / "firmware.elf", tmp / "firmware.elf")
         syms = {}
-        nm = subprocess.run(["arm-none-eabi-nm", str(tmp / "firmware.elf")], capture_output=True, text=True,
-                            timeout=60).stdout
+        nm = subprocess.run(
+            ["arm-none-eabi-nm", str(tmp / "firmware.elf")], capture_output=True, text=True, timeout=60
+        ).stdout
         for line in nm.splitlines():
             parts = line.split()
             if len(parts) == 3 and parts[2] in ("_ebss", "_estack"):
                 syms[parts[2]] = int(parts[0], 16)
-        info = {"key": key, "elf": str(fw / "firmware.elf"), "src": str(src), "src_id": src_id,
-                "repo": str(repo), "make_vars": make_vars, "ebss": syms.get("_ebss"),
-                "estack": syms.get("_estack"), "heap_bytes": 143360, "stack_bytes": 10240}
+        info = {
+            "key": key,
+            "elf": str(fw / "firmware.elf"),
+            "src": str(src),
+            "src_id": src_id,
+            "repo": str(repo),
+            "make_vars": make_vars,
+            "ebss": syms.get("_ebss"),
+            "estack": syms.get("_estack"),
+            "heap_bytes": 143360,
+            "stack_bytes": 10240,
+        }
         (tmp / "info.json").write_text(json.dumps(info, indent=1))
         if fw.exists():
             shutil.rmtree(fw)
@@ -256,8 +287,9 @@ def build(repo=None, src=None, out=None, jobs=2, quiet=True):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     ap.add_argument("--repo", help="firmware checkout to freeze (board/ + shared/; default this one)")
     ap.add_argument("--src", help="MicroPython checkout or tarball (default $MICROPY_SRC or %s)" % DEFAULT_SRC)
     ap.add_argument("--out", help="build folder (default $SOFTHAND_ARM_CACHE or ~/.cache/softhand/arm)")

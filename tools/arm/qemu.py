@@ -10,6 +10,7 @@ with it. Every wait has a timeout (TimeoutError names what was read so far); the
 is killed on close. ``-icount shift=N``: every guest instruction advances the guest clock by 2**N ns, so
 with N=0 ``time.ticks_us()`` counts thousands of instructions. Standard library only.
 """
+
 import os
 import select
 import shutil
@@ -25,9 +26,11 @@ class GuestError(RuntimeError):
 def qemu_cmd(elf, icount_shift=0):
     """``icount_shift=None``: no -icount (about 3x faster; guest time is then QEMU's host-paced clock)."""
     ic = [] if icount_shift is None else ["-icount", "shift=%d" % icount_shift]
-    return ["qemu-system-arm", "-machine", "microbit", "-nographic", "-monitor", "null", "-semihosting"] + ic + [
-            "-global", "nrf51-soc.flash-size=1048576", "-global", "nrf51-soc.sram-size=262144",
-            "-kernel", str(elf)]
+    return (
+        ["qemu-system-arm", "-machine", "microbit", "-nographic", "-monitor", "null", "-semihosting"]
+        + ic
+        + ["-global", "nrf51-soc.flash-size=1048576", "-global", "nrf51-soc.sram-size=262144", "-kernel", str(elf)]
+    )
 
 
 class Board:
@@ -35,8 +38,9 @@ class Board:
         elf = info["elf"] if isinstance(info, dict) else info
         if shutil.which("qemu-system-arm") is None:
             raise FileNotFoundError("qemu-system-arm not found")
-        self.p = subprocess.Popen(qemu_cmd(elf, icount_shift), stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                                  stderr=subprocess.DEVNULL)
+        self.p = subprocess.Popen(
+            qemu_cmd(elf, icount_shift), stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL
+        )
         self.buf = b""
         self.read_until(b">>> ", boot_timeout, "the REPL prompt after boot")
         self._send(b"\x01")
@@ -69,13 +73,14 @@ class Board:
         while True:
             i = self.buf.find(tok, max(0, start - len(tok)))
             if i >= 0:
-                out, self.buf = self.buf[:i], self.buf[i + len(tok):]
+                out, self.buf = self.buf[:i], self.buf[i + len(tok) :]
                 return out
             start = len(self.buf)
             left = end - time.monotonic()
             if left <= 0:
-                raise TimeoutError("QEMU: no %s within %.0f s; read so far: %r" % (what or tok, timeout,
-                                                                                   self.buf[-2000:]))
+                raise TimeoutError(
+                    "QEMU: no %s within %.0f s; read so far: %r" % (what or tok, timeout, self.buf[-2000:])
+                )
             r, _, _ = select.select([fd], [], [], min(left, 0.5))
             if r:
                 d = os.read(fd, 65536)
@@ -100,8 +105,10 @@ class Board:
         w.join(5)
         out = out.decode(errors="replace").replace("\r\n", "\n")
         if err:
-            raise GuestError("guest raised:\n%s\n--- printed before:\n%s" % (
-                err.decode(errors="replace").replace("\r\n", "\n"), out[-4000:]))
+            raise GuestError(
+                "guest raised:\n%s\n--- printed before:\n%s"
+                % (err.decode(errors="replace").replace("\r\n", "\n"), out[-4000:])
+            )
         return out
 
 

@@ -21,6 +21,7 @@ Tasks:
 - mem: heap after boot (app.build + calibration loaded) and the highest gc.mem_alloc() seen during a
   live grasp, the simulator's own share measured before the firmware is imported.
 """
+
 import gc
 import json
 import sys
@@ -37,14 +38,20 @@ MASK = 0x3FFFFFFF
 
 import simvm_world  # noqa: E402
 
-W = simvm_world.setup({"profile": PROF, "repo_board": CFG.get("repo_board", ""),
-                       "plant_seed": CFG.get("plant_seed", 1), "seed": CFG.get("seed", 1),
-                       "object": CFG.get("object", "rigid")})
+W = simvm_world.setup(
+    {
+        "profile": PROF,
+        "repo_board": CFG.get("repo_board", ""),
+        "plant_seed": CFG.get("plant_seed", 1),
+        "seed": CFG.get("seed", 1),
+        "object": CFG.get("object", "rigid"),
+    }
+)
 import machine  # noqa: E402
 import time  # noqa: E402
 
 gc.collect()
-SIM_BYTES = gc.mem_alloc()        # the simulator's share (world, plant, fakes) before any firmware code
+SIM_BYTES = gc.mem_alloc()  # the simulator's share (world, plant, fakes) before any firmware code
 PEAK = [0]
 
 
@@ -66,13 +73,14 @@ if not ctl.hand.calib_ok:
 tgt = CFG.get("targets_mN", [2000, 2000, 4000])
 if MODE == "float":
     import float_ctl
+
     with open(CFG["calib"]) as _f:
         _cal = json.load(_f)
     runner = float_ctl.FController(ctl, _cal)
     del _cal, _f
     runner.hand.grasp(tgt[0] / 1000.0, tgt[1] / 1000.0, tgt[2] / 1000.0)
 elif TASK == "mem":
-    runner = ctl                    # mem() grasps through the command path
+    runner = ctl  # mem() grasps through the command path
 else:
     runner = ctl
     r = ctl.hand.grasp_forces(tgt[0], tgt[1], tgt[2])
@@ -107,7 +115,7 @@ def live():
     gc.disable()
     try:
         for k in range(n):
-            sleep_us(5000)            # the plant integrates here (allocates floats: not counted)
+            sleep_us(5000)  # the plant integrates here (allocates floats: not counted)
             if k % 20 == 0:
                 sample()
             gc.collect()
@@ -126,6 +134,7 @@ def live():
     nl = CFG.get("heap_lock_steps", 0) if MODE == "fixed" else 0
     if nl:
         import micropython
+
         gc.collect()
         try:
             for k in range(nl):
@@ -142,12 +151,30 @@ def live():
             lock_err = "MemoryError after %d locked steps: %s" % (locked, e)
     sample()
     codes = [W.codes[i] for i in range(len(W.codes))]
-    print("BENCH " + json.dumps({
-        "mode": MODE, "steps": n, "bytes_total": tot, "bytes_per_step": tot / n, "worst_step_bytes": worst,
-        "heap_locked_steps": locked, "heap_lock_error": lock_err, "states_warm": st_warm,
-        "states_end": states(), "codes": codes, "ns": W.ns,
-        "fc_mN": [getattr(f.est, "fc_mN", None) if MODE == "fixed" else int(f.est.fc_N * 1000) for f in fingers],
-        "sim_bytes": SIM_BYTES, "boot_bytes": BOOT_BYTES, "peak_bytes": PEAK[0]}))
+    print(
+        "BENCH "
+        + json.dumps(
+            {
+                "mode": MODE,
+                "steps": n,
+                "bytes_total": tot,
+                "bytes_per_step": tot / n,
+                "worst_step_bytes": worst,
+                "heap_locked_steps": locked,
+                "heap_lock_error": lock_err,
+                "states_warm": st_warm,
+                "states_end": states(),
+                "codes": codes,
+                "ns": W.ns,
+                "fc_mN": [
+                    getattr(f.est, "fc_mN", None) if MODE == "fixed" else int(f.est.fc_N * 1000) for f in fingers
+                ],
+                "sim_bytes": SIM_BYTES,
+                "boot_bytes": BOOT_BYTES,
+                "peak_bytes": PEAK[0],
+            }
+        )
+    )
 
 
 def cost():
@@ -164,7 +191,7 @@ def cost():
         step(now)
     for i in range(len(codes)):
         W.codes[i] = codes[i]
-    for _ in range(CFG.get("warm_steps", 200)):       # frozen plant: never sleeps, time passed in
+    for _ in range(CFG.get("warm_steps", 200)):  # frozen plant: never sleeps, time passed in
         now = (now + 5000) & MASK
         step(now)
         encode(tele)
@@ -176,9 +203,11 @@ def cost():
     e0, e1, e2 = f0.est, f1.est, f2.est
     if MODE == "float":
         import float_ctl
+
         fill = float_ctl.fill
     else:
         from softhand_fw import telemetry
+
         fill = telemetry.fill
     gc.collect()
     if stage == "empty":
@@ -190,22 +219,41 @@ def cost():
         if s0.press_in is not None:
             p0, p1, p2 = s0.press_in.read_u16, s1.press_in.read_u16, s2.press_in.read_u16
             for _ in r:
-                b0(); c0(); p0(); b1(); c1(); p1(); b2(); c2(); p2()  # noqa: E702
+                b0()
+                c0()
+                p0()
+                b1()
+                c1()
+                p1()
+                b2()
+                c2()
+                p2()  # noqa: E702
         else:
             for _ in r:
-                b0(); c0(); b1(); c1(); b2(); c2()  # noqa: E702
+                b0()
+                c0()
+                b1()
+                c1()
+                b2()
+                c2()  # noqa: E702
     elif stage == "sensing":
         r0, r1, r2 = s0.read, s1.read, s2.read
         for _ in r:
-            r0(); r1(); r2()  # noqa: E702
+            r0()
+            r1()
+            r2()  # noqa: E702
     elif stage == "estimation":
         u0, u1, u2 = e0.update, e1.update, e2.update
         if MODE == "float":
             for _ in r:
-                u0(s0.angle_deg, s0.fm_N); u1(s1.angle_deg, s1.fm_N); u2(s2.angle_deg, s2.fm_N)  # noqa: E702
+                u0(s0.angle_deg, s0.fm_N)
+                u1(s1.angle_deg, s1.fm_N)
+                u2(s2.angle_deg, s2.fm_N)  # noqa: E702
         else:
             for _ in r:
-                u0(s0.angle_cdeg, s0.fm_mN); u1(s1.angle_cdeg, s1.fm_mN); u2(s2.angle_cdeg, s2.fm_mN)  # noqa: E702
+                u0(s0.angle_cdeg, s0.fm_mN)
+                u1(s1.angle_cdeg, s1.fm_mN)
+                u2(s2.angle_cdeg, s2.fm_mN)  # noqa: E702
     elif stage == "fill":
         for _ in r:
             fill(tele, hand, 0, now)
@@ -224,6 +272,7 @@ def cost():
 
         def _update(a, b):
             pass
+
         for s in (s0, s1, s2):
             s.read = _read
         for e in (e0, e1, e2):
@@ -236,7 +285,12 @@ def cost():
             r0, r1, r2 = s0.read, s1.read, s2.read
             u0, u1, u2 = e0.update, e1.update, e2.update
             for _ in r:
-                r0(); u0(1, 2); r1(); u1(1, 2); r2(); u2(1, 2)  # noqa: E702
+                r0()
+                u0(1, 2)
+                r1()
+                u1(1, 2)
+                r2()
+                u2(1, 2)  # noqa: E702
     elif stage == "total":
         for _ in r:
             now = (now + 5000) & MASK
@@ -252,6 +306,7 @@ def mem():
     step of a grasp (gc.collect() first: the plant's float garbage is not the firmware's), and after each
     host command (collected before, not after: the command's garbage counts, an upper bound of its peak)."""
     import micropython
+
     live_peak = [BOOT_BYTES]
     cmd_peak = [0, ""]
 
@@ -292,10 +347,22 @@ def mem():
     for c in (b"status", b"target 1500 1500 3000", b"status", b"release"):
         cmd(c)
     gc.collect()
-    print("BENCH " + json.dumps({"sim_bytes": SIM_BYTES, "boot_bytes": BOOT_BYTES, "live_peak_bytes": live_peak[0],
-                                 "cmd_peak_bytes": cmd_peak[0], "cmd_peak_what": cmd_peak[1],
-                                 "end_bytes": gc.mem_alloc(), "free_bytes": gc.mem_free(), "steps": nsteps,
-                                 "states_end": states()}))
+    print(
+        "BENCH "
+        + json.dumps(
+            {
+                "sim_bytes": SIM_BYTES,
+                "boot_bytes": BOOT_BYTES,
+                "live_peak_bytes": live_peak[0],
+                "cmd_peak_bytes": cmd_peak[0],
+                "cmd_peak_what": cmd_peak[1],
+                "end_bytes": gc.mem_alloc(),
+                "free_bytes": gc.mem_free(),
+                "steps": nsteps,
+                "states_end": states(),
+            }
+        )
+    )
     print("MEMINFO")
     micropython.mem_info()
 

@@ -18,13 +18,13 @@ steps run in APPROACH and FORCE. Method references as in the fixed-point modules
 - control: contact after n samples above threshold (thesis 3.3.3), PI of eq. 3.15 with conditional
   integration anti-windup, the valve's minimum-pulse rule (config.VALVE_MIN_DUTY_U16), the limits.
 """
+
 from array import array
 
 from softhand_shared import protocol as P
 
 from softhand_fw import config
 from softhand_fw.estimation import med3  # the firmware's own median of 3 (compares only: floats work)
-
 
 
 def _cfg(name, default):
@@ -81,14 +81,14 @@ class FSensing:
             return 2.68e8
         if c >= 65535:
             return 0.0
-        return self.re * (65535.0 / c - 1.0)          # corrected eq. 3.2
+        return self.re * (65535.0 / c - 1.0)  # corrected eq. 3.2
 
     def read(self):
         b = self.bend_in.read_u16()
         f = self.force_in.read_u16()
         self.bend_raw = b
         self.force_raw = f
-        a = (self._r(b) - self.r0) / (self.r90 - self.r0) * 90.0   # eq. 3.3
+        a = (self._r(b) - self.r0) / (self.r90 - self.r0) * 90.0  # eq. 3.3
         if a > 360.0:
             a = 360.0
         elif a < -180.0:
@@ -109,7 +109,7 @@ class FEstimator:
 
     def __init__(self, fc):
         p = fc["internal"]
-        self.coefs = [c / 64.0 / 1000.0 for c in p["coef_q6"]]     # N per monomial of x
+        self.coefs = [c / 64.0 / 1000.0 for c in p["coef_q6"]]  # N per monomial of x
         self.degree = p["degree"]
         self.center = p["center_cdeg"] / 100.0
         self.half = p["half_cdeg"] / 100.0
@@ -392,11 +392,22 @@ class FHand:
     def __init__(self, board, params, calib):
         press = board.press
         self.fingers = tuple(
-            FFinger(i, FSensing(board.bend[i], board.force[i], press[i] if press else None,
-                                calib["fingers"][i], calib["divider_ohm"]),
-                    FEstimator(calib["fingers"][i]), FValve(board.valves[i]), params,
-                    calib["fingers"][i].get("threshold_mN", DEFAULT_THRESHOLD_MN) * 1e-3)
-            for i in range(3))
+            FFinger(
+                i,
+                FSensing(
+                    board.bend[i],
+                    board.force[i],
+                    press[i] if press else None,
+                    calib["fingers"][i],
+                    calib["divider_ohm"],
+                ),
+                FEstimator(calib["fingers"][i]),
+                FValve(board.valves[i]),
+                params,
+                calib["fingers"][i].get("threshold_mN", DEFAULT_THRESHOLD_MN) * 1e-3,
+            )
+            for i in range(3)
+        )
         self.state = IDLE
         self.fault_code = 0
         self.fault_finger = 0
@@ -501,7 +512,7 @@ class FController:
         t_ms = int(self.t_s * 1000.0)
         h = self.hand
         if self.button is not None:
-            self.button.update(dt // 1000)      # events ignored: the benchmark never presses it
+            self.button.update(dt // 1000)  # events ignored: the benchmark never presses it
         h.step(dt)
         if self.led is not None:
             self.led.update(h, t_ms)

@@ -1,11 +1,13 @@
 # SPDX-License-Identifier: MIT
 """The object classifier cases for tests/board/test_classify.py: run as a script on CPython and on
 the MicroPython VM, whose outputs must be identical (the VM runs it under heap_lock where it says so)."""
+
 from array import array
 from softhand_fw import classify as C
 
 try:
     import micropython
+
     lock, unlock = micropython.heap_lock, micropython.heap_unlock
 except ImportError:
     lock = unlock = lambda: None
@@ -64,15 +66,35 @@ def feed(contact, slope_mdeg, rise_mN, n_touch, no_object_at):
                 f3.est.fc_mN = 500 + rise_mN * f3.t_ms // 400
                 f3.est.angle_cdeg = f3.c_angle + slope_mdeg * (f3.est.fc_mN - 500) // 1000
             res = C.update(o, fs, t >= no_object_at)
-        again = C.update(o, fs, 0)          # reported once: PENDING afterwards
+        again = C.update(o, fs, 0)  # reported once: PENDING afterwards
     finally:
         unlock()
     return "feed %d %d %d %d %d -> %d at %d ms slope %d angle %d rise %d again %d" % (
-        contact, slope_mdeg, rise_mN, n_touch, no_object_at, res, t, o[C.O_SLOPE], o[C.O_CONTACT], o[C.O_RISE], again)
+        contact,
+        slope_mdeg,
+        rise_mN,
+        n_touch,
+        no_object_at,
+        res,
+        t,
+        o[C.O_SLOPE],
+        o[C.O_CONTACT],
+        o[C.O_RISE],
+        again,
+    )
 
-for args in ((5200, 20, 400, 3, 99999), (5200, 1500, 300, 3, 99999), (2600, 700, 400, 3, 99999),
-             (2200, 250, 500, 3, 99999), (2800, 40, 500, 3, 99999), (2500, 40, 500, 3, 99999),
-             (2300, 700, 100, 3, 99999),
-             (2300, 700, 400, 1, 99999), (0, 0, 0, 0, 1500), (3000, 50, 400, 0, 99999)):
+
+for args in (
+    (5200, 20, 400, 3, 99999),
+    (5200, 1500, 300, 3, 99999),
+    (2600, 700, 400, 3, 99999),
+    (2200, 250, 500, 3, 99999),
+    (2800, 40, 500, 3, 99999),
+    (2500, 40, 500, 3, 99999),
+    (2300, 700, 100, 3, 99999),
+    (2300, 700, 400, 1, 99999),
+    (0, 0, 0, 0, 1500),
+    (3000, 50, 400, 0, 99999),
+):
     out.append(feed(*args))
 print("\n".join(out))

@@ -2,11 +2,13 @@
 """_native_est.py (issue 14): the viper kernels against their references (fsrmodel.fsr_correct,
 estx.correct_py, estx.bands_py), bit-identical over many random inputs. On the VM the kernels are machine code; on CPython
 (no viper) the module must refuse to import, and estx runs the reference."""
+
 import sys
 
 try:
     from softhand_fw import _native
-    _native.KEEP_REFERENCES = True    # before estx is imported: keep its references to compare with
+
+    _native.KEEP_REFERENCES = True  # before estx is imported: keep its references to compare with
 except ImportError:
     pass
 from softhand_fw import estx, estx_load as L
@@ -17,6 +19,7 @@ VIPER = sys.implementation.name == "micropython"
 
 class _Rng:
     """A fixed LCG (the same sequence on CPython and MicroPython, no random module needed)."""
+
     def __init__(self, seed):
         self.s = seed
 
@@ -27,6 +30,7 @@ class _Rng:
 
 def _kernels():
     from softhand_fw import _native_est
+
     return _native_est
 
 
@@ -54,9 +58,9 @@ def check_log2_identical():
 
 
 def _coefs(r, a):
-    a[0] = (0, 9830, r.below(9831))[r.below(3)]       # creep_q16: calib.py's range, its ends included
-    a[1] = (0, 2048, r.below(2049))[r.below(3)]       # hyst_q12
-    a[2] = (100, 60000, 100 + r.below(59901))[r.below(3)]   # hyst_tau_ms
+    a[0] = (0, 9830, r.below(9831))[r.below(3)]  # creep_q16: calib.py's range, its ends included
+    a[1] = (0, 2048, r.below(2049))[r.below(3)]  # hyst_q12
+    a[2] = (100, 60000, 100 + r.below(59901))[r.below(3)]  # hyst_tau_ms
 
 
 def _fm(r, fm):
@@ -74,6 +78,7 @@ def check_fsr_correct_identical():
     if not VIPER:
         return
     from array import array
+
     k = _kernels()
     r = _Rng(12345)
     n = 0
@@ -118,6 +123,7 @@ def check_correct_identical():
     if not VIPER:
         return
     from array import array
+
     k = _kernels()
     r = _Rng(99)
     for trial in range(30):
@@ -150,6 +156,7 @@ def check_correct_identical():
 def check_constants_match_the_references():
     # the kernel's inlined layout numbers are fsrmodel's and estx's (both private there: read the source)
     import re
+
     def consts(path):
         out = {}
         for ln in open(path):
@@ -157,6 +164,7 @@ def check_constants_match_the_references():
             if mt:
                 out[mt.group(1)] = int(mt.group(2))
         return out
+
     root = __file__.rsplit("/tests/", 1)[0]
     k = consts(root + "/board/softhand_fw/_native_est.py")
     f = consts(root + "/shared/softhand_shared/fsrmodel.py")
@@ -181,6 +189,7 @@ def check_bands_identical():
         return
     from array import array
     from softhand_fw.contact import ContactDetector
+
     k = _kernels()
     r = _Rng(2024)
     fired = [0, 0, 0, 0]
@@ -216,11 +225,18 @@ def check_bands_identical():
             want = estx.bands_py(ds[0], fc, ang, ms[0], target, dt)
             got = k.bands(ds[1], fc, ang, ms[1], target, dt)
             assert got == want, (trial, step, got, want)
-            assert list(ms[0].ext) == list(ms[1].ext) and _det_state(ds[0]) == _det_state(ds[1]), (trial, step, list(ms[0].ext), list(ms[1].ext), _det_state(ds[0]), _det_state(ds[1]))
+            assert list(ms[0].ext) == list(ms[1].ext) and _det_state(ds[0]) == _det_state(ds[1]), (
+                trial,
+                step,
+                list(ms[0].ext),
+                list(ms[1].ext),
+                _det_state(ds[0]),
+                _det_state(ds[1]),
+            )
             if want:
                 fired[ms[0].ext[L.X_FIRED]] += 1
                 for d in ds:
                     d.reset()
                 for m in ms:
                     estx.reset(m)
-    assert fired[2] > 20 and fired[3] > 20, fired      # both detectors exercised
+    assert fired[2] > 20 and fired[3] > 20, fired  # both detectors exercised

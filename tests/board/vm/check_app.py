@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: MIT
 """app.py: build() picks the HAL backend once, loads the calibration through its store, builds the Board."""
+
 import fwplant
 import rigkit
 import softhand_fw
@@ -16,12 +17,12 @@ def _build(path, profile="pico"):
 
 
 def check_build_with_a_calibration():
-    rigkit.rig(TMP, "app_calib.json")            # writes the file
+    rigkit.rig(TMP, "app_calib.json")  # writes the file
     ctl, m = _build(TMP + "/app_calib.json")
     assert ctl.hand.calib_ok and ctl.hand.calib_source == "main"
-    assert ctl.board.hal is hal.backend()        # the backend chosen in build()
+    assert ctl.board.hal is hal.backend()  # the backend chosen in build()
     assert ctl.board.profile["name"] == "pico" and ctl.board.machine is m
-    assert m.duties() == [0, 0, 0]               # built vented
+    assert m.duties() == [0, 0, 0]  # built vented
 
 
 def check_build_without_a_calibration_still_runs_open_loop():
@@ -35,8 +36,10 @@ def check_build_without_a_calibration_still_runs_open_loop():
 def check_forget_drops_a_module_on_micropython_only():
     import sys
     from softhand_fw import profiles as p2  # noqa: F401
+
     softhand_fw.forget("softhand_fw.profiles")
     gone = "softhand_fw.profiles" not in sys.modules
     assert gone == (sys.implementation.name != "cpython")
-    from softhand_fw import profiles as p3      # imported again when needed
+    from softhand_fw import profiles as p3  # imported again when needed
+
     assert p3.select("pico")["name"] == "pico"

@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: MIT
 """caltools.py: params, sweep, raw and duty (the calibration and bench tools), with their refusals."""
+
 import rigkit
 from softhand_shared import protocol as P
 from softhand_fw import caltools
@@ -9,11 +10,13 @@ TMP = "/tmp"
 
 def _cmds(r):
     from softhand_fw.commands import Commands
+
     return Commands(r.ctl)
 
 
 def check_params_lists_every_key_with_its_range():
     from softhand_fw.params import KEYS
+
     r = rigkit.rig(TMP)
     got = caltools.run(_cmds(r), "params", [])
     assert sorted(got) == sorted(k for k, _, _, _ in KEYS)

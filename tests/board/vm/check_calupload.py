@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: MIT
 """calupload.py: calib begin/data/commit/abort/show over the wire, hex parsing, CRC-32 and length checks."""
+
 import fwplant
 import rigkit
 from softhand_shared import calib
@@ -26,13 +27,14 @@ def check_hex_helpers():
 
 def _upload(r, text, crc=None):
     from softhand_fw.commands import Commands
+
     c = Commands(r.ctl)
     crc = crc or calib.crc32_hex(text)
     assert calupload.run(c, "begin", [str(len(text)), crc]) == {"nbytes": len(text)}
     h = "".join("%02x" % b for b in text)
     step = P.CALIB_DATA_MAX_HEX
     for i in range(0, len(h), step):
-        calupload.run(c, "data", [h[i:i + step]])
+        calupload.run(c, "data", [h[i : i + step]])
     return c
 
 
@@ -64,6 +66,7 @@ def check_crc_mismatch_changes_nothing():
 def check_state_and_length_refusals():
     r = rigkit.rig(TMP)
     from softhand_fw.commands import Commands
+
     c = Commands(r.ctl)
     assert _err(calupload.run, c, "data", ["00"]) == P.ERR_STATE
     assert _err(calupload.run, c, "begin", ["10", "xyz"]) == P.ERR_PARSE

@@ -1,10 +1,11 @@
 # SPDX-License-Identifier: MIT
 """config.py: the shared named constants agree with each other and with the thesis numbers they encode."""
+
 from softhand_fw import config
 
 
 def check_control_period():
-    assert config.CONTROL_PERIOD_US == 1000 * config.CONTROL_PERIOD_MS == 5000     # 200 Hz
+    assert config.CONTROL_PERIOD_US == 1000 * config.CONTROL_PERIOD_MS == 5000  # 200 Hz
 
 
 def check_valve_timing_follows_from_60_hz():
@@ -24,5 +25,5 @@ def check_percentages():
 def check_int_array_is_zeroed_int32():
     a = config.int_array(7)
     assert len(a) == 7 and list(a) == [0] * 7
-    a[3] = -(2 ** 30)
-    assert a[3] == -(2 ** 30)
+    a[3] = -(2**30)
+    assert a[3] == -(2**30)

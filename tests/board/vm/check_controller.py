@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: MIT
 """controller.py: the step, the telemetry record, events, the host link and the main loop's exit."""
+
 import json
 
 import rigkit
@@ -28,12 +29,12 @@ def check_tele_rate_sets_the_records_per_second():
     r = rigkit.rig(TMP)
     rigkit.ok(r.cmd("tele 100"))
     due = 0
-    for _ in range(200):                            # 1 s at 200 Hz
+    for _ in range(200):  # 1 s at 200 Hz
         r.step()
         if r.ctl.tele_due:
             due += 1
             r.ctl.tele_due = 0
-    assert 95 <= due <= 105, due               # 100 Hz (+ the first record at once; dt as the clock measured it)
+    assert 95 <= due <= 105, due  # 100 Hz (+ the first record at once; dt as the clock measured it)
 
 
 class Script:

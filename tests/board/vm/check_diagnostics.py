@@ -1,11 +1,12 @@
 # SPDX-License-Identifier: MIT
 """diagnostics.py: plausibility faults the plain limits cannot see (issue 7): noise, stuck inputs, leak, valve."""
+
 from fakefinger import Finger
 from softhand_shared import protocol as P
 from softhand_fw import config, diagnostics
 
 DT = 5
-CH = 21     # diagnostics' _CH slot: the channel (limits.CH_*) of the last trip (a const, folded on the board)
+CH = 21  # diagnostics' _CH slot: the channel (limits.CH_*) of the last trip (a const, folded on the board)
 
 
 def _run(f, v, ms, each=None):
@@ -29,8 +30,9 @@ def check_reversing_bend_jumps_are_noise():
 
     def jump(f, k):
         f.sense.bend_raw = 20000 if k % 2 else 30000
+
     assert _run(f, v, 200, jump) == P.FAULT_NOISE
-    assert v[CH] == 1        # bend
+    assert v[CH] == 1  # bend
 
 
 def check_bend_that_never_moves_in_a_ramp_is_stuck():
@@ -44,7 +46,7 @@ def check_bend_that_never_moves_in_a_ramp_is_stuck():
 def check_no_air_at_all_blames_the_valve():
     f = Finger(P.STATE_APPROACH)
     f.valve.out_u16 = config.VALVE_MIN_DUTY_U16
-    f.sense.press_raw = 6554                  # a fitted pressure sensor reading ~0 Pa
+    f.sense.press_raw = 6554  # a fitted pressure sensor reading ~0 Pa
     f.sense.press_Pa = 0
     v = diagnostics.new()
     assert _run(f, v, 2000) == P.FAULT_STUCK_VALVE and v[CH] == 4
@@ -55,8 +57,9 @@ def check_a_moving_ramp_is_fine():
     f.valve.out_u16 = config.VALVE_MIN_DUTY_U16
 
     def bend(f, k):
-        f.sense.bend_raw = 30000 - 10 * k     # bending slowly (no jumps)
+        f.sense.bend_raw = 30000 - 10 * k  # bending slowly (no jumps)
         f.sense.force_raw = 2 * k
+
     assert _run(f, diagnostics.new(), 3000, bend) == 0
 
 
@@ -75,5 +78,5 @@ def check_a_state_change_restarts_the_checks():
     f.valve.out_u16 = config.VALVE_MIN_DUTY_U16
     v = diagnostics.new()
     assert _run(f, v, 1400) == 0
-    f.state = P.STATE_SWEEP                   # new ramp: the valve-open time starts again
+    f.state = P.STATE_SWEEP  # new ramp: the valve-open time starts again
     assert _run(f, v, 1400) == 0

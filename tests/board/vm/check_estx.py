@@ -1,15 +1,26 @@
 # SPDX-License-Identifier: MIT
 """estx.py (issue 14): the F_i swap, the FSR correction in the step and the band + CUSUM detector."""
+
 from softhand_fw import estx, estx_load
 from softhand_fw.contact import ContactDetector
 from softhand_fw.estimation import Estimator, FingerModel
 
-_FC = {"bend": {"r0_ohm": 30000, "r90_ohm": 70000}, "fsr": {"mN_per_uS_q8": 3200, "offset_uS": 0},
-       "internal": {"degree": 1, "center_cdeg": 6000, "half_cdeg": 7000, "coef_q6": [64000, 64000]},
-       "threshold_mN": 300,
-       "est": {"creep_q16": 0, "hyst_q12": 0, "hyst_tau_ms": 1000,
-               "internal": {"degree": 2, "center_cdeg": 5000, "half_cdeg": 8000, "coef_q6": [6400, 0, 640]},
-               "band_cdeg": [4000], "band_mN": [200, 800], "cusum_k_mN": 100, "cusum_h_mNs": 50}}
+_FC = {
+    "bend": {"r0_ohm": 30000, "r90_ohm": 70000},
+    "fsr": {"mN_per_uS_q8": 3200, "offset_uS": 0},
+    "internal": {"degree": 1, "center_cdeg": 6000, "half_cdeg": 7000, "coef_q6": [64000, 64000]},
+    "threshold_mN": 300,
+    "est": {
+        "creep_q16": 0,
+        "hyst_q12": 0,
+        "hyst_tau_ms": 1000,
+        "internal": {"degree": 2, "center_cdeg": 5000, "half_cdeg": 8000, "coef_q6": [6400, 0, 640]},
+        "band_cdeg": [4000],
+        "band_mN": [200, 800],
+        "cusum_k_mN": 100,
+        "cusum_h_mNs": 50,
+    },
+}
 
 
 def _model():
@@ -24,7 +35,7 @@ def check_select_swaps_and_swaps_back():
     thesis = (list(m.par), list(m.coefs_q6))
     estx.select(m, 1)
     assert (m.par[6], m.par[7], m.par[8]) == (2, 5000, 8000) and m.coefs_q6[2] == 640
-    estx.select(m, 1)                       # already selected: nothing moves
+    estx.select(m, 1)  # already selected: nothing moves
     assert m.par[6] == 2
     estx.select(m, 0)
     assert (list(m.par), list(m.coefs_q6)) == thesis
@@ -49,7 +60,7 @@ def check_hold_low_pass_only_when_holding():
         for _ in range(200):
             e.update(5000, 2000)
             estx.correct(e, 5, hold)
-        for _ in range(4):                  # F_m steps up by 1 N for 20 ms
+        for _ in range(4):  # F_m steps up by 1 N for 20 ms
             e.update(5000, 3000)
             estx.correct(e, 5, hold)
         out.append(e.fc_mN - 1900)
@@ -77,8 +88,8 @@ def check_cusum_fires_below_the_threshold():
     n = 0
     hit = estx.bands(d, -20, 5000, m, 1000, 5)
     while not hit and n < 400:
-        hit = estx.bands(d, 400, 5000, m, 1000, 5)     # 400 mN, under the 800 mN band: (400-100)*5 per step
+        hit = estx.bands(d, 400, 5000, m, 1000, 5)  # 400 mN, under the 800 mN band: (400-100)*5 per step
         n += 1
-    assert hit and m.ext[estx_load.X_FIRED] == 3 and n == 34, n          # 50 mN s = 50000 mN ms
+    assert hit and m.ext[estx_load.X_FIRED] == 3 and n == 34, n  # 50 mN s = 50000 mN ms
     estx.reset(m)
     assert m.ext[estx_load.X_CUSUM] == 0 and m.ext[estx_load.X_FIRED] == 0

@@ -1,11 +1,15 @@
 # SPDX-License-Identifier: MIT
 """estx_load.py (issue 14): a calibration's "est" block into FingerModel.ext (layout estx.X_*)."""
+
 from softhand_fw import estx, estx_load as X
 from softhand_fw.estimation import FingerModel
 
-_BASE = {"bend": {"r0_ohm": 30000, "r90_ohm": 70000}, "fsr": {"mN_per_uS_q8": 3200, "offset_uS": 0},
-         "internal": {"degree": 1, "center_cdeg": 6000, "half_cdeg": 7000, "coef_q6": [64000, 64000]},
-         "threshold_mN": 350}
+_BASE = {
+    "bend": {"r0_ohm": 30000, "r90_ohm": 70000},
+    "fsr": {"mN_per_uS_q8": 3200, "offset_uS": 0},
+    "internal": {"degree": 1, "center_cdeg": 6000, "half_cdeg": 7000, "coef_q6": [64000, 64000]},
+    "threshold_mN": 350,
+}
 
 
 def _with(est):
@@ -17,9 +21,18 @@ def _with(est):
 
 
 def check_full_block():
-    m = _with({"creep_q16": 1300, "hyst_q12": 410, "hyst_tau_ms": 3000,
-               "internal": {"degree": 2, "center_cdeg": 5000, "half_cdeg": 8000, "coef_q6": [1, 2, 3]},
-               "band_cdeg": [2000, 4000], "band_mN": [200, 300, 400], "cusum_k_mN": 150, "cusum_h_mNs": 9})
+    m = _with(
+        {
+            "creep_q16": 1300,
+            "hyst_q12": 410,
+            "hyst_tau_ms": 3000,
+            "internal": {"degree": 2, "center_cdeg": 5000, "half_cdeg": 8000, "coef_q6": [1, 2, 3]},
+            "band_cdeg": [2000, 4000],
+            "band_mN": [200, 300, 400],
+            "cusum_k_mN": 150,
+            "cusum_h_mNs": 9,
+        }
+    )
     x = m.ext
     assert len(x) == X.X_N and (x[0], x[1], x[2]) == (1300, 410, 3000)
     assert (x[X.X_POLY], x[X.X_POLY + 1], x[X.X_POLY + 2]) == (2, 5000, 8000)

@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: MIT
 """finger.py: one finger's switching controller (thesis fig. 4.9/4.10): ramp, contact, PI hold, release."""
+
 import rigkit
 from softhand_shared import protocol as P
 from softhand_fw import config
@@ -24,7 +25,7 @@ def check_free_space_ends_as_no_object_and_vents():
     for _ in range(14000 // 5):
         r.step()
         top = max(top, f.req_u16)
-    assert top == config.MAX_CLOSURE_U16                      # never above 90 %
+    assert top == config.MAX_CLOSURE_U16  # never above 90 %
     assert f.state == P.STATE_IDLE and f.status == P.STATUS_NO_OBJECT
     assert r.duties()[2] == 0
 
@@ -70,7 +71,7 @@ def check_sweep_runs_its_cycles_and_reports_done():
             break
     assert f.state == P.STATE_IDLE
     assert top == config.SWEEP_MAX_U16
-    assert {"ev": "sweep_done", "finger": 1} in r.events()     # the hand reports it to the host
+    assert {"ev": "sweep_done", "finger": 1} in r.events()  # the hand reports it to the host
 
 
 def check_fault_vents_and_latches_until_clear():

@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: MIT
 """hal.py: the backend chooser and the one Board built on a backend from a profile."""
+
 import fwplant
 from softhand_fw import hal, hal_machine, profiles, mux
 
@@ -22,7 +23,7 @@ def check_pico_board_reads_through_the_mux():
     assert all(isinstance(c, mux.MuxChannel) for c in b.bend + b.force + b.press)
     got = [c.read_u16() for c in b.bend]
     want = [f.bend_counts() for f in plant.fingers]
-    assert all(abs(g - w) <= 2 for g, w in zip(got, want)), (got, want)   # +-2 counts of plant noise
+    assert all(abs(g - w) <= 2 for g, w in zip(got, want)), (got, want)  # +-2 counts of plant noise
 
 
 def check_esp32_board_uses_native_adc_pins():

@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: MIT
 """hal_circuitpy.py: the CircuitPython backend's parts that need no board: ticks, sleeps, timers, serial."""
+
 from softhand_fw import calstore_nvm, hal_circuitpy as H
 
 
@@ -29,7 +30,7 @@ class Micro:
         self.us += n
 
 
-MICRO = Micro()    # (a module global: MicroPython functions take no attributes)
+MICRO = Micro()  # (a module global: MicroPython functions take no attributes)
 
 
 def _clock():
@@ -42,7 +43,7 @@ def check_ticks_ms_unwraps_supervisor_to_2_30():
     c, sup = _clock()
     sup.ms = (1 << 29) - 3
     a = c.ticks_ms()
-    sup.ms = 4                            # supervisor.ticks_ms wrapped at 2**29
+    sup.ms = 4  # supervisor.ticks_ms wrapped at 2**29
     b = c.ticks_ms()
     assert b == (1 << 29) + 4 and c.ticks_diff(b, a) == 7
     assert c.ticks_diff(c.ticks_add((1 << 30) - 2, 5), (1 << 30) - 2) == 5
@@ -51,9 +52,9 @@ def check_ticks_ms_unwraps_supervisor_to_2_30():
 
 def check_short_sleeps_busy_wait_long_ones_yield():
     c, sup = _clock()
-    c.sleep_us(20)                        # the mux's settle time: microcontroller.delay_us
+    c.sleep_us(20)  # the mux's settle time: microcontroller.delay_us
     assert MICRO.us == 20 and c.t.slept == []
-    c.sleep_ms(45)                        # time.sleep in <= 20 ms chunks (USB keeps being serviced)
+    c.sleep_ms(45)  # time.sleep in <= 20 ms chunks (USB keeps being serviced)
     assert c.t.slept == [0.02, 0.02, 0.005] and sup.ms == 45
 
 

@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: MIT
 """hal_machine.py: the MicroPython backend on machine.Pin/ADC/PWM (a fake machine) and time."""
+
 import fakehw
 from softhand_fw import calstore, hal_machine as H
 
@@ -50,7 +51,7 @@ def check_analog_in_and_esp32_attenuation():
 def check_button_is_active_low_and_led_writes_on_change():
     m = M()
     b = H.Button(m, 15)
-    m.pins[15].v = 1                      # pull-up: released
+    m.pins[15].v = 1  # pull-up: released
     assert b.pressed() == 0
     m.pins[15].v = 0
     assert b.pressed() == 1

@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: MIT
 """hand.py: three fingers, presets (F1 + F2 = F3), calibration gate, hand-wide faults and the event ring."""
+
 import rigkit
 from softhand_shared import protocol as P
 from softhand_fw import hand as H
@@ -36,7 +37,7 @@ def check_target_rules():
 def check_a_fault_on_one_finger_vents_the_whole_hand():
     r = rigkit.rig(TMP)
     h = r.ctl.hand
-    rigkit.ok(r.cmd("set max_duty 20000"))            # the output check trips once a ramp passes 30 %
+    rigkit.ok(r.cmd("set max_duty 20000"))  # the output check trips once a ramp passes 30 %
     for i in range(3):
         rigkit.place(r, i, 9000)
     assert h.grasp_preset(0) == H.R_OK
@@ -53,7 +54,7 @@ def check_event_ring_counts_what_it_drops():
     r = rigkit.rig(TMP)
     h = r.ctl.hand
     r.ctl.drain_events()
-    for k in range(40):                             # the ring holds 31
+    for k in range(40):  # the ring holds 31
         h.push_ev(H.EV_PRESET, k % 3, 0, 0)
     assert h.ev_lost == 40 - 31
     evs = r.events()

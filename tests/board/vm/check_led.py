@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: MIT
 """led.py: one LED's 2 s patterns for the hand's situations (issue 5)."""
+
 import fakehw
 from softhand_shared import protocol as P
 from softhand_fw.led import LedDriver, PAT_PRESET, pattern_for
@@ -37,7 +38,7 @@ class H:
 
 def check_patterns_of_the_table():
     assert [pattern_for(H(preset=i)) for i in range(4)] == list(PAT_PRESET) == [0x1, 0x5, 0x15, 0x55]
-    assert pattern_for(H(preset=4)) == pattern_for(H(preset=7)) == 0x1F    # a preset stored on flash
+    assert pattern_for(H(preset=4)) == pattern_for(H(preset=7)) == 0x1F  # a preset stored on flash
     assert pattern_for(H(state=P.STATE_APPROACH)) == 0x55555
     assert pattern_for(H(state=P.STATE_SWEEP)) == 0x55555
     assert pattern_for(H(state=P.STATE_FORCE)) == 0xFFFFF
@@ -50,16 +51,15 @@ def check_patterns_of_the_table():
 def check_driver_plays_the_mask_in_100_ms_slots():
     hw = fakehw.Led()
     d = LedDriver(hw)
-    h = H(preset=1)                           # 0x5: on, off, on, then dark
+    h = H(preset=1)  # 0x5: on, off, on, then dark
     for t in range(0, 2000, 50):
         d.update(h, t)
     want = []
     for slot in range(20):
         want += [(0x5 >> slot) & 1] * 2
     assert hw.levels == want
-    d.update(h, 2000)                         # the frame repeats
+    d.update(h, 2000)  # the frame repeats
     assert hw.levels[-1] == 1
-
 
 
 def check_driver_mask_is_pattern_for():

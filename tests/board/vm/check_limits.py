@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: MIT
 """limits.py: the plain limits that trip a fault (ADC rail, pressure, force ceiling, inflation time, max duty)."""
+
 from fakefinger import Finger
 from softhand_shared import protocol as P
 from softhand_fw.limits import CH_NAMES, Limits
@@ -33,7 +34,7 @@ def check_bend_at_a_rail_trips_after_50_ms():
 def check_a_short_rail_glitch_decays():
     lim = Limits(Params())
     f = Finger()
-    for _ in range(20):                       # 20 ms on the rail, 30 ms off, repeated: never 50 ms net
+    for _ in range(20):  # 20 ms on the rail, 30 ms off, repeated: never 50 ms net
         f.sense.bend_raw = 0
         assert _run(lim, f, 20) == 0
         f.sense.bend_raw = 30000
@@ -42,7 +43,7 @@ def check_a_short_rail_glitch_decays():
 
 def check_force_ceiling_only_under_closed_loop():
     p = Params()
-    f = Finger(P.STATE_SWEEP)                 # no model yet in a sweep: F_c means nothing
+    f = Finger(P.STATE_SWEEP)  # no model yet in a sweep: F_c means nothing
     f.est.fc_mN = p.ceiling_mN + 1
     assert _run(Limits(p), f, 100) == 0
     f.state = P.STATE_FORCE
@@ -63,7 +64,7 @@ def check_pressure_limit():
 def check_inflation_time_open_loop_only():
     p = Params()
     p.max_inflate_ms = 1000
-    f = Finger(P.STATE_FORCE)                 # holding for minutes is the point
+    f = Finger(P.STATE_FORCE)  # holding for minutes is the point
     f.valve.out_u16 = 30000
     assert _run(Limits(p), f, 5000) == 0
     f.state = P.STATE_APPROACH

@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: MIT
 """mux.py: a CD74HC4067 in front of one ADC: select lines, settle time, only changed lines written."""
+
 import fakehw
 from softhand_fw.mux import Mux, MuxChannel
 
@@ -49,8 +50,8 @@ def check_settles_only_after_a_channel_change():
 def check_only_changed_select_lines_are_written():
     m, clk, mux = _mux()
     before = [m.pins[p].writes for p in SEL]
-    mux.read_u16(1)                    # 0 -> 1: S0 only
-    mux.read_u16(3)                    # 1 -> 3: S1 only
+    mux.read_u16(1)  # 0 -> 1: S0 only
+    mux.read_u16(3)  # 1 -> 3: S1 only
     after = [m.pins[p].writes for p in SEL]
     assert [a - b for a, b in zip(after, before)] == [1, 1, 0, 0]
 

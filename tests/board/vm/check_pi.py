@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: MIT
 """pi.py: the PI on the contact-force error (thesis eq. 3.15) in duty_u16, with its clamps and anti-windup."""
+
 from softhand_fw import config
 from softhand_fw.pi import PI
 
@@ -15,16 +16,16 @@ def _thesis(kp, ki, u_max=config.MAX_CLOSURE_U16):
 
 def check_thesis_gains_are_the_defaults():
     p = PI()
-    assert p.ctl == 0 and p.kp == 6554           # 10 %/N of 65535
-    assert p.ki_step == 1288                     # 1.5 %/(N s) = 983 duty_u16/(N s), per 5 ms step in Q18
+    assert p.ctl == 0 and p.kp == 6554  # 10 %/N of 65535
+    assert p.ki_step == 1288  # 1.5 %/(N s) = 983 duty_u16/(N s), per 5 ms step in Q18
     assert p.u_max == config.MAX_CLOSURE_U16
 
 
 def check_proportional_part_is_kp_per_newton():
     p = _thesis(6554, 0)
     p.reset(0)
-    assert p.update(1000, 0) == 6554              # 1 N of error -> Kp
-    assert p.update(1500, 1000) == 3277           # 0.5 N -> Kp / 2
+    assert p.update(1000, 0) == 6554  # 1 N of error -> Kp
+    assert p.update(1500, 1000) == 3277  # 0.5 N -> Kp / 2
     assert p.e == 500
 
 
@@ -32,9 +33,9 @@ def check_integral_is_ki_per_newton_second():
     p = _thesis(0, 983)
     p.reset(0)
     u = 0
-    for _ in range(STEPS_PER_S):                  # 1 N for 1 s
+    for _ in range(STEPS_PER_S):  # 1 N for 1 s
         u = p.update(1000, 0)
-    assert abs(u - 983) <= 983 // 100, u           # within the 0.04 % gain quantisation and Q10 rounding
+    assert abs(u - 983) <= 983 // 100, u  # within the 0.04 % gain quantisation and Q10 rounding
 
 
 def check_output_is_clamped_to_0_and_u_max():
@@ -51,17 +52,17 @@ def check_output_is_clamped_to_0_and_u_max():
 def check_error_is_clamped_to_50_N():
     p = _thesis(1000, 0, u_max=65535)
     p.reset(0)
-    assert p.update(200000, 0) == 50000           # 50 N * 1000 u16/N
+    assert p.update(200000, 0) == 50000  # 50 N * 1000 u16/N
     assert p.e == 50000
 
 
 def check_conditional_integration_stops_windup():
     p = _thesis(0, 983, u_max=20000)
     p.reset(20000)
-    for _ in range(10 * STEPS_PER_S):             # saturated high, error still positive
+    for _ in range(10 * STEPS_PER_S):  # saturated high, error still positive
         p.update(5000, 0)
-    assert p.i_q10 == 20000 << 10                 # the integrator did not run away above u_max
-    u = p.update(0, 1000)                         # the error reverses: the output leaves saturation at once
+    assert p.i_q10 == 20000 << 10  # the integrator did not run away above u_max
+    u = p.update(0, 1000)  # the error reverses: the output leaves saturation at once
     assert u < 20000
 
 

@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: MIT
 """profiles.py: each board profile names every channel a Board needs; select() picks one or refuses."""
+
 from softhand_fw import profiles
 
 
@@ -10,7 +11,7 @@ def check_profiles_are_complete():
             assert len(p[key]) == 3, (name, key)
         assert p["pressure"] is None or len(p["pressure"]) == 3
         chans = list(p["bend"]) + list(p["force"]) + list(p["pressure"] or ())
-        assert len(set(chans)) == len(chans), name                   # no channel used twice
+        assert len(set(chans)) == len(chans), name  # no channel used twice
         for c in chans:
             if isinstance(c, tuple):
                 assert c[0] == "mux" and 0 <= c[1] <= 15 and p["adc_mux"], (name, c)

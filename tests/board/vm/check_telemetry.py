@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: MIT
 """telemetry.py: one record per step into protocol.TELE_NFIELDS ints, in the DESIGN's layout."""
+
 from array import array
 
 from softhand_shared import protocol as P, teledecode as TD
@@ -15,7 +16,7 @@ def _hand():
     h.state = P.STATE_FORCE
     h.fault_finger = 2
     h.preset_idx = 1
-    h.fault_code = P.FAULT_LEAK          # what hand.display_fault() reads (the viper fill inlines it)
+    h.fault_code = P.FAULT_LEAK  # what hand.display_fault() reads (the viper fill inlines it)
     h.calib_ok = 1
     h.display_fault = lambda: P.FAULT_LEAK
     h.fingers = []

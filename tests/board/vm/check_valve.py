@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: MIT
 """valve.py: requested duty -> written duty, with the VQ110U's minimum pulse and hysteresis (thesis 4.1.2)."""
+
 import fakehw
 from softhand_fw import config
 from softhand_fw.valve import ValveDriver
@@ -26,11 +27,11 @@ def check_short_pulses_never_reach_the_valve_when_off():
 
 def check_hysteresis_holds_the_minimum_pulse_when_on():
     v = ValveDriver(fakehw.Valve())
-    v.set(MIN + 100)                       # on
-    assert v.set(MIN - 1) == MIN           # just below: rounded up to the smallest pulse that flows
-    assert v.set(MIN - 1000) == MIN        # still within the hysteresis band
-    assert v.set(MIN - 2000) == 0          # below the band: off
-    assert v.set(MIN - 1000) == 0          # and stays off until a full pulse is asked for
+    v.set(MIN + 100)  # on
+    assert v.set(MIN - 1) == MIN  # just below: rounded up to the smallest pulse that flows
+    assert v.set(MIN - 1000) == MIN  # still within the hysteresis band
+    assert v.set(MIN - 2000) == 0  # below the band: off
+    assert v.set(MIN - 1000) == 0  # and stays off until a full pulse is asked for
 
 
 def check_vent_writes_zero_and_resets_state():

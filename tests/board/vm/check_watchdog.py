@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: MIT
 """watchdog.py: machine.WDT fed from a Timer only while the main loop beats, or after a clean exit."""
+
 import fakehw
 from softhand_fw.watchdog import Watchdog
 
@@ -27,6 +28,7 @@ class M:
                 self.period = period
                 self.cb = callback
                 m.timers.append(self)
+
         self.WDT = WDT
         self.Timer = Timer
 
@@ -52,13 +54,13 @@ def check_feeds_while_the_loop_beats_and_stops_when_it_stalls():
         w.beat()
         _tick(m, clk, 200)
     assert m.feeds == 10
-    for _ in range(10):                         # no beat for 2 s: stalled
+    for _ in range(10):  # no beat for 2 s: stalled
         _tick(m, clk, 200)
     n = m.feeds
-    assert 10 < n < 10 + 5                      # fed only while the last beat was < 1 s old
+    assert 10 < n < 10 + 5  # fed only while the last beat was < 1 s old
     for _ in range(5):
         _tick(m, clk, 200)
-    assert m.feeds == n                         # so the WDT resets the board
+    assert m.feeds == n  # so the WDT resets the board
 
 
 def check_clean_exit_keeps_feeding():
@@ -67,6 +69,6 @@ def check_clean_exit_keeps_feeding():
     w = Watchdog(m, clk)
     w.exited()
     n = m.feeds
-    for _ in range(50):                         # 10 s at the REPL with no main loop
+    for _ in range(50):  # 10 s at the REPL with no main loop
         _tick(m, clk, 200)
     assert m.feeds == n + 50

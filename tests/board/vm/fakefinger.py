@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: MIT
 """A finger-shaped object with the attributes limits.py and diagnostics.py read (no control behind it)."""
+
 from softhand_shared import protocol as P
 
 
@@ -10,7 +11,7 @@ class _O:
 class Finger:
     def __init__(self, state=P.STATE_IDLE):
         self.state = state
-        self.target_mN = 0            # hold_tol_mN() = max(target / 10, 100) (the native check inlines it)
+        self.target_mN = 0  # hold_tol_mN() = max(target / 10, 100) (the native check inlines it)
         self.sense = _O()
         s = self.sense
         s.bend_raw, s.force_raw, s.press_raw, s.press_Pa, s.fm_mN = 30000, 0, -1, 0, 0

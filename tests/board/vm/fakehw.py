@@ -74,6 +74,7 @@ class Machine:
             def __init__(self, pid, mode=-1, pull=-1, value=None):
                 Pin.__init__(self, m, pid, mode, pull, value)
                 m.pins[pid] = self
+
         self.Pin = _P
 
 

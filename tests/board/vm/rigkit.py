@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: MIT
 """A fwplant.Rig (plant + fake machine + virtual clock + the real controller) with a calibration on file."""
+
 import fwplant
 from softhand_shared import calib
 
@@ -14,8 +15,9 @@ def rig(tmp, name="calib.json", valid=True, profile="pico", with_wdt=False):
 
 def ok(reply):
     import json
+
     assert reply.startswith("OK "), reply
-    return json.loads(reply[reply.index("{"):])
+    return json.loads(reply[reply.index("{") :])
 
 
 def err_code(reply):
