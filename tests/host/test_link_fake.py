@@ -150,10 +150,12 @@ class FakeBoard:
         """Close the master side: the host's reads then fail like an unplugged USB serial port."""
         self.stop_flag = True
         self.thread.join(timeout=2)
-        with self.lock:
+        with self.lock:  # once: a test's Timer may fire late, while the fixture's teardown closes too
+            if self.master < 0:
+                return
             os.close(self.master)
             self.master = -1
-        os.close(self._slave)
+            os.close(self._slave)
 
     def close(self):
         if self.master >= 0:
