@@ -22,10 +22,10 @@ def _parse(text):
     return json.loads(text.split("RESULT ", 1)[1])
 
 
-def _cpython():
+def _cpython(script=SCRIPT):
     env = {"PYTHONPATH": "%s:%s" % (BOARD, SHARED)}
     p = subprocess.run(
-        [sys.executable, "-c", SCRIPT],
+        [sys.executable, "-c", script],
         capture_output=True,
         text=True,
         timeout=60,
@@ -58,17 +58,7 @@ def test_contact_base_on_vm_and_cpython():
 def test_band_thresholds_and_cusum_on_vm_and_cpython():
     """det 1 (issue 14): the angle band picks the threshold; the CUSUM catches a sustained force below it."""
     vm = _parse(run_vm(SCRIPT_BANDS, timeout=60))
-    env = {"PYTHONPATH": "%s:%s" % (BOARD, SHARED)}
-    p = subprocess.run(
-        [sys.executable, "-c", SCRIPT_BANDS],
-        capture_output=True,
-        text=True,
-        timeout=60,
-        cwd=ROOT,
-        env=dict(__import__("os").environ, **env),
-    )
-    assert p.returncode == 0, p.stderr
-    cp = _parse(p.stdout)
+    cp = _cpython(SCRIPT_BANDS)
     print("\nVM %s\nCPython %s" % (vm, cp))
     assert vm == cp
     assert vm["nbands"] == 3

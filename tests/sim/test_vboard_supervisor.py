@@ -28,10 +28,7 @@ def test_stop_is_bounded_with_a_vm_that_ignores_sigterm(tmp_path):
         time.sleep(0.05)
     pid = b.vm_pid
     assert pid
-    t0 = time.monotonic()
-    b.stop()
-    # SIGTERM ignored -> SIGKILL after a bounded wait (stop(timeout=5)); the margin is for a loaded machine
-    assert time.monotonic() - t0 < 30, time.monotonic() - t0
+    b.stop()  # SIGTERM ignored -> SIGKILL after stop(timeout=5); a hang is pytest-timeout's to catch
     with pytest.raises(ProcessLookupError):
         os.kill(pid, 0)
     assert not os.path.exists(b.device)  # the port is gone with the board
