@@ -15,6 +15,8 @@ the rotation does to it. Reuses the bench's calibrated hands (SimBench) and runs
 
 from concurrent.futures import ThreadPoolExecutor
 
+from softhand_sim.scenario import lift_rotate_events
+
 KINDS = (
     ("rigid", "rigid can"),
     ("soft", "woolly hat"),
@@ -38,14 +40,7 @@ CEILING_N = 5.0
 
 
 def protocol(rotate=True):
-    ev = [{"t": 0.5, "do": "press_button", "hold_s": 0.15, "bounce": True}, {"t": 6.0, "do": "lift", "height_m": 0.3}]
-    if rotate:
-        ev += [
-            {"t": 8.0, "do": "rotate", "deg": 90},
-            {"t": 10.0, "do": "rotate", "deg": -90},
-            {"t": 12.0, "do": "rotate", "deg": 0},
-        ]
-    return ev
+    return lift_rotate_events({"do": "press_button", "hold_s": 0.15, "bounce": True}, rotate)
 
 
 def auto_grasps(sb, jobs, workers=2):

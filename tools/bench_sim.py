@@ -22,6 +22,7 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 from softhand import scenario_runner as S
+from softhand_sim.scenario import lift_rotate_events
 
 TRUTH_MS = 2
 HEAP = "512k"  # the VM heap for quality runs (plant + world + firmware; the 128 KB budget is
@@ -730,13 +731,7 @@ def grasp_trials(sb, cups, levels, attempts, plant_seeds, seeds=None, method=Non
         cup, li, a, seed = arg
         f = THESIS_LEVELS[li]
         ps = plant_seeds[a % len(plant_seeds)]
-        ev = [
-            {"t": 0.5, "do": "host", "line": "grasp %d %d %d" % f},
-            {"t": 6.0, "do": "lift", "height_m": 0.3},
-            {"t": 8.0, "do": "rotate", "deg": 90},
-            {"t": 10.0, "do": "rotate", "deg": -90},
-            {"t": 12.0, "do": "rotate", "deg": 0},
-        ]
+        ev = lift_rotate_events({"do": "host", "line": "grasp %d %d %d" % f})
         r = sb.run(
             {
                 "plant_seed": ps,

@@ -106,15 +106,10 @@ def search(trial, levels=LEVELS_MN, attempts=2, margin=1, progress=None):
 def sim_trial_fn(kind, plant_seed, seed, calibration, timeout_s=300.0):
     """A trial on the simulated hand: one headless scenario per call (the same object instance each time)."""
     from softhand import scenario_runner as S
+    from softhand_sim.scenario import lift_rotate_events
 
     def trial(f1, f2, f3):
-        ev = [
-            {"t": 0.5, "do": "host", "line": "grasp %d %d %d" % (f1, f2, f3)},
-            {"t": 6.0, "do": "lift", "height_m": 0.3},
-            {"t": 8.0, "do": "rotate", "deg": 90},
-            {"t": 10.0, "do": "rotate", "deg": -90},
-            {"t": 12.0, "do": "rotate", "deg": 0},
-        ]
+        ev = lift_rotate_events({"do": "host", "line": "grasp %d %d %d" % (f1, f2, f3)})
         r = S.run_scenario(
             {
                 "plant_seed": plant_seed,

@@ -53,6 +53,19 @@ class ScenarioError(ValueError):
 
 
 # ----------------------------------------------------------------------------------------- scenario file
+def lift_rotate_events(start, rotate=True):
+    """The grasp-trial protocol of thesis tables 5.1/5.2 after the ``start`` event (at 0.5 s): lift 30 cm
+    at 6 s, then (``rotate``) +90 deg at 8 s, -90 deg at 10 s, back at 12 s; run it for 14 s."""
+    ev = [dict(start, t=0.5), {"t": 6.0, "do": "lift", "height_m": 0.3}]
+    if rotate:
+        ev += [
+            {"t": 8.0, "do": "rotate", "deg": 90},
+            {"t": 10.0, "do": "rotate", "deg": -90},
+            {"t": 12.0, "do": "rotate", "deg": 0},
+        ]
+    return ev
+
+
 def load_scenario(scenario):
     """A scenario dict from a dict, a JSON file path or JSON text; checks the keys (ScenarioError)."""
     if isinstance(scenario, (str, os.PathLike)) and not str(scenario).lstrip().startswith("{"):
