@@ -117,11 +117,10 @@ def pi_update(pi, target_mN: int, fc_mN: int) -> int:
 
 
 @micropython.viper
-def _force(f, fc: int, th: int, dt_ms: int):
+def _force(f, e, fc: int, th: int, target: int, dt_ms: int):
     """Finger._force: contact watch, PI, HOLDING / LOST status, stiffness cue (finger_update's FORCE part;
-    a function of its own: ARMv6-M jumps stay within 2 KB, see finger_update)."""
-    e = f.est
-    target = int(f.target_mN)
+    a function of its own: ARMv6-M jumps stay within 2 KB, see finger_update). ``e`` = f.est, ``target`` =
+    f.target_mN (passed: an attribute lookup costs ~150-300 ARMv6-M instructions)."""
     det = f.det
     det.update(fc, th, target, dt_ms)
     f.req_u16 = pi_update(f.pi, target, fc)
@@ -150,11 +149,12 @@ def _force(f, fc: int, th: int, dt_ms: int):
             if hold >= _HOLD_MS and sts != _STATUS_HOLDING:
                 f.status = _STATUS_HOLDING
                 f.changed = 1
-        else:
+        elif sts == _STATUS_LOST:
             f.hold_ms = 0
-            if sts == _STATUS_LOST:
-                f.status = _STATUS_CONTACT
-                f.changed = 1
+            f.status = _STATUS_CONTACT
+            f.changed = 1
+        elif int(f.hold_ms):           # (a store only when it changes: the same value)
+            f.hold_ms = 0
     if int(f.stiffness) == 0:
         df = fc - int(f.c_fc)
         if df >= _STIFF_DF_MN:
@@ -168,10 +168,9 @@ def _force(f, fc: int, th: int, dt_ms: int):
 
 
 @micropython.viper
-def _closed(f, st: int, dt_ms: int):
+def _closed(f, p, e, st: int, dt_ms: int):
     """Finger._approach / _force dispatch with threshold_mN and _ramp inlined (finger_update's APPROACH
-    and FORCE part)."""
-    p = f.params
+    and FORCE part). ``p`` = f.params, ``e`` = f.est."""
     idx = int(f.index)
     if idx == 0:
         th = int(p.th1_mN)
@@ -179,14 +178,13 @@ def _closed(f, st: int, dt_ms: int):
         th = int(p.th2_mN)
     else:
         th = int(p.th3_mN)
-    e = f.est
     if th <= 0:
         th = int(e.model.threshold_mN)
     fc = int(e.fc_mN)
-    if st == _FORCE:
-        _force(f, fc, th, dt_ms)
-        return
     target = int(f.target_mN)
+    if st == _FORCE:
+        _force(f, e, fc, th, target, dt_ms)
+        return
     m = e.model
     x = m.x
     if int(p.det) and x is not _NONE:    # det 1 (issue 14): estx's angle bands + CUSUM
@@ -206,7 +204,7 @@ def _closed(f, st: int, dt_ms: int):
         f.status = _STATUS_CONTACT
         f.t_ms = 0
         f.changed = 1
-        _force(f, fc, th, dt_ms)
+        _force(f, e, fc, th, target, dt_ms)
         return
     top = int(p.max_closure_u16)
     req = int(f.req_u16)
@@ -236,16 +234,18 @@ def finger_update(f, dt_us: int) -> int:
     on ARMv6-M a jump beyond 2 KB loads its offset from a literal word, which frozen code (2-byte aligned)
     misreads (a HardFault; tests/test_fw_native.py checks there is none). Sensing, estimation and contact
     run through their objects' methods (kernels where the port has them); the sweep, a fault and the PI's
-    start call the finger's and the PI's own Python methods."""
+    start call the finger's and the PI's own Python methods. Each object and attribute is looked up once
+    (~150-300 ARMv6-M instructions per lookup on a Cortex-M0: most of the step's cost)."""
     dt_ms = dt_us // 1000
     s = f.sense
     s.read()
     e = f.est
+    p = f.params
     m = e.model
     x = m.x                              # issue 14: softhand_fw.estx with a v2 calibration, else None
     est = 0
     if x is not _NONE:
-        est = int(f.params.est)
+        est = int(p.est)
         if est != int(m.ext[10]):        # estx.X_SEL: thesis (0) or corrected (1) F_i in use
             x.select(m, est)
     e.update(s.angle_cdeg, s.fm_mN)
@@ -262,24 +262,28 @@ def finger_update(f, dt_us: int) -> int:
             return 0
     f.t_ms = int(f.t_ms) + dt_ms
     if st == _APPROACH or st == _FORCE:
-        _closed(f, st, dt_ms)
+        _closed(f, p, e, st, dt_ms)
+        req = int(f.req_u16)
     elif st == _RELEASE:
+        req = 0
         f.req_u16 = 0
         if int(f.t_ms) >= _RELEASE_MS:
             f.state = _IDLE
             f.changed = 1
     elif st == _SWEEP:
         f._sweep(dt_ms)
+        req = int(f.req_u16)
     elif st == _MANUAL:
         f.req_u16 = f.manual_u16
+        req = int(f.req_u16)
     else:
+        req = 0
         f.req_u16 = 0
-    req = int(f.req_u16)
-    if int(f.state) != _FAULT:
-        if req > int(f.params.max_duty_u16):           # limits.Limits.check_output
-            f.limits.channel = _CH_VALVE
-            f.fault(_FAULT_MAX_DUTY, _CH_VALVE)
-            return _FAULT_MAX_DUTY
+    # (no branch above enters FAULT: only f.fault does, and it returns)
+    if st != _FAULT and req > int(p.max_duty_u16):      # limits.Limits.check_output
+        f.limits.channel = _CH_VALVE
+        f.fault(_FAULT_MAX_DUTY, _CH_VALVE)
+        return _FAULT_MAX_DUTY
     valve_set(f.valve, req)
     return 0
 

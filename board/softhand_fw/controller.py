@@ -226,6 +226,8 @@ class Controller:
             period = config.CONTROL_PERIOD_US
             nxt = clk.ticks_us()
             enc = self.enc
+            tele = self.tele
+            t_enc, t_buf, t_nf, t_d2, t_tab = telemetry.direct_encoder(enc) or (None, None, 0, None, None)
             while True:
                 now = clk.ticks_us()
                 late = clk.ticks_diff(now, nxt)
@@ -243,8 +245,8 @@ class Controller:
                     nxt = clk.ticks_add(nxt, period)
                 if self.tele_due:
                     self.tele_due = 0
-                    self.tele[P.TH_SEQ] = self.seq
-                    n = enc.encode(self.tele)
+                    tele[P.TH_SEQ] = self.seq
+                    n = t_enc(t_buf, tele, t_nf, t_d2, t_tab) if t_enc is not None else enc.encode(tele)
                     if ser.write(enc.buf, n):
                         self.seq = (self.seq + 1) & 0xFFFFFF
                     else:

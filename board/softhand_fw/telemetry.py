@@ -47,3 +47,14 @@ try:
         del fill_py                 # the kernel runs instead: free the reference's bytecode
 except (ImportError, AttributeError, SyntaxError, NotImplementedError, ValueError, MemoryError):
     fill = fill_py  # no native emitter (CircuitPython, CPython)
+
+
+def direct_encoder(enc):
+    """``(kernel, buf, nfields, d2, table)`` for the main loop, or None where the port has no viper: then
+    ``kernel(buf, vals, nfields, d2, table)`` is what ``enc.encode(vals)`` runs for an array('i') (the same
+    kernel, the same bytes), without the method's call layer and type check (~5,000 ARMv6-M instructions
+    per line, ~20 % of it; tools/bench_arm.py measures the line this way)."""
+    k = protocol._tele_viper
+    if k is None:
+        return None
+    return (k, enc.buf, protocol.TELE_NFIELDS, protocol._D2, protocol._CRC16_T)

@@ -87,6 +87,18 @@ class FrozenADC:
         return self.v
 
 
+class FrozenPWM:
+    """A valve's PWM after ``Rig.freeze()``: keeps the duty, drives no plant (a board's duty_u16 is C; this
+    Python method costs more than that, as FrozenADC's read_u16 does)."""
+    def __init__(self, d):
+        self.d = d
+
+    def duty_u16(self, v=None):
+        if v is None:
+            return self.d
+        self.d = v
+
+
 class Rig:
     def __init__(self, calib_path="/calib.json", prof="esp32s3", pressure=False, plant_calib=None):
         import json
@@ -141,7 +153,15 @@ class Rig:
         return [f.state for f in self.fingers]
 
     def freeze(self):
-        """Every ADC input keeps returning the code it read last; returns those codes."""
+        """Every ADC input keeps returning the code it read last, every valve's machine.PWM only keeps its duty (no
+        plant behind either: fwplant's cost per read / write is the test's, not the firmware's), and the
+        controller's clock is the firmware's own hal_machine.Clock on ``time`` (C functions, as on a board;
+        its ticks_diff has the fake clock's 2**30 period on this 32-bit port); returns the ADC codes."""
+        from softhand_fw import hal_machine
+        for f in self.fingers:
+            hw = f.valve.hw                     # hal_machine.Valve: the firmware's; its .pwm: machine.PWM
+            hw.pwm = FrozenPWM(hw.pwm.duty_u16())
+        self.ctl.clock = hal_machine.Clock(time)
         codes = []
         for f in self.fingers:
             s = f.sense
@@ -160,6 +180,9 @@ class Rig:
         ctl = self.ctl
         step, tele, hand = ctl.step, ctl.tele, ctl.hand
         encode = ctl.enc.encode
+        de = telemetry.direct_encoder(ctl.enc)    # what Controller.run calls per line (None: no viper)
+        if de is not None:
+            k_enc, k_buf, k_nf, k_d2, k_tab = de
         f0, f1, f2 = self.fingers
         s0, s1, s2 = f0.sense, f1.sense, f2.sense
         e0, e1, e2 = f0.est, f1.est, f2.est
@@ -207,19 +230,28 @@ class Rig:
                     fill(tele, hand, 0, now)
             elif st == "encode":
                 t = ticks()
-                for _ in r:
-                    encode(tele)
+                if de is None:
+                    for _ in r:
+                        encode(tele)
+                else:
+                    for _ in r:
+                        k_enc(k_buf, tele, k_nf, k_d2, k_tab)
             elif st in ("step", "total"):
                 t = ticks()
                 if st == "step":
                     for _ in r:
                         now = (now + 5000) & MASK
                         step(now)
-                else:
+                elif de is None:
                     for _ in r:
                         now = (now + 5000) & MASK
                         step(now)
                         encode(tele)
+                else:
+                    for _ in r:
+                        now = (now + 5000) & MASK
+                        step(now)
+                        k_enc(k_buf, tele, k_nf, k_d2, k_tab)
             elif st in ("stubs", "control"):
                 # control = the step with sensing and estimation replaced by no-op stubs (outputs stay at
                 # their last real values) minus "stubs", the cost of those 6 calls
