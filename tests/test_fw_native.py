@@ -305,6 +305,8 @@ def state(r):
                 f.sense.angle_cdeg, f.sense.fm_mN, f.state, f.status, f.t_ms, f.ramp_ms, f.at_max_ms, f.hold_ms,
                 f.stiffness, f.stiff_slope, f.c_angle, f.c_fc, f.fault_code, f.fault_channel,
                 f.sweep_phase, f.cycles, p.i_q10, p.u, p.e, p.ef, p.qn, p.quiet, p.r, p.kp_now, p.ki_now]
+        x = getattr(f.est.model, "ext", None)      # v2 calibration: estx's state (creep, hysteresis, bands)
+        out.append(list(x) if x is not None else None)
     return out
 
 steps = 0
@@ -372,6 +374,10 @@ for cal, prof, fuzz, seed, ctl, bl in %(runs)r:
         for f in a.ctl.hand.fingers:
             seen[f.state] = 1
         seen[100 + a.ctl.hand.fault_code] = 1
+        f0 = a.ctl.hand.fingers[0]
+        if f0.est.model.x is not None:     # a v2 calibration's estx in use, with est 1 (300 + est, det)
+            seen[300 + f0.params.est] = 1
+            seen[310 + f0.params.det] = 1
 print(steps, diff, records, sorted(seen))
 print(first)
 print("ledbad", ledbad)
@@ -384,15 +390,20 @@ def test_vm_whole_step_native_identical_to_reference(tmp_path):
     pure-Python reference: after each step
     the telemetry record (and its encoded line), the duties, the diagnostic and filter state and the limit
     counters are identical. Grasps, target changes, sweeps, manual duty and release on both board profiles
-    (pico with pressure sensors), with and without calibration, with and without glitch fuzzing (rails,
+    (pico with pressure sensors), with a v1 and a v2 calibration (estx: est 1, its FSR correction and angle
+    bands) and without one, with and without glitch fuzzing (rails,
     jumps, stuck inputs: the faults fire). After every step the LED shows pattern_for(hand) (the step updates it only
     at a new 100 ms slot or a new event)."""
     import fwplant
     from softhand_shared import calib
 
+    from test_fw_heap import v2_calibration
+
     lib = fwplant.compile_mpy(tmp_path / "lib")
     cal = tmp_path / "calib.json"
     cal.write_text(calib.dumps(fwplant.test_calibration()))
+    cal2 = tmp_path / "calib2.json"  # version 2 (issue 14): estx, est 1 (the default) and its angle bands
+    cal2.write_text(calib.dumps(v2_calibration(fwplant.test_calibration())))
     runs = [
         [str(cal), "esp32s3", 0, 1, 1, 0],
         [str(cal), "pico", 0, 2, 0, 0],
@@ -400,6 +411,8 @@ def test_vm_whole_step_native_identical_to_reference(tmp_path):
         [str(cal), "esp32s3", 1, 4, 0, 1],
         [str(tmp_path / "missing.json"), "pico", 1, 5, 1, 0],
         [str(cal), "esp32s3", 0, 6, 0, 0],
+        [str(cal2), "esp32s3", 0, 7, 1, 1],
+        [str(cal2), "pico", 1, 8, 0, 0],
     ]
     out = (
         run_vm(_STEP_CODE % {"runs": runs, "nsteps": 3600}, path=[lib], heapsize="2m", timeout=280)
@@ -409,11 +422,12 @@ def test_vm_whole_step_native_identical_to_reference(tmp_path):
     assert out[0] == "viper viper True"
     steps, diff, records, seen = out[1].split(" ", 3)
     print(out[1:])
-    assert int(steps) == 6 * 3600 and int(records) == int(steps)
+    assert int(steps) == len(runs) * 3600 and int(records) == int(steps)
     assert int(diff) == 0, out[2]
     seen = eval(seen)
     assert {1, 2, 4, 5, 6} <= set(seen)  # approach, force, fault, sweep and manual were run
-    assert len([s for s in seen if s > 100]) >= 2  # and at least two different faults latched
+    assert len([s for s in seen if 100 < s < 200]) >= 2  # and at least two different faults latched
+    assert {301, 311} <= set(seen)  # the v2 runs had estx with est 1 and det 1 (the defaults) active
     assert out[3] == "ledbad 0"  # the LED, updated only when it can change, is current
 
 
