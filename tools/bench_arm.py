@@ -108,7 +108,9 @@ codes = rig.freeze()
 st = rig.stages(%d, %r)
 loops = armbench.emitter_loops(%d)
 print("ARM " + json.dumps({"instr_per_tick": K, "loops": loops, "states": states, "codes": codes, "ticks": st, "n": %d,
-                           "states_end": rig.states(), "fc_mN": [f.est.fc_mN for f in rig.fingers]}))
+                           "states_end": rig.states(), "fc_mN": [f.est.fc_mN for f in rig.fingers],
+                           "estx": rig.fingers[0].est.model.x is not None, "est": rig.fingers[0].params.est,
+                           "det": rig.fingers[0].params.det}))
 """
 )
 
@@ -313,11 +315,15 @@ def markdown(fig):
         "",
         "MicroPython qemu port (BOARD=MICROBIT, native emitter on, firmware frozen; build %s), "
         "`-icount shift=0`: %.1f instructions per ticks_us unit, measured with an asm_thumb loop. "
+        "Calibration: %s (est %d, det %d). "
         "Hand state when measured: %s (ADC codes frozen there; %s after the stages). RP2040 time at 125 MHz with CPI %.1f; the "
         "5 ms period has %s cycles."
         % (
             fig["build_key"],
             c["instr_per_tick"],
+            "v2, estx loaded" if c.get("estx") else "v1 (no estx: est and det have no effect)",
+            c.get("est", -1),
+            c.get("det", -1),
             ", ".join(state_names(c["states"])),
             ", ".join(state_names(c["states_end"])),
             CPI,

@@ -180,7 +180,8 @@ class Rig:
         ctl = self.ctl
         step, tele, hand = ctl.step, ctl.tele, ctl.hand
         encode = ctl.enc.encode
-        de = telemetry.direct_encoder(ctl.enc)    # what Controller.run calls per line (None: no viper)
+        de = getattr(telemetry, "direct_encoder", None)   # what Controller.run calls per line (None: no
+        de = de(ctl.enc) if de is not None else None      # viper, or an older firmware tree: enc.encode)
         if de is not None:
             k_enc, k_buf, k_nf, k_d2, k_tab = de
         f0, f1, f2 = self.fingers
