@@ -39,6 +39,9 @@ class AnalogIn:
             self.adc = machine.ADC(pin, atten=machine.ADC.ATTN_11DB)
         else:
             self.adc = machine.ADC(pin)
+        # the converter's own read_u16 bound on the instance (as Clock does): the step calls it without a
+        # Python method layer (~1,500 ARMv6-M instructions per read); the method below is the contract's
+        self.read_u16 = self.adc.read_u16
 
     def read_u16(self):
         return self.adc.read_u16()

@@ -99,6 +99,17 @@ class FrozenPWM:
         self.d = v
 
 
+class FrozenPin:
+    """The button's pin after ``Rig.freeze()``: keeps its level (a board's Pin.value is C)."""
+    def __init__(self, v):
+        self.v = v
+
+    def value(self, v=None):
+        if v is None:
+            return self.v
+        self.v = v
+
+
 class Rig:
     def __init__(self, calib_path="/calib.json", prof="esp32s3", pressure=False, plant_calib=None):
         import json
@@ -153,7 +164,7 @@ class Rig:
         return [f.state for f in self.fingers]
 
     def freeze(self):
-        """Every ADC input keeps returning the code it read last, every valve's machine.PWM only keeps its duty (no
+        """Every ADC input keeps returning the code it read last, every valve's machine.PWM only keeps its duty, the button's pin its level (no
         plant behind either: fwplant's cost per read / write is the test's, not the firmware's), and the
         controller's clock is the firmware's own hal_machine.Clock on ``time`` (C functions, as on a board;
         its ticks_diff has the fake clock's 2**30 period on this 32-bit port); returns the ADC codes."""
@@ -161,6 +172,9 @@ class Rig:
         for f in self.fingers:
             hw = f.valve.hw                     # hal_machine.Valve: the firmware's; its .pwm: machine.PWM
             hw.pwm = FrozenPWM(hw.pwm.duty_u16())
+        b = self.ctl.button                     # the button's machine.Pin: fwplant's reads the plant
+        if b is not None and hasattr(b.hw, "pin"):
+            b.hw.pin = FrozenPin(b.hw.pin.value())
         self.ctl.clock = hal_machine.Clock(time)
         codes = []
         for f in self.fingers:
@@ -171,6 +185,8 @@ class Rig:
                     continue
                 v = a.adc.read_u16()
                 a.adc = FrozenADC(v)
+                if "read_u16" in a.__dict__:        # hal_machine.AnalogIn binds the ADC's method on itself
+                    a.read_u16 = a.adc.read_u16
                 codes.append(v)
         return codes
 
