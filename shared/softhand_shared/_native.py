@@ -15,6 +15,8 @@ import micropython
 
 from .sensors import pressure_Pa as _pressure_Pa
 
+_NONE = None                    # None as an object (sense's "is not None")
+
 
 @micropython.viper
 def crc16_ccitt(buf, n: int, crc: int, table) -> int:
@@ -233,7 +235,8 @@ def sense(s):
     s.angle_cdeg = a
     s.fm_mN = fm
     pin = s.press_in
-    if pin:                     # "is not None" (viper cannot compare with None; an input object is true)
+    if pin is not _NONE:        # viper: "is None" only against an object (an instance's truth costs ~800
+                                # ARMv6-M instructions: a __bool__ / __len__ lookup)
         pc = pin.read_u16()
         s.press_raw = pc
         pmax = 689
