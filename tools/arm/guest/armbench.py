@@ -87,27 +87,19 @@ class FrozenADC:
         return self.v
 
 
-class FrozenPWM:
-    """A valve's PWM after ``Rig.freeze()``: keeps the duty, drives no plant (a board's duty_u16 is C; this
-    Python method costs more than that, as FrozenADC's read_u16 does)."""
-    def __init__(self, d):
-        self.d = d
-
-    def duty_u16(self, v=None):
-        if v is None:
-            return self.d
-        self.d = v
-
-
-class FrozenPin:
-    """The button's pin after ``Rig.freeze()``: keeps its level (a board's Pin.value is C)."""
+class FrozenOut:
+    """A valve's PWM (``duty_u16``) or the button's pin (``value``) after ``Rig.freeze()``: keeps the value
+    written or read last, drives and reads no plant (a board's methods are C; this Python one costs more,
+    as FrozenADC's read_u16 does)."""
     def __init__(self, v):
         self.v = v
 
-    def value(self, v=None):
+    def _get_set(self, v=None):
         if v is None:
             return self.v
         self.v = v
+
+    duty_u16 = value = _get_set
 
 
 class Rig:
@@ -171,10 +163,10 @@ class Rig:
         from softhand_fw import hal_machine
         for f in self.fingers:
             hw = f.valve.hw                     # hal_machine.Valve: the firmware's; its .pwm: machine.PWM
-            hw.pwm = FrozenPWM(hw.pwm.duty_u16())
+            hw.pwm = FrozenOut(hw.pwm.duty_u16())
         b = self.ctl.button                     # the button's machine.Pin: fwplant's reads the plant
         if b is not None and hasattr(b.hw, "pin"):
-            b.hw.pin = FrozenPin(b.hw.pin.value())
+            b.hw.pin = FrozenOut(b.hw.pin.value())
         self.ctl.clock = hal_machine.Clock(time)
         codes = []
         for f in self.fingers:
