@@ -1,11 +1,12 @@
 # SPDX-License-Identifier: MIT
 """Object classification for the `auto` grasp (issue 16): what is in the hand, from the first ~400 ms of contact.
 
-``decide(contact_cdeg, slope_cdeg_per_N) -> CLS_*`` is the decision rule (pure, integer, allocation-free);
-``update(o, fingers, no_object) -> CLS_PENDING or a class`` feeds it from the fingers during an `auto`
-grasp (``o = new()`` or hand.py's ``obj``: one array('i'), O_CLASS, O_SLOPE (cdeg/N), O_CONTACT (cdeg),
-O_RISE (mN); O_CLASS = CLS_PENDING before each grasp), and ``targets(cls, ceiling_mN, out, contact_cdeg)``
-fills the class's targets for an object of that size (mN, F1 = F2 = F3 / 2; ``class_f3`` the F3).
+``decide(contact_cdeg, slope_cdeg_per_N, bend_nominal) -> CLS_*`` is the decision rule (pure, integer,
+allocation-free); ``update(o, fingers, no_object) -> CLS_PENDING or a class`` feeds it from the fingers during
+an `auto` grasp (``o = new()`` or hand.py's ``obj``: one array('i'), O_CLASS, O_SLOPE (cdeg/N), O_CONTACT
+(cdeg), O_RISE (mN), O_BEND (1 = bend map not captured); O_CLASS = CLS_PENDING before each grasp), and
+``targets(cls, ceiling_mN, out, contact_cdeg, bend_nominal)`` fills the class's targets for an object of that
+size (mN, F1 = F2 = F3 / 2; ``class_f3`` the F3).
 Classes (index into protocol.OBJECT_CLASS_NAMES): 0 none, 1 unknown, 2 rigid, 3 soft, 4 crushable; -1 = not
 decided. The module costs ~2 KB of heap on the 64-bit VM: hand.py has it loaded (by the main loop, outside
 the step) only while an auto grasp is being classified, and dropped after (the 128 KB budget,
@@ -26,6 +27,17 @@ The cues (both measured by the board during the probe grasp at the lowest level,
   The force's rise per % duty was looked at and is not used: during the window the PI is already
   backing the duty off while F_c still rises (inflation lag), so its sign is not the object's.
 
+A hand whose bend map was never captured (the calibration, or the lack of one, leaves the firmware's
+nominal 30 kOhm / 70 kOhm flex constants, softhand_shared.sensors.NOMINAL_R0_OHM/R90_OHM, on a finger; a
+real two-point capture never lands on both exactly): the contact angle is then off by several degrees
+(flex parts spread +-8 % in R0 and R90: ~5 deg of offset and up to ~20 % of gain at 25 deg), too much for
+the 24 / 25.5 deg splits between the cups and the egg (a plastic cup read 22.0 deg there and got the paper
+cup's 1.8 N: crushed). ``bend_nominal(fingers)`` detects it and the rule falls back: the 40 deg split
+(narrow vs wide, a ~25 deg gap) and the slope are still used (the slope is a ratio, only the gain error
+scales it), but every WIDE object gets the gentlest level, the probe's 0.8 N, whatever its class: nothing
+is crushed, a paper cup is mostly dropped. O_BEND, `status` and the EV object line say so
+(``"bend": "nominal"``) so the user knows to capture the bend (`softhand calibrate`).
+
 What fails without it (issue 16 report, 8 workflow-calibrated hands, lift 30 cm, rotate +-90 deg): at
 0.5/0.5/1 N the paper cup slips out at the rotation (grip mu * 2 N ~0.6 N < load ~0.8 N); the can is
 classified right (24/24) but is dropped at the rotation at ANY target the 5 N guard allows (the plant's can
@@ -34,7 +46,7 @@ the slip does not move the fingers or change their force until the object is gon
 """
 from array import array
 
-from softhand_shared import const
+from softhand_shared import const, sensors
 
 CLS_PENDING = const(-1)
 CLS_NONE = const(0)         # nothing in the hand (the approach reached max closure without contact)
@@ -48,6 +60,8 @@ _WINDOW_MS = const(400)        # cue taken this long after finger 3's contact (b
 _WAIT_MAX_MS = const(1500)     # no usable cue this long after finger 3's contact -> unknown
 _MIN_RISE_MN = const(150)      # finger 3's F_c must have risen this much since contact for a slope
 _FORCE = const(2)              # protocol.STATE_FORCE
+_PAR_R0 = const(1)             # estimation.FingerModel.par indices (estimation._P_R0 / _P_R90)
+_PAR_R90 = const(2)
 
 # Decision thresholds (issue 16 report: the cues of 24 auto grasps per kind on 8 workflow-calibrated hands,
 # probe 0.4/0.4/0.8 N: can slope 8-254 cdeg/N, contact 53-56 deg; hat 503-4775, 52-58 deg; egg 4-250,
@@ -83,19 +97,24 @@ _PLASTIC_F3_MN = const(800)
 PROBE_MN = (400, 400, 800)
 
 
-def decide(contact_cdeg, slope_cdeg_per_N):
-    """The decision rule: mean contact angle (cdeg) and finger 3's slope (cdeg per N) -> class."""
+def decide(contact_cdeg, slope_cdeg_per_N, bend_nominal=0):
+    """The decision rule: mean contact angle (cdeg) and finger 3's slope (cdeg per N) -> class.
+    ``bend_nominal``: the angles come from the nominal flex constants (see the module doc): the contact angle
+    only splits narrow from wide; a wide object is rigid or crushable by its slope alone."""
     if contact_cdeg > _BIG_CONTACT_CDEG:
         return _CLS_RIGID if slope_cdeg_per_N < _STIFF_BIG_CDEG_PER_N else _CLS_SOFT
-    if contact_cdeg < _EGG_MIN_CDEG:      # below 24 deg the thin cup, then plastic cups, whatever the slope
+    if contact_cdeg < _EGG_MIN_CDEG and not bend_nominal:  # below 24 deg the thin cup, then plastic cups
         return _CLS_CRUSHABLE
     return _CLS_RIGID if slope_cdeg_per_N < _STIFF_SMALL_CDEG_PER_N else _CLS_CRUSHABLE
 
 
-def class_f3(cls, contact_cdeg):
-    """The class's F3 target (mN) for an object touched at ``contact_cdeg`` (its crush guard)."""
+def class_f3(cls, contact_cdeg, bend_nominal=0):
+    """The class's F3 target (mN) for an object touched at ``contact_cdeg`` (its crush guard); on a hand whose
+    bend was not captured (``bend_nominal``) every wide object gets the probe's (lowest) F3."""
     if cls < 0 or cls > 4:
         return 0
+    if bend_nominal and cls != CLS_NONE and contact_cdeg <= _BIG_CONTACT_CDEG:
+        return PROBE_MN[2]
     if cls == _CLS_RIGID and contact_cdeg <= _BIG_CONTACT_CDEG:
         return _RIGID_WIDE_F3_MN
     if cls == _CLS_CRUSHABLE and contact_cdeg >= _THIN_CUP_CDEG:   # not the thin cup
@@ -103,10 +122,19 @@ def class_f3(cls, contact_cdeg):
     return CLASS_F3_MN[cls]
 
 
-def targets(cls, ceiling_mN, out, contact_cdeg=0):
+def bend_nominal(fingers):
+    """1 if any finger's bend map is the firmware's nominal one (never captured), else 0."""
+    for f in fingers:
+        p = f.est.model.par
+        if p[_PAR_R0] == sensors.NOMINAL_R0_OHM and p[_PAR_R90] == sensors.NOMINAL_R90_OHM:
+            return 1
+    return 0
+
+
+def targets(cls, ceiling_mN, out, contact_cdeg=0, bend_nominal=0):
     """Fill ``out`` (3 ints, mN) with the class's targets for an object touched at ``contact_cdeg``:
     F3 = class_f3 capped at 90 % of the hand's force ceiling ``ceiling_mN``, F1 = F2 = F3 / 2 exactly."""
-    f3 = class_f3(cls, contact_cdeg)
+    f3 = class_f3(cls, contact_cdeg, bend_nominal)
     lim = ceiling_mN * 9 // 10
     f1 = (f3 if f3 < lim else lim) // 2
     out[0] = f1
@@ -118,10 +146,11 @@ O_CLASS = 0
 O_SLOPE = 1
 O_CONTACT = 2
 O_RISE = 3
+O_BEND = 4
 
 
 def new():
-    o = array("i", [CLS_PENDING, 0, 0, 0])
+    o = array("i", [CLS_PENDING, 0, 0, 0, 0])
     return o
 
 
@@ -131,6 +160,7 @@ def update(o, fingers, no_object):
     if o[0] != CLS_PENDING:
         return CLS_PENDING
     if no_object:
+        o[4] = bend_nominal(fingers)
         o[0] = CLS_NONE
         return CLS_NONE
     f3 = fingers[2]
@@ -140,6 +170,7 @@ def update(o, fingers, no_object):
     if df < _MIN_RISE_MN:
         if f3.t_ms < _WAIT_MAX_MS:
             return CLS_PENDING
+        o[4] = bend_nominal(fingers)
         o[0] = _CLS_UNKNOWN
         return _CLS_UNKNOWN
     da = f3.est.angle_cdeg - f3.c_angle
@@ -156,5 +187,6 @@ def update(o, fingers, no_object):
     o[2] = s // n
     o[3] = df
     o[1] = (da * 1000) // df
-    o[0] = decide(o[2], o[1])
+    o[4] = bend_nominal(fingers)      # once, at the decision (not every step: the Cortex-M0 step budget)
+    o[0] = decide(o[2], o[1], o[4])
     return o[0]

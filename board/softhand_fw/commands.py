@@ -159,7 +159,8 @@ class Commands:
                 # the auto grasp's class and cues (issue 16); None: no auto grasp since the last grasp
                 "object": None if h.obj[0] < 0 and not h.auto else {
                     "class": P.OBJECT_CLASS_NAMES[h.obj[0]] if h.obj[0] >= 0 else "pending",
-                    "slope_cdeg_per_N": h.obj[1], "contact_cdeg": h.obj[2], "rise_mN": h.obj[3]}}
+                    "slope_cdeg_per_N": h.obj[1], "contact_cdeg": h.obj[2], "rise_mN": h.obj[3],
+                    "bend": "pending" if h.obj[0] < 0 else ("nominal" if h.obj[4] else "captured")}}
 
     def cmd_grasp(self, args):
         h = self.ctl.hand

@@ -156,7 +156,7 @@ class Controller:
             return {"ev": "preset", "preset": self.hand.preset_name(a), "index": a}
         if k == EV_OBJECT:
             return {"ev": "object", "class": P.OBJECT_CLASS_NAMES[a], "targets": list(self.hand.targets),
-                    "slope_cdeg_per_N": b, "contact_cdeg": c}
+                    "slope_cdeg_per_N": b, "contact_cdeg": c, "bend": "nominal" if self.hand.obj[4] else "captured"}
         return {"ev": "unknown", "kind": k}
 
     def drain_events(self, out=None):

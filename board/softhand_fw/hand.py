@@ -109,7 +109,7 @@ class Hand:
         self.ev_head = 0
         self.ev_tail = 0
         self.ev_lost = 0
-        self.obj = array("i", [-1, 0, 0, 0])   # the auto grasp's class and cues (classify.O_*)
+        self.obj = array("i", [-1, 0, 0, 0, 0])   # the auto grasp's class and cues (classify.O_*)
         self.auto = 0              # 1 while an auto grasp waits for its classification
         self.clsmod = None         # classify.py while loaded
         self.stored = []           # presets stored on flash (presets.py): (name, f1, f2, f3), index NPRESETS + k
@@ -392,7 +392,7 @@ class Hand:
         self.auto = 0
         if c != cm.CLS_NONE:
             tg = self.targets
-            cm.targets(c, self.params.ceiling_mN, tg, o[2])
+            cm.targets(c, self.params.ceiling_mN, tg, o[2], o[4])
             for i in range(3):
                 f = self.fingers[i]
                 if f.state == APPROACH or f.state == FORCE:

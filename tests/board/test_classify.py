@@ -52,7 +52,7 @@ def test_targets_balanced_within_the_class_guard_and_the_ceiling(cp_out):
     from softhand_fw import classify as C
 
     rows = [[int(x) for x in l] for l in _lines(cp_out, "targets")]
-    assert len(rows) == 75
+    assert len(rows) == 75 and len(_lines(cp_out, "targetsn")) == 75
     for cls, ceil, ang, t1, t2, t3 in rows:
         assert t1 + t2 == t3 and t1 == t2, (cls, ceil, ang, t1, t2, t3)
         assert t3 <= C.class_f3(cls, ang) <= max(C.CLASS_F3_MN) and t3 <= ceil * 9 // 10
@@ -91,6 +91,66 @@ def test_classifier_from_stand_in_fingers(cp_out):
         assert int(v[-1]) == C.CLS_PENDING  # reported once
     # one finger touched: the contact angle is that finger's
     assert int(res[("2300", "700", "400", "1", "99999")][13]) == 2300
+
+
+def test_nominal_bend_rule_never_uses_the_cup_angle_splits(cp_out):
+    """A hand with the nominal flex constants: the rule keeps the narrow/wide split and the slope; below
+    40 deg the class comes from the slope alone and the target is the probe's (lowest) F3 whatever the class."""
+    from softhand_fw import classify as C
+
+    rows = [[int(x) for x in l] for l in _lines(cp_out, "deciden")]
+    assert len(rows) == 132
+    for ang, slope, cls in rows:
+        if ang > C._BIG_CONTACT_CDEG:
+            want = C._CLS_RIGID if slope < C._STIFF_BIG_CDEG_PER_N else C._CLS_SOFT
+        else:
+            want = C._CLS_RIGID if slope < C._STIFF_SMALL_CDEG_PER_N else C._CLS_CRUSHABLE
+        assert cls == want, (ang, slope, cls)
+    by = {(r[0], r[1], r[2]): r[3:] for r in ([int(x) for x in l] for l in _lines(cp_out, "targetsn"))}
+    for cls in (C._CLS_UNKNOWN, C._CLS_RIGID, C._CLS_SOFT, C._CLS_CRUSHABLE):
+        for ang in (2200, 2600):  # wide: the gentlest level, never the paper cup's 1.8 N or the egg's 1.2 N
+            assert by[(cls, 5000, ang)] == list(C.PROBE_MN), (cls, ang, by[(cls, 5000, ang)])
+    assert by[(C._CLS_RIGID, 5000, 5500)] == [2000, 2000, 4000]  # a can keeps its level
+    assert by[(C._CLS_SOFT, 5000, 5500)] == [1000, 1000, 2000]
+    assert by[(C.CLS_NONE, 5000, 2600)] == [0, 0, 0]
+    assert by[(C._CLS_CRUSHABLE, 100, 2200)] == [45, 45, 90]  # the ceiling still caps it
+    res = {tuple(l[:6]): l for l in (l2 for l2 in (x.split() for x in cp_out) if l2[0].startswith("feedn"))}
+    got = {k: (int(v[7]), int(v[18])) for k, v in res.items()}
+    assert got[("feedn3", "5200", "20", "400", "3", "99999")] == (C._CLS_RIGID, 1)
+    assert got[("feedn1", "5200", "1500", "300", "3", "99999")] == (C._CLS_SOFT, 1)
+    assert got[("feedn2", "2200", "700", "500", "3", "99999")] == (C._CLS_CRUSHABLE, 1)
+    assert got[("feedn2", "2300", "40", "500", "3", "99999")] == (C._CLS_RIGID, 1)
+    assert got[("feedn1", "0", "0", "0", "0", "1500")] == (C.CLS_NONE, 1)
+    for v in _lines(cp_out, "feed"):  # the captured hands are never flagged
+        assert v[16] == "bend" and v[17] == "0", v
+
+
+def test_bend_nominal_reads_the_real_finger_model():
+    """classify's copy of the FingerModel.par indices matches estimation's; set_nominal / apply flip it."""
+    from softhand_fw import classify as C, estimation as E
+    from softhand_shared import calib
+
+    assert (C._PAR_R0, C._PAR_R90) == (E._P_R0, E._P_R90)
+
+    class Fing:
+        def __init__(self, m):
+            self.est = type("Est", (), {"model": m})()
+
+    ms = [E.FingerModel() for _ in range(3)]
+    fs = [Fing(m) for m in ms]
+    assert C.bend_nominal(fs) == 1  # no calibration: nominal
+    obj = calib.example_calibration()  # its finger 1 has the nominal 30000 / 70000 map
+    for m, fc in zip(ms, obj["fingers"]):
+        m.apply(fc, obj["divider_ohm"])
+    assert obj["fingers"][0]["bend"] == {"r0_ohm": 30000, "r90_ohm": 70000}
+    assert C.bend_nominal(fs) == 1
+    ms[0].apply(obj["fingers"][1], obj["divider_ohm"])  # finger 2's captured-looking map
+    assert C.bend_nominal(fs) == 0
+    for m in ms:
+        m.par[C._PAR_R0] = 30100  # a captured map: not nominal
+    assert C.bend_nominal(fs) == 0
+    ms[1].set_nominal()
+    assert C.bend_nominal(fs) == 1
 
 
 @pytest.mark.vm
