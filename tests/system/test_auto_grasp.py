@@ -3,10 +3,12 @@
 targets; one button press on a freshly calibrated hand (the workflow's calibration makes `auto` the
 button's preset) does the same.
 
-The firmware runs unmodified on the MicroPython VM (softhand_sim.scenario); the hands are calibrated by the
-user's workflow (softhand.scenario_runner.auto_calibration: free-space sweep + softhand.calibrate fit).
-Two plant seeds per
-kind. The classifier's own unit tests (VM == CPython, heap_lock) are tests/board/test_classify.py.
+The firmware runs unmodified on the MicroPython VM (softhand_sim.scenario). The hands: calibrated by the
+user's whole workflow (softhand.workflow.calibrate_virtual_hand, quick sizes: deploy, bend and force
+capture, sweep, fit), the hand auto is made for; and one calibrated the headless way on the nominal flex
+constants (softhand.scenario_runner.auto_calibration: a hand whose bend was never captured), for the
+classifier's safe fallback. Two plant seeds per kind. The classifier's own unit tests (VM == CPython,
+heap_lock) are tests/board/test_classify.py.
 """
 
 import json
@@ -16,7 +18,8 @@ import pytest
 from softhand import scenario_runner as S
 from softhand_shared import calib as calibmod
 
-pytestmark = [pytest.mark.vm, pytest.mark.xdist_group("auto_grasp_sim")]
+# 600 s: the first test also pays for the module's calibrations (two real-time workflow runs at once)
+pytestmark = [pytest.mark.vm, pytest.mark.xdist_group("auto_grasp_sim"), pytest.mark.timeout(600)]
 
 PLANT_SEEDS = (2, 5)
 WANT = {"rigid": "rigid", "egg": "rigid", "soft": "soft", "plastic_cup": "crushable", "paper_cup": "crushable"}
@@ -33,14 +36,30 @@ TARGETS = {
 
 @pytest.fixture(scope="module")
 def calibs(tmp_path_factory):
-    out = {}
-    for ps in PLANT_SEEDS:
-        d = tmp_path_factory.mktemp("autocal%d" % ps)
-        obj, _ = S.auto_calibration({"plant_seed": ps, "seed": 7}, d, timeout_s=240)
+    """plant seed -> calibration file written by the user's workflow (both hands at once: real time)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from softhand import workflow
+
+    def one(ps):
+        d = tmp_path_factory.mktemp("wfcal%d" % ps)
+        res = workflow.calibrate_virtual_hand(ps, 7, d, cycles=1, quick=True)
         p = d / "calib.json"
-        p.write_text(calibmod.dumps(obj))
-        out[ps] = p
-    return out
+        p.write_text(calibmod.dumps(res["calibration"]))
+        return ps, p
+
+    with ThreadPoolExecutor(max_workers=len(PLANT_SEEDS)) as ex:
+        return dict(ex.map(one, PLANT_SEEDS))
+
+
+@pytest.fixture(scope="module")
+def nominal_calib(tmp_path_factory):
+    """A calibration on the nominal flex constants (sweep + fit, no bend capture), plant PLANT_SEEDS[0]."""
+    d = tmp_path_factory.mktemp("autocal")
+    obj, _ = S.auto_calibration({"plant_seed": PLANT_SEEDS[0], "seed": 7}, d, timeout_s=240)
+    p = d / "calib.json"
+    p.write_text(calibmod.dumps(obj))
+    return p
 
 
 def _run(calib, ps, **sc):
@@ -68,6 +87,7 @@ def test_grasp_auto_classifies_and_holds(calibs, kind, ps):
     assert ev[0]["class"] == want and ev[0]["targets"] == TARGETS[kind], (kind, ev)
     assert st["object"]["class"] == want and st["targets"] == TARGETS[kind], (st["object"], st["targets"])
     assert st["object"]["slope_cdeg_per_N"] == ev[0]["slope_cdeg_per_N"]
+    assert ev[0]["bend"] == "captured" and st["object"]["bend"] == "captured"
     assert st["preset"] == "auto" and st["state"] == "FORCE", st["state"]
     assert r["outcome"] == "held" and not r["object"]["deformed"], (r["outcome"], r["object"])
     assert not r["faults"], r["faults"]
@@ -87,6 +107,31 @@ def test_grasp_auto_classifies_and_holds(calibs, kind, ps):
             ev[0]["targets"],
             r["max_true_force_n"],
         )
+    )
+
+
+@pytest.mark.parametrize("kind", ["paper_cup", "plastic_cup"])
+def test_nominal_bend_hand_falls_back_to_the_gentlest_level(nominal_calib, kind):
+    """A hand whose bend was never captured: its contact angles are off by degrees, so the cup/egg splits
+    are not trusted: a cup gets the probe's 0.4/0.4/0.8 N (never the paper cup's 1.8 N, which crushes a
+    plastic cup misread as paper), and the EV object line and status say "bend": "nominal"."""
+    ps = PLANT_SEEDS[0]
+    r = _run(
+        nominal_calib,
+        ps,
+        object={"kind": kind},
+        duration_s=8.0,
+        events=[{"t": 0.5, "do": "host", "line": "grasp auto"}],
+    )
+    ev = _object_events(r)
+    st = r["board"]["final_status"]
+    assert len(ev) == 1 and ev[0]["bend"] == "nominal" and st["object"]["bend"] == "nominal", ev
+    assert ev[0]["targets"] == [400, 400, 800] and st["targets"] == [400, 400, 800], ev
+    assert r["outcome"] == "held" and not r["object"]["deformed"], (r["outcome"], r["object"])
+    assert max(r["final_true_force_n"]) <= 0.8 * 1.1, r["final_true_force_n"]
+    print(
+        "\nnominal bend, %s: class %s contact %d cdeg -> %s"
+        % (kind, ev[0]["class"], ev[0]["contact_cdeg"], ev[0]["targets"])
     )
 
 
