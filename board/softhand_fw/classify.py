@@ -41,8 +41,14 @@ is crushed, a paper cup is mostly dropped. O_BEND, `status` and the EV object li
 What fails without it (issue 16 report, 8 workflow-calibrated hands, lift 30 cm, rotate +-90 deg): at
 0.5/0.5/1 N the paper cup slips out at the rotation (grip mu * 2 N ~0.6 N < load ~0.8 N); the can is
 classified right (24/24) but is dropped at the rotation at ANY target the 5 N guard allows (the plant's can
-needs ~13 N in total rotated 90 deg); held 7/7 when only lifted. The simulator gives no signal before a slip:
-the slip does not move the fingers or change their force until the object is gone, so no grip boost.
+needs F3 ~8.1 N, 16 N in total, through the rotation: tools/bench_auto.py section 6b computes it from the
+plant's load formula; with the guard raised to 10 N and F3 8.5 N the board's NOISE diagnostic trips on
+finger 3's FSR, whose 47 kOhm divider is near the rail there: the "what if" row of section 6); held when
+only lifted (F3 ~3.9 N needed). The paper cup: no fixed level keeps more than ~83 % of the simulated cups
+intact even under ideal force control (section 6b), because friction, lever and crush force are drawn
+independently of everything the board measures. The simulator gives no signal before a slip (simvm_plant:
+the slip state is read by nothing but the drop; the fingers' angle and force do not change until the
+object is gone) nor before a yield (the wall is linear up to its crush force), so no grip boost.
 """
 from array import array
 
@@ -69,9 +75,12 @@ _PAR_R90 = const(2)
 _BIG_CONTACT_CDEG = const(4000)   # contact above 40 deg: a narrow object (can, hat); cups and eggs touch < 30
 _STIFF_BIG_CDEG_PER_N = const(400)    # narrow objects: rigid below (can < 260, hat > 500)
 _STIFF_SMALL_CDEG_PER_N = const(300)  # wide objects: rigid below (egg < 260; one plastic cup instance ~156)
-_THIN_CUP_CDEG = const(2400)      # a wide object touched below 24 deg: the paper cup's stiffer thin wall is
-                                  # touched earliest (20.9-23.6 deg at the board; plastic cups >= 24.2, eggs
-                                  # >= 26.8); its slope is not used (it overlaps the egg's)
+_THIN_CUP_CDEG = const(2365)      # a wide object touched below 23.65 deg: the paper cup's stiffer thin wall is
+                                  # touched earliest. After the issue 14 estimator (80 grasps each, 8 workflow
+                                  # hands, bench seed 1): paper cups 20.2-23.5 deg (mean 22.0, sd 0.6), plastic
+                                  # 23.8-26.6 (25.3, sd 0.6); 24.0 gave 2 plastic cups the paper level (both
+                                  # crushed). 23.65 is the equal-error point of the two (~0.3 % each, normal
+                                  # fit); the slope is not used (the paper cup's overlaps the egg's)
 _EGG_MIN_CDEG = const(2550)       # a wide rigid object is egg-sized: eggs touch at 26.8-29.6 deg (26.1 on a hand
                                   # calibrated on nominal constants); a plastic cup read stiff (slope 233, rise
                                   # only 0.2 N) touched at 24.8 deg
@@ -82,8 +91,8 @@ _EGG_MIN_CDEG = const(2550)       # a wide rigid object is egg-sized: eggs touch
 # - unknown: the probe's, 0.4/0.4/0.8 N: the lowest level (a plastic cup held 21/21 with lift and rotation)
 # - rigid, narrow (can, bottle) 2/2/4 N: a 300 g can (mu 0.45) lifted loads ~3.2 N: 8 N in total gives 3.6 N
 #   of grip (held 7/7 lifted); about the most the simulated hand makes on a can (4.5 N on finger 3 saturates
-#   the valve: LEAK fault). Rotated by 90 deg the simulated can needs ~13 N in total, beyond the 5 N guard:
-#   dropped at 2.25/2.25/4.5 N too (issue 16 report)
+#   the valve: LEAK fault). Rotated by 90 deg the simulated can needs F3 ~8.1 N, beyond the 5 N guard:
+#   dropped at 2.25/2.25/4.5 N too (bench section 6b / its "what if" row)
 # - rigid, wide (egg) 0.6/0.6/1.2 N: an egg never breaks (thesis 5.8) and a 6 g one holds at any level; kept
 #   low because a plastic cup read as rigid (one instance in 24) must survive it
 # - soft 1/1/2 N: an 80 g hat, mu 0.9: 4 N in total holds it with a wide margin

@@ -99,7 +99,7 @@ def test_nominal_bend_rule_never_uses_the_cup_angle_splits(cp_out):
     from softhand_fw import classify as C
 
     rows = [[int(x) for x in l] for l in _lines(cp_out, "deciden")]
-    assert len(rows) == 132
+    assert len(rows) == 14 * 11
     for ang, slope, cls in rows:
         if ang > C._BIG_CONTACT_CDEG:
             want = C._CLS_RIGID if slope < C._STIFF_BIG_CDEG_PER_N else C._CLS_SOFT

@@ -14,7 +14,7 @@ except ImportError:
 
 out = []
 for nom in (0, 1):
-    for ang in (0, 1500, 2399, 2400, 2500, 2549, 2550, 3999, 4000, 4001, 5500, 9000):
+    for ang in (0, 1500, 2364, 2365, 2399, 2400, 2500, 2549, 2550, 3999, 4000, 4001, 5500, 9000):
         for slope in (0, 50, 299, 300, 301, 399, 400, 401, 600, 1500, 100000):
             out.append("decide%s %d %d %d" % ("n" if nom else "", ang, slope, C.decide(ang, slope, nom)))
 
