@@ -162,4 +162,15 @@ def test_auto_section_quick(sb):
     assert all(g["class"] != "no event" for g in rows)  # every press gave its EV object line
     assert set(ctx.results["targets"]) == {"auto_grasp", "auto_classify", "auto_guard"}
     assert "confusion table" in md and "| egg (want rigid) |" in md
+    # the "what if" row: the can with the guard raised, one attempt per hand, kept out of the tables above
+    assert [g["variant"] for g in ctx.results["auto_raised_guard"]] == ["raised"]
+    assert "What if the guard were raised" in md
+    # what the plant allows (ideal force control): the rotated can needs more F3 than the guard gives, the
+    # lifted-only can and the other kinds less; no fixed level holds every paper cup
+    b = ctx.results["auto_bound"]
+    assert b["rigid"]["need_f3_n_median"] > bench_auto.CEILING_N * 0.9 and b["rigid"]["intact_within_guard"] == 0.0
+    assert b["rigid_lift_only"]["need_f3_n_max"] < bench_auto.CEILING_N * 0.9
+    assert b["egg"]["best_intact"] == 1.0 and b["soft"]["best_intact"] == 1.0
+    assert 0.5 < b["paper_cup"]["best_intact"] < 1.0
+    assert "6b. What the simulated plant allows" in md
     print(md)

@@ -13,7 +13,9 @@ object kinds), so it costs nothing extra. One extra row per hand, the can lifted
 the rotation does to it. Reuses the bench's calibrated hands (SimBench) and runs --jobs scenarios at once.
 """
 
+import sys
 from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
 
 from softhand_sim.scenario import lift_rotate_events
 
@@ -39,24 +41,38 @@ GUARD_TOL = 1.10
 CEILING_N = 5.0
 
 
-def protocol(rotate=True):
-    return lift_rotate_events({"do": "press_button", "hold_s": 0.15, "bounce": True}, rotate)
+# The "what if" row: the can with the hand's guard raised to 10 N and a fixed F3 of 8.5 N, above what the
+# plant says a rotated can needs (section 6b): can the simulated hand make it at all?
+RAISED_CEILING_MN = 10000
+RAISED_F3_MN = 8500
+
+
+def protocol(rotate=True, start=None):
+    return lift_rotate_events(start or {"do": "press_button", "hold_s": 0.15, "bounce": True}, rotate)
 
 
 def auto_grasps(sb, jobs, workers=2):
-    """jobs: [(kind, plant_seed, seed, rotate), ...] -> one result row per job."""
+    """jobs: [(kind, plant_seed, seed, rotate[, "raised"]), ...] -> one result row per job. "raised": the
+    guard raised to RAISED_CEILING_MN and `grasp` with F3 = RAISED_F3_MN instead of the button."""
 
     def one(arg):
-        kind, ps, seed, rot = arg
+        kind, ps, seed, rot = arg[:4]
+        variant = arg[4] if len(arg) > 4 else ""
+        start = method = None
+        if variant == "raised":
+            f1 = RAISED_F3_MN // 2
+            start = {"do": "host", "line": "grasp %d %d %d" % (f1, f1, 2 * f1)}
+            method = [("ceiling", RAISED_CEILING_MN)]
         r = sb.run(
             {
                 "plant_seed": ps,
                 "seed": seed,
                 "object": {"kind": kind},
                 "duration_s": 14.0,
-                "events": protocol(rot),
+                "events": protocol(rot, start),
                 "final_status": True,
-            }
+            },
+            method,
         )
         ev = [e for e in r["events"] if isinstance(e, dict) and e.get("ev") == "object"]
         st = (r.get("board") or {}).get("final_status") or {}
@@ -69,6 +85,7 @@ def auto_grasps(sb, jobs, workers=2):
             "plant_seed": ps,
             "seed": seed,
             "rotate": rot,
+            "variant": variant,
             "class": cls,
             "events": len(ev),
             "targets": tg,
@@ -87,6 +104,82 @@ def auto_grasps(sb, jobs, workers=2):
 
     with ThreadPoolExecutor(max_workers=max(1, workers)) as ex:
         return list(ex.map(one, jobs))
+
+
+BOUND_LEVELS_N = (0.6, 0.7, 0.8, 0.9, 1.0, 1.2, 1.4, 1.6, 1.7, 1.8, 1.9, 2.0, 2.2, 2.5, 3.0, 4.0, 4.5)
+BOUND_INSTANCES = 1000
+
+
+def _plant_modules():
+    vm = str(Path(__file__).resolve().parents[1] / "host" / "softhand_sim" / "vm")
+    if vm not in sys.path:
+        sys.path.insert(0, vm)
+    import simvm_params
+    import simvm_plant
+
+    return simvm_params, simvm_plant
+
+
+def protocol_kinematics(rotate=True, step_s=0.005):
+    """The protocol's hand motion (protocol(): lift 30 cm at 6 s, rotate +90 / -90 / 0 deg at 8 / 10 / 12 s)
+    sampled every ``step_s`` with the simulator's own min-jerk moves (simvm_plant.Move): numpy arrays
+    (A, B) so that the load on an object of mass m and lever L is m * (A + L * B), the term-by-term
+    copy of simvm_plant.Plant._object's ``demand`` (gravity + lift acceleration along and across the grip,
+    the rotation's angular acceleration at the lever and its centripetal term)."""
+    import math
+
+    import numpy as np
+
+    Pm, plant = _plant_modules()
+    z = plant.Move(0.0)
+    rot = plant.Move(0.0)
+    ev = [(6.0, z, 0.3, Pm.LIFT_DEFAULT_S)]
+    if rotate:
+        ev += [
+            (8.0, rot, 90.0, Pm.ROTATE_DEFAULT_S),
+            (10.0, rot, -90.0, Pm.ROTATE_DEFAULT_S),
+            (12.0, rot, 0.0, Pm.ROTATE_DEFAULT_S),
+        ]
+    A, B = [], []
+    R = Pm.GRIP_RADIUS_M
+    t = 6.0
+    k = 0
+    while t < 14.0:
+        while k < len(ev) and ev[k][0] <= t:
+            ev[k][1].start(ev[k][0], ev[k][2], ev[k][3])
+            k += 1
+        az = z.vel_acc(t)[1]
+        phi = math.radians(rot.value(t))
+        w, al = rot.vel_acc(t)
+        w, al = math.radians(w), math.radians(al)
+        ge = Pm.G + az
+        A.append(ge * abs(math.cos(phi)) + R * w * w)
+        B.append(ge * abs(math.sin(phi)) + R * abs(al))
+        t += step_s
+    return np.array(A), np.array(B)
+
+
+def plant_bound(kind, seeds, rotate=True, levels=BOUND_LEVELS_N):
+    """What the simulator's plant allows a FIXED balanced level (F1 = F2 = F3 / 2, the only equilibrium the
+    plant's object has: it slides until F1 + F2 = F3), under IDEAL force control (every finger exactly on
+    target from contact on: no overshoot, no FSR error): per object instance (simvm_params.object_params of
+    each seed) the F3 it needs, peak protocol load / (2 mu) (the plant's grip is mu (F1 + F2 + F3) = 2 mu F3),
+    and whether F3 stays below its crush force (finger 3 carries F3, the most). -> {"need_n": sorted list,
+    "intact": {level: fraction}}. An upper bound: the real grasps add the PI's overshoot and the FSR error."""
+    import numpy as np
+
+    Pm, _ = _plant_modules()
+    A, B = protocol_kinematics(rotate)
+    need, crush = [], []
+    for s in seeds:
+        o = Pm.object_params(kind, s)
+        load = o["mass_kg"] * float(np.max(A + o["lever"] * B))
+        need.append(load / (2.0 * o["mu"]))
+        crush.append(o["crush_n"])
+    intact = {}
+    for T in levels:
+        intact[T] = sum(1 for n, c in zip(need, crush) if n <= T and (c is None or c > T)) / float(len(seeds))
+    return {"need_n": sorted(need), "intact": intact}
 
 
 def good(g):
@@ -108,8 +201,12 @@ def section(ctx):
         jobs += [(kind, ps, ss[a * len(seeds) + k], True) for a in range(att) for k, ps in enumerate(seeds)]
     lift = sb.plan.draw("auto/rigid_lift_only", len(seeds))
     jobs += [("rigid", ps, s, False) for ps, s in zip(seeds, lift)]
+    raised = sb.plan.draw("auto/rigid_raised_guard", len(seeds))
+    jobs += [("rigid", ps, s, True, "raised") for ps, s in zip(seeds, raised)]
     rows = auto_grasps(sb, jobs, ctx.args.jobs)
     ctx.results["auto"] = rows
+    extra = [g for g in rows if g["variant"]]
+    rows = [g for g in rows if not g["variant"]]
     main = [g for g in rows if g["rotate"]]
     out = [
         "## 6. One button press with `auto` (issue 16)\n",
@@ -190,6 +287,27 @@ def section(ctx):
             % "; ".join("plant %d seed %d %s" % (g["plant_seed"], g["seed"], g["outcome"]) for g in lo if not good(g)),
         )
     )
+    out.append(
+        "What if the guard were raised: the can, ceiling set to %g N, `grasp %g %g %g` N (one attempt per hand, "
+        "full protocol): %d/%d intact; faults %s; worst max true force %s N; failures: %s.\n"
+        % (
+            RAISED_CEILING_MN / 1000.0,
+            RAISED_F3_MN / 2000.0,
+            RAISED_F3_MN / 2000.0,
+            RAISED_F3_MN / 1000.0,
+            sum(1 for g in extra if good(g)),
+            len(extra),
+            ", ".join(sorted({"%s" % c for g in extra for c in g["faults"]})) or "none",
+            fmt(max([max(g["max_true_force_n"]) for g in extra] or [0.0]), 2),
+            "; ".join(
+                "plant %d %s %s" % (g["plant_seed"], g["outcome"], (g["plant_events"] or [[0, ""]])[-1][1])
+                for g in extra
+                if not good(g)
+            )
+            or "none",
+        )
+    )
+    ctx.results["auto_raised_guard"] = extra
     why = {}
     for g in main:
         if g["kind"] != "none" and not good(g):
@@ -236,6 +354,61 @@ def section(ctx):
             )
             + ")",
         ),
+    ]
+    # what the plant allows at all: the ideal fixed level per kind, the can's F3 against the guard
+    brows = []
+    bound = {}
+    for kind, label in KINDS[:5]:
+        for rot in (True, False) if kind == "rigid" else (True,):
+            b = plant_bound(kind, sb.plan.draw("auto/bound/" + kind, BOUND_INSTANCES), rot)
+            best = max(b["intact"].items(), key=lambda kv: (kv[1], -kv[0]))
+            nd = b["need_n"]
+            lim = CEILING_N * 0.9
+            at_guard = max(v for T, v in b["intact"].items() if T <= lim)
+            bound["%s%s" % (kind, "" if rot else "_lift_only")] = {
+                "best_level_n": best[0],
+                "best_intact": best[1],
+                "intact_within_guard": at_guard,
+                "need_f3_n_median": nd[len(nd) // 2],
+                "need_f3_n_max": nd[-1],
+            }
+            brows.append(
+                (
+                    label + ("" if rot else " (lifted, not rotated)"),
+                    fmt(nd[len(nd) // 2], 2),
+                    fmt(nd[int(len(nd) * 0.95)], 2),
+                    fmt(nd[-1], 2),
+                    "%g" % best[0],
+                    "%s %%" % fmt(100.0 * best[1], 1),
+                    "%s %%" % fmt(100.0 * at_guard, 1),
+                )
+            )
+    ctx.results["auto_bound"] = bound
+    out += [
+        "### 6b. What the simulated plant allows (ideal force control)\n",
+        "Per object kind, %d object instances of the simulator (simvm_params.object_params, seeds from master "
+        "seed %d): the F3 each needs to hold through the protocol (peak load / (2 mu), simvm_plant's load "
+        "formula over the protocol's min-jerk motion; F1 = F2 = F3 / 2 is the plant's only equilibrium), and "
+        "the share held intact by the best FIXED level if every finger sat exactly on its target (no overshoot, "
+        "no FSR error; crush compared with F3, the most loaded finger). The plant gives no cue before a slip "
+        "or a yield (simvm_plant: the slip does not move or unload any finger until the drop; a cup's wall is "
+        "linear up to its crush force), and an instance's friction, lever and crush force are drawn "
+        "independently of anything the board measures, so no per-grasp choice can beat this bound on average. "
+        "Levels tried: %s N; the hand's guard allows F3 <= %g N (90 %% of the %g N ceiling).\n"
+        % (BOUND_INSTANCES, sb.plan.master, ", ".join("%g" % x for x in BOUND_LEVELS_N), CEILING_N * 0.9, CEILING_N),
+        table(
+            (
+                "object",
+                "F3 needed, median (N)",
+                "95th pct (N)",
+                "max (N)",
+                "best fixed F3 (N)",
+                "intact at best level",
+                "best within the guard",
+            ),
+            brows,
+        ),
+        "",
     ]
     tg = ctx.results["targets"]
     tg["auto_grasp"] = (ok_all, ", ".join(figs) + ("" if att >= 10 else " (1 attempt per object and hand)"))
