@@ -204,9 +204,9 @@ def section(ctx):
     raised = sb.plan.draw("auto/rigid_raised_guard", len(seeds))
     jobs += [("rigid", ps, s, True, "raised") for ps, s in zip(seeds, raised)]
     rows = auto_grasps(sb, jobs, ctx.args.jobs)
-    ctx.results["auto"] = rows
     extra = [g for g in rows if g["variant"]]
     rows = [g for g in rows if not g["variant"]]
+    ctx.results["auto"] = rows
     main = [g for g in rows if g["rotate"]]
     out = [
         "## 6. One button press with `auto` (issue 16)\n",
