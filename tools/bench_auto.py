@@ -106,7 +106,8 @@ def auto_grasps(sb, jobs, workers=2):
         return list(ex.map(one, jobs))
 
 
-BOUND_LEVELS_N = (0.6, 0.7, 0.8, 0.9, 1.0, 1.2, 1.4, 1.6, 1.7, 1.8, 1.9, 2.0, 2.2, 2.5, 3.0, 4.0, 4.5)
+# F3 levels tried (N); those above 4.5 (90 % of the guard) show what a rotated can would need
+BOUND_LEVELS_N = (0.6, 0.7, 0.8, 0.9, 1.0, 1.2, 1.4, 1.6, 1.7, 1.8, 1.9, 2.0, 2.2, 2.5, 3.0, 4.0, 4.5, 6.0, 8.5, 9.0)
 BOUND_INSTANCES = 1000
 
 
@@ -180,6 +181,68 @@ def plant_bound(kind, seeds, rotate=True, levels=BOUND_LEVELS_N):
     for T in levels:
         intact[T] = sum(1 for n, c in zip(need, crush) if n <= T and (c is None or c > T)) / float(len(seeds))
     return {"need_n": sorted(need), "intact": intact}
+
+
+def bound_section(plan):
+    """Section 6b (markdown, figures) for a bench_sim.SeedPlan: what the plant allows (plant_bound per kind).
+    Pure computation on the simulator's parameter tables: ``python tools/bench_auto.py [--seed N]`` prints it."""
+    from bench import fmt, table
+
+    brows = []
+    bound = {}
+    for kind, label in KINDS[:5]:
+        for rot in (True, False) if kind == "rigid" else (True,):
+            b = plant_bound(kind, plan.draw("auto/bound/" + kind, BOUND_INSTANCES), rot)
+            best = max(b["intact"].items(), key=lambda kv: (kv[1], -kv[0]))
+            nd = b["need_n"]
+            lim = CEILING_N * 0.9
+            at_guard = max(v for T, v in b["intact"].items() if T <= lim)
+            bound["%s%s" % (kind, "" if rot else "_lift_only")] = {
+                "best_level_n": best[0],
+                "best_intact": best[1],
+                "intact_within_guard": at_guard,
+                "need_f3_n_median": nd[len(nd) // 2],
+                "need_f3_n_max": nd[-1],
+            }
+            brows.append(
+                (
+                    label + ("" if rot else " (lifted, not rotated)"),
+                    fmt(nd[len(nd) // 2], 2),
+                    fmt(nd[int(len(nd) * 0.95)], 2),
+                    fmt(nd[-1], 2),
+                    "%g" % best[0] if best[1] > 0 else "none",
+                    "%s %%" % fmt(100.0 * best[1], 1),
+                    "%s %%" % fmt(100.0 * at_guard, 1),
+                )
+            )
+    md = "\n".join(
+        [
+            "### 6b. What the simulated plant allows (ideal force control)\n",
+            "Per object kind, %d object instances of the simulator (simvm_params.object_params, seeds from master "
+            "seed %d): the F3 each needs to hold through the protocol (peak load / (2 mu), simvm_plant's load "
+            "formula over the protocol's min-jerk motion; F1 = F2 = F3 / 2 is the plant's only equilibrium), and "
+            "the share held intact by the best FIXED level if every finger sat exactly on its target (no overshoot, "
+            "no FSR error; crush compared with F3, the most loaded finger). The plant gives no cue before a slip "
+            "or a yield (simvm_plant: the slip does not move or unload any finger until the drop; a cup's wall is "
+            "linear up to its crush force), and an instance's friction, lever and crush force are drawn "
+            "independently of anything the board measures, so no per-grasp choice can beat this bound on average. "
+            "Levels tried: %s N; the hand's guard allows F3 <= %g N (90 %% of the %g N ceiling).\n"
+            % (BOUND_INSTANCES, plan.master, ", ".join("%g" % x for x in BOUND_LEVELS_N), CEILING_N * 0.9, CEILING_N),
+            table(
+                (
+                    "object",
+                    "F3 needed, median (N)",
+                    "95th pct (N)",
+                    "max (N)",
+                    "best fixed F3 (N)",
+                    "intact at best level",
+                    "best within the guard",
+                ),
+                brows,
+            ),
+        ]
+    )
+    return md, bound
 
 
 def good(g):
@@ -355,63 +418,22 @@ def section(ctx):
             + ")",
         ),
     ]
-    # what the plant allows at all: the ideal fixed level per kind, the can's F3 against the guard
-    brows = []
-    bound = {}
-    for kind, label in KINDS[:5]:
-        for rot in (True, False) if kind == "rigid" else (True,):
-            b = plant_bound(kind, sb.plan.draw("auto/bound/" + kind, BOUND_INSTANCES), rot)
-            best = max(b["intact"].items(), key=lambda kv: (kv[1], -kv[0]))
-            nd = b["need_n"]
-            lim = CEILING_N * 0.9
-            at_guard = max(v for T, v in b["intact"].items() if T <= lim)
-            bound["%s%s" % (kind, "" if rot else "_lift_only")] = {
-                "best_level_n": best[0],
-                "best_intact": best[1],
-                "intact_within_guard": at_guard,
-                "need_f3_n_median": nd[len(nd) // 2],
-                "need_f3_n_max": nd[-1],
-            }
-            brows.append(
-                (
-                    label + ("" if rot else " (lifted, not rotated)"),
-                    fmt(nd[len(nd) // 2], 2),
-                    fmt(nd[int(len(nd) * 0.95)], 2),
-                    fmt(nd[-1], 2),
-                    "%g" % best[0],
-                    "%s %%" % fmt(100.0 * best[1], 1),
-                    "%s %%" % fmt(100.0 * at_guard, 1),
-                )
-            )
-    ctx.results["auto_bound"] = bound
-    out += [
-        "### 6b. What the simulated plant allows (ideal force control)\n",
-        "Per object kind, %d object instances of the simulator (simvm_params.object_params, seeds from master "
-        "seed %d): the F3 each needs to hold through the protocol (peak load / (2 mu), simvm_plant's load "
-        "formula over the protocol's min-jerk motion; F1 = F2 = F3 / 2 is the plant's only equilibrium), and "
-        "the share held intact by the best FIXED level if every finger sat exactly on its target (no overshoot, "
-        "no FSR error; crush compared with F3, the most loaded finger). The plant gives no cue before a slip "
-        "or a yield (simvm_plant: the slip does not move or unload any finger until the drop; a cup's wall is "
-        "linear up to its crush force), and an instance's friction, lever and crush force are drawn "
-        "independently of anything the board measures, so no per-grasp choice can beat this bound on average. "
-        "Levels tried: %s N; the hand's guard allows F3 <= %g N (90 %% of the %g N ceiling).\n"
-        % (BOUND_INSTANCES, sb.plan.master, ", ".join("%g" % x for x in BOUND_LEVELS_N), CEILING_N * 0.9, CEILING_N),
-        table(
-            (
-                "object",
-                "F3 needed, median (N)",
-                "95th pct (N)",
-                "max (N)",
-                "best fixed F3 (N)",
-                "intact at best level",
-                "best within the guard",
-            ),
-            brows,
-        ),
-        "",
-    ]
+    md, ctx.results["auto_bound"] = bound_section(sb.plan)
+    out += [md, ""]
     tg = ctx.results["targets"]
     tg["auto_grasp"] = (ok_all, ", ".join(figs) + ("" if att >= 10 else " (1 attempt per object and hand)"))
     tg["auto_classify"] = (len(conf) >= 100 and pct >= 95.0, "%d/%d correct (%s %%)" % (right, len(conf), fmt(pct, 1)))
     tg["auto_guard"] = (not above, "%d of %d grasps ended above their guard" % (len(above), len(rows)))
     return "\n".join(out)
+
+
+if __name__ == "__main__":
+    import argparse
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "host"))
+    ap = argparse.ArgumentParser(description="section 6b of the bench (what the simulated plant allows), alone")
+    ap.add_argument("--seed", type=int, default=1, help="master seed of the object instances (bench --seed)")
+    from bench_sim import SeedPlan
+
+    print(bound_section(SeedPlan(ap.parse_args().seed))[0])
