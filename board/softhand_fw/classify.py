@@ -31,7 +31,7 @@ A hand whose bend map was never captured (the calibration, or the lack of one, l
 nominal 30 kOhm / 70 kOhm flex constants, softhand_shared.sensors.NOMINAL_R0_OHM/R90_OHM, on a finger; a
 real two-point capture never lands on both exactly): the contact angle is then off by several degrees
 (flex parts spread +-8 % in R0 and R90: ~5 deg of offset and up to ~20 % of gain at 25 deg), too much for
-the 24 / 25.5 deg splits between the cups and the egg (a plastic cup read 22.0 deg there and got the paper
+the 23.65 / 25.5 deg splits between the cups and the egg (a plastic cup read 22.0 deg there and got the paper
 cup's 1.8 N: crushed). ``bend_nominal(fingers)`` detects it and the rule falls back: the 40 deg split
 (narrow vs wide, a ~25 deg gap) and the slope are still used (the slope is a ratio, only the gain error
 scales it), but every WIDE object gets the gentlest level, the probe's 0.8 N, whatever its class: nothing
@@ -112,7 +112,7 @@ def decide(contact_cdeg, slope_cdeg_per_N, bend_nominal=0):
     only splits narrow from wide; a wide object is rigid or crushable by its slope alone."""
     if contact_cdeg > _BIG_CONTACT_CDEG:
         return _CLS_RIGID if slope_cdeg_per_N < _STIFF_BIG_CDEG_PER_N else _CLS_SOFT
-    if contact_cdeg < _EGG_MIN_CDEG and not bend_nominal:  # below 24 deg the thin cup, then plastic cups
+    if contact_cdeg < _EGG_MIN_CDEG and not bend_nominal:  # below 23.65 deg the thin cup, then plastic cups
         return _CLS_CRUSHABLE
     return _CLS_RIGID if slope_cdeg_per_N < _STIFF_SMALL_CDEG_PER_N else _CLS_CRUSHABLE
 
