@@ -169,6 +169,8 @@ def gather_status(b, timeout=5.0):
         "host_protocol": protocol.PROTOCOL_VERSION,
         "board": hello.get("board"),
         "preset": st.get("preset"),
+        "targets_mN": st.get("targets"),
+        "object": st.get("object") if isinstance(st.get("object"), dict) else None,
         "fingers": fingers,
         "raw": st,
     }
@@ -206,8 +208,21 @@ def format_status(s):
         % (s["board"], s["port"], s["firmware"], s["protocol"], s["host_protocol"]),
         "state: %s   fault: %s" % (s["state"], fault),
         "calibration: %s" % cal,
-        "finger  state     object      duty %   contact N   target N",
     ]
+    o = s.get("object")
+    if o:  # the auto grasp's classification (issue 16; DESIGN.md "The auto grasp")
+        tg = s.get("targets_mN") or []
+        line = "auto grasp: class %s" % o.get("class")
+        if o.get("class") not in ("pending", "none"):
+            line += ", contact at %.1f deg, slope %s cdeg/N, targets %s N" % (
+                (o.get("contact_cdeg") or 0) / 100.0,
+                o.get("slope_cdeg_per_N"),
+                "/".join("%g" % (t / 1000.0) for t in tg),
+            )
+        if o.get("bend") == "nominal":
+            line += "; bend never captured: cup-sized objects get the gentlest level (softhand calibrate)"
+        lines.append(line)
+    lines.append("finger  state     object      duty %   contact N   target N")
     for fd in s["fingers"]:
         lines.append(
             "%-7d %-9s %-11s %-8s %-11s %s"
