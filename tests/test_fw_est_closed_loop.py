@@ -12,6 +12,7 @@ import pytest
 from vmrun import ROOT, run_vm
 
 pytestmark = [pytest.mark.vm, pytest.mark.timeout(300)]
+FREE_CDEG = [k * 10000 // 5 for k in range(8)]  # fwplant: free angle p / 5 cdeg per Pa
 
 SCRIPT = r"""
 import json, sys
@@ -37,11 +38,23 @@ out["states"] = [f.state for f in r.ctl.hand.fingers]
 out["err_est1"] = hold_err(r, 2000)
 st = json.loads(r.cmd("status").split(" ", 2)[2])
 out["detector"] = [f["detector"] for f in st["fingers"]]
+out["set_est2"] = r.cmd("set est 2")[:2]     # mid-hold: no touch seen, so est 2 runs as est 1 until the next
+out["err_est2_mid"] = hold_err(r, 1000)
+out["a_mid"] = r.ctl.hand.models[0].ext[61]   # estx._X_A: -1, not learnt
 out["set_est0"] = r.cmd("set est 0")[:2]
 out["err_est0"] = hold_err(r, 2000)
 out["fault"] = r.ctl.hand.fault_code
 r.cmd("release")
 r.run_ms(1500)
+r.cmd("set est 2")
+r.cmd("grasp 2000 2000 4000")
+r.run_ms(4000)
+out["err_est2"] = hold_err(r, 2000)
+out["a_est2"] = [m.ext[61] for m in r.ctl.hand.models]
+out["fault_est2"] = r.ctl.hand.fault_code
+r.cmd("release")
+r.run_ms(1500)
+r.cmd("set est 1")
 r.cmd("set det 0")
 r.cmd("grasp 2000 2000 4000")
 r.run_ms(4000)
@@ -67,6 +80,9 @@ def _v2(cal):
             "band_mN": [300, 300, 300, 350],
             "cusum_k_mN": 225,
             "cusum_h_mNs": 14,
+            # est 2's table: fwplant's free bend (BEND_CDEG_PER_KPA above its dead band), in cdeg at 0, 10, .. kPa
+            "free_step_Pa": 10000,
+            "free_cdeg": FREE_CDEG,
         }
     return c
 
@@ -95,5 +111,9 @@ def test_v2_calibration_closed_loop(tmp_path):
     # 10 %) corrects what is not there: its worst instant in the window is allowed more (measured 371 mN)
     assert r["err_est1"] < 500 and r["err_est0"] < 300, r
     assert all(d in ("band", "cusum") for d in r["detector"]), r
-    assert r["set_est0"] == "OK"
+    assert r["set_est0"] == "OK" and r["set_est2"] == "OK"
+    # est 2 switched on mid-hold saw no touch: it leaves the FSR's estimate alone
+    assert r["a_mid"] == -1 and r["err_est2_mid"] < 500, r
+    # a whole grasp with est 2: the stiffness learnt on every finger, the targets held, no fault
+    assert all(a > 0 for a in r["a_est2"]) and r["fault_est2"] == 0 and r["err_est2"] < 500, r
     assert r["detector_det0"] == ["threshold"] * 3, r

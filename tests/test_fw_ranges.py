@@ -258,6 +258,10 @@ def test_fsr_correction_and_band_detector_at_the_v2_limits(instrumented):
                         "band_mN": [calib.THRESHOLD_MN_MIN, calib.THRESHOLD_MN_MAX, 300, 50],
                         "cusum_k_mN": calib.CUSUM_K_MN_MAX if tau > 1000 else 0,
                         "cusum_h_mNs": calib.CUSUM_H_MNS_MAX if hyst else 1,
+                        # est 2's free-angle table at its corners: the widest step, the largest jumps
+                        "free_step_Pa": calib.FREE_STEP_PA_MAX if hyst else calib.FREE_STEP_PA_MIN,
+                        "free_cdeg": [calib.FREE_CDEG_MIN + k * calib.FREE_DIFF_CDEG_MAX for k in range(5)]
+                        + [calib.FREE_CDEG_MIN + (3 + k % 2) * calib.FREE_DIFF_CDEG_MAX for k in range(3)],
                     }
                 )
     for ec in corners:
@@ -274,17 +278,23 @@ def test_fsr_correction_and_band_detector_at_the_v2_limits(instrumented):
         m = est.FingerModel()
         m.apply(fc, 47000)
         assert m.x is not None
-        m.x.select(m, 1)
+        m.x.select(m, 2)
         e = est.Estimator(m)
         d = con.ContactDetector()
         fsm = sys.modules["softhand_shared.fsrmodel"]
+        xa = 61  # estx._X_A (estx_load.X_A)
+        pmax = 689476
         for i in range(400):
             fm = (0, s.FORCE_MAX_MN, 150, 250)[i % 4] if i < 200 else s.FORCE_MAX_MN
             a = (s.ANGLE_MIN_CDEG, s.ANGLE_MAX_CDEG, 0)[i % 3]
             if i == 300:
                 m.ext[fsm.TLOAD] = (1 << 29) - 60
             e.update(a, fm)
-            m.x.correct(e, (1, 5, 50)[i % 3], i & 1)
+            status = (1, 2, 3, 3)[(i // 7) % 4]  # approach, touch, hold: est 2's learning and fusion
+            press = (-pmax, 0, 3000, 2 * pmax)[(i // 3) % 4]  # sensors.pressure_Pa's clamp at both ends
+            m.x.correct(e, (1, 5, 50)[i % 3], status, press)
+            if status == 3 and m.ext[xa] <= 0:
+                m.ext[xa] = 2560  # estx._FUSE_A_MAX: the largest stiffness it accepts
             assert -200000 <= e.fc_mN <= 200000
             m.x.bands(d, e.fc_mN, e.angle_cdeg, m, 1000, (1, 5, 50)[i % 3])
             if d.contact:

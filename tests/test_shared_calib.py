@@ -330,6 +330,8 @@ def _v2_est():
             "band_mN": [200, 250, 300, 400],
             "cusum_k_mN": 150,
             "cusum_h_mNs": 9,
+            "free_step_Pa": 10000,
+            "free_cdeg": [0, 2500, 5200, 7800, 10000, 12000, 13500, 14500],
         }
         f["ctl"] = {}
     return calib.seal(obj)
@@ -365,6 +367,12 @@ V2_CASES = [
     ("band_cdeg", [2000, 2000, 6000], "band_cdeg must be increasing"),
     ("cusum_k_mN", 5000, "est.cusum_k_mN 5000 above 2000"),
     ("cusum_h_mNs", 0, "est.cusum_h_mNs 0 below 1"),
+    ("free_step_Pa", 999, "est.free_step_Pa 999 below 1000"),
+    ("free_step_Pa", 20001, "est.free_step_Pa 20001 above 20000"),
+    ("free_cdeg", [0], "free_cdeg must be a list of 2..8 angles"),
+    ("free_cdeg", [0] * 9, "free_cdeg must be a list of 2..8 angles"),
+    ("free_cdeg", [0, 9001], "free_cdeg[1] 9001 cdeg from its neighbour"),
+    ("free_cdeg", [-1001, 0], "free_cdeg[0] -1001 outside -1000..36000"),
     ("bogus", 1, "unknown field 'bogus'"),
 ]
 

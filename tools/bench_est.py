@@ -4,7 +4,11 @@
 The same protocols as tools/bench.py's section "sim" (tools/bench_sim.py), on workflow-calibrated hands, without
 5d-5f: a quick look at the estimator and detector (issue 14) while tools/bench.py stays the reference.
 
-Usage: python tools/bench_est.py [--hands 3] [--methods thesis,new] [--free 34] [--seed 1] [--json out.json]
+Usage: python tools/bench_est.py [--hands 3] [--methods thesis,new,fused] [--free 34] [--seed 1] [--json out.json]
+
+A method may end in "@-FIELD[-FIELD...]": its runs get the hands' calibrations without those fields of every
+finger's "est" block (e.g. "new@-rise_mN": det 1 without the rise detector), so one run compares a part of the
+calibration on and off on the same calibrated hands.
 """
 
 import argparse
@@ -30,14 +34,20 @@ def _stats(rows, key):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--hands", type=int, default=3)
-    ap.add_argument("--methods", default="thesis,new")
+    ap.add_argument("--methods", default="thesis,new,fused")
     ap.add_argument("--free", type=int, default=None, help="free-space approaches per hand (default: 100 in all)")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--only", default="5a,5b,5c")
     ap.add_argument("--cal-speed", type=float, default=1.0)
     ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
-    methods = B.parse_methods(args.methods)
+    drops = {}
+    specs = []
+    for spec in [t.strip() for t in args.methods.split(",") if t.strip()]:
+        name, _, drop = spec.partition("@")
+        specs.append(name)
+        drops[spec] = [f for f in drop.split("-") if f]
+    methods = [(spec, sets) for spec, (_, sets) in zip(drops, B.parse_methods(",".join(specs)))]
     only = args.only.split(",")
     seeds = list(range(1, args.hands + 1))
     work = tempfile.mkdtemp(prefix="softhand-bench-est-")
@@ -54,6 +64,20 @@ def main(argv=None):
     res = {}
     for m, sets in methods:
         res[m] = {}
+        fields = drops[m]
+
+        def adapt(cal, fields=fields):
+            from softhand_shared import calib as calibmod
+
+            body = json.loads(json.dumps(cal))
+            body.pop("checksum", None)
+            for f in body["fingers"]:
+                for k in fields:
+                    f.get("est", {}).pop(k, None)
+            return calibmod.seal(body), "without est %s" % ", ".join(fields)
+
+        sb.cal_adapt = adapt if fields else None
+        sb._fw_cals = {}
         if "5a" in only:
             cd = B.contact_detection(sb, list(zip(seeds, plan.draw("contact", len(seeds)))), method=sets)
             res[m]["contact"] = cd

@@ -250,7 +250,7 @@ def finger_update(f, dt_us: int) -> int:
             x.select(m, est)
     e.update(s.angle_cdeg, s.fm_mN)
     if est:
-        x.correct(e, dt_ms, int(f.status) == _STATUS_HOLDING)   # FSR creep/hysteresis inverse
+        x.correct(e, dt_ms, int(f.status), int(s.press_Pa))   # FSR creep/hysteresis inverse (est 2: + pressure)
     st = int(f.state)
     if st != _FAULT:
         code = int(screen(f, dt_ms))

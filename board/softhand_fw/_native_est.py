@@ -4,7 +4,8 @@ emitter (rp2, esp32), as softhand_fw._native for the thesis path.
 
 - ``fsr_correct(st, fm_mN, dt_ms)``: softhand_shared.fsrmodel.fsr_correct (the reference, ONE implementation
   shared with the host's fit) in machine code, on the same array ``st`` (layout fsrmodel._FC_*);
-- ``correct(e, dt_ms, hold)``: estx.correct_py (the reference) in machine code;
+- ``correct(e, dt_ms, status, press_Pa)``: estx.correct_py (the reference) in machine code;
+- ``fuse(x, fc_mN, angle_cdeg, status, press_Pa)``: estx.fuse_py (est 2's pressure channel) in machine code;
 - ``bands(d, fc_mN, angle_cdeg, m, target_mN, dt_ms)``: estx.bands_py (the reference) in machine code.
 
 Imported only through ``try`` by estx.py: a port without viper refuses this module at compile time and
@@ -41,6 +42,25 @@ _X_CUSUM_H = const(13)
 _X_CUSUM = const(14)
 _X_FIRED = const(15)
 _X_EDGES = const(31)
+_X_SEL = const(10)
+_X_FSTEP = const(47)
+_X_FN = const(48)
+_X_FREE = const(49)
+_X_DLQ = const(57)
+_X_PST = const(58)
+_X_DLC = const(59)
+_X_FCC = const(60)
+_X_A = const(61)
+_X_NH = const(62)
+_X_CQ = const(63)
+_ST_MOVING = const(1)
+_ST_CONTACT = const(2)
+_ST_HOLDING = const(3)
+_FUSE_MIN_PA = const(2000)
+_FUSE_MIN_DL = const(200)
+_FUSE_A_MIN = const(26)
+_FUSE_A_MAX = const(2560)
+_FUSE_NH_MAX = const(4096)
 
 
 @micropython.viper
@@ -107,16 +127,79 @@ def fsr_correct(st, fm_mN: int, dt_ms: int) -> int:
 
 
 @micropython.viper
-def correct(e, dt_ms: int, hold: int):
-    """estx.correct_py in machine code: ext[X_FMC] the corrected F_m, e.fc_mN = it - F_i, low-passed if ``hold``."""
+def fuse(x, fc_mN: int, angle_cdeg: int, status: int, press_Pa: int) -> int:
+    """estx.fuse_py in machine code: est 2's pressure channel; -> the F_c to use."""
+    a = ptr32(x)
+    sb = 1
+    sb = sb << 31
+    st = int(a[_X_FSTEP])
+    n = int(a[_X_FN])
+    p = press_Pa if press_Pa > 0 else 0
+    k = p // st
+    if k > n - 2:
+        k = n - 2
+    f = p - k * st
+    if f > 2 * st:
+        f = 2 * st
+    f0 = (int(a[_X_FREE + k]) ^ sb) - sb
+    f1 = (int(a[_X_FREE + k + 1]) ^ sb) - sb
+    dl = f0 + ((f1 - f0) * f) // st - angle_cdeg
+    pst = int(a[_X_PST])
+    q = dl << 4
+    if pst != 0:
+        q = (int(a[_X_DLQ]) ^ sb) - sb
+        q += ((dl << 4) - q) >> 2
+    a[_X_DLQ] = q
+    d = q >> 4
+    a[_X_PST] = status + 1
+    if status == _ST_CONTACT:
+        if pst == _ST_MOVING + 1:
+            a[_X_DLC] = d
+            a[_X_FCC] = fc_mN
+            a[_X_A] = 0 if p > _FUSE_MIN_PA else -1
+        return fc_mN
+    if status != _ST_HOLDING:
+        return fc_mN
+    if pst != _ST_HOLDING + 1:
+        a[_X_NH] = 0
+        if int(a[_X_A]) == 0:
+            g = -1
+            dd = d - ((int(a[_X_DLC]) ^ sb) - sb)
+            if dd >= _FUSE_MIN_DL:
+                g = ((fc_mN - ((int(a[_X_FCC]) ^ sb) - sb)) << 8) // dd
+                if g < _FUSE_A_MIN or g > _FUSE_A_MAX:
+                    g = -1
+            a[_X_A] = g
+    g = (int(a[_X_A]) ^ sb) - sb
+    if g <= 0:
+        return fc_mN
+    fp = (g * d) >> 8
+    nh = int(a[_X_NH])
+    if nh < _FUSE_NH_MAX:
+        nh += 1
+        a[_X_NH] = nh
+    c = (fc_mN - fp) << 4
+    if nh > 1:
+        cq = (int(a[_X_CQ]) ^ sb) - sb
+        c = cq + (c - cq) // nh
+    a[_X_CQ] = c
+    return fp + (c >> 4)
+
+
+@micropython.viper
+def correct(e, dt_ms: int, status: int, press_Pa: int):
+    """estx.correct_py in machine code: ext[X_FMC] the corrected F_m, e.fc_mN = it - F_i (est 2: fused with the
+    pressure channel), low-passed while ``status`` is HOLDING."""
     x = e.model.ext
     a = ptr32(x)
     fmc = int(fsr_correct(x, int(e.fm_mN), dt_ms))
     a[_X_FMC] = fmc
     fc = fmc - int(e.fi_mN)
-    if hold:
-        sb = 1
-        sb = sb << 31
+    if int(a[_X_SEL]) > 1 and int(a[_X_FSTEP]) > 0:
+        fc = int(fuse(x, fc, int(e.angle_cdeg), status, press_Pa))
+    sb = 1
+    sb = sb << 31
+    if status == _ST_HOLDING:
         q = (int(a[_X_FCQ]) ^ sb) - sb
         q += ((fc << 4) - q) >> _HOLD_SHIFT
     else:

@@ -18,7 +18,17 @@ X_FMC = const(16)
 X_POLY = const(17)
 X_EDGES = const(31)
 X_TH = const(39)
-X_N = const(47)
+X_FSTEP = const(47)
+X_FN = const(48)
+X_FREE = const(49)
+X_DLQ = const(57)
+X_PST = const(58)
+X_DLC = const(59)
+X_FCC = const(60)
+X_A = const(61)
+X_NH = const(62)
+X_CQ = const(63)
+X_N = const(64)
 
 
 def apply(m, est):
@@ -51,3 +61,10 @@ def apply(m, est):
         x[X_NBANDS] = 1
     x[X_CUSUM_K] = est.get("cusum_k_mN", 0)
     x[X_CUSUM_H] = est.get("cusum_h_mNs", 1 << 20)   # none given: a level the capped sum never reaches
+    x[X_A] = -1                                       # est 2: no touch seen yet
+    fa = est.get("free_cdeg", ())
+    if len(fa) >= 2:                              # est 2's free-space angle table (none: est 2 = est 1)
+        x[X_FSTEP] = est["free_step_Pa"]
+        x[X_FN] = len(fa)
+        for i in range(len(fa)):
+            x[X_FREE + i] = fa[i]

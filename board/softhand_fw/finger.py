@@ -209,7 +209,7 @@ class Finger:
                 x.select(self.est.model, est)
         e.update(s.angle_cdeg, s.fm_mN)
         if est:
-            x.correct(e, dt_ms, self.status == protocol.STATUS_HOLDING)   # FSR creep/hysteresis inverse
+            x.correct(e, dt_ms, self.status, s.press_Pa)   # FSR creep/hysteresis inverse (est 2: + pressure)
         st = self.state
         if st != FAULT:
             code = diagnostics.screen(self, dt_ms)    # limits + diagnostics: a fault, -1 hold, 0 go on

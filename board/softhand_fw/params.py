@@ -28,7 +28,8 @@ _MAX_PRESSURE_PA = const(75000)  # supply is 65 kPa in the thesis; above 75 kPa 
 #        hold_pct); a change while holding is bumpless
 #   kp2: ctl 1 gain, duty_u16 per N; ti_ms: ctl 1 integral time, ms; sp_pct: setpoint weight of its P term, %;
 #   hold_pct: ctl 1 gains in the quiet hold phase, % of the full ones (100 = no quiet phase)
-#   est: contact-force estimator, 0 = thesis (F_m - F_i), 1 = FSR creep/hysteresis inverse first (estimation.py)
+#   est: contact-force estimator, 0 = thesis (F_m - F_i), 1 = FSR creep/hysteresis inverse first (estimation.py),
+#        2 = 1 + the pressure channel fused while holding (estx.fuse_py)
 #   det: contact detector, 0 = thesis threshold, 1 = per-angle-band thresholds + CUSUM (contact.py)
 KEYS = (
     ("kp", "kp_u16_per_N", 0, config.GAIN_MAX),
@@ -52,7 +53,7 @@ KEYS = (
     ("ti_ms", "ti_ms", config.TI_MIN_MS, config.TI_MAX_MS),
     ("sp_pct", "sp_pct", 0, 100),
     ("hold_pct", "hold_pct", 1, 100),
-    ("est", "est", 0, 1),
+    ("est", "est", 0, 2),
     ("det", "det", 0, 1),
 )
 

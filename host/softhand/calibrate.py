@@ -54,6 +54,7 @@ from softhand_shared import fixedpoint, sensors
 REQUIRED_COLUMNS = ("finger", "angle_deg", "force_n")
 SWEEP_COLUMNS = ("seq", "t_ms", "finger", "angle_deg", "force_n", "bend_raw", "force_raw", "duty_u16", "press_raw")
 STATE_SWEEP = 5  # DESIGN.md finger states
+PRESSURE_PMAX_PA = 689476  # = softhand_fw.sensing._PRESSURE_PMAX_PA (ASDX 0..100 psi): press_raw -> Pa as the board
 # Fallback sweep cycle length for the progress bar when neither the board's reply nor the firmware's constants
 # say (thesis 4.3 ramp: +2 % every 200 ms up to 90 % and back down = 18 s); only the progress bar uses it.
 SWEEP_CYCLE_S = 2 * 45 * 0.2
@@ -305,18 +306,22 @@ def nominal_calibration(board_name="nominal"):
 def build_calibration(base, fits, board_name=None, created=None, est_fits=None):
     """A sealed calibration: ``base`` (a valid calibration dict) with the internal model and threshold of
     every finger in ``fits`` ({finger int: FingerFit}) replaced. ``est_fits`` ({finger: (FingerFit of the
-    creep/hysteresis-corrected sweep, its angles)}, issue 14) fills the finger's "est" block: that F_i, the
-    per-angle-band thresholds from its residuals and the CUSUM constants. Raises CalibrateError if it fails
+    creep/hysteresis-corrected sweep, its angles[, est 2's free-angle table or None])}, issue 14) fills the
+    finger's "est" block: that F_i, the per-angle-band thresholds from its residuals, the CUSUM constants and
+    the table (fit.free_angle_table). Raises CalibrateError if it fails
     validation."""
     obj = json.loads(json.dumps(base))
     obj.pop("checksum", None)
-    for fin, (ff, ang) in (est_fits or {}).items():
+    for fin, fe in (est_fits or {}).items():
+        ff, ang = fe[0], fe[1]
         est = obj["fingers"][fin - 1].setdefault("est", {"creep_q16": 0, "hyst_q12": 0, "hyst_tau_ms": 1000})
         est["internal"] = ff.internal_section()
         edges, th = fitlib.band_thresholds(ff, ang)
         est["band_cdeg"] = edges
         est["band_mN"] = [min(max(t, calibmod.THRESHOLD_MN_MIN), calibmod.THRESHOLD_MN_MAX) for t in th]
         est["cusum_k_mN"], est["cusum_h_mNs"] = fitlib.cusum_constants(ff)
+        if len(fe) > 2 and fe[2] is not None:  # the chamber pressure: est 2's free-space angle table
+            est["free_step_Pa"], est["free_cdeg"] = fe[2]
         obj["version"] = calibmod.VERSION
     obj["created"] = _text_field(created or _now_iso())
     if board_name:
@@ -382,16 +387,24 @@ def fit_file(csv_path, sensors_calib=None, out_json=None, plot_dir=None, degrees
             data[fin] = (a, y)
             if yc is not None:
                 yc = yc[keep]
+                tab = None
+                if "press_raw" in sweep.rows[fin]:
+                    pr = [
+                        sensors.pressure_Pa(int(c), PRESSURE_PMAX_PA) if c >= 0 else -(10**6)
+                        for c in sweep.rows[fin]["press_raw"]
+                    ]
+                    tab = fitlib.free_angle_table(np.asarray(pr)[keep], a)
         try:
             fits[fin] = fitlib.fit_internal_force(a, y, degrees=degrees)
         except fitlib.FitError as e:
             raise CalibrateError("%s: finger %d: %s" % (csv_path, fin, e))
         if yc is not None:
-            corrected[fin] = (a, yc)
+            corrected[fin] = (a, yc, tab)
     # the corrected fits after every thesis fit (tools/bench_acc.py captures the thesis fits in finger order)
-    for fin, (a, yc) in corrected.items():
+    for fin, (a, yc, tab) in corrected.items():
         try:
-            est_fits[fin] = (fitlib.fit_internal_force(a, yc, degrees=degrees), a)
+            ff = fitlib.fit_internal_force(a, yc, degrees=degrees)
+            est_fits[fin] = (ff, a, tab)
         except fitlib.FitError as e:
             raise CalibrateError("%s: finger %d (corrected for creep/hysteresis): %s" % (csv_path, fin, e))
     sealed = build_calibration(base, fits, board_name=sweep.meta.get("board"), est_fits=est_fits)

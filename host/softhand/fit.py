@@ -592,6 +592,57 @@ CUSUM_H_S = 0.06  # ... decision level h = k * this many seconds: x = 2 k held 6
 # (k = 0.5 threshold: with the band floor at 0.15 N, 8 false detections in 102 free-space approaches)
 
 
+FREE_KNOTS = 8  # est 2's free-space angle table (calib.FREE_KNOTS_MAX)
+FREE_MIN_SAMPLES = 5
+
+
+def free_angle_table(press_Pa, angle_deg):
+    """est 2's free-space angle table (estx.fuse_py) from the calibration sweep: knots at 0, step, 2 step, ...
+    Pa (FREE_KNOTS of them, step the sweep's top pressure / (FREE_KNOTS - 1), rounded up to 1 kPa), each the
+    median angle of the samples within half a step (the inflating and the venting ramp together: the
+    finger's lag on one cancels the other's); a knot without samples, or beyond the top, is extrapolated
+    linearly from its known neighbours. Clamped to calib.py's ranges. -> (step_Pa, [cdeg]) or None (no pressure, or no rise
+    of the angle with it: no sensor fitted)."""
+    from softhand_shared import calib as calibmod
+
+    p = np.asarray(press_Pa, dtype=float)
+    a = np.asarray(angle_deg, dtype=float)
+    ok = p > -1000.0
+    if ok.sum() < 50 or float(np.percentile(p[ok], 99)) < 10000.0:
+        return None
+    p, a = p[ok], a[ok]
+    top = float(np.percentile(p, 99.5))
+    step = int(
+        min(
+            calibmod.FREE_STEP_PA_MAX, max(calibmod.FREE_STEP_PA_MIN, math.ceil(top / (FREE_KNOTS - 1) / 1000.0) * 1000)
+        )
+    )
+    vals = []
+    for k in range(FREE_KNOTS):
+        w = np.abs(p - k * step) <= step / 2.0
+        # a knot beyond the sweep's top pressure would take the median of one side only: extrapolated instead
+        vals.append(float(np.median(a[w])) * 100.0 if w.sum() >= FREE_MIN_SAMPLES and k * step <= top else None)
+    known = [i for i, v in enumerate(vals) if v is not None]
+    if len(known) < 2:
+        return None
+    for i in range(FREE_KNOTS):  # fill the gaps linearly from the known knots (extrapolating at the ends)
+        if vals[i] is None:
+            lo = [j for j in known if j < i]
+            hi = [j for j in known if j > i]
+            j0, j1 = (lo[-1], hi[0]) if lo and hi else ((known[0], known[1]) if not lo else (known[-2], known[-1]))
+            vals[i] = vals[j0] + (vals[j1] - vals[j0]) * (i - j0) / (j1 - j0)
+    out = []
+    for v in vals:
+        c = int(round(min(calibmod.FREE_CDEG_MAX, max(calibmod.FREE_CDEG_MIN, v))))
+        if out:
+            d = calibmod.FREE_DIFF_CDEG_MAX
+            c = min(out[-1] + d, max(out[-1] - d, c))
+        out.append(c)
+    if out[-1] - out[0] < 1000:
+        return None
+    return step, out
+
+
 def cusum_constants(ff):
     """(cusum_k_mN, cusum_h_mNs) for contact.py's CUSUM from a FingerFit: k = CUSUM_K_FRACTION of the finger's
     single (thesis-rule) threshold on the corrected residuals, h = k * CUSUM_H_S."""

@@ -57,8 +57,17 @@ HYST_TAU_MS_MAX = 60000
 BANDS_MAX = 8                   # per-angle-band contact thresholds: at most this many bands
 CUSUM_K_MN_MAX = 2000           # CUSUM drift allowance, mN
 CUSUM_H_MNS_MAX = 2000          # CUSUM decision level, mN s (sum of (F_c - k) * dt / 1000)
+# est 2's pressure channel (estx.fuse_py): the free-space angle at pressures 0, step, 2 step, ... Pa, from the
+# calibration sweep; interpolated as free[k] + (free[k+1] - free[k]) * f // step with f <= 2 step: with these
+# limits that product stays below 2 * 20000 * 9000 = 3.6e8
+FREE_STEP_PA_MIN = 1000
+FREE_STEP_PA_MAX = 20000
+FREE_KNOTS_MAX = 8
+FREE_CDEG_MIN = -1000
+FREE_CDEG_MAX = 36000
+FREE_DIFF_CDEG_MAX = 9000       # |free[k+1] - free[k]|
 EST_FIELDS = ("creep_q16", "hyst_q12", "hyst_tau_ms", "internal", "band_cdeg", "band_mN", "cusum_k_mN",
-              "cusum_h_mNs")
+              "cusum_h_mNs", "free_step_Pa", "free_cdeg")
 EST_REQUIRED = ("creep_q16", "hyst_q12", "hyst_tau_ms")
 # Version 2, optional per-finger block "ctl": reserved for the force controller's identified gains (issue
 # 15 adds its fields here; none are defined yet, so an empty object is the only valid one).
@@ -394,6 +403,18 @@ def _check_est(est, w):
         _get_int(est, "cusum_k_mN", 0, CUSUM_K_MN_MAX, w)
     if "cusum_h_mNs" in est:
         _get_int(est, "cusum_h_mNs", 1, CUSUM_H_MNS_MAX, w)
+    if ("free_step_Pa" in est) != ("free_cdeg" in est):
+        raise _Bad("%sfree_step_Pa and free_cdeg go together" % w)
+    if "free_cdeg" in est:
+        _get_int(est, "free_step_Pa", FREE_STEP_PA_MIN, FREE_STEP_PA_MAX, w)
+        fa = est["free_cdeg"]
+        if type(fa) is not list or not 2 <= len(fa) <= FREE_KNOTS_MAX:
+            raise _Bad("%sfree_cdeg must be a list of 2..%d angles" % (w, FREE_KNOTS_MAX))
+        _int_list(fa, "free_cdeg", FREE_CDEG_MIN, FREE_CDEG_MAX, w)
+        for i in range(1, len(fa)):
+            if abs(fa[i] - fa[i - 1]) > FREE_DIFF_CDEG_MAX:
+                raise _Bad("%sfree_cdeg[%d] %d cdeg from its neighbour (at most %d)"
+                           % (w, i, fa[i] - fa[i - 1], FREE_DIFF_CDEG_MAX))
 
 
 def _check_finger(f, n, ver=VERSION):

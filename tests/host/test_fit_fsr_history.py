@@ -120,3 +120,22 @@ def test_band_thresholds_follow_the_residuals():
     obj = calib.example_calibration()
     obj["fingers"][0]["est"] = est
     assert calib.validate(calib.seal(obj)) is None
+
+
+def test_free_angle_table_from_a_sweep():
+    # est 2's table: the median angle at 0, step, 2 step, ... Pa of a sweep up and down with the finger lagging
+    # its free angle (angle = 2.5 deg per kPa above 6 kPa): the lags of the two ramps cancel; no pressure: None
+    rng = np.random.default_rng(2)
+    p = np.concatenate([np.linspace(0, 60000, 3000), np.linspace(60000, 0, 3000)])
+    free = np.maximum(0.0, (p - 6000.0) * 2.5e-3)
+    lag = np.concatenate([-np.ones(3000), np.ones(3000)]) * 1.5
+    a = np.maximum(0.0, free + lag * (free > 0)) + rng.normal(0.0, 0.3, p.size)
+    step, tab = fit.free_angle_table(p + rng.normal(0.0, 600.0, p.size), a)
+    assert step == 9000 and len(tab) == fit.FREE_KNOTS
+    want = [max(0.0, (k * step - 6000.0) * 0.25) for k in range(fit.FREE_KNOTS)]
+    assert all(abs(t - w) < 120 for t, w in zip(tab[1:], want[1:])), (tab, want)
+    assert fit.free_angle_table(np.full(p.size, -(10.0**6)), a) is None  # press_raw -1: no sensor
+    est = {"creep_q16": 0, "hyst_q12": 0, "hyst_tau_ms": 1000, "free_step_Pa": step, "free_cdeg": tab}
+    obj = calib.example_calibration()
+    obj["fingers"][0]["est"] = est
+    assert calib.validate(calib.seal(obj)) is None

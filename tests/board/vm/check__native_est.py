@@ -126,7 +126,8 @@ def check_correct_identical():
 
     k = _kernels()
     r = _Rng(99)
-    for trial in range(30):
+    learnt = [0, 0]
+    for trial in range(60):
         es = []
         for _ in range(2):
             m = _M()
@@ -135,22 +136,60 @@ def check_correct_identical():
             e.model = m
             es.append(e)
         _coefs(r, es[0].model.ext)
-        for i in range(3):
-            es[1].model.ext[i] = es[0].model.ext[i]
-        fm = r.below(100001)
+        sel = r.below(3)  # est 0..2; est 2 with a free-angle table most of the time
+        nk = 2 + r.below(7)
+        step_pa = (1000, 20000, 1000 + r.below(19001))[r.below(3)]
+        fa = [r.below(2000) - 1000]
+        for i in range(1, nk):
+            fa.append(min(36000, max(-1000, fa[-1] + r.below(18001) - 9000)))
+        table = r.below(4) != 0
+        for e in es:
+            x = e.model.ext
+            for i in range(3):
+                x[i] = es[0].model.ext[i]
+            x[L.X_SEL] = sel
+            if table:
+                x[L.X_FSTEP] = step_pa
+                x[L.X_FN] = nk
+                for i in range(nk):
+                    x[L.X_FREE + i] = fa[i]
+
+        fm = r.below(20001)
+        status = 1
+        left = 1 + r.below(60)
+        ang = r.below(12000)
+        press = r.below(30000)
         for step in range(300):
-            fm = _fm(r, fm)
             fi = r.below(20001) - 10000
             dt = 1 + r.below(50)
-            hold = r.below(3) == 0
+            left -= 1
+            if left <= 0 or r.below(100) == 0:  # approach -> touch -> hold (-> lost / idle), in random spans
+                status = {1: 2, 2: 3, 3: (3, 5, 0, 1)[r.below(4)], 5: 1, 0: 1}[status]
+                left = 5 + r.below(100)
+            if r.below(300) == 0:
+                for e in es:
+                    estx.reset(e.model)
+            if status == 2:  # in contact: the angle stops, the pressure and the force rise
+                press += r.below(600)
+                fm += r.below(300)
+            else:
+                ang += r.below(201) - 100
+                press += r.below(2001) - 1000
+                fm = _fm(r, fm)
+            if r.below(60) == 0:
+                press = r.below(2 * 689476) - 100000  # sensors.pressure_Pa's range, and below 0
+            fm = 0 if fm < 0 else (100000 if fm > 100000 else fm)
             for e in es:
                 e.fm_mN = fm
                 e.fi_mN = fi
+                e.angle_cdeg = ang
                 e.fc_mN = -1
-            estx.correct_py(es[0], dt, hold)
-            k.correct(es[1], dt, hold)
+            estx.correct_py(es[0], dt, status, press)
+            k.correct(es[1], dt, status, press)
             assert es[0].fc_mN == es[1].fc_mN, (trial, step)
             assert list(es[0].model.ext) == list(es[1].model.ext), (trial, step)
+            learnt[0 if es[0].model.ext[L.X_A] <= 0 else 1] += 1
+    assert learnt[1] > 40, learnt  # the fusion ran with a learnt stiffness
 
 
 def check_constants_match_the_references():
@@ -173,11 +212,11 @@ def check_constants_match_the_references():
         if n.startswith("_FC_"):
             ref = f.get(n, f.get(n[4:]))
             assert ref == v, (n, v, ref)
-        elif n.startswith("_X_") or n == "_HOLD_SHIFT":
+        elif n.startswith("_X_") or n.startswith("_ST_") or n.startswith("_FUSE_") or n == "_HOLD_SHIFT":
             assert x[n] == v, (n, v, x.get(n))
         else:
             assert f[n] == v, (n, v, f.get(n))
-    assert len(k) == 22
+    assert len(k) == 41
 
 
 def _det_state(d):

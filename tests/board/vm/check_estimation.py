@@ -125,7 +125,7 @@ def check_identity_coefficients_change_nothing():
     m.x.select(m, 1)
     for _ in range(400):
         e.update(6000, 3000)
-        m.x.correct(e, 5, 0)
+        m.x.correct(e, 5, 0, 0)
     assert m.ext[16] == e.fm_mN and abs(e.fc_mN - 2000) <= 3, (m.ext[16], e.fm_mN, e.fc_mN)  # estx.X_FMC
 
 
@@ -155,7 +155,7 @@ def check_creep_and_hysteresis_are_inverted():
     n = 0
     for load, reading in _plant_reading(hist, creep, hyst, tau):
         e.update(6000, int(reading * 1000))
-        m.x.correct(e, 5, 0)
+        m.x.correct(e, 5, 0, 0)
         n += 1
         if n * 5 > 3000 and abs(load - 4.0) < 1e-9 or n * 5 > 21500 + 1500:  # settled parts of both holds
             worst_raw = max(worst_raw, abs(e.fm_mN - load * 1000))

@@ -31,6 +31,8 @@ def check_full_block():
             "band_mN": [200, 300, 400],
             "cusum_k_mN": 150,
             "cusum_h_mNs": 9,
+            "free_step_Pa": 8000,
+            "free_cdeg": [0, 2400, 5000],
         }
     )
     x = m.ext
@@ -40,6 +42,8 @@ def check_full_block():
     assert x[X.X_NBANDS] == 3 and [x[X.X_EDGES + i] for i in range(3)] == [2000, 4000, 0x3FFFFFFF]
     assert [x[X.X_TH + i] for i in range(3)] == [200, 300, 400]
     assert (x[X.X_CUSUM_K], x[X.X_CUSUM_H], x[X.X_SEL]) == (150, 9, 0)
+    assert (x[X.X_FSTEP], x[X.X_FN], [x[X.X_FREE + i] for i in range(4)]) == (8000, 3, [0, 2400, 5000, 0])
+    assert x[X.X_A] == -1  # est 2 learns from a touch only
 
 
 def check_minimal_block_keeps_the_thesis_parts():
@@ -50,6 +54,7 @@ def check_minimal_block_keeps_the_thesis_parts():
     assert x[X.X_POLY + 3] == 64000 and x[X.X_POLY + 4] == 64000
     assert x[X.X_NBANDS] == 1 and x[X.X_TH] == 350
     assert x[X.X_CUSUM_H] * 1000 > (1 << 28)
+    assert x[X.X_FSTEP] == 0  # no table: est 2 runs as est 1
 
 
 def check_a_v1_finger_drops_a_previous_block():
@@ -62,7 +67,7 @@ def check_layout_matches_estx():
     # estx keeps the layout as private consts (no heap per name on MicroPython, where they are gone at run
     # time); on CPython they are module attributes: the two copies must be the same numbers
     names = [n for n in dir(X) if n.startswith("X_")]
-    assert len(names) == 12, names
+    assert len(names) == 22, names
     if hasattr(estx, "_X_N"):
         for n in names:
             assert getattr(estx, "_" + n) == getattr(X, n), n
