@@ -134,6 +134,7 @@ def watch():
         seen_st[fingers[i].state] = 1
         seen_ss[fingers[i].status] = 1
 locked = 0
+assert ctl.handle_line(b"set est 2").startswith(b"OK")   # issue 14: with a v2 calibration the pressure fusion runs
 def phase(cmd, n):
     global locked
     if cmd:
@@ -167,7 +168,7 @@ smp = armbench.Sampled(rig.m)
 ctl = rig.ctl
 plant = rig.plant
 for c in (b"set kp 20000", b"set ki 10000", b"set ceiling 50000", b"set max_duty 65535",
-          b"set max_closure 65535", b"set max_inflate_ms 600000", b"set max_pressure 500000"):
+          b"set max_closure 65535", b"set max_inflate_ms 600000", b"set max_pressure 500000", b"set est 2"):
     r = ctl.handle_line(c)
     assert r.startswith(b"OK"), (c, r)
 X = [12345]

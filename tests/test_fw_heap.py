@@ -229,6 +229,8 @@ def v2_calibration(cal):
             "band_mN": [150, 150, 150, 320, 370, 460],
             "cusum_k_mN": 230,
             "cusum_h_mNs": 14,
+            "free_step_Pa": 10000,  # est 2's free-angle table, as the workflow writes it with a pressure sensor
+            "free_cdeg": [0, 2683, 4466, 7100, 9579, 11800, 14341, 14800],
         }
     return calib.seal(c)
 
