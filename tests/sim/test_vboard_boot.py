@@ -47,8 +47,7 @@ while True:
 BOOT_PY = "f = open('/log.txt', 'a'); f.write('boot\\n'); f.close()\n"
 
 
-@pytest.fixture(scope="module")
-def board(tmp_path_factory):
+def new_board(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("vb_boot")
     flash = tmp / "flash"
     flash.mkdir()
@@ -59,6 +58,22 @@ def board(tmp_path_factory):
     b.start()
     b.test_log = log
     assert wait_log(b, ["boot", "main"]) == ["boot", "main"]  # power-up finished before any test
+    return b
+
+
+# One board for the module. Under xdist each worker has its own and runs any subset of these tests in any
+# order, so every test sets up the state it starts from (run_main, probe.friendly) instead of relying on
+# the test before it.
+@pytest.fixture(scope="module")
+def board(tmp_path_factory):
+    b = new_board(tmp_path_factory)
+    yield b
+    b.stop()
+
+
+@pytest.fixture
+def fresh_board(tmp_path_factory):
+    b = new_board(tmp_path_factory)
     yield b
     b.stop()
 
@@ -90,7 +105,18 @@ def probe(board):
     p.close()
 
 
-def test_power_up_runs_boot_and_main_and_the_program_protocol(board, probe):
+def run_main(board, probe):
+    """Get main.py running from a soft reset at the friendly REPL, whatever the last test left: under
+    xdist any test of this module may run before another on the same board (its worker's)."""
+    probe.friendly()
+    probe.write(b"\x04")
+    probe.read_until(b"MPY: soft reboot\r\n", 10)
+    probe.read_until(b"tick", 10)
+
+
+def test_power_up_runs_boot_and_main_and_the_program_protocol(fresh_board):
+    board = fresh_board  # its own board: the module's may be at a REPL, its log cleared
+    probe = Probe(board.device)
     assert wait_log(board, ["boot", "main"]) == ["boot", "main"]
     # main.py is running: its own line protocol works on the same port, lines end \r\n as on a board
     probe.read_until(b"tick", 10)
@@ -99,10 +125,11 @@ def test_power_up_runs_boot_and_main_and_the_program_protocol(board, probe):
     probe.write(b"what\r\n")
     probe.read_until(b"ERR ? unknown what\r\n", 10)
     assert board.mode == "friendly"
+    probe.close()
 
 
 def test_ctrl_c_stops_main_and_friendly_soft_reset_runs_main(board, probe):
-    probe.read_until(b"tick", 10)  # main.py is looping forever
+    run_main(board, probe)  # main.py is looping forever
     probe.write(b"\x03")
     out = probe.read_until(b">>> ", 10)
     assert b"Traceback (most recent call last):\r\n" in out
@@ -177,6 +204,9 @@ def test_machine_reset_from_main_is_power_up(board, probe):
 
 
 def test_killed_vm_is_restarted_and_reported(board, probe):
+    # killed while main.py runs (a VM killed idle at its REPL comes back at that REPL without main.py,
+    # issue 19, tested below): run it first, else this depended on the test before it on the worker
+    run_main(board, probe)
     pid = board.vm_pid
     assert pid
     clear_log(board)
@@ -187,6 +217,19 @@ def test_killed_vm_is_restarted_and_reported(board, probe):
     probe.read_until(b"tick", 10)
     # and mpremote still gets in (Ctrl-C through the running main.py, raw REPL, soft reset)
     assert mp(board.device, "eval", "40 + 2").stdout.strip() == "42"
+
+
+def test_vm_killed_idle_at_the_repl_comes_back_at_the_repl(board, probe):
+    probe.friendly()
+    pid = board.vm_pid
+    clear_log(board)
+    os.kill(pid, signal.SIGKILL)
+    assert wait_log(board, ["boot"]) == ["boot"]
+    assert board.vm_pid not in (None, pid)
+    assert "VM exited unexpectedly at the friendly REPL (signal 9)" in board.test_log.getvalue()
+    probe.write(b"6*7\r")
+    probe.read_until(b"42\r\n>>> ", 10)
+    assert log_lines(board) == ["boot"]  # main.py did not run
 
 
 def test_machine_soft_reset_keeps_the_repl_mode(board, probe):
