@@ -1,4 +1,8 @@
 # SPDX-License-Identifier: MIT
+import fcntl
+import json
+import os
+import shutil
 import signal
 import sys
 from pathlib import Path
@@ -21,16 +25,71 @@ def pytest_configure(config):
         signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
-@pytest.fixture(scope="session")
-def simbench_plant1(tmp_path_factory):
-    """tools/bench_sim.SimBench with plant 1 calibrated by the user's workflow (softhand.workflow, 2 sweep
-    cycles, the bench's settings): one real-time calibration for test_sim_freespace and test_bench_sim,
-    which share the xdist group "bench_sim" (one worker, so it is made once)."""
+def _tools():
     tools = str(Path(__file__).resolve().parents[1] / "tools")
     if tools not in sys.path:
         sys.path.insert(0, tools)
+
+
+def _json_default(o):
+    if hasattr(o, "tolist"):  # numpy scalars and arrays
+        return o.tolist()
+    raise TypeError("%r is not JSON serialisable" % (o,))
+
+
+def session_shared(tmp_path_factory, name, make):
+    """``make(folder)`` once per test session, whichever xdist worker asks first; its JSON-able result is
+    read back by every other worker (and returned to the first as read back, so all see the same).
+
+    xdist runs a session fixture once per worker; for a real-time calibration that is minutes of wall time
+    spent twice. The first worker takes an exclusive lock on a file in the session's shared base folder
+    (the parent of the workers' base folders) and writes ``<name>.json``; a worker asking meanwhile waits on
+    the lock. A ``make`` that raises writes nothing, so the next worker to ask tries again."""
+    base = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        base = base.parent
+    out = base / (name + ".json")
+    with open(base / (name + ".lock"), "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not out.exists():
+            folder = base / name
+            shutil.rmtree(folder, ignore_errors=True)
+            folder.mkdir()
+            text = json.dumps(make(folder), default=_json_default)
+            tmp = out.with_suffix(".tmp")
+            tmp.write_text(text)
+            tmp.replace(out)
+        return json.loads(out.read_text())
+
+
+@pytest.fixture(scope="session")
+def workflow_plant1(tmp_path_factory):
+    """Hand 1 calibrated once by the user's workflow (softhand.workflow.calibrate_virtual_hand: deploy with
+    mpremote, bend two-point, FSR with known weights and the timed hold, 2-cycle sweep, fit, flash) with the
+    bench's settings (tools/bench_sim.SimBench's defaults and noise seed), shared by every xdist worker
+    (session_shared): {"res": calibrate_virtual_hand's result, "failed": failed attempts, "dir": its files
+    (sweep.csv, calib.json)}. Used by test_bench_sim, test_sim_freespace and the scenario runner's
+    "calibration": "workflow" test (tests/sim/test_scenario.py)."""
+    _tools()
+    import bench_sim
+
+    def make(folder):
+        sb = bench_sim.SimBench(folder, timeout_s=300)
+        res, failed = sb.run_calibration(1)
+        return {"res": res, "failed": failed, "dir": str(sb.cal_dir(1))}
+
+    return session_shared(tmp_path_factory, "workflow_plant1", make)
+
+
+@pytest.fixture(scope="session")
+def simbench_plant1(tmp_path_factory, workflow_plant1):
+    """tools/bench_sim.SimBench with plant 1 calibrated by the user's workflow (workflow_plant1, the bench's
+    settings): one real-time calibration for test_sim_freespace and test_bench_sim, which share the xdist
+    group "bench_sim" (one worker, so this SimBench is made once)."""
+    _tools()
     import bench_sim
 
     sb = bench_sim.SimBench(tmp_path_factory.mktemp("simbench1"), timeout_s=300)
-    sb.calibrate(1)
+    shutil.copytree(workflow_plant1["dir"], sb.cal_dir(1))
+    sb.adopt(1, workflow_plant1["res"], workflow_plant1["failed"])
     return sb

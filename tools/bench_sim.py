@@ -140,55 +140,63 @@ class SimBench:
             list(ex.map(self.calibrate, plant_seeds))
 
     def calibrate(self, plant_seed):
-        from softhand import workflow
-
         with self.lock:
             lk = self._cal_locks.setdefault(plant_seed, threading.Lock())
         with lk:
             if plant_seed in self.cals:
                 return self.cals[plant_seed]
-            # a calibration can fail (a fault latched mid-sweep, a stalled virtual board): a user would repeat
-            # it; so do we, with new noise, and the report lists the failed attempts
-            failed = []
-            res = None
-            for s in self.plan.draw("calibration/%d" % plant_seed, 3):
-                try:
-                    if self.cal_kind == "auto":
-                        res = self._auto(plant_seed, s)
-                        break
-                    res = workflow.calibrate_virtual_hand(
-                        plant_seed,
-                        s,
-                        self.cal_dir(plant_seed),
-                        speed=self.cal_speed,
-                        cycles=self.cal_cycles,
-                        quick=self.cal_quick,
-                        heapsize=self.heap,
-                    )
-                    break
-                except Exception as e:  # CalibrateError, LinkError, DeployError, WorkflowError
-                    failed.append("noise seed %d: %s: %s" % (s, type(e).__name__, str(e)[:200]))
-            if res is None:
-                raise RuntimeError("plant %d could not be calibrated: %s" % (plant_seed, "; ".join(failed)))
-            fit = res["fit"]
-            info = {
-                "source": self.cal_kind,
-                "seed": res["seed"],
-                "seconds": res["seconds"],
-                "speed": res["speed"],
-                "cycles": self.cal_cycles,
-                "rows": sum(res["sweep"]["rows"].values()),
-                "sweep_gaps": res["sweep"]["gaps"],
-                "checksum": res["checksum"],
-                "sensors": res["sensors"],
-                "degrees": {k: v.get("degree") for k, v in fit["fingers"].items()},
-                "fsr_gain": workflow.gain_errors(res, plant_seed),
-                "failed_attempts": failed,
-            }
-            with self.lock:
-                self.cals[plant_seed] = res["calibration"]
-                self.cal_info[plant_seed] = info
+            res, failed = self.run_calibration(plant_seed)
+            self.adopt(plant_seed, res, failed)
             return res["calibration"]
+
+    def run_calibration(self, plant_seed):
+        """Calibrate hand ``plant_seed`` (files in cal_dir); (calibrate_virtual_hand's result, failed attempts)."""
+        from softhand import workflow
+
+        # a calibration can fail (a fault latched mid-sweep, a stalled virtual board): a user would repeat
+        # it; so do we, with new noise, and the report lists the failed attempts
+        failed = []
+        for s in self.plan.draw("calibration/%d" % plant_seed, 3):
+            try:
+                if self.cal_kind == "auto":
+                    return self._auto(plant_seed, s), failed
+                res = workflow.calibrate_virtual_hand(
+                    plant_seed,
+                    s,
+                    self.cal_dir(plant_seed),
+                    speed=self.cal_speed,
+                    cycles=self.cal_cycles,
+                    quick=self.cal_quick,
+                    heapsize=self.heap,
+                )
+                return res, failed
+            except Exception as e:  # CalibrateError, LinkError, DeployError, WorkflowError
+                failed.append("noise seed %d: %s: %s" % (s, type(e).__name__, str(e)[:200]))
+        raise RuntimeError("plant %d could not be calibrated: %s" % (plant_seed, "; ".join(failed)))
+
+    def adopt(self, plant_seed, res, failed=()):
+        """Use run_calibration's result for hand ``plant_seed`` (the tests share one calibration across
+        xdist workers this way: tests/conftest.py); its files must be in cal_dir."""
+        from softhand import workflow
+
+        fit = res["fit"]
+        info = {
+            "source": self.cal_kind,
+            "seed": res["seed"],
+            "seconds": res["seconds"],
+            "speed": res["speed"],
+            "cycles": self.cal_cycles,
+            "rows": sum(res["sweep"]["rows"].values()),
+            "sweep_gaps": res["sweep"]["gaps"],
+            "checksum": res["checksum"],
+            "sensors": res["sensors"],
+            "degrees": {k: v.get("degree") for k, v in fit["fingers"].items()},
+            "fsr_gain": workflow.gain_errors(res, plant_seed),
+            "failed_attempts": list(failed),
+        }
+        with self.lock:
+            self.cals[plant_seed] = res["calibration"]
+            self.cal_info[plant_seed] = info
 
     def _auto(self, plant_seed, seed):
         """The former way ("before" figures): a headless sweep fitted on NOMINAL sensor constants

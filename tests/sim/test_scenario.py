@@ -301,16 +301,33 @@ def test_rigid_stops_the_bending_soft_does_not_as_the_firmware_sees_it(calib):
     assert out["soft"][0] > 15.0, out  # the hat lets the finger bend on
 
 
-def test_workflow_calibration_measures_this_hands_sensors_then_the_scenario_runs(tmp_path):
+def test_workflow_calibration_measures_this_hands_sensors_then_the_scenario_runs(
+    tmp_path, monkeypatch, workflow_plant1
+):
     """ "calibration": "workflow": the user's whole calibration (softhand.workflow: deploy with mpremote, bend
     two-point, FSR with known weights, sweep, fit, flash) on a real-time virtual board of this hand, then the
-    scenario on that calibration."""
+    scenario on that calibration. The workflow's run is conftest's workflow_plant1 (hand 1, the bench's
+    settings, made once per session): the scenario runner's call is checked against the real function's
+    signature and gets that run's result."""
+    import inspect
+
+    from softhand import workflow
+
+    real, calls = workflow.calibrate_virtual_hand, []
+
+    def recorded_run(*args, **kw):
+        call = inspect.signature(real).bind(*args, **kw)
+        call.apply_defaults()
+        calls.append(call.arguments)
+        return json.loads(json.dumps(workflow_plant1["res"]))
+
+    monkeypatch.setattr(workflow, "calibrate_virtual_hand", recorded_run)
     r = S.run_scenario(
         {
-            "plant_seed": PLANT_SEED,
+            "plant_seed": 1,
             "seed": 2,
             "calibration": "workflow",
-            "calibration_cycles": 1,
+            "calibration_cycles": 2,
             "object": {"kind": "rigid"},
             "duration_s": 12.0,
             "record_telemetry": True,
@@ -324,8 +341,12 @@ def test_workflow_calibration_measures_this_hands_sensors_then_the_scenario_runs
         workdir=tmp_path / "w",
     )
     assert r["error"] is None, r.get("console")
+    # the runner asked for the workflow on the scenario's hand with its settings (those of the shared run)
+    assert len(calls) == 1, calls
+    assert (calls[0]["plant_seed"], calls[0]["cycles"], calls[0]["speed"]) == (1, 2, 1.0), calls
+    assert calls[0]["quick"] is False
     info = r["calibration"]
-    assert info["source"] == "workflow" and info["cycles"] == 1 and info["sweep"]["gaps"] == 0
+    assert info["source"] == "workflow" and info["cycles"] == 2 and info["sweep"]["gaps"] == 0
     assert all(1 <= d <= 10 for d in info["degrees"].values())
     # the bend and FSR constants are this hand's, not the nominal ones
     from softhand import calibrate
