@@ -5,6 +5,7 @@ import os
 import shutil
 import signal
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -93,3 +94,20 @@ def simbench_plant1(tmp_path_factory, workflow_plant1):
     shutil.copytree(workflow_plant1["dir"], sb.cal_dir(1))
     sb.adopt(1, workflow_plant1["res"], workflow_plant1["failed"])
     return sb
+
+
+# SOFTHAND_TEST_TIMELINE=FILE: every test's start and end (wall clock), worker and xdist group, one JSON line
+# each, for tools/test_timeline.py (where a `make test` spends its time: per worker, per group, the tail).
+_TIMELINE = os.environ.get("SOFTHAND_TEST_TIMELINE")
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_protocol(item, nextitem):
+    t0 = time.time()
+    yield
+    if _TIMELINE:
+        m = item.get_closest_marker("xdist_group")
+        row = {"id": item.nodeid, "worker": os.environ.get("PYTEST_XDIST_WORKER", "main"), "start": t0}
+        row.update(end=time.time(), group=(m.args[0] if m and m.args else m.kwargs.get("name")) if m else None)
+        with open(_TIMELINE, "a") as f:
+            f.write(json.dumps(row) + "\n")

@@ -105,14 +105,16 @@ print("ARM " + json.dumps(res))
     }
 
 
-def _alloc_phases():
+def _alloc_phases(grasp_only=False):
     """test_fw_alloc's scenario (its phases, object changes, fault and button schedule), shared so the
-    two VMs run the same one; here phase() locks the firmware only (see armbench.locked_steps)."""
+    two VMs run the same one; here phase() locks the firmware only (see armbench.locked_steps).
+    ``grasp_only``: its first part, grasp, two targets, both force controllers, release (5,100 steps)."""
     import test_fw_alloc
 
     src = test_fw_alloc.SCRIPT
     a = src.index('phase(b"grasp plastic_cup"')
-    b = src.index("phase(None, 2000)", a) + len("phase(None, 2000)")
+    end = 'phase(b"release", 300)' if grasp_only else "phase(None, 2000)"
+    b = src.index(end, a) + len(end)
     # test_fw_alloc's SCRIPT is %-formatted there ("%%d" stands for "%d"); here it is pasted in as it is
     return (
         "for f in plant.fingers:\n    f.obj_cdeg = 3000\n"
@@ -152,7 +154,16 @@ print("ARM " + json.dumps({"locked_steps": locked, "states": [k for k in range(8
 @pytest.mark.timeout(1200)
 @pytest.mark.parametrize("version", [1, 2])
 def test_10000_steps_allocate_nothing_on_32bit(arm_fw, cal, cal_v2, version):
-    r = run(arm_fw, cal if version == 1 else cal_v2, ALLOC.replace("%s", _alloc_phases()), 1100)
+    # one long run is enough for what does not depend on the calibration (free space, sweep, manual duty,
+    # fault, button): version 2's, the superset (estx and the _native_est kernels in the step); version 1
+    # (no "est" block) runs the grasp and force-control part, where the two calibrations' numbers differ
+    if version == 1:
+        r = run(arm_fw, cal, ALLOC.replace("%s", _alloc_phases(grasp_only=True)), 1100)
+        print("ARM heap_lock run (grasp part):", r)
+        assert r["locked_steps"] >= 5000 and r["steps"] >= 5000
+        assert {0, 1, 2, 3} <= set(r["states"])  # IDLE, APPROACH, FORCE, RELEASE
+        return
+    r = run(arm_fw, cal_v2, ALLOC.replace("%s", _alloc_phases()), 1100)
     print("ARM heap_lock run:", r)
     assert r["locked_steps"] >= 10000 and r["steps"] >= 10000
     assert {0, 1, 2, 3, 4, 5, 6} <= set(r["states"])

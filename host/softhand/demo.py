@@ -21,7 +21,7 @@ virtual board keeps its timing when the machine is busy too (at 1.0 on a loaded 
 firmware's main loop was seen to stall past its watchdog); every timing the demo reports is in virtual
 time, so nothing measured changes, and the run still takes well under the 5-minute budget. Host waits
 are scaled by the factor. ``--speed 1`` runs in real time, ``--quick`` (for tests) does one sweep cycle
-and shorter holds.
+and shorter holds (the FSR calibration's timed hold included, as the workflow's quick mode).
 """
 
 import json
@@ -348,6 +348,8 @@ def _calibrate(b, world, out, figs_dir, speed, quick, cycles, summary, progress)
         force_samples=workflow.FORCE_SAMPLES_QUICK if quick else workflow.FORCE_SAMPLES,
         plot_dir=figs_dir,
         progress=progress,
+        hold_s=workflow.FORCE_HOLD_S_QUICK if quick else None,  # as calibrate_virtual_hand(quick=True)
+        rest_s=workflow.FORCE_REST_S_QUICK if quick else None,
     )
     fit, got, sw = wf["fit"], wf["checksum"], wf["sweep"]
     summary["sensors"] = wf["sensors"]
