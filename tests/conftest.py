@@ -111,3 +111,23 @@ def pytest_runtest_protocol(item, nextitem):
         row.update(end=time.time(), group=(m.args[0] if m and m.args else m.kwargs.get("name")) if m else None)
         with open(_TIMELINE, "a") as f:
             f.write(json.dumps(row) + "\n")
+
+
+def pytest_collection_modifyitems(config, items):
+    """A test module whose tests share a module-scoped fixture defined in it (a virtual board, a VM, a
+    calibration) runs on one xdist worker, in file order, unless it names its own xdist group.
+
+    Otherwise xdist's load scheduling spreads its tests over the workers in an order that depends on
+    timing: every worker builds the fixture again, and a test meets whatever state the test before it on
+    that worker left (test_vboard_boot's killed-VM test failed so on a busy machine). The module-level
+    group keeps the file order the tests were written and reviewed in."""
+    for item in items:
+        if item.get_closest_marker("xdist_group"):
+            continue
+        info = getattr(item, "_fixtureinfo", None)
+        mod = item.nodeid.split("::")[0]
+        for defs in info.name2fixturedefs.values() if info else ():
+            fd = defs[-1]
+            if fd.scope in ("module", "class") and fd.baseid.split("::")[0] == mod:
+                item.add_marker(pytest.mark.xdist_group(mod))
+                break
