@@ -201,6 +201,7 @@ class Ctx:
                 master_seed=self.seed,
                 cal_jobs=self.args.cal_jobs,
                 cal_kind=self.args.calibration,
+                jobs=self.args.jobs,
             )
             if self.args.firmware_rev:
                 self._sb.cal_adapt = calibration_adapter(self.shared_dir)

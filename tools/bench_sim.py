@@ -106,6 +106,7 @@ class SimBench:
         master_seed=1,
         cal_jobs=4,
         cal_kind="workflow",
+        jobs=2,
     ):
         self.dir = Path(workdir)
         self.dir.mkdir(parents=True, exist_ok=True)
@@ -115,6 +116,8 @@ class SimBench:
         self.cal_cycles = cal_cycles
         self.cal_quick = cal_quick
         self.cal_jobs = cal_jobs
+        self.jobs = max(1, int(jobs))  # headless scenarios run at once by every protocol (virtual time: the
+        #                                figures do not depend on it, the wall time does)
         if cal_kind not in ("workflow", "auto"):
             raise ValueError("calibration must be workflow or auto")
         self.cal_kind = cal_kind
@@ -458,7 +461,7 @@ def contact_detection(sb, seeds, dur=16.0, method=None):
             )
         return out
 
-    with ThreadPoolExecutor(max_workers=2) as ex:
+    with ThreadPoolExecutor(max_workers=sb.jobs) as ex:
         for res in ex.map(lambda a: one(*a), seeds):
             rows.extend(res)
     return rows
@@ -513,7 +516,7 @@ def free_space(sb, chunks, attempts_per_chunk, period=12.5, method=None):
             "virtual_s": r["timing"]["virtual_s"],
         }
 
-    with ThreadPoolExecutor(max_workers=2) as ex:
+    with ThreadPoolExecutor(max_workers=sb.jobs) as ex:
         return list(ex.map(one, chunks))
 
 
@@ -562,7 +565,7 @@ def estimation_error(sb, jobs, hold_s=6.0, method=None):
         return out
 
     rows = []
-    with ThreadPoolExecutor(max_workers=2) as ex:
+    with ThreadPoolExecutor(max_workers=sb.jobs) as ex:
         for res in ex.map(one, jobs):
             rows.extend(res)
     return rows
@@ -603,13 +606,13 @@ def one_finger(sb, jobs, gains=GAINS, dur=20.0, method=None):
         res["max_true_n"] = max(window(ser, td, end))
         return res
 
-    with ThreadPoolExecutor(max_workers=2) as ex:
+    with ThreadPoolExecutor(max_workers=sb.jobs) as ex:
         return list(ex.map(one, jobs))
 
 
 def three_finger_steps(sb, jobs, t_change=10.0, dur=20.0, method=None, open_loop=True):
-    """three_finger_step on every (plant_seed, seed) of jobs, two at a time."""
-    with ThreadPoolExecutor(max_workers=2) as ex:
+    """three_finger_step on every (plant_seed, seed) of jobs, ``sb.jobs`` at a time."""
+    with ThreadPoolExecutor(max_workers=sb.jobs) as ex:
         return list(ex.map(lambda a: three_finger_step(sb, a[0], a[1], t_change, dur, method, open_loop), jobs))
 
 
@@ -764,7 +767,7 @@ def grasp_trials(sb, cups, levels, attempts, plant_seeds, seeds=None, method=Non
             "faults": [e.get("code") for e in r["faults"]],
         }
 
-    with ThreadPoolExecutor(max_workers=2) as ex:
+    with ThreadPoolExecutor(max_workers=sb.jobs) as ex:
         return list(ex.map(one, jobs))
 
 
