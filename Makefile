@@ -14,8 +14,14 @@ $(STAMP): requirements.txt pyproject.toml
 	$(PY) -m pip install -q --disable-pip-version-check --no-deps -e .
 	@touch $(STAMP)
 
+# xdist workers: one more than the 2 cores CI has. Most of the suite waits on real-time virtual boards and
+# pseudo-terminals (an idle 2-worker run kept 1.2 of 2 cores busy), so a third worker fills the gaps.
+# --dist loadgroup: an xdist_group (and, via tests/conftest.py, a module sharing a module fixture) stays on
+# one worker. SOFTHAND_TEST_TIMELINE=FILE + tools/test_timeline.py show where the time went.
+TEST_WORKERS ?= 3
+
 test: lint
-	$(PY) -m pytest -n 2 --dist loadgroup $(PYTEST_ARGS)
+	$(PY) -m pytest -n $(TEST_WORKERS) --dist loadgroup $(PYTEST_ARGS)
 
 # ruff check + ruff format --check (config: pyproject.toml [tool.ruff]); part of make test, so CI lints every submission
 lint: $(STAMP)
@@ -25,7 +31,7 @@ lint: $(STAMP)
 # The edit-run loop: the tests that mirror the source (tests/board, tests/shared: each module's checks on
 # CPython and on the MicroPython VM) and the import-layer rules; no simulator, no pty: well under a minute.
 test-unit: $(STAMP)
-	$(PY) -m pytest -n 2 --dist loadgroup tests/board tests/shared tests/test_layers.py tests/test_mirror.py $(PYTEST_ARGS)
+	$(PY) -m pytest -n $(TEST_WORKERS) --dist loadgroup tests/board tests/shared tests/test_layers.py tests/test_mirror.py $(PYTEST_ARGS)
 
 demo: $(STAMP)
 	$(VENV)/bin/softhand demo --out demo-out
