@@ -5,7 +5,7 @@ and BENCHMARKS.json (every figure, the seeds, the commit).
 
 Usage: python tools/bench.py [--out BENCHMARKS.md] [--json FILE] [--quick] [--only SECTIONS] [--seed N]
                              [--hands N] [--methods thesis,ctl=1] [--cal-speed 1] [--cal-jobs 4]
-                             [--firmware-rev REV] [--tele-seconds S] [--jobs 2] [--workdir DIR]
+                             [--firmware-rev REV] [--tele-seconds S] [--jobs N] [--workdir DIR]
 
 Sections (the SECTIONS list below; a new one is one line there): calibration (every hand calibrated by the
 user's workflow, softhand.workflow, FSR gain against the simulator's truth), cost (callgrind instruction
@@ -1282,7 +1282,14 @@ def main(argv=None):
     )
     ap.add_argument("--firmware-rev", default=None)
     ap.add_argument("--tele-seconds", type=float, default=None)
-    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument(
+        "--jobs",
+        type=int,
+        default=(os.cpu_count() or 1) + 1,
+        help="headless scenarios and callgrind runs at once (default CPUs + 1 = %(default)s: the host's own "
+        "work between VM runs leaves a core idle otherwise; virtual-time figures and instruction counts do "
+        "not depend on it)",
+    )
     ap.add_argument("--workdir", default=None)
     ap.add_argument("--keep", action="store_true", help="keep the work folder")
     args = ap.parse_args(argv)

@@ -88,7 +88,8 @@ def test_settling_rmse_and_outcome_known_values():
     assert demo.outcome_of(truth, 0, 5) == "dropped"
 
 
-@pytest.mark.timeout(300)
+# the bounds only catch a hang: ~130 s on an idle 2-core machine, 280 s was not enough at load average ~15
+@pytest.mark.timeout(660)
 @pytest.mark.xdist_group("demo")
 def test_quick_demo_end_to_end(tmp_path):
     """`softhand demo --quick --json`: the real pipeline on a virtual board, with a summary that holds up."""
@@ -97,7 +98,7 @@ def test_quick_demo_end_to_end(tmp_path):
         [sys.executable, "-m", "softhand", "demo", "--quick", "--json", "--out", str(out)],
         capture_output=True,
         text=True,
-        timeout=280,
+        timeout=600,
     )
     assert p.returncode == 0, p.stderr[-3000:]
     s = json.loads(p.stdout)
