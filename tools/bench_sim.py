@@ -108,6 +108,7 @@ class SimBench:
         master_seed=1,
         cal_jobs=4,
         cal_kind="workflow",
+        jobs=2,
     ):
         self.dir = Path(workdir)
         self.dir.mkdir(parents=True, exist_ok=True)
@@ -117,6 +118,8 @@ class SimBench:
         self.cal_cycles = cal_cycles
         self.cal_quick = cal_quick
         self.cal_jobs = cal_jobs
+        self.jobs = max(1, int(jobs))  # headless scenarios run at once by every protocol (virtual time: the
+        #                                figures do not depend on it, the wall time does)
         if cal_kind not in ("workflow", "auto"):
             raise ValueError("calibration must be workflow or auto")
         self.cal_kind = cal_kind
@@ -142,55 +145,63 @@ class SimBench:
             list(ex.map(self.calibrate, plant_seeds))
 
     def calibrate(self, plant_seed):
-        from softhand import workflow
-
         with self.lock:
             lk = self._cal_locks.setdefault(plant_seed, threading.Lock())
         with lk:
             if plant_seed in self.cals:
                 return self.cals[plant_seed]
-            # a calibration can fail (a fault latched mid-sweep, a stalled virtual board): a user would repeat
-            # it; so do we, with new noise, and the report lists the failed attempts
-            failed = []
-            res = None
-            for s in self.plan.draw("calibration/%d" % plant_seed, 3):
-                try:
-                    if self.cal_kind == "auto":
-                        res = self._auto(plant_seed, s)
-                        break
-                    res = workflow.calibrate_virtual_hand(
-                        plant_seed,
-                        s,
-                        self.cal_dir(plant_seed),
-                        speed=self.cal_speed,
-                        cycles=self.cal_cycles,
-                        quick=self.cal_quick,
-                        heapsize=self.heap,
-                    )
-                    break
-                except Exception as e:  # CalibrateError, LinkError, DeployError, WorkflowError
-                    failed.append("noise seed %d: %s: %s" % (s, type(e).__name__, str(e)[:200]))
-            if res is None:
-                raise RuntimeError("plant %d could not be calibrated: %s" % (plant_seed, "; ".join(failed)))
-            fit = res["fit"]
-            info = {
-                "source": self.cal_kind,
-                "seed": res["seed"],
-                "seconds": res["seconds"],
-                "speed": res["speed"],
-                "cycles": self.cal_cycles,
-                "rows": sum(res["sweep"]["rows"].values()),
-                "sweep_gaps": res["sweep"]["gaps"],
-                "checksum": res["checksum"],
-                "sensors": res["sensors"],
-                "degrees": {k: v.get("degree") for k, v in fit["fingers"].items()},
-                "fsr_gain": workflow.gain_errors(res, plant_seed),
-                "failed_attempts": failed,
-            }
-            with self.lock:
-                self.cals[plant_seed] = res["calibration"]
-                self.cal_info[plant_seed] = info
+            res, failed = self.run_calibration(plant_seed)
+            self.adopt(plant_seed, res, failed)
             return res["calibration"]
+
+    def run_calibration(self, plant_seed):
+        """Calibrate hand ``plant_seed`` (files in cal_dir); (calibrate_virtual_hand's result, failed attempts)."""
+        from softhand import workflow
+
+        # a calibration can fail (a fault latched mid-sweep, a stalled virtual board): a user would repeat
+        # it; so do we, with new noise, and the report lists the failed attempts
+        failed = []
+        for s in self.plan.draw("calibration/%d" % plant_seed, 3):
+            try:
+                if self.cal_kind == "auto":
+                    return self._auto(plant_seed, s), failed
+                res = workflow.calibrate_virtual_hand(
+                    plant_seed,
+                    s,
+                    self.cal_dir(plant_seed),
+                    speed=self.cal_speed,
+                    cycles=self.cal_cycles,
+                    quick=self.cal_quick,
+                    heapsize=self.heap,
+                )
+                return res, failed
+            except Exception as e:  # CalibrateError, LinkError, DeployError, WorkflowError
+                failed.append("noise seed %d: %s: %s" % (s, type(e).__name__, str(e)[:200]))
+        raise RuntimeError("plant %d could not be calibrated: %s" % (plant_seed, "; ".join(failed)))
+
+    def adopt(self, plant_seed, res, failed=()):
+        """Use run_calibration's result for hand ``plant_seed`` (the tests share one calibration across
+        xdist workers this way: tests/conftest.py); its files must be in cal_dir."""
+        from softhand import workflow
+
+        fit = res["fit"]
+        info = {
+            "source": self.cal_kind,
+            "seed": res["seed"],
+            "seconds": res["seconds"],
+            "speed": res["speed"],
+            "cycles": self.cal_cycles,
+            "rows": sum(res["sweep"]["rows"].values()),
+            "sweep_gaps": res["sweep"]["gaps"],
+            "checksum": res["checksum"],
+            "sensors": res["sensors"],
+            "degrees": {k: v.get("degree") for k, v in fit["fingers"].items()},
+            "fsr_gain": workflow.gain_errors(res, plant_seed),
+            "failed_attempts": list(failed),
+        }
+        with self.lock:
+            self.cals[plant_seed] = res["calibration"]
+            self.cal_info[plant_seed] = info
 
     def _auto(self, plant_seed, seed):
         """The former way ("before" figures): a headless sweep fitted on NOMINAL sensor constants
@@ -452,7 +463,7 @@ def contact_detection(sb, seeds, dur=16.0, method=None):
             )
         return out
 
-    with ThreadPoolExecutor(max_workers=2) as ex:
+    with ThreadPoolExecutor(max_workers=sb.jobs) as ex:
         for res in ex.map(lambda a: one(*a), seeds):
             rows.extend(res)
     return rows
@@ -507,7 +518,7 @@ def free_space(sb, chunks, attempts_per_chunk, period=12.5, method=None):
             "virtual_s": r["timing"]["virtual_s"],
         }
 
-    with ThreadPoolExecutor(max_workers=2) as ex:
+    with ThreadPoolExecutor(max_workers=sb.jobs) as ex:
         return list(ex.map(one, chunks))
 
 
@@ -556,7 +567,7 @@ def estimation_error(sb, jobs, hold_s=6.0, method=None):
         return out
 
     rows = []
-    with ThreadPoolExecutor(max_workers=2) as ex:
+    with ThreadPoolExecutor(max_workers=sb.jobs) as ex:
         for res in ex.map(one, jobs):
             rows.extend(res)
     return rows
@@ -597,13 +608,13 @@ def one_finger(sb, jobs, gains=GAINS, dur=20.0, method=None):
         res["max_true_n"] = max(window(ser, td, end))
         return res
 
-    with ThreadPoolExecutor(max_workers=2) as ex:
+    with ThreadPoolExecutor(max_workers=sb.jobs) as ex:
         return list(ex.map(one, jobs))
 
 
 def three_finger_steps(sb, jobs, t_change=10.0, dur=20.0, method=None, open_loop=True):
-    """three_finger_step on every (plant_seed, seed) of jobs, two at a time."""
-    with ThreadPoolExecutor(max_workers=2) as ex:
+    """three_finger_step on every (plant_seed, seed) of jobs, ``sb.jobs`` at a time."""
+    with ThreadPoolExecutor(max_workers=sb.jobs) as ex:
         return list(ex.map(lambda a: three_finger_step(sb, a[0], a[1], t_change, dur, method, open_loop), jobs))
 
 
@@ -758,7 +769,7 @@ def grasp_trials(sb, cups, levels, attempts, plant_seeds, seeds=None, method=Non
             "faults": [e.get("code") for e in r["faults"]],
         }
 
-    with ThreadPoolExecutor(max_workers=2) as ex:
+    with ThreadPoolExecutor(max_workers=sb.jobs) as ex:
         return list(ex.map(one, jobs))
 
 
