@@ -2,8 +2,9 @@
 """softhand_fw/_native_ctl.py (the control step's machine-code kernels) against the pure-Python references, on
 the real MicroPython VM (x64 native emitter).
 
-- the PI: ``pi_update`` against ``PI.update_py`` over random runs of both parameterisations (ctl 0, the
-  thesis PI, which must stay bit-identical, and ctl 1), random gains, integral times, setpoint weights, hold
+- the PI: ``pi_update`` against ``PI.update_py`` over random runs of the three parameterisations (ctl 0, the
+  thesis PI, which must stay bit-identical, ctl 1 and ctl 2, the feedforward with its re-identification and
+  controller switches while holding), random gains, integral times, setpoint weights, hold
   gains, output ceilings, bumpless and plain starts, target steps and forces anywhere in and past the +-50 N
   clamp: every output and every field of the controller after every step;
 - the finger, hand, controller and LED kernels run inside whole control steps in
@@ -39,7 +40,8 @@ class Rng:
     def pm(self, n):
         return self.next(2 * n + 1) - n
 
-FIELDS = ("u", "e", "ef", "qn", "quiet", "r", "i_q10", "kp_now", "ki_now", "ctl", "kp", "ki_step", "ki_shift")
+FIELDS = ("u", "e", "ef", "qn", "quiet", "r", "i_q10", "kp_now", "ki_now", "ctl", "kp", "ki_step", "ki_shift",
+          "uff", "lk", "rm", "uz", "h", "kp_hold", "ki_hold")
 def fields(c):
     return [getattr(c, k) for k in FIELDS]
 
@@ -49,11 +51,19 @@ diff = 0
 first = None
 quiet = 0
 sat = 0
+learned = 0
 for run in range(%(runs)d):
     a = pi.PI(rng.next(65536))
     b = pi.PI(a.u_max)
-    ctl = run %% 2
-    if ctl:
+    ctl = run %% 3
+    if ctl == 2:
+        g = (rng.next(20001), 20 + rng.next(9981), 1 + rng.next(100), 1 + rng.next(20000), 5 + rng.next(1996),
+             rng.next(401))
+        if run %% 6 == 2:
+            g = (6554, 120, 10, 4500, 60, 40)    # the defaults (quiet phase, learning)
+        a.set_ff(*g)
+        b.set_ff(*g)
+    elif ctl:
         g = (rng.next(20001), 20 + rng.next(9981), rng.next(101), 1 + rng.next(100))
         if run %% 4 == 1:
             g = (6554, 120, 50, 10)          # the defaults (quiet phase)
@@ -84,10 +94,16 @@ for run in range(%(runs)d):
             y = r + rng.pm(150)              # near the target: the quiet phase
         else:
             y += rng.pm(400)
-        if k == 150 and ctl:                 # a parameter change while holding (bumpless)
+        if k == 150 and ctl == 1:            # a parameter change while holding (bumpless)
             g = (rng.next(20001), 20 + rng.next(9981), rng.next(101), 1 + rng.next(100))
             a.set_2dof(*g)
             b.set_2dof(*g)
+        if k == 150 and ctl == 2:            # a switch ctl 2 -> 1 -> 2 while holding
+            a.set_2dof(6554, 120, 50, 10)
+            b.set_2dof(6554, 120, 50, 10)
+        if k == 200 and ctl == 2:
+            a.set_ff(*g)
+            b.set_ff(*g)
         ua = a.update(r, y)
         ub = b.update_py(r, y)
         steps += 1
@@ -97,7 +113,8 @@ for run in range(%(runs)d):
             diff += 1
             if first is None:
                 first = (run, k, r, y, fields(a), fields(b))
-print(steps, diff, quiet, sat)
+        learned += ctl == 2 and a.h != a.h_nom
+print(steps, diff, quiet, sat, learned)
 print(first)
 """
 
@@ -109,8 +126,9 @@ def test_vm_pi_kernel_identical_to_reference():
         .split("\n")
     )
     assert out[0] == "True"  # the kernel is what PI.update runs on this port
-    steps, diff, quiet, sat = (int(x) for x in out[1].split())
+    steps, diff, quiet, sat, learned = (int(x) for x in out[1].split())
     print(out)
     assert steps == 400 * 300
     assert diff == 0, out[2]
     assert quiet > 200 and sat > 1000  # the quiet phase and saturation were exercised
+    assert learned > 100  # ctl 2 re-identified its plant slope in some runs

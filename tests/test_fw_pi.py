@@ -199,7 +199,7 @@ R["thesis_steps"] = n
 # ---- the firmware: the ctl param and a grasp of a rigid object (tests/fwplant.py) ----
 import fwplant
 rig = fwplant.Rig(%(cal)r)
-R["set_ctl_2"] = rig.cmd("set ctl 2").strip()
+R["set_ctl_3"] = rig.cmd("set ctl 3").strip()
 R["set_ti_19"] = rig.cmd("set ti_ms 19").strip()
 R["params"] = rig.cmd("params").strip()
 for f in rig.plant.fingers:
@@ -242,6 +242,32 @@ rig.run_ms(10)
 R["fw_switch_du"] = dmax[0]
 R["fw_steady_du"] = d_before
 R["fw_ctl_after"] = rig.ctl.params.ctl
+# ---- ctl 2 (feedforward + PI trim): the same grasp, then a switch to ctl 0 while holding ----
+rig.watch = None
+assert rig.cmd("release").startswith("OK")
+rig.run_ms(1500)
+assert rig.cmd("set ctl 2").startswith("OK")
+assert rig.cmd("grasp 3000 3000 3000").startswith("OK")
+T[0] = 0
+first[:] = [-1, -1, -1]
+last_out[:] = [0, 0, 0]
+rig.watch = watch
+rig.run_ms(8000)
+R["ff_settle_ms"] = [last_out[i] - first[i] for i in range(3)]
+R["ff_h"] = [f.pi.h for f in rig.ctl.hand.fingers]
+R["ff_h_nom"] = [f.pi.h_nom for f in rig.ctl.hand.fingers]
+rig.watch = None
+rig.run_ms(5)
+prev[:] = [f.req_u16 for f in rig.ctl.hand.fingers]
+dmax[0] = 0
+rig.watch = watch2
+rig.run_ms(200)
+d_before = dmax[0]
+dmax[0] = 0
+assert rig.cmd("set ctl 0").startswith("OK")
+rig.run_ms(10)
+R["ff_switch_du"] = dmax[0]
+R["ff_steady_du"] = d_before
 print(json.dumps(R))
 """
 
@@ -319,14 +345,24 @@ def test_pi2_quiet_hold_moves_the_valve_less(figures):
 
 def test_firmware_ctl_param(figures):
     r = figures[0]
-    assert r["set_ctl_2"].startswith("ERR") and r["set_ti_19"].startswith("ERR")
+    assert r["set_ctl_3"].startswith("ERR") and r["set_ti_19"].startswith("ERR")
     assert r["params"].startswith("OK params {"), r["params"]
     params = json.loads(r["params"].split(" ", 2)[2])
-    for k in ("ctl", "kp2", "ti_ms", "sp_pct", "hold_pct"):
+    for k in ("ctl", "kp2", "ti_ms", "sp_pct", "hold_pct", "ff_h", "ff_tau", "ff_kick"):
         assert k in params, params
-    assert params["ctl"][1:] == [0, 1]
+    assert params["ctl"][1:] == [0, 2]
     # a rigid object on the test plant: every finger within +-150 mN of 3 N within 1 s of contact
     assert all(0 <= s <= 1000 for s in r["fw_settle_ms"]), r
     # switching to ctl 0 while holding: the duty moves no more than in a steady step
     assert r["fw_switch_du"] <= r["fw_steady_du"] + 200, r
     assert r["fw_ctl_after"] == 0
+
+
+def test_ctl2_feedforward_grasp_settles_and_switches_bumpless(figures):
+    r = figures[0]
+    # ctl 2 on the test plant: every finger within +-150 mN of 3 N within 1 s of contact, its plant slope
+    # re-identified from the nominal one, and a switch to ctl 0 while holding moves the duty no more than a
+    # steady step does
+    assert all(0 <= s <= 1000 for s in r["ff_settle_ms"]), r
+    assert all(h != n for h, n in zip(r["ff_h"], r["ff_h_nom"])), r
+    assert r["ff_switch_du"] <= r["ff_steady_du"] + 200, r

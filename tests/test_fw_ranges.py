@@ -10,7 +10,7 @@ assignments) wrapped in a range check (AST instrumentation), and then driven wit
 - the estimation with calibrations at validate()'s limits (largest coefficients poly_range_ok allows,
   domain extremes) over every angle the sensing can produce;
 - whole-hand closed-loop grasps and a random-count fuzz of the complete step (sensing, estimation,
-  contact, both force controllers (ctl 0 and 1) with the largest settable gains, valve, limits, finger/hand state machines, button, LED,
+  contact, the three force controllers (ctl 0, 1 and 2) with the largest settable gains, valve, limits, finger/hand state machines, button, LED,
   telemetry fill), any count on any channel at any time.
 
 A value outside [-2**30, 2**30) anywhere fails the test with its module and line.
@@ -319,15 +319,19 @@ def _rig(v, tmp_path, calib_obj, profile="pico"):
 
 # (ctl, settings): the thesis PI and PI2 at the largest settable gains and the shortest integral time,
 # with the setpoint weight and the hold gains at both ends of their ranges
+# and ctl 2 (issue 15: feedforward) at the largest plant slope, pulse and gains, the shortest time constants;
+# the last item is the controller switched to while holding
 CTL_EXTREMES = [
-    (0, ("kp 20000", "ki 10000")),
-    (1, ("kp2 20000", "ti_ms 20", "sp_pct 0", "hold_pct 1")),
-    (1, ("kp2 20000", "ti_ms 20", "sp_pct 100", "hold_pct 100")),
+    (0, ("kp 20000", "ki 10000"), 1),
+    (1, ("kp2 20000", "ti_ms 20", "sp_pct 0", "hold_pct 1"), 0),
+    (1, ("kp2 20000", "ti_ms 20", "sp_pct 100", "hold_pct 100"), 2),
+    (2, ("kp2 20000", "ti_ms 20", "hold_pct 1", "ff_h 20000", "ff_tau 5", "ff_kick 400"), 0),
+    (2, ("kp2 20000", "ti_ms 20", "hold_pct 100", "ff_h 1", "ff_tau 2000", "ff_kick 0"), 1),
 ]
 
 
-@pytest.mark.parametrize("ctl,settings", CTL_EXTREMES)
-def test_closed_loop_grasps_stay_in_range(instrumented, tmp_path, ctl, settings):
+@pytest.mark.parametrize("ctl,settings,switch", CTL_EXTREMES)
+def test_closed_loop_grasps_stay_in_range(instrumented, tmp_path, ctl, settings, switch):
     import fwplant
 
     r = _rig(instrumented, tmp_path, fwplant.test_calibration())
@@ -341,7 +345,7 @@ def test_closed_loop_grasps_stay_in_range(instrumented, tmp_path, ctl, settings)
     r.run_ms(8000)
     assert r.cmd("target 100 100 200").startswith("OK")
     r.run_ms(3000)
-    assert r.cmd("set ctl %d" % (1 - ctl)).startswith("OK")  # controller switch while holding
+    assert r.cmd("set ctl %d" % switch).startswith("OK")  # controller switch while holding
     r.run_ms(500)
     assert r.cmd("target 19999 19999 19999").startswith("OK")  # error far beyond the output's reach
     r.run_ms(1500)
@@ -367,7 +371,7 @@ def test_random_counts_fuzz_whole_step(instrumented, tmp_path):
         r = _rig(instrumented, tmp_path, cal, rng.choice(["pico", "esp32s3"]))
         r.cmd("set kp %d" % rng.choice([0, 6554, 20000]))
         r.cmd("set ki %d" % rng.choice([0, 983, 10000]))
-        r.cmd("set ctl %d" % rng.choice([0, 1]))
+        r.cmd("set ctl %d" % rng.choice([0, 1, 2]))
         r.cmd("set kp2 %d" % rng.choice([0, 6554, 20000]))
         r.cmd("set ti_ms %d" % rng.choice([20, 67, 10000]))
         r.cmd("set sp_pct %d" % rng.choice([0, 50, 100]))

@@ -48,12 +48,14 @@ GAINS = {"Kp 20 Ki 3": (13107, 1966), "Kp 10 Ki 1.5": (6554, 983)}  # duty_u16 p
 # of `set KEY VALUE` commands sent after calibration, before the protocol's own commands. "thesis" = the
 # thesis's PI (ctl 0, Kp 10 %/N, Ki 1.5 %/(N s)), estimator (est 0: F_m - F_i) and threshold detector (det 0);
 # "new" = the two-degree-of-freedom PI (issue 15), the FSR creep/hysteresis inverse and the angle-band + CUSUM
-# detector (issue 14): the firmware's defaults; "ctl1" = ctl 1 with the other defaults. Extend here or give
+# detector (issue 14): the firmware's defaults; "ctl1" = ctl 1 with the other defaults; "ff" = "new" with the
+# feedforward controller (ctl 2: plant-slope feedforward, fill/vent pulse, PI trim, issue 15). Extend here or give
 # `--methods thesis,ctl=1,ctl=1+est=1`.
 METHODS = {
     "thesis": [("ctl", 0), ("est", 0), ("det", 0)],
     "new": [("ctl", 1), ("est", 1), ("det", 1)],
     "ctl1": [("ctl", 1)],
+    "ff": [("ctl", 2), ("est", 1), ("det", 1)],
 }
 
 

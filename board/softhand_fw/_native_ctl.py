@@ -30,6 +30,7 @@ _QUIET_STEPS = const(20)
 _QUIET_EXIT_MN = const(300)
 _QUIET_EXIT_STEPS = const(8)
 _Q = const(10)
+_CONTROL_PERIOD_MS = const(5)
 _I_SPAN_Q10 = const(268435456)  # 1 << 28: an 8-bit value shifted (loads without a literal word)
 _IDLE = const(0)
 _RELEASE = const(3)
@@ -59,6 +60,10 @@ def pi_update(pi, target_mN: int, fc_mN: int) -> int:
     elif e < 0 - _ERR_MAX_MN:
         e = 0 - _ERR_MAX_MN
     pi.e = e
+    ctl = int(pi.ctl)
+    if ctl == 2:
+        if target_mN != int(pi.r) or int(pi.uz) == -2:
+            pi._retarget(target_mN, fc_mN)   # ctl 2's feedforward at a new target / contact (rare)
     ef0 = int(pi.ef)
     ef = ef0 + ((e - ef0) >> _EF_SHIFT)
     pi.ef = ef
@@ -85,18 +90,32 @@ def pi_update(pi, target_mN: int, fc_mN: int) -> int:
                 pi._gains(1, pi._p(pi.kp_now))
         else:
             pi.qn = 0
-    ep = (int(pi.sp_pct) * target_mN) // 100 - fc_mN        # PI._ep (pi.r is target_mN now)
+    if ctl == 2:
+        tau = int(pi.ff_tau)            # reference model and pulse decay (T = 5 ms)
+        rm = int(pi.rm)
+        rm += (((target_mN << 4) - rm) * _CONTROL_PERIOD_MS) // tau
+        pi.rm = rm
+        lk = int(pi.lk)
+        lk -= (lk * _CONTROL_PERIOD_MS) // tau
+        pi.lk = lk
+        ep = (rm >> 4) - fc_mN
+    else:
+        ep = (int(pi.sp_pct) * target_mN) // 100 - fc_mN    # PI._ep (pi.r is target_mN now)
     if ep > _ERR_MAX_MN:
         ep = _ERR_MAX_MN
     elif ep < 0 - _ERR_MAX_MN:
         ep = 0 - _ERR_MAX_MN
     p = (int(pi.kp_now) * ep) // 1000
+    ei = e
+    if ctl == 2:
+        p += int(pi.uff) + (lk >> 4)
+        ei = ep
     iq = int(pi.i_q10)
     u = p + (iq >> _Q)
     umax = int(pi.u_max)
-    if not ((u >= umax and e > 0) or (u <= 0 and e < 0)):
-        i = iq + ((e * int(pi.ki_now)) >> int(pi.ki_shift))
-        if int(pi.ctl):                 # PI._set_i
+    if not ((u >= umax and ei > 0) or (u <= 0 and ei < 0)):
+        i = iq + ((ei * int(pi.ki_now)) >> int(pi.ki_shift))
+        if ctl:                         # PI._set_i
             lo = 0 - _I_SPAN_Q10
             hi = _I_SPAN_Q10
         else:

@@ -129,7 +129,10 @@ class Finger:
         """Set the force controller's parameterisation and gains from params (``ctl`` 0: thesis PI, 1: the
         two-degree-of-freedom PI, pi.py); a change while in FORCE is bumpless."""
         p = self.params
-        if p.ctl:
+        if p.ctl == 2:
+            h = p.ff_h_u16_per_N or self.sense.model.ctl_h or config.FF_H_U16_PER_N   # param, calibration, default
+            self.pi.set_ff(p.kp2_u16_per_N, p.ti_ms, p.hold_pct, h, p.ff_tau_ms, p.ff_kick_pct)
+        elif p.ctl:
             self.pi.set_2dof(p.kp2_u16_per_N, p.ti_ms, p.sp_pct, p.hold_pct)
         else:
             self.pi.set_thesis(p.kp_u16_per_N, p.ki_u16_per_Ns)

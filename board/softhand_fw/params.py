@@ -25,7 +25,11 @@ _MAX_PRESSURE_PA = const(75000)  # supply is 65 kPa in the thesis; above 75 kPa 
 #   pi_bumpless: 1 = PI starts without the proportional kick (I = u0 - P(e0)), 0 = thesis (I = u0)
 #   contact_n: consecutive steps above threshold for contact; th1..th3: contact thresholds, mN (0 = calib's)
 #   ctl: force controller (pi.py), 0 = thesis PI (kp, ki), 1 = two-degree-of-freedom PI (kp2, ti_ms, sp_pct,
-#        hold_pct); a change while holding is bumpless
+#        hold_pct), 2 = feedforward + PI trim (kp2, ti_ms, hold_pct, ff_h, ff_tau, ff_kick); a change while
+#        holding is bumpless
+#   ff_h: ctl 2 nominal plant slope, duty_u16 per N (0 = the calibration's ctl.h_u16_per_N, else the
+#        config default); ff_tau: its reference-model / pulse time constant, ms; ff_kick: fill/vent pulse, %
+#        of the feedforward step
 #   kp2: ctl 1 gain, duty_u16 per N; ti_ms: ctl 1 integral time, ms; sp_pct: setpoint weight of its P term, %;
 #   hold_pct: ctl 1 gains in the quiet hold phase, % of the full ones (100 = no quiet phase)
 #   est: contact-force estimator, 0 = thesis (F_m - F_i), 1 = FSR creep/hysteresis inverse first (estimation.py)
@@ -47,11 +51,14 @@ KEYS = (
     ("th1", "th1_mN", 0, 20000),
     ("th2", "th2_mN", 0, 20000),
     ("th3", "th3_mN", 0, 20000),
-    ("ctl", "ctl", 0, 1),
+    ("ctl", "ctl", 0, 2),
     ("kp2", "kp2_u16_per_N", 0, config.GAIN_MAX),
     ("ti_ms", "ti_ms", config.TI_MIN_MS, config.TI_MAX_MS),
     ("sp_pct", "sp_pct", 0, 100),
     ("hold_pct", "hold_pct", 1, 100),
+    ("ff_h", "ff_h_u16_per_N", 0, config.FF_H_MAX),
+    ("ff_tau", "ff_tau_ms", 5, 2000),
+    ("ff_kick", "ff_kick_pct", 0, 400),
     ("est", "est", 0, 1),
     ("det", "det", 0, 1),
 )
@@ -80,6 +87,9 @@ class Params:
         self.ti_ms = config.TI2_MS
         self.sp_pct = config.SP2_PCT
         self.hold_pct = config.HOLD2_PCT
+        self.ff_h_u16_per_N = 0
+        self.ff_tau_ms = config.FF_TAU_MS
+        self.ff_kick_pct = config.FF_KICK_PCT
         self.est = config.EST_DEFAULT
         self.det = config.DET_DEFAULT
 

@@ -30,6 +30,21 @@ Kp b r) and a quiet hold phase:
   gains. Every gain change in ctl 1, and the switch between ctl 0 and 1, moves I so that the output does not
   jump (bumpless), using P at the low-passed force (one noisy sample would leave its noise in I).
 
+``set_ff(kp, ti_ms, hold_pct, h_u16_per_N, tau_ms, kick_pct)`` (ctl 2, issue 15): ctl 1's PI as a TRIM on a
+feedforward duty, with a reference model instead of the setpoint weight and gains normalised by the plant:
+- the plant model is a line through the zero-force duty ``uz`` with slope ``h`` (duty_u16 per N; the
+  inverse of the plant gain): at contact uz = u0 - h F_c0 (the approach ramps slowly, so the duty reached
+  is the static duty of the touch), h = h_u16_per_N (param ``ff_h`` or the calibration's ``ctl`` block,
+  identified by `softhand calibrate tune`). A new target r moves the duty at once to
+  uff = u_now + h (r - F_filtered) (``_retarget``: the integral is folded into uff);
+- a fill / vent pulse: kick_pct % of that duty step is added on top and decays with tau_ms (the pneumatic
+  charge the syringe needs; the valve's dead band below 21 % is crossed by the same pulse);
+- the PI acts on rm - F_c, rm the target through a first-order reference model of time constant tau_ms,
+  so it trims what the feedforward got wrong without fighting the plant's own lag;
+- once settled (the quiet phase starts), h is re-identified as the secant (u_now - uz) / F and Kp, Ki
+  scale with h / h_nom: force per % duty differs ~5x between a woolly hat and a can, the loop gain does not.
+  The next target change uses the identified h.
+
 Start from the approach (thesis fig. 4.9: the PI takes over the duty the ramp reached): reset(u0) sets I = u0
 (the first output adds P to the duty reached at contact, thesis 5.7); reset_bumpless(u0, r, y) (param
 ``pi_bumpless`` 1) sets I = u0 - P so the first output is u0 plus one integral step.
@@ -37,6 +52,8 @@ Start from the approach (thesis fig. 4.9: the PI takes over the duty the ramp re
 Anti-windup by conditional integration: the integrator does not move further in the direction that pushes
 a saturated output deeper into saturation; I itself is clamped (see above).
 
+ctl 2: |h (r - F)| <= H_MAX * 50000 = 1e9; (u - uz) * 1000 <= 6e8; rm in Q4 mN and the pulse lk in Q4
+duty_u16 (|lk| <= 2**22) times the period 5 stay far below.
 Integer ranges (every intermediate < 2**30): |ep| <= 50000 and kp <= GAIN_MAX = 20000 give |kp * ep| <= 1e9.
 Ki_step is Q18 in ctl 0 (ki * T * 2**18 / 10**9: 983 -> 1288, 0.04 % quantisation; <= 13107 for ki <= KI_MAX
 = 10000, so ctl 0 cannot express an integral time below ~0.7 s at the thesis's Kp: ctl 1 is the fix) and Q12
@@ -55,6 +72,10 @@ _QUIET_BAND_MN = const(120)     # quiet hold once |filtered error| <= 120 mN ...
 _QUIET_STEPS = const(20)        # ... for 20 steps (100 ms)
 _QUIET_EXIT_MN = const(300)     # full gains again once |filtered error| > 300 mN ...
 _QUIET_EXIT_STEPS = const(8)    # ... for 8 steps (40 ms)
+
+_H_MAX = const(20000)           # ctl 2: largest plant slope h, duty_u16 per N (30 % per N)
+_LEARN_MIN_MN = const(300)      # ctl 2: the secant is taken only at forces of at least 0.3 N
+_LK_MAX = const(4194304)        # ctl 2: fill/vent pulse clamp, Q4 duty_u16 (4 full scales)
 
 _Q = 10
 
@@ -78,11 +99,26 @@ class PI:
         self.kp = 0
         self.kp_now = 0
         self.sp_pct = 100
+        # ctl 2 (set_ff): feedforward duty, pulse (Q4), reference model (Q4 mN), zero-force duty (-1 unknown,
+        # -2 set at the next step), slope and its nominal value (duty_u16/N), model time constant, pulse %,
+        # and the gains before normalisation
+        self.uff = 0
+        self.lk = 0
+        self.rm = 0
+        self.uz = -1
+        self.h = 1
+        self.h_nom = 1
+        self.ff_tau = 40
+        self.ff_kick = 0
+        self.kp2 = 0
+        self.ti = 120
+        self.hold = 100
         self.set_thesis(config.KP_U16_PER_N, config.KI_U16_PER_NS)
 
     def set_thesis(self, kp_u16_per_N, ki_u16_per_Ns):
         """ctl 0: kp 0..GAIN_MAX duty_u16/N, ki 0..KI_MAX duty_u16/(N s) (range-checked by `set`)."""
-        p_old = self._p(self.kp_now) if self.ctl else None     # bumpless only when coming from ctl 1
+        p_old = self._p(self.kp_now) if self.ctl else None     # bumpless only when coming from ctl 1 / 2
+        self._leave_ff()
         self.ctl = 0
         self.kp = kp_u16_per_N
         self.sp_pct = 100
@@ -97,18 +133,106 @@ class PI:
     def set_2dof(self, kp_u16_per_N, ti_ms, sp_pct, hold_pct):
         """ctl 1: kp 0..GAIN_MAX duty_u16/N, ti_ms TI_MIN_MS..TI_MAX_MS, sp_pct 0..100, hold_pct 1..100."""
         p_old = self._p(self.kp_now)
+        self._leave_ff()
         self.ctl = 1
-        self.kp = kp_u16_per_N
         self.sp_pct = sp_pct
+        self._set_gains(kp_u16_per_N, ti_ms, hold_pct)
+        self._gains(self.quiet, p_old)
+
+    def _set_gains(self, kp_u16_per_N, ti_ms, hold_pct):
+        self.kp = kp_u16_per_N
         # Kp T / Ti per mN in Q12: kp [u16/N] * (T / 1000) [ms] * 4096 / (Ti [ms] * 1000 [mN/N])
         self.ki_step = sensors.mul_div(kp_u16_per_N * (config.CONTROL_PERIOD_US // 1000), 4096, ti_ms * 1000)
         self.ki_shift = 12 - _Q
         self.kp_hold = (kp_u16_per_N * hold_pct) // 100
         self.ki_hold = (self.ki_step * hold_pct) // 100
+
+    def set_ff(self, kp_u16_per_N, ti_ms, hold_pct, h_u16_per_N, tau_ms, kick_pct):
+        """ctl 2: kp 0..GAIN_MAX duty_u16/N at the nominal plant slope, ti_ms TI_MIN_MS..TI_MAX_MS, hold_pct
+        1..100, h_u16_per_N 1..H_MAX (the nominal slope), tau_ms 5..2000, kick_pct 0..400. The identified
+        slope restarts at the nominal one (a new object at the next contact)."""
+        p_old = self._p(self.kp_now)
+        if self.ctl != 2:
+            # from ctl 0 / 1 while holding: the integral keeps the duty, no model until the next contact
+            self.uff = 0
+            self.lk = 0
+            self.rm = (self.r - self.ef) << 4
+            self.uz = -1
+        self.ctl = 2
+        self.sp_pct = 100
+        self.kp2 = kp_u16_per_N
+        self.ti = ti_ms
+        self.hold = hold_pct
+        self.h_nom = h_u16_per_N
+        self.h = h_u16_per_N
+        self.ff_tau = tau_ms
+        self.ff_kick = kick_pct
+        self._set_gains(kp_u16_per_N, ti_ms, hold_pct)
         self._gains(self.quiet, p_old)
 
+    def _leave_ff(self):
+        """Leaving ctl 2: the feedforward duty and the pulse go into I (bumpless; _gains clamps it)."""
+        if self.ctl == 2:
+            self.i_q10 += (self.uff + (self.lk >> 4)) << _Q
+            self.uff = 0
+            self.lk = 0
+
+    def _learn(self):
+        """ctl 2, settled: h = the secant (duty now - uz) / F_filtered, within 1/8..8x the nominal; gains
+        scale with h / h_nom (the same loop gain on a hat as on a can)."""
+        y = self.r - self.ef
+        if self.uz < 0 or y < _LEARN_MIN_MN:
+            return
+        h = ((self.uff + (self.i_q10 >> _Q) - self.uz) * 1000) // y
+        lo = self.h_nom >> 3
+        hi = self.h_nom << 3
+        if hi > _H_MAX:
+            hi = _H_MAX
+        if lo < 1:
+            lo = 1
+        self.h = lo if h < lo else (hi if h > hi else h)
+        kp = (self.kp2 * self.h) // self.h_nom
+        self._set_gains(kp if kp < config.GAIN_MAX else config.GAIN_MAX, self.ti, self.hold)
+
+    def _retarget(self, target_mN, fc_mN):
+        """ctl 2, a new target (or the first step after contact): the feedforward duty for it, the pulse,
+        the integral folded in, the filtered error re-based on the new target; full gains."""
+        if self.uz == -2:                       # the first step in FORCE: the model starts here
+            y = fc_mN
+            if y > _ERR_MAX_MN:
+                y = _ERR_MAX_MN
+            elif y < -_ERR_MAX_MN:
+                y = -_ERR_MAX_MN
+            ub = self.u
+            uz = ub - (self.h * y) // 1000
+            self.uz = uz if uz > 0 else 0
+            self.rm = y << 4
+            self.ef = self.r - y
+        else:
+            y = self.r - self.ef
+            ub = self.uff + (self.i_q10 >> _Q)     # the static duty: the decaying pulse stays apart
+        d = target_mN - y
+        if d > _ERR_MAX_MN:
+            d = _ERR_MAX_MN
+        elif d < -_ERR_MAX_MN:
+            d = -_ERR_MAX_MN
+        u = ub + (self.h * d) // 1000
+        if u < 0:
+            u = 0
+        elif u > self.u_max:
+            u = self.u_max
+        lk = self.lk + ((((u - ub) * self.ff_kick) // 100) << 4)
+        self.lk = -_LK_MAX if lk < -_LK_MAX else (_LK_MAX if lk > _LK_MAX else lk)
+        self.uff = u
+        self.i_q10 = 0
+        self.ef += target_mN - self.r
+        self.kp_now = self.kp
+        self.ki_now = self.ki_step
+        self.quiet = 0
+        self.qn = 0
+
     def _ep(self, y):
-        ep = (self.sp_pct * self.r) // 100 - y
+        ep = ((self.rm >> 4) if self.ctl == 2 else (self.sp_pct * self.r) // 100) - y
         if ep > _ERR_MAX_MN:
             return _ERR_MAX_MN
         if ep < -_ERR_MAX_MN:
@@ -121,6 +245,8 @@ class PI:
 
     def _gains(self, quiet, p_old):
         """Switch to the full (quiet 0) or hold (1) gains; I takes up p_old - the new P (p_old None: no move)."""
+        if quiet and self.ctl == 2:
+            self._learn()
         kp = self.kp_hold if quiet else self.kp
         if p_old is not None:
             d = p_old - self._p(kp)
@@ -153,6 +279,9 @@ class PI:
         self.u = u0
         self.e = 0
         self.ef = 0
+        self.uff = 0
+        self.lk = 0
+        self.uz = -2                   # ctl 2: the model starts at the next step (_retarget)
         self._gains(0, None)
 
     def reset_bumpless(self, u0, target_mN, fc_mN):
@@ -172,6 +301,8 @@ class PI:
         elif e < -_ERR_MAX_MN:
             e = -_ERR_MAX_MN
         self.e = e
+        if self.ctl == 2 and (target_mN != self.r or self.uz == -2):
+            self._retarget(target_mN, fc_mN)
         ef = self.ef + ((e - self.ef) >> _EF_SHIFT)
         self.ef = ef
         if ef < 0:
@@ -196,11 +327,20 @@ class PI:
                     self._gains(1, self._p(self.kp_now))
             else:
                 self.qn = 0
-        p = (self.kp_now * self._ep(fc_mN)) // 1000
+        if self.ctl == 2:
+            # reference model and pulse decay, time constant ff_tau (T = 5 ms per step)
+            self.rm += (((target_mN << 4) - self.rm) * config.CONTROL_PERIOD_MS) // self.ff_tau
+            self.lk -= (self.lk * config.CONTROL_PERIOD_MS) // self.ff_tau
+            ep = self._ep(fc_mN)
+            ei = ep
+            p = (self.kp_now * ep) // 1000 + self.uff + (self.lk >> 4)
+        else:
+            ei = e
+            p = (self.kp_now * self._ep(fc_mN)) // 1000
         u = p + (self.i_q10 >> _Q)
         # Conditional integration: skip when saturated and the error would push further out.
-        if not ((u >= self.u_max and e > 0) or (u <= 0 and e < 0)):
-            self._set_i(self.i_q10 + ((e * self.ki_now) >> self.ki_shift))
+        if not ((u >= self.u_max and ei > 0) or (u <= 0 and ei < 0)):
+            self._set_i(self.i_q10 + ((ei * self.ki_now) >> self.ki_shift))
             u = p + (self.i_q10 >> _Q)
         if u < 0:
             u = 0
