@@ -1,8 +1,8 @@
 # SPDX-License-Identifier: MIT
 """The whole hand's control step allocates nothing: >= 10,000 steps under micropython.heap_lock() on the VM.
 
-The steps cover every finger state (approach, force/holding with both force controllers (ctl 0 and 1,
-switched while holding), target change, release, sweep, manual,
+The steps cover every finger state (approach, force/holding with the three force controllers (ctl 0, 1
+and 2, switched while holding, ctl 2 also from contact), target change, release, sweep, manual,
 fault + clear) and button presses, on both profiles (pico: through the CD74HC4067 mux; esp32s3: native
 ADC with attenuation), and include the telemetry encoding. Any allocation raises MemoryError inside the
 lock and fails the test. The heap here is 256 KB because the test plant (fwplant, ~16 KB) shares it; the
@@ -79,6 +79,11 @@ phase(b"target 700 700 1400", 1000)
 phase(b"set ctl %%d" %% (1 - ctl.params.ctl), 600)   # the other force controller, switched while holding
 phase(b"target 900 900 1800", 600)
 phase(b"set ctl %%d" %% (1 - ctl.params.ctl), 200)
+phase(b"set ctl 2", 400)                 # ctl 2 (feedforward, issue 15), switched to while holding
+phase(b"target 700 700 1400", 800)       # its feedforward move, pulse, settling and re-identification
+phase(b"release", 300)
+phase(b"grasp plastic_cup", 2400)        # ctl 2 from contact (its plant model starts in the step)
+phase(b"set ctl 1", 200)                 # and switched away while holding
 phase(b"release", 300)
 for f in plant.fingers:
     f.obj_cdeg = -1

@@ -40,10 +40,10 @@ class Rng:
     def pm(self, n):
         return self.next(2 * n + 1) - n
 
-FIELDS = ("u", "e", "ef", "qn", "quiet", "r", "i_q10", "kp_now", "ki_now", "ctl", "kp", "ki_step", "ki_shift",
-          "uff", "lk", "rm", "uz", "h", "kp_hold", "ki_hold")
+FIELDS = ("u", "e", "ef", "qn", "quiet", "r", "i_q10", "kp_now", "ki_now", "ctl", "kp", "ki_step",
+          "kp_hold", "ki_hold")
 def fields(c):
-    return [getattr(c, k) for k in FIELDS]
+    return [getattr(c, k) for k in FIELDS] + (list(c.ff) if c.ff is not None else [])
 
 rng = Rng(%(seed)d)
 steps = 0
@@ -113,7 +113,7 @@ for run in range(%(runs)d):
             diff += 1
             if first is None:
                 first = (run, k, r, y, fields(a), fields(b))
-        learned += ctl == 2 and a.h != a.h_nom
+        learned += ctl == 2 and a.ff[4] != a.ff[5]   # pi._FF_H, _FF_HNOM
 print(steps, diff, quiet, sat, learned)
 print(first)
 """

@@ -254,8 +254,8 @@ last_out[:] = [0, 0, 0]
 rig.watch = watch
 rig.run_ms(8000)
 R["ff_settle_ms"] = [last_out[i] - first[i] for i in range(3)]
-R["ff_h"] = [f.pi.h for f in rig.ctl.hand.fingers]
-R["ff_h_nom"] = [f.pi.h_nom for f in rig.ctl.hand.fingers]
+R["ff_h"] = [f.pi.ff[4] for f in rig.ctl.hand.fingers]      # pi._FF_H: the identified slope
+R["ff_h_nom"] = [f.pi.ff[5] for f in rig.ctl.hand.fingers]  # pi._FF_HNOM
 rig.watch = None
 rig.run_ms(5)
 prev[:] = [f.req_u16 for f in rig.ctl.hand.fingers]

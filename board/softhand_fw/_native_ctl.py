@@ -30,7 +30,6 @@ _QUIET_STEPS = const(20)
 _QUIET_EXIT_MN = const(300)
 _QUIET_EXIT_STEPS = const(8)
 _Q = const(10)
-_CONTROL_PERIOD_MS = const(5)
 _I_SPAN_Q10 = const(268435456)  # 1 << 28: an 8-bit value shifted (loads without a literal word)
 _IDLE = const(0)
 _RELEASE = const(3)
@@ -53,17 +52,18 @@ _HOLD_TOL_MN = const(100)
 @micropython.viper
 def pi_update(pi, target_mN: int, fc_mN: int) -> int:
     """pi.PI.update_py (the reference) in machine code: one PI step -> duty_u16 0..u_max. The rare gain
-    switches of ctl 1's quiet phase call the PI's own Python methods (_gains, _p): one implementation."""
+    switches of ctl 1's quiet phase call the PI's own Python methods (_gains, _p): one implementation.
+    ctl 2 runs its own step (pi_ff.update, a kernel of _native_ff.py loaded with it: off the heap of a hand
+    that never selects ctl 2)."""
+    ctl = int(pi.ctl)
+    if ctl == 2:
+        return int(pi.fx.update(pi, target_mN, fc_mN))
     e = target_mN - fc_mN
     if e > _ERR_MAX_MN:
         e = _ERR_MAX_MN
     elif e < 0 - _ERR_MAX_MN:
         e = 0 - _ERR_MAX_MN
     pi.e = e
-    ctl = int(pi.ctl)
-    if ctl == 2:
-        if target_mN != int(pi.r) or int(pi.uz) == -2:
-            pi._retarget(target_mN, fc_mN)   # ctl 2's feedforward at a new target / contact (rare)
     ef0 = int(pi.ef)
     ef = ef0 + ((e - ef0) >> _EF_SHIFT)
     pi.ef = ef
@@ -90,31 +90,17 @@ def pi_update(pi, target_mN: int, fc_mN: int) -> int:
                 pi._gains(1, pi._p(pi.kp_now))
         else:
             pi.qn = 0
-    if ctl == 2:
-        tau = int(pi.ff_tau)            # reference model and pulse decay (T = 5 ms)
-        rm = int(pi.rm)
-        rm += (((target_mN << 4) - rm) * _CONTROL_PERIOD_MS) // tau
-        pi.rm = rm
-        lk = int(pi.lk)
-        lk -= (lk * _CONTROL_PERIOD_MS) // tau
-        pi.lk = lk
-        ep = (rm >> 4) - fc_mN
-    else:
-        ep = (int(pi.sp_pct) * target_mN) // 100 - fc_mN    # PI._ep (pi.r is target_mN now)
+    ep = (int(pi.sp_pct) * target_mN) // 100 - fc_mN        # PI._ep (pi.r is target_mN now)
     if ep > _ERR_MAX_MN:
         ep = _ERR_MAX_MN
     elif ep < 0 - _ERR_MAX_MN:
         ep = 0 - _ERR_MAX_MN
     p = (int(pi.kp_now) * ep) // 1000
-    ei = e
-    if ctl == 2:
-        p += int(pi.uff) + (lk >> 4)
-        ei = ep
     iq = int(pi.i_q10)
     u = p + (iq >> _Q)
     umax = int(pi.u_max)
-    if not ((u >= umax and ei > 0) or (u <= 0 and ei < 0)):
-        i = iq + ((ei * int(pi.ki_now)) >> int(pi.ki_shift))
+    if not ((u >= umax and e > 0) or (u <= 0 and e < 0)):
+        i = iq + ((e * int(pi.ki_now)) >> (8 if ctl == 0 else 2))    # Q18 / Q12 Ki_step -> Q10 I
         if ctl:                         # PI._set_i
             lo = 0 - _I_SPAN_Q10
             hi = _I_SPAN_Q10

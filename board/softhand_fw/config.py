@@ -44,11 +44,6 @@ KP2_U16_PER_N = const(6554)       # 10 % duty per N (the thesis's Kp)
 TI2_MS = const(120)               # integral time, ms (thesis Ki per 10 ms sample would be 67 ms: DESIGN)
 SP2_PCT = const(50)               # setpoint weight b of the P term, %
 HOLD2_PCT = const(10)             # gains in the quiet hold phase, % of the full ones
-# ctl = 2 (pi.py set_ff, issue 15): feedforward from a plant slope, PI trim (kp2, ti_ms, hold_pct as ctl 1)
-FF_H_U16_PER_N = const(4500)      # nominal slope duty_u16 per N (~6.9 %/N: the simulated can, DESIGN)
-FF_H_MAX = const(20000)           # = pi._H_MAX: h * 50000 mN stays < 2**30
-FF_TAU_MS = const(60)             # reference model / pulse time constant, ms
-FF_KICK_PCT = const(40)           # fill / vent pulse, % of the feedforward duty step
 TI_MIN_MS = const(20)             # settable integral time range (pi.py's range argument needs >= 20 ms)
 TI_MAX_MS = const(10000)
 HOLD_TOL_MN = const(100)          # "holding at target" when |error| <= max(HOLD_TOL_MN, target / 10) ...

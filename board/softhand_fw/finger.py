@@ -130,8 +130,7 @@ class Finger:
         two-degree-of-freedom PI, pi.py); a change while in FORCE is bumpless."""
         p = self.params
         if p.ctl == 2:
-            h = p.ff_h_u16_per_N or self.sense.model.ctl_h or config.FF_H_U16_PER_N   # param, calibration, default
-            self.pi.set_ff(p.kp2_u16_per_N, p.ti_ms, p.hold_pct, h, p.ff_tau_ms, p.ff_kick_pct)
+            self.pi.set_ff(p.kp2_u16_per_N, p.ti_ms, p.hold_pct, p.ff_h, p.ff_tau, p.ff_kick)
         elif p.ctl:
             self.pi.set_2dof(p.kp2_u16_per_N, p.ti_ms, p.sp_pct, p.hold_pct)
         else:

@@ -13,7 +13,10 @@ from . import config
 _MAX_DUTY_U16 = const(62258)  # 95 %: the output check, independent of the controllers' own clamps
 _MAX_INFLATE_MS = const(20000)  # open-loop inflation (approach, sweep, manual) longer than this = fault
 _FORCE_CEILING_MN = const(5000)  # crush guard on the contact force (thesis 5.8: 2/2/4 N crushes cups)
-_MAX_PRESSURE_PA = const(75000)  # supply is 65 kPa in the thesis; above 75 kPa something is wrong
+_MAX_PRESSURE_PA = const(75000)
+_FF_H_MAX = const(20000)     # ctl 2 plant slope, duty_u16 per N (= pi_ff._H_MAX: h * 50000 mN < 2**30)
+_FF_TAU_MS = const(60)       # ctl 2 reference model / pulse time constant, ms (DESIGN "Force control")
+_FF_KICK_PCT = const(40)     # ctl 2 fill / vent pulse, % of the feedforward duty step  # supply is 65 kPa in the thesis; above 75 kPa something is wrong
 
 # (key, attribute, lo, hi). Meanings (units in the attribute names):
 #   kp, ki: PI gains, duty_u16 per N / per N s (thesis 10 %/N = 6554, 1.5 %/(N s) = 983)
@@ -27,9 +30,8 @@ _MAX_PRESSURE_PA = const(75000)  # supply is 65 kPa in the thesis; above 75 kPa 
 #   ctl: force controller (pi.py), 0 = thesis PI (kp, ki), 1 = two-degree-of-freedom PI (kp2, ti_ms, sp_pct,
 #        hold_pct), 2 = feedforward + PI trim (kp2, ti_ms, hold_pct, ff_h, ff_tau, ff_kick); a change while
 #        holding is bumpless
-#   ff_h: ctl 2 nominal plant slope, duty_u16 per N (0 = the calibration's ctl.h_u16_per_N, else the
-#        config default); ff_tau: its reference-model / pulse time constant, ms; ff_kick: fill/vent pulse, %
-#        of the feedforward step
+#   ff_h: ctl 2 nominal plant slope, duty_u16 per N (0 = the default, pi_ff._H_DEFAULT); ff_tau: its
+#        reference-model / pulse time constant, ms; ff_kick: fill/vent pulse, % of the feedforward step
 #   kp2: ctl 1 gain, duty_u16 per N; ti_ms: ctl 1 integral time, ms; sp_pct: setpoint weight of its P term, %;
 #   hold_pct: ctl 1 gains in the quiet hold phase, % of the full ones (100 = no quiet phase)
 #   est: contact-force estimator, 0 = thesis (F_m - F_i), 1 = FSR creep/hysteresis inverse first (estimation.py)
@@ -56,9 +58,9 @@ KEYS = (
     ("ti_ms", "ti_ms", config.TI_MIN_MS, config.TI_MAX_MS),
     ("sp_pct", "sp_pct", 0, 100),
     ("hold_pct", "hold_pct", 1, 100),
-    ("ff_h", "ff_h_u16_per_N", 0, config.FF_H_MAX),
-    ("ff_tau", "ff_tau_ms", 5, 2000),
-    ("ff_kick", "ff_kick_pct", 0, 400),
+    ("ff_h", "ff_h", 0, _FF_H_MAX),
+    ("ff_tau", "ff_tau", 5, 2000),
+    ("ff_kick", "ff_kick", 0, 400),
     ("est", "est", 0, 1),
     ("det", "det", 0, 1),
 )
@@ -87,9 +89,9 @@ class Params:
         self.ti_ms = config.TI2_MS
         self.sp_pct = config.SP2_PCT
         self.hold_pct = config.HOLD2_PCT
-        self.ff_h_u16_per_N = 0
-        self.ff_tau_ms = config.FF_TAU_MS
-        self.ff_kick_pct = config.FF_KICK_PCT
+        self.ff_h = 0                 # duty_u16 per N (attribute = key: one string less in a 132 KB heap)
+        self.ff_tau = _FF_TAU_MS      # ms
+        self.ff_kick = _FF_KICK_PCT   # %
         self.est = config.EST_DEFAULT
         self.det = config.DET_DEFAULT
 

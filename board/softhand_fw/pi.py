@@ -32,11 +32,12 @@ Kp b r) and a quiet hold phase:
 
 ``set_ff(kp, ti_ms, hold_pct, h_u16_per_N, tau_ms, kick_pct)`` (ctl 2, issue 15): ctl 1's PI as a TRIM on a
 feedforward duty, with a reference model instead of the setpoint weight and gains normalised by the plant:
+(The rare parts of ctl 2 are in pi_ff.py.)
 - the plant model is a line through the zero-force duty ``uz`` with slope ``h`` (duty_u16 per N; the
   inverse of the plant gain): at contact uz = u0 - h F_c0 (the approach ramps slowly, so the duty reached
   is the static duty of the touch), h = h_u16_per_N (param ``ff_h`` or the calibration's ``ctl`` block,
   identified by `softhand calibrate tune`). A new target r moves the duty at once to
-  uff = u_now + h (r - F_filtered) (``_retarget``: the integral is folded into uff);
+  uff = u_now + h (r - F_filtered) (pi_ff.retarget: the integral is folded into uff);
 - a fill / vent pulse: kick_pct % of that duty step is added on top and decays with tau_ms (the pneumatic
   charge the syringe needs; the valve's dead band below 21 % is crossed by the same pulse);
 - the PI acts on rm - F_c, rm the target through a first-order reference model of time constant tau_ms,
@@ -73,9 +74,22 @@ _QUIET_STEPS = const(20)        # ... for 20 steps (100 ms)
 _QUIET_EXIT_MN = const(300)     # full gains again once |filtered error| > 300 mN ...
 _QUIET_EXIT_STEPS = const(8)    # ... for 8 steps (40 ms)
 
-_H_MAX = const(20000)           # ctl 2: largest plant slope h, duty_u16 per N (30 % per N)
-_LEARN_MIN_MN = const(300)      # ctl 2: the secant is taken only at forces of at least 0.3 N
-_LK_MAX = const(4194304)        # ctl 2: fill/vent pulse clamp, Q4 duty_u16 (4 full scales)
+# ctl 2's state, array('i') ``PI.ff`` (= _native_ctl's and pi_ff's _FF_*; pi_ff.py does the rare work): feedforward duty
+# (duty_u16), fill/vent pulse (Q4 duty_u16), reference model (Q4 mN), zero-force duty (duty_u16; -1 unknown,
+# -2 taken at the next step), plant slope and its nominal value (duty_u16 per N), time constant (ms), pulse
+# (%), and the gains before normalisation (kp duty_u16/N, Ti ms, hold %)
+_FF_UFF = const(0)
+_FF_LK = const(1)
+_FF_RM = const(2)
+_FF_UZ = const(3)
+_FF_H = const(4)
+_FF_HNOM = const(5)
+_FF_TAU = const(6)
+_FF_KICK = const(7)
+_FF_KP = const(8)
+_FF_TI = const(9)
+_FF_HOLD = const(10)
+_FF_N = const(11)
 
 _Q = 10
 
@@ -99,33 +113,20 @@ class PI:
         self.kp = 0
         self.kp_now = 0
         self.sp_pct = 100
-        # ctl 2 (set_ff): feedforward duty, pulse (Q4), reference model (Q4 mN), zero-force duty (-1 unknown,
-        # -2 set at the next step), slope and its nominal value (duty_u16/N), model time constant, pulse %,
-        # and the gains before normalisation
-        self.uff = 0
-        self.lk = 0
-        self.rm = 0
-        self.uz = -1
-        self.h = 1
-        self.h_nom = 1
-        self.ff_tau = 40
-        self.ff_kick = 0
-        self.kp2 = 0
-        self.ti = 120
-        self.hold = 100
+        self.ff = None                # ctl 2's state, array('i') (layout _FF_*), made by the first set_ff
         self.set_thesis(config.KP_U16_PER_N, config.KI_U16_PER_NS)
 
     def set_thesis(self, kp_u16_per_N, ki_u16_per_Ns):
         """ctl 0: kp 0..GAIN_MAX duty_u16/N, ki 0..KI_MAX duty_u16/(N s) (range-checked by `set`)."""
         p_old = self._p(self.kp_now) if self.ctl else None     # bumpless only when coming from ctl 1 / 2
-        self._leave_ff()
+        if self.ctl == 2:
+            self.fx.leave(self)
         self.ctl = 0
         self.kp = kp_u16_per_N
         self.sp_pct = 100
         # ki [u16/(N s)] * T [us] / 1e6 [s/us] / 1000 [mN/N] * 2**18 = ki * T * 4096 / 15625000, formed by
         # sensors.mul_div so even this one-off product stays a small int (ki * T <= 5e7).
         self.ki_step = sensors.mul_div(ki_u16_per_Ns * config.CONTROL_PERIOD_US, 4096, 15625000)
-        self.ki_shift = 18 - _Q
         self.kp_hold = kp_u16_per_N
         self.ki_hold = self.ki_step
         self._gains(self.quiet, p_old)
@@ -133,7 +134,8 @@ class PI:
     def set_2dof(self, kp_u16_per_N, ti_ms, sp_pct, hold_pct):
         """ctl 1: kp 0..GAIN_MAX duty_u16/N, ti_ms TI_MIN_MS..TI_MAX_MS, sp_pct 0..100, hold_pct 1..100."""
         p_old = self._p(self.kp_now)
-        self._leave_ff()
+        if self.ctl == 2:
+            self.fx.leave(self)
         self.ctl = 1
         self.sp_pct = sp_pct
         self._set_gains(kp_u16_per_N, ti_ms, hold_pct)
@@ -143,96 +145,20 @@ class PI:
         self.kp = kp_u16_per_N
         # Kp T / Ti per mN in Q12: kp [u16/N] * (T / 1000) [ms] * 4096 / (Ti [ms] * 1000 [mN/N])
         self.ki_step = sensors.mul_div(kp_u16_per_N * (config.CONTROL_PERIOD_US // 1000), 4096, ti_ms * 1000)
-        self.ki_shift = 12 - _Q
         self.kp_hold = (kp_u16_per_N * hold_pct) // 100
         self.ki_hold = (self.ki_step * hold_pct) // 100
 
     def set_ff(self, kp_u16_per_N, ti_ms, hold_pct, h_u16_per_N, tau_ms, kick_pct):
         """ctl 2: kp 0..GAIN_MAX duty_u16/N at the nominal plant slope, ti_ms TI_MIN_MS..TI_MAX_MS, hold_pct
-        1..100, h_u16_per_N 1..H_MAX (the nominal slope), tau_ms 5..2000, kick_pct 0..400. The identified
-        slope restarts at the nominal one (a new object at the next contact)."""
-        p_old = self._p(self.kp_now)
-        if self.ctl != 2:
-            # from ctl 0 / 1 while holding: the integral keeps the duty, no model until the next contact
-            self.uff = 0
-            self.lk = 0
-            self.rm = (self.r - self.ef) << 4
-            self.uz = -1
-        self.ctl = 2
-        self.sp_pct = 100
-        self.kp2 = kp_u16_per_N
-        self.ti = ti_ms
-        self.hold = hold_pct
-        self.h_nom = h_u16_per_N
-        self.h = h_u16_per_N
-        self.ff_tau = tau_ms
-        self.ff_kick = kick_pct
-        self._set_gains(kp_u16_per_N, ti_ms, hold_pct)
-        self._gains(self.quiet, p_old)
-
-    def _leave_ff(self):
-        """Leaving ctl 2: the feedforward duty and the pulse go into I (bumpless; _gains clamps it)."""
-        if self.ctl == 2:
-            self.i_q10 += (self.uff + (self.lk >> 4)) << _Q
-            self.uff = 0
-            self.lk = 0
-
-    def _learn(self):
-        """ctl 2, settled: h = the secant (duty now - uz) / F_filtered, within 1/8..8x the nominal; gains
-        scale with h / h_nom (the same loop gain on a hat as on a can)."""
-        y = self.r - self.ef
-        if self.uz < 0 or y < _LEARN_MIN_MN:
-            return
-        h = ((self.uff + (self.i_q10 >> _Q) - self.uz) * 1000) // y
-        lo = self.h_nom >> 3
-        hi = self.h_nom << 3
-        if hi > _H_MAX:
-            hi = _H_MAX
-        if lo < 1:
-            lo = 1
-        self.h = lo if h < lo else (hi if h > hi else h)
-        kp = (self.kp2 * self.h) // self.h_nom
-        self._set_gains(kp if kp < config.GAIN_MAX else config.GAIN_MAX, self.ti, self.hold)
-
-    def _retarget(self, target_mN, fc_mN):
-        """ctl 2, a new target (or the first step after contact): the feedforward duty for it, the pulse,
-        the integral folded in, the filtered error re-based on the new target; full gains."""
-        if self.uz == -2:                       # the first step in FORCE: the model starts here
-            y = fc_mN
-            if y > _ERR_MAX_MN:
-                y = _ERR_MAX_MN
-            elif y < -_ERR_MAX_MN:
-                y = -_ERR_MAX_MN
-            ub = self.u
-            uz = ub - (self.h * y) // 1000
-            self.uz = uz if uz > 0 else 0
-            self.rm = y << 4
-            self.ef = self.r - y
-        else:
-            y = self.r - self.ef
-            ub = self.uff + (self.i_q10 >> _Q)     # the static duty: the decaying pulse stays apart
-        d = target_mN - y
-        if d > _ERR_MAX_MN:
-            d = _ERR_MAX_MN
-        elif d < -_ERR_MAX_MN:
-            d = -_ERR_MAX_MN
-        u = ub + (self.h * d) // 1000
-        if u < 0:
-            u = 0
-        elif u > self.u_max:
-            u = self.u_max
-        lk = self.lk + ((((u - ub) * self.ff_kick) // 100) << 4)
-        self.lk = -_LK_MAX if lk < -_LK_MAX else (_LK_MAX if lk > _LK_MAX else lk)
-        self.uff = u
-        self.i_q10 = 0
-        self.ef += target_mN - self.r
-        self.kp_now = self.kp
-        self.ki_now = self.ki_step
-        self.quiet = 0
-        self.qn = 0
+        1..100, h_u16_per_N 0..H_MAX (the nominal slope, 0 = default), tau_ms 5..2000, kick_pct 0..400. In
+        pi_ff.py, loaded by the first ctl 2, which gives this PI ``ff`` and ``fx`` (= pi_ff): the code and
+        the state stay off the heap of a hand that never uses ctl 2."""
+        from . import pi_ff
+        self.fx = pi_ff
+        pi_ff.set_ff(self, kp_u16_per_N, ti_ms, hold_pct, h_u16_per_N, tau_ms, kick_pct)
 
     def _ep(self, y):
-        ep = ((self.rm >> 4) if self.ctl == 2 else (self.sp_pct * self.r) // 100) - y
+        ep = ((self.ff[_FF_RM] >> 4) if self.ctl == 2 else (self.sp_pct * self.r) // 100) - y
         if ep > _ERR_MAX_MN:
             return _ERR_MAX_MN
         if ep < -_ERR_MAX_MN:
@@ -246,7 +172,7 @@ class PI:
     def _gains(self, quiet, p_old):
         """Switch to the full (quiet 0) or hold (1) gains; I takes up p_old - the new P (p_old None: no move)."""
         if quiet and self.ctl == 2:
-            self._learn()
+            self.fx.learn(self)
         kp = self.kp_hold if quiet else self.kp
         if p_old is not None:
             d = p_old - self._p(kp)
@@ -279,9 +205,8 @@ class PI:
         self.u = u0
         self.e = 0
         self.ef = 0
-        self.uff = 0
-        self.lk = 0
-        self.uz = -2                   # ctl 2: the model starts at the next step (_retarget)
+        if self.ff is not None:
+            self.fx.start(self)       # ctl 2: its model starts at the next step (pi_ff)
         self._gains(0, None)
 
     def reset_bumpless(self, u0, target_mN, fc_mN):
@@ -291,18 +216,9 @@ class PI:
         self.ef = target_mN - fc_mN
         self._set_i((u0 - (self.kp * self._ep(fc_mN)) // 1000) << _Q)
 
-    def update_py(self, target_mN, fc_mN):
-        """One step: returns the duty_u16 command 0..u_max. The reference; ``update`` is
-        softhand_fw._native_ctl.pi_update, its machine-code twin, where the port has viper
-        (tests/test_fw_native_ctl.py proves them identical)."""
-        e = target_mN - fc_mN
-        if e > _ERR_MAX_MN:
-            e = _ERR_MAX_MN
-        elif e < -_ERR_MAX_MN:
-            e = -_ERR_MAX_MN
-        self.e = e
-        if self.ctl == 2 and (target_mN != self.r or self.uz == -2):
-            self._retarget(target_mN, fc_mN)
+    def _phase(self, target_mN, e):
+        """The error low-pass ``ef`` and the quiet-hold decision of one step (every ctl; the reference of the
+        kernels' inlined copies)."""
         ef = self.ef + ((e - self.ef) >> _EF_SHIFT)
         self.ef = ef
         if ef < 0:
@@ -327,20 +243,26 @@ class PI:
                     self._gains(1, self._p(self.kp_now))
             else:
                 self.qn = 0
+
+    def update_py(self, target_mN, fc_mN):
+        """One step: returns the duty_u16 command 0..u_max. The reference; ``update`` is
+        softhand_fw._native_ctl.pi_update, its machine-code twin, where the port has viper
+        (tests/test_fw_native_ctl.py proves them identical)."""
         if self.ctl == 2:
-            # reference model and pulse decay, time constant ff_tau (T = 5 ms per step)
-            self.rm += (((target_mN << 4) - self.rm) * config.CONTROL_PERIOD_MS) // self.ff_tau
-            self.lk -= (self.lk * config.CONTROL_PERIOD_MS) // self.ff_tau
-            ep = self._ep(fc_mN)
-            ei = ep
-            p = (self.kp_now * ep) // 1000 + self.uff + (self.lk >> 4)
-        else:
-            ei = e
-            p = (self.kp_now * self._ep(fc_mN)) // 1000
+            return self.fx.update_ref(self, target_mN, fc_mN)   # pi_ff.py: ctl 2's step
+        e = target_mN - fc_mN
+        if e > _ERR_MAX_MN:
+            e = _ERR_MAX_MN
+        elif e < -_ERR_MAX_MN:
+            e = -_ERR_MAX_MN
+        self.e = e
+        self._phase(target_mN, e)
+        p = (self.kp_now * self._ep(fc_mN)) // 1000
         u = p + (self.i_q10 >> _Q)
         # Conditional integration: skip when saturated and the error would push further out.
-        if not ((u >= self.u_max and ei > 0) or (u <= 0 and ei < 0)):
-            self._set_i(self.i_q10 + ((ei * self.ki_now) >> self.ki_shift))
+        if not ((u >= self.u_max and e > 0) or (u <= 0 and e < 0)):
+            # Ki_step is Q18 in ctl 0, Q12 in ctl 1 / 2; I is Q10
+            self._set_i(self.i_q10 + ((e * self.ki_now) >> ((18 - _Q) if self.ctl == 0 else (12 - _Q))))
             u = p + (self.i_q10 >> _Q)
         if u < 0:
             u = 0
@@ -356,3 +278,4 @@ if _update is not None:
     from ._native import KEEP_REFERENCES
     if not KEEP_REFERENCES:
         del PI.update_py               # the kernel runs instead: free the reference's bytecode
+        del PI._phase                  # (its part; pi_ff then runs _native_ff's kernel, which inlines it)
