@@ -40,6 +40,7 @@ STEP_MODULES = [
     ("softhand_fw.contact", ROOT / "board/softhand_fw/contact.py"),
     ("softhand_fw.diagnostics", ROOT / "board/softhand_fw/diagnostics.py"),
     ("softhand_fw.pi", ROOT / "board/softhand_fw/pi.py"),
+    ("softhand_fw.pi_ff", ROOT / "board/softhand_fw/pi_ff.py"),  # loaded by `set ctl 2` (issue 15)
     ("softhand_fw.valve", ROOT / "board/softhand_fw/valve.py"),
     ("softhand_fw.limits", ROOT / "board/softhand_fw/limits.py"),
     ("softhand_fw.finger", ROOT / "board/softhand_fw/finger.py"),

@@ -30,13 +30,13 @@ Kp b r) and a quiet hold phase:
   gains. Every gain change in ctl 1, and the switch between ctl 0 and 1, moves I so that the output does not
   jump (bumpless), using P at the low-passed force (one noisy sample would leave its noise in I).
 
-``set_ff(kp, ti_ms, hold_pct, h_u16_per_N, tau_ms, kick_pct)`` (ctl 2, issue 15): ctl 1's PI as a TRIM on a
-feedforward duty, with a reference model instead of the setpoint weight and gains normalised by the plant:
-(The rare parts of ctl 2 are in pi_ff.py.)
+``set_ff(kp, ti_ms, hold_pct, h_u16_per_N, tau_ms, kick_pct)`` (ctl 2, issue 15; its step and rare work are
+in pi_ff.py, its kernel in _native_ff.py): ctl 1's PI as a TRIM on a feedforward duty, with a reference model
+instead of the setpoint weight and gains normalised by the plant:
 - the plant model is a line through the zero-force duty ``uz`` with slope ``h`` (duty_u16 per N; the
   inverse of the plant gain): at contact uz = u0 - h F_c0 (the approach ramps slowly, so the duty reached
-  is the static duty of the touch), h = h_u16_per_N (param ``ff_h`` or the calibration's ``ctl`` block,
-  identified by `softhand calibrate tune`). A new target r moves the duty at once to
+  is the static duty of the touch), h = h_u16_per_N (param ``ff_h``; 0 = pi_ff's default, the simulated
+  can's slope). A new target r moves the duty at once to
   uff = u_now + h (r - F_filtered) (pi_ff.retarget: the integral is folded into uff);
 - a fill / vent pulse: kick_pct % of that duty step is added on top and decays with tau_ms (the pneumatic
   charge the syringe needs; the valve's dead band below 21 % is crossed by the same pulse);
@@ -74,10 +74,10 @@ _QUIET_STEPS = const(20)        # ... for 20 steps (100 ms)
 _QUIET_EXIT_MN = const(300)     # full gains again once |filtered error| > 300 mN ...
 _QUIET_EXIT_STEPS = const(8)    # ... for 8 steps (40 ms)
 
-# ctl 2's state, array('i') ``PI.ff`` (= _native_ctl's and pi_ff's _FF_*; pi_ff.py does the rare work): feedforward duty
-# (duty_u16), fill/vent pulse (Q4 duty_u16), reference model (Q4 mN), zero-force duty (duty_u16; -1 unknown,
-# -2 taken at the next step), plant slope and its nominal value (duty_u16 per N), time constant (ms), pulse
-# (%), and the gains before normalisation (kp duty_u16/N, Ti ms, hold %)
+# ctl 2's state, array('i') ``PI.ff`` (= pi_ff's and _native_ff's _FF_*): feedforward duty (duty_u16), fill /
+# vent pulse (Q4 duty_u16), reference model (Q4 mN), zero-force duty (duty_u16; -1 unknown, -2 taken at the
+# next step), plant slope and its nominal value (duty_u16 per N), time constant (ms), pulse (%), and the
+# gains before normalisation (kp duty_u16/N, Ti ms, hold %)
 _FF_UFF = const(0)
 _FF_LK = const(1)
 _FF_RM = const(2)

@@ -121,7 +121,6 @@ def _ff(kp=0, ti=120, hold=100, h=3000, tau=60, kick=0, u_max=config.MAX_CLOSURE
 
 
 def check_ff_parameters_land_in_the_state_layout():
-    from softhand_fw import pi
 
     p = _ff(kp=6554, ti=150, hold=20, h=1234, tau=55, kick=77)
     f = p.ff
@@ -132,7 +131,6 @@ def check_ff_parameters_land_in_the_state_layout():
 
 
 def check_ff_contact_step_goes_straight_to_the_model_duty():
-    from softhand_fw import pi
 
     p = _ff(h=3000)
     p.reset(20000)
@@ -158,7 +156,6 @@ def check_ff_pulse_adds_kick_percent_and_decays():
 
 
 def check_ff_relearns_the_slope_when_settled():
-    from softhand_fw import pi
 
     # a plant twice as steep in duty as the nominal model (h 6000 instead of 3000): F = (u - 17000) / 6
     p = _ff(kp=2000, ti=100, hold=50, h=3000)
