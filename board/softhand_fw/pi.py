@@ -74,22 +74,8 @@ _QUIET_STEPS = const(20)        # ... for 20 steps (100 ms)
 _QUIET_EXIT_MN = const(300)     # full gains again once |filtered error| > 300 mN ...
 _QUIET_EXIT_STEPS = const(8)    # ... for 8 steps (40 ms)
 
-# ctl 2's state, array('i') ``PI.ff`` (= pi_ff's and _native_ff's _FF_*): feedforward duty (duty_u16), fill /
-# vent pulse (Q4 duty_u16), reference model (Q4 mN), zero-force duty (duty_u16; -1 unknown, -2 taken at the
-# next step), plant slope and its nominal value (duty_u16 per N), time constant (ms), pulse (%), and the
-# gains before normalisation (kp duty_u16/N, Ti ms, hold %)
-_FF_UFF = const(0)
-_FF_LK = const(1)
+# ctl 2's state is an array('i') ``PI.ff``, its layout pi_ff._FF_*; here only the reference model's index
 _FF_RM = const(2)
-_FF_UZ = const(3)
-_FF_H = const(4)
-_FF_HNOM = const(5)
-_FF_TAU = const(6)
-_FF_KICK = const(7)
-_FF_KP = const(8)
-_FF_TI = const(9)
-_FF_HOLD = const(10)
-_FF_N = const(11)
 
 _Q = 10
 

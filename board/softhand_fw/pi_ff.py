@@ -4,7 +4,7 @@ _native_ff.py where the port has one, else ``update_ref``), and its rare work: s
 plant model at contact, move the feedforward at a new target, re-identify the plant slope once settled,
 hand the duty back to the integral when another controller takes over.
 
-Functions of the PI object ``c`` (pi.PI), its ctl 2 state in ``c.ff`` (array('i'), layout pi._FF_*); ``c.fx``
+Functions of the PI object ``c`` (pi.PI), its ctl 2 state in ``c.ff`` (array('i'), layout _FF_* below); ``c.fx``
 is this module (pi.py and the kernels call c.fx.*). Loaded by the first ``PI.set_ff`` only, so a hand that
 never selects ctl 2 keeps this code and that state off its heap. No float; allocation-free after set_ff.
 
@@ -16,7 +16,10 @@ from softhand_shared import const
 
 from . import config
 
-# = pi._FF_* (the layout of c.ff; no import of pi: pi imports this module; tests/board/test_pi.py checks them)
+# The layout of c.ff: feedforward duty (duty_u16), fill / vent pulse (Q4 duty_u16), reference model (Q4 mN),
+# zero-force duty (duty_u16; -1 unknown, -2 taken at the next step), plant slope and its nominal value
+# (duty_u16 per N), time constant (ms), pulse (%), the gains before normalisation (kp duty_u16/N, Ti ms,
+# hold %). = pi._FF_RM and _native_ff._FF_* (tests/board/vm/check_pi.py checks them)
 _FF_UFF = const(0)
 _FF_LK = const(1)
 _FF_RM = const(2)

@@ -93,7 +93,7 @@ def check_set_gains_takes_effect():
 
 
 # ---- ctl 2: feedforward + PI trim (pi_ff.py, issue 15) ------------------------------------------------
-# the layout of PI.ff (= pi._FF_*, pi_ff._FF_*, _native_ctl._FF_*: private consts, checked below on CPython)
+# the layout of PI.ff (= pi_ff._FF_*, pi._FF_RM, _native_ff._FF_*: private consts, checked below on CPython)
 FF = {"UFF": 0, "LK": 1, "RM": 2, "UZ": 3, "H": 4, "HNOM": 5, "TAU": 6, "KICK": 7, "KP": 8, "TI": 9, "HOLD": 10}
 FF_N = 11
 
@@ -101,17 +101,17 @@ FF_N = 11
 def check_ff_layout_is_one_in_every_module():
     from softhand_fw import pi, pi_ff
 
-    if getattr(pi, "_FF_H", None) is None:
+    if getattr(pi_ff, "_FF_H", None) is None:
         return  # MicroPython: private consts are not module attributes (CPython checks them)
-    with open(pi.__file__.replace("pi.py", "_native_ctl.py")) as f:
+    with open(pi.__file__.replace("pi.py", "_native_ff.py")) as f:
         src = f.read()
     for k, v in FF.items():
-        assert getattr(pi, "_FF_" + k) == v, k
-        if hasattr(pi_ff, "_FF_" + k):
-            assert getattr(pi_ff, "_FF_" + k) == v, k
+        assert getattr(pi_ff, "_FF_" + k) == v, k
+        if hasattr(pi, "_FF_" + k):
+            assert getattr(pi, "_FF_" + k) == v, k
         if ("_FF_%s = const(" % k) in src:
             assert ("_FF_%s = const(%d)" % (k, v)) in src, k
-    assert pi._FF_N == FF_N
+    assert pi_ff._FF_N == FF_N
 
 
 def _ff(kp=0, ti=120, hold=100, h=3000, tau=60, kick=0, u_max=config.MAX_CLOSURE_U16):
