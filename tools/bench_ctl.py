@@ -48,6 +48,11 @@ def main(argv=None):
     ap.add_argument("--cal-speed", type=float, default=2.0, help="virtual-board speed of the calibration")
     ap.add_argument("--workdir", default="/tmp/softhand_bench_ctl")
     ap.add_argument("--no-cup", action="store_true", help="skip the 0.5 N plastic-cup overshoot runs")
+    ap.add_argument(
+        "--reuse-calibration",
+        action="store_true",
+        help="use WORKDIR/calN/calib.json of an earlier run (the same hands' workflow output) instead of calibrating",
+    )
     ap.add_argument("--out")
     ap.add_argument("--json")
     a = ap.parse_args(argv)
@@ -58,8 +63,15 @@ def main(argv=None):
     hands = list(range(1, a.hands + 1))
     t0 = time.time()
     sb = B.SimBench(a.workdir, cal_speed=a.cal_speed, master_seed=a.seed, cal_jobs=2)
-    print("calibrating %d hands (the user's workflow) ..." % len(hands), file=sys.stderr, flush=True)
-    sb.calibrate_all(hands)
+    reused = []
+    if a.reuse_calibration:
+        for ps in hands:
+            f = sb.cal_dir(ps) / "calib.json"
+            if f.is_file():
+                sb.cals[ps] = json.loads(f.read_text())
+                reused.append(ps)
+    print("calibrating %d hands (the user's workflow) ..." % (len(hands) - len(reused)), file=sys.stderr, flush=True)
+    sb.calibrate_all([ps for ps in hands if ps not in reused])
     plan = sb.plan
     jobs = list(zip(hands, plan.draw("step", len(hands))))
     ojobs = [(ps, s, "Kp 10 Ki 1.5", 4000) for ps, s in zip(hands, plan.draw("one_finger", len(hands)))]
@@ -145,6 +157,8 @@ def main(argv=None):
     ]
     out += ["| " + " | ".join(r) + " |" for r in rows]
     out += ["", "Targets:"] + verdicts
+    if reused:
+        out.append("\nCalibrations of hands %s reused from %s (--reuse-calibration)." % (reused, a.workdir))
     out.append("\n%d scenarios in %.0f s (calibration included)." % (sb.n, time.time() - t0))
     text = "\n".join(out) + "\n"
     if a.out:
