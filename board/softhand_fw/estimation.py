@@ -94,7 +94,6 @@ class FingerModel:
             self.coefs_q6[i] = 0
         self.threshold_mN = _DEFAULT_THRESHOLD_MN
         self.x = self.ext = None
-        self.ctl_h = 0           # issue 15: the plant slope `calibrate tune` identified (ctl 2), 0 = none
 
     def apply(self, fc, divider_ohm):
         """Copy one validated calibration finger dict (DESIGN "Calibration file") into the model."""
@@ -115,7 +114,6 @@ class FingerModel:
         for i, c in enumerate(q["coef_q6"]):
             self.coefs_q6[i] = c
         self.threshold_mN = fc.get("threshold_mN", _DEFAULT_THRESHOLD_MN)
-        self.ctl_h = fc["ctl"].get("h_u16_per_N", 0) if fc.get("ctl") else 0
         self.x = self.ext = None
         if fc.get("est"):
             from . import estx, estx_load, forget     # issue 14: only a calibration with "est" loads them
