@@ -52,7 +52,12 @@ _HOLD_TOL_MN = const(100)
 @micropython.viper
 def pi_update(pi, target_mN: int, fc_mN: int) -> int:
     """pi.PI.update_py (the reference) in machine code: one PI step -> duty_u16 0..u_max. The rare gain
-    switches of ctl 1's quiet phase call the PI's own Python methods (_gains, _p): one implementation."""
+    switches of ctl 1's quiet phase call the PI's own Python methods (_gains, _p): one implementation.
+    ctl 2 runs its own step (pi_ff.update, a kernel of _native_ff.py loaded with it: off the heap of a hand
+    that never selects ctl 2)."""
+    ctl = int(pi.ctl)
+    if ctl == 2:
+        return int(pi.fx.update(pi, target_mN, fc_mN))
     e = target_mN - fc_mN
     if e > _ERR_MAX_MN:
         e = _ERR_MAX_MN
@@ -95,8 +100,8 @@ def pi_update(pi, target_mN: int, fc_mN: int) -> int:
     u = p + (iq >> _Q)
     umax = int(pi.u_max)
     if not ((u >= umax and e > 0) or (u <= 0 and e < 0)):
-        i = iq + ((e * int(pi.ki_now)) >> int(pi.ki_shift))
-        if int(pi.ctl):                 # PI._set_i
+        i = iq + ((e * int(pi.ki_now)) >> (8 if ctl == 0 else 2))    # Q18 / Q12 Ki_step -> Q10 I
+        if ctl:                         # PI._set_i
             lo = 0 - _I_SPAN_Q10
             hi = _I_SPAN_Q10
         else:

@@ -129,7 +129,9 @@ class Finger:
         """Set the force controller's parameterisation and gains from params (``ctl`` 0: thesis PI, 1: the
         two-degree-of-freedom PI, pi.py); a change while in FORCE is bumpless."""
         p = self.params
-        if p.ctl:
+        if p.ctl == 2:
+            self.pi.set_ff(p.kp2_u16_per_N, p.ti_ms, p.hold_pct, p.ff_h, p.ff_tau, p.ff_kick)
+        elif p.ctl:
             self.pi.set_2dof(p.kp2_u16_per_N, p.ti_ms, p.sp_pct, p.hold_pct)
         else:
             self.pi.set_thesis(p.kp_u16_per_N, p.ki_u16_per_Ns)
