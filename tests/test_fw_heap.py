@@ -1,9 +1,11 @@
 # SPDX-License-Identifier: MIT
-"""The whole controller runs in a 132 KB MicroPython heap on the 64-bit VM (`micropython -X heapsize=132k`).
+"""The whole controller runs in a 136 KB MicroPython heap on the 64-bit VM (`micropython -X heapsize=136k`).
 
 It was 128 KB until stop 12: the viper control step (_native_ctl, issue 13) and the v2 estimator (estx,
 issue 14) together need ~1.2 KB more after boot (101,920 -> 103,168 B) and the 128 KB run then fails on a
-fragmented 1 KB request. The 32-bit figure is the board's: tests/test_arm_fw.py and tools/bench_arm.py
+fragmented 1 KB request. 132 KB until stop 13: est 2 (pressure fusion), the auto grasp's bend check and
+ctl 2's hand-off (its code loads only with `set ctl 2`) took boot to 104,800 B, and the 132 KB run failed
+on a status reply (fragmentation: 12 KB free, no 1 KB block); v2 went from 140 to 144 KB the same way. The 32-bit figure is the board's: tests/test_arm_fw.py and tools/bench_arm.py
 (heap after boot ~21 KB, peak ~59 KB v1 / ~90 KB v2 of the frozen firmware). Getting back under 128 KB
 here is open work (DESIGN "Native code").
 
@@ -11,7 +13,7 @@ Deployed as on a board (.mpy files in /lib, see fwplant.compile_mpy), with a few
 (no plant physics: the test plant would not be part of a real board's heap): boot with calibration
 loading, every command family (hello, status, params, set/get, tele, raw, duty, sweep, vent), a button
 grasp through the debounced button path, thousands of control steps with telemetry encoding, and the
-main loop itself with a scripted serial link, in 132 KB; a full calibration upload + commit (the largest
+main loop itself with a scripted serial link, in 136 KB; a full calibration upload + commit (the largest
 transient: schema code, JSON parse, validation, atomic file write) in 160 KB. Prints gc.mem_alloc() after
 boot and the highest value seen.
 """
@@ -23,7 +25,7 @@ import pytest
 from vmrun import run_vm
 
 pytestmark = pytest.mark.vm
-HEAP = "132k"
+HEAP = "136k"
 
 SCRIPT = r"""
 import gc, json
@@ -236,10 +238,10 @@ def v2_calibration(cal):
 
 
 @pytest.mark.parametrize(
-    "heap,commit,version", [("132k", False, 1), ("160k", True, 1), ("140k", False, 2), ("160k", True, 2)]
+    "heap,commit,version", [("136k", False, 1), ("160k", True, 1), ("144k", False, 2), ("160k", True, 2)]
 )
 def test_controller_heap(tmp_path, heap, commit, version):
-    """132 KB: boot with calibration loading, every command but an upload, button grasp, control steps,
+    """136 KB (v1) or 144 KB (v2): boot with calibration loading, every command but an upload, button grasp, control steps,
     the main loop. A calibration upload + commit needs the schema module (~12 KB) and the parsed text on
     top: that part is checked in 160 KB (the 64-bit VM's objects are about twice a 32-bit board's).
     Version 2 (the workflow's calibration, issue 14: estx, fsrmodel and three ext arrays resident, ~2.6 KB
