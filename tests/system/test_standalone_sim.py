@@ -42,7 +42,7 @@ def _between(truth, t0, t1):
 
 
 def test_press_grasps_holds_30s_through_lift_and_rotation_then_press_releases(calib):
-    """Bouncy short press -> auto grasp (the workflow's preset; a cup: crushable, 0.4/0.4/0.8 N) -> 30 s hold ->
+    """Bouncy short press -> auto grasp (the workflow's preset; a cup on a nominal-bend hand: 0.4/0.4/0.8 N) -> 30 s hold ->
     lift 30 cm, +-90 deg -> press -> released."""
     r = _run(
         calib,
@@ -63,9 +63,12 @@ def test_press_grasps_holds_30s_through_lift_and_rotation_then_press_releases(ca
     # one action per bouncy press: the valves never fall back to 0 during the hold (a doubled press
     # would have released right after the grasp)
     assert all(min(q["duty_u16"]) > 0 for q in hold), min(min(q["duty_u16"]) for q in hold)
-    # classified crushable: the plastic cup's level (0.4/0.4/0.8 N) held, over the 30 s hold before the lift
+    # this hand keeps the nominal bend constants (auto_calibration, no `calibrate bend`): the auto grasp says
+    # so and gives every wide object the gentlest level (classify.bend_nominal), whichever of crushable or
+    # rigid its slope alone gives; that level (0.4/0.4/0.8 N) held over the 30 s hold before the lift
     st = r["board"]["final_status"]
-    assert st["preset"] == "auto" and st["object"]["class"] == "crushable", st["object"]
+    assert st["preset"] == "auto" and st["object"]["bend"] == "nominal", st["object"]
+    assert st["object"]["class"] in ("crushable", "rigid"), st["object"]
     still = _between(tr, 10.0, 35.0)
     means = [sum(q["force_n"][i] for q in still) / len(still) for i in range(3)]
     assert st["targets"] == [400, 400, 800], st["targets"]
