@@ -3,7 +3,7 @@
 
 ``board/softhand_fw/<m>.py`` is tested by ``tests/board/test_<m>.py`` (new files; their checks run on CPython
 and on the MicroPython VM) or, until the flat files move into the mirror tree, ``tests/test_fw_<m>.py`` (``_native.py``:
-``tests/test_fw_native.py``).
+``tests/test_fw_native.py``; ``_native_ff.py``, reached only through ``pi.PI.update``: ``tests/test_fw_native_ctl.py``).
 The package's ``__init__.py`` (one helper, ``forget``) is tested in tests/board/test_app.py.
 
 The host and the simulator mirror the same way where their tests have moved: ``tests/host/test_<m>[_<aspect>].py``
@@ -17,6 +17,10 @@ ROOT = Path(__file__).resolve().parents[1]
 FW = ROOT / "board" / "softhand_fw"
 
 
+# viper kernels proven bit-identical in another module's kernel test (module -> tests/test_fw_<name>.py)
+_KERNEL_TESTS = {"_native_ff": "native_ctl"}
+
+
 def _test_files(m):
     # a private module (_native.py, the viper kernels) may be tested by tests/test_fw_native.py
     return [
@@ -25,6 +29,7 @@ def _test_files(m):
             ROOT / "tests" / "board" / ("test_%s.py" % m),
             ROOT / "tests" / ("test_fw_%s.py" % m),
             ROOT / "tests" / ("test_fw_%s.py" % m.lstrip("_")),
+            ROOT / "tests" / ("test_fw_%s.py" % _KERNEL_TESTS.get(m, m)),
         )
         if p.exists()
     ]
