@@ -20,7 +20,7 @@ import random
 import pytest
 
 from softhand_shared import calib, fixedpoint as fp
-from vmrun import run_vm, vm_available
+from vmrun import VM_RNG, run_vm, vm_available
 
 pytestmark = [
     pytest.mark.vm,
@@ -279,19 +279,7 @@ def use(k):
         telemetry.fill, diagnostics.screen, valve.ValveDriver.set, contact.ContactDetector.update, \
         pi.PI.update, finger.Finger.update, hand.Hand.step, controller.Controller.step = k
 
-class Rng:
-    def __init__(self, s):
-        self.s = s
-    def next(self, n):
-        x = self.s
-        x ^= (x << 13) & 0xFFFFFFFF
-        x ^= x >> 17
-        x ^= (x << 5) & 0xFFFFFFFF
-        self.s = x
-        return x %% n
-    def choice(self, seq):
-        return seq[self.next(len(seq))]
-
+%(rng)s
 def state(r):
     c = r.ctl
     h = c.hand
@@ -415,7 +403,7 @@ def test_vm_whole_step_native_identical_to_reference(tmp_path):
         [str(cal2), "pico", 1, 8, 0, 0],
     ]
     out = (
-        run_vm(_STEP_CODE % {"runs": runs, "nsteps": 3600}, path=[lib], heapsize="2m", timeout=280)
+        run_vm(_STEP_CODE % {"runs": runs, "nsteps": 3600, "rng": VM_RNG}, path=[lib], heapsize="2m", timeout=280)
         .rstrip("\n")
         .split("\n")
     )

@@ -13,7 +13,7 @@ the real MicroPython VM (x64 native emitter).
 
 import pytest
 
-from vmrun import run_vm, vm_available
+from vmrun import VM_RNG, run_vm, vm_available
 
 pytestmark = [
     pytest.mark.vm,
@@ -27,19 +27,7 @@ _fwn.KEEP_REFERENCES = True
 from softhand_fw import pi, _native_ctl
 print(pi.PI.update is _native_ctl.pi_update)
 
-class Rng:
-    def __init__(self, s):
-        self.s = s
-    def next(self, n):
-        x = self.s
-        x ^= (x << 13) & 0xFFFFFFFF
-        x ^= x >> 17
-        x ^= (x << 5) & 0xFFFFFFFF
-        self.s = x
-        return x %% n
-    def pm(self, n):
-        return self.next(2 * n + 1) - n
-
+%(rng)s
 FIELDS = ("u", "e", "ef", "qn", "quiet", "r", "i_q10", "kp_now", "ki_now", "ctl", "kp", "ki_step",
           "kp_hold", "ki_hold")
 def fields(c):
@@ -121,7 +109,7 @@ print(first)
 
 def test_vm_pi_kernel_identical_to_reference():
     out = (
-        run_vm(_PI_CODE % {"seed": 20261218, "runs": 400, "nsteps": 300}, heapsize="2m", timeout=280)
+        run_vm(_PI_CODE % {"seed": 20261218, "runs": 400, "nsteps": 300, "rng": VM_RNG}, heapsize="2m", timeout=280)
         .rstrip("\n")
         .split("\n")
     )

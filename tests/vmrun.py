@@ -20,6 +20,25 @@ class VMError(AssertionError):
     pass
 
 
+# VM-side source of the tests' random generator (xorshift32: the same on every port, no `random` module
+# needed), pasted into a VM script with "%(rng)s". next(n): 0..n-1; pm(n): -n..n; choice(seq).
+VM_RNG = """class Rng:
+    def __init__(self, s):
+        self.s = s
+    def next(self, n):
+        x = self.s
+        x ^= (x << 13) & 0xFFFFFFFF
+        x ^= x >> 17
+        x ^= (x << 5) & 0xFFFFFFFF
+        self.s = x
+        return x % n
+    def pm(self, n):
+        return self.next(2 * n + 1) - n
+    def choice(self, seq):
+        return seq[self.next(len(seq))]
+"""
+
+
 def run_vm(code, *, path=(), heapsize="128k", timeout=120, check=True, cwd=None, env=None):
     """Run ``code`` (a source string) on the MicroPython VM; return its stdout as text.
 
