@@ -230,17 +230,20 @@ def watch2(r):
         if abs(u - prev[i]) > dmax[0]:
             dmax[0] = abs(u - prev[i])
         prev[i] = u
-rig.watch = None
-rig.run_ms(5)
-prev[:] = [f.req_u16 for f in rig.ctl.hand.fingers]
-rig.watch = watch2
-rig.run_ms(200)
-d_before = dmax[0]
-dmax[0] = 0
-assert rig.cmd("set ctl 0").startswith("OK")
-rig.run_ms(10)
-R["fw_switch_du"] = dmax[0]
-R["fw_steady_du"] = d_before
+def switch_to_ctl0():
+    # the largest duty step per finger and step over 200 ms of steady hold, then over the switch to ctl 0
+    rig.watch = None
+    rig.run_ms(5)
+    prev[:] = [f.req_u16 for f in rig.ctl.hand.fingers]
+    dmax[0] = 0
+    rig.watch = watch2
+    rig.run_ms(200)
+    steady = dmax[0]
+    dmax[0] = 0
+    assert rig.cmd("set ctl 0").startswith("OK")
+    rig.run_ms(10)
+    return dmax[0], steady
+R["fw_switch_du"], R["fw_steady_du"] = switch_to_ctl0()
 R["fw_ctl_after"] = rig.ctl.params.ctl
 # ---- ctl 2 (feedforward + PI trim): the same grasp, then a switch to ctl 0 while holding ----
 rig.watch = None
@@ -256,18 +259,7 @@ rig.run_ms(8000)
 R["ff_settle_ms"] = [last_out[i] - first[i] for i in range(3)]
 R["ff_h"] = [f.pi.ff[4] for f in rig.ctl.hand.fingers]      # pi._FF_H: the identified slope
 R["ff_h_nom"] = [f.pi.ff[5] for f in rig.ctl.hand.fingers]  # pi._FF_HNOM
-rig.watch = None
-rig.run_ms(5)
-prev[:] = [f.req_u16 for f in rig.ctl.hand.fingers]
-dmax[0] = 0
-rig.watch = watch2
-rig.run_ms(200)
-d_before = dmax[0]
-dmax[0] = 0
-assert rig.cmd("set ctl 0").startswith("OK")
-rig.run_ms(10)
-R["ff_switch_du"] = dmax[0]
-R["ff_steady_du"] = d_before
+R["ff_switch_du"], R["ff_steady_du"] = switch_to_ctl0()
 print(json.dumps(R))
 """
 
